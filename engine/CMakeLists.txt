@@ -1,0 +1,43 @@
+# The engine: simulation and analysis of one sweep point. No gRPC, SQLite or
+# file I/O in here; everything the service and the client compute goes through
+# this library.
+add_library(clpsweep_engine
+  arm.cc
+  batch.cc
+  boxdim.cc
+  dft.cc
+  excitation.cc
+  fit.cc
+  freqresp.cc
+  point.cc
+  posture.cc
+  simulate.cc
+  spectrum.cc
+  version.cc
+)
+add_library(clpsweep::engine ALIAS clpsweep_engine)
+target_include_directories(clpsweep_engine PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_engine
+  PUBLIC Eigen3::Eigen absl::status absl::statusor absl::span absl::strings
+  PRIVATE FFTW3::fftw3 OpenMP::OpenMP_CXX)
+clpsweep_target_defaults(clpsweep_engine)
+
+if(CLPSWEEP_BUILD_TESTS)
+  add_executable(engine_test
+    arm_test.cc
+    batch_test.cc
+    boxdim_test.cc
+    dft_test.cc
+    excitation_test.cc
+    fit_test.cc
+    freqresp_test.cc
+    kinematics_test.cc
+    point_test.cc
+    posture_test.cc
+    simulate_test.cc
+    spectrum_test.cc
+  )
+  target_link_libraries(engine_test PRIVATE clpsweep::engine GTest::gtest_main)
+  clpsweep_target_defaults(engine_test)
+  gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
+endif()

@@ -1,0 +1,143 @@
+// Kinematics of the planar kR arm (SPEC section 1, the paper's (17)-(18)).
+//
+// Every function is a template on the number of joints K: a fixed K (the
+// fast path for small arms, all on the stack) or Eigen::Dynamic (any k up to
+// kMaxJoints). Both instantiations run the same scalar loops in the same
+// order, never Eigen reductions whose order depends on the vector size, so
+// they give the same bits.
+//
+// Frames and units: the base frame has its origin at joint 1, x along the
+// zero of q1, y to its left. Angles are radians, lengths metres; q holds the
+// relative joint angles, th_j = q_1 + ... + q_j the absolute ones.
+#ifndef CLPSWEEP_ENGINE_KINEMATICS_H_
+#define CLPSWEEP_ENGINE_KINEMATICS_H_
+
+#include <cmath>
+
+#include "Eigen/Core"
+
+namespace clpsweep::engine {
+
+template <int K>
+using JointVector = Eigen::Matrix<double, K, 1>;  // k x 1
+
+template <int K>
+using TaskJacobian = Eigen::Matrix<double, 2, K>;  // 2 x k, m/rad
+
+// The arm at one configuration: tip position, Jacobian and the 2 x 2
+// symmetric J J^T = [[a, b], [b, c]] (m^2).
+template <int K>
+struct ArmState {
+  Eigen::Vector2d tip;       // f(q) in the base frame, m
+  TaskJacobian<K> jacobian;  // (18)
+  double jjt_a = 0, jjt_b = 0, jjt_c = 0;
+
+  double det() const { return jjt_a * jjt_c - jjt_b * jjt_b; }  // det(J J^T), m^4
+};
+
+// Fills `state` for links l and joint angles q.
+// REQUIRES: l.size() == q.size() >= 1; `state` sized alike (for K = Dynamic
+// the jacobian is resized here when needed).
+template <int K>
+void EvaluateArm(const JointVector<K>& l, const JointVector<K>& q, ArmState<K>* state) {
+  const int k = static_cast<int>(q.size());
+  if (state->jacobian.cols() != k) state->jacobian.resize(2, k);
+  // Absolute angles, then the link vectors l_j (cos th_j, sin th_j).
+  double th = 0;
+  TaskJacobian<K>& J = state->jacobian;
+  for (int j = 0; j < k; ++j) {
+    th += q[j];
+    J(0, j) = l[j] * std::cos(th);  // temporarily the link vector
+    J(1, j) = l[j] * std::sin(th);
+  }
+  // Suffix sums give (18): column i is the tip seen from joint i, turned by
+  // 90 degrees: J[0][i] = -sum_{j>=i} l_j sin th_j, J[1][i] = sum l_j cos th_j.
+  double sx = 0, sy = 0;
+  for (int i = k - 1; i >= 0; --i) {
+    sx += J(0, i);
+    sy += J(1, i);
+    J(0, i) = -sy;
+    J(1, i) = sx;
+  }
+  state->tip = Eigen::Vector2d(sx, sy);  // (17): the suffix sum from joint 1
+  double a = 0, b = 0, c = 0;
+  for (int i = 0; i < k; ++i) {
+    a += J(0, i) * J(0, i);
+    b += J(0, i) * J(1, i);
+    c += J(1, i) * J(1, i);
+  }
+  state->jjt_a = a;
+  state->jjt_b = b;
+  state->jjt_c = c;
+}
+
+// Eigenvalues lambda_min <= lambda_max of the symmetric [[a, b], [b, c]] in
+// closed form; lambda_min is taken as det / lambda_max, which keeps its
+// relative accuracy near singular postures where m - d would cancel.
+struct Eigenvalues2 {
+  double min = 0, max = 0;
+};
+inline Eigenvalues2 SymmetricEigenvalues(double a, double b, double c) {
+  const double mean = 0.5 * (a + c);
+  const double half_diff = 0.5 * (a - c);
+  const double radius = std::sqrt(half_diff * half_diff + b * b);
+  Eigenvalues2 e;
+  e.max = mean + radius;
+  e.min = e.max > 0 ? (a * c - b * b) / e.max : mean - radius;
+  return e;
+}
+
+// Manipulability mu = sqrt(det(J J^T)), m^2.
+template <int K>
+double Manipulability(const ArmState<K>& state) {
+  const double det = state.det();
+  return det > 0 ? std::sqrt(det) : 0.0;
+}
+
+// dq = J^T (J J^T + damping I)^{-1} e: the pseudoinverse (8) applied to a
+// task-space vector e (m) for damping = 0, damped least squares for
+// damping = lambda^2 > 0. Returns rad.
+// REQUIRES: det(J J^T + damping I) != 0.
+template <int K>
+void ApplyPseudoinverse(const ArmState<K>& state, double damping, const Eigen::Vector2d& e,
+                        JointVector<K>* dq) {
+  const double a = state.jjt_a + damping, b = state.jjt_b, c = state.jjt_c + damping;
+  const double inv_det = 1.0 / (a * c - b * b);
+  const double v0 = (c * e[0] - b * e[1]) * inv_det;
+  const double v1 = (a * e[1] - b * e[0]) * inv_det;
+  const int k = static_cast<int>(state.jacobian.cols());
+  if (dq->size() != k) dq->resize(k);
+  for (int i = 0; i < k; ++i) (*dq)[i] = state.jacobian(0, i) * v0 + state.jacobian(1, i) * v1;
+}
+
+// The gradient of mu with respect to q (m^2/rad), in closed form: with
+// M = J J^T, d mu / d q_m = (mu / 2) tr(M^{-1} dM/dq_m), and column i of
+// dJ/dq_m is (-J[1][max(i,m)], J[0][max(i,m)]) because th_j depends on q_m
+// exactly when j >= m. O(k^2).
+// REQUIRES: det(J J^T) > 0.
+template <int K>
+void ManipulabilityGradient(const ArmState<K>& state, JointVector<K>* grad) {
+  const TaskJacobian<K>& J = state.jacobian;
+  const int k = static_cast<int>(J.cols());
+  if (grad->size() != k) grad->resize(k);
+  const double det = state.det();
+  const double mu = std::sqrt(det);
+  // M^{-1} = [[c, -b], [-b, a]] / det.
+  const double ia = state.jjt_c / det, ib = -state.jjt_b / det, ic = state.jjt_a / det;
+  for (int m = 0; m < k; ++m) {
+    // dM = dJ J^T + J dJ^T; accumulate its three distinct entries.
+    double da = 0, db = 0, dc = 0;
+    for (int i = 0; i < k; ++i) {
+      const int s = i > m ? i : m;
+      const double d0 = -J(1, s), d1 = J(0, s);
+      da += 2 * d0 * J(0, i);
+      db += d0 * J(1, i) + J(0, i) * d1;
+      dc += 2 * d1 * J(1, i);
+    }
+    (*grad)[m] = 0.5 * mu * (ia * da + 2 * ib * db + ic * dc);
+  }
+}
+
+}  // namespace clpsweep::engine
+
+#endif  // CLPSWEEP_ENGINE_KINEMATICS_H_

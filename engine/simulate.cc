@@ -1,0 +1,226 @@
+#include "engine/simulate.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/str_cat.h"
+#include "engine/kinematics.h"
+
+namespace clpsweep::engine {
+
+absl::string_view ResolverName(ResolverKind kind) {
+  switch (kind) {
+    case ResolverKind::kClp:
+      return "clp";
+    case ResolverKind::kOlp:
+      return "olp";
+    case ResolverKind::kDls:
+      return "dls";
+    case ResolverKind::kGp:
+      return "gp";
+  }
+  return "unknown";
+}
+
+absl::StatusOr<ResolverKind> ParseResolver(absl::string_view name) {
+  const std::string lower = absl::AsciiStrToLower(name);
+  if (lower == "clp") return ResolverKind::kClp;
+  if (lower == "olp") return ResolverKind::kOlp;
+  if (lower == "dls") return ResolverKind::kDls;
+  if (lower == "gp") return ResolverKind::kGp;
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown resolver '", name, "' (expected clp, olp, dls or gp)"));
+}
+
+absl::Status ValidateResolver(const ResolverOptions& options) {
+  if (options.kind == ResolverKind::kDls &&
+      !(std::isfinite(options.dls_lambda) && options.dls_lambda > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the DLS damping must be finite and > 0 m, got ", options.dls_lambda));
+  }
+  if (options.kind == ResolverKind::kGp &&
+      !(std::isfinite(options.gp_gain) && options.gp_gain > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the GP gain k0 must be finite and > 0, got ", options.gp_gain));
+  }
+  return absl::OkStatus();
+}
+
+Eigen::Vector2d CircleReference::At(double t) const {
+  const double phase = w0 * t;
+  return Eigen::Vector2d(r + rho * std::cos(phase), rho * std::sin(phase));
+}
+
+absl::string_view RunStatusName(RunStatus status) {
+  switch (status) {
+    case RunStatus::kOk:
+      return "OK";
+    case RunStatus::kSingular:
+      return "SINGULAR";
+    case RunStatus::kDiverged:
+      return "DIVERGED";
+  }
+  return "UNKNOWN";
+}
+
+absl::Status ValidateSimulationRequest(const SimulationRequest& request) {
+  if (absl::Status s = ValidateArm(request.arm); !s.ok()) return s;
+  if (absl::Status s = ValidateResolver(request.resolver); !s.ok()) return s;
+  const CircleReference& ref = request.reference;
+  if (!std::isfinite(ref.r) || !std::isfinite(ref.rho) || !std::isfinite(ref.w0) || !(ref.w0 > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the reference needs finite r and rho and w0 > 0", ", got r = ", ref.r,
+                     ", rho = ", ref.rho, ", w0 = ", ref.w0));
+  }
+  if (!(std::isfinite(request.dt) && request.dt > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("dt must be finite and > 0 s, got ", request.dt));
+  }
+  if (static_cast<int>(request.q0.size()) != request.arm.joints()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "q0 has ", request.q0.size(), " angles for an arm of ", request.arm.joints(), " joints"));
+  }
+  for (double v : request.q0) {
+    if (!std::isfinite(v)) return absl::InvalidArgumentError("q0 holds a non-finite angle");
+  }
+  if (request.window_start < 0 || request.window_samples < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the window needs start >= 0 and at least one sample, got start ",
+                     request.window_start, " and ", request.window_samples, " samples"));
+  }
+  const int64_t needed = request.window_start + request.window_samples + 1;
+  if (!request.excitation.empty() && static_cast<int64_t>(request.excitation.size()) < needed) {
+    return absl::InvalidArgumentError(absl::StrCat("the excitation has ", request.excitation.size(),
+                                                   " samples, the run needs ", needed));
+  }
+  return absl::OkStatus();
+}
+
+namespace {
+
+template <int K>
+SimulationResult RunKernel(const SimulationRequest& req) {
+  const int k = req.arm.joints();
+  const ResolverKind kind = req.resolver.kind;
+  const double damping =
+      kind == ResolverKind::kDls ? req.resolver.dls_lambda * req.resolver.dls_lambda : 0.0;
+  const double gain = req.resolver.gp_gain;
+  const int channel = req.excitation_channel == Channel::kX ? 0 : 1;
+  const bool excited = !req.excitation.empty();
+  const int64_t first = req.window_start;
+  const int64_t last = req.window_start + req.window_samples;  // q recorded, no stats
+
+  SimulationResult result;
+  result.joints = k;
+  if (req.record_q) {
+    result.stride = req.window_samples + 1;
+    result.q.assign(static_cast<size_t>(k) * result.stride, 0.0);
+  }
+
+  JointVector<K> l(k), q(k), dq(k), grad(k), back(k);
+  for (int j = 0; j < k; ++j) {
+    l[j] = req.arm.links[j];
+    q[j] = req.q0[j];
+  }
+  ArmState<K> state;
+  state.jacobian.resize(2, k);
+
+  auto reference = [&](int64_t n) {
+    Eigen::Vector2d x = req.reference.At(static_cast<double>(n) * req.dt);
+    if (excited) x[channel] += req.excitation[n];
+    return x;
+  };
+
+  double error_max = 0, mu_min = std::numeric_limits<double>::infinity(), mu_max = 0;
+  double mu_sum = 0, lmin_sum = 0, lmax_sum = 0;
+  Eigen::Vector2d x_now = reference(0);
+  for (int64_t n = 0;; ++n) {
+    EvaluateArm<K>(l, q, &state);
+    const double det = state.det();
+    if (!std::isfinite(det) || !std::isfinite(state.tip[0]) || !std::isfinite(state.tip[1])) {
+      result.status = RunStatus::kDiverged;
+    } else if (det <= kSingularDet) {
+      result.status = RunStatus::kSingular;
+    }
+    if (result.status != RunStatus::kOk) {
+      result.stop_sample = n;
+      result.stop_time = static_cast<double>(n) * req.dt;
+      result.q.clear();
+      return result;
+    }
+    if (n >= first) {
+      if (req.record_q) {
+        double* column = result.q.data() + (n - first);
+        for (int j = 0; j < k; ++j) column[j * result.stride] = q[j];
+      }
+      if (n == last) break;
+      error_max = std::max(error_max, (x_now - state.tip).norm());
+      const double mu = std::sqrt(det);
+      mu_min = std::min(mu_min, mu);
+      mu_max = std::max(mu_max, mu);
+      mu_sum += mu;
+      const Eigenvalues2 eig = SymmetricEigenvalues(state.jjt_a, state.jjt_b, state.jjt_c);
+      lmin_sum += eig.min;
+      lmax_sum += eig.max;
+    }
+    const Eigen::Vector2d x_next = reference(n + 1);
+    // CLP, DLS and GP close the loop on the tip error; OLP integrates the
+    // reference velocity only.
+    const Eigen::Vector2d e = kind == ResolverKind::kOlp ? x_next - x_now : x_next - state.tip;
+    ApplyPseudoinverse<K>(state, damping, e, &dq);
+    if (kind == ResolverKind::kGp) {
+      // (I - J# J) k0 grad mu: the gradient's component in the null space.
+      ManipulabilityGradient<K>(state, &grad);
+      Eigen::Vector2d jg(0, 0);
+      for (int i = 0; i < k; ++i) {
+        jg[0] += state.jacobian(0, i) * grad[i];
+        jg[1] += state.jacobian(1, i) * grad[i];
+      }
+      ApplyPseudoinverse<K>(state, 0.0, jg, &back);
+      for (int i = 0; i < k; ++i) dq[i] += gain * (grad[i] - back[i]);
+    }
+    for (int i = 0; i < k; ++i) q[i] += dq[i];
+    x_now = x_next;
+  }
+  const double count = static_cast<double>(req.window_samples);
+  result.stats.tracking_error_max = error_max;
+  result.stats.mu_min = mu_min;
+  result.stats.mu_max = mu_max;
+  result.stats.mu_mean = mu_sum / count;
+  result.stats.lambda_min_mean = lmin_sum / count;
+  result.stats.lambda_max_mean = lmax_sum / count;
+  return result;
+}
+
+}  // namespace
+
+absl::StatusOr<SimulationResult> Simulate(const SimulationRequest& request) {
+  if (absl::Status s = ValidateSimulationRequest(request); !s.ok()) return s;
+  if (request.kernel == Kernel::kAuto) {
+    switch (request.arm.joints()) {
+      case 2:
+        return RunKernel<2>(request);
+      case 3:
+        return RunKernel<3>(request);
+      case 4:
+        return RunKernel<4>(request);
+      case 5:
+        return RunKernel<5>(request);
+      case 6:
+        return RunKernel<6>(request);
+      case 7:
+        return RunKernel<7>(request);
+      case 8:
+        return RunKernel<8>(request);
+      case 16:
+        return RunKernel<16>(request);
+      default:
+        break;
+    }
+  }
+  return RunKernel<Eigen::Dynamic>(request);
+}
+
+}  // namespace clpsweep::engine

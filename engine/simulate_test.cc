@@ -1,0 +1,161 @@
+#include "engine/simulate.h"
+
+#include <cmath>
+#include <limits>
+
+#include "engine/posture.h"
+#include "gtest/gtest.h"
+
+namespace clpsweep::engine {
+namespace {
+
+SimulationRequest Request(int k, double r, double rho, ResolverKind kind, int64_t samples) {
+  SimulationRequest request;
+  request.arm = EqualArm(k);
+  request.reference = {r, rho, 3.0};
+  request.resolver.kind = kind;
+  request.q0 = *ArcPosture(request.arm, request.reference.At(0));
+  request.window_start = 0;
+  request.window_samples = samples;
+  return request;
+}
+
+TEST(SimulateTest, ClpTracksTheCircle) {
+  for (int k : {2, 3, 4, 16}) {
+    absl::StatusOr<SimulationResult> result =
+        Simulate(Request(k, 1.0, 0.1, ResolverKind::kClp, 20000));
+    ASSERT_TRUE(result.ok()) << result.status();
+    ASSERT_EQ(result->status, RunStatus::kOk);
+    // The step's error is second order in the reference increment
+    // rho w0 dt = 3e-4 m; far below the required 1e-6 m.
+    EXPECT_LT(result->stats.tracking_error_max, 1e-6) << "k=" << k;
+    EXPECT_GT(result->stats.mu_min, 0);
+    EXPECT_LE(result->stats.mu_min, result->stats.mu_mean);
+    EXPECT_LE(result->stats.mu_mean, result->stats.mu_max);
+    EXPECT_LE(result->stats.lambda_min_mean, result->stats.lambda_max_mean);
+  }
+}
+
+TEST(SimulateTest, EveryResolverTracks) {
+  auto error = [](ResolverKind kind) {
+    absl::StatusOr<SimulationResult> result = Simulate(Request(3, 1.5, 0.2, kind, 20000));
+    EXPECT_TRUE(result.ok());
+    EXPECT_EQ(result->status, RunStatus::kOk) << ResolverName(kind);
+    return result->stats.tracking_error_max;
+  };
+  const double clp = error(ResolverKind::kClp);
+  EXPECT_LT(clp, 1e-6);
+  // DLS with lambda = 0.01 m damps each correction by lambda^2 / sigma^2 ~
+  // 1e-4 of itself and still closes the loop.
+  EXPECT_LT(error(ResolverKind::kDls), 1e-6);
+  // GP's null-space step k0 grad mu (~1e-3 rad) adds its own second-order
+  // error, corrected by the loop at the next step.
+  EXPECT_LT(error(ResolverKind::kGp), 1e-4);
+  // OLP has no feedback: the second-order error of each of the 20,000 steps
+  // (~1e-7 m) accumulates.
+  const double olp = error(ResolverKind::kOlp);
+  EXPECT_GT(olp, 100 * clp);
+  EXPECT_LT(olp, 20000 * 1e-6);
+}
+
+TEST(SimulateTest, GradientProjectionRaisesManipulability) {
+  const auto clp = Simulate(Request(4, 1.0, 0.1, ResolverKind::kClp, 20000));
+  const auto gp = Simulate(Request(4, 1.0, 0.1, ResolverKind::kGp, 20000));
+  ASSERT_TRUE(clp.ok() && gp.ok());
+  ASSERT_EQ(gp->status, RunStatus::kOk);
+  EXPECT_GT(gp->stats.mu_mean, clp->stats.mu_mean);
+  EXPECT_LT(gp->stats.tracking_error_max, 1e-4);
+}
+
+TEST(SimulateTest, FixedAndDynamicKernelsGiveTheSameBits) {
+  for (int k : {2, 3, 5, 8, 16}) {
+    for (ResolverKind kind : {ResolverKind::kClp, ResolverKind::kGp}) {
+      SimulationRequest request = Request(k, 1.0, 0.1, kind, 5000);
+      request.window_start = 1000;
+      const auto fixed = Simulate(request);
+      request.kernel = Kernel::kDynamic;
+      const auto dynamic = Simulate(request);
+      ASSERT_TRUE(fixed.ok() && dynamic.ok());
+      EXPECT_EQ(fixed->q, dynamic->q) << "k=" << k;
+      EXPECT_EQ(fixed->stats.mu_mean, dynamic->stats.mu_mean);
+      EXPECT_EQ(fixed->stats.tracking_error_max, dynamic->stats.tracking_error_max);
+      EXPECT_EQ(fixed->stats.lambda_min_mean, dynamic->stats.lambda_min_mean);
+    }
+  }
+}
+
+TEST(SimulateTest, WindowRecordsOnlyItsSamples) {
+  SimulationRequest whole = Request(3, 1.0, 0.1, ResolverKind::kClp, 3000);
+  const auto all = Simulate(whole);
+  SimulationRequest part = whole;
+  part.window_start = 1000;
+  part.window_samples = 2000;
+  const auto tail = Simulate(part);
+  ASSERT_TRUE(all.ok() && tail.ok());
+  EXPECT_EQ(tail->stride, 2001);
+  EXPECT_EQ(tail->q.size(), 3u * 2001);
+  for (int j = 0; j < 3; ++j) {
+    for (int s = 0; s <= 2000; ++s) ASSERT_EQ(tail->joint(j)[s], all->joint(j)[1000 + s]);
+  }
+  part.record_q = false;
+  const auto stats_only = Simulate(part);
+  ASSERT_TRUE(stats_only.ok());
+  EXPECT_TRUE(stats_only->q.empty());
+  EXPECT_EQ(stats_only->stats.mu_mean, tail->stats.mu_mean);
+}
+
+TEST(SimulateTest, StretchedArmIsSingular) {
+  SimulationRequest request = Request(3, 1.0, 0.1, ResolverKind::kClp, 1000);
+  request.q0 = {0, 0, 0};  // all links aligned: det(J J^T) = 0
+  const auto result = Simulate(request);
+  ASSERT_TRUE(result.ok());
+  EXPECT_EQ(result->status, RunStatus::kSingular);
+  EXPECT_EQ(result->stop_sample, 0);
+  EXPECT_TRUE(result->q.empty());
+}
+
+TEST(SimulateTest, NonFiniteReferenceDiverges) {
+  SimulationRequest request = Request(3, 1.0, 0.1, ResolverKind::kClp, 1000);
+  std::vector<double> excitation(1001, 0.0);
+  excitation[500] = std::numeric_limits<double>::infinity();
+  request.excitation = excitation;
+  const auto result = Simulate(request);
+  ASSERT_TRUE(result.ok());
+  EXPECT_EQ(result->status, RunStatus::kDiverged);
+  // The step into sample 500 uses the infinite reference; q_500 is the
+  // first non-finite posture.
+  EXPECT_EQ(result->stop_sample, 500);
+  EXPECT_DOUBLE_EQ(result->stop_time, 0.5);
+}
+
+TEST(SimulateTest, RejectsBadRequests) {
+  SimulationRequest request = Request(3, 1.0, 0.1, ResolverKind::kClp, 1000);
+  SimulationRequest bad = request;
+  bad.q0.pop_back();
+  EXPECT_EQ(Simulate(bad).status().code(), absl::StatusCode::kInvalidArgument);
+  bad = request;
+  bad.dt = 0;
+  EXPECT_FALSE(Simulate(bad).ok());
+  bad = request;
+  bad.window_samples = 0;
+  EXPECT_FALSE(Simulate(bad).ok());
+  bad = request;
+  std::vector<double> short_excitation(10, 0.0);
+  bad.excitation = short_excitation;
+  EXPECT_FALSE(Simulate(bad).ok());
+  bad = request;
+  bad.resolver = {ResolverKind::kDls, -1.0, 0.1};
+  EXPECT_FALSE(Simulate(bad).ok());
+}
+
+TEST(SimulateTest, ResolverNamesRoundTrip) {
+  for (ResolverKind kind :
+       {ResolverKind::kClp, ResolverKind::kOlp, ResolverKind::kDls, ResolverKind::kGp}) {
+    EXPECT_EQ(*ParseResolver(ResolverName(kind)), kind);
+  }
+  EXPECT_EQ(*ParseResolver("CLP"), ResolverKind::kClp);
+  EXPECT_FALSE(ParseResolver("newton").ok());
+}
+
+}  // namespace
+}  // namespace clpsweep::engine

@@ -1,0 +1,8 @@
+#include "engine/version.h"
+
+namespace clpsweep::engine {
+
+// Bump the numeric suffix with every change to a produced number.
+absl::string_view EngineVersion() { return "clpsweep-engine/1"; }
+
+}  // namespace clpsweep::engine
