@@ -1,0 +1,402 @@
+#include "engine/boxdim.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/str_cat.h"
+#include "absl/types/span.h"
+
+namespace clpsweep::engine {
+namespace {
+
+constexpr int kMaxLevel = 12;
+// SPEC section 4: an axis whose range is below this maps to 0.
+constexpr double kMinRange = 1e-12;
+
+// ---------------------------------------------------------------------------
+// Exact sign of a sum of products (Shewchuk, "Adaptive Precision
+// Floating-Point Arithmetic and Fast Robust Geometric Predicates", 1997).
+
+// a + b == s + e exactly.
+inline void TwoSum(double a, double b, double& s, double& e) {
+  s = a + b;
+  const double b_virtual = s - a;
+  const double a_virtual = s - b_virtual;
+  e = (a - a_virtual) + (b - b_virtual);
+}
+
+// a * b == p + e exactly unless the product underflows. std::fma is correctly
+// rounded in software where the CPU has no FMA, so this holds on every worker.
+inline void TwoProduct(double a, double b, double& p, double& e) {
+  p = a * b;
+  e = std::fma(a, b, -p);
+}
+
+// The sign of the exact sum of terms[0..n). Grow-Expansion keeps a
+// nonoverlapping expansion ordered by magnitude, so the sign of the sum is the
+// sign of its largest nonzero component.
+int ExactSumSign(const double* terms, int n) {
+  double expansion[16];
+  int size = 0;
+  for (int t = 0; t < n; ++t) {
+    double q = terms[t];
+    int out = 0;
+    for (int k = 0; k < size; ++k) {
+      double h;
+      TwoSum(q, expansion[k], q, h);
+      if (h != 0) expansion[out++] = h;
+    }
+    if (q != 0) expansion[out++] = q;
+    size = out;
+  }
+  if (size == 0) return 0;
+  return expansion[size - 1] > 0 ? 1 : -1;
+}
+
+// The sign of (cx - x0)(y1 - y0) - (cy - y0)(x1 - x0), exactly: which side of
+// the line through p0 and p1 the point c lies on. A floating-point filter
+// settles almost every call; the exact sum runs only when the rounded value is
+// too close to 0 to trust, which in practice means c on or next to the line.
+int OrientationSign(double x0, double y0, double x1, double y1, double cx, double cy) {
+  const double left = (cx - x0) * (y1 - y0);
+  const double right = (cy - y0) * (x1 - x0);
+  const double det = left - right;
+  // Shewchuk's ccwerrboundA: a bound on the rounding error of det.
+  constexpr double kEps = std::numeric_limits<double>::epsilon() / 2;
+  constexpr double kErrBound = (3.0 + 16.0 * kEps) * kEps;
+  const double bound = kErrBound * (std::abs(left) + std::abs(right));
+  if (det > bound) return 1;
+  if (det < -bound) return -1;
+  // Expanded: cx y1 - cx y0 - x0 y1 - cy x1 + cy x0 + y0 x1 (the x0 y0 terms
+  // cancel), six exact products.
+  double terms[12];
+  TwoProduct(cx, y1, terms[0], terms[1]);
+  TwoProduct(-cx, y0, terms[2], terms[3]);
+  TwoProduct(-x0, y1, terms[4], terms[5]);
+  TwoProduct(-cy, x1, terms[6], terms[7]);
+  TwoProduct(cy, x0, terms[8], terms[9]);
+  TwoProduct(y0, x1, terms[10], terms[11]);
+  return ExactSumSign(terms, 12);
+}
+
+// ---------------------------------------------------------------------------
+// The bitmap, in Morton order: bit index = x bits in the even positions, y bits
+// in the odd ones. A box (i, j) at level l has its parent at level l - 1 at
+// index >> 2, so the four children of a parent are four adjacent bits.
+
+// Spreads the low 16 bits of v to the even bit positions.
+inline uint32_t SpreadBits(uint32_t v) {
+  v &= 0x0000FFFFu;
+  v = (v | (v << 8)) & 0x00FF00FFu;
+  v = (v | (v << 4)) & 0x0F0F0F0Fu;
+  v = (v | (v << 2)) & 0x33333333u;
+  v = (v | (v << 1)) & 0x55555555u;
+  return v;
+}
+
+inline void SetBox(uint64_t* bits, int i, int j) {
+  const uint32_t index =
+      SpreadBits(static_cast<uint32_t>(i)) | (SpreadBits(static_cast<uint32_t>(j)) << 1);
+  bits[index >> 6] |= uint64_t{1} << (index & 63);
+}
+
+// The 16 parent bits of one 64-bit word of children: bit k of the result is
+// the OR of bits 4k .. 4k + 3 of w.
+inline uint64_t ReduceWord(uint64_t w) {
+  w |= w >> 1;
+  w |= w >> 2;
+  w &= 0x1111111111111111u;
+  w = (w | (w >> 3)) & 0x0303030303030303u;
+  w = (w | (w >> 6)) & 0x000F000F000F000Fu;
+  w = (w | (w >> 12)) & 0x000000FF000000FFu;
+  w = (w | (w >> 24)) & 0x000000000000FFFFu;
+  return w;
+}
+
+// Words holding the 4^level bits of one level.
+inline size_t WordsAtLevel(int level) {
+  const size_t bits = size_t{1} << (2 * level);
+  return bits < 64 ? 1 : bits / 64;
+}
+
+// ---------------------------------------------------------------------------
+// Normalisation and traversal.
+
+// Maps one axis onto [0, cells], cells = 2^j_max, so that grid coordinates are
+// the normalised values times a power of two, with no further rounding.
+class AxisMap {
+ public:
+  AxisMap(absl::Span<const double> v, double cells) : cells_(cells) {
+    const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+    min_ = *lo;
+    range_ = *hi - *lo;
+    if (!std::isfinite(range_)) {
+      // max - min overflowed: halving is exact and cannot overflow, and gives
+      // the same quotient.
+      halve_ = true;
+      min_ = *lo * 0.5;
+      range_ = *hi * 0.5 - *lo * 0.5;
+    }
+    degenerate_ = !(range_ >= kMinRange);
+  }
+
+  double ToGrid(double v) const {
+    if (degenerate_) return 0;
+    const double shifted = halve_ ? v * 0.5 - min_ : v - min_;
+    // Rounding is monotone, so the quotient is already in [0, 1]; the clamp
+    // only documents it.
+    return std::clamp(shifted / range_, 0.0, 1.0) * cells_;
+  }
+
+ private:
+  double cells_;
+  double min_ = 0;
+  double range_ = 0;
+  bool halve_ = false;
+  bool degenerate_ = false;
+};
+
+// The box holding grid coordinate g in [0, n]: boxes are half open, and the
+// value n falls in the last one.
+inline int BoxOf(double g, int n) {
+  const int i = static_cast<int>(g);
+  return i < n ? i : n - 1;
+}
+
+// Marks every box of the n x n grid holding a point of the segment from
+// (x0, y0) to (x1, y1), in grid coordinates.
+//
+// The walk steps box to box like Amanatides and Woo's, but decides which grid
+// line comes next by the exact sign of the crossing parameters' difference
+// instead of accumulating rounded parameters. At a tie (the segment runs
+// through a corner) the half-open rule decides: an axis moving up enters its
+// new box at the corner itself, an axis moving down leaves its box only after
+// it. So two axes moving the same way step together (the off-diagonal boxes
+// hold no point of the segment), while mixed directions visit the box with the
+// upward axis stepped first, which holds the corner.
+void TraceSegment(double x0, double y0, double x1, double y1, int n, uint64_t* bits) {
+  int i = BoxOf(x0, n);
+  int j = BoxOf(y0, n);
+  const int i_end = BoxOf(x1, n);
+  const int j_end = BoxOf(y1, n);
+  SetBox(bits, i, j);
+  // Boxes are convex, so a segment whose ends share a box stays in it.
+  if (i == i_end && j == j_end) return;
+  const int sx = i_end >= i ? 1 : -1;
+  const int sy = j_end >= j ? 1 : -1;
+  int steps_x = std::abs(i_end - i);
+  int steps_y = std::abs(j_end - j);
+  while (steps_x > 0 && steps_y > 0) {
+    // The line left by the current box: its upper edge moving up, its lower
+    // (closed) edge moving down.
+    const double line_x = sx > 0 ? i + 1 : i;
+    const double line_y = sy > 0 ? j + 1 : j;
+    // t_x - t_y has the sign of sx * sy * orientation.
+    const int order = sx * sy * OrientationSign(x0, y0, x1, y1, line_x, line_y);
+    if (order < 0) {
+      i += sx;
+      --steps_x;
+    } else if (order > 0) {
+      j += sy;
+      --steps_y;
+    } else if (sx == sy) {
+      i += sx;
+      j += sy;
+      --steps_x;
+      --steps_y;
+    } else {
+      if (sx > 0) {
+        i += sx;
+        --steps_x;
+      } else {
+        j += sy;
+        --steps_y;
+      }
+      SetBox(bits, i, j);
+      if (sx > 0) {
+        j += sy;
+        --steps_y;
+      } else {
+        i += sx;
+        --steps_x;
+      }
+    }
+    SetBox(bits, i, j);
+  }
+  for (; steps_x > 0; --steps_x) {
+    i += sx;
+    SetBox(bits, i, j);
+  }
+  for (; steps_y > 0; --steps_y) {
+    j += sy;
+    SetBox(bits, i, j);
+  }
+}
+
+// Only the first non-finite value is named: one is enough to act on.
+absl::Status CheckFinite(absl::Span<const double> v, const char* axis) {
+  for (size_t n = 0; n < v.size(); ++n) {
+    if (!std::isfinite(v[n])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("box counting: ", axis, "[", n, "] = ", v[n], " is not finite"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ValidateSamples(absl::Span<const double> x, absl::Span<const double> y,
+                             BoxGeometry geometry) {
+  if (x.size() != y.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("box counting: x has ", x.size(), " samples but y has ", y.size()));
+  }
+  size_t needed = 0;
+  switch (geometry) {
+    case BoxGeometry::kPolyline:
+      needed = 2;
+      break;
+    case BoxGeometry::kPoints:
+      needed = 1;
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("box counting: unknown geometry ", static_cast<int>(geometry)));
+  }
+  if (x.size() < needed) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("box counting: ", x.size(), " samples; ",
+                     geometry == BoxGeometry::kPolyline ? "a polyline" : "a point set",
+                     " needs at least ", needed));
+  }
+  if (absl::Status s = CheckFinite(x, "x"); !s.ok()) return s;
+  return CheckFinite(y, "y");
+}
+
+// Least-squares slope of ln(count) against ln(1/eps), and its R^2.
+void FitDimension(BoxDimension& result) {
+  const size_t levels = result.counts.size();
+  std::vector<double> u(levels);
+  std::vector<double> v(levels);
+  double u_mean = 0;
+  double v_mean = 0;
+  for (size_t k = 0; k < levels; ++k) {
+    // Both logarithms go through std::log of an exact value, so a count of
+    // exactly 2^j gives v == u bit for bit and a slope of exactly 1.
+    u[k] = std::log(std::ldexp(1.0, result.counts[k].j));
+    v[k] = std::log(static_cast<double>(result.counts[k].count));
+    u_mean += u[k];
+    v_mean += v[k];
+  }
+  u_mean /= static_cast<double>(levels);
+  v_mean /= static_cast<double>(levels);
+  double suu = 0;
+  double suv = 0;
+  double svv = 0;
+  for (size_t k = 0; k < levels; ++k) {
+    const double du = u[k] - u_mean;
+    const double dv = v[k] - v_mean;
+    suu += du * du;
+    suv += du * dv;
+    svv += dv * dv;
+  }
+  result.dim = suv / suu;
+  if (svv == 0) {
+    result.r2 = 1;
+    return;
+  }
+  double residual = 0;
+  for (size_t k = 0; k < levels; ++k) {
+    const double e = v[k] - (v_mean + result.dim * (u[k] - u_mean));
+    residual += e * e;
+  }
+  result.r2 = 1 - residual / svv;
+}
+
+}  // namespace
+
+absl::Status ValidateBoxCountOptions(const BoxCountOptions& options) {
+  if (options.j_min < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("box counting: j_min = ", options.j_min, " must be at least 1"));
+  }
+  if (options.j_max > kMaxLevel) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("box counting: j_max = ", options.j_max, " must be at most ", kMaxLevel));
+  }
+  if (options.j_min >= options.j_max) {
+    return absl::InvalidArgumentError(absl::StrCat("box counting: j_min = ", options.j_min,
+                                                   " must be below j_max = ", options.j_max,
+                                                   " (the fit needs at least two levels)"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
+                                               absl::Span<const double> y, BoxGeometry geometry,
+                                               const BoxCountOptions& options) {
+  if (absl::Status s = ValidateBoxCountOptions(options); !s.ok()) return s;
+  if (absl::Status s = ValidateSamples(x, y, geometry); !s.ok()) return s;
+
+  const int finest = options.j_max;
+  const int n = 1 << finest;
+  size_t words = WordsAtLevel(finest);
+  // assign() keeps the capacity, so a reused counter does not reallocate.
+  bits_.assign(words, 0);
+  uint64_t* bits = bits_.data();
+
+  const AxisMap map_x(x, static_cast<double>(n));
+  const AxisMap map_y(y, static_cast<double>(n));
+  if (geometry == BoxGeometry::kPoints) {
+    for (size_t k = 0; k < x.size(); ++k) {
+      SetBox(bits, BoxOf(map_x.ToGrid(x[k]), n), BoxOf(map_y.ToGrid(y[k]), n));
+    }
+  } else {
+    double gx0 = map_x.ToGrid(x[0]);
+    double gy0 = map_y.ToGrid(y[0]);
+    for (size_t k = 1; k < x.size(); ++k) {
+      const double gx1 = map_x.ToGrid(x[k]);
+      const double gy1 = map_y.ToGrid(y[k]);
+      TraceSegment(gx0, gy0, gx1, gy1, n, bits);
+      gx0 = gx1;
+      gy0 = gy1;
+    }
+  }
+
+  BoxDimension result;
+  result.counts.resize(options.j_max - options.j_min + 1);
+  for (int level = finest;; --level) {
+    int64_t count = 0;
+    for (size_t w = 0; w < words; ++w) count += std::popcount(bits[w]);
+    result.counts[level - options.j_min] = {level, std::ldexp(1.0, -level), count};
+    if (level == options.j_min) break;
+    // In place: coarse word k is written after fine words 4k .. 4k + 3 have
+    // been read, and every fine word below 4k was read earlier.
+    const size_t coarse_words = WordsAtLevel(level - 1);
+    for (size_t k = 0; k < coarse_words; ++k) {
+      uint64_t parent = 0;
+      for (size_t c = 0; c < 4 && 4 * k + c < words; ++c) {
+        parent |= ReduceWord(bits[4 * k + c]) << (16 * c);
+      }
+      bits[k] = parent;
+    }
+    words = coarse_words;
+  }
+  FitDimension(result);
+  return result;
+}
+
+absl::StatusOr<BoxDimension> BoxCountingDimension(absl::Span<const double> x,
+                                                  absl::Span<const double> y, BoxGeometry geometry,
+                                                  const BoxCountOptions& options) {
+  BoxCounter counter;
+  return counter.Count(x, y, geometry, options);
+}
+
+}  // namespace clpsweep::engine
