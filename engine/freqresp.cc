@@ -1,0 +1,104 @@
+#include "engine/freqresp.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <numbers>
+
+#include "engine/dft.h"
+
+namespace clpsweep::engine {
+namespace {
+
+// Running sums of one band. The real and imaginary parts are kept apart and
+// multiplied out by hand so that the numerator and the denominator round the
+// same way: with dq = c dx for a power of two c, G is c exactly.
+struct BandSums {
+  int64_t bin_sum = 0;  // sum of m, exact
+  int bins = 0;
+  double cross_re = 0;  // sum Re(conj(DX) DQ)
+  double cross_im = 0;  // sum Im(conj(DX) DQ)
+  double power = 0;     // sum |DX|^2
+};
+
+void Flush(const BandSums& sums, double lo, std::vector<ResponseBand>& out) {
+  if (sums.bins == 0 || sums.power == 0) return;
+  const std::complex<double> g(sums.cross_re / sums.power, sums.cross_im / sums.power);
+  if (!std::isfinite(g.real()) || !std::isfinite(g.imag())) return;
+  const double mean_bin = static_cast<double>(sums.bin_sum) / sums.bins;
+  out.push_back(ResponseBand{.w = lo * mean_bin, .g = g, .bins = sums.bins});
+}
+
+bool AllFinite(absl::Span<const double> x) {
+  return std::all_of(x.begin(), x.end(), [](double v) { return std::isfinite(v); });
+}
+
+}  // namespace
+
+absl::Status ValidateResponseOptions(const ResponseOptions& options) {
+  if (options.bands < 1) {
+    return absl::InvalidArgumentError("response bands must be >= 1");
+  }
+  if (!std::isfinite(options.w_max) || options.w_max <= 0) {
+    return absl::InvalidArgumentError("response w_max must be finite and > 0");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const double> dx,
+                                                           absl::Span<const double> dq, double dt,
+                                                           const ResponseOptions& options) {
+  if (absl::Status status = ValidateResponseOptions(options); !status.ok()) return status;
+  if (dx.size() != dq.size()) {
+    return absl::InvalidArgumentError("excitation and response differ in length");
+  }
+  if (dx.size() < 4) {
+    return absl::InvalidArgumentError("a frequency response needs at least 4 samples");
+  }
+  if (!std::isfinite(dt) || dt <= 0) {
+    return absl::InvalidArgumentError("dt must be finite and > 0");
+  }
+  if (!AllFinite(dx) || !AllFinite(dq)) {
+    return absl::InvalidArgumentError("excitation and response must be finite");
+  }
+  const int64_t n = static_cast<int64_t>(dx.size());
+  const double lo = 2 * std::numbers::pi / (static_cast<double>(n) * dt);
+  if (!(options.w_max > lo)) {
+    return absl::InvalidArgumentError(
+        "w_max must exceed the lowest nonzero bin frequency 2 pi / (N dt)");
+  }
+
+  const std::vector<std::complex<double>> spectrum_x = RealDft(dx);
+  const std::vector<std::complex<double>> spectrum_q = RealDft(dq);
+  const int bands = options.bands;
+  const double log_ratio = std::log(options.w_max / lo);
+
+  std::vector<ResponseBand> out;
+  BandSums sums;
+  int current_band = -1;
+  // Bins arrive in increasing m and the band index never decreases with m, so
+  // one pass with one band's sums at a time suffices: no per-band storage,
+  // whatever options.bands is.
+  for (int64_t m = 1; m <= n / 2 && lo * static_cast<double>(m) <= options.w_max; ++m) {
+    const double position = bands * (std::log(static_cast<double>(m)) / log_ratio);
+    const int band = std::min(bands - 1, static_cast<int>(std::floor(position)));
+    if (band != current_band) {
+      Flush(sums, lo, out);
+      sums = BandSums{};
+      current_band = band;
+    }
+    const double xr = spectrum_x[m].real();
+    const double xi = spectrum_x[m].imag();
+    const double qr = spectrum_q[m].real();
+    const double qi = spectrum_q[m].imag();
+    sums.bin_sum += m;
+    ++sums.bins;
+    sums.cross_re += xr * qr + xi * qi;
+    sums.cross_im += xr * qi - xi * qr;
+    sums.power += xr * xr + xi * xi;
+  }
+  Flush(sums, lo, out);
+  return out;
+}
+
+}  // namespace clpsweep::engine

@@ -1,0 +1,81 @@
+// The frequency-response estimate of SPEC section 5, shared by the doublet and
+// the white-noise experiments: an H1 estimator averaged over log-spaced
+// frequency bands of one whole-record DFT.
+//
+// Averaging over neighbouring bins of a single DFT, rather than over segments
+// (Welch), keeps the record's full length for resolution, so the lowest bands
+// reach down to 2 pi / T_record, where the drift that the fits of (21) look for
+// lives.
+//
+// Thread safety: the functions here keep no state and may run concurrently,
+// inside OpenMP regions included; they neither throw nor log. The same inputs
+// give the same bits on every call.
+#ifndef CLPSWEEP_ENGINE_FREQRESP_H_
+#define CLPSWEEP_ENGINE_FREQRESP_H_
+
+#include <complex>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+
+namespace clpsweep::engine {
+
+struct ResponseOptions {
+  // Number of log-spaced bands between the lowest nonzero bin and w_max.
+  int bands = 200;
+  // Upper end of the analysed range, rad/s. Bins above the Nyquist frequency
+  // pi / dt do not exist, so bands beyond it come out empty (and are skipped).
+  double w_max = 100.0;
+};
+
+// InvalidArgument unless bands >= 1 and w_max is finite and > 0.
+absl::Status ValidateResponseOptions(const ResponseOptions& options);
+
+// One band of the estimate.
+struct ResponseBand {
+  // The mean of the frequencies of the band's bins, rad/s.
+  double w = 0;
+  // G = sum conj(DX) DQ / sum |DX|^2 over the band's bins; the unit is that
+  // of dq per unit of dx (rad/m in the experiments).
+  std::complex<double> g;
+  // How many DFT bins the band averages (>= 1).
+  int bins = 0;
+};
+
+// Estimates the response of dq to dx.
+//
+// dx: the excitation samples; dq: the response (perturbed minus nominal joint
+// angle); both of length N, sampled every dt seconds from the same instant.
+// DX and DQ are the DFTs over the whole record, bin m at
+// w_m = 2 pi m / (N dt), m = 1 .. N/2 (the DC bin is never used).
+//
+// Band assignment, with lo = 2 pi / (N dt), ratio = w_max / lo and
+// B = options.bands: the band edges are e_j = lo * ratio^(j / B), j = 0 .. B,
+// i.e. logspace(lo, w_max, B + 1). Because w_m / lo = m exactly, bin m is
+// assigned through its index alone:
+//   bin m is used iff w_m = lo * m <= w_max, and then it belongs to band
+//   b = min(B - 1, floor(B * ln(m) / ln(ratio))),
+// which is e_b <= w_m < e_{b+1} for every band but the last, which is closed
+// at w_max (a bin lying exactly on an interior edge may fall either side, the
+// same way every time). Bin 1 always lands in band 0.
+//
+// A band is skipped (absent from the result) when it holds no bins, when
+// sum |DX|^2 over its bins is 0 (the excitation has no energy there), or when
+// G is not finite (possible only through overflow for inputs near DBL_MAX).
+// The bands that remain are returned in increasing w, each w within
+// [lo, w_max]. Low bands narrower than the bin spacing hold one bin each, and
+// the empty ones between them are skipped, so the result may have fewer than
+// B entries (and is empty if dx is all zeros).
+//
+// InvalidArgument when the options are invalid, dx and dq differ in length,
+// N < 4, dt is not finite and > 0, any sample is not finite, or
+// w_max <= lo (the range holds no band).
+absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const double> dx,
+                                                           absl::Span<const double> dq, double dt,
+                                                           const ResponseOptions& options);
+
+}  // namespace clpsweep::engine
+
+#endif  // CLPSWEEP_ENGINE_FREQRESP_H_
