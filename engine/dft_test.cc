@@ -1,0 +1,112 @@
+#include "engine/dft.h"
+
+#include <bit>
+#include <cmath>
+#include <complex>
+#include <cstdint>
+#include <numbers>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "gtest/gtest.h"
+
+namespace clpsweep::engine {
+namespace {
+
+std::vector<double> RandomSignal(uint32_t seed, int n) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::vector<double> x(n);
+  for (double& v : x) v = normal(rng);
+  return x;
+}
+
+// O(N^2) reference. The angle is reduced with (m n) mod N in integers, so it
+// stays accurate for every m and n.
+std::vector<std::complex<double>> NaiveDft(const std::vector<double>& x) {
+  const int n = static_cast<int>(x.size());
+  std::vector<std::complex<double>> out(n / 2 + 1);
+  for (int m = 0; m <= n / 2; ++m) {
+    std::complex<double> sum = 0;
+    for (int k = 0; k < n; ++k) {
+      const double angle = -2 * std::numbers::pi * static_cast<double>((int64_t{m} * k) % n) / n;
+      sum += x[k] * std::complex<double>(std::cos(angle), std::sin(angle));
+    }
+    out[m] = sum;
+  }
+  return out;
+}
+
+// The full spectrum from the half: X[N - m] = conj(X[m]) for a real input.
+std::vector<std::complex<double>> MirrorToFull(const std::vector<std::complex<double>>& half,
+                                               int n) {
+  std::vector<std::complex<double>> full(n);
+  for (int m = 0; m < n; ++m) full[m] = m <= n / 2 ? half[m] : std::conj(half[n - m]);
+  return full;
+}
+
+TEST(RealDftTest, MatchesNaiveDft) {
+  // Even, odd, powers of two and primes (FFTW takes a different path for each).
+  for (int n : {1, 2, 3, 4, 5, 7, 8, 12, 13, 16, 17, 31, 64, 97, 100, 101, 210}) {
+    const std::vector<double> x = RandomSignal(static_cast<uint32_t>(n), n);
+    const std::vector<std::complex<double>> fast = RealDft(x);
+    const std::vector<std::complex<double>> slow = NaiveDft(x);
+    ASSERT_EQ(fast.size(), static_cast<size_t>(n / 2 + 1)) << "n = " << n;
+    double scale = 0;
+    for (double v : x) scale += std::abs(v);
+    for (int m = 0; m <= n / 2; ++m) {
+      EXPECT_NEAR(fast[m].real(), slow[m].real(), 1e-13 * scale) << "n = " << n << " m = " << m;
+      EXPECT_NEAR(fast[m].imag(), slow[m].imag(), 1e-13 * scale) << "n = " << n << " m = " << m;
+    }
+  }
+}
+
+TEST(RealDftTest, ConjugateSymmetryAtTheEnds) {
+  // Bin 0 is real for every N, and so is bin N/2 for even N.
+  for (int n : {6, 7, 1024, 1025}) {
+    const std::vector<std::complex<double>> spectrum = RealDft(RandomSignal(9, n));
+    EXPECT_EQ(spectrum[0].imag(), 0.0);
+    if (n % 2 == 0) {
+      EXPECT_EQ(spectrum[n / 2].imag(), 0.0);
+    }
+  }
+}
+
+TEST(RealDftTest, Parseval) {
+  // sum |x|^2 = (1/N) sum over the full spectrum of |X|^2.
+  for (int n : {1000, 1001, 1009, 4096}) {
+    const std::vector<double> x = RandomSignal(static_cast<uint32_t>(n) + 17, n);
+    const std::vector<std::complex<double>> full = MirrorToFull(RealDft(x), n);
+    double time_energy = 0;
+    for (double v : x) time_energy += v * v;
+    double frequency_energy = 0;
+    for (const std::complex<double>& c : full) frequency_energy += std::norm(c);
+    frequency_energy /= n;
+    EXPECT_NEAR(frequency_energy, time_energy, 1e-12 * time_energy) << "n = " << n;
+  }
+}
+
+TEST(RealDftTest, DeterministicAcrossCallsAndThreads) {
+  const std::vector<double> x = RandomSignal(42, 30030);
+  const std::vector<std::complex<double>> first = RealDft(x);
+  constexpr int kThreads = 4;
+  std::vector<std::vector<std::complex<double>>> results(kThreads);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&x, &results, t] { results[t] = RealDft(x); });
+  }
+  for (std::thread& thread : threads) thread.join();
+  for (const auto& result : results) {
+    ASSERT_EQ(result.size(), first.size());
+    for (size_t m = 0; m < first.size(); ++m) {
+      ASSERT_EQ(std::bit_cast<uint64_t>(result[m].real()),
+                std::bit_cast<uint64_t>(first[m].real()));
+      ASSERT_EQ(std::bit_cast<uint64_t>(result[m].imag()),
+                std::bit_cast<uint64_t>(first[m].imag()));
+    }
+  }
+}
+
+}  // namespace
+}  // namespace clpsweep::engine

@@ -1,0 +1,330 @@
+#include "engine/point.h"
+
+#include <cmath>
+#include <new>
+#include <numbers>
+
+#include "absl/strings/str_cat.h"
+#include "engine/posture.h"
+
+namespace clpsweep::engine {
+
+absl::string_view PointStatusName(PointStatus status) {
+  switch (status) {
+    case PointStatus::kOk:
+      return "OK";
+    case PointStatus::kSingular:
+      return "SINGULAR";
+    case PointStatus::kDiverged:
+      return "DIVERGED";
+    case PointStatus::kFailed:
+      return "FAILED";
+  }
+  return "UNKNOWN";
+}
+
+int64_t SamplesForCycles(double cycles, double w0, double dt) {
+  return std::llround(cycles * 2.0 * std::numbers::pi / (w0 * dt));
+}
+
+absl::Status ValidatePointSpec(const PointSpec& spec) {
+  if (absl::Status s = ValidateArm(spec.arm); !s.ok()) return s;
+  if (absl::Status s = ValidateResolver(spec.resolver); !s.ok()) return s;
+  if (!(std::isfinite(spec.w0) && spec.w0 > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("w0 must be finite and > 0 rad/s, got ", spec.w0));
+  }
+  if (!(std::isfinite(spec.dt) && spec.dt > 0)) {
+    return absl::InvalidArgumentError(absl::StrCat("dt must be finite and > 0 s, got ", spec.dt));
+  }
+  if (absl::Status s = CheckReachable(spec.arm, spec.r, spec.rho); !s.ok()) return s;
+  if (spec.transient_cycles < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("transient cycles must be >= 0, got ", spec.transient_cycles));
+  }
+  if (spec.cycles < 1 || spec.cycles > kMaxCycles) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("cycles must be in 1..", kMaxCycles, ", got ", spec.cycles));
+  }
+  const double per_cycle = 2.0 * std::numbers::pi / (spec.w0 * spec.dt);
+  if (per_cycle < 4) {
+    return absl::InvalidArgumentError(absl::StrCat("dt = ", spec.dt, " s gives ", per_cycle,
+                                                   " samples a cycle; at least 4 are needed"));
+  }
+  if (per_cycle * (spec.transient_cycles + spec.cycles) > static_cast<double>(kMaxSamples)) {
+    return absl::InvalidArgumentError(absl::StrCat("the point needs more than ", kMaxSamples,
+                                                   " samples; use fewer cycles or a larger dt"));
+  }
+  if (!spec.q0.empty()) {
+    if (static_cast<int>(spec.q0.size()) != spec.arm.joints()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "q0 has ", spec.q0.size(), " angles for an arm of ", spec.arm.joints(), " joints"));
+    }
+    for (double v : spec.q0) {
+      if (!std::isfinite(v)) return absl::InvalidArgumentError("q0 holds a non-finite angle");
+    }
+  }
+  if (absl::Status s = ValidateBoxCountOptions(spec.analyses.box); !s.ok()) return s;
+  if (absl::Status s = ValidateSpectrumOptions(spec.analyses.spectrum_options); !s.ok()) return s;
+  if (spec.analyses.phase_plane_points < 2) {
+    return absl::InvalidArgumentError(absl::StrCat("the phase plane needs at least 2 points, got ",
+                                                   spec.analyses.phase_plane_points));
+  }
+  if (absl::Status s = ValidateExcitation(spec.experiment.excitation); !s.ok()) return s;
+  if (spec.experiment.excitation.kind != ExcitationKind::kNone) {
+    if (absl::Status s = ValidateResponseOptions(spec.experiment.response); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+std::vector<double> PoincareDrift(const SimulationResult& sim, int64_t window_start, double dt,
+                                  double w0, double* norm, int* cycles) {
+  const int k = sim.joints;
+  const int64_t last = sim.stride - 1;  // last recorded sample, window-relative
+  const double period_samples = 2.0 * std::numbers::pi / (w0 * dt);
+  // Section times m T inside [t(window_start), t(window_start + last)].
+  const int64_t m_first =
+      static_cast<int64_t>(std::ceil(static_cast<double>(window_start) / period_samples - 1e-9));
+  std::vector<double> previous(k), current(k), drift(k, 0.0);
+  double norm_sum = 0;
+  int count = 0;
+  for (int64_t m = m_first;; ++m) {
+    const double s = static_cast<double>(m) * period_samples - static_cast<double>(window_start);
+    if (s > static_cast<double>(last) + 1e-9) break;
+    const double clamped = std::max(0.0, std::min(s, static_cast<double>(last)));
+    const int64_t i = std::min(static_cast<int64_t>(clamped), last);
+    const double frac = clamped - static_cast<double>(i);
+    // Cubic (4-point Lagrange) interpolation: linear interpolation errs by
+    // up to dt^2 |q''| / 8, about 1e-7 rad at the defaults, and since the
+    // section falls at a different phase between samples every cycle, that
+    // error alone would read as a drift of a repeating arm. The cubic's
+    // error is O(dt^4 |q^(4)|), below 1e-12 rad. Linear at the window edges.
+    const bool cubic = i >= 1 && i + 2 <= last;
+    const double u = frac;
+    const double w_m1 = -u * (u - 1) * (u - 2) / 6, w_0 = (u + 1) * (u - 1) * (u - 2) / 2;
+    const double w_1 = -(u + 1) * u * (u - 2) / 2, w_2 = (u + 1) * u * (u - 1) / 6;
+    for (int j = 0; j < k; ++j) {
+      absl::Span<const double> qj = sim.joint(j);
+      if (cubic) {
+        current[j] = w_m1 * qj[i - 1] + w_0 * qj[i] + w_1 * qj[i + 1] + w_2 * qj[i + 2];
+      } else {
+        current[j] = i < last ? qj[i] + frac * (qj[i + 1] - qj[i]) : qj[i];
+      }
+    }
+    if (m > m_first) {
+      double sq = 0;
+      for (int j = 0; j < k; ++j) {
+        const double d = current[j] - previous[j];
+        drift[j] += std::abs(d);
+        sq += d * d;
+      }
+      norm_sum += std::sqrt(sq);
+      ++count;
+    }
+    previous.swap(current);
+  }
+  if (count > 0) {
+    for (double& d : drift) d /= count;
+    norm_sum /= count;
+  }
+  *norm = norm_sum;
+  *cycles = count;
+  return drift;
+}
+
+absl::StatusOr<double> LyapunovDimension(double lambda1, double lambda2) {
+  if (!(lambda1 > 0) || !(lambda2 > 0) || !std::isfinite(lambda1) || !std::isfinite(lambda2)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "dim_L needs positive eigenvalue means, got lambda1 = ", lambda1, ", lambda2 = ", lambda2));
+  }
+  const double denominator = std::log(lambda2);
+  if (std::abs(denominator) < 1e-12) {
+    return absl::InvalidArgumentError("dim_L is undefined: lambda2 = 1, so ln(lambda2) = 0");
+  }
+  return 1.0 - std::log(lambda1) / denominator;
+}
+
+namespace {
+
+PointResult Failed(PointStatus status, std::string error) {
+  PointResult result;
+  result.status = status;
+  result.error = std::move(error);
+  return result;
+}
+
+// The status of a stopped run, as a point result.
+PointResult Stopped(const SimulationResult& sim, absl::string_view what) {
+  PointResult result = Failed(
+      sim.status == RunStatus::kSingular ? PointStatus::kSingular : PointStatus::kDiverged,
+      absl::StrCat(what, ": ",
+                   sim.status == RunStatus::kSingular ? "singular posture (det(J J^T) <= 1e-10)"
+                                                      : "non-finite value",
+                   " at t = ", sim.stop_time, " s"));
+  result.stop_time = sim.stop_time;
+  return result;
+}
+
+SimulationRequest BaseRequest(const PointSpec& spec, const std::vector<double>& q0) {
+  SimulationRequest request;
+  request.arm = spec.arm;
+  request.reference = {spec.r, spec.rho, spec.w0};
+  request.resolver = spec.resolver;
+  request.dt = spec.dt;
+  request.q0 = q0;
+  return request;
+}
+
+// The frequency-response experiment: nominal and perturbed runs from t = 0
+// over Nc cycles, dq = q(perturbed) - q(nominal) per joint.
+absl::Status RunExperiment(const PointSpec& spec, const std::vector<double>& q0,
+                           PointResult* result) {
+  const int64_t n = SamplesForCycles(spec.cycles, spec.w0, spec.dt);
+  const std::vector<double> dx = ExcitationSignal(spec.experiment.excitation, spec.dt, n + 1);
+  SimulationRequest request = BaseRequest(spec, q0);
+  request.window_start = 0;
+  request.window_samples = n;
+  absl::StatusOr<SimulationResult> nominal = Simulate(request);
+  if (!nominal.ok()) return nominal.status();
+  if (nominal->status != RunStatus::kOk) {
+    *result = Stopped(*nominal, "frequency response, nominal run");
+    return absl::OkStatus();
+  }
+  request.excitation = dx;
+  request.excitation_channel = spec.experiment.excitation.channel;
+  absl::StatusOr<SimulationResult> perturbed = Simulate(request);
+  if (!perturbed.ok()) return perturbed.status();
+  if (perturbed->status != RunStatus::kOk) {
+    *result = Stopped(*perturbed, "frequency response, perturbed run");
+    return absl::OkStatus();
+  }
+  const absl::Span<const double> input(dx.data(), n);
+  std::vector<double> dq(n);
+  for (int j = 0; j < spec.arm.joints(); ++j) {
+    absl::Span<const double> a = perturbed->joint(j), b = nominal->joint(j);
+    for (int64_t s = 0; s < n; ++s) dq[s] = a[s] - b[s];
+    absl::StatusOr<std::vector<ResponseBand>> bands =
+        EstimateResponse(input, dq, spec.dt, spec.experiment.response);
+    if (!bands.ok()) return bands.status();
+    JointResponse response;
+    response.bands = *std::move(bands);
+    if (spec.experiment.fit) {
+      std::vector<double> w, magnitude;
+      for (const ResponseBand& band : response.bands) {
+        if (std::abs(band.g) > 0) {
+          w.push_back(band.w);
+          magnitude.push_back(std::abs(band.g));
+        }
+      }
+      absl::StatusOr<FractionalFit> fit = FitFractional(w, magnitude);
+      if (fit.ok()) {
+        response.fit = *fit;
+      } else {
+        response.fit_error = std::string(fit.status().message());
+      }
+    }
+    result->joints[j].response = std::move(response);
+  }
+  return absl::OkStatus();
+}
+
+// The metrics run: transient discarded, then the analysis window.
+absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, PointResult* result) {
+  const int k = spec.arm.joints();
+  const int64_t start = SamplesForCycles(spec.transient_cycles, spec.w0, spec.dt);
+  const int64_t n = SamplesForCycles(spec.cycles, spec.w0, spec.dt);
+  SimulationRequest request = BaseRequest(spec, q0);
+  request.window_start = start;
+  request.window_samples = n;
+  absl::StatusOr<SimulationResult> sim = Simulate(request);
+  if (!sim.ok()) return sim.status();
+  if (sim->status != RunStatus::kOk) {
+    *result = Stopped(*sim, "simulation");
+    return absl::OkStatus();
+  }
+  const WindowStats& stats = sim->stats;
+  result->tracking_error_max = stats.tracking_error_max;
+  result->mu_min = stats.mu_min;
+  result->mu_mean = stats.mu_mean;
+  result->mu_max = stats.mu_max;
+  result->lambda1 = stats.lambda_min_mean;
+  result->lambda2 = stats.lambda_max_mean;
+  if (absl::StatusOr<double> dim_l = LyapunovDimension(result->lambda1, result->lambda2);
+      dim_l.ok()) {
+    result->dim_l = *dim_l;
+  } else {
+    result->dim_l_reason = std::string(dim_l.status().message());
+  }
+  const std::vector<double> drift =
+      PoincareDrift(*sim, start, spec.dt, spec.w0, &result->drift_norm, &result->drift_cycles);
+
+  const AnalysisOptions& analyses = spec.analyses;
+  BoxCounter counter;
+  std::vector<double> qd(n);
+  const int64_t stride = (n + analyses.phase_plane_points - 1) / analyses.phase_plane_points;
+  for (int j = 0; j < k; ++j) {
+    JointMetrics& joint = result->joints[j];
+    absl::Span<const double> q = sim->joint(j);
+    double sum = 0;
+    for (int64_t s = 0; s < n; ++s) {
+      qd[s] = (q[s + 1] - q[s]) / spec.dt;
+      sum += qd[s];
+    }
+    joint.drift = drift[j];
+    joint.dc = std::abs(sum / static_cast<double>(n));
+    const absl::Span<const double> angles = q.subspan(0, n);
+    if (analyses.dimensions) {
+      absl::StatusOr<BoxDimension> dim =
+          counter.Count(angles, qd, BoxGeometry::kPolyline, analyses.box);
+      if (!dim.ok()) return dim.status();
+      joint.dim_c = *std::move(dim);
+    }
+    if (analyses.spectrum) {
+      absl::StatusOr<Spectrum> spectrum =
+          VelocitySpectrum(qd, spec.dt, spec.w0, analyses.spectrum_options);
+      if (!spectrum.ok()) return spectrum.status();
+      joint.spectrum = *std::move(spectrum);
+    }
+    if (analyses.phase_plane) {
+      PhasePlane plane;
+      for (int64_t s = 0; s < n; s += stride) {
+        plane.q.push_back(q[s]);
+        plane.qd.push_back(qd[s]);
+      }
+      joint.phase_plane = std::move(plane);
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+PointResult RunPoint(const PointSpec& spec) {
+  if (absl::Status s = ValidatePointSpec(spec); !s.ok()) {
+    return Failed(PointStatus::kFailed, std::string(s.message()));
+  }
+  std::vector<double> q0 = spec.q0;
+  if (q0.empty()) {
+    absl::StatusOr<std::vector<double>> arc =
+        ArcPosture(spec.arm, CircleReference{spec.r, spec.rho, spec.w0}.At(0));
+    if (!arc.ok()) return Failed(PointStatus::kFailed, std::string(arc.status().message()));
+    q0 = *std::move(arc);
+  }
+  PointResult result;
+  result.status = PointStatus::kOk;
+  result.q0 = q0;
+  result.joints.resize(spec.arm.joints());
+  if (absl::Status s = RunMetrics(spec, q0, &result); !s.ok()) {
+    return Failed(PointStatus::kFailed, std::string(s.message()));
+  }
+  if (result.status == PointStatus::kOk &&
+      spec.experiment.excitation.kind != ExcitationKind::kNone) {
+    if (absl::Status s = RunExperiment(spec, q0, &result); !s.ok()) {
+      return Failed(PointStatus::kFailed, std::string(s.message()));
+    }
+  }
+  result.q0 = std::move(q0);
+  return result;
+}
+
+}  // namespace clpsweep::engine

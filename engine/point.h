@@ -1,0 +1,131 @@
+// One sweep point: its full specification and every metric computed for it
+// (SPEC sections 2-5). This is the unit the service stores, caches and
+// hands to workers.
+#ifndef CLPSWEEP_ENGINE_POINT_H_
+#define CLPSWEEP_ENGINE_POINT_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "engine/arm.h"
+#include "engine/boxdim.h"
+#include "engine/excitation.h"
+#include "engine/fit.h"
+#include "engine/freqresp.h"
+#include "engine/simulate.h"
+#include "engine/spectrum.h"
+
+namespace clpsweep::engine {
+
+// Which analyses a point runs on top of the scalar metrics (tracking error,
+// manipulability, drift, dim_L and DC are always computed: they cost nothing
+// beyond the simulation).
+struct AnalysisOptions {
+  bool dimensions = true;   // dim_C per joint
+  bool spectrum = true;     // |X_i| against w/w0
+  bool phase_plane = true;  // the decimated (q_i, qd_i) curve
+  BoxCountOptions box;
+  SpectrumOptions spectrum_options;
+  int64_t phase_plane_points = 20000;  // at most this many points per joint
+};
+
+// The frequency-response experiment of SPEC section 5 (off when the
+// excitation kind is kNone).
+struct ResponseExperiment {
+  ExcitationOptions excitation;
+  ResponseOptions response;
+  bool fit = true;  // fit (21) to each joint's measured |G|
+};
+
+struct PointSpec {
+  Arm arm = EqualArm(3);
+  ResolverOptions resolver;
+  double r = 1.0, rho = 0.1, w0 = 3.0;  // m, m, rad/s
+  double dt = 0.001;                    // s
+  int transient_cycles = 10;            // Nt
+  int cycles = 500;                     // Nc
+  std::vector<double> q0;               // empty: the arc posture
+  AnalysisOptions analyses;
+  ResponseExperiment experiment;
+};
+
+// Upper bounds on a point, so one request cannot ask for unbounded work.
+inline constexpr int kMaxCycles = 100000;
+inline constexpr int64_t kMaxSamples = int64_t{1} << 30;
+
+// OK when the point can be run: a valid arm, reachable (r, rho), positive
+// finite w0 and dt, 0 <= Nt, 1 <= Nc <= kMaxCycles, at most kMaxSamples
+// samples, valid analysis and experiment options, q0 empty or one finite
+// angle per joint. InvalidArgument naming the first offence otherwise.
+absl::Status ValidatePointSpec(const PointSpec& spec);
+
+// Samples per cycle count: round(cycles 2 pi / (w0 dt)).
+int64_t SamplesForCycles(double cycles, double w0, double dt);
+
+enum class PointStatus { kOk, kSingular, kDiverged, kFailed };
+absl::string_view PointStatusName(PointStatus status);  // "OK", "SINGULAR", ...
+
+struct PhasePlane {
+  std::vector<double> q;   // rad
+  std::vector<double> qd;  // rad/s
+};
+
+struct JointResponse {
+  std::vector<ResponseBand> bands;   // the measured G per band
+  std::optional<FractionalFit> fit;  // (21); empty if the fit failed or was off
+  std::string fit_error;             // why the fit is empty
+};
+
+struct JointMetrics {
+  double drift = 0;                   // mean |q_i(m+1) - q_i(m)| per cycle, rad
+  double dc = 0;                      // |X_i(0)| = |mean qd_i|, rad/s
+  std::optional<BoxDimension> dim_c;  // with its (eps, N) pairs and R^2
+  std::optional<Spectrum> spectrum;
+  std::optional<PhasePlane> phase_plane;
+  std::optional<JointResponse> response;
+};
+
+struct PointResult {
+  PointStatus status = PointStatus::kFailed;
+  std::string error;       // for FAILED, SINGULAR and DIVERGED: what happened
+  double stop_time = 0;    // for SINGULAR and DIVERGED: when, s
+  std::vector<double> q0;  // the initial posture used, rad
+
+  double tracking_error_max = 0;               // m
+  double mu_min = 0, mu_mean = 0, mu_max = 0;  // m^2
+  double drift_norm = 0;                       // mean |q(m+1) - q(m)|_2 per cycle, rad
+  int drift_cycles = 0;                        // Poincare differences averaged
+  double lambda1 = 0, lambda2 = 0;             // means of the eigenvalues of J J^T, m^2
+  std::optional<double> dim_l;                 // (19); empty with a reason when undefined
+  std::string dim_l_reason;
+  std::vector<JointMetrics> joints;
+};
+
+// Runs every analysis of `spec`. Never fails as a call: an invalid spec or an
+// analysis error gives status FAILED with the reason, a singular or divergent
+// run SINGULAR or DIVERGED; no metric is ever NaN. Safe to call from many
+// threads at once; throws nothing but std::bad_alloc.
+PointResult RunPoint(const PointSpec& spec);
+
+// The drift of SPEC section 4: q sampled at t = m 2 pi / w0, for the section
+// times inside the recorded window, by cubic interpolation between samples
+// (linear within one sample of the window's edges; see point.cc for why
+// SPEC's linear interpolation is not enough); returns
+// the mean |dq| per joint and writes the mean norm and count. Exposed for
+// tests.
+// REQUIRES: sim recorded q; window_start, dt and w0 those of the run.
+std::vector<double> PoincareDrift(const SimulationResult& sim, int64_t window_start, double dt,
+                                  double w0, double* norm, int* cycles);
+
+// The dim_L of (19) from the eigenvalue means; InvalidArgument with the reason
+// when lambda2 == 1 (ln lambda2 == 0) or either is not positive.
+absl::StatusOr<double> LyapunovDimension(double lambda1, double lambda2);
+
+}  // namespace clpsweep::engine
+
+#endif  // CLPSWEEP_ENGINE_POINT_H_

@@ -1,0 +1,231 @@
+#include "engine/point.h"
+
+#include <cmath>
+
+#include "Eigen/Eigenvalues"
+#include "engine/fingerprint.h"
+#include "engine/kinematics.h"
+#include "engine/version.h"
+#include "gtest/gtest.h"
+
+namespace clpsweep::engine {
+namespace {
+
+PointSpec Spec(int k, double r, double rho, int cycles) {
+  PointSpec spec;
+  spec.arm = EqualArm(k);
+  spec.r = r;
+  spec.rho = rho;
+  spec.cycles = cycles;
+  return spec;
+}
+
+void ExpectAllFinite(const PointResult& result) {
+  for (double v : {result.tracking_error_max, result.mu_min, result.mu_mean, result.mu_max,
+                   result.drift_norm, result.lambda1, result.lambda2}) {
+    EXPECT_TRUE(std::isfinite(v));
+  }
+  if (result.dim_l) {
+    EXPECT_TRUE(std::isfinite(*result.dim_l));
+  }
+  for (const JointMetrics& j : result.joints) {
+    EXPECT_TRUE(std::isfinite(j.drift) && std::isfinite(j.dc));
+    if (j.dim_c) {
+      EXPECT_TRUE(std::isfinite(j.dim_c->dim) && std::isfinite(j.dim_c->r2));
+    }
+    if (j.spectrum) {
+      for (double m : j.spectrum->magnitude) ASSERT_TRUE(std::isfinite(m));
+    }
+  }
+}
+
+// The paper's reference case: a non-redundant arm under CLP repeats its
+// joint motion, so its phase planes are closed curves of dimension 1.
+TEST(PointTest, NonRedundantArmRepeats) {
+  const PointResult result = RunPoint(Spec(2, 1.0, 0.1, 100));
+  ASSERT_EQ(result.status, PointStatus::kOk) << result.error;
+  ExpectAllFinite(result);
+  EXPECT_LT(result.drift_norm, 1e-9);
+  for (const JointMetrics& joint : result.joints) {
+    EXPECT_LT(joint.drift, 1e-9);
+    ASSERT_TRUE(joint.dim_c);
+    EXPECT_NEAR(joint.dim_c->dim, 1.0, 0.08);
+    // q is periodic, so N dt dc = |q(end) - q(start)| is at most the motion
+    // over the fraction of a cycle the window holds beyond 100 whole ones:
+    // under a sample, |qd| dt < 1e-3 rad, over N dt = 209 s.
+    EXPECT_LT(joint.dc, 1e-5);
+  }
+}
+
+// Fig. 3: the 3R arm at r = 1, rho = 0.1 drifts and fills its phase planes.
+TEST(PointTest, RedundantArmDriftsAndIsFractal) {
+  const PointResult result = RunPoint(Spec(3, 1.0, 0.1, 500));
+  ASSERT_EQ(result.status, PointStatus::kOk) << result.error;
+  ExpectAllFinite(result);
+  EXPECT_GT(result.drift_norm, 1e-4);
+  // N dt spans 500 periods plus 0.45 of a sample, and the window starts 0.05
+  // of a sample after the section 10 T: 500 sections inside, 499 differences.
+  EXPECT_EQ(result.drift_cycles, 499);
+  ASSERT_EQ(result.joints.size(), 3u);
+  for (const JointMetrics& joint : result.joints) {
+    EXPECT_GT(joint.drift, 1e-4);
+    ASSERT_TRUE(joint.dim_c);
+    EXPECT_GT(joint.dim_c->dim, 1.3);
+    EXPECT_EQ(joint.dim_c->counts.size(), 9u);  // j = 2..10
+    ASSERT_TRUE(joint.spectrum);
+    ASSERT_TRUE(joint.phase_plane);
+    EXPECT_LE(joint.phase_plane->q.size(), 20000u);
+    EXPECT_GT(joint.phase_plane->q.size(), 19000u);
+  }
+  ASSERT_TRUE(result.dim_l);
+  // CLP's error per step is second order in dq = J# e, so it grows as
+  // 1 / sigma_min^2 where the drifting arm passes close to singular
+  // postures: 1.4e-6 m over these 500 cycles, against 1e-7 m on the first few.
+  EXPECT_LT(result.tracking_error_max, 1e-5);
+}
+
+TEST(PointTest, LyapunovDimensionByHand) {
+  // lambda1 lambda2 = 1 gives ln lambda1 = -ln lambda2, dim_L = 2.
+  EXPECT_NEAR(*LyapunovDimension((3 - std::sqrt(5.0)) / 2, (3 + std::sqrt(5.0)) / 2), 2.0, 1e-15);
+  EXPECT_NEAR(*LyapunovDimension(0.5, 4.0), 1.5, 1e-15);  // 1 - ln(1/2)/ln 4
+  EXPECT_FALSE(LyapunovDimension(0.5, 1.0).ok());
+  EXPECT_FALSE(LyapunovDimension(0.0, 2.0).ok());
+}
+
+TEST(PointTest, EigenvalueMeansMatchAnIndependentSolver) {
+  // Rerun the window with the same q0 and recompute the means of the
+  // eigenvalues of J J^T from the recorded angles with Eigen's solver.
+  PointSpec spec = Spec(3, 1.0, 0.1, 5);
+  spec.transient_cycles = 1;
+  const PointResult result = RunPoint(spec);
+  ASSERT_EQ(result.status, PointStatus::kOk);
+  SimulationRequest request;
+  request.arm = spec.arm;
+  request.reference = {spec.r, spec.rho, spec.w0};
+  request.q0 = result.q0;
+  request.window_start = SamplesForCycles(1, spec.w0, spec.dt);
+  request.window_samples = SamplesForCycles(5, spec.w0, spec.dt);
+  const auto sim = Simulate(request);
+  ASSERT_TRUE(sim.ok());
+  double lmin = 0, lmax = 0;
+  Eigen::VectorXd l = Eigen::Map<const Eigen::VectorXd>(spec.arm.links.data(), 3);
+  for (int64_t s = 0; s < request.window_samples; ++s) {
+    Eigen::VectorXd q(3);
+    for (int j = 0; j < 3; ++j) q[j] = sim->joint(j)[s];
+    ArmState<Eigen::Dynamic> state;
+    EvaluateArm<Eigen::Dynamic>(l, q, &state);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> solver(state.jacobian *
+                                                          state.jacobian.transpose());
+    lmin += solver.eigenvalues()[0];
+    lmax += solver.eigenvalues()[1];
+  }
+  lmin /= request.window_samples;
+  lmax /= request.window_samples;
+  EXPECT_NEAR(result.lambda1, lmin, 1e-12 * lmax);
+  EXPECT_NEAR(result.lambda2, lmax, 1e-12 * lmax);
+  EXPECT_NEAR(*result.dim_l, 1 - std::log(lmin) / std::log(lmax), 1e-10);
+}
+
+TEST(PointTest, PoincareDriftOfALinearRamp) {
+  // q_j(t) = c_j t plus a periodic part sampled exactly on the sections:
+  // the drift per cycle is |c_j| T, whatever the interpolation.
+  const double w0 = 3.0, dt = 0.001, period = 2 * M_PI / w0;
+  SimulationResult sim;
+  sim.joints = 2;
+  const int64_t start = 2094, n = SamplesForCycles(20, w0, dt);
+  sim.stride = n + 1;
+  sim.q.resize(2 * sim.stride);
+  const double c[2] = {0.01, -0.3};
+  for (int j = 0; j < 2; ++j) {
+    for (int64_t s = 0; s <= n; ++s) sim.q[j * sim.stride + s] = c[j] * (start + s) * dt;
+  }
+  double norm = 0;
+  int cycles = 0;
+  const std::vector<double> drift = PoincareDrift(sim, start, dt, w0, &norm, &cycles);
+  // The window spans [2.094, 43.982] s: sections T .. 20T, 19 differences.
+  EXPECT_EQ(cycles, 19);
+  EXPECT_NEAR(drift[0], 0.01 * period, 1e-12);
+  EXPECT_NEAR(drift[1], 0.3 * period, 1e-12);
+  EXPECT_NEAR(norm, std::hypot(0.01, 0.3) * period, 1e-12);
+}
+
+TEST(PointTest, SingularAndFailedPointsCarryNoMetrics) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 5);
+  spec.q0 = {0, 0, 0};
+  PointResult result = RunPoint(spec);
+  EXPECT_EQ(result.status, PointStatus::kSingular);
+  EXPECT_FALSE(result.error.empty());
+  EXPECT_TRUE(result.joints.empty());
+  EXPECT_FALSE(result.dim_l);
+
+  spec = Spec(3, 2.95, 0.1, 5);  // unreachable
+  result = RunPoint(spec);
+  EXPECT_EQ(result.status, PointStatus::kFailed);
+  EXPECT_NE(result.error.find("unreachable"), std::string::npos) << result.error;
+}
+
+TEST(PointTest, ValidationNamesTheOffence) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 5);
+  EXPECT_TRUE(ValidatePointSpec(spec).ok());
+  PointSpec bad = spec;
+  bad.arm = EqualArm(1);
+  EXPECT_FALSE(ValidatePointSpec(bad).ok());
+  bad = spec;
+  bad.cycles = 0;
+  EXPECT_FALSE(ValidatePointSpec(bad).ok());
+  bad = spec;
+  bad.w0 = std::nan("");
+  EXPECT_FALSE(ValidatePointSpec(bad).ok());
+  bad = spec;
+  bad.dt = 1.0;  // 2 samples a cycle
+  EXPECT_FALSE(ValidatePointSpec(bad).ok());
+  bad = spec;
+  bad.q0 = {0.1, 0.2};
+  EXPECT_FALSE(ValidatePointSpec(bad).ok());
+  bad = spec;
+  bad.analyses.box.j_max = 40;
+  EXPECT_FALSE(ValidatePointSpec(bad).ok());
+  bad = spec;
+  bad.rho = 0;
+  EXPECT_EQ(ValidatePointSpec(bad).code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(PointTest, DoubletExperimentMeasuresAResponse) {
+  PointSpec spec = Spec(3, 2.0, 0.1, 50);
+  spec.experiment.excitation.kind = ExcitationKind::kDoublet;
+  const PointResult result = RunPoint(spec);
+  ASSERT_EQ(result.status, PointStatus::kOk) << result.error;
+  for (const JointMetrics& joint : result.joints) {
+    ASSERT_TRUE(joint.response);
+    EXPECT_GT(joint.response->bands.size(), 50u);
+    for (const ResponseBand& band : joint.response->bands) {
+      EXPECT_TRUE(std::isfinite(band.g.real()) && std::isfinite(band.g.imag()));
+      EXPECT_GT(band.w, 0);
+      EXPECT_LE(band.w, 100.0);
+    }
+    ASSERT_TRUE(joint.response->fit) << joint.response->fit_error;
+    EXPECT_GT(joint.response->fit->model.alpha, 0);
+    EXPECT_LE(joint.response->fit->model.alpha, 2);
+  }
+}
+
+TEST(PointTest, SamePointTwiceGivesTheSameBits) {
+  PointSpec spec = Spec(4, 1.5, 0.1, 20);
+  spec.experiment.excitation.kind = ExcitationKind::kWhiteNoise;
+  EXPECT_EQ(Fingerprint(RunPoint(spec)), Fingerprint(RunPoint(spec)));
+}
+
+// Pins the engine's numbers to its version: if this fails after a change
+// that alters any produced number, bump EngineVersion() and record the new
+// fingerprint here, so that no stale cached result is served.
+TEST(PointTest, EngineVersionPinsTheNumbers) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 3);
+  spec.transient_cycles = 1;
+  spec.experiment.excitation.kind = ExcitationKind::kDoublet;
+  const uint64_t fingerprint = Fingerprint(RunPoint(spec));
+  EXPECT_EQ(EngineVersion(), "clpsweep-engine/1");
+  EXPECT_EQ(fingerprint, 0xa0fe8b9c68828930ull) << std::hex << "fingerprint 0x" << fingerprint;
+}
+
+}  // namespace
+}  // namespace clpsweep::engine
