@@ -1,0 +1,24 @@
+# The command-line client. Its commands live in a library so that the tests
+# can drive them in-process; main.cc only hands argv over.
+add_library(clpsweep_cli
+  cli.cc
+  csv.cc
+  engine_commands.cc
+  result_json.cc
+)
+target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_cli
+  PUBLIC clpsweep::engine CLI11::CLI11 nlohmann_json::nlohmann_json absl::status absl::statusor
+  PRIVATE absl::strings absl::str_format)
+clpsweep_target_defaults(clpsweep_cli)
+
+add_executable(clpsweep main.cc)
+target_link_libraries(clpsweep PRIVATE clpsweep_cli)
+clpsweep_target_defaults(clpsweep)
+
+if(CLPSWEEP_BUILD_TESTS)
+  add_executable(client_test csv_test.cc)
+  target_link_libraries(client_test PRIVATE clpsweep_cli GTest::gtest_main)
+  clpsweep_target_defaults(client_test)
+  gtest_discover_tests(client_test)
+endif()

@@ -1,0 +1,29 @@
+// The clpsweep command line: each command group registers its subcommands on
+// the CLI11 app and, when one is chosen, leaves the action to run in
+// `*action`. Actions write results to `out` and report failure only through
+// the returned Status, which main() prints as one line.
+#ifndef CLPSWEEP_CLIENT_COMMANDS_H_
+#define CLPSWEEP_CLIENT_COMMANDS_H_
+
+#include <functional>
+#include <ostream>
+
+#include "CLI/CLI.hpp"
+#include "absl/status/status.h"
+
+namespace clpsweep::client {
+
+using Action = std::function<absl::Status()>;
+
+// `simulate` and `analyze boxdim`: the engine on one point or on data from
+// elsewhere, no server involved.
+void AddEngineCommands(CLI::App& app, Action* action, std::ostream& out);
+
+// Parses argv, runs the chosen command and returns the process exit code:
+// 0 on success, 2 for a usage error, 1 for any other failure (its message on
+// `err`, one line).
+int RunCli(int argc, const char* const* argv, std::ostream& out, std::ostream& err);
+
+}  // namespace clpsweep::client
+
+#endif  // CLPSWEEP_CLIENT_COMMANDS_H_

@@ -1,0 +1,181 @@
+// Runs the clpsweep binary as a user would and checks its output, exit codes
+// and error lines.
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+
+namespace {
+
+struct Outcome {
+  int code = -1;
+  std::string out, err;
+};
+
+Outcome Clpsweep(const std::string& args) {
+  // Tests run in parallel: each call has its own stderr file.
+  std::string err_path = std::filesystem::temp_directory_path() / "clpsweep_cli_err_XXXXXX";
+  const int fd = mkstemp(err_path.data());
+  close(fd);
+  const std::string command = std::string(CLPSWEEP_BIN) + " " + args + " 2>" + err_path;
+  Outcome run;
+  FILE* pipe = popen(command.c_str(), "r");
+  std::array<char, 4096> buffer;
+  size_t n;
+  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0) run.out.append(buffer.data(), n);
+  const int status = pclose(pipe);
+  run.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream err(err_path);
+  run.err.assign(std::istreambuf_iterator<char>(err), std::istreambuf_iterator<char>());
+  std::filesystem::remove(err_path);
+  return run;
+}
+
+int Lines(const std::string& s) {
+  int lines = 0;
+  for (char c : s) lines += c == '\n';
+  return lines;
+}
+
+std::string TempFile(const std::string& name, const std::string& contents) {
+  const std::string path = std::filesystem::temp_directory_path() / name;
+  std::ofstream(path) << contents;
+  return path;
+}
+
+TEST(CliTest, SimulateJsonHasTheDocumentedFields) {
+  const Outcome run =
+      Clpsweep("simulate --robot 3 --r 1 --rho 0.1 --cycles 20 --transient 2 --json");
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json j = nlohmann::json::parse(run.out);
+  EXPECT_EQ(j["status"], "OK");
+  for (const char* key : {"dim_c", "drift", "dc"}) {
+    ASSERT_TRUE(j[key].is_array()) << key;
+    EXPECT_EQ(j[key].size(), 3u) << key;
+  }
+  for (const char* key :
+       {"dim_l", "lambda1", "lambda2", "tracking_error_max", "mu_min", "mu_mean", "mu_max"}) {
+    EXPECT_TRUE(j[key].is_number()) << key;
+  }
+  EXPECT_GT(j["dim_c"][0].get<double>(), 1.0);
+  EXPECT_LT(j["tracking_error_max"].get<double>(), 1e-6);
+}
+
+TEST(CliTest, SimulateWritesCsvFiles) {
+  const std::string plane = std::filesystem::temp_directory_path() / "clpsweep_plane.csv";
+  const std::string spectrum = std::filesystem::temp_directory_path() / "clpsweep_spectrum.csv";
+  const std::string response = std::filesystem::temp_directory_path() / "clpsweep_response.csv";
+  const Outcome run = Clpsweep(
+      "simulate --robot 3 --r 2 --rho 0.1 --cycles 10 --transient 1 "
+      "--excitation doublet --phase-plane-csv " +
+      plane + " --spectrum-csv " + spectrum + " --response-csv " + response);
+  ASSERT_EQ(run.code, 0) << run.err;
+  std::ifstream p(plane), s(spectrum), r(response);
+  std::string header;
+  std::getline(p, header);
+  EXPECT_EQ(header, "joint,q,qd");
+  std::getline(s, header);
+  EXPECT_EQ(header, "w_over_w0,x_1,x_2,x_3");
+  std::getline(r, header);
+  EXPECT_EQ(header, "joint,w,magnitude,phase,fit_magnitude");
+  // The human summary names the status and the fit table.
+  EXPECT_NE(run.out.find("OK"), std::string::npos);
+  EXPECT_NE(run.out.find("alpha"), std::string::npos);
+}
+
+TEST(CliTest, BadSimulateInputGetsOneLineAndNonZeroExit) {
+  for (const char* args : {
+           "simulate --robot 3 --r 2.95 --rho 0.1",  // unreachable
+           "simulate --robot 1 --r 1 --rho 0.1",     // k < 2
+           "simulate --robot 3 --r nan --rho 0.1",   // NaN
+           "simulate --robot 3 --r 1 --rho 0",       // rho <= 0
+           "simulate --robot 3 --r 1 --rho 0.1 --resolver newton",
+           "simulate --robot 3 --r abc --rho 0.1",  // not a number
+           "simulate --robot 3 --rho 0.1",          // missing --r
+           "simulate --robot 3 --r 1 --rho 0.1 --cycles 0",
+       }) {
+    const Outcome run = Clpsweep(args);
+    EXPECT_NE(run.code, 0) << args;
+    EXPECT_EQ(Lines(run.err), 1) << args << ": " << run.err;
+    EXPECT_EQ(run.err.rfind("clpsweep: error: ", 0), 0u) << run.err;
+    EXPECT_TRUE(run.out.empty()) << args;
+  }
+}
+
+TEST(CliTest, BoxdimOfASegmentAndOfPoints) {
+  std::string csv = "x,y\n";
+  // Both columns the same text, so they normalise to the same doubles and the
+  // polyline is exactly the diagonal.
+  for (int i = 0; i <= 100; ++i) {
+    const std::string v = std::to_string(i / 100.0);
+    csv += v + "," + v + "\n";
+  }
+  const std::string path = TempFile("clpsweep_segment.csv", csv);
+  Outcome run = Clpsweep("analyze boxdim --input " + path + " --json");
+  ASSERT_EQ(run.code, 0) << run.err;
+  nlohmann::json j = nlohmann::json::parse(run.out);
+  EXPECT_NEAR(j["dim_c"].get<double>(), 1.0, 1e-12);
+  EXPECT_NEAR(j["r2"].get<double>(), 1.0, 1e-12);
+  EXPECT_EQ(j["counts"].size(), 9u);
+  EXPECT_EQ(j["counts"][8]["count"], 1024);
+
+  run = Clpsweep("analyze boxdim --input " + path + " --points --jmin 2 --jmax 8 --json");
+  ASSERT_EQ(run.code, 0) << run.err;
+  j = nlohmann::json::parse(run.out);
+  EXPECT_EQ(j["counts"].size(), 7u);
+  EXPECT_EQ(j["counts"][6]["count"], 101);  // 101 points in distinct 1/256 boxes
+}
+
+TEST(CliTest, BadBoxdimInputGetsOneLineAndNonZeroExit) {
+  const std::string malformed = TempFile("clpsweep_bad.csv", "x,y\n1,2\n3,four\n");
+  const std::string nan = TempFile("clpsweep_nan.csv", "1,2\nnan,3\n");
+  const std::string empty = TempFile("clpsweep_empty.csv", "x,y\n");
+  const std::string good = TempFile("clpsweep_good.csv", "0,0\n1,1\n");
+  for (const std::string& args : std::vector<std::string>{
+           "analyze boxdim --input " + malformed, "analyze boxdim --input " + nan,
+           "analyze boxdim --input " + empty, "analyze boxdim --input /nonexistent.csv",
+           "analyze boxdim --input " + good + " --jmin 5 --jmax 3",
+           std::string("analyze boxdim")}) {
+    const Outcome run = Clpsweep(args);
+    EXPECT_NE(run.code, 0) << args;
+    EXPECT_EQ(Lines(run.err), 1) << args << ": " << run.err;
+  }
+  EXPECT_NE(Clpsweep("analyze boxdim --input " + malformed).err.find("line 3"), std::string::npos);
+}
+
+TEST(CliTest, HelpAndVersion) {
+  Outcome run = Clpsweep("--help");
+  EXPECT_EQ(run.code, 0);
+  EXPECT_NE(run.out.find("simulate"), std::string::npos);
+  run = Clpsweep("simulate --help");
+  EXPECT_EQ(run.code, 0);
+  EXPECT_NE(run.out.find("--rho"), std::string::npos);
+  run = Clpsweep("--version");
+  EXPECT_EQ(run.code, 0);
+  EXPECT_NE(run.out.find("clpsweep-engine/"), std::string::npos);
+}
+
+}  // namespace
+
+namespace {
+
+// Memory stays bounded: a default 500-cycle 16R point keeps k (N + 1)
+// doubles of joint angles (134 MB) and one joint's scratch at a time.
+TEST(CliTest, Default16RPointFitsIn200Megabytes) {
+  const Outcome run = Clpsweep("simulate --robot 16 --r 1 --rho 0.1 --json");
+  ASSERT_EQ(run.code, 0) << run.err;
+  struct rusage usage;
+  ASSERT_EQ(getrusage(RUSAGE_CHILDREN, &usage), 0);
+  EXPECT_LT(usage.ru_maxrss, 200 * 1024) << "peak resident set " << usage.ru_maxrss << " kB";
+}
+
+}  // namespace
