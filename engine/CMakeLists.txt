@@ -13,13 +13,14 @@ add_library(clpsweep_engine
   posture.cc
   simulate.cc
   spectrum.cc
+  sweep.cc
   version.cc
 )
 add_library(clpsweep::engine ALIAS clpsweep_engine)
 target_include_directories(clpsweep_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_engine
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::span absl::strings
-  PRIVATE FFTW3::fftw3 OpenMP::OpenMP_CXX)
+  PRIVATE FFTW3::fftw3 OpenMP::OpenMP_CXX OpenSSL::Crypto absl::str_format)
 clpsweep_target_defaults(clpsweep_engine)
 
 if(CLPSWEEP_BUILD_TESTS)
@@ -36,6 +37,7 @@ if(CLPSWEEP_BUILD_TESTS)
     posture_test.cc
     simulate_test.cc
     spectrum_test.cc
+    sweep_test.cc
   )
   target_link_libraries(engine_test PRIVATE clpsweep::engine GTest::gtest_main)
   clpsweep_target_defaults(engine_test)

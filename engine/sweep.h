@@ -1,0 +1,78 @@
+// Sweeps (SPEC section 7): a grid of points over robots x resolvers x r x
+// rho x w0 with shared options, expanded and validated as a whole, and the
+// canonical key that identifies a point's result across sweeps.
+#ifndef CLPSWEEP_ENGINE_SWEEP_H_
+#define CLPSWEEP_ENGINE_SWEEP_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "engine/point.h"
+
+namespace clpsweep::engine {
+
+// One axis of the grid: an explicit list of values, or start and stop
+// (both included when the step lands on stop) with either a step or a count.
+struct AxisSpec {
+  std::vector<double> values;
+  std::optional<double> start, stop, step;
+  std::optional<int64_t> count;
+};
+
+// The values of an axis, in order; InvalidArgument naming `name` when the
+// axis is empty, mixes a list with a range, has a non-finite value, a step
+// that is not > 0 (or a count < 1), stop < start, or more than `max_values`.
+absl::StatusOr<std::vector<double>> ExpandAxis(const AxisSpec& axis, absl::string_view name,
+                                               int64_t max_values);
+
+struct SweepSpec {
+  std::string name;
+  std::vector<Arm> robots;  // k values or link lists
+  std::vector<ResolverOptions> resolvers;
+  AxisSpec r, rho, w0;  // m, m, rad/s
+  double dt = 0.001;    // s
+  int transient_cycles = 10;
+  int cycles = 500;
+  std::vector<double> q0;         // empty: the arc posture
+  AnalysisOptions analyses;       // shared by every point
+  ResponseExperiment experiment;  // shared by every point
+  int points_per_job = 0;         // 0: chosen by the coordinator
+};
+
+struct SweepLimits {
+  int64_t max_points = 100000;  // per sweep
+  int max_reasons = 20;         // reasons listed before "and N more"
+};
+
+// One point of an expanded sweep. `index` is its position in the grid, in
+// the order robots, resolvers, r, rho, w0 (w0 varying fastest).
+struct SweepPoint {
+  int64_t index = 0;
+  int robot = 0;     // index into SweepSpec::robots
+  int resolver = 0;  // index into SweepSpec::resolvers
+  double r = 0, rho = 0, w0 = 0;
+  PointSpec spec;
+  std::string key;  // PointKey(spec)
+};
+
+// Expands and validates the whole sweep. InvalidArgument when anything is
+// wrong, with every reason found (one per line: the bad axis or option, or
+// each invalid point with its coordinates), so a user fixes a spec in one
+// go; nothing is returned for a sweep that is partly valid.
+absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
+                                                    const SweepLimits& limits);
+
+// The canonical key of a point: the hex SHA-256 of an encoding of every input
+// that changes its result (the engine version, links, resolver and its
+// parameter, r, rho, w0, dt, Nt, Nc, q0, analysis and experiment options),
+// floats written as hex floats so the encoding is exact. Masses are not part
+// of it: no result depends on them.
+std::string PointKey(const PointSpec& spec);
+
+}  // namespace clpsweep::engine
+
+#endif  // CLPSWEEP_ENGINE_SWEEP_H_
