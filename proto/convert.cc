@@ -1,0 +1,360 @@
+#include "proto/convert.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace clpsweep::wire {
+namespace {
+
+engine::AxisSpec AxisFromProto(const v1::Axis& axis) {
+  engine::AxisSpec out;
+  out.values.assign(axis.values().begin(), axis.values().end());
+  if (axis.has_start()) out.start = axis.start();
+  if (axis.has_stop()) out.stop = axis.stop();
+  if (axis.has_step()) out.step = axis.step();
+  if (axis.has_count()) out.count = axis.count();
+  return out;
+}
+
+absl::StatusOr<engine::ResolverKind> ResolverFromProto(v1::Resolver kind) {
+  switch (kind) {
+    case v1::RESOLVER_CLP:
+      return engine::ResolverKind::kClp;
+    case v1::RESOLVER_OLP:
+      return engine::ResolverKind::kOlp;
+    case v1::RESOLVER_DLS:
+      return engine::ResolverKind::kDls;
+    case v1::RESOLVER_GP:
+      return engine::ResolverKind::kGp;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("resolver: unspecified or unknown value ", static_cast<int>(kind)));
+  }
+}
+
+}  // namespace
+
+absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
+  engine::SweepSpec out;
+  out.name = spec.name();
+  for (int i = 0; i < spec.robots_size(); ++i) {
+    const v1::Robot& robot = spec.robots(i);
+    engine::Arm arm;
+    if (robot.links_size() > 0) {
+      if (robot.joints() != 0 && robot.joints() != robot.links_size()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "robots[", i, "]: ", robot.joints(), " joints but ", robot.links_size(), " links"));
+      }
+      arm.links.assign(robot.links().begin(), robot.links().end());
+      arm.masses.assign(robot.masses().begin(), robot.masses().end());
+    } else if (robot.joints() > 0) {
+      arm = engine::EqualArm(robot.joints());
+      if (robot.masses_size() > 0) arm.masses.assign(robot.masses().begin(), robot.masses().end());
+    } else {
+      return absl::InvalidArgumentError(
+          absl::StrCat("robots[", i, "]: give joints >= 2 or a list of links"));
+    }
+    out.robots.push_back(std::move(arm));
+  }
+  for (int i = 0; i < spec.resolvers_size(); ++i) {
+    const v1::ResolverSpec& resolver = spec.resolvers(i);
+    absl::StatusOr<engine::ResolverKind> kind = ResolverFromProto(resolver.kind());
+    if (!kind.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("resolvers[", i, "]: ", kind.status().message()));
+    }
+    engine::ResolverOptions options;
+    options.kind = *kind;
+    if (resolver.has_dls_lambda()) options.dls_lambda = resolver.dls_lambda();
+    if (resolver.has_gp_gain()) options.gp_gain = resolver.gp_gain();
+    out.resolvers.push_back(options);
+  }
+  if (out.resolvers.empty()) out.resolvers.push_back({});  // CLP
+  out.r = AxisFromProto(spec.r());
+  out.rho = AxisFromProto(spec.rho());
+  out.w0 = spec.has_w0() ? AxisFromProto(spec.w0()) : engine::AxisSpec{{3.0}, {}, {}, {}, {}};
+  if (spec.has_dt()) out.dt = spec.dt();
+  if (spec.has_cycles()) out.cycles = spec.cycles();
+  if (spec.has_transient_cycles()) out.transient_cycles = spec.transient_cycles();
+  out.q0.assign(spec.q0().begin(), spec.q0().end());
+  if (spec.has_points_per_job()) out.points_per_job = spec.points_per_job();
+
+  engine::AnalysisOptions& analyses = out.analyses;
+  analyses.dimensions = analyses.spectrum = analyses.phase_plane = false;
+  engine::ExcitationOptions& excitation = out.experiment.excitation;
+  if (spec.analyses_size() == 0) {
+    analyses.dimensions = analyses.spectrum = true;
+  }
+  for (int i = 0; i < spec.analyses_size(); ++i) {
+    switch (spec.analyses(i)) {
+      case v1::ANALYSIS_DIMENSIONS:
+        analyses.dimensions = true;
+        break;
+      case v1::ANALYSIS_SPECTRUM:
+        analyses.spectrum = true;
+        break;
+      case v1::ANALYSIS_PHASE_PLANE:
+        analyses.phase_plane = true;
+        break;
+      case v1::ANALYSIS_DOUBLET:
+      case v1::ANALYSIS_NOISE: {
+        const engine::ExcitationKind kind = spec.analyses(i) == v1::ANALYSIS_DOUBLET
+                                                ? engine::ExcitationKind::kDoublet
+                                                : engine::ExcitationKind::kWhiteNoise;
+        if (excitation.kind != engine::ExcitationKind::kNone && excitation.kind != kind) {
+          return absl::InvalidArgumentError(
+              "analyses: DOUBLET and NOISE are separate experiments; submit one sweep for each");
+        }
+        excitation.kind = kind;
+        break;
+      }
+      default:
+        return absl::InvalidArgumentError(absl::StrCat("analyses[", i,
+                                                       "]: unspecified or unknown value ",
+                                                       static_cast<int>(spec.analyses(i))));
+    }
+  }
+  const v1::AnalysisOptions& o = spec.options();
+  if (o.has_j_min()) analyses.box.j_min = o.j_min();
+  if (o.has_j_max()) analyses.box.j_max = o.j_max();
+  if (o.has_f_max()) analyses.spectrum_options.f_max = o.f_max();
+  if (o.has_decimation()) analyses.spectrum_options.decimation = o.decimation();
+  if (o.has_phase_plane_points()) analyses.phase_plane_points = o.phase_plane_points();
+  switch (o.channel()) {
+    case v1::CHANNEL_UNSPECIFIED:
+    case v1::CHANNEL_X:
+      excitation.channel = engine::Channel::kX;
+      break;
+    case v1::CHANNEL_Y:
+      excitation.channel = engine::Channel::kY;
+      break;
+    default:
+      return absl::InvalidArgumentError("options.channel: unknown value");
+  }
+  if (o.has_amplitude()) excitation.amplitude = o.amplitude();
+  if (o.has_sigma()) excitation.sigma = o.sigma();
+  if (o.has_seed()) excitation.seed = o.seed();
+  if (o.has_bands()) out.experiment.response.bands = o.bands();
+  if (o.has_w_max()) out.experiment.response.w_max = o.w_max();
+  return out;
+}
+
+absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
+                                                     const v1::PointCoordinates& at) {
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
+  if (!sweep.ok()) return sweep.status();
+  if (at.robot_index() < 0 || at.robot_index() >= static_cast<int>(sweep->robots.size()) ||
+      at.resolver_index() < 0 || at.resolver_index() >= static_cast<int>(sweep->resolvers.size())) {
+    return absl::InvalidArgumentError("point coordinates outside the sweep's robots or resolvers");
+  }
+  engine::PointSpec point;
+  point.arm = sweep->robots[at.robot_index()];
+  point.resolver = sweep->resolvers[at.resolver_index()];
+  point.r = at.r();
+  point.rho = at.rho();
+  point.w0 = at.w0();
+  point.dt = sweep->dt;
+  point.transient_cycles = sweep->transient_cycles;
+  point.cycles = sweep->cycles;
+  point.q0 = sweep->q0;
+  point.analyses = sweep->analyses;
+  point.experiment = sweep->experiment;
+  return point;
+}
+
+v1::Resolver ResolverToProto(engine::ResolverKind kind) {
+  switch (kind) {
+    case engine::ResolverKind::kClp:
+      return v1::RESOLVER_CLP;
+    case engine::ResolverKind::kOlp:
+      return v1::RESOLVER_OLP;
+    case engine::ResolverKind::kDls:
+      return v1::RESOLVER_DLS;
+    case engine::ResolverKind::kGp:
+      return v1::RESOLVER_GP;
+  }
+  return v1::RESOLVER_UNSPECIFIED;
+}
+
+v1::PointStatus PointStatusToProto(engine::PointStatus status) {
+  switch (status) {
+    case engine::PointStatus::kOk:
+      return v1::POINT_STATUS_OK;
+    case engine::PointStatus::kSingular:
+      return v1::POINT_STATUS_SINGULAR;
+    case engine::PointStatus::kDiverged:
+      return v1::POINT_STATUS_DIVERGED;
+    case engine::PointStatus::kFailed:
+      return v1::POINT_STATUS_FAILED;
+  }
+  return v1::POINT_STATUS_UNSPECIFIED;
+}
+
+void PointResultToProto(const engine::PointResult& result, v1::PointResult* out) {
+  out->set_status(PointStatusToProto(result.status));
+  out->set_error(result.error);
+  out->set_stop_time(result.stop_time);
+  out->mutable_q0()->Assign(result.q0.begin(), result.q0.end());
+  out->set_tracking_error_max(result.tracking_error_max);
+  out->set_mu_min(result.mu_min);
+  out->set_mu_mean(result.mu_mean);
+  out->set_mu_max(result.mu_max);
+  out->set_drift_norm(result.drift_norm);
+  out->set_drift_cycles(result.drift_cycles);
+  out->set_lambda1(result.lambda1);
+  out->set_lambda2(result.lambda2);
+  if (result.dim_l) out->set_dim_l(*result.dim_l);
+  out->set_dim_l_reason(result.dim_l_reason);
+  for (const engine::JointMetrics& joint : result.joints) {
+    v1::JointResult* j = out->add_joints();
+    j->set_drift(joint.drift);
+    j->set_dc(joint.dc);
+    if (joint.dim_c) {
+      j->set_dim_c(joint.dim_c->dim);
+      j->set_dim_c_r2(joint.dim_c->r2);
+      for (const engine::BoxCount& c : joint.dim_c->counts) {
+        v1::BoxCount* count = j->add_box_counts();
+        count->set_j(c.j);
+        count->set_eps(c.eps);
+        count->set_count(c.count);
+      }
+    }
+    if (joint.spectrum) {
+      j->mutable_spectrum_ratio()->Assign(joint.spectrum->ratio.begin(),
+                                          joint.spectrum->ratio.end());
+      j->mutable_spectrum_magnitude()->Assign(joint.spectrum->magnitude.begin(),
+                                              joint.spectrum->magnitude.end());
+      j->set_spectrum_dc(joint.spectrum->dc);
+      j->set_has_spectrum(true);
+    }
+    if (joint.phase_plane) {
+      j->mutable_phase_q()->Assign(joint.phase_plane->q.begin(), joint.phase_plane->q.end());
+      j->mutable_phase_qd()->Assign(joint.phase_plane->qd.begin(), joint.phase_plane->qd.end());
+      j->set_has_phase_plane(true);
+    }
+    if (joint.response) {
+      j->set_has_response(true);
+      for (const engine::ResponseBand& band : joint.response->bands) {
+        j->add_response_w(band.w);
+        j->add_response_re(band.g.real());
+        j->add_response_im(band.g.imag());
+        j->add_response_bins(band.bins);
+      }
+      if (joint.response->fit) {
+        v1::FractionalFit* fit = j->mutable_fit();
+        fit->set_k(joint.response->fit->model.k);
+        fit->set_a(joint.response->fit->model.a);
+        fit->set_b(joint.response->fit->model.b);
+        fit->set_alpha(joint.response->fit->model.alpha);
+        fit->set_rms_db(joint.response->fit->rms_db);
+      }
+      j->set_fit_error(joint.response->fit_error);
+    }
+  }
+}
+
+absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& in) {
+  engine::PointResult out;
+  switch (in.status()) {
+    case v1::POINT_STATUS_OK:
+      out.status = engine::PointStatus::kOk;
+      break;
+    case v1::POINT_STATUS_SINGULAR:
+      out.status = engine::PointStatus::kSingular;
+      break;
+    case v1::POINT_STATUS_DIVERGED:
+      out.status = engine::PointStatus::kDiverged;
+      break;
+    case v1::POINT_STATUS_FAILED:
+      out.status = engine::PointStatus::kFailed;
+      break;
+    default:
+      return absl::InvalidArgumentError("a result needs status OK, SINGULAR, DIVERGED or FAILED");
+  }
+  out.error = in.error();
+  out.stop_time = in.stop_time();
+  out.q0.assign(in.q0().begin(), in.q0().end());
+  out.tracking_error_max = in.tracking_error_max();
+  out.mu_min = in.mu_min();
+  out.mu_mean = in.mu_mean();
+  out.mu_max = in.mu_max();
+  out.drift_norm = in.drift_norm();
+  out.drift_cycles = in.drift_cycles();
+  out.lambda1 = in.lambda1();
+  out.lambda2 = in.lambda2();
+  if (in.has_dim_l()) out.dim_l = in.dim_l();
+  out.dim_l_reason = in.dim_l_reason();
+  auto finite = [](double v) { return std::isfinite(v); };
+  for (double v : {out.tracking_error_max, out.mu_min, out.mu_mean, out.mu_max, out.drift_norm,
+                   out.lambda1, out.lambda2, out.stop_time}) {
+    if (!finite(v)) return absl::InvalidArgumentError("a result holds a non-finite metric");
+  }
+  if (out.dim_l && !finite(*out.dim_l)) {
+    return absl::InvalidArgumentError("a result holds a non-finite dim_l");
+  }
+  for (const v1::JointResult& j : in.joints()) {
+    engine::JointMetrics joint;
+    joint.drift = j.drift();
+    joint.dc = j.dc();
+    if (!finite(joint.drift) || !finite(joint.dc)) {
+      return absl::InvalidArgumentError("a result holds a non-finite joint metric");
+    }
+    if (j.has_dim_c()) {
+      engine::BoxDimension dim;
+      dim.dim = j.dim_c();
+      dim.r2 = j.dim_c_r2();
+      for (const v1::BoxCount& c : j.box_counts())
+        dim.counts.push_back({c.j(), c.eps(), c.count()});
+      joint.dim_c = std::move(dim);
+    }
+    if (j.has_spectrum()) {
+      if (j.spectrum_ratio_size() != j.spectrum_magnitude_size()) {
+        return absl::InvalidArgumentError("a spectrum has ratios and magnitudes of unequal length");
+      }
+      engine::Spectrum spectrum;
+      spectrum.ratio.assign(j.spectrum_ratio().begin(), j.spectrum_ratio().end());
+      spectrum.magnitude.assign(j.spectrum_magnitude().begin(), j.spectrum_magnitude().end());
+      spectrum.dc = j.spectrum_dc();
+      joint.spectrum = std::move(spectrum);
+    }
+    if (j.has_phase_plane()) {
+      if (j.phase_q_size() != j.phase_qd_size()) {
+        return absl::InvalidArgumentError("a phase plane has q and qd of unequal length");
+      }
+      joint.phase_plane = engine::PhasePlane{{j.phase_q().begin(), j.phase_q().end()},
+                                             {j.phase_qd().begin(), j.phase_qd().end()}};
+    }
+    if (j.has_response()) {
+      const int n = j.response_w_size();
+      if (j.response_re_size() != n || j.response_im_size() != n || j.response_bins_size() != n) {
+        return absl::InvalidArgumentError("a response has bands of unequal length");
+      }
+      engine::JointResponse response;
+      for (int b = 0; b < n; ++b) {
+        response.bands.push_back(
+            {j.response_w(b), {j.response_re(b), j.response_im(b)}, j.response_bins(b)});
+      }
+      if (j.has_fit()) {
+        response.fit = engine::FractionalFit{
+            {j.fit().k(), j.fit().a(), j.fit().b(), j.fit().alpha()}, j.fit().rms_db()};
+      }
+      response.fit_error = j.fit_error();
+      joint.response = std::move(response);
+    }
+    out.joints.push_back(std::move(joint));
+  }
+  return out;
+}
+
+grpc::Status ToGrpcStatus(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+}
+
+absl::Status FromGrpcStatus(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+}  // namespace clpsweep::wire

@@ -1,0 +1,88 @@
+#include "proto/convert.h"
+
+#include "engine/fingerprint.h"
+#include "gtest/gtest.h"
+
+namespace clpsweep::wire {
+namespace {
+
+TEST(ConvertTest, PointResultsRoundTripBitForBit) {
+  engine::PointSpec spec;
+  spec.arm = engine::EqualArm(3);
+  spec.r = 2.0;
+  spec.transient_cycles = 1;
+  spec.cycles = 5;
+  spec.analyses.phase_plane = true;
+  spec.experiment.excitation.kind = engine::ExcitationKind::kDoublet;
+  const engine::PointResult result = engine::RunPoint(spec);
+  ASSERT_EQ(result.status, engine::PointStatus::kOk);
+  v1::PointResult wire;
+  PointResultToProto(result, &wire);
+  std::string bytes;
+  ASSERT_TRUE(wire.SerializeToString(&bytes));
+  v1::PointResult parsed;
+  ASSERT_TRUE(parsed.ParseFromString(bytes));
+  absl::StatusOr<engine::PointResult> back = PointResultFromProto(parsed);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(engine::Fingerprint(*back), engine::Fingerprint(result));
+
+  engine::PointResult singular;
+  singular.status = engine::PointStatus::kSingular;
+  singular.error = "singular";
+  singular.stop_time = 1.5;
+  v1::PointResult w2;
+  PointResultToProto(singular, &w2);
+  EXPECT_EQ(engine::Fingerprint(*PointResultFromProto(w2)), engine::Fingerprint(singular));
+}
+
+TEST(ConvertTest, RefusesMalformedResults) {
+  v1::PointResult bad;
+  EXPECT_FALSE(PointResultFromProto(bad).ok());  // status unspecified
+  bad.set_status(v1::POINT_STATUS_OK);
+  bad.set_mu_mean(std::nan(""));
+  EXPECT_FALSE(PointResultFromProto(bad).ok());
+  bad.set_mu_mean(1);
+  v1::JointResult* joint = bad.add_joints();
+  joint->set_has_spectrum(true);
+  joint->add_spectrum_ratio(0);
+  EXPECT_FALSE(PointResultFromProto(bad).ok());  // ratio without magnitude
+}
+
+TEST(ConvertTest, SweepDefaultsAndErrors) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
+  ASSERT_TRUE(sweep.ok()) << sweep.status();
+  EXPECT_EQ(sweep->resolvers.size(), 1u);
+  EXPECT_EQ(sweep->resolvers[0].kind, engine::ResolverKind::kClp);
+  EXPECT_EQ(sweep->w0.values, std::vector<double>{3.0});
+  EXPECT_EQ(sweep->cycles, 500);
+  EXPECT_EQ(sweep->transient_cycles, 10);
+  EXPECT_DOUBLE_EQ(sweep->dt, 0.001);
+  EXPECT_TRUE(sweep->analyses.dimensions && sweep->analyses.spectrum);
+  EXPECT_FALSE(sweep->analyses.phase_plane);
+
+  v1::SweepSpec both = spec;
+  both.add_analyses(v1::ANALYSIS_DOUBLET);
+  both.add_analyses(v1::ANALYSIS_NOISE);
+  EXPECT_FALSE(SweepFromProto(both).ok());
+  v1::SweepSpec no_robot = spec;
+  no_robot.mutable_robots(0)->set_joints(0);
+  EXPECT_FALSE(SweepFromProto(no_robot).ok());
+  v1::SweepSpec unspecified = spec;
+  unspecified.add_resolvers();
+  EXPECT_FALSE(SweepFromProto(unspecified).ok());
+}
+
+TEST(ConvertTest, StatusCodesMapOneToOne) {
+  for (int code = 0; code <= 16; ++code) {
+    const absl::Status s(static_cast<absl::StatusCode>(code), code == 0 ? "" : "why");
+    EXPECT_EQ(static_cast<int>(ToGrpcStatus(s).error_code()), code);
+    EXPECT_EQ(FromGrpcStatus(ToGrpcStatus(s)), s);
+  }
+}
+
+}  // namespace
+}  // namespace clpsweep::wire
