@@ -1,0 +1,954 @@
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <limits>
+#include <memory>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/str_cat.h"
+#include "engine/fingerprint.h"
+#include "engine/point.h"
+#include "engine/sweep.h"
+#include "gtest/gtest.h"
+#include "server/store.h"
+
+namespace clpsweep::server {
+namespace {
+
+constexpr double kT0 = 1000.0;  // the fake clock's start, Unix seconds
+constexpr double kTtl = 10.0;
+
+std::string Key(int n) { return absl::StrCat("key-", n); }
+
+engine::SweepPoint MakePoint(int64_t index, const std::string& key) {
+  engine::SweepPoint p;
+  p.index = index;
+  p.robot = static_cast<int>(index % 2);
+  p.resolver = 1;
+  p.r = 1.0 + 0.125 * index;
+  p.rho = 0.1;
+  p.w0 = 3.0;
+  p.spec.arm = engine::EqualArm(3);
+  p.spec.resolver.kind = engine::ResolverKind::kDls;
+  p.key = key;
+  return p;
+}
+
+NewSweep MakeSweep(const std::string& name, const std::vector<std::string>& keys,
+                   int points_per_job) {
+  NewSweep sweep;
+  sweep.name = name;
+  sweep.spec = std::string("spec\0bytes of ", 14) + name;
+  for (size_t i = 0; i < keys.size(); ++i) sweep.points.push_back(MakePoint(i, keys[i]));
+  sweep.points_per_job = points_per_job;
+  return sweep;
+}
+
+std::vector<std::string> Keys(int first, int count) {
+  std::vector<std::string> keys;
+  for (int i = first; i < first + count; ++i) keys.push_back(Key(i));
+  return keys;
+}
+
+// A small OK result whose numbers depend on `v`.
+engine::PointResult SimpleResult(double v) {
+  engine::PointResult r;
+  r.status = engine::PointStatus::kOk;
+  r.q0 = {v, 2 * v, 3 * v};
+  r.tracking_error_max = v * 1e-6;
+  r.mu_min = v;
+  r.mu_mean = 2 * v;
+  r.mu_max = 3 * v;
+  r.drift_cycles = 499;
+  r.lambda1 = 0.5;
+  r.lambda2 = 2.0;
+  r.dim_l = 2.0;
+  for (int j = 0; j < 3; ++j) {
+    engine::JointMetrics joint;
+    joint.drift = v + j;
+    joint.dc = v / (j + 1);
+    r.joints.push_back(joint);
+  }
+  return r;
+}
+
+// Doubles with random bit patterns: NaNs with payloads, infinities,
+// subnormals and -0.0 included. Only for arrays, which are stored as bytes.
+std::vector<double> RandomBits(std::mt19937_64* rng, int n) {
+  std::vector<double> out;
+  for (int i = 0; i < n; ++i) out.push_back(std::bit_cast<double>((*rng)()));
+  out.push_back(-0.0);
+  out.push_back(std::numeric_limits<double>::denorm_min());
+  out.push_back(-std::numeric_limits<double>::infinity());
+  out.push_back(std::bit_cast<double>(uint64_t{0x7ff8000000000123}));  // NaN with a payload
+  return out;
+}
+
+// A result with every field set: optionals present and absent, empty and
+// full arrays, awkward doubles wherever the schema allows them.
+engine::PointResult FullResult(uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  engine::PointResult r;
+  r.status = engine::PointStatus::kSingular;
+  r.error = std::string("singular at t=1.5 s \xc3\xa9 with a NUL\0 inside", 42);
+  r.stop_time = 1.5 + 1e-15 * seed;
+  r.q0 = {0.1, -0.0, std::numeric_limits<double>::denorm_min(), 1.0 / 3.0};
+  r.tracking_error_max = std::nextafter(1e-9, 1.0);
+  r.mu_min = -0.0;
+  r.mu_mean = 0.1 + 0.2;
+  r.mu_max = std::numeric_limits<double>::infinity();
+  r.drift_norm = std::numeric_limits<double>::max();
+  r.drift_cycles = 1234567;
+  r.lambda1 = std::numeric_limits<double>::min();
+  r.lambda2 = 3.0;  // integral: REAL affinity would have stored an integer
+  r.dim_l = -1.2345678901234567e-7;
+  r.dim_l_reason = "";
+
+  engine::JointMetrics full;
+  full.drift = 1e-17;
+  full.dc = -0.0;
+  engine::BoxDimension dim;
+  dim.dim = 1.3862943611198906;
+  dim.r2 = 0.99999999999999989;
+  for (int j = 2; j <= 10; ++j) {
+    dim.counts.push_back({j, std::ldexp(1.0, -j), int64_t{1} << (j + 30)});
+  }
+  full.dim_c = dim;
+  engine::Spectrum spectrum;
+  spectrum.ratio = RandomBits(&rng, 50);
+  spectrum.magnitude = RandomBits(&rng, 50);
+  spectrum.dc = 0.25;
+  full.spectrum = spectrum;
+  engine::PhasePlane phase;
+  phase.q = RandomBits(&rng, 3000);
+  phase.qd = RandomBits(&rng, 3000);
+  full.phase_plane = phase;
+  engine::JointResponse response;
+  for (int b = 0; b < 7; ++b) {
+    response.bands.push_back({0.01 * (b + 1), {std::bit_cast<double>(rng()), -0.0}, b + 1});
+  }
+  engine::FractionalFit fit;
+  fit.model = {2.5, 0.001, 1e-5, 1.0000000000000002};
+  fit.rms_db = 0.125;
+  response.fit = fit;
+  response.fit_error = "";
+  full.response = response;
+
+  engine::JointMetrics partial;  // present but empty, absent fit
+  partial.drift = 2.0;
+  partial.dc = 3.0;
+  engine::BoxDimension no_levels;
+  no_levels.dim = 1.0;
+  no_levels.r2 = 1.0;
+  partial.dim_c = no_levels;
+  partial.spectrum = engine::Spectrum{{}, {}, 0.5};
+  partial.phase_plane = engine::PhasePlane{};
+  engine::JointResponse no_fit;
+  no_fit.bands.push_back({1.0, {1.0, 2.0}, 3});
+  no_fit.fit_error = "fit did not converge";
+  partial.response = no_fit;
+
+  engine::JointMetrics bare;  // every optional absent
+  bare.drift = 4.0;
+  bare.dc = 5.0;
+
+  r.joints = {full, partial, bare};
+  return r;
+}
+
+void ExpectSameBits(const engine::PointResult& want, const engine::PointResult& got) {
+  EXPECT_EQ(engine::Fingerprint(want), engine::Fingerprint(got));
+  // A few fields spelled out, so a failure says where.
+  EXPECT_EQ(want.status, got.status);
+  EXPECT_EQ(want.error, got.error);
+  EXPECT_EQ(std::bit_cast<uint64_t>(want.mu_min), std::bit_cast<uint64_t>(got.mu_min));
+  EXPECT_EQ(want.dim_l.has_value(), got.dim_l.has_value());
+  ASSERT_EQ(want.joints.size(), got.joints.size());
+  for (size_t j = 0; j < want.joints.size(); ++j) {
+    const engine::JointMetrics& a = want.joints[j];
+    const engine::JointMetrics& b = got.joints[j];
+    EXPECT_EQ(std::bit_cast<uint64_t>(a.dc), std::bit_cast<uint64_t>(b.dc)) << "joint " << j;
+    EXPECT_EQ(a.dim_c.has_value(), b.dim_c.has_value()) << "joint " << j;
+    EXPECT_EQ(a.spectrum.has_value(), b.spectrum.has_value()) << "joint " << j;
+    EXPECT_EQ(a.phase_plane.has_value(), b.phase_plane.has_value()) << "joint " << j;
+    EXPECT_EQ(a.response.has_value(), b.response.has_value()) << "joint " << j;
+    if (a.response && b.response) {
+      EXPECT_EQ(a.response->fit.has_value(), b.response->fit.has_value()) << "joint " << j;
+      EXPECT_EQ(a.response->bands.size(), b.response->bands.size()) << "joint " << j;
+    }
+  }
+}
+
+std::vector<KeyedResult> ResultsFor(const LeasedJob& job, double v = 1.0) {
+  std::vector<KeyedResult> results;
+  for (const PointRef& p : job.points) results.push_back({p.key, SimpleResult(v + p.index)});
+  return results;
+}
+
+std::unique_ptr<Store> OpenOrDie(const std::string& path, StoreOptions options = {}) {
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(path, options);
+  EXPECT_TRUE(store.ok()) << store.status();
+  return store.ok() ? *std::move(store) : nullptr;
+}
+
+// A database file under the test's temporary directory, removed (with its
+// WAL and shared-memory files) at the end.
+class TempDb {
+ public:
+  explicit TempDb(const std::string& name)
+      : path_(absl::StrCat(::testing::TempDir(), "/clpsweep_store_", getpid(), "_", name, ".db")) {
+    Remove();
+  }
+  ~TempDb() { Remove(); }
+  const std::string& path() const { return path_; }
+
+ private:
+  void Remove() {
+    for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path_ + suffix).c_str());
+  }
+  std::string path_;
+};
+
+// Runs SQL on the file through a connection of its own.
+void ExecOnFile(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* error = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error), SQLITE_OK)
+      << (error ? error : "");
+  sqlite3_free(error);
+  sqlite3_close(db);
+}
+
+class SqliteStoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override { store_ = OpenOrDie(":memory:"); }
+
+  SweepInfo Create(const NewSweep& sweep, double now = kT0) {
+    absl::StatusOr<SweepInfo> info = store_->CreateSweep(sweep, now);
+    EXPECT_TRUE(info.ok()) << info.status();
+    return info.ok() ? *info : SweepInfo{};
+  }
+  SweepInfo Get(int64_t id) {
+    absl::StatusOr<SweepInfo> info = store_->GetSweep(id);
+    EXPECT_TRUE(info.ok()) << info.status();
+    return info.ok() ? *info : SweepInfo{};
+  }
+  std::vector<LeasedJob> Lease(int max_jobs, double now, int max_points = 0) {
+    absl::StatusOr<std::vector<LeasedJob>> jobs =
+        store_->LeaseJobs("worker-1", max_jobs, max_points, now, kTtl);
+    EXPECT_TRUE(jobs.ok()) << jobs.status();
+    return jobs.ok() ? *jobs : std::vector<LeasedJob>{};
+  }
+  StoreStats GetStats() {
+    absl::StatusOr<StoreStats> stats = store_->Stats();
+    EXPECT_TRUE(stats.ok()) << stats.status();
+    return stats.ok() ? *stats : StoreStats{};
+  }
+  StoredPoint Point(int64_t sweep_id, int64_t index) {
+    absl::StatusOr<StoredPoint> point = store_->GetPoint(sweep_id, index);
+    EXPECT_TRUE(point.ok()) << point.status();
+    return point.ok() ? *point : StoredPoint{};
+  }
+
+  std::unique_ptr<Store> store_;
+};
+
+TEST(SweepStateNameTest, NamesEveryState) {
+  EXPECT_EQ(SweepStateName(SweepState::kPending), "PENDING");
+  EXPECT_EQ(SweepStateName(SweepState::kRunning), "RUNNING");
+  EXPECT_EQ(SweepStateName(SweepState::kDone), "DONE");
+  EXPECT_EQ(SweepStateName(SweepState::kCancelled), "CANCELLED");
+  EXPECT_EQ(SweepStateName(SweepState::kFailed), "FAILED");
+}
+
+TEST_F(SqliteStoreTest, CreatesGetsAndListsSweeps) {
+  const NewSweep first = MakeSweep("first", Keys(0, 5), 2);
+  const SweepInfo a = Create(first, kT0);
+  EXPECT_EQ(a.name, "first");
+  EXPECT_EQ(a.state, SweepState::kPending);
+  EXPECT_EQ(a.points_total, 5);
+  EXPECT_EQ(a.points_done, 0);
+  EXPECT_EQ(a.points_cached, 0);
+  EXPECT_EQ(a.jobs_total, 3);
+  EXPECT_EQ(a.jobs_done, 0);
+  EXPECT_EQ(a.created_at, kT0);
+  EXPECT_EQ(a.updated_at, kT0);
+  const SweepInfo b = Create(MakeSweep("second", Keys(10, 1), 4), kT0 + 1);
+  EXPECT_GT(b.id, a.id);
+
+  const SweepInfo got = Get(a.id);
+  EXPECT_EQ(got.name, "first");
+  EXPECT_EQ(got.points_total, 5);
+  absl::StatusOr<std::string> spec = store_->GetSweepSpec(a.id);
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  EXPECT_EQ(*spec, first.spec);  // bytes, NUL included
+
+  absl::StatusOr<std::vector<SweepInfo>> all = store_->ListSweeps(10);
+  ASSERT_TRUE(all.ok()) << all.status();
+  ASSERT_EQ(all->size(), 2u);
+  EXPECT_EQ((*all)[0].id, b.id);  // newest first
+  EXPECT_EQ((*all)[1].id, a.id);
+  absl::StatusOr<std::vector<SweepInfo>> one = store_->ListSweeps(1);
+  ASSERT_TRUE(one.ok());
+  ASSERT_EQ(one->size(), 1u);
+  EXPECT_EQ((*one)[0].id, b.id);
+
+  absl::StatusOr<std::vector<StoredPoint>> points = store_->GetSweepPoints(a.id, true);
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 5u);
+  const PointRef& ref = (*points)[3].ref;
+  EXPECT_EQ(ref.index, 3);
+  EXPECT_EQ(ref.robot, 1);
+  EXPECT_EQ(ref.resolver, 1);
+  EXPECT_EQ(ref.joints, 3);
+  EXPECT_EQ(ref.resolver_kind, engine::ResolverKind::kDls);
+  EXPECT_EQ(ref.r, 1.375);
+  EXPECT_EQ(ref.rho, 0.1);
+  EXPECT_EQ(ref.w0, 3.0);
+  EXPECT_EQ(ref.key, Key(3));
+  EXPECT_FALSE((*points)[3].result.has_value());
+}
+
+TEST_F(SqliteStoreTest, RefusesMalformedSweeps) {
+  NewSweep empty = MakeSweep("empty", {}, 2);
+  EXPECT_EQ(store_->CreateSweep(empty, kT0).status().code(), absl::StatusCode::kInvalidArgument);
+  NewSweep zero = MakeSweep("zero", Keys(0, 2), 0);
+  EXPECT_EQ(store_->CreateSweep(zero, kT0).status().code(), absl::StatusCode::kInvalidArgument);
+  NewSweep twice = MakeSweep("twice", Keys(0, 2), 1);
+  twice.points[1].index = 0;
+  EXPECT_EQ(store_->CreateSweep(twice, kT0).status().code(), absl::StatusCode::kInvalidArgument);
+  absl::StatusOr<std::vector<SweepInfo>> all = store_->ListSweeps(10);
+  ASSERT_TRUE(all.ok());
+  EXPECT_TRUE(all->empty());
+}
+
+TEST_F(SqliteStoreTest, SplitsPointsIntoJobsInIndexOrder) {
+  NewSweep sweep = MakeSweep("split", Keys(0, 10), 4);
+  std::swap(sweep.points[0], sweep.points[9]);  // given out of order
+  const SweepInfo info = Create(sweep);
+  EXPECT_EQ(info.jobs_total, 3);
+  const std::vector<LeasedJob> jobs = Lease(10, kT0);
+  ASSERT_EQ(jobs.size(), 3u);
+  const std::vector<std::vector<int64_t>> want = {{0, 1, 2, 3}, {4, 5, 6, 7}, {8, 9}};
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    std::vector<int64_t> got;
+    for (const PointRef& p : jobs[i].points) got.push_back(p.index);
+    EXPECT_EQ(got, want[i]);
+    EXPECT_EQ(jobs[i].sweep_id, info.id);
+    EXPECT_EQ(jobs[i].spec, sweep.spec);
+    EXPECT_EQ(jobs[i].attempt, 1);
+    EXPECT_EQ(jobs[i].points[0].key, Key(static_cast<int>(want[i][0])));
+  }
+  EXPECT_EQ(Get(info.id).state, SweepState::kRunning);
+}
+
+TEST_F(SqliteStoreTest, LeasesOldestSweepFirstWithinMaxPoints) {
+  const SweepInfo a = Create(MakeSweep("a", Keys(0, 8), 4));
+  const SweepInfo b = Create(MakeSweep("b", Keys(100, 8), 4));
+  // A job that would pass max_points is not added...
+  std::vector<LeasedJob> jobs = Lease(10, kT0, /*max_points=*/6);
+  ASSERT_EQ(jobs.size(), 1u);
+  EXPECT_EQ(jobs[0].sweep_id, a.id);
+  // ...one that reaches it is...
+  jobs = Lease(10, kT0, /*max_points=*/8);
+  ASSERT_EQ(jobs.size(), 2u);
+  EXPECT_EQ(jobs[0].sweep_id, a.id);
+  EXPECT_EQ(jobs[1].sweep_id, b.id);
+  // ...and one job is leased even when it alone passes max_points.
+  jobs = Lease(10, kT0, /*max_points=*/2);
+  ASSERT_EQ(jobs.size(), 1u);
+  EXPECT_EQ(jobs[0].sweep_id, b.id);
+  EXPECT_TRUE(Lease(10, kT0).empty());
+}
+
+TEST_F(SqliteStoreTest, FencingTokensAreUniqueAndIncreasing) {
+  Create(MakeSweep("tokens", Keys(0, 6), 1));
+  int64_t last = 0;
+  for (const LeasedJob& job : Lease(3, kT0)) {
+    EXPECT_GT(job.lease_token, last);
+    last = job.lease_token;
+  }
+  for (const LeasedJob& job : Lease(3, kT0)) {
+    EXPECT_GT(job.lease_token, last);
+    last = job.lease_token;
+  }
+}
+
+TEST_F(SqliteStoreTest, ReusesResultsAcrossSweeps) {
+  const SweepInfo first = Create(MakeSweep("first", Keys(0, 4), 2));
+  for (const LeasedJob& job : Lease(10, kT0)) {
+    ASSERT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+  }
+  EXPECT_EQ(Get(first.id).state, SweepState::kDone);
+
+  const SweepInfo second = Create(MakeSweep("second", Keys(0, 4), 2), kT0 + 2);
+  EXPECT_EQ(second.jobs_total, 0);
+  EXPECT_EQ(second.points_cached, 4);
+  EXPECT_EQ(second.points_done, 4);
+  EXPECT_EQ(second.state, SweepState::kDone);
+  EXPECT_TRUE(Lease(10, kT0 + 2).empty());
+  ExpectSameBits(*Point(first.id, 2).result, *Point(second.id, 2).result);
+
+  // A half-cached sweep runs only the new points.
+  const SweepInfo third = Create(MakeSweep("third", Keys(2, 4), 2), kT0 + 3);
+  EXPECT_EQ(third.points_cached, 2);
+  EXPECT_EQ(third.jobs_total, 1);
+  EXPECT_EQ(third.state, SweepState::kRunning);
+  const std::vector<LeasedJob> jobs = Lease(10, kT0 + 3);
+  ASSERT_EQ(jobs.size(), 1u);
+  EXPECT_EQ(jobs[0].points[0].key, Key(4));
+  EXPECT_EQ(jobs[0].points[1].key, Key(5));
+}
+
+TEST_F(SqliteStoreTest, LeaseHeartbeatAndExpiry) {
+  const SweepInfo info = Create(MakeSweep("lease", Keys(0, 2), 2));
+  std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  const LeasedJob first = jobs[0];
+
+  // A heartbeat at +5 extends the lease to +15: still leased at +12.
+  absl::StatusOr<std::vector<JobLease>> lost =
+      store_->Heartbeat("worker-1", {{first.job_id, first.lease_token}}, kT0 + 5, kTtl);
+  ASSERT_TRUE(lost.ok()) << lost.status();
+  EXPECT_TRUE(lost->empty());
+  EXPECT_TRUE(Lease(1, kT0 + 12).empty());
+  EXPECT_EQ(GetStats().jobs_leased, 1);
+
+  // At +15 it has expired: requeued and leased again under a new token.
+  jobs = Lease(1, kT0 + 15);
+  ASSERT_EQ(jobs.size(), 1u);
+  const LeasedJob second = jobs[0];
+  EXPECT_EQ(second.job_id, first.job_id);
+  EXPECT_GT(second.lease_token, first.lease_token);
+  EXPECT_EQ(second.attempt, 2);
+  EXPECT_EQ(GetStats().leases_expired, 1);
+
+  // The old token is refused everywhere and changes nothing.
+  absl::Status late =
+      store_->CompleteJob(first.job_id, first.lease_token, ResultsFor(first), kT0 + 16);
+  EXPECT_EQ(late.code(), absl::StatusCode::kFailedPrecondition) << late;
+  EXPECT_EQ(GetStats().results, 0);
+  EXPECT_EQ(Get(info.id).points_done, 0);
+  EXPECT_EQ(store_->FailJob(first.job_id, first.lease_token, "x", false, kT0 + 16).code(),
+            absl::StatusCode::kFailedPrecondition);
+  lost = store_->Heartbeat("worker-1",
+                           {{first.job_id, first.lease_token}, {second.job_id, second.lease_token}},
+                           kT0 + 16, kTtl);
+  ASSERT_TRUE(lost.ok());
+  ASSERT_EQ(lost->size(), 1u);
+  EXPECT_EQ((*lost)[0].lease_token, first.lease_token);
+
+  // The current one completes.
+  ASSERT_TRUE(
+      store_->CompleteJob(second.job_id, second.lease_token, ResultsFor(second), kT0 + 17).ok());
+  EXPECT_EQ(Get(info.id).state, SweepState::kDone);
+  EXPECT_EQ(GetStats().results, 2);
+}
+
+TEST_F(SqliteStoreTest, ExpiredLeaseIsRefusedBeforeItIsRequeued) {
+  Create(MakeSweep("late", Keys(0, 1), 1));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  // Valid on [kT0, kT0 + ttl): refused at the expiry instant itself.
+  EXPECT_EQ(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + kTtl)
+          .code(),
+      absl::StatusCode::kFailedPrecondition);
+  absl::StatusOr<std::vector<JobLease>> lost =
+      store_->Heartbeat("worker-1", {{jobs[0].job_id, jobs[0].lease_token}}, kT0 + kTtl + 1, kTtl);
+  ASSERT_TRUE(lost.ok());
+  EXPECT_EQ(lost->size(), 1u);
+  EXPECT_EQ(GetStats().results, 0);
+}
+
+TEST_F(SqliteStoreTest, RetryLimitStoresFailedPoints) {
+  const SweepInfo info = Create(MakeSweep("doomed", Keys(0, 3), 3));
+  double now = kT0;
+  for (int attempt = 1; attempt <= 3; ++attempt) {
+    const std::vector<LeasedJob> jobs = Lease(1, now);
+    ASSERT_EQ(jobs.size(), 1u) << "attempt " << attempt;
+    EXPECT_EQ(jobs[0].attempt, attempt);
+    now += kTtl;  // and the worker is never heard from again
+  }
+  EXPECT_TRUE(Lease(1, now).empty());  // the third expiry fails the job
+  const SweepInfo failed = Get(info.id);
+  EXPECT_EQ(failed.state, SweepState::kFailed);
+  EXPECT_EQ(failed.points_done, 3);
+  EXPECT_EQ(failed.points_failed, 3);
+  EXPECT_EQ(failed.jobs_done, 1);
+  const StoredPoint point = Point(info.id, 1);
+  ASSERT_TRUE(point.result.has_value());
+  EXPECT_EQ(point.result->status, engine::PointStatus::kFailed);
+  EXPECT_EQ(point.result->error, "lease expired 3 times (worker lost?)");
+  const StoreStats stats = GetStats();
+  EXPECT_EQ(stats.jobs_failed, 1);
+  EXPECT_EQ(stats.leases_expired, 3);
+  EXPECT_EQ(stats.results, 3);
+}
+
+TEST_F(SqliteStoreTest, FailJobUsesAnAttemptAndStoresTheWorkersError) {
+  StoreOptions options;
+  options.max_attempts = 2;
+  store_ = OpenOrDie(":memory:", options);
+  const SweepInfo info = Create(MakeSweep("bad", Keys(0, 2), 2));
+  std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "oom", false, kT0 + 1).ok());
+  EXPECT_EQ(GetStats().jobs_queued, 1);
+  EXPECT_EQ(Get(info.id).points_done, 0);
+  jobs = Lease(1, kT0 + 2);
+  ASSERT_EQ(jobs.size(), 1u);
+  EXPECT_EQ(jobs[0].attempt, 2);
+  ASSERT_TRUE(
+      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "oom again", false, kT0 + 3).ok());
+  EXPECT_EQ(Get(info.id).state, SweepState::kFailed);
+  EXPECT_EQ(Point(info.id, 0).result->error, "oom again");
+  EXPECT_EQ(GetStats().jobs_failed, 1);
+  EXPECT_TRUE(Lease(1, kT0 + 4).empty());
+}
+
+TEST_F(SqliteStoreTest, FailJobWithReleaseUsesNoAttempt) {
+  const SweepInfo info = Create(MakeSweep("released", Keys(0, 2), 2));
+  for (int i = 0; i < 5; ++i) {
+    const std::vector<LeasedJob> jobs = Lease(1, kT0 + i);
+    ASSERT_EQ(jobs.size(), 1u);
+    EXPECT_EQ(jobs[0].attempt, 1);
+    ASSERT_TRUE(
+        store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "shutting down", true, kT0 + i).ok());
+  }
+  EXPECT_EQ(Get(info.id).state, SweepState::kPending);
+  EXPECT_EQ(GetStats().jobs_queued, 1);
+  EXPECT_EQ(GetStats().results, 0);
+}
+
+TEST_F(SqliteStoreTest, CompleteJobStoresExactlyOnce) {
+  // Two sweeps holding the same keys, both created before any result.
+  const SweepInfo a = Create(MakeSweep("a", Keys(0, 2), 2));
+  const SweepInfo b = Create(MakeSweep("b", Keys(0, 2), 2));
+  const std::vector<LeasedJob> jobs = Lease(2, kT0);
+  ASSERT_EQ(jobs.size(), 2u);
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 1.0), kT0 + 1)
+          .ok());
+  // The same completion again is refused: the job is done.
+  EXPECT_EQ(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 1.0), kT0 + 2)
+          .code(),
+      absl::StatusCode::kFailedPrecondition);
+  // The other sweep's job lands other numbers for the same keys: ignored.
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[1].job_id, jobs[1].lease_token, ResultsFor(jobs[1], 50.0), kT0 + 3)
+          .ok());
+  EXPECT_EQ(GetStats().results, 2);
+  ExpectSameBits(SimpleResult(1.0), *Point(b.id, 0).result);
+  ExpectSameBits(SimpleResult(2.0), *Point(a.id, 1).result);
+  EXPECT_EQ(Get(a.id).state, SweepState::kDone);
+  EXPECT_EQ(Get(b.id).state, SweepState::kDone);
+}
+
+TEST_F(SqliteStoreTest, SkipsQueuedJobsWhosePointsAnotherSweepStored) {
+  const SweepInfo a = Create(MakeSweep("a", Keys(0, 2), 2));
+  const SweepInfo b = Create(MakeSweep("b", Keys(0, 2), 2));
+  std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  EXPECT_EQ(jobs[0].sweep_id, a.id);
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + 1).ok());
+  EXPECT_EQ(Get(b.id).state, SweepState::kDone);  // every point has its result
+  EXPECT_TRUE(Lease(1, kT0 + 2).empty());         // so b's job has nothing to run
+  EXPECT_EQ(Get(b.id).jobs_done, 1);
+  EXPECT_EQ(GetStats().jobs_done, 2);
+}
+
+TEST_F(SqliteStoreTest, FailedResultsAreRetriedByALaterSweep) {
+  StoreOptions options;
+  options.max_attempts = 1;
+  store_ = OpenOrDie(":memory:", options);
+  const SweepInfo a = Create(MakeSweep("a", Keys(0, 2), 2));
+  std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "boom", false, kT0).ok());
+  EXPECT_EQ(Get(a.id).state, SweepState::kFailed);
+
+  // FAILED is not cached: the new sweep runs both points again, and they are
+  // not done for it until its own job ends.
+  const SweepInfo b = Create(MakeSweep("b", Keys(0, 2), 2), kT0 + 1);
+  EXPECT_EQ(b.points_cached, 0);
+  EXPECT_EQ(b.jobs_total, 1);
+  EXPECT_EQ(b.points_done, 0);
+  EXPECT_EQ(b.state, SweepState::kPending);
+  jobs = Lease(1, kT0 + 1);
+  ASSERT_EQ(jobs.size(), 1u);
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 7.0), kT0 + 2)
+          .ok());
+  EXPECT_EQ(Get(b.id).state, SweepState::kDone);
+  EXPECT_EQ(Get(b.id).points_failed, 0);
+  // The OK result replaced the FAILED one for every sweep holding the key.
+  EXPECT_EQ(Point(a.id, 0).result->status, engine::PointStatus::kOk);
+  EXPECT_EQ(Get(a.id).state, SweepState::kDone);
+  EXPECT_EQ(GetStats().results, 2);
+}
+
+TEST_F(SqliteStoreTest, WorkerFailedPointsAreData) {
+  const SweepInfo info = Create(MakeSweep("mixed", Keys(0, 2), 2));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  std::vector<KeyedResult> results = ResultsFor(jobs[0]);
+  results[1].result.status = engine::PointStatus::kFailed;
+  results[1].result.error = "invalid spec";
+  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, results, kT0 + 1).ok());
+  const SweepInfo done = Get(info.id);
+  EXPECT_EQ(done.state, SweepState::kDone);
+  EXPECT_EQ(done.points_done, 2);
+  EXPECT_EQ(done.points_failed, 1);
+}
+
+TEST_F(SqliteStoreTest, ResultsRoundTripBitForBit) {
+  const SweepInfo info = Create(MakeSweep("exact", Keys(0, 3), 3));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  engine::PointResult undefined_dim_l = FullResult(2);
+  undefined_dim_l.status = engine::PointStatus::kOk;
+  undefined_dim_l.error.clear();
+  undefined_dim_l.dim_l.reset();
+  undefined_dim_l.dim_l_reason = "lambda2 == 1";
+  const std::vector<KeyedResult> results = {
+      {Key(0), FullResult(1)}, {Key(1), undefined_dim_l}, {Key(2), engine::PointResult{}}};
+  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, results, kT0 + 1).ok());
+
+  for (int i = 0; i < 3; ++i) {
+    const StoredPoint point = Point(info.id, i);
+    ASSERT_TRUE(point.result.has_value()) << i;
+    ExpectSameBits(results[i].result, *point.result);
+  }
+  EXPECT_TRUE(std::signbit(Point(info.id, 0).result->mu_min));
+  EXPECT_FALSE(Point(info.id, 1).result->dim_l.has_value());
+  absl::StatusOr<std::vector<StoredPoint>> points = store_->GetSweepPoints(info.id, true);
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 3u);
+  for (int i = 0; i < 3; ++i) ExpectSameBits(results[i].result, *(*points)[i].result);
+}
+
+TEST_F(SqliteStoreTest, WithoutArraysKeepsScalarsAndLeavesArraysOut) {
+  const SweepInfo info = Create(MakeSweep("cheap", Keys(0, 1), 1));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  const engine::PointResult full = FullResult(3);
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, {{Key(0), full}}, kT0 + 1).ok());
+  absl::StatusOr<std::vector<StoredPoint>> points = store_->GetSweepPoints(info.id, false);
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 1u);
+  const engine::PointResult& cheap = *(*points)[0].result;
+  EXPECT_EQ(cheap.mu_mean, full.mu_mean);
+  ASSERT_EQ(cheap.joints.size(), 3u);
+  const engine::JointMetrics& j = cheap.joints[0];
+  ASSERT_TRUE(j.dim_c.has_value());  // small: kept
+  EXPECT_EQ(j.dim_c->counts.size(), 9u);
+  ASSERT_TRUE(j.spectrum.has_value());
+  EXPECT_TRUE(j.spectrum->ratio.empty());
+  EXPECT_TRUE(j.spectrum->magnitude.empty());
+  EXPECT_EQ(j.spectrum->dc, 0.25);
+  ASSERT_TRUE(j.phase_plane.has_value());
+  EXPECT_TRUE(j.phase_plane->q.empty());
+  ASSERT_TRUE(j.response.has_value());
+  EXPECT_TRUE(j.response->bands.empty());
+  ASSERT_TRUE(j.response->fit.has_value());
+  EXPECT_EQ(j.response->fit->model.alpha, full.joints[0].response->fit->model.alpha);
+  EXPECT_EQ(cheap.joints[1].response->fit_error, "fit did not converge");
+  EXPECT_FALSE(cheap.joints[2].spectrum.has_value());
+}
+
+TEST_F(SqliteStoreTest, RefusesResultsOutsideTheJobOrMissingOnes) {
+  const SweepInfo info = Create(MakeSweep("strict", Keys(0, 4), 2));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  const LeasedJob& job = jobs[0];
+  // One good result, then one for a key of another job: nothing lands.
+  std::vector<KeyedResult> outside = ResultsFor(job);
+  outside.push_back({Key(3), SimpleResult(9)});
+  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, outside, kT0 + 1).code(),
+            absl::StatusCode::kInvalidArgument);
+  std::vector<KeyedResult> missing = ResultsFor(job);
+  missing.pop_back();
+  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, missing, kT0 + 1).code(),
+            absl::StatusCode::kInvalidArgument);
+  std::vector<KeyedResult> nan = ResultsFor(job);
+  nan[1].result.mu_max = std::nan("");
+  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, nan, kT0 + 1).code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(GetStats().results, 0);
+  EXPECT_EQ(Get(info.id).points_done, 0);
+  EXPECT_EQ(GetStats().jobs_leased, 1);
+  // The lease is untouched: the right results still complete it.
+  EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+  EXPECT_EQ(GetStats().results, 2);
+}
+
+TEST_F(SqliteStoreTest, CancelSweep) {
+  const SweepInfo info = Create(MakeSweep("cancel", Keys(0, 6), 2));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  absl::StatusOr<SweepInfo> cancelled = store_->CancelSweep(info.id, kT0 + 1);
+  ASSERT_TRUE(cancelled.ok()) << cancelled.status();
+  EXPECT_EQ(cancelled->state, SweepState::kCancelled);
+  EXPECT_EQ(cancelled->jobs_done, 3);  // cancelled ones count as done
+  EXPECT_EQ(cancelled->updated_at, kT0 + 1);
+  // The leased job's results are refused, and nothing is left to lease.
+  EXPECT_EQ(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + 2).code(),
+      absl::StatusCode::kFailedPrecondition);
+  absl::StatusOr<std::vector<JobLease>> lost =
+      store_->Heartbeat("worker-1", {{jobs[0].job_id, jobs[0].lease_token}}, kT0 + 2, kTtl);
+  ASSERT_TRUE(lost.ok());
+  EXPECT_EQ(lost->size(), 1u);
+  EXPECT_TRUE(Lease(10, kT0 + 2).empty());
+  EXPECT_EQ(GetStats().results, 0);
+  EXPECT_EQ(Get(info.id).state, SweepState::kCancelled);
+
+  // Cancelling a finished sweep changes nothing.
+  const SweepInfo done = Create(MakeSweep("done", Keys(10, 1), 1), kT0 + 3);
+  const std::vector<LeasedJob> more = Lease(1, kT0 + 3);
+  ASSERT_EQ(more.size(), 1u);
+  ASSERT_TRUE(
+      store_->CompleteJob(more[0].job_id, more[0].lease_token, ResultsFor(more[0]), kT0 + 4).ok());
+  cancelled = store_->CancelSweep(done.id, kT0 + 5);
+  ASSERT_TRUE(cancelled.ok());
+  EXPECT_EQ(cancelled->state, SweepState::kDone);
+  EXPECT_EQ(cancelled->updated_at, kT0 + 4);
+}
+
+TEST_F(SqliteStoreTest, StatsCounts) {
+  Create(MakeSweep("stats", Keys(0, 8), 2));  // 4 jobs
+  std::vector<LeasedJob> jobs = Lease(3, kT0);
+  ASSERT_EQ(jobs.size(), 3u);
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0).ok());
+  StoreStats stats = GetStats();
+  EXPECT_EQ(stats.jobs_queued, 1);
+  EXPECT_EQ(stats.jobs_leased, 2);
+  EXPECT_EQ(stats.jobs_done, 1);
+  EXPECT_EQ(stats.jobs_failed, 0);
+  EXPECT_EQ(stats.leases_expired, 0);
+  EXPECT_EQ(stats.results, 2);
+  Lease(0, kT0 + kTtl);  // only expires the two leases
+  stats = GetStats();
+  EXPECT_EQ(stats.jobs_queued, 3);
+  EXPECT_EQ(stats.jobs_leased, 0);
+  EXPECT_EQ(stats.leases_expired, 2);
+}
+
+TEST_F(SqliteStoreTest, NotFound) {
+  EXPECT_EQ(store_->GetSweep(42).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->GetSweepSpec(42).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->CancelSweep(42, kT0).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->GetSweepPoints(42, true).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->GetPoint(42, 0).status().code(), absl::StatusCode::kNotFound);
+  const SweepInfo info = Create(MakeSweep("nf", Keys(0, 2), 2));
+  EXPECT_EQ(store_->GetPoint(info.id, 2).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->CompleteJob(42, 1, {}, kT0).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->FailJob(42, 1, "x", false, kT0).code(), absl::StatusCode::kNotFound);
+  absl::StatusOr<std::vector<JobLease>> lost = store_->Heartbeat("w", {{42, 1}}, kT0, kTtl);
+  ASSERT_TRUE(lost.ok());
+  EXPECT_EQ(lost->size(), 1u);  // an unknown job's lease is not current
+}
+
+TEST_F(SqliteStoreTest, SerialisesCallsFromManyThreads) {
+  const SweepInfo info = Create(MakeSweep("threads", Keys(0, 40), 1));
+  std::vector<std::thread> workers;
+  for (int w = 0; w < 4; ++w) {
+    workers.emplace_back([&, w] {
+      const std::string id = absl::StrCat("worker-", w);
+      while (true) {
+        absl::StatusOr<std::vector<LeasedJob>> jobs = store_->LeaseJobs(id, 1, 0, kT0, kTtl);
+        if (!jobs.ok() || jobs->empty()) return;
+        for (const LeasedJob& job : *jobs) {
+          EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0).ok());
+        }
+      }
+    });
+  }
+  for (std::thread& t : workers) t.join();
+  EXPECT_EQ(Get(info.id).state, SweepState::kDone);
+  EXPECT_EQ(GetStats().results, 40);
+}
+
+TEST(SqliteStoreFileTest, PersistsAcrossReopen) {
+  TempDb db("persist");
+  int64_t sweep_id = 0, last_token = 0;
+  const engine::PointResult full = FullResult(4);
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_NE(store, nullptr);
+    absl::StatusOr<SweepInfo> info = store->CreateSweep(MakeSweep("kept", Keys(0, 4), 2), kT0);
+    ASSERT_TRUE(info.ok()) << info.status();
+    sweep_id = info->id;
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok());
+    ASSERT_EQ(jobs->size(), 2u);
+    const LeasedJob& job = (*jobs)[0];
+    ASSERT_TRUE(store
+                    ->CompleteJob(job.job_id, job.lease_token,
+                                  {{Key(0), full}, {Key(1), SimpleResult(1)}}, kT0 + 1)
+                    .ok());
+    last_token = (*jobs)[1].lease_token;
+  }
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<SweepInfo> info = store->GetSweep(sweep_id);
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->name, "kept");
+  EXPECT_EQ(info->points_done, 2);
+  EXPECT_EQ(info->jobs_done, 1);
+  EXPECT_EQ(info->state, SweepState::kRunning);  // the second job is still leased
+  absl::StatusOr<StoredPoint> point = store->GetPoint(sweep_id, 0);
+  ASSERT_TRUE(point.ok()) << point.status();
+  ASSERT_TRUE(point->result.has_value());
+  ExpectSameBits(full, *point->result);
+  absl::StatusOr<StoreStats> stats = store->Stats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->results, 2);
+  EXPECT_EQ(stats->jobs_leased, 1);
+  // The lease outlived the restart; once it expires the job is leased again
+  // under a token larger than any before.
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0 + kTtl, kTtl);
+  ASSERT_TRUE(jobs.ok());
+  ASSERT_EQ(jobs->size(), 1u);
+  EXPECT_GT((*jobs)[0].lease_token, last_token);
+  EXPECT_EQ((*jobs)[0].attempt, 2);
+}
+
+TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
+  TempDb db("layout");
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_NE(store, nullptr);
+    ASSERT_TRUE(store->CreateSweep(MakeSweep("layout", Keys(0, 1), 1), kT0).ok());
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok());
+    ASSERT_EQ(jobs->size(), 1u);
+    engine::PointResult result = FullResult(5);
+    result.dim_l.reset();
+    ASSERT_TRUE(
+        store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, {{Key(0), result}}, kT0 + 1)
+            .ok());
+  }
+  const engine::PointResult want = [] {
+    engine::PointResult r = FullResult(5);
+    r.dim_l.reset();
+    return r;
+  }();
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+  auto query = [&](const char* sql, auto&& check) {
+    sqlite3_stmt* stmt = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(raw, sql, -1, &stmt, nullptr), SQLITE_OK) << sqlite3_errmsg(raw);
+    ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW) << sql;
+    check(stmt);
+    sqlite3_finalize(stmt);
+  };
+  query("PRAGMA journal_mode", [](sqlite3_stmt* s) {
+    EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
+  });
+  query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 1); });
+  // Scalars are REAL values, -0.0 kept; an absent optional is NULL.
+  query("SELECT typeof(mu_min), mu_min, typeof(lambda2), typeof(dim_l), status FROM results",
+        [](sqlite3_stmt* s) {
+          EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "real");
+          EXPECT_TRUE(std::signbit(sqlite3_column_double(s, 1)));
+          EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 2)), "real");
+          EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 3)), "null");
+          EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 4)), "SINGULAR");
+        });
+  // Arrays are little-endian float64 / int64, byte for byte.
+  query("SELECT spectrum_ratio, box_counts, response_bins FROM result_joints WHERE joint = 0",
+        [&](sqlite3_stmt* s) {
+          auto le = [](const unsigned char* p) {
+            uint64_t v = 0;
+            for (int i = 0; i < 8; ++i) v |= uint64_t{p[i]} << (8 * i);
+            return v;
+          };
+          const auto* ratio = static_cast<const unsigned char*>(sqlite3_column_blob(s, 0));
+          const std::vector<double>& r = want.joints[0].spectrum->ratio;
+          ASSERT_EQ(sqlite3_column_bytes(s, 0), static_cast<int>(8 * r.size()));
+          for (size_t i = 0; i < r.size(); ++i) {
+            EXPECT_EQ(le(ratio + 8 * i), std::bit_cast<uint64_t>(r[i])) << i;
+          }
+          const auto* counts = static_cast<const unsigned char*>(sqlite3_column_blob(s, 1));
+          ASSERT_EQ(sqlite3_column_bytes(s, 1), 8 * 9);
+          EXPECT_EQ(le(counts), uint64_t{1} << 32);  // j = 2
+          const auto* bins = static_cast<const unsigned char*>(sqlite3_column_blob(s, 2));
+          ASSERT_EQ(sqlite3_column_bytes(s, 2), 8 * 7);
+          EXPECT_EQ(le(bins + 8 * 6), 7u);
+        });
+  query("SELECT has_phase_plane, phase_q IS NULL, fit_k IS NULL FROM result_joints WHERE joint = 2",
+        [](sqlite3_stmt* s) {
+          EXPECT_EQ(sqlite3_column_int64(s, 0), 0);
+          EXPECT_EQ(sqlite3_column_int64(s, 1), 1);
+          EXPECT_EQ(sqlite3_column_int64(s, 2), 1);
+        });
+  sqlite3_close(raw);
+}
+
+TEST(SqliteStoreFileTest, RefusesAnotherSchemaVersion) {
+  TempDb db("version");
+  { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 2 WHERE key = 'schema_version'");
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+}
+
+TEST(SqliteStoreFileTest, RefusesADatabaseOfSomethingElse) {
+  TempDb db("foreign");
+  ExecOnFile(db.path(), "CREATE TABLE notes (text TEXT)");
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+}
+
+TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
+  TempDb db("midway");
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<SweepInfo> info = store->CreateSweep(MakeSweep("midway", Keys(0, 3), 3), kT0);
+  ASSERT_TRUE(info.ok());
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+  ASSERT_TRUE(jobs.ok());
+  ASSERT_EQ(jobs->size(), 1u);
+  const LeasedJob job = (*jobs)[0];
+  // A fault injected from outside: the write of the third result fails after
+  // the first two went in.
+  ExecOnFile(db.path(),
+             "CREATE TRIGGER fault BEFORE INSERT ON results WHEN NEW.point_key = 'key-2'"
+             " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
+  absl::Status status = store->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1);
+  EXPECT_FALSE(status.ok());
+  absl::StatusOr<StoreStats> stats = store->Stats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->results, 0);
+  EXPECT_EQ(stats->jobs_leased, 1);
+  absl::StatusOr<SweepInfo> after = store->GetSweep(info->id);
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->points_done, 0);
+  EXPECT_EQ(after->updated_at, info->updated_at);
+
+  ExecOnFile(db.path(), "DROP TRIGGER fault");
+  EXPECT_TRUE(store->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+  stats = store->Stats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->results, 3);
+}
+
+}  // namespace
+}  // namespace clpsweep::server

@@ -1,0 +1,164 @@
+// The coordinator's durable state: sweeps, their points, jobs, leases and
+// results, behind an interface so tests can use an in-memory database and a
+// fake clock (every time is passed in as `now`, Unix seconds).
+//
+// Contract shared by every implementation:
+// - Each method is atomic: it takes effect whole or not at all, and a crash
+//   at any moment leaves the state of before or after the call.
+// - A point's result is stored once, under its key; a second result for the
+//   same key is ignored, so it lands exactly once whatever workers retry.
+// - A lease is identified by its fencing token, unique and increasing over
+//   the store's whole life; a call carrying a token that is not the job's
+//   current lease is refused with FAILED_PRECONDITION and changes nothing.
+// - Errors: NOT_FOUND for an unknown sweep, job or point; FAILED_PRECONDITION
+//   for a stale lease; UNAVAILABLE / DATA_LOSS / INTERNAL from the database.
+// Thread safety: implementations serialise calls internally; any thread may
+// call any method.
+#ifndef CLPSWEEP_SERVER_STORE_H_
+#define CLPSWEEP_SERVER_STORE_H_
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "engine/point.h"
+#include "engine/sweep.h"
+
+namespace clpsweep::server {
+
+enum class SweepState { kPending, kRunning, kDone, kCancelled, kFailed };
+absl::string_view SweepStateName(SweepState state);  // "PENDING", "RUNNING", ...
+
+struct SweepInfo {
+  int64_t id = 0;
+  std::string name;
+  SweepState state = SweepState::kPending;
+  int64_t points_total = 0;
+  int64_t points_done = 0;    // with a stored result (cached included)
+  int64_t points_failed = 0;  // FAILED among the done
+  int64_t points_cached = 0;  // already stored when the sweep was created
+  int64_t jobs_total = 0;
+  int64_t jobs_done = 0;  // finished, failed or cancelled
+  double created_at = 0;
+  double updated_at = 0;
+};
+
+// What a sweep is made of when it is created.
+struct NewSweep {
+  std::string name;
+  // The submitted spec, opaque to the store (the coordinator keeps the wire
+  // message clpsweep.v1.SweepSpec here, returned verbatim to workers).
+  std::string spec;
+  std::vector<engine::SweepPoint> points;  // validated, with keys
+  int points_per_job = 4;                  // >= 1
+};
+
+// A point as stored in a sweep: its place in the grid and its key.
+struct PointRef {
+  int64_t index = 0;
+  int robot = 0;     // index into the sweep's robots
+  int resolver = 0;  // index into the sweep's resolvers
+  int joints = 0;
+  engine::ResolverKind resolver_kind = engine::ResolverKind::kClp;
+  double r = 0, rho = 0, w0 = 0;
+  std::string key;
+};
+
+struct LeasedJob {
+  int64_t job_id = 0;
+  int64_t lease_token = 0;
+  int64_t sweep_id = 0;
+  std::string spec;  // NewSweep::spec of its sweep
+  std::vector<PointRef> points;
+  int attempt = 0;  // 1 for the first lease
+};
+
+struct JobLease {
+  int64_t job_id = 0;
+  int64_t lease_token = 0;
+};
+
+struct KeyedResult {
+  std::string key;
+  engine::PointResult result;
+};
+
+// A point of a sweep with its result, if it has one yet.
+struct StoredPoint {
+  PointRef ref;
+  std::optional<engine::PointResult> result;
+};
+
+struct StoreOptions {
+  int max_attempts = 3;  // leases of a job before its points are stored FAILED
+};
+
+// Counts for operators.
+struct StoreStats {
+  int64_t jobs_queued = 0, jobs_leased = 0, jobs_done = 0, jobs_failed = 0;
+  int64_t leases_expired = 0;  // over the store's life
+  int64_t results = 0;         // stored point results
+};
+
+class Store {
+ public:
+  virtual ~Store() = default;
+
+  // Creates the sweep with its points, splitting those without a stored
+  // result (FAILED results do not count as stored) into jobs of
+  // points_per_job, in index order. REQUIRES: !sweep.points.empty().
+  virtual absl::StatusOr<SweepInfo> CreateSweep(const NewSweep& sweep, double now) = 0;
+  virtual absl::StatusOr<SweepInfo> GetSweep(int64_t sweep_id) = 0;
+  virtual absl::StatusOr<std::string> GetSweepSpec(int64_t sweep_id) = 0;
+  // Newest first, at most `limit`.
+  virtual absl::StatusOr<std::vector<SweepInfo>> ListSweeps(int limit) = 0;
+  // Cancels every job of the sweep not yet done (leased ones too: their
+  // results will be refused). Cancelling a finished sweep changes nothing.
+  virtual absl::StatusOr<SweepInfo> CancelSweep(int64_t sweep_id, double now) = 0;
+
+  // First requeues every lease expired at `now` (an attempt used; at
+  // max_attempts its points are stored FAILED with the reason), then leases
+  // up to max_jobs queued jobs, oldest sweep first, each with a fresh fencing
+  // token valid until now + ttl. max_points > 0 stops adding jobs once the
+  // points leased reach it (at least one job is leased if any is queued).
+  virtual absl::StatusOr<std::vector<LeasedJob>> LeaseJobs(const std::string& worker_id,
+                                                           int max_jobs, int max_points, double now,
+                                                           double ttl) = 0;
+  // Extends each still-current lease to now + ttl; returns those that are
+  // not current any more (expired and re-leased, done, or cancelled).
+  virtual absl::StatusOr<std::vector<JobLease>> Heartbeat(const std::string& worker_id,
+                                                          const std::vector<JobLease>& leases,
+                                                          double now, double ttl) = 0;
+  // Stores the job's results and marks it done, if `token` is its current,
+  // unexpired lease; FAILED_PRECONDITION otherwise. Results for keys outside
+  // the job are refused with INVALID_ARGUMENT, and a job's every point must
+  // have a result.
+  virtual absl::Status CompleteJob(int64_t job_id, int64_t lease_token,
+                                   const std::vector<KeyedResult>& results, double now) = 0;
+  // Gives the job back. release: unrun (the worker is shutting down), no
+  // attempt used; otherwise an attempt is used and at max_attempts its
+  // points are stored FAILED with `error`.
+  virtual absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& error,
+                               bool release, double now) = 0;
+
+  // Every point of the sweep in index order; with_arrays false leaves the
+  // spectra, phase planes and response bands out (cheap surfaces).
+  virtual absl::StatusOr<std::vector<StoredPoint>> GetSweepPoints(int64_t sweep_id,
+                                                                  bool with_arrays) = 0;
+  virtual absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) = 0;
+  virtual absl::StatusOr<StoreStats> Stats() = 0;
+};
+
+// Opens (creating if needed) the SQLite database at `path` (":memory:" for
+// tests) in WAL mode, creating or checking the schema. FAILED_PRECONDITION
+// for a database of another schema version.
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
+                                                       const StoreOptions& options);
+
+}  // namespace clpsweep::server
+
+#endif  // CLPSWEEP_SERVER_STORE_H_
