@@ -1,0 +1,172 @@
+#include "server/coordinator.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "engine/version.h"
+#include "proto/convert.h"
+
+namespace clpsweep::server {
+
+Coordinator::Coordinator(Store* store, Clock* clock, CoordinatorOptions options)
+    : store_(store), clock_(clock), options_(std::move(options)) {}
+
+absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
+  if (!sweep.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("invalid sweep: ", sweep.status().message()));
+  }
+  absl::StatusOr<std::vector<engine::SweepPoint>> points =
+      engine::ExpandSweep(*sweep, options_.limits);
+  if (!points.ok()) return points.status();
+  NewSweep created;
+  created.name = spec.name();
+  created.points = *std::move(points);
+  created.points_per_job =
+      sweep->points_per_job > 0 ? sweep->points_per_job : options_.default_points_per_job;
+  if (!spec.SerializeToString(&created.spec)) {
+    return absl::InternalError("cannot encode the sweep spec");
+  }
+  absl::StatusOr<SweepInfo> info = store_->CreateSweep(created, clock_->Now());
+  if (info.ok()) NotifyAll();
+  return info;
+}
+
+absl::StatusOr<SweepInfo> Coordinator::Get(int64_t sweep_id) { return store_->GetSweep(sweep_id); }
+
+absl::StatusOr<v1::SweepSpec> Coordinator::GetSpec(int64_t sweep_id) {
+  absl::StatusOr<std::string> bytes = store_->GetSweepSpec(sweep_id);
+  if (!bytes.ok()) return bytes.status();
+  v1::SweepSpec spec;
+  if (!spec.ParseFromString(*bytes)) {
+    return absl::DataLossError(absl::StrCat("sweep ", sweep_id, ": its stored spec is corrupt"));
+  }
+  return spec;
+}
+
+absl::StatusOr<std::vector<SweepInfo>> Coordinator::List(int limit) {
+  return store_->ListSweeps(limit > 0 ? limit : 100);
+}
+
+absl::StatusOr<SweepInfo> Coordinator::Cancel(int64_t sweep_id) {
+  absl::StatusOr<SweepInfo> info = store_->CancelSweep(sweep_id, clock_->Now());
+  if (info.ok()) NotifyAll();
+  return info;
+}
+
+absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequest& request) {
+  if (request.engine_version() != engine::EngineVersion()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("engine version mismatch: the worker runs '", request.engine_version(),
+                     "', the coordinator '", engine::EngineVersion(), "'"));
+  }
+  if (request.worker_id().empty()) return absl::InvalidArgumentError("worker_id is empty");
+  const int max_jobs = std::max(
+      1, std::min(request.max_jobs() > 0 ? request.max_jobs() : 1, options_.max_jobs_per_lease));
+  absl::StatusOr<std::vector<LeasedJob>> jobs =
+      store_->LeaseJobs(request.worker_id(), max_jobs, std::max(0, request.max_points()),
+                        clock_->Now(), options_.lease_ttl_s);
+  if (!jobs.ok()) return jobs.status();
+  v1::LeaseJobsResponse response;
+  response.set_lease_ttl_s(options_.lease_ttl_s);
+  for (const LeasedJob& leased : *jobs) {
+    v1::Job* job = response.add_jobs();
+    job->set_job_id(leased.job_id);
+    job->set_lease_token(leased.lease_token);
+    job->set_sweep_id(leased.sweep_id);
+    if (!job->mutable_spec()->ParseFromString(leased.spec)) {
+      return absl::DataLossError(absl::StrCat("sweep ", leased.sweep_id, ": stored spec corrupt"));
+    }
+    for (const PointRef& ref : leased.points) {
+      v1::PointJob* point = job->add_points();
+      point->set_key(ref.key);
+      v1::PointCoordinates* at = point->mutable_coordinates();
+      at->set_index(ref.index);
+      at->set_robot(ref.joints);
+      at->set_resolver(wire::ResolverToProto(ref.resolver_kind));
+      at->set_r(ref.r);
+      at->set_rho(ref.rho);
+      at->set_w0(ref.w0);
+      at->set_robot_index(ref.robot);
+      at->set_resolver_index(ref.resolver);
+    }
+  }
+  // Leasing may have requeued or failed expired jobs.
+  NotifyAll();
+  return response;
+}
+
+absl::StatusOr<v1::HeartbeatResponse> Coordinator::Heartbeat(const v1::HeartbeatRequest& request) {
+  std::vector<JobLease> leases;
+  for (const v1::JobLease& lease : request.leases()) {
+    leases.push_back({lease.job_id(), lease.lease_token()});
+  }
+  absl::StatusOr<std::vector<JobLease>> revoked =
+      store_->Heartbeat(request.worker_id(), leases, clock_->Now(), options_.lease_ttl_s);
+  if (!revoked.ok()) return revoked.status();
+  v1::HeartbeatResponse response;
+  for (const JobLease& lease : *revoked) {
+    v1::JobLease* out = response.add_revoked();
+    out->set_job_id(lease.job_id);
+    out->set_lease_token(lease.lease_token);
+  }
+  return response;
+}
+
+absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
+  if (request.engine_version() != engine::EngineVersion()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("engine version mismatch: results from '", request.engine_version(),
+                     "', the coordinator runs '", engine::EngineVersion(), "'"));
+  }
+  std::vector<KeyedResult> results;
+  results.reserve(request.results_size());
+  for (const v1::PointResult& result : request.results()) {
+    absl::StatusOr<engine::PointResult> domain = wire::PointResultFromProto(result);
+    if (!domain.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("point ", result.key(), ": ", domain.status().message()));
+    }
+    results.push_back({result.key(), *std::move(domain)});
+  }
+  absl::Status status =
+      store_->CompleteJob(request.job_id(), request.lease_token(), results, clock_->Now());
+  if (status.ok()) NotifyAll();
+  return status;
+}
+
+absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
+  absl::Status status = store_->FailJob(request.job_id(), request.lease_token(), request.error(),
+                                        request.release(), clock_->Now());
+  if (status.ok()) NotifyAll();
+  return status;
+}
+
+absl::StatusOr<std::vector<StoredPoint>> Coordinator::Points(int64_t sweep_id, bool with_arrays) {
+  return store_->GetSweepPoints(sweep_id, with_arrays);
+}
+
+absl::StatusOr<StoredPoint> Coordinator::Point(int64_t sweep_id, int64_t index) {
+  return store_->GetPoint(sweep_id, index);
+}
+
+absl::StatusOr<StoreStats> Coordinator::Stats() { return store_->Stats(); }
+
+int64_t Coordinator::Subscribe(std::function<void()> listener) {
+  std::lock_guard<std::mutex> lock(listeners_mutex_);
+  const int64_t handle = next_listener_++;
+  listeners_.emplace(handle, std::move(listener));
+  return handle;
+}
+
+void Coordinator::Unsubscribe(int64_t handle) {
+  std::lock_guard<std::mutex> lock(listeners_mutex_);
+  listeners_.erase(handle);
+}
+
+void Coordinator::NotifyAll() {
+  std::lock_guard<std::mutex> lock(listeners_mutex_);
+  for (auto& [handle, listener] : listeners_) listener();
+}
+
+}  // namespace clpsweep::server

@@ -1,0 +1,124 @@
+// clpsweep-server: the coordinator. It keeps every sweep, job, lease and
+// result in one SQLite file and serves clients and workers over gRPC.
+#include <csignal>
+#include <iostream>
+
+#include "CLI/CLI.hpp"
+#include "common/log.h"
+#include "common/secrets.h"
+#include "server/coordinator.h"
+#include "server/service.h"
+#include "server/store.h"
+
+namespace {
+
+struct Flags {
+  std::string listen = "127.0.0.1:7461";
+  std::string db = "clpsweep.db";
+  std::string client_token_file, worker_token_file;
+  std::string tls_cert, tls_key;
+  double lease_ttl = 30;
+  int max_attempts = 3;
+  int64_t max_points = 100000;
+  int points_per_job = 2;
+  double shutdown_grace = 10;
+  bool quiet = false;
+};
+
+int Fail(const absl::Status& status) {
+  std::cerr << "clpsweep-server: error: " << status.message() << "\n";
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Flags f;
+  CLI::App app{"clpsweep-server: the sweep coordinator (gRPC, SQLite)"};
+  app.add_option("--listen", f.listen, "Address to listen on, host:port")->capture_default_str();
+  app.add_option("--db", f.db, "SQLite database file (created if missing)")->capture_default_str();
+  app.add_option("--client-token-file", f.client_token_file,
+                 "File holding the client bearer token (else $CLPSWEEP_CLIENT_TOKEN)");
+  app.add_option("--worker-token-file", f.worker_token_file,
+                 "File holding the worker bearer token (else $CLPSWEEP_WORKER_TOKEN)");
+  app.add_option("--tls-cert", f.tls_cert, "PEM server certificate (with --tls-key: TLS)");
+  app.add_option("--tls-key", f.tls_key, "PEM private key of the certificate");
+  app.add_option("--lease-ttl", f.lease_ttl, "Seconds a lease lives without a heartbeat")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-attempts", f.max_attempts, "Leases of a job before its points FAIL")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
+  app.add_option("--max-points", f.max_points, "Largest sweep accepted, in points")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{1}, int64_t{100000000}));
+  app.add_option("--points-per-job", f.points_per_job, "Points per job when a sweep does not say")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--shutdown-grace", f.shutdown_grace,
+                 "Seconds running calls get to finish on SIGTERM")
+      ->capture_default_str();
+  app.add_flag("--quiet", f.quiet, "Log warnings and errors only");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) return app.exit(e);
+    std::cerr << "clpsweep-server: error: " << e.what() << " (see --help)\n";
+    return 2;
+  }
+  clpsweep::SetLogOptions("clpsweep-server", !f.quiet);
+
+  // Signals are taken by a waiting thread, not a handler, so shutdown runs
+  // as ordinary code.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  clpsweep::server::ServerOptions options;
+  options.listen = f.listen;
+  absl::StatusOr<std::string> client_token =
+      clpsweep::ReadToken(f.client_token_file, "CLPSWEEP_CLIENT_TOKEN");
+  if (!client_token.ok()) return Fail(client_token.status());
+  absl::StatusOr<std::string> worker_token =
+      clpsweep::ReadToken(f.worker_token_file, "CLPSWEEP_WORKER_TOKEN");
+  if (!worker_token.ok()) return Fail(worker_token.status());
+  options.client_token = *client_token;
+  options.worker_token = *worker_token;
+  if (!f.tls_cert.empty() || !f.tls_key.empty()) {
+    absl::StatusOr<std::string> cert = clpsweep::ReadSecretFile(f.tls_cert);
+    if (!cert.ok()) return Fail(cert.status());
+    absl::StatusOr<std::string> key = clpsweep::ReadSecretFile(f.tls_key);
+    if (!key.ok()) return Fail(key.status());
+    options.tls_cert_pem = *cert;
+    options.tls_key_pem = *key;
+  }
+
+  clpsweep::server::StoreOptions store_options;
+  store_options.max_attempts = f.max_attempts;
+  absl::StatusOr<std::unique_ptr<clpsweep::server::Store>> store =
+      clpsweep::server::OpenSqliteStore(f.db, store_options);
+  if (!store.ok()) return Fail(store.status());
+  clpsweep::server::SystemClock clock;
+  clpsweep::server::CoordinatorOptions coordinator_options;
+  coordinator_options.lease_ttl_s = f.lease_ttl;
+  coordinator_options.default_points_per_job = f.points_per_job;
+  coordinator_options.limits.max_points = f.max_points;
+  clpsweep::server::Coordinator coordinator(store->get(), &clock, coordinator_options);
+  absl::StatusOr<std::unique_ptr<clpsweep::server::RunningServer>> server =
+      clpsweep::server::StartServer(&coordinator, options);
+  if (!server.ok()) return Fail(server.status());
+  clpsweep::LogInfo("listening on port ", (*server)->port(), " (", f.listen, "), database ", f.db,
+                    options.tls_cert_pem.empty() ? ", plaintext" : ", TLS");
+  // Tests and scripts read the bound port (useful with port 0) from here.
+  std::cout << "listening " << (*server)->port() << std::endl;
+
+  int signal = 0;
+  sigwait(&signals, &signal);
+  clpsweep::LogInfo("signal ", signal, ": shutting down, grace ", f.shutdown_grace, " s");
+  (*server)->Shutdown(f.shutdown_grace);
+  (*server)->Wait();
+  clpsweep::LogInfo("stopped");
+  return 0;
+}

@@ -1,0 +1,490 @@
+#include "server/service.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <chrono>
+#include <mutex>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
+#include "clpsweep/v1/clpsweep.grpc.pb.h"
+#include "common/log.h"
+#include "common/secrets.h"
+#include "engine/version.h"
+#include "proto/convert.h"
+#include "server/surface.h"
+
+namespace clpsweep::server {
+namespace {
+
+using grpc::CallbackServerContext;
+using grpc::ServerUnaryReactor;
+
+enum class Role { kClient, kWorker };
+
+// UNAUTHENTICATED without a valid token of either role, PERMISSION_DENIED
+// with the other role's token.
+absl::Status Authorize(const CallbackServerContext* context, const ServerOptions& options,
+                       Role role) {
+  const auto& metadata = context->client_metadata();
+  auto it = metadata.find("authorization");
+  if (it == metadata.end()) {
+    return absl::UnauthenticatedError("missing bearer token (authorization metadata)");
+  }
+  absl::string_view value(it->second.data(), it->second.size());
+  if (!absl::ConsumePrefix(&value, "Bearer ")) {
+    return absl::UnauthenticatedError("the authorization metadata must be 'Bearer TOKEN'");
+  }
+  const std::string token(value);
+  const std::string& mine = role == Role::kClient ? options.client_token : options.worker_token;
+  const std::string& other = role == Role::kClient ? options.worker_token : options.client_token;
+  if (TokensEqual(token, mine)) return absl::OkStatus();
+  if (TokensEqual(token, other)) {
+    return absl::PermissionDeniedError(role == Role::kClient
+                                           ? "a worker token cannot call the sweep service"
+                                           : "a client token cannot call the worker service");
+  }
+  return absl::UnauthenticatedError("invalid bearer token");
+}
+
+ServerUnaryReactor* Done(CallbackServerContext* context, const absl::Status& status) {
+  ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(wire::ToGrpcStatus(status));
+  return reactor;
+}
+
+v1::SweepState StateToProto(SweepState state) {
+  switch (state) {
+    case SweepState::kPending:
+      return v1::SWEEP_STATE_PENDING;
+    case SweepState::kRunning:
+      return v1::SWEEP_STATE_RUNNING;
+    case SweepState::kDone:
+      return v1::SWEEP_STATE_DONE;
+    case SweepState::kCancelled:
+      return v1::SWEEP_STATE_CANCELLED;
+    case SweepState::kFailed:
+      return v1::SWEEP_STATE_FAILED;
+  }
+  return v1::SWEEP_STATE_UNSPECIFIED;
+}
+
+void InfoToProto(const SweepInfo& info, v1::SweepStatus* out) {
+  out->set_sweep_id(info.id);
+  out->set_name(info.name);
+  out->set_state(StateToProto(info.state));
+  out->set_points_total(info.points_total);
+  out->set_points_done(info.points_done);
+  out->set_points_failed(info.points_failed);
+  out->set_points_cached(info.points_cached);
+  out->set_jobs_total(info.jobs_total);
+  out->set_jobs_done(info.jobs_done);
+  out->set_created_at(info.created_at);
+  out->set_updated_at(info.updated_at);
+}
+
+bool IsFinal(SweepState state) {
+  return state == SweepState::kDone || state == SweepState::kCancelled ||
+         state == SweepState::kFailed;
+}
+
+void PointToProto(const StoredPoint& point, v1::PointCoordinates* at, v1::PointResult* result) {
+  at->set_index(point.ref.index);
+  at->set_robot(point.ref.joints);
+  at->set_resolver(wire::ResolverToProto(point.ref.resolver_kind));
+  at->set_r(point.ref.r);
+  at->set_rho(point.ref.rho);
+  at->set_w0(point.ref.w0);
+  at->set_robot_index(point.ref.robot);
+  at->set_resolver_index(point.ref.resolver);
+  result->set_key(point.ref.key);
+  if (point.result) {
+    wire::PointResultToProto(*point.result, result);
+    result->set_engine_version(std::string(engine::EngineVersion()));
+  } else {
+    result->set_status(v1::POINT_STATUS_PENDING);
+  }
+}
+
+// WatchSweep: one message at once, then one per change of the counts (at
+// most ten a second), until the sweep ends or the client goes away. Woken
+// by the coordinator's change notifications, so it holds no thread.
+class WatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
+ public:
+  WatchReactor(Coordinator* coordinator, int64_t sweep_id)
+      : coordinator_(coordinator), sweep_id_(sweep_id) {
+    // Subscribed before the first write and unsubscribed in OnDone, so no
+    // notification can reach a deleted reactor. The coordinator calls
+    // listeners under its own lock: never subscribe while holding mutex_.
+    handle_ = coordinator_->Subscribe([this] {
+      std::lock_guard<std::mutex> lock(mutex_);
+      WriteLocked(/*force=*/false);
+    });
+    std::lock_guard<std::mutex> lock(mutex_);
+    WriteLocked(/*force=*/true);
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    writing_ = false;
+    if (!ok) {
+      FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "the watcher went away"));
+    } else if (final_sent_) {
+      FinishLocked(grpc::Status::OK);
+    } else if (pending_) {
+      pending_ = false;
+      WriteLocked(/*force=*/true);
+    }
+  }
+
+  void OnCancel() override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    FinishLocked(grpc::Status::CANCELLED);
+  }
+
+  void OnDone() override {
+    if (handle_ != 0) coordinator_->Unsubscribe(handle_);
+    delete this;
+  }
+
+ private:
+  void WriteLocked(bool force) {
+    if (finished_) return;
+    if (writing_) {
+      pending_ = true;
+      return;
+    }
+    absl::StatusOr<SweepInfo> info = coordinator_->Get(sweep_id_);
+    if (!info.ok()) {
+      FinishLocked(wire::ToGrpcStatus(info.status()));
+      return;
+    }
+    const bool final = IsFinal(info->state);
+    const auto now = std::chrono::steady_clock::now();
+    if (!force && !final) {
+      if (info->points_done == last_done_ && info->state == last_state_) return;
+      if (now - last_write_ < std::chrono::milliseconds(100)) {
+        pending_ = true;
+        return;
+      }
+    }
+    last_done_ = info->points_done;
+    last_state_ = info->state;
+    last_write_ = now;
+    final_sent_ = final;
+    InfoToProto(*info, response_.mutable_status());
+    writing_ = true;
+    StartWrite(&response_);
+  }
+
+  void FinishLocked(const grpc::Status& status) {
+    if (finished_) return;
+    finished_ = true;
+    Finish(status);
+  }
+
+  Coordinator* const coordinator_;
+  const int64_t sweep_id_;
+  std::mutex mutex_;
+  int64_t handle_ = 0;
+  bool writing_ = false, pending_ = false, final_sent_ = false, finished_ = false;
+  int64_t last_done_ = -1;
+  SweepState last_state_ = SweepState::kPending;
+  std::chrono::steady_clock::time_point last_write_{};
+  v1::WatchSweepResponse response_;
+};
+
+// ExportSweep: every point in index order, one message each.
+class ExportReactor : public grpc::ServerWriteReactor<v1::ExportSweepResponse> {
+ public:
+  explicit ExportReactor(std::vector<StoredPoint> points) : points_(std::move(points)) { Next(); }
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the reader went away"));
+      return;
+    }
+    Next();
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  void Next() {
+    if (next_ == points_.size()) {
+      Finish(grpc::Status::OK);
+      return;
+    }
+    response_.Clear();
+    PointToProto(points_[next_], response_.mutable_coordinates(), response_.mutable_result());
+    points_[next_].result.reset();  // free as we go
+    ++next_;
+    StartWrite(&response_);
+  }
+
+  std::vector<StoredPoint> points_;
+  size_t next_ = 0;
+  v1::ExportSweepResponse response_;
+};
+
+template <typename Response>
+class ErrorWriter : public grpc::ServerWriteReactor<Response> {
+ public:
+  explicit ErrorWriter(const absl::Status& status) { this->Finish(wire::ToGrpcStatus(status)); }
+  void OnDone() override { delete this; }
+};
+
+class SweepServiceImpl final : public v1::SweepService::CallbackService {
+ public:
+  SweepServiceImpl(Coordinator* coordinator, const ServerOptions& options)
+      : coordinator_(coordinator), options_(options) {}
+
+  ServerUnaryReactor* SubmitSweep(CallbackServerContext* context,
+                                  const v1::SubmitSweepRequest* request,
+                                  v1::SubmitSweepResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<SweepInfo> info = coordinator_->Submit(request->spec());
+    if (!info.ok()) return Done(context, info.status());
+    LogInfo("sweep ", info->id, " '", info->name, "' accepted: ", info->points_total, " points, ",
+            info->points_cached, " cached");
+    response->set_sweep_id(info->id);
+    InfoToProto(*info, response->mutable_status());
+    return Done(context, absl::OkStatus());
+  }
+
+  ServerUnaryReactor* GetSweep(CallbackServerContext* context, const v1::GetSweepRequest* request,
+                               v1::GetSweepResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<SweepInfo> info = coordinator_->Get(request->sweep_id());
+    if (!info.ok()) return Done(context, info.status());
+    absl::StatusOr<v1::SweepSpec> spec = coordinator_->GetSpec(request->sweep_id());
+    if (!spec.ok()) return Done(context, spec.status());
+    InfoToProto(*info, response->mutable_status());
+    *response->mutable_spec() = *std::move(spec);
+    return Done(context, absl::OkStatus());
+  }
+
+  ServerUnaryReactor* ListSweeps(CallbackServerContext* context,
+                                 const v1::ListSweepsRequest* request,
+                                 v1::ListSweepsResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<std::vector<SweepInfo>> sweeps = coordinator_->List(request->limit());
+    if (!sweeps.ok()) return Done(context, sweeps.status());
+    for (const SweepInfo& info : *sweeps) InfoToProto(info, response->add_sweeps());
+    return Done(context, absl::OkStatus());
+  }
+
+  ServerUnaryReactor* CancelSweep(CallbackServerContext* context,
+                                  const v1::CancelSweepRequest* request,
+                                  v1::CancelSweepResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<SweepInfo> info = coordinator_->Cancel(request->sweep_id());
+    if (!info.ok()) return Done(context, info.status());
+    LogInfo("sweep ", info->id, " cancelled");
+    InfoToProto(*info, response->mutable_status());
+    return Done(context, absl::OkStatus());
+  }
+
+  grpc::ServerWriteReactor<v1::WatchSweepResponse>* WatchSweep(
+      CallbackServerContext* context, const v1::WatchSweepRequest* request) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return new ErrorWriter<v1::WatchSweepResponse>(s);
+    }
+    return new WatchReactor(coordinator_, request->sweep_id());
+  }
+
+  ServerUnaryReactor* GetSurface(CallbackServerContext* context,
+                                 const v1::GetSurfaceRequest* request,
+                                 v1::GetSurfaceResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    const bool arrays = request->metric() == "spectrum";
+    absl::StatusOr<std::vector<StoredPoint>> points =
+        coordinator_->Points(request->sweep_id(), arrays);
+    if (!points.ok()) return Done(context, points.status());
+    absl::StatusOr<v1::Surface> surface = BuildSurface(*points, *request);
+    if (!surface.ok()) return Done(context, surface.status());
+    *response->mutable_surface() = *std::move(surface);
+    return Done(context, absl::OkStatus());
+  }
+
+  ServerUnaryReactor* GetFitTable(CallbackServerContext* context,
+                                  const v1::GetFitTableRequest* request,
+                                  v1::GetFitTableResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<std::vector<StoredPoint>> points =
+        coordinator_->Points(request->sweep_id(), /*with_arrays=*/true);
+    if (!points.ok()) return Done(context, points.status());
+    absl::StatusOr<std::vector<v1::FitRow>> rows = BuildFitTable(*points);
+    if (!rows.ok()) return Done(context, rows.status());
+    for (v1::FitRow& row : *rows) *response->add_rows() = std::move(row);
+    return Done(context, absl::OkStatus());
+  }
+
+  ServerUnaryReactor* GetPoint(CallbackServerContext* context, const v1::GetPointRequest* request,
+                               v1::GetPointResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<StoredPoint> point = coordinator_->Point(request->sweep_id(), request->index());
+    if (!point.ok()) return Done(context, point.status());
+    PointToProto(*point, response->mutable_coordinates(), response->mutable_result());
+    return Done(context, absl::OkStatus());
+  }
+
+  grpc::ServerWriteReactor<v1::ExportSweepResponse>* ExportSweep(
+      CallbackServerContext* context, const v1::ExportSweepRequest* request) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return new ErrorWriter<v1::ExportSweepResponse>(s);
+    }
+    absl::StatusOr<std::vector<StoredPoint>> points =
+        coordinator_->Points(request->sweep_id(), /*with_arrays=*/true);
+    if (!points.ok()) return new ErrorWriter<v1::ExportSweepResponse>(points.status());
+    return new ExportReactor(*std::move(points));
+  }
+
+ private:
+  Coordinator* const coordinator_;
+  const ServerOptions& options_;
+};
+
+class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
+ public:
+  WorkerServiceImpl(Coordinator* coordinator, const ServerOptions& options)
+      : coordinator_(coordinator), options_(options) {}
+
+  ServerUnaryReactor* LeaseJobs(CallbackServerContext* context, const v1::LeaseJobsRequest* request,
+                                v1::LeaseJobsResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kWorker); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(*request);
+    if (!leased.ok()) return Done(context, leased.status());
+    *response = *std::move(leased);
+    return Done(context, absl::OkStatus());
+  }
+
+  ServerUnaryReactor* Heartbeat(CallbackServerContext* context, const v1::HeartbeatRequest* request,
+                                v1::HeartbeatResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kWorker); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<v1::HeartbeatResponse> beat = coordinator_->Heartbeat(*request);
+    if (!beat.ok()) return Done(context, beat.status());
+    *response = *std::move(beat);
+    return Done(context, absl::OkStatus());
+  }
+
+  ServerUnaryReactor* CompleteJob(CallbackServerContext* context,
+                                  const v1::CompleteJobRequest* request,
+                                  v1::CompleteJobResponse*) override {
+    if (absl::Status s = Authorize(context, options_, Role::kWorker); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::Status status = coordinator_->Complete(*request);
+    if (!status.ok()) {
+      LogWarning("job ", request->job_id(), " from ", request->worker_id(),
+                 ": result refused: ", status.message());
+    }
+    return Done(context, status);
+  }
+
+  ServerUnaryReactor* FailJob(CallbackServerContext* context, const v1::FailJobRequest* request,
+                              v1::FailJobResponse*) override {
+    if (absl::Status s = Authorize(context, options_, Role::kWorker); !s.ok()) {
+      return Done(context, s);
+    }
+    if (!request->release()) {
+      LogWarning("job ", request->job_id(), " failed on ", request->worker_id(), ": ",
+                 request->error());
+    }
+    return Done(context, coordinator_->Fail(*request));
+  }
+
+ private:
+  Coordinator* const coordinator_;
+  const ServerOptions& options_;
+};
+
+class GrpcRunningServer : public RunningServer {
+ public:
+  GrpcRunningServer(Coordinator* coordinator, const ServerOptions& options)
+      : options_(options), sweeps_(coordinator, options_), workers_(coordinator, options_) {}
+
+  absl::Status Start() {
+    grpc::EnableDefaultHealthCheckService(true);
+    grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+    grpc::ServerBuilder builder;
+    std::shared_ptr<grpc::ServerCredentials> credentials;
+    if (!options_.tls_cert_pem.empty()) {
+      grpc::SslServerCredentialsOptions ssl;
+      ssl.pem_key_cert_pairs.push_back({options_.tls_key_pem, options_.tls_cert_pem});
+      credentials = grpc::SslServerCredentials(ssl);
+    } else {
+      credentials = grpc::InsecureServerCredentials();
+    }
+    builder.AddListeningPort(options_.listen, credentials, &port_);
+    builder.SetMaxReceiveMessageSize(options_.max_message_bytes);
+    builder.SetMaxSendMessageSize(options_.max_message_bytes);
+    builder.RegisterService(&sweeps_);
+    builder.RegisterService(&workers_);
+    server_ = builder.BuildAndStart();
+    if (!server_ || port_ == 0) {
+      return absl::UnavailableError(absl::StrCat("cannot listen on ", options_.listen));
+    }
+    return absl::OkStatus();
+  }
+
+  ~GrpcRunningServer() override { Shutdown(1.0); }
+
+  int port() const override { return port_; }
+
+  void Shutdown(double grace_s) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (shut_down_ || !server_) return;
+    shut_down_ = true;
+    server_->Shutdown(std::chrono::system_clock::now() +
+                      std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000)));
+  }
+
+  void Wait() override { server_->Wait(); }
+
+ private:
+  const ServerOptions options_;
+  SweepServiceImpl sweeps_;
+  WorkerServiceImpl workers_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+  std::mutex mutex_;
+  bool shut_down_ = false;
+};
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<RunningServer>> StartServer(Coordinator* coordinator,
+                                                           const ServerOptions& options) {
+  if (options.client_token.empty() || options.worker_token.empty()) {
+    return absl::InvalidArgumentError("both a client token and a worker token are required");
+  }
+  if (options.client_token == options.worker_token) {
+    return absl::InvalidArgumentError("the client and worker tokens must differ");
+  }
+  if (options.tls_cert_pem.empty() != options.tls_key_pem.empty()) {
+    return absl::InvalidArgumentError("TLS needs both a certificate and its key");
+  }
+  auto server = std::make_unique<GrpcRunningServer>(coordinator, options);
+  if (absl::Status s = server->Start(); !s.ok()) return s;
+  return server;
+}
+
+}  // namespace clpsweep::server

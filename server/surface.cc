@@ -1,0 +1,682 @@
+#include "server/surface.h"
+
+#include <algorithm>
+#include <array>
+#include <charconv>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <map>
+#include <optional>
+#include <set>
+#include <string>
+#include <tuple>
+#include <utility>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/string_view.h"
+#include "engine/fit.h"
+#include "engine/point.h"
+#include "engine/simulate.h"
+
+namespace clpsweep::server {
+namespace {
+
+namespace v1 = ::clpsweep::v1;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The tolerance of filters and of comparing spectrum grids: numbers that
+// came through a decimal form or a range's start + i * step.
+constexpr double kRelativeTolerance = 1e-9;
+
+bool NearlyEqual(double a, double b) {
+  return a == b || std::fabs(a - b) <= kRelativeTolerance * std::max(std::fabs(a), std::fabs(b));
+}
+
+// The shortest decimal form that reads back as the same double.
+std::string FormatNumber(double v) {
+  char buffer[64];
+  const auto result = std::to_chars(buffer, buffer + sizeof(buffer), v);
+  return std::string(buffer, result.ptr);
+}
+
+// ---------------------------------------------------------------- axes
+
+enum Axis { kRobot = 0, kResolver, kR, kRho, kW0, kGridAxes };
+constexpr std::array<absl::string_view, kGridAxes> kAxisNames = {"robot", "resolver", "r", "rho",
+                                                                 "w0"};
+constexpr absl::string_view kFrequencyAxis = "w_over_w0";
+
+std::optional<Axis> FindAxis(absl::string_view name) {
+  for (int a = 0; a < kGridAxes; ++a) {
+    if (kAxisNames[a] == name) return static_cast<Axis>(a);
+  }
+  return std::nullopt;
+}
+
+std::string KnownAxes(bool with_frequency) {
+  std::string known = absl::StrJoin(kAxisNames, ", ");
+  if (with_frequency) absl::StrAppend(&known, ", ", kFrequencyAxis, " (spectrum only)");
+  return known;
+}
+
+// Which grid entry the point is on.
+double AxisIdentity(const PointRef& ref, Axis axis) {
+  switch (axis) {
+    case kRobot:
+      return ref.robot;
+    case kResolver:
+      return ref.resolver;
+    case kR:
+      return ref.r;
+    case kRho:
+      return ref.rho;
+    case kW0:
+    case kGridAxes:
+      break;
+  }
+  return ref.w0;
+}
+
+// What the surface's x or y carries.
+double AxisValue(const PointRef& ref, Axis axis) {
+  return axis == kRobot ? ref.joints : AxisIdentity(ref, axis);
+}
+
+// Labels of the axis entries, which need to know every robot and resolver
+// of the points to tell when a joints count or a kind is ambiguous.
+class AxisLabeler {
+ public:
+  explicit AxisLabeler(const std::vector<StoredPoint>& points) {
+    for (const StoredPoint& p : points) {
+      robots_by_joints_[p.ref.joints].insert(p.ref.robot);
+      resolvers_by_kind_[static_cast<int>(p.ref.resolver_kind)].insert(p.ref.resolver);
+    }
+  }
+
+  std::string Label(const PointRef& ref, Axis axis) const {
+    switch (axis) {
+      case kRobot: {
+        std::string label = absl::StrCat(ref.joints);
+        if (robots_by_joints_.at(ref.joints).size() > 1) absl::StrAppend(&label, "#", ref.robot);
+        return label;
+      }
+      case kResolver: {
+        std::string label(engine::ResolverName(ref.resolver_kind));
+        if (resolvers_by_kind_.at(static_cast<int>(ref.resolver_kind)).size() > 1) {
+          absl::StrAppend(&label, "#", ref.resolver);
+        }
+        return label;
+      }
+      default:
+        return FormatNumber(AxisIdentity(ref, axis));
+    }
+  }
+
+ private:
+  std::map<int, std::set<int>> robots_by_joints_;
+  std::map<int, std::set<int>> resolvers_by_kind_;
+};
+
+// The coordinates of a point, for messages.
+std::string Describe(const PointRef& ref, const AxisLabeler& labeler) {
+  std::string out = absl::StrCat("point #", ref.index, " (");
+  for (int a = 0; a < kGridAxes; ++a) {
+    absl::StrAppend(&out, a == 0 ? "" : ", ", kAxisNames[a], "=",
+                    labeler.Label(ref, static_cast<Axis>(a)));
+  }
+  absl::StrAppend(&out, ")");
+  return out;
+}
+
+// ---------------------------------------------------------------- filters
+
+struct Filter {
+  Axis axis = kR;
+  std::optional<int> index;                  // robot, resolver: "#k"
+  std::optional<engine::ResolverKind> kind;  // resolver: a name
+  double value = 0;                          // robot (joints), r, rho, w0
+  std::string text;                          // as given
+};
+
+absl::StatusOr<Filter> ParseFilter(absl::string_view axis_name, absl::string_view text) {
+  const std::optional<Axis> axis = FindAxis(axis_name);
+  if (!axis) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("unknown filter axis \"", axis_name, "\"; the axes are ", KnownAxes(false)));
+  }
+  Filter filter;
+  filter.axis = *axis;
+  filter.text = std::string(text);
+  if ((*axis == kRobot || *axis == kResolver) && absl::StartsWith(text, "#")) {
+    int index = -1;
+    if (!absl::SimpleAtoi(text.substr(1), &index) || index < 0) {
+      return absl::InvalidArgumentError(absl::StrCat("filter ", axis_name, "=", text,
+                                                     ": \"#\" must be followed by an index >= 0"));
+    }
+    filter.index = index;
+    return filter;
+  }
+  if (*axis == kResolver) {
+    absl::StatusOr<engine::ResolverKind> kind = engine::ParseResolver(text);
+    if (!kind.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "filter resolver=", text, ": not a resolver name (clp, olp, dls, gp) or #index"));
+    }
+    filter.kind = *kind;
+    return filter;
+  }
+  if (!absl::SimpleAtod(text, &filter.value) || !std::isfinite(filter.value)) {
+    return absl::InvalidArgumentError(absl::StrCat("filter ", axis_name, "=", text,
+                                                   ": not a finite number",
+                                                   *axis == kRobot ? " of joints or #index" : ""));
+  }
+  return filter;
+}
+
+bool Matches(const Filter& filter, const PointRef& ref) {
+  if (filter.index) {
+    return AxisIdentity(ref, filter.axis) == *filter.index;
+  }
+  if (filter.kind) return ref.resolver_kind == *filter.kind;
+  return NearlyEqual(AxisValue(ref, filter.axis), filter.value);
+}
+
+// The labels the points take on an axis, ordered by identity.
+std::string AvailableValues(const std::vector<const StoredPoint*>& points, Axis axis,
+                            const AxisLabeler& labeler) {
+  std::map<double, std::string> labels;
+  for (const StoredPoint* p : points) {
+    labels.emplace(AxisIdentity(p->ref, axis), labeler.Label(p->ref, axis));
+  }
+  std::vector<std::string> out;
+  for (auto& [identity, label] : labels) out.push_back(std::move(label));
+  return absl::StrJoin(out, ", ");
+}
+
+// ---------------------------------------------------------------- metrics
+
+using PointGetter = std::optional<double> (*)(const engine::PointResult&);
+using JointGetter = std::optional<double> (*)(const engine::JointMetrics&);
+
+struct Metric {
+  absl::string_view name;
+  PointGetter point = nullptr;  // per point
+  JointGetter joint = nullptr;  // per joint
+  bool spectrum = false;        // per joint, over w/w0
+};
+
+constexpr Metric kMetrics[] = {
+    {.name = "dim_c",
+     .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
+       if (!m.dim_c) return std::nullopt;
+       return m.dim_c->dim;
+     }},
+    {.name = "dim_c_r2",
+     .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
+       if (!m.dim_c) return std::nullopt;
+       return m.dim_c->r2;
+     }},
+    {.name = "dim_l",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.dim_l; }},
+    {.name = "lambda1",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.lambda1; }},
+    {.name = "lambda2",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.lambda2; }},
+    {.name = "drift",
+     .joint = [](const engine::JointMetrics& m) -> std::optional<double> { return m.drift; }},
+    {.name = "drift_norm",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.drift_norm; }},
+    {.name = "dc",
+     .joint = [](const engine::JointMetrics& m) -> std::optional<double> { return m.dc; }},
+    {.name = "tracking_error_max",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       return r.tracking_error_max;
+     }},
+    {.name = "mu_min",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_min; }},
+    {.name = "mu_mean",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_mean; }},
+    {.name = "mu_max",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_max; }},
+    {.name = "spectrum", .spectrum = true},
+};
+
+const Metric* FindMetric(absl::string_view name) {
+  for (const Metric& m : kMetrics) {
+    if (m.name == name) return &m;
+  }
+  return nullptr;
+}
+
+std::string KnownMetrics() {
+  std::vector<absl::string_view> names;
+  for (const Metric& m : kMetrics) names.push_back(m.name);
+  return absl::StrJoin(names, ", ");
+}
+
+const engine::PointResult* OkResult(const StoredPoint& p) {
+  if (!p.result || p.result->status != engine::PointStatus::kOk) return nullptr;
+  return &*p.result;
+}
+
+// The point's value of a scalar metric, or nullopt for a hole.
+std::optional<double> ScalarValue(const Metric& metric, const StoredPoint& p, int joint0) {
+  const engine::PointResult* result = OkResult(p);
+  if (result == nullptr) return std::nullopt;
+  std::optional<double> value;
+  if (metric.point != nullptr) {
+    value = metric.point(*result);
+  } else if (joint0 < static_cast<int>(result->joints.size())) {
+    value = metric.joint(result->joints[joint0]);
+  }
+  if (value && !std::isfinite(*value)) return std::nullopt;
+  return value;
+}
+
+// The point's spectrum of the joint, or null for a hole.
+const engine::Spectrum* SpectrumOf(const StoredPoint& p, int joint0) {
+  const engine::PointResult* result = OkResult(p);
+  if (result == nullptr || joint0 >= static_cast<int>(result->joints.size())) return nullptr;
+  const std::optional<engine::Spectrum>& spectrum = result->joints[joint0].spectrum;
+  if (!spectrum || spectrum->ratio.size() != spectrum->magnitude.size()) return nullptr;
+  return &*spectrum;
+}
+
+// ---------------------------------------------------------------- series
+
+// Sorted unique values of the points on the axis.
+std::vector<double> AxisValues(const std::vector<const StoredPoint*>& points, Axis axis) {
+  std::vector<double> values;
+  for (const StoredPoint* p : points) values.push_back(AxisValue(p->ref, axis));
+  std::sort(values.begin(), values.end());
+  values.erase(std::unique(values.begin(), values.end()), values.end());
+  return values;
+}
+
+int IndexOf(const std::vector<double>& sorted, double value) {
+  return static_cast<int>(std::lower_bound(sorted.begin(), sorted.end(), value) - sorted.begin());
+}
+
+absl::Status CellCollision(const StoredPoint& a, const StoredPoint& b, const AxisLabeler& labeler) {
+  std::string hint = "they are duplicates";
+  for (int axis = 0; axis < kGridAxes; ++axis) {
+    if (AxisIdentity(a.ref, static_cast<Axis>(axis)) !=
+        AxisIdentity(b.ref, static_cast<Axis>(axis))) {
+      hint = absl::StrCat("filter on ", kAxisNames[axis]);
+      if (axis == kRobot) absl::StrAppend(&hint, " by index (robot=#", b.ref.robot, ")");
+      break;
+    }
+  }
+  return absl::FailedPreconditionError(absl::StrCat(Describe(a.ref, labeler), " and ",
+                                                    Describe(b.ref, labeler),
+                                                    " fall in the same cell: ", hint));
+}
+
+struct SurfaceAxes {
+  std::optional<Axis> grid_x, grid_y;  // grid axes used as x and y
+  bool frequency_x = false;            // spectrum: w_over_w0 is x (else y)
+};
+
+// One series of a scalar metric over grid_x (and grid_y).
+absl::Status FillScalarSeries(const std::vector<const StoredPoint*>& points,
+                              const SurfaceAxes& axes, const Metric& metric, int joint0,
+                              const AxisLabeler& labeler, v1::Series* series) {
+  const std::vector<double> xs = AxisValues(points, *axes.grid_x);
+  std::vector<double> ys;
+  if (axes.grid_y) ys = AxisValues(points, *axes.grid_y);
+  const size_t nx = xs.size();
+  const size_t cells = nx * std::max<size_t>(1, ys.size());
+  std::vector<const StoredPoint*> occupant(cells, nullptr);
+  series->mutable_x()->Assign(xs.begin(), xs.end());
+  series->mutable_y()->Assign(ys.begin(), ys.end());
+  series->mutable_values()->Resize(static_cast<int>(cells), kNaN);
+  series->mutable_done()->Resize(static_cast<int>(cells), false);
+  for (const StoredPoint* p : points) {
+    const int ix = IndexOf(xs, AxisValue(p->ref, *axes.grid_x));
+    const int iy = axes.grid_y ? IndexOf(ys, AxisValue(p->ref, *axes.grid_y)) : 0;
+    const size_t cell = static_cast<size_t>(iy) * nx + ix;
+    if (occupant[cell] != nullptr) return CellCollision(*occupant[cell], *p, labeler);
+    occupant[cell] = p;
+    if (std::optional<double> value = ScalarValue(metric, *p, joint0)) {
+      series->set_values(static_cast<int>(cell), *value);
+      series->set_done(static_cast<int>(cell), true);
+    }
+  }
+  return absl::OkStatus();
+}
+
+bool SameGrid(const std::vector<double>& a, const std::vector<double>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!NearlyEqual(a[i], b[i])) return false;
+  }
+  return true;
+}
+
+// One series of the spectrum: w/w0 against the grid axis (or alone).
+absl::Status FillSpectrumSeries(const std::vector<const StoredPoint*>& points,
+                                const SurfaceAxes& axes, int joint0, const AxisLabeler& labeler,
+                                v1::Series* series) {
+  const std::optional<Axis> grid = axes.frequency_x ? axes.grid_y : axes.grid_x;
+  const std::vector<double> grid_values =
+      grid ? AxisValues(points, *grid) : std::vector<double>{0.0};
+
+  const StoredPoint* grid_owner = nullptr;
+  const std::vector<double>* ratio = nullptr;
+  for (const StoredPoint* p : points) {
+    const engine::Spectrum* spectrum = SpectrumOf(*p, joint0);
+    if (spectrum == nullptr) continue;
+    if (ratio == nullptr) {
+      grid_owner = p;
+      ratio = &spectrum->ratio;
+    } else if (!SameGrid(*ratio, spectrum->ratio)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "the w/w0 grids of the spectra of ", Describe(grid_owner->ref, labeler), " and ",
+          Describe(p->ref, labeler),
+          " differ (their dt, cycles or spectrum options differ); filter or split the axes so "
+          "that the points of one series share one grid"));
+    }
+  }
+  const std::vector<double> frequencies = ratio != nullptr ? *ratio : std::vector<double>{};
+  const size_t ng = grid_values.size();
+  const size_t nf = frequencies.size();
+
+  // cell(ig, k): the layout values[iy * nx + ix] with the frequency on x or y.
+  const auto cell = [&](size_t ig, size_t k) {
+    return axes.frequency_x ? ig * nf + k : k * ng + ig;
+  };
+  if (axes.frequency_x) {
+    series->mutable_x()->Assign(frequencies.begin(), frequencies.end());
+    if (grid) series->mutable_y()->Assign(grid_values.begin(), grid_values.end());
+  } else {
+    series->mutable_x()->Assign(grid_values.begin(), grid_values.end());
+    series->mutable_y()->Assign(frequencies.begin(), frequencies.end());
+  }
+  const size_t cells = ng * nf;
+  series->mutable_values()->Resize(static_cast<int>(cells), kNaN);
+  series->mutable_done()->Resize(static_cast<int>(cells), false);
+
+  std::vector<const StoredPoint*> occupant(ng, nullptr);
+  for (const StoredPoint* p : points) {
+    const size_t ig = grid ? IndexOf(grid_values, AxisValue(p->ref, *grid)) : 0;
+    if (occupant[ig] != nullptr) return CellCollision(*occupant[ig], *p, labeler);
+    occupant[ig] = p;
+    const engine::Spectrum* spectrum = SpectrumOf(*p, joint0);
+    if (spectrum == nullptr) continue;
+    for (size_t k = 0; k < nf; ++k) {
+      const double magnitude = spectrum->magnitude[k];
+      if (!std::isfinite(magnitude)) continue;
+      series->set_values(static_cast<int>(cell(ig, k)), magnitude);
+      series->set_done(static_cast<int>(cell(ig, k)), true);
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<SurfaceAxes> ParseAxes(const v1::GetSurfaceRequest& request, const Metric& metric) {
+  const std::string& x = request.x_axis();
+  const std::string& y = request.y_axis();
+  if (x.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("x_axis is required; the axes are ", KnownAxes(true)));
+  }
+  if (x == y) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("y_axis must differ from x_axis (both are \"", x, "\")"));
+  }
+  SurfaceAxes axes;
+  bool frequency_y = false;
+  const auto parse = [&](const std::string& name, absl::string_view field, bool* frequency,
+                         std::optional<Axis>* grid) -> absl::Status {
+    if (name.empty()) return absl::OkStatus();
+    if (name == kFrequencyAxis) {
+      *frequency = true;
+      return absl::OkStatus();
+    }
+    *grid = FindAxis(name);
+    if (!*grid) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("unknown ", field, " \"", name, "\"; the axes are ", KnownAxes(true)));
+    }
+    return absl::OkStatus();
+  };
+  if (absl::Status s = parse(x, "x_axis", &axes.frequency_x, &axes.grid_x); !s.ok()) return s;
+  if (absl::Status s = parse(y, "y_axis", &frequency_y, &axes.grid_y); !s.ok()) return s;
+  const bool frequency = axes.frequency_x || frequency_y;
+  if (metric.spectrum && !frequency) {
+    return absl::InvalidArgumentError(
+        "the spectrum is over w/w0: x_axis or y_axis must be w_over_w0");
+  }
+  if (!metric.spectrum && frequency) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("w_over_w0 is an axis of the spectrum only, not of ", metric.name));
+  }
+  return axes;
+}
+
+}  // namespace
+
+absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
+                                         const v1::GetSurfaceRequest& request) {
+  const Metric* metric = FindMetric(request.metric());
+  if (metric == nullptr) {
+    return absl::InvalidArgumentError(absl::StrCat("unknown metric \"", request.metric(),
+                                                   "\"; the metrics are ", KnownMetrics()));
+  }
+  absl::StatusOr<SurfaceAxes> axes = ParseAxes(request, *metric);
+  if (!axes.ok()) return axes.status();
+  const int joint = request.joint() == 0 ? 1 : request.joint();
+  if (joint < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("joint ", request.joint(), " is not >= 1"));
+  }
+
+  // Every filter is parsed before any is applied, so a malformed one is
+  // reported whatever the data.
+  std::map<std::string, std::string> where;
+  for (const auto& [axis, value] : request.where()) where.emplace(axis, value);
+  std::vector<Filter> filters;
+  for (const auto& [axis, value] : where) {
+    absl::StatusOr<Filter> filter = ParseFilter(axis, value);
+    if (!filter.ok()) return filter.status();
+    filters.push_back(*std::move(filter));
+  }
+
+  const AxisLabeler labeler(points);
+  std::vector<const StoredPoint*> selected;
+  for (const StoredPoint& p : points) selected.push_back(&p);
+  for (const Filter& filter : filters) {
+    std::vector<const StoredPoint*> kept;
+    for (const StoredPoint* p : selected) {
+      if (Matches(filter, p->ref)) kept.push_back(p);
+    }
+    if (kept.empty() && !selected.empty()) {
+      return absl::NotFoundError(absl::StrCat("no point has ", kAxisNames[filter.axis], "=",
+                                              filter.text, "; ", kAxisNames[filter.axis], " takes ",
+                                              AvailableValues(selected, filter.axis, labeler)));
+    }
+    selected = std::move(kept);
+  }
+
+  const bool per_joint = metric->point == nullptr;
+  if (per_joint) {
+    for (const StoredPoint* p : selected) {
+      if (joint > p->ref.joints) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("joint ", joint, " exceeds the ", p->ref.joints, " joints of robot ",
+                         labeler.Label(p->ref, kRobot), "; filter the robot axis (e.g. robot=#",
+                         p->ref.robot, " for another robot)"));
+      }
+    }
+  }
+
+  // Axes other than x and y on which the points still differ split them.
+  std::vector<Axis> split;
+  for (int a = 0; a < kGridAxes; ++a) {
+    const Axis axis = static_cast<Axis>(a);
+    if (axis == axes->grid_x || axis == axes->grid_y) continue;
+    std::set<double> identities;
+    for (const StoredPoint* p : selected) identities.insert(AxisIdentity(p->ref, axis));
+    if (identities.size() > 1) split.push_back(axis);
+  }
+  std::map<std::vector<double>, std::vector<const StoredPoint*>> groups;
+  for (const StoredPoint* p : selected) {
+    std::vector<double> key;
+    for (Axis axis : split) key.push_back(AxisIdentity(p->ref, axis));
+    groups[key].push_back(p);
+  }
+
+  v1::Surface surface;
+  surface.set_metric(request.metric());
+  surface.set_x_axis(request.x_axis());
+  surface.set_y_axis(request.y_axis());
+  for (const auto& [key, group] : groups) {
+    v1::Series* series = surface.add_series();
+    auto& labels = *series->mutable_labels();
+    for (Axis axis : split)
+      labels[std::string(kAxisNames[axis])] = labeler.Label(group[0]->ref, axis);
+    for (const std::optional<Axis>& axis : {axes->grid_x, axes->grid_y}) {
+      if (axis != kResolver) continue;
+      for (const StoredPoint* p : group) {
+        labels[absl::StrCat("resolver.", p->ref.resolver)] =
+            std::string(engine::ResolverName(p->ref.resolver_kind));
+      }
+    }
+    const absl::Status status =
+        metric->spectrum ? FillSpectrumSeries(group, *axes, joint - 1, labeler, series)
+                         : FillScalarSeries(group, *axes, *metric, joint - 1, labeler, series);
+    if (!status.ok()) return status;
+  }
+  return surface;
+}
+
+// ---------------------------------------------------------------- fit table
+
+namespace {
+
+void SetContext(const PointRef& ref, v1::FitRow* row) {
+  auto& params = *row->mutable_params();
+  params["robot_index"] = ref.robot;
+  params["resolver_index"] = ref.resolver;
+  params["w0"] = ref.w0;
+}
+
+void AddFractionalRows(const StoredPoint& p, std::vector<v1::FitRow>* rows) {
+  const engine::PointResult* result = OkResult(p);
+  if (result == nullptr) return;
+  for (size_t j = 0; j < result->joints.size(); ++j) {
+    const std::optional<engine::JointResponse>& response = result->joints[j].response;
+    if (!response) continue;
+    v1::FitRow& row = rows->emplace_back();
+    row.set_robot(p.ref.joints);
+    row.set_joint(static_cast<int>(j) + 1);
+    row.set_r(p.ref.r);
+    row.set_rho(p.ref.rho);
+    row.set_kind("fractional");
+    SetContext(p.ref, &row);
+    auto& params = *row.mutable_params();
+    params["index"] = static_cast<double>(p.ref.index);
+    if (response->fit) {
+      params["k"] = response->fit->model.k;
+      params["a"] = response->fit->model.a;
+      params["b"] = response->fit->model.b;
+      params["alpha"] = response->fit->model.alpha;
+      params["rms_db"] = response->fit->rms_db;
+    } else {
+      row.set_error(response->fit_error.empty() ? "the fit was not run" : response->fit_error);
+    }
+  }
+}
+
+// The points of one robot, resolver and w0.
+struct DcGroup {
+  std::vector<const StoredPoint*> points;
+};
+
+// The samples of joint0 at the rho (or every rho), from the OK points.
+std::vector<engine::DcSample> DcSamples(const DcGroup& group, int joint0,
+                                        std::optional<double> rho) {
+  std::vector<engine::DcSample> samples;
+  for (const StoredPoint* p : group.points) {
+    if (rho && p->ref.rho != *rho) continue;
+    const engine::PointResult* result = OkResult(*p);
+    if (result == nullptr || joint0 >= static_cast<int>(result->joints.size())) continue;
+    const double dc = result->joints[joint0].dc;
+    if (!std::isfinite(dc) || dc <= 0) continue;
+    samples.push_back({.r = p->ref.r, .rho = p->ref.rho, .dc = dc});
+  }
+  return samples;
+}
+
+v1::FitRow DcRow(const PointRef& ref, int joint0, std::optional<double> rho,
+                 const std::vector<engine::DcSample>& samples,
+                 const absl::StatusOr<engine::DcLawFit>& fit) {
+  v1::FitRow row;
+  row.set_robot(ref.joints);
+  row.set_joint(joint0 + 1);
+  if (rho) row.set_rho(*rho);
+  row.set_kind("dc_law");
+  SetContext(ref, &row);
+  auto& params = *row.mutable_params();
+  params["points"] = static_cast<double>(samples.size());
+  if (fit.ok()) {
+    params["a"] = fit->model.a;
+    params["b"] = fit->model.b;
+    params["c"] = fit->model.c;
+    params["d"] = fit->model.d;
+    params["rms_ln"] = fit->rms_ln;
+    params["points"] = fit->points;
+  } else {
+    row.set_error(std::string(fit.status().message()));
+  }
+  return row;
+}
+
+void AddDcRows(const DcGroup& group, std::vector<v1::FitRow>* rows) {
+  // The grid of the group, pending points included: it decides which rows
+  // exist, the results only what they hold.
+  std::map<double, std::set<double>> r_by_rho;
+  std::set<double> all_r;
+  for (const StoredPoint* p : group.points) {
+    r_by_rho[p->ref.rho].insert(p->ref.r);
+    all_r.insert(p->ref.r);
+  }
+  if (all_r.size() < 3 || r_by_rho.size() < 2) return;
+  const PointRef& ref = group.points.front()->ref;
+  for (int j = 0; j < ref.joints; ++j) {
+    const std::vector<engine::DcSample> samples = DcSamples(group, j, std::nullopt);
+    const absl::StatusOr<engine::DcLawFit> fit = engine::FitDcLaw(samples);
+    rows->push_back(DcRow(ref, j, std::nullopt, samples, fit));
+    for (const auto& [rho, rs] : r_by_rho) {
+      if (rs.size() < 3) continue;
+      const std::vector<engine::DcSample> slice = DcSamples(group, j, rho);
+      const absl::StatusOr<engine::DcLawFit> slice_fit =
+          fit.ok() ? engine::FitDcLaw(slice, fit->model.d)
+                   : absl::StatusOr<engine::DcLawFit>(absl::FailedPreconditionError(
+                         absl::StrCat("no all-rho fit to take d from: ", fit.status().message())));
+      rows->push_back(DcRow(ref, j, rho, slice, slice_fit));
+    }
+  }
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<v1::FitRow>> BuildFitTable(const std::vector<StoredPoint>& points) {
+  std::vector<v1::FitRow> rows;
+  for (const StoredPoint& p : points) AddFractionalRows(p, &rows);
+
+  std::map<std::tuple<int, int, double>, DcGroup> groups;
+  for (const StoredPoint& p : points) {
+    groups[{p.ref.robot, p.ref.resolver, p.ref.w0}].points.push_back(&p);
+  }
+  for (const auto& [key, group] : groups) AddDcRows(group, &rows);
+  return rows;
+}
+
+}  // namespace clpsweep::server
