@@ -1,0 +1,69 @@
+// The worker: leases jobs from a coordinator, runs their points with the
+// engine's OpenMP batch, heartbeats its leases from its own thread and
+// uploads the results.
+//
+// Failure handling: while the coordinator is away every call is retried
+// with exponential backoff (the channel reconnects by itself); a result the
+// coordinator refuses as stale (its lease expired and the job went
+// elsewhere) is dropped; on Stop() the worker leases nothing more, and
+// either finishes the batch in hand within the grace period and uploads it,
+// or hands its jobs back unrun.
+#ifndef CLPSWEEP_WORKER_WORKER_H_
+#define CLPSWEEP_WORKER_WORKER_H_
+
+#include <atomic>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "absl/status/status.h"
+
+namespace clpsweep::worker {
+
+struct WorkerOptions {
+  std::string coordinator = "127.0.0.1:7461";  // host:port
+  std::string token;                           // the worker bearer token
+  std::string tls_ca_pem;                      // set: TLS, verifying the server with this CA
+  std::string tls_server_name;                 // override of the name checked in the certificate
+  std::string worker_id;                       // default: host name and pid
+  int threads = 0;                             // OpenMP threads; 0: every core
+  int jobs_per_thread = 1;                     // jobs leased per thread per round
+  double grace_s = 20;                         // after Stop(): time to finish the batch in hand
+  double max_backoff_s = 5;                    // cap of the retry backoff
+  double idle_poll_s = 0.5;                    // wait between leases when there is no work
+  double rpc_timeout_s = 30;
+};
+
+struct WorkerStats {
+  std::atomic<int64_t> jobs_done{0};
+  std::atomic<int64_t> jobs_refused{0};  // results refused as stale
+  std::atomic<int64_t> jobs_released{0};
+  std::atomic<int64_t> points_done{0};
+};
+
+class Worker {
+ public:
+  explicit Worker(WorkerOptions options);
+  ~Worker();
+
+  // Works until Stop(). Returns OK after a clean stop, FAILED_PRECONDITION
+  // when the coordinator refuses this engine version, PERMISSION_DENIED or
+  // UNAUTHENTICATED for a bad token (retrying cannot help those).
+  absl::Status Run();
+
+  // Asks Run() to stop; safe from any thread, once or many times.
+  void Stop();
+
+  const WorkerStats& stats() const { return stats_; }
+
+ private:
+  class Impl;
+  WorkerOptions options_;
+  WorkerStats stats_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace clpsweep::worker
+
+#endif  // CLPSWEEP_WORKER_WORKER_H_
