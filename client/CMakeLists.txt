@@ -2,14 +2,19 @@
 # can drive them in-process; main.cc only hands argv over.
 add_library(clpsweep_cli
   cli.cc
+  connection.cc
   csv.cc
   engine_commands.cc
   result_json.cc
+  service_commands.cc
+  sweep_file.cc
 )
 target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_cli
-  PUBLIC clpsweep::engine CLI11::CLI11 nlohmann_json::nlohmann_json absl::status absl::statusor
-  PRIVATE absl::strings absl::str_format)
+  PUBLIC clpsweep::engine clpsweep_wire CLI11::CLI11 nlohmann_json::nlohmann_json absl::status
+  absl::statusor
+  PRIVATE clpsweep_server clpsweep_worker clpsweep_common absl::strings
+  absl::str_format)
 clpsweep_target_defaults(clpsweep_cli)
 
 add_executable(clpsweep main.cc)
@@ -17,7 +22,7 @@ target_link_libraries(clpsweep PRIVATE clpsweep_cli)
 clpsweep_target_defaults(clpsweep)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(client_test csv_test.cc)
+  add_executable(client_test csv_test.cc sweep_file_test.cc)
   target_link_libraries(client_test PRIVATE clpsweep_cli GTest::gtest_main)
   clpsweep_target_defaults(client_test)
   gtest_discover_tests(client_test)

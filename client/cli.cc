@@ -11,6 +11,7 @@ int RunCli(int argc, const char* const* argv, std::ostream& out, std::ostream& e
   app.set_version_flag("--version", std::string(engine::EngineVersion()));
   Action action;
   AddEngineCommands(app, &action, out);
+  AddServiceCommands(app, &action, out);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp&) {

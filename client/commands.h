@@ -19,6 +19,11 @@ using Action = std::function<absl::Status()>;
 // elsewhere, no server involved.
 void AddEngineCommands(CLI::App& app, Action* action, std::ostream& out);
 
+// submit, list, status, watch, cancel, surface, table, point, export (a
+// coordinator given by --server or $CLPSWEEP_SERVER) and run (one started in
+// process).
+void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out);
+
 // Parses argv, runs the chosen command and returns the process exit code:
 // 0 on success, 2 for a usage error, 1 for any other failure (its message on
 // `err`, one line).

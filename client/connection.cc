@@ -1,0 +1,66 @@
+#include "client/connection.h"
+
+#include <cstdlib>
+
+#include "absl/strings/str_cat.h"
+#include "common/secrets.h"
+#include "proto/convert.h"
+
+namespace clpsweep::client {
+
+absl::StatusOr<std::unique_ptr<Connection>> Connection::Open(ConnectionOptions options) {
+  if (options.server.empty()) {
+    const char* env = std::getenv("CLPSWEEP_SERVER");
+    options.server = env != nullptr && *env != '\0' ? env : "127.0.0.1:7461";
+  }
+  if (options.token.empty()) {
+    absl::StatusOr<std::string> token = ReadToken(options.token_file, "CLPSWEEP_CLIENT_TOKEN");
+    if (!token.ok()) return token.status();
+    options.token = *token;
+  }
+  if (!options.tls_ca_file.empty()) {
+    absl::StatusOr<std::string> ca = ReadSecretFile(options.tls_ca_file);
+    if (!ca.ok()) return ca.status();
+    options.tls_ca_pem = *ca;
+  }
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  if (options.tls_ca_pem.empty()) {
+    credentials = grpc::InsecureChannelCredentials();
+  } else {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = options.tls_ca_pem;
+    credentials = grpc::SslCredentials(ssl);
+  }
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(256 << 20);
+  args.SetMaxSendMessageSize(64 << 20);
+  if (!options.tls_server_name.empty()) args.SetSslTargetNameOverride(options.tls_server_name);
+  auto connection = std::unique_ptr<Connection>(new Connection);
+  connection->stub_ =
+      v1::SweepService::NewStub(grpc::CreateCustomChannel(options.server, credentials, args));
+  connection->options_ = std::move(options);
+  return connection;
+}
+
+std::unique_ptr<grpc::ClientContext> Connection::Context(bool streaming) const {
+  auto context = std::make_unique<grpc::ClientContext>();
+  context->AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
+  if (!streaming) {
+    context->set_deadline(
+        std::chrono::system_clock::now() +
+        std::chrono::milliseconds(static_cast<int64_t>(options_.timeout_s * 1000)));
+  }
+  return context;
+}
+
+absl::Status CallError(const grpc::Status& status, const std::string& server) {
+  absl::Status s = wire::FromGrpcStatus(status);
+  if (s.code() == absl::StatusCode::kUnavailable ||
+      s.code() == absl::StatusCode::kDeadlineExceeded) {
+    return absl::Status(s.code(),
+                        absl::StrCat("coordinator ", server, " unreachable: ", s.message()));
+  }
+  return s;
+}
+
+}  // namespace clpsweep::client

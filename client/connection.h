@@ -1,0 +1,49 @@
+// A client's connection to a coordinator: the channel, its credentials and
+// the bearer token attached to every call.
+#ifndef CLPSWEEP_CLIENT_CONNECTION_H_
+#define CLPSWEEP_CLIENT_CONNECTION_H_
+
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "clpsweep/v1/clpsweep.grpc.pb.h"
+
+namespace clpsweep::client {
+
+struct ConnectionOptions {
+  std::string server;       // host:port; default $CLPSWEEP_SERVER, else 127.0.0.1:7461
+  std::string token;        // the client bearer token
+  std::string token_file;   // else this file, else $CLPSWEEP_CLIENT_TOKEN
+  std::string tls_ca_file;  // set: TLS, verifying the server with this CA
+  std::string tls_ca_pem;   // or the CA itself
+  std::string tls_server_name;
+  double timeout_s = 60;  // per unary call
+};
+
+class Connection {
+ public:
+  // Resolves the defaults above; NOT_FOUND when no token can be had.
+  static absl::StatusOr<std::unique_ptr<Connection>> Open(ConnectionOptions options);
+
+  v1::SweepService::Stub& stub() { return *stub_; }
+  // A context carrying the token, with the unary deadline (none when
+  // `streaming`).
+  std::unique_ptr<grpc::ClientContext> Context(bool streaming = false) const;
+  const std::string& server() const { return options_.server; }
+
+ private:
+  ConnectionOptions options_;
+  std::unique_ptr<v1::SweepService::Stub> stub_;
+};
+
+// The message of a failed call, with the server's address when it could not
+// be reached.
+absl::Status CallError(const grpc::Status& status, const std::string& server);
+
+}  // namespace clpsweep::client
+
+#endif  // CLPSWEEP_CLIENT_CONNECTION_H_
