@@ -6,3 +6,9 @@ add_executable(clpsweep_bench
 )
 target_link_libraries(clpsweep_bench PRIVATE clpsweep::engine benchmark::benchmark_main)
 clpsweep_target_defaults(clpsweep_bench)
+
+# The service figures (ingest rate, `clpsweep run` overhead); --quick in CI.
+add_executable(clpsweep_service_bench service_bench.cc)
+target_link_libraries(clpsweep_service_bench PRIVATE clpsweep_cli clpsweep_server clpsweep_wire
+  clpsweep::engine)
+clpsweep_target_defaults(clpsweep_service_bench)

@@ -7,3 +7,14 @@ target_compile_definitions(cli_test PRIVATE CLPSWEEP_BIN="$<TARGET_FILE:clpsweep
 clpsweep_target_defaults(cli_test)
 add_dependencies(cli_test clpsweep)
 gtest_discover_tests(cli_test)
+
+add_executable(service_test service_test.cc)
+target_link_libraries(service_test PRIVATE clpsweep_cli clpsweep_wire SQLite::SQLite3
+  GTest::gtest_main)
+target_compile_definitions(service_test PRIVATE
+  CLPSWEEP_SERVER_BIN="$<TARGET_FILE:clpsweep-server>"
+  CLPSWEEP_WORKER_BIN="$<TARGET_FILE:clpsweep-worker>"
+  CLPSWEEP_CLIENT_BIN="$<TARGET_FILE:clpsweep>")
+clpsweep_target_defaults(service_test)
+add_dependencies(service_test clpsweep-server clpsweep-worker clpsweep)
+gtest_discover_tests(service_test PROPERTIES TIMEOUT 300)

@@ -1,0 +1,575 @@
+// The sweep service as deployed: clpsweep-server and clpsweep-worker run as
+// real processes on loopback, started, killed and restarted by the tests.
+#include <sqlite3.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "client/connection.h"
+#include "client/sweep_file.h"
+#include "engine/fingerprint.h"
+#include "engine/version.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "proto/convert.h"
+#include "tests/process.h"
+
+namespace clpsweep {
+namespace {
+
+using testing::Process;
+
+constexpr char kClientToken[] = "client-token-0123456789abcdef";
+constexpr char kWorkerToken[] = "worker-token-0123456789abcdef";
+
+std::string SmallSweep(int cycles, int points_per_job = 2) {
+  return absl::StrCat(R"({"name": "small", "robots": [{"joints": 3}, {"joints": 4}],
+    "resolver": "CLP", "r": {"start": 0.5, "stop": 2.5, "step": 0.5}, "rho": {"values": [0.1]},
+    "w0": {"values": [3.0]}, "dt": 0.001, "cycles": )",
+                      cycles, R"(, "transient_cycles": 2, "analyses": ["DIMENSIONS", "SPECTRUM"],
+    "points_per_job": )",
+                      points_per_job, "}");
+}
+
+class ServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           absl::StrCat("clpsweep_service_",
+                        ::testing::UnitTest::GetInstance()->current_test_info()->name(), "_",
+                        getpid());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    db_ = (dir_ / "sweeps.db").string();
+  }
+  void TearDown() override {
+    workers_.clear();
+    server_ = Process();
+    if (!HasFailure()) std::filesystem::remove_all(dir_);
+  }
+
+  std::map<std::string, std::string> Env() const {
+    return {{"CLPSWEEP_CLIENT_TOKEN", kClientToken}, {"CLPSWEEP_WORKER_TOKEN", kWorkerToken}};
+  }
+
+  // Starts the coordinator (on `port`, or a free one) and returns its port.
+  int StartServer(int port = 0, std::vector<std::string> extra = {}) {
+    std::vector<std::string> argv = {CLPSWEEP_SERVER_BIN, "--listen",
+                                     absl::StrCat("127.0.0.1:", port), "--db", db_};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    server_ = Process::Start(argv, Env(), (dir_ / "server.log").string());
+    const std::string line = server_.ReadLine(20);
+    EXPECT_EQ(line.rfind("listening ", 0), 0u) << "server said: '" << line << "'";
+    port_ = line.size() > 10 ? std::stoi(line.substr(10)) : 0;
+    connection_.reset();
+    return port_;
+  }
+
+  Process& StartWorker(int threads = 1, std::vector<std::string> extra = {}) {
+    std::vector<std::string> argv = {CLPSWEEP_WORKER_BIN, "--coordinator",
+                                     absl::StrCat("127.0.0.1:", port_), "--threads",
+                                     absl::StrCat(threads)};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    workers_.push_back(std::make_unique<Process>(Process::Start(
+        argv, Env(), (dir_ / absl::StrCat("worker", workers_.size(), ".log")).string())));
+    return *workers_.back();
+  }
+
+  client::Connection& Client(const std::string& token = kClientToken) {
+    if (!connection_ || token != kClientToken) {
+      client::ConnectionOptions options;
+      options.server = absl::StrCat("127.0.0.1:", port_);
+      options.token = token;
+      options.timeout_s = 10;
+      auto c = client::Connection::Open(options);
+      EXPECT_TRUE(c.ok());
+      if (token != kClientToken) {
+        other_ = *std::move(c);
+        return *other_;
+      }
+      connection_ = *std::move(c);
+    }
+    return *connection_;
+  }
+
+  int64_t Submit(const std::string& json) {
+    absl::StatusOr<v1::SweepSpec> spec = client::ParseSweepJson(json);
+    EXPECT_TRUE(spec.ok()) << spec.status();
+    v1::SubmitSweepRequest request;
+    *request.mutable_spec() = *spec;
+    v1::SubmitSweepResponse response;
+    grpc::Status status = Client().stub().SubmitSweep(Client().Context().get(), request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return response.sweep_id();
+  }
+
+  v1::SweepStatus Status(int64_t id) {
+    v1::GetSweepRequest request;
+    request.set_sweep_id(id);
+    v1::GetSweepResponse response;
+    grpc::Status status = Client().stub().GetSweep(Client().Context().get(), request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return response.status();
+  }
+
+  // Polls until `done(status)` or the timeout.
+  template <typename Pred>
+  v1::SweepStatus WaitUntil(int64_t id, Pred done, double timeout_s) {
+    const auto deadline = std::chrono::steady_clock::now() +
+                          std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
+    v1::SweepStatus s;
+    while (std::chrono::steady_clock::now() < deadline) {
+      s = Status(id);
+      if (done(s)) return s;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ADD_FAILURE() << "timed out; last state " << v1::SweepState_Name(s.state()) << " "
+                  << s.points_done() << "/" << s.points_total();
+    return s;
+  }
+
+  v1::SweepStatus WaitDone(int64_t id, double timeout_s = 120) {
+    return WaitUntil(
+        id,
+        [](const v1::SweepStatus& s) {
+          return s.state() == v1::SWEEP_STATE_DONE || s.state() == v1::SWEEP_STATE_FAILED ||
+                 s.state() == v1::SWEEP_STATE_CANCELLED;
+        },
+        timeout_s);
+  }
+
+  std::vector<v1::ExportSweepResponse> Export(int64_t id) {
+    v1::ExportSweepRequest request;
+    request.set_sweep_id(id);
+    auto context = Client().Context(true);
+    auto reader = Client().stub().ExportSweep(context.get(), request);
+    std::vector<v1::ExportSweepResponse> points;
+    v1::ExportSweepResponse response;
+    while (reader->Read(&response)) points.push_back(response);
+    EXPECT_TRUE(reader->Finish().ok());
+    return points;
+  }
+
+  // Rows of one table of the coordinator's database, read directly.
+  int64_t CountRows(const std::string& sql) {
+    sqlite3* db = nullptr;
+    EXPECT_EQ(sqlite3_open_v2(db_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+    sqlite3_stmt* stmt = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK)
+        << sqlite3_errmsg(db);
+    int64_t n = -1;
+    if (sqlite3_step(stmt) == SQLITE_ROW) n = sqlite3_column_int64(stmt, 0);
+    sqlite3_finalize(stmt);
+    sqlite3_close(db);
+    return n;
+  }
+
+  // Every point of the sweep has exactly one stored result, and no result
+  // is stored twice.
+  void ExpectEveryPointOnce(int64_t id, int64_t points) {
+    EXPECT_EQ(CountRows(absl::StrCat("SELECT count(*) FROM sweep_points WHERE sweep_id = ", id)),
+              points);
+    EXPECT_EQ(CountRows(absl::StrCat("SELECT count(*) FROM sweep_points s JOIN results r ON "
+                                     "r.point_key = s.point_key WHERE s.sweep_id = ",
+                                     id)),
+              points);
+    EXPECT_EQ(CountRows("SELECT count(*) FROM results"),
+              CountRows("SELECT count(DISTINCT point_key) FROM results"));
+  }
+
+  std::filesystem::path dir_;
+  std::string db_;
+  Process server_;
+  int port_ = 0;
+  std::vector<std::unique_ptr<Process>> workers_;
+  std::unique_ptr<client::Connection> connection_, other_;
+};
+
+TEST_F(ServiceTest, TwoWorkersCompleteAndMatchTheEngineBitForBit) {
+  StartServer();
+  StartWorker(1);
+  StartWorker(1);
+  const int64_t id = Submit(SmallSweep(20));
+  const v1::SweepStatus done = WaitDone(id);
+  EXPECT_EQ(done.state(), v1::SWEEP_STATE_DONE);
+  EXPECT_EQ(done.points_total(), 10);
+  EXPECT_EQ(done.points_done(), 10);
+  const std::vector<v1::ExportSweepResponse> points = Export(id);
+  ASSERT_EQ(points.size(), 10u);
+  const v1::SweepSpec spec = *client::ParseSweepJson(SmallSweep(20));
+  for (const v1::ExportSweepResponse& p : points) {
+    absl::StatusOr<engine::PointSpec> point = wire::PointSpecFromProto(spec, p.coordinates());
+    ASSERT_TRUE(point.ok());
+    absl::StatusOr<engine::PointResult> stored = wire::PointResultFromProto(p.result());
+    ASSERT_TRUE(stored.ok()) << stored.status();
+    EXPECT_EQ(engine::Fingerprint(*stored), engine::Fingerprint(engine::RunPoint(*point)))
+        << "point " << p.coordinates().index();
+  }
+  // The surface is the engine's numbers too.
+  v1::GetSurfaceRequest request;
+  request.set_sweep_id(id);
+  request.set_metric("dim_c");
+  request.set_x_axis("r");
+  v1::GetSurfaceResponse surface;
+  ASSERT_TRUE(Client().stub().GetSurface(Client().Context().get(), request, &surface).ok());
+  ASSERT_EQ(surface.surface().series_size(), 2);  // one per robot
+  for (const v1::Series& series : surface.surface().series()) {
+    ASSERT_EQ(series.x_size(), 5);
+    for (int i = 0; i < 5; ++i) {
+      EXPECT_TRUE(series.done(i));
+      const int joints = std::stoi(series.labels().at("robot").substr(0, 1));
+      const v1::ExportSweepResponse& p = points[(joints - 3) * 5 + i];
+      EXPECT_EQ(series.values(i), p.result().joints(0).dim_c());
+    }
+  }
+  ExpectEveryPointOnce(id, 10);
+}
+
+TEST_F(ServiceTest, KilledWorkerLosesNothing) {
+  StartServer(0, {"--lease-ttl", "1.5"});
+  Process& doomed = StartWorker(1);
+  const int64_t id = Submit(SmallSweep(150, 1));
+  // Kill it in the middle of a job: after the first result, while it holds
+  // the next lease.
+  WaitUntil(
+      id, [](const v1::SweepStatus& s) { return s.points_done() >= 1; }, 60);
+  doomed.Signal(SIGKILL);
+  doomed.Wait();
+  const int64_t done_at_kill = Status(id).points_done();
+  EXPECT_LT(done_at_kill, 10);
+  StartWorker(2);
+  const v1::SweepStatus done = WaitDone(id);
+  EXPECT_EQ(done.state(), v1::SWEEP_STATE_DONE);
+  EXPECT_EQ(done.points_done(), 10);
+  EXPECT_EQ(done.points_failed(), 0);
+  ExpectEveryPointOnce(id, 10);
+}
+
+TEST_F(ServiceTest, CoordinatorKilledAndRestartedLosesAndDuplicatesNothing) {
+  const int port = StartServer(0, {"--lease-ttl", "2"});
+  StartWorker(2);
+  const int64_t id = Submit(SmallSweep(150, 1));
+  WaitUntil(
+      id, [](const v1::SweepStatus& s) { return s.points_done() >= 2; }, 60);
+  server_.Signal(SIGKILL);
+  server_.Wait();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  StartServer(port, {"--lease-ttl", "2"});  // same file, same port: the worker reconnects
+  const v1::SweepStatus done = WaitDone(id);
+  EXPECT_EQ(done.state(), v1::SWEEP_STATE_DONE);
+  EXPECT_EQ(done.points_done(), 10);
+  ExpectEveryPointOnce(id, 10);
+}
+
+TEST_F(ServiceTest, ResultFromAnExpiredLeaseIsRefusedAcrossARestart) {
+  const int port = StartServer(0, {"--lease-ttl", "1"});
+  const int64_t id = Submit(SmallSweep(5, 10));  // one job of 10 points
+  // A hand-driven worker takes the lease...
+  auto channel =
+      grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials());
+  auto workers = v1::WorkerService::NewStub(channel);
+  auto context = [] {
+    auto c = std::make_unique<grpc::ClientContext>();
+    c->AddMetadata("authorization", absl::StrCat("Bearer ", kWorkerToken));
+    return c;
+  };
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id("slow");
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(1);
+  v1::LeaseJobsResponse leased;
+  ASSERT_TRUE(workers->LeaseJobs(context().get(), lease, &leased).ok());
+  ASSERT_EQ(leased.jobs_size(), 1);
+  const v1::Job old_job = leased.jobs(0);
+  // ...the coordinator dies and comes back, the lease expires, a real worker
+  // takes the job again and finishes the sweep.
+  server_.Signal(SIGKILL);
+  server_.Wait();
+  StartServer(port, {"--lease-ttl", "1"});
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  StartWorker(2);
+  EXPECT_EQ(WaitDone(id).state(), v1::SWEEP_STATE_DONE);
+  // The late answer under the old lease is refused and changes nothing.
+  v1::CompleteJobRequest late;
+  late.set_worker_id("slow");
+  late.set_job_id(old_job.job_id());
+  late.set_lease_token(old_job.lease_token());
+  late.set_engine_version(std::string(engine::EngineVersion()));
+  for (const v1::PointJob& p : old_job.points()) {
+    v1::PointResult* r = late.add_results();
+    r->set_key(p.key());
+    r->set_status(v1::POINT_STATUS_FAILED);
+    r->set_error("late");
+  }
+  auto channel2 =
+      grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials());
+  auto workers2 = v1::WorkerService::NewStub(channel2);
+  v1::CompleteJobResponse ignored;
+  const grpc::Status refused = workers2->CompleteJob(context().get(), late, &ignored);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << refused.error_message();
+  EXPECT_EQ(Status(id).points_failed(), 0);
+  ExpectEveryPointOnce(id, 10);
+}
+
+TEST_F(ServiceTest, SameSweepAgainIsServedFromTheCache) {
+  StartServer();
+  StartWorker(2);
+  const int64_t first = Submit(SmallSweep(10));
+  ASSERT_EQ(WaitDone(first).state(), v1::SWEEP_STATE_DONE);
+  const int64_t jobs_before = CountRows("SELECT count(*) FROM jobs");
+  const int64_t second = Submit(SmallSweep(10));
+  const v1::SweepStatus status = Status(second);
+  EXPECT_EQ(status.state(), v1::SWEEP_STATE_DONE);
+  EXPECT_EQ(status.points_cached(), 10);
+  EXPECT_EQ(status.points_done(), 10);
+  EXPECT_EQ(status.jobs_total(), 0);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM jobs"), jobs_before);  // no job run
+  EXPECT_EQ(CountRows("SELECT count(*) FROM results"), 10);
+}
+
+TEST_F(ServiceTest, CancelStopsTheJobsAndTheWorkerMovesOn) {
+  StartServer();
+  StartWorker(1);
+  const int64_t slow = Submit(SmallSweep(100, 1));
+  WaitUntil(
+      slow, [](const v1::SweepStatus& s) { return s.points_done() >= 1; }, 60);
+  v1::CancelSweepRequest cancel;
+  cancel.set_sweep_id(slow);
+  v1::CancelSweepResponse cancelled;
+  ASSERT_TRUE(Client().stub().CancelSweep(Client().Context().get(), cancel, &cancelled).ok());
+  EXPECT_EQ(cancelled.status().state(), v1::SWEEP_STATE_CANCELLED);
+  const int64_t next = Submit(SmallSweep(5));
+  EXPECT_EQ(WaitDone(next, 60).state(), v1::SWEEP_STATE_DONE);
+  const v1::SweepStatus after = Status(slow);
+  EXPECT_EQ(after.state(), v1::SWEEP_STATE_CANCELLED);
+  EXPECT_LT(after.points_done(), 10);
+  EXPECT_EQ(CountRows(absl::StrCat("SELECT count(*) FROM jobs WHERE sweep_id = ", slow,
+                                   " AND state IN ('QUEUED', 'LEASED')")),
+            0);
+}
+
+TEST_F(ServiceTest, TokensAndRolesAreEnforced) {
+  const int port = StartServer();
+  v1::ListSweepsRequest list;
+  v1::ListSweepsResponse listed;
+  auto call = [&](const std::string& token) {
+    auto channel =
+        grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials());
+    auto stub = v1::SweepService::NewStub(channel);
+    grpc::ClientContext context;
+    if (!token.empty()) context.AddMetadata("authorization", "Bearer " + token);
+    return stub->ListSweeps(&context, list, &listed).error_code();
+  };
+  EXPECT_EQ(call(""), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(call("not-the-token-at-all"), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(call(kWorkerToken), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(call(kClientToken), grpc::StatusCode::OK);
+
+  auto lease = [&](const std::string& token) {
+    auto channel =
+        grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials());
+    auto stub = v1::WorkerService::NewStub(channel);
+    grpc::ClientContext context;
+    if (!token.empty()) context.AddMetadata("authorization", "Bearer " + token);
+    v1::LeaseJobsRequest request;
+    request.set_worker_id("w");
+    request.set_engine_version(std::string(engine::EngineVersion()));
+    v1::LeaseJobsResponse response;
+    return stub->LeaseJobs(&context, request, &response).error_code();
+  };
+  EXPECT_EQ(lease(""), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(lease(kClientToken), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(lease(kWorkerToken), grpc::StatusCode::OK);
+
+  // A worker of another engine version is refused.
+  auto channel =
+      grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials());
+  auto stub = v1::WorkerService::NewStub(channel);
+  grpc::ClientContext context;
+  context.AddMetadata("authorization", absl::StrCat("Bearer ", kWorkerToken));
+  v1::LeaseJobsRequest request;
+  request.set_worker_id("old");
+  request.set_engine_version("clpsweep-engine/0");
+  v1::LeaseJobsResponse response;
+  EXPECT_EQ(stub->LeaseJobs(&context, request, &response).error_code(),
+            grpc::StatusCode::FAILED_PRECONDITION);
+}
+
+TEST_F(ServiceTest, TlsWorksAndPlaintextIsRefused) {
+  const std::string key = (dir_ / "key.pem").string(), cert = (dir_ / "cert.pem").string();
+  const std::string command = absl::StrCat(
+      "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost -addext "
+      "subjectAltName=DNS:localhost,IP:127.0.0.1 -keyout ",
+      key, " -out ", cert, " 2>/dev/null");
+  ASSERT_EQ(std::system(command.c_str()), 0);
+  StartServer(0, {"--tls-cert", cert, "--tls-key", key});
+  client::ConnectionOptions options;
+  options.server = absl::StrCat("localhost:", port_);
+  options.token = kClientToken;
+  options.tls_ca_file = cert;
+  options.timeout_s = 10;
+  auto secure = client::Connection::Open(options);
+  ASSERT_TRUE(secure.ok());
+  v1::ListSweepsRequest list;
+  v1::ListSweepsResponse listed;
+  grpc::Status ok = (*secure)->stub().ListSweeps((*secure)->Context().get(), list, &listed);
+  EXPECT_TRUE(ok.ok()) << ok.error_message();
+  options.tls_ca_file.clear();
+  options.timeout_s = 3;
+  auto plain = client::Connection::Open(options);
+  ASSERT_TRUE(plain.ok());
+  EXPECT_FALSE((*plain)->stub().ListSweeps((*plain)->Context().get(), list, &listed).ok());
+  // A TLS worker completes a sweep.
+  StartWorker(2, {"--tls-ca", cert, "--tls-server-name", "localhost"});
+  absl::StatusOr<v1::SweepSpec> spec = client::ParseSweepJson(SmallSweep(5));
+  v1::SubmitSweepRequest submit;
+  *submit.mutable_spec() = *spec;
+  v1::SubmitSweepResponse submitted;
+  ASSERT_TRUE((*secure)->stub().SubmitSweep((*secure)->Context().get(), submit, &submitted).ok());
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  v1::GetSweepResponse got;
+  while (std::chrono::steady_clock::now() < deadline) {
+    v1::GetSweepRequest get;
+    get.set_sweep_id(submitted.sweep_id());
+    ASSERT_TRUE((*secure)->stub().GetSweep((*secure)->Context().get(), get, &got).ok());
+    if (got.status().state() == v1::SWEEP_STATE_DONE) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_EQ(got.status().state(), v1::SWEEP_STATE_DONE);
+}
+
+TEST_F(ServiceTest, WorkerStopsCleanlyOnSigterm) {
+  StartServer();
+  Process& worker = StartWorker(1, {"--grace", "30"});
+  const int64_t id = Submit(SmallSweep(100, 1));
+  WaitUntil(
+      id, [](const v1::SweepStatus& s) { return s.points_done() >= 1; }, 60);
+  worker.Signal(SIGTERM);
+  EXPECT_EQ(worker.WaitFor(30), 0);  // finished its job in hand and left
+  // Nothing is left leased: the job in hand was uploaded.
+  EXPECT_EQ(CountRows(absl::StrCat("SELECT count(*) FROM jobs WHERE sweep_id = ", id,
+                                   " AND state = 'LEASED'")),
+            0);
+}
+
+// Runs the clpsweep client binary against the test's coordinator.
+struct CliRun {
+  int code = -1;
+  std::string out, err;
+};
+
+CliRun Clpsweep(const std::vector<std::string>& args, const std::map<std::string, std::string>& env,
+                const std::filesystem::path& dir) {
+  std::vector<std::string> argv = {CLPSWEEP_CLIENT_BIN};
+  argv.insert(argv.end(), args.begin(), args.end());
+  const std::string err_path = (dir / "cli.err").string();
+  std::filesystem::remove(err_path);
+  Process p = Process::Start(argv, env, err_path);
+  CliRun run;
+  run.out = p.ReadAll(240);
+  run.code = p.Wait();
+  std::ifstream err(err_path);
+  run.err.assign(std::istreambuf_iterator<char>(err), std::istreambuf_iterator<char>());
+  return run;
+}
+
+TEST_F(ServiceTest, BadSpecsAreRefusedWithTheirReasonAndLeaveNothing) {
+  StartServer();
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {R"({"robots": [3], "r": [2.95], "rho": [0.1]})", "unreachable"},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.0]})", "rho"},
+      {R"({"robots": [3], "r": [1.0], "rho": [-0.1]})", "rho"},
+      {R"({"robots": [3], "r": {"values": []}, "rho": [0.1]})", "r"},
+      {R"({"robots": [3], "r": {"start": 0.1, "stop": 2.0, "step": 1e-7}, "rho": [0.1]})", "limit"},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "cylces": 5})", "cylces"},
+      {R"({"robots": [3], "r": [NaN], "rho": [0.1]})", "JSON"},
+      {R"({"robots": [3], "r": ["one"], "rho": [0.1]})", "r"},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "cycles": "many"})", "cycles"},
+      {R"({"robots": [1], "r": [1.0], "rho": [0.1]})", "joints"},
+  };
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const std::string path = (dir_ / absl::StrCat("bad", i, ".json")).string();
+    std::ofstream(path) << cases[i].first;
+    const CliRun run = Clpsweep({"submit", path}, env, dir_);
+    EXPECT_NE(run.code, 0) << cases[i].first;
+    EXPECT_NE(run.err.find(cases[i].second), std::string::npos)
+        << cases[i].first << " -> " << run.err;
+  }
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweeps"), 0);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM jobs"), 0);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points"), 0);
+}
+
+TEST_F(ServiceTest, ClientCommandsOverRpc) {
+  StartServer();
+  StartWorker(2);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  const std::string spec = (dir_ / "small.json").string();
+  std::ofstream(spec) << SmallSweep(10);
+  CliRun run = Clpsweep({"submit", spec, "--wait"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  run = Clpsweep({"status", "1", "--json"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json status = nlohmann::json::parse(run.out);
+  EXPECT_EQ(status["state"], "DONE");
+  EXPECT_EQ(status["points_total"], 10);
+  EXPECT_EQ(status["points_done"], 10);
+  EXPECT_EQ(status["points_failed"], 0);
+  EXPECT_EQ(status["points_cached"], 0);
+  run = Clpsweep({"export", "1", "--format", "csv"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(run.out.substr(0, run.out.find('\n'))
+                .rfind("index,robot,resolver,r,rho,w0,status,dim_c_1", 0),
+            0u)
+      << run.out.substr(0, 200);
+  EXPECT_EQ(std::count(run.out.begin(), run.out.end(), '\n'), 11);
+  run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--format", "csv"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(std::count(run.out.begin(), run.out.end(), '\n'), 11);  // header + 2 robots x 5 r
+  run = Clpsweep({"point", "1", "3", "--json"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(nlohmann::json::parse(run.out)["status"], "OK");
+  run = Clpsweep({"list"}, env, dir_);
+  EXPECT_EQ(run.code, 0);
+  EXPECT_NE(run.out.find("small"), std::string::npos);
+  run = Clpsweep({"status", "99"}, env, dir_);
+  EXPECT_NE(run.code, 0);
+  EXPECT_NE(run.err.find("99"), std::string::npos) << run.err;
+  env.erase("CLPSWEEP_CLIENT_TOKEN");
+  run = Clpsweep({"list"}, env, dir_);
+  EXPECT_NE(run.code, 0);
+}
+
+TEST_F(ServiceTest, RunDoesAWholeSweepLocally) {
+  std::map<std::string, std::string> env;
+  const std::string spec = (dir_ / "small.json").string();
+  std::ofstream(spec) << SmallSweep(10);
+  const std::string out = (dir_ / "out").string();
+  CliRun run = Clpsweep({"run", spec, "--out", out}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("DONE"), std::string::npos) << run.out;
+  std::ifstream csv(out + "/results.csv");
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header.rfind("index,robot,resolver,r,rho,w0,status,dim_c_1,dim_c_2,dim_c_3,dim_c_4", 0),
+            0u)
+      << header;
+  int rows = 0;
+  for (std::string line; std::getline(csv, line);) ++rows;
+  EXPECT_EQ(rows, 10);
+  EXPECT_TRUE(std::filesystem::exists(out + "/clpsweep.db"));
+  // Again on the same database: everything from the cache.
+  run = Clpsweep({"run", spec, "--out", out}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("10 cached"), std::string::npos) << run.out;
+}
+
+}  // namespace
+}  // namespace clpsweep
