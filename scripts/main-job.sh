@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
-# The main job: installs what is missing, builds, and runs one study point
-# (the paper's Fig. 3 case: a 3R arm at r = 1 m, rho = 0.1 m, w0 = 3 rad/s,
-# 500 cycles), printing its metrics.
+# The main job: installs what is missing, builds, and runs a study on this
+# machine with the embedded coordinator: examples/small-sweep.json (3R and
+# 4R arms, r from 0.5 to 2.5 m, rho = 0.1 m), results in out/small/.
+# Extra arguments go to `clpsweep run` (e.g. another spec is not possible
+# here; use build/client/clpsweep run SPEC.json directly for that).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup-debian.sh
 scripts/build.sh
-build/client/clpsweep simulate --robot 3 --r 1 --rho 0.1 --w0 3 "$@"
+build/client/clpsweep run examples/small-sweep.json --out out/small "$@"
+build/client/clpsweep simulate --robot 3 --r 1 --rho 0.1 --w0 3

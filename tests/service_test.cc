@@ -3,10 +3,14 @@
 #include <sqlite3.h>
 
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
 #include <filesystem>
 #include <fstream>
 #include <set>
 #include <thread>
+
+#include <grpcpp/generic/generic_stub.h>
 
 #include "absl/strings/str_cat.h"
 #include "client/connection.h"
@@ -454,6 +458,44 @@ TEST_F(ServiceTest, WorkerStopsCleanlyOnSigterm) {
   EXPECT_EQ(CountRows(absl::StrCat("SELECT count(*) FROM jobs WHERE sweep_id = ", id,
                                    " AND state = 'LEASED'")),
             0);
+}
+
+TEST_F(ServiceTest, HealthServiceAnswersAndSigtermStopsGracefully) {
+  const int port = StartServer();
+  // grpc.health.v1.Health/Check with an empty request (the whole server):
+  // the response is field 1, SERVING = 1, encoded as the bytes 08 01.
+  auto channel = grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
+                                     grpc::InsecureChannelCredentials());
+  grpc::GenericStub generic(channel);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  grpc::Slice empty(std::string{});
+  grpc::ByteBuffer request(&empty, 1), response;
+  grpc::Status status;
+  std::mutex mutex;
+  std::condition_variable cv;
+  bool done = false;
+  generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
+                    &response, [&](grpc::Status s) {
+                      std::lock_guard<std::mutex> lock(mutex);
+                      status = s;
+                      done = true;
+                      cv.notify_all();
+                    });
+  {
+    std::unique_lock<std::mutex> lock(mutex);
+    cv.wait(lock, [&] { return done; });
+  }
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(response.Dump(&slices).ok());
+  std::string bytes;
+  for (const grpc::Slice& slice : slices) {
+    bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+  }
+  EXPECT_EQ(bytes, std::string("\x08\x01", 2));
+  server_.Signal(SIGTERM);
+  EXPECT_EQ(server_.WaitFor(15), 0);
 }
 
 // Runs the clpsweep client binary against the test's coordinator.
