@@ -2,8 +2,8 @@
 # The main job: installs what is missing, builds, and runs a study on this
 # machine with the embedded coordinator: examples/small-sweep.json (3R and
 # 4R arms, r from 0.5 to 2.5 m, rho = 0.1 m), results in out/small/.
-# Extra arguments go to `clpsweep run` (e.g. another spec is not possible
-# here; use build/client/clpsweep run SPEC.json directly for that).
+# Extra arguments go to `clpsweep run` (e.g. --threads 1); for another
+# spec, call build/client/clpsweep run SPEC.json directly.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup-debian.sh
