@@ -41,6 +41,9 @@ class Coordinator {
   absl::StatusOr<v1::SweepSpec> GetSpec(int64_t sweep_id);
   absl::StatusOr<std::vector<SweepInfo>> List(int limit);
   absl::StatusOr<SweepInfo> Cancel(int64_t sweep_id);
+  // Adds the sweep's points at new r values (for the robots given, or all);
+  // writes how many were added.
+  absl::StatusOr<SweepInfo> Extend(const v1::ExtendSweepRequest& request, int64_t* added);
 
   // FAILED_PRECONDITION when the worker's engine version is not ours.
   absl::StatusOr<v1::LeaseJobsResponse> Lease(const v1::LeaseJobsRequest& request);

@@ -292,6 +292,21 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
     return Done(context, absl::OkStatus());
   }
 
+  ServerUnaryReactor* ExtendSweep(CallbackServerContext* context,
+                                  const v1::ExtendSweepRequest* request,
+                                  v1::ExtendSweepResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    int64_t added = 0;
+    absl::StatusOr<SweepInfo> info = coordinator_->Extend(*request, &added);
+    if (!info.ok()) return Done(context, info.status());
+    LogInfo("sweep ", info->id, " extended by ", added, " points");
+    response->set_points_added(added);
+    InfoToProto(*info, response->mutable_status());
+    return Done(context, absl::OkStatus());
+  }
+
   grpc::ServerWriteReactor<v1::WatchSweepResponse>* WatchSweep(
       CallbackServerContext* context, const v1::WatchSweepRequest* request) override {
     if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {

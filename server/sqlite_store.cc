@@ -632,6 +632,9 @@ class SqliteStore : public Store {
   absl::Status Init(bool in_memory);
 
   absl::StatusOr<SweepInfo> CreateSweep(const NewSweep& sweep, double now) override;
+  absl::StatusOr<SweepInfo> AddPoints(int64_t sweep_id,
+                                      const std::vector<engine::SweepPoint>& points,
+                                      double now) override;
   absl::StatusOr<SweepInfo> GetSweep(int64_t sweep_id) override;
   absl::StatusOr<std::string> GetSweepSpec(int64_t sweep_id) override;
   absl::StatusOr<std::vector<SweepInfo>> ListSweeps(int limit) override;
@@ -664,6 +667,10 @@ class SqliteStore : public Store {
   absl::Status AddToCounter(const char* name, int64_t delta);
 
   absl::StatusOr<SweepInfo> LoadSweepInfo(int64_t sweep_id);
+  // Inserts the points into the sweep and queues jobs of points_per_job for
+  // those without a stored result. REQUIRES: points sorted by index, valid.
+  absl::Status InsertPoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
+                            int points_per_job, double now);
   absl::StatusOr<JobRow> LoadJob(int64_t job_id);
   absl::Status CheckLease(int64_t job_id, const JobRow& job, int64_t token, double now);
   absl::StatusOr<std::vector<JobPoint>> LoadJobPoints(int64_t job_id);
@@ -1139,6 +1146,55 @@ absl::StatusOr<StoredPoint> SqliteStore::ReadStoredPoint(const Statement& s, boo
 
 // --- Store methods --------------------------------------------------------
 
+absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
+                                       const std::vector<const engine::SweepPoint*>& points,
+                                       int points_per_job, double now) {
+  std::vector<int64_t> to_run;  // indexes, ascending
+  for (const engine::SweepPoint* p : points) {
+    bool cached = false;
+    {
+      STORE_ASSIGN_OR_RETURN(
+          Statement s,
+          Prepare("SELECT 1 FROM results WHERE point_key = ?1 AND status <> 'FAILED'"));
+      STORE_ASSIGN_OR_RETURN(cached, s.BindText(1, p->key).Step());
+    }
+    STORE_ASSIGN_OR_RETURN(
+        Statement s, Prepare("INSERT INTO sweep_points (sweep_id, idx, robot, resolver, joints,"
+                             " resolver_kind, r, rho, w0, point_key, cached)"
+                             " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"));
+    s.BindInt(1, sweep_id)
+        .BindInt(2, p->index)
+        .BindInt(3, p->robot)
+        .BindInt(4, p->resolver)
+        .BindInt(5, p->spec.arm.joints())
+        .BindText(6, engine::ResolverName(p->spec.resolver.kind))
+        .BindReal(7, p->r)
+        .BindReal(8, p->rho)
+        .BindReal(9, p->w0)
+        .BindText(10, p->key)
+        .BindInt(11, cached);
+    STORE_RETURN_IF_ERROR(s.Run());
+    if (!cached) to_run.push_back(p->index);
+  }
+  for (size_t first = 0; first < to_run.size(); first += points_per_job) {
+    int64_t job_id = 0;
+    {
+      STORE_ASSIGN_OR_RETURN(Statement s,
+                             Prepare("INSERT INTO jobs (sweep_id, state, created_at, updated_at)"
+                                     " VALUES (?1, 'QUEUED', ?2, ?2)"));
+      STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).BindReal(2, now).Run());
+      job_id = sqlite3_last_insert_rowid(db_);
+    }
+    const size_t last = std::min(to_run.size(), first + points_per_job);
+    for (size_t i = first; i < last; ++i) {
+      STORE_ASSIGN_OR_RETURN(Statement s,
+                             Prepare("INSERT INTO job_points (job_id, idx) VALUES (?1, ?2)"));
+      STORE_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, to_run[i]).Run());
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
   if (sweep.points.empty()) return absl::InvalidArgumentError("a sweep needs at least one point");
@@ -1182,48 +1238,61 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double
       STORE_RETURN_IF_ERROR(s.Run());
       sweep_id = sqlite3_last_insert_rowid(db_);
     }
-    std::vector<int64_t> to_run;  // indexes, ascending
-    for (const engine::SweepPoint* p : points) {
-      bool cached = false;
-      {
-        STORE_ASSIGN_OR_RETURN(
-            Statement s,
-            Prepare("SELECT 1 FROM results WHERE point_key = ?1 AND status <> 'FAILED'"));
-        STORE_ASSIGN_OR_RETURN(cached, s.BindText(1, p->key).Step());
-      }
-      STORE_ASSIGN_OR_RETURN(
-          Statement s, Prepare("INSERT INTO sweep_points (sweep_id, idx, robot, resolver, joints,"
-                               " resolver_kind, r, rho, w0, point_key, cached)"
-                               " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"));
-      s.BindInt(1, sweep_id)
-          .BindInt(2, p->index)
-          .BindInt(3, p->robot)
-          .BindInt(4, p->resolver)
-          .BindInt(5, p->spec.arm.joints())
-          .BindText(6, engine::ResolverName(p->spec.resolver.kind))
-          .BindReal(7, p->r)
-          .BindReal(8, p->rho)
-          .BindReal(9, p->w0)
-          .BindText(10, p->key)
-          .BindInt(11, cached);
-      STORE_RETURN_IF_ERROR(s.Run());
-      if (!cached) to_run.push_back(p->index);
+    STORE_RETURN_IF_ERROR(InsertPoints(sweep_id, points, sweep.points_per_job, now));
+    return LoadSweepInfo(sweep_id);
+  });
+}
+
+absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
+                                                 const std::vector<engine::SweepPoint>& points,
+                                                 double now) {
+  STORE_RETURN_IF_ERROR(CheckNow(now));
+  std::vector<const engine::SweepPoint*> sorted;
+  for (const engine::SweepPoint& p : points) {
+    if (p.key.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " has no key"));
     }
-    for (size_t first = 0; first < to_run.size(); first += sweep.points_per_job) {
-      int64_t job_id = 0;
-      {
-        STORE_ASSIGN_OR_RETURN(Statement s,
-                               Prepare("INSERT INTO jobs (sweep_id, state, created_at, updated_at)"
-                                       " VALUES (?1, 'QUEUED', ?2, ?2)"));
-        STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).BindReal(2, now).Run());
-        job_id = sqlite3_last_insert_rowid(db_);
+    if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("point ", p.index, ": r, rho or w0 not finite"));
+    }
+    sorted.push_back(&p);
+  }
+  std::sort(
+      sorted.begin(), sorted.end(),
+      [](const engine::SweepPoint* a, const engine::SweepPoint* b) { return a->index < b->index; });
+  std::lock_guard<std::mutex> lock(mu_);
+  return Transact(true, [&]() -> absl::StatusOr<SweepInfo> {
+    int points_per_job = 1;
+    {
+      STORE_ASSIGN_OR_RETURN(Statement s,
+                             Prepare("SELECT points_per_job, cancelled FROM sweeps WHERE id = ?1"));
+      STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+      if (s.Int(1) != 0) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("sweep ", sweep_id, " is cancelled; no points can be added"));
       }
-      const size_t last = std::min(to_run.size(), first + sweep.points_per_job);
-      for (size_t i = first; i < last; ++i) {
-        STORE_ASSIGN_OR_RETURN(Statement s,
-                               Prepare("INSERT INTO job_points (job_id, idx) VALUES (?1, ?2)"));
-        STORE_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, to_run[i]).Run());
-      }
+      points_per_job = static_cast<int>(s.Int(0));
+    }
+    // Points the sweep already holds (same key) are not added twice, and
+    // new indexes must follow the existing ones.
+    std::vector<const engine::SweepPoint*> fresh;
+    for (const engine::SweepPoint* p : sorted) {
+      STORE_ASSIGN_OR_RETURN(
+          Statement s,
+          Prepare(
+              "SELECT 1 FROM sweep_points WHERE sweep_id = ?1 AND (point_key = ?2 OR idx = ?3)"));
+      STORE_ASSIGN_OR_RETURN(
+          const bool exists,
+          s.BindInt(1, sweep_id).BindText(2, p->key).BindInt(3, p->index).Step());
+      if (!exists) fresh.push_back(p);
+    }
+    if (!fresh.empty()) {
+      STORE_RETURN_IF_ERROR(InsertPoints(sweep_id, fresh, points_per_job, now));
+      STORE_ASSIGN_OR_RETURN(
+          Statement s, Prepare("UPDATE sweeps SET updated_at = max(updated_at, ?2) WHERE id = ?1"));
+      STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).BindReal(2, now).Run());
     }
     return LoadSweepInfo(sweep_id);
   });

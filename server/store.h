@@ -112,6 +112,13 @@ class Store {
   // result (FAILED results do not count as stored) into jobs of
   // points_per_job, in index order. REQUIRES: !sweep.points.empty().
   virtual absl::StatusOr<SweepInfo> CreateSweep(const NewSweep& sweep, double now) = 0;
+  // Adds points to an existing sweep, queueing jobs (of the sweep's
+  // points_per_job) for those without a stored result. Points whose key or
+  // index the sweep already holds are skipped, so a retried call adds
+  // nothing twice. FAILED_PRECONDITION for a cancelled sweep.
+  virtual absl::StatusOr<SweepInfo> AddPoints(int64_t sweep_id,
+                                              const std::vector<engine::SweepPoint>& points,
+                                              double now) = 0;
   virtual absl::StatusOr<SweepInfo> GetSweep(int64_t sweep_id) = 0;
   virtual absl::StatusOr<std::string> GetSweepSpec(int64_t sweep_id) = 0;
   // Newest first, at most `limit`.
