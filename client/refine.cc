@@ -1,0 +1,69 @@
+#include "client/refine.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace clpsweep::client {
+
+absl::StatusOr<Bracket> BestSplit(std::vector<Sample> samples) {
+  std::vector<std::pair<double, double>> points;
+  for (const Sample& s : samples) {
+    if (s.value && std::isfinite(*s.value) && std::isfinite(s.r)) points.push_back({s.r, *s.value});
+  }
+  std::sort(points.begin(), points.end());
+  const int n = static_cast<int>(points.size());
+  if (n < 4) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the boundary needs at least 4 computed points along r, got ", n));
+  }
+  std::vector<double> prefix(n + 1, 0.0);
+  for (int i = 0; i < n; ++i) prefix[i + 1] = prefix[i] + points[i].second;
+  Bracket best;
+  double best_score = -1;
+  for (int split = 1; split < n; ++split) {  // left = [0, split)
+    if (points[split].first == points[split - 1].first) continue;
+    const double left = prefix[split] / split;
+    const double right = (prefix[n] - prefix[split]) / (n - split);
+    const double score =
+        std::abs(left - right) * std::sqrt(static_cast<double>(split) * (n - split) / n);
+    if (score > best_score) {
+      best_score = score;
+      best.lo = points[split - 1].first;
+      best.hi = points[split].first;
+      best.left_mean = left;
+      best.right_mean = right;
+    }
+  }
+  best.r_s = 0.5 * (best.lo + best.hi);
+  best.samples = n;
+  return best;
+}
+
+absl::StatusOr<Bracket> RefineBoundary(std::vector<Sample> samples, double tolerance,
+                                       int max_rounds, const EvaluateAt& evaluate) {
+  if (!(tolerance > 0) || !std::isfinite(tolerance)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the tolerance must be a finite length > 0 m, got ", tolerance));
+  }
+  for (int round = 0;; ++round) {
+    absl::StatusOr<Bracket> bracket = BestSplit(samples);
+    if (!bracket.ok()) return bracket.status();
+    if (bracket->hi - bracket->lo <= tolerance) return bracket;
+    if (round == max_rounds) {
+      return absl::DeadlineExceededError(absl::StrCat("not located to within ", tolerance,
+                                                      " m after ", max_rounds, " rounds: r_s in [",
+                                                      bracket->lo, ", ", bracket->hi, "] m"));
+    }
+    absl::StatusOr<std::vector<Sample>> next = evaluate({bracket->r_s});
+    if (!next.ok()) return next.status();
+    if (next->size() <= samples.size()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("no new point at r = ", bracket->r_s, " m; cannot refine further"));
+    }
+    samples = *std::move(next);
+  }
+}
+
+}  // namespace clpsweep::client
