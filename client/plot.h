@@ -1,0 +1,107 @@
+// Pictures of sweep results (the paper's Figs. 3-10) drawn by gnuplot, and the
+// fit tables (Tables I-V) as Markdown and CSV.
+//
+// Every picture function renders `out_path`, whose extension picks the format
+// (".png" or ".svg", case-insensitive; anything else is INVALID_ARGUMENT). It
+// writes the data files and a gnuplot script into a fresh private temporary
+// directory, runs the `gnuplot` found on PATH under a time limit, checks that
+// the picture is non-empty and only then moves it over `out_path`: on any
+// error `out_path` is left as it was (absent or the old file) and nothing
+// else is left behind; the temporary directory is always removed.
+//
+// Errors, checked in this order:
+//   INVALID_ARGUMENT     bad extension, or inconsistent input (sizes that do
+//                        not match, a surface of the wrong shape);
+//   FAILED_PRECONDITION  the input holds nothing to draw (a point without a
+//                        phase plane, no point with a frequency response);
+//   NOT_FOUND            the directory of `out_path` does not exist;
+//   FAILED_PRECONDITION  gnuplot is not installed (the message says how);
+//   DEADLINE_EXCEEDED    gnuplot ran past its time limit;
+//   INTERNAL             gnuplot failed (its last error lines are quoted) or
+//                        wrote an empty picture; other I/O errors as UNAVAILABLE.
+//
+// Holes (done = false, or a non-finite value) are never drawn as zeros: they
+// break curves and leave cells blank. Thread-compatible: calls share no state
+// and may run concurrently.
+#ifndef CLPSWEEP_CLIENT_PLOT_H_
+#define CLPSWEEP_CLIENT_PLOT_H_
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "clpsweep/v1/clpsweep.pb.h"
+
+namespace clpsweep::client::plot {
+
+// OK when an executable `gnuplot` is on PATH; FAILED_PRECONDITION with an
+// install hint otherwise.
+absl::Status CheckGnuplot();
+
+// Fig. 3: one panel per joint with a phase plane, q_i (rad) against qd_i
+// (rad/s). The page title gives the robot, resolver, r, rho, w0 and dim_L;
+// each panel's title gives its joint and dim_C. FAILED_PRECONDITION when no
+// joint of `point` has phase-plane samples.
+absl::Status PhasePlanes(const v1::PointCoordinates& at, const v1::PointResult& point,
+                         const std::string& out_path);
+
+// Fig. 4: two stacked panels against the surfaces' x axis (r, m): dim_C on
+// top, dim_L below, one curve per series (per robot), named from the series
+// labels ("3R"), with one shared legend beside the panels; a series keeps its
+// colour in both panels. Both surfaces must be one-axis surfaces (no y).
+absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
+                        const std::string& out_path);
+
+// Figs. 5-8, one robot: one panel per joint 1..`joints`, 20 log10 |G_i| (dB)
+// against w (rad/s, log axis). The measured bands of each point are drawn as
+// dots in the point's colour ("rho = ..."; r, w0 or the resolver are added
+// when the points differ in them), and where the joint has a fit, the model
+// (21) |G| = k |(jw)^alpha + a| / |(jw)^alpha + b| as a line of the same
+// colour over the point's measured range. `title` (may be empty) heads the
+// page. INVALID_ARGUMENT for joints < 1 or no points; FAILED_PRECONDITION
+// when no point has a response for any of the joints.
+absl::Status Bode(const std::vector<std::pair<v1::PointCoordinates, v1::PointResult>>& points,
+                  int joints, const std::string& title, const std::string& out_path);
+
+// Figs. 9-10: the spectrum magnitude |X| (rad/s) over the surface's two axes
+// (normally r and w/w0, either way round), on a logarithmic scale shared by
+// every series: from the smallest positive value (but no lower than 1e-12 of
+// the largest; smaller values take the bottom of the scale) to the largest.
+// Zeros and holes are left blank, never drawn as zeros.
+//   `surface3d` false: a heat map, x across and y up as the surface has
+//     them, with a log colour box.
+//   `surface3d` true: a pm3d surface over a log z axis, w/w0 going back and
+//     the other axis across, reversed so that its first values are in front
+//     (the view that shows the broadband spectra of small r in front of the
+//     harmonic ridges instead of hidden behind them).
+// Several series are drawn as panels of the one file, each titled by its
+// labels ("3R"). Cells are max-pooled along an axis with more of them than
+// the picture can show (heat map: cells at least 2 px; surface: at most 160
+// facets along w/w0 and 100 along the other axis), so that narrow harmonic
+// peaks stay visible. A one-axis spectrum is drawn, in either mode, as a
+// curve of |X| (log y) against w/w0.
+absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std::string& out_path);
+
+// The rows of `kind`, one table row each, sorted by robot, robot index,
+// resolver index, w0, r, joint and rho (the fit over all rho first); rows of
+// other kinds are skipped. `kind` is "fractional" (Tables I-IV: robot, joint,
+// rho, a, b, k, alpha, rms_db) or "dc_law" (Table V: robot, joint, rho, which
+// is "all" for the fit over every rho, a, b, c, d, points); any other kind
+// gives "".
+//
+// Markdown: a header row, a separator row and one row per fit, numbers to 4
+// significant digits, "n/a" for a parameter the row lacks (a failed fit).
+// Columns r (fractional only), resolver (index) and w0 are added when they
+// differ between the rows, and an "error" column when some row has an error.
+std::string FitTableMarkdown(const std::vector<v1::FitRow>& rows, const std::string& kind);
+
+// CSV (RFC 4180): a header and one line per fit with every column, numbers
+// round-trip exact (%.17g), missing ones empty, rho "all" as above:
+//   fractional: robot,joint,r,rho,a,b,k,alpha,rms_db,robot_index,resolver_index,w0,index,error
+//   dc_law:     robot,joint,rho,a,b,c,d,rms_ln,points,robot_index,resolver_index,w0,error
+std::string FitTableCsv(const std::vector<v1::FitRow>& rows, const std::string& kind);
+
+}  // namespace clpsweep::client::plot
+
+#endif  // CLPSWEEP_CLIENT_PLOT_H_
