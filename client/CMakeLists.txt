@@ -1,10 +1,27 @@
 # The command-line client. Its commands live in a library so that the tests
 # can drive them in-process; main.cc only hands argv over.
+# The presets are compiled in; CMake re-runs when one of them changes.
+file(GLOB CLPSWEEP_PRESET_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/presets/*.json)
+set(CLPSWEEP_PRESET_ENTRIES "")
+foreach(preset_file ${CLPSWEEP_PRESET_FILES})
+  get_filename_component(preset_name ${preset_file} NAME)
+  string(REGEX REPLACE "\\.json$" "" preset_name ${preset_name})
+  file(READ ${preset_file} preset_text)
+  string(APPEND CLPSWEEP_PRESET_ENTRIES
+    "      {\"${preset_name}\", R\"clpsweep(${preset_text})clpsweep\"},\n")
+endforeach()
+configure_file(presets.cc.in ${CMAKE_CURRENT_BINARY_DIR}/presets.cc @ONLY)
+
 add_library(clpsweep_cli
   cli.cc
   connection.cc
   csv.cc
   engine_commands.cc
+  figures.cc
+  plot.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/presets.cc
+  queries.cc
+  refine.cc
   result_json.cc
   service_commands.cc
   sweep_file.cc
@@ -22,8 +39,9 @@ target_link_libraries(clpsweep PRIVATE clpsweep_cli)
 clpsweep_target_defaults(clpsweep)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(client_test csv_test.cc sweep_file_test.cc)
+  add_executable(client_test csv_test.cc plot_test.cc refine_test.cc sweep_file_test.cc)
   target_link_libraries(client_test PRIVATE clpsweep_cli GTest::gtest_main)
   clpsweep_target_defaults(client_test)
   gtest_discover_tests(client_test)
 endif()
+add_subdirectory(python)

@@ -16,6 +16,11 @@
 #include "client/commands.h"
 #include "client/connection.h"
 #include "client/csv.h"
+#include "client/figures.h"
+#include "client/plot.h"
+#include "client/presets.h"
+#include "client/queries.h"
+#include "client/refine.h"
 #include "client/result_json.h"
 #include "client/sweep_file.h"
 #include "common/log.h"
@@ -52,16 +57,6 @@ std::string Number(double v) {
   return std::isfinite(v) ? absl::StrFormat("%.17g", v) : std::string();
 }
 
-absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t id, v1::SweepSpec* spec) {
-  v1::GetSweepRequest request;
-  request.set_sweep_id(id);
-  v1::GetSweepResponse response;
-  grpc::Status status = c.stub().GetSweep(c.Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, c.server());
-  if (spec != nullptr) *spec = response.spec();
-  return response.status();
-}
-
 // Follows a sweep to its end, drawing a progress bar with rate and ETA on
 // a terminal, printing a line per change otherwise.
 absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& out, bool tty) {
@@ -73,6 +68,8 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
   v1::SweepStatus last;
   const auto start = std::chrono::steady_clock::now();
   int64_t first_done = -1;
+  int64_t printed_done = -1;
+  v1::SweepState printed_state = v1::SWEEP_STATE_UNSPECIFIED;
   while (reader->Read(&response)) {
     last = response.status();
     if (first_done < 0) first_done = last.points_done();
@@ -80,7 +77,7 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const int64_t total = std::max<int64_t>(1, last.points_total());
     const double fraction = static_cast<double>(last.points_done()) / total;
-    const double rate = elapsed > 0.5 ? (last.points_done() - first_done) / elapsed : 0;
+    const double rate = elapsed > 0.2 ? (last.points_done() - first_done) / elapsed : 0;
     const std::string eta =
         rate > 0 ? absl::StrFormat("%.0fs", (total - last.points_done()) / rate) : "?";
     if (tty) {
@@ -91,7 +88,9 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
                              last.points_done(), last.points_total(), rate, eta,
                              StateName(last.state()))
           << std::flush;
-    } else {
+    } else if (last.points_done() != printed_done || last.state() != printed_state) {
+      printed_done = last.points_done();
+      printed_state = last.state();
       out << absl::StrFormat("sweep %d: %s %d/%d points (%d failed, %d cached) %.1f/s ETA %s\n", id,
                              StateName(last.state()), last.points_done(), last.points_total(),
                              last.points_failed(), last.points_cached(), rate, eta)
@@ -113,26 +112,6 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
   return last;
 }
 
-struct ExportedPoint {
-  v1::PointCoordinates at;
-  v1::PointResult result;
-};
-
-absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t id) {
-  v1::ExportSweepRequest request;
-  request.set_sweep_id(id);
-  auto context = c.Context(/*streaming=*/true);
-  auto reader = c.stub().ExportSweep(context.get(), request);
-  std::vector<ExportedPoint> points;
-  v1::ExportSweepResponse response;
-  while (reader->Read(&response)) {
-    points.push_back({response.coordinates(), response.result()});
-  }
-  grpc::Status status = reader->Finish();
-  if (!status.ok()) return CallError(status, c.server());
-  return points;
-}
-
 std::string PointStatusName(v1::PointStatus status) {
   return v1::PointStatus_Name(status).substr(std::string("POINT_STATUS_").size());
 }
@@ -147,7 +126,7 @@ std::string ResolverName(v1::Resolver r) {
 // column per joint up to the largest robot of the sweep.
 std::string ExportCsv(const std::vector<ExportedPoint>& points) {
   int joints = 0;
-  for (const ExportedPoint& p : points) joints = std::max(joints, p.at.robot());
+  for (const ExportedPoint& p : points) joints = std::max(joints, p.first.robot());
   std::vector<std::string> header = {"index", "robot", "resolver", "r", "rho", "w0", "status"};
   for (const char* metric : {"dim_c", "dc", "drift"}) {
     for (int j = 1; j <= joints; ++j) header.push_back(absl::StrCat(metric, "_", j));
@@ -158,12 +137,15 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
   }
   std::string csv = absl::StrJoin(header, ",") + "\n";
   for (const ExportedPoint& p : points) {
-    const v1::PointResult& r = p.result;
+    const v1::PointResult& r = p.second;
     const bool ok = r.status() == v1::POINT_STATUS_OK;
-    std::vector<std::string> row = {
-        absl::StrCat(p.at.index()), absl::StrCat(p.at.robot()), ResolverName(p.at.resolver()),
-        Number(p.at.r()),           Number(p.at.rho()),         Number(p.at.w0()),
-        PointStatusName(r.status())};
+    std::vector<std::string> row = {absl::StrCat(p.first.index()),
+                                    absl::StrCat(p.first.robot()),
+                                    ResolverName(p.first.resolver()),
+                                    Number(p.first.r()),
+                                    Number(p.first.rho()),
+                                    Number(p.first.w0()),
+                                    PointStatusName(r.status())};
     for (int metric = 0; metric < 3; ++metric) {
       for (int j = 0; j < joints; ++j) {
         if (!ok || j >= r.joints_size()) {
@@ -196,18 +178,18 @@ absl::StatusOr<std::string> ExportJson(const v1::SweepSpec& spec,
                                        const std::vector<ExportedPoint>& points) {
   nlohmann::json all = nlohmann::json::array();
   for (const ExportedPoint& p : points) {
-    absl::StatusOr<engine::PointSpec> point = wire::PointSpecFromProto(spec, p.at);
+    absl::StatusOr<engine::PointSpec> point = wire::PointSpecFromProto(spec, p.first);
     if (!point.ok()) return point.status();
     nlohmann::json j;
-    if (p.result.status() == v1::POINT_STATUS_PENDING) {
+    if (p.second.status() == v1::POINT_STATUS_PENDING) {
       j = {{"status", "PENDING"}};
     } else {
-      absl::StatusOr<engine::PointResult> result = wire::PointResultFromProto(p.result);
+      absl::StatusOr<engine::PointResult> result = wire::PointResultFromProto(p.second);
       if (!result.ok()) return result.status();
       j = PointResultToJson(*point, *result, /*full=*/false);
     }
-    j["index"] = p.at.index();
-    j["key"] = p.result.key();
+    j["index"] = p.first.index();
+    j["key"] = p.second.key();
     all.push_back(j);
   }
   return all.dump() + "\n";
@@ -380,14 +362,35 @@ struct ServiceFlags {
   // run
   std::string db, out_dir = "clpsweep-out";
   int threads = 0;
+  std::string preset;
+  bool quick = false, no_plots = false;
+  // refine
+  double tolerance = 0.05;
+  int max_rounds = 12;
+  // plot
+  PlotOptions plot;
 };
+
+// The sweep to submit: a spec file, or a preset.
+absl::StatusOr<v1::SweepSpec> LoadSpec(const ServiceFlags& f) {
+  if (f.preset.empty() == f.spec_file.empty()) {
+    return absl::InvalidArgumentError("give either a spec file or --preset NAME");
+  }
+  if (f.quick && f.preset.empty()) return absl::InvalidArgumentError("--quick needs --preset");
+  if (f.spec_file.empty()) {
+    absl::StatusOr<std::string> text = PresetSpec(f.preset, f.quick);
+    if (!text.ok()) return text.status();
+    return ParseSweepJson(*text);
+  }
+  return ReadSweepFile(f.spec_file);
+}
 
 absl::StatusOr<std::unique_ptr<Connection>> Connect(const ServiceFlags& f) {
   return Connection::Open(f.connection);
 }
 
 absl::Status Submit(const ServiceFlags& f, std::ostream& out) {
-  absl::StatusOr<v1::SweepSpec> spec = ReadSweepFile(f.spec_file);
+  absl::StatusOr<v1::SweepSpec> spec = LoadSpec(f);
   if (!spec.ok()) return spec.status();
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
@@ -554,11 +557,90 @@ absl::Status Export(const ServiceFlags& f, std::ostream& out) {
   return Emit(out, *json, f.out_file);
 }
 
+absl::Status PlotCommand(const ServiceFlags& f, std::ostream& out) {
+  if (f.out_file.empty()) return absl::InvalidArgumentError("plot needs --out FILE");
+  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  if (!c.ok()) return c.status();
+  if (absl::Status s = RenderPlot(**c, f.sweep_id, f.plot, f.out_file); !s.ok()) return s;
+  out << f.out_file << "\n";
+  return absl::OkStatus();
+}
+
+// The metric along r for one robot, as refine's samples.
+absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, const ServiceFlags& f, int robot) {
+  SurfaceQuery query{f.metric, "r", "", f.joint, {}};
+  for (const std::string& w : f.where) {
+    std::vector<std::string> parts = absl::StrSplit(w, absl::MaxSplits('=', 1));
+    if (parts.size() != 2) return absl::InvalidArgumentError("--where needs AXIS=VALUE");
+    query.where[parts[0]] = parts[1];
+  }
+  query.where["robot"] = absl::StrCat("#", robot);
+  absl::StatusOr<v1::Surface> surface = GetSurface(c, f.sweep_id, query);
+  if (!surface.ok()) return surface.status();
+  if (surface->series_size() != 1) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the metric along r splits into ", surface->series_size(),
+        " curves for this robot; fix the other axes with --where (e.g. --where rho=0.1)"));
+  }
+  const v1::Series& series = surface->series(0);
+  std::vector<Sample> samples;
+  for (int i = 0; i < series.x_size(); ++i) {
+    samples.push_back(
+        {series.x(i), series.done(i) ? std::optional<double>(series.values(i)) : std::nullopt});
+  }
+  return samples;
+}
+
+// The r_s finder: for each robot of the sweep, adds points along r where
+// the metric changes most until the boundary is bracketed within the
+// tolerance.
+absl::Status Refine(const ServiceFlags& f, std::ostream& out) {
+  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  if (!c.ok()) return c.status();
+  v1::SweepSpec spec;
+  absl::StatusOr<v1::SweepStatus> status = GetStatus(**c, f.sweep_id, &spec);
+  if (!status.ok()) return status.status();
+  absl::StatusOr<v1::SweepStatus> settled = WaitForSweep(**c, f.sweep_id);
+  if (!settled.ok()) return settled.status();
+  for (int robot = 0; robot < spec.robots_size(); ++robot) {
+    const int joints = spec.robots(robot).links_size() > 0 ? spec.robots(robot).links_size()
+                                                           : spec.robots(robot).joints();
+    absl::StatusOr<std::vector<Sample>> samples = SamplesAlongR(**c, f, robot);
+    if (!samples.ok()) return samples.status();
+    const size_t initial = samples->size();
+    size_t final_count = initial;
+    auto evaluate = [&](const std::vector<double>& rs) -> absl::StatusOr<std::vector<Sample>> {
+      v1::ExtendSweepRequest request;
+      request.set_sweep_id(f.sweep_id);
+      for (double r : rs) request.add_r(r);
+      request.add_robot_indexes(robot);
+      v1::ExtendSweepResponse response;
+      grpc::Status extended = (*c)->stub().ExtendSweep((*c)->Context().get(), request, &response);
+      if (!extended.ok()) return CallError(extended, (*c)->server());
+      absl::StatusOr<v1::SweepStatus> done = WaitForSweep(**c, f.sweep_id);
+      if (!done.ok()) return done.status();
+      absl::StatusOr<std::vector<Sample>> next = SamplesAlongR(**c, f, robot);
+      if (next.ok()) final_count = next->size();
+      return next;
+    };
+    absl::StatusOr<Bracket> bracket = RefineBoundary(*samples, f.tolerance, f.max_rounds, evaluate);
+    if (!bracket.ok()) {
+      return absl::Status(bracket.status().code(),
+                          absl::StrCat(joints, "R: ", bracket.status().message()));
+    }
+    out << absl::StrFormat(
+        "%dR: r_s = %.4f m, bracket [%.4f, %.4f] m (%s %.4g below, %.4g above; %d points added)\n",
+        joints, bracket->r_s, bracket->lo, bracket->hi, f.metric, bracket->left_mean,
+        bracket->right_mean, static_cast<int>(final_count - initial));
+  }
+  return absl::OkStatus();
+}
+
 // A whole sweep on this machine: an embedded coordinator on a loopback port
 // with fresh tokens, a local worker on every core, and the same RPCs as the
 // distributed service.
 absl::Status Run(const ServiceFlags& f, std::ostream& out) {
-  absl::StatusOr<v1::SweepSpec> spec = ReadSweepFile(f.spec_file);
+  absl::StatusOr<v1::SweepSpec> spec = LoadSpec(f);
   if (!spec.ok()) return spec.status();
   std::error_code error;
   std::filesystem::create_directories(f.out_dir, error);
@@ -616,10 +698,15 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   if (!points.ok()) return points.status();
   const std::string csv = (std::filesystem::path(f.out_dir) / "results.csv").string();
   if (absl::Status s = WriteFileAtomically(csv, ExportCsv(*points)); !s.ok()) return s;
+  std::vector<std::string> pictures;
+  if (!f.preset.empty() && !f.no_plots) {
+    if (absl::Status s = RenderPreset(**c, id, f.preset, f.out_dir, &pictures); !s.ok()) return s;
+  }
   (*running)->Shutdown(1.0);
   out << absl::StrFormat("sweep %d %s: %d points done, %d failed\n  results  %s\n  database %s\n",
                          id, StateName(last->state()), last->points_done(), last->points_failed(),
                          csv, db);
+  for (const std::string& picture : pictures) out << "  output   " << picture << "\n";
   return absl::OkStatus();
 }
 
@@ -643,7 +730,11 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   };
 
   CLI::App* submit = app.add_subcommand("submit", "Submit a sweep spec (JSON) to a coordinator");
-  submit->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)")->required();
+  submit->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
+  submit->add_option("--preset", f->preset,
+                     "A shipped preset instead of a file: fig3, fig4, "
+                     "doublet, noise, spectra, dclaw");
+  submit->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
   submit->add_flag("--wait", f->wait, "Follow the sweep to its end");
   submit->add_flag("--json", f->json, "Print the accepted sweep's status as JSON");
   connection_options(submit);
@@ -714,9 +805,49 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   connection_options(exp);
   bind(exp, Export);
 
+  CLI::App* plot_command =
+      app.add_subcommand("plot", "Draw a figure or table of a sweep (gnuplot)");
+  plot_command->add_option("id", f->sweep_id, "Sweep id")->required();
+  plot_command
+      ->add_option("--kind", f->plot.kind,
+                   "phase (Fig. 3), dims (Fig. 4), bode (Figs. 5-8), spectrum or spectrum3d "
+                   "(Figs. 9-10), fractional-table (Tables I-IV), dclaw-table (Table V)")
+      ->required();
+  plot_command->add_option("--out", f->out_file, "Output: .png or .svg (tables: .md or .csv)")
+      ->required();
+  plot_command->add_option("--index", f->plot.index, "phase: the point's index")
+      ->capture_default_str();
+  plot_command
+      ->add_option("--robot", f->plot.robot, "bode, spectrum: the robot's index in the sweep")
+      ->capture_default_str();
+  plot_command->add_option("--joint", f->plot.joint, "dims, spectrum: the joint (1-based)")
+      ->capture_default_str();
+  connection_options(plot_command);
+  bind(plot_command, PlotCommand);
+
+  CLI::App* refine = app.add_subcommand(
+      "refine", "Locate the regime boundary r_s along r by adding points where the metric jumps");
+  refine->add_option("id", f->sweep_id, "Sweep id")->required();
+  refine->add_option("--metric", f->metric, "Metric along r (e.g. dim_c, dim_l, dc)")->required();
+  refine->add_option("--joint", f->joint, "Joint of per-joint metrics")->capture_default_str();
+  refine->add_option("--tolerance", f->tolerance, "Width of the final bracket, m")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  refine->add_option("--max-rounds", f->max_rounds, "Points added per robot at most")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
+  refine->add_option("--where", f->where, "Fix another axis: AXIS=VALUE (repeatable)");
+  connection_options(refine);
+  bind(refine, Refine);
+
   CLI::App* run = app.add_subcommand(
       "run", "Run a whole sweep on this machine (embedded coordinator, local worker)");
-  run->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)")->required();
+  run->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
+  run->add_option("--preset", f->preset,
+                  "A shipped preset instead of a file: fig3, fig4, "
+                  "doublet, noise, spectra, dclaw (draws its plots)");
+  run->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
+  run->add_flag("--no-plots", f->no_plots, "With --preset: skip the plots and tables");
   run->add_option("--db", f->db, "SQLite file (default OUT/clpsweep.db)");
   run->add_option("--out", f->out_dir, "Output folder")->capture_default_str();
   run->add_option("--threads", f->threads, "Worker threads (0: every core)")

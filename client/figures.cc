@@ -1,0 +1,165 @@
+#include "client/figures.h"
+
+#include <filesystem>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "client/csv.h"
+#include "client/plot.h"
+#include "client/queries.h"
+
+namespace clpsweep::client {
+namespace {
+
+// The sweep's robots, as (index, joints).
+absl::StatusOr<std::vector<std::pair<int, int>>> Robots(Connection& c, int64_t sweep_id) {
+  v1::SweepSpec spec;
+  absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &spec);
+  if (!status.ok()) return status.status();
+  std::vector<std::pair<int, int>> robots;
+  for (int i = 0; i < spec.robots_size(); ++i) {
+    const int joints =
+        spec.robots(i).links_size() > 0 ? spec.robots(i).links_size() : spec.robots(i).joints();
+    robots.push_back({i, joints});
+  }
+  return robots;
+}
+
+absl::Status Phase(Connection& c, int64_t sweep_id, int64_t index, const std::string& out) {
+  v1::GetPointRequest request;
+  request.set_sweep_id(sweep_id);
+  request.set_index(index);
+  v1::GetPointResponse response;
+  grpc::Status status = c.stub().GetPoint(c.Context().get(), request, &response);
+  if (!status.ok()) return CallError(status, c.server());
+  if (response.result().status() != v1::POINT_STATUS_OK) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("point ", index, " has no phase plane (status ",
+                     v1::PointStatus_Name(response.result().status()), ")"));
+  }
+  return plot::PhasePlanes(response.coordinates(), response.result(), out);
+}
+
+absl::Status Dims(Connection& c, int64_t sweep_id, int joint, const std::string& out) {
+  absl::StatusOr<v1::Surface> dim_c = GetSurface(c, sweep_id, {"dim_c", "r", "", joint, {}});
+  if (!dim_c.ok()) return dim_c.status();
+  absl::StatusOr<v1::Surface> dim_l = GetSurface(c, sweep_id, {"dim_l", "r", "", 1, {}});
+  if (!dim_l.ok()) return dim_l.status();
+  return plot::Dimensions(*dim_c, *dim_l, out);
+}
+
+absl::Status Bode(Connection& c, int64_t sweep_id, int robot, const std::string& out) {
+  absl::StatusOr<std::vector<ExportedPoint>> points = ExportAll(c, sweep_id);
+  if (!points.ok()) return points.status();
+  std::vector<ExportedPoint> mine;
+  int joints = 0;
+  for (ExportedPoint& p : *points) {
+    if (p.first.robot_index() != robot || p.second.status() != v1::POINT_STATUS_OK) continue;
+    joints = p.first.robot();
+    mine.push_back(std::move(p));
+  }
+  if (mine.empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("robot ", robot, " of sweep ", sweep_id, " has no computed response"));
+  }
+  const v1::PointCoordinates& at = mine.front().first;
+  const std::string title =
+      absl::StrCat(joints, "R robot, r = ", at.r(), " m, w0 = ", at.w0(), " rad/s: |q_i / x_ref|");
+  return plot::Bode(mine, joints, title, out);
+}
+
+absl::Status Spectrum(Connection& c, int64_t sweep_id, int robot, int joint, bool surface3d,
+                      const std::string& out) {
+  absl::StatusOr<v1::Surface> surface = GetSurface(
+      c, sweep_id, {"spectrum", "r", "w_over_w0", joint, {{"robot", absl::StrCat("#", robot)}}});
+  if (!surface.ok()) return surface.status();
+  return plot::SpectrumMap(*surface, surface3d, out);
+}
+
+absl::Status Table(Connection& c, int64_t sweep_id, const std::string& kind,
+                   const std::string& out) {
+  absl::StatusOr<std::vector<v1::FitRow>> rows = GetFitTable(c, sweep_id);
+  if (!rows.ok()) return rows.status();
+  const std::string text = absl::EndsWith(out, ".csv") ? plot::FitTableCsv(*rows, kind)
+                                                       : plot::FitTableMarkdown(*rows, kind);
+  return WriteFileAtomically(out, text);
+}
+
+}  // namespace
+
+absl::Status RenderPlot(Connection& c, int64_t sweep_id, const PlotOptions& o,
+                        const std::string& out) {
+  const bool table = absl::EndsWith(out, ".md") || absl::EndsWith(out, ".csv");
+  const bool picture = absl::EndsWith(out, ".png") || absl::EndsWith(out, ".svg");
+  const bool wants_table = o.kind == "fractional-table" || o.kind == "dclaw-table";
+  if (wants_table ? !table : !picture) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--out ", out, ": a ", o.kind,
+                     wants_table ? " is written as .md or .csv" : " is drawn as .png or .svg"));
+  }
+  if (o.kind == "phase") return Phase(c, sweep_id, o.index, out);
+  if (o.kind == "dims") return Dims(c, sweep_id, o.joint, out);
+  if (o.kind == "bode") return Bode(c, sweep_id, o.robot, out);
+  if (o.kind == "spectrum") return Spectrum(c, sweep_id, o.robot, o.joint, false, out);
+  if (o.kind == "spectrum3d") return Spectrum(c, sweep_id, o.robot, o.joint, true, out);
+  if (o.kind == "fractional-table") return Table(c, sweep_id, "fractional", out);
+  if (o.kind == "dclaw-table") return Table(c, sweep_id, "dc_law", out);
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown plot kind '", o.kind,
+                   "' (expected phase, dims, bode, spectrum, spectrum3d, fractional-table or "
+                   "dclaw-table)"));
+}
+
+absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& preset,
+                          const std::string& out_dir, std::vector<std::string>* written) {
+  auto path = [&](const std::string& name) {
+    return (std::filesystem::path(out_dir) / name).string();
+  };
+  // Each figure in both formats.
+  auto both = [&](const std::string& stem, const PlotOptions& options) -> absl::Status {
+    for (const char* ext : {".png", ".svg"}) {
+      const std::string out = path(stem + ext);
+      if (absl::Status s = RenderPlot(c, sweep_id, options, out); !s.ok()) return s;
+      written->push_back(out);
+    }
+    return absl::OkStatus();
+  };
+  auto tables = [&](const std::string& stem, const std::string& kind) -> absl::Status {
+    for (const char* ext : {".md", ".csv"}) {
+      const std::string out = path(stem + ext);
+      if (absl::Status s = RenderPlot(c, sweep_id, {kind}, out); !s.ok()) return s;
+      written->push_back(out);
+    }
+    return absl::OkStatus();
+  };
+  absl::StatusOr<std::vector<std::pair<int, int>>> robots = Robots(c, sweep_id);
+  if (!robots.ok()) return robots.status();
+  if (preset == "fig3") return both("fig3-phase-planes", {"phase", 0});
+  if (preset == "fig4") return both("fig4-dimensions", {"dims"});
+  if (preset == "doublet" || preset == "noise") {
+    for (const auto& [index, joints] : *robots) {
+      PlotOptions options{"bode"};
+      options.robot = index;
+      if (absl::Status s = both(absl::StrCat(preset, "-bode-", joints, "R"), options); !s.ok()) {
+        return s;
+      }
+    }
+    return tables(absl::StrCat(preset, "-table"), "fractional-table");
+  }
+  if (preset == "spectra") {
+    for (const auto& [index, joints] : *robots) {
+      PlotOptions options{"spectrum"};
+      options.robot = index;
+      if (absl::Status s = both(absl::StrCat("spectra-", joints, "R"), options); !s.ok()) return s;
+      options.kind = "spectrum3d";
+      if (absl::Status s = both(absl::StrCat("spectra-", joints, "R-3d"), options); !s.ok()) {
+        return s;
+      }
+    }
+    return absl::OkStatus();
+  }
+  if (preset == "dclaw") return tables("dclaw-table", "dclaw-table");
+  return absl::InvalidArgumentError(absl::StrCat("no figures for preset '", preset, "'"));
+}
+
+}  // namespace clpsweep::client

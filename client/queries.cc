@@ -1,0 +1,73 @@
+#include "client/queries.h"
+
+namespace clpsweep::client {
+
+absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::SweepSpec* spec) {
+  v1::GetSweepRequest request;
+  request.set_sweep_id(sweep_id);
+  v1::GetSweepResponse response;
+  grpc::Status status = c.stub().GetSweep(c.Context().get(), request, &response);
+  if (!status.ok()) return CallError(status, c.server());
+  if (spec != nullptr) *spec = response.spec();
+  return response.status();
+}
+
+absl::StatusOr<v1::Surface> GetSurface(Connection& c, int64_t sweep_id, const SurfaceQuery& query) {
+  v1::GetSurfaceRequest request;
+  request.set_sweep_id(sweep_id);
+  request.set_metric(query.metric);
+  request.set_joint(query.joint);
+  request.set_x_axis(query.x_axis);
+  request.set_y_axis(query.y_axis);
+  for (const auto& [axis, value] : query.where) (*request.mutable_where())[axis] = value;
+  v1::GetSurfaceResponse response;
+  grpc::Status status = c.stub().GetSurface(c.Context().get(), request, &response);
+  if (!status.ok()) return CallError(status, c.server());
+  return response.surface();
+}
+
+absl::StatusOr<std::vector<v1::FitRow>> GetFitTable(Connection& c, int64_t sweep_id) {
+  v1::GetFitTableRequest request;
+  request.set_sweep_id(sweep_id);
+  v1::GetFitTableResponse response;
+  grpc::Status status = c.stub().GetFitTable(c.Context().get(), request, &response);
+  if (!status.ok()) return CallError(status, c.server());
+  return std::vector<v1::FitRow>(response.rows().begin(), response.rows().end());
+}
+
+absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t sweep_id) {
+  v1::ExportSweepRequest request;
+  request.set_sweep_id(sweep_id);
+  auto context = c.Context(/*streaming=*/true);
+  auto reader = c.stub().ExportSweep(context.get(), request);
+  std::vector<ExportedPoint> points;
+  v1::ExportSweepResponse response;
+  while (reader->Read(&response)) points.emplace_back(response.coordinates(), response.result());
+  grpc::Status status = reader->Finish();
+  if (!status.ok()) return CallError(status, c.server());
+  return points;
+}
+
+absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id) {
+  v1::WatchSweepRequest request;
+  request.set_sweep_id(sweep_id);
+  auto context = c.Context(/*streaming=*/true);
+  auto reader = c.stub().WatchSweep(context.get(), request);
+  v1::WatchSweepResponse response;
+  while (reader->Read(&response)) {
+    const v1::SweepState state = response.status().state();
+    if (state == v1::SWEEP_STATE_DONE || state == v1::SWEEP_STATE_CANCELLED ||
+        state == v1::SWEEP_STATE_FAILED) {
+      context->TryCancel();
+      reader->Finish();
+      return response.status();
+    }
+  }
+  grpc::Status status = reader->Finish();
+  return CallError(
+      status.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE, "the watch ended before the sweep")
+                  : status,
+      c.server());
+}
+
+}  // namespace clpsweep::client

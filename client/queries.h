@@ -1,0 +1,37 @@
+// The coordinator's read RPCs as plain functions, for the commands that
+// print, export and plot.
+#ifndef CLPSWEEP_CLIENT_QUERIES_H_
+#define CLPSWEEP_CLIENT_QUERIES_H_
+
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "client/connection.h"
+
+namespace clpsweep::client {
+
+// The sweep's status; its spec too when `spec` is set.
+absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::SweepSpec* spec);
+
+struct SurfaceQuery {
+  std::string metric, x_axis, y_axis;
+  int joint = 1;
+  std::map<std::string, std::string> where;
+};
+absl::StatusOr<v1::Surface> GetSurface(Connection& c, int64_t sweep_id, const SurfaceQuery& query);
+
+absl::StatusOr<std::vector<v1::FitRow>> GetFitTable(Connection& c, int64_t sweep_id);
+
+using ExportedPoint = std::pair<v1::PointCoordinates, v1::PointResult>;
+// Every point in index order, with its arrays.
+absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t sweep_id);
+
+// Waits (on the WatchSweep stream) until the sweep ends; its last status.
+absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id);
+
+}  // namespace clpsweep::client
+
+#endif  // CLPSWEEP_CLIENT_QUERIES_H_
