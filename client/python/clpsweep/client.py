@@ -1,0 +1,366 @@
+"""The SweepService client: submit sweeps, follow them, read their results."""
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _proto
+from .errors import ClpsweepError
+from .spec import to_spec
+
+grpc = _proto._need("grpc", "python3-grpcio")
+pb2 = _proto.pb2()
+pb2_grpc = _proto.pb2_grpc()
+
+DEFAULT_SERVER = "127.0.0.1:7461"
+TOKEN_ENV = "CLPSWEEP_CLIENT_TOKEN"
+SERVER_ENV = "CLPSWEEP_SERVER"
+FINAL_STATES = frozenset({"DONE", "CANCELLED", "FAILED"})
+
+
+class SweepTimeout(ClpsweepError, TimeoutError):
+    """wait() ran out of time before the sweep ended (code DEADLINE_EXCEEDED)."""
+
+
+def _enum_name(enum, value, prefix):
+    try:
+        name = enum.Name(value)
+    except ValueError:
+        return str(value)
+    return name[len(prefix):] if name.startswith(prefix) else name
+
+
+def _state(value):
+    return _enum_name(pb2.SweepState, value, "SWEEP_STATE_")
+
+
+def status_dict(s):
+    """A SweepStatus as the dict of ``clpsweep status --json``."""
+    return {
+        "sweep_id": s.sweep_id,
+        "name": s.name,
+        "state": _state(s.state),
+        "points_total": s.points_total,
+        "points_done": s.points_done,
+        "points_failed": s.points_failed,
+        "points_cached": s.points_cached,
+        "jobs_total": s.jobs_total,
+        "jobs_done": s.jobs_done,
+        "created_at": s.created_at,
+        "updated_at": s.updated_at,
+    }
+
+
+def _f64(values):
+    return np.asarray(values, dtype=np.float64)
+
+
+def _joint_dict(j):
+    out = {
+        "drift": j.drift,
+        "dc": j.dc,
+        "dim_c": j.dim_c if j.HasField("dim_c") else None,
+        "dim_c_r2": j.dim_c_r2 if j.HasField("dim_c_r2") else None,
+        "box_counts": {
+            "j": np.asarray([b.j for b in j.box_counts], dtype=np.int64),
+            "eps": _f64([b.eps for b in j.box_counts]),
+            "count": np.asarray([b.count for b in j.box_counts], dtype=np.int64),
+        },
+        "spectrum": None,
+        "phase_plane": None,
+        "response": None,
+        "fit": None,
+    }
+    if j.has_spectrum:
+        out["spectrum"] = {"ratio": _f64(j.spectrum_ratio),
+                           "magnitude": _f64(j.spectrum_magnitude),
+                           "dc": j.spectrum_dc}
+    if j.has_phase_plane:
+        out["phase_plane"] = {"q": _f64(j.phase_q), "qd": _f64(j.phase_qd)}
+    if j.has_response:
+        out["response"] = {"w": _f64(j.response_w),
+                           "g": _f64(j.response_re) + 1j * _f64(j.response_im),
+                           "bins": np.asarray(j.response_bins, dtype=np.int64)}
+        out["fit_error"] = j.fit_error
+        if j.HasField("fit"):
+            out["fit"] = {"k": j.fit.k, "a": j.fit.a, "b": j.fit.b, "alpha": j.fit.alpha,
+                          "rms_db": j.fit.rms_db}
+    return out
+
+
+def point_dict(coordinates, result):
+    """A point (its coordinates and result) as a plain dict with NumPy arrays."""
+    c, r = coordinates, result
+    out = {
+        "index": c.index,
+        "robot": c.robot,
+        "resolver": _enum_name(pb2.Resolver, c.resolver, "RESOLVER_").lower(),
+        "r": c.r,
+        "rho": c.rho,
+        "w0": c.w0,
+        "robot_index": c.robot_index,
+        "resolver_index": c.resolver_index,
+        "key": r.key,
+        "status": _enum_name(pb2.PointStatus, r.status, "POINT_STATUS_"),
+        "error": r.error,
+    }
+    if r.status in (pb2.POINT_STATUS_UNSPECIFIED, pb2.POINT_STATUS_PENDING):
+        out["status"] = "PENDING"
+        return out
+    out.update({
+        "engine_version": r.engine_version,
+        "stop_time": r.stop_time,
+        "q0": _f64(r.q0),
+        "tracking_error_max": r.tracking_error_max,
+        "mu_min": r.mu_min,
+        "mu_mean": r.mu_mean,
+        "mu_max": r.mu_max,
+        "drift_norm": r.drift_norm,
+        "drift_cycles": r.drift_cycles,
+        "lambda1": r.lambda1,
+        "lambda2": r.lambda2,
+        "dim_l": r.dim_l if r.HasField("dim_l") else None,
+        "dim_l_reason": r.dim_l_reason,
+        "joints": [_joint_dict(j) for j in r.joints],
+    })
+    return out
+
+
+@dataclass
+class Series:
+    """One curve (``y is None``) or sheet of a surface.
+
+    ``values`` has shape ``(len(y), len(x))``, or ``(len(x),)`` for a curve,
+    with NaN in the holes; ``done`` (same shape) is False there: a point not
+    computed yet, or FAILED, SINGULAR or DIVERGED.
+    """
+
+    labels: dict
+    x: np.ndarray
+    y: "np.ndarray | None"
+    values: np.ndarray
+    done: np.ndarray
+
+
+@dataclass
+class Surface:
+    metric: str
+    x_axis: str
+    y_axis: str
+    series: list = field(default_factory=list)
+
+    def __iter__(self):
+        return iter(self.series)
+
+    def __len__(self):
+        return len(self.series)
+
+    def find(self, **labels):
+        """The one series whose labels include these (``find(robot="3")``)."""
+        want = {k: str(v) for k, v in labels.items()}
+        hits = [s for s in self.series if all(s.labels.get(k) == v for k, v in want.items())]
+        if len(hits) != 1:
+            raise KeyError(f"{len(hits)} series have labels {want}; the series: "
+                           f"{[s.labels for s in self.series]}")
+        return hits[0]
+
+
+def _series(s):
+    x = _f64(s.x)
+    y = _f64(s.y) if len(s.y) else None
+    shape = (len(y), len(x)) if y is not None else (len(x),)
+    values = _f64(s.values)
+    done = np.asarray(s.done, dtype=bool)
+    n = math.prod(shape)
+    if values.size != n or done.size != n:
+        raise ClpsweepError(grpc.StatusCode.INTERNAL,
+                            f"a series of {values.size} values and {done.size} flags does not "
+                            f"fill its grid of {shape}")
+    values = values.reshape(shape).copy()
+    done = done.reshape(shape)
+    values[~done] = np.nan
+    return Series(labels=dict(s.labels), x=x, y=y, values=values, done=done)
+
+
+def _read_token(token, token_file):
+    if token is not None:
+        token, source = str(token).strip(), "the token argument"
+    elif token_file is not None:
+        with open(token_file, encoding="utf-8") as f:  # FileNotFoundError / PermissionError
+            token, source = f.read().strip(), os.fspath(token_file)
+    elif os.environ.get(TOKEN_ENV, "").strip():
+        token, source = os.environ[TOKEN_ENV].strip(), f"${TOKEN_ENV}"
+    else:
+        raise ValueError(f"no client token: pass token= or token_file=, or set {TOKEN_ENV}")
+    if len(token) < 16:
+        raise ValueError(f"the token from {source} is shorter than 16 characters")
+    if any(ord(ch) <= 32 or ord(ch) == 127 for ch in token):
+        raise ValueError(f"the token from {source} holds whitespace or control characters")
+    return token
+
+
+def _where_value(v):
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+class Client:
+    """A connection to a clpsweep coordinator's SweepService.
+
+    server: ``host:port``; default ``$CLPSWEEP_SERVER``, else 127.0.0.1:7461.
+    token: the client bearer token, else read from ``token_file``, else
+    ``$CLPSWEEP_CLIENT_TOKEN`` (ValueError when there is none or it is
+    malformed; at least 16 characters, no whitespace).
+    tls_ca: a PEM CA certificate file: connect with TLS and verify the server
+    (``tls_server_name`` overrides the name checked).
+    timeout: seconds for each unary call.
+
+    Every failed call raises ClpsweepError with the gRPC status code.
+    """
+
+    def __init__(self, server=None, token=None, token_file=None, tls_ca=None,
+                 tls_server_name=None, timeout=60.0):
+        self.server = server or os.environ.get(SERVER_ENV) or DEFAULT_SERVER
+        self._token = _read_token(token, token_file)
+        self.timeout = timeout
+        options = [("grpc.max_receive_message_length", 256 << 20),
+                   ("grpc.max_send_message_length", 64 << 20)]
+        if tls_ca is not None:
+            with open(tls_ca, "rb") as f:
+                credentials = grpc.ssl_channel_credentials(root_certificates=f.read())
+            if tls_server_name:
+                options.append(("grpc.ssl_target_name_override", tls_server_name))
+            self._channel = grpc.secure_channel(self.server, credentials, options=options)
+        else:
+            self._channel = grpc.insecure_channel(self.server, options=options)
+        self._stub = pb2_grpc.SweepServiceStub(self._channel)
+        self._metadata = (("authorization", f"Bearer {self._token}"),)
+
+    # ---- plumbing
+
+    def close(self):
+        self._channel.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self):
+        return f"Client({self.server!r})"
+
+    def _error(self, e):
+        code, details = e.code(), e.details() or ""
+        if code in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.DEADLINE_EXCEEDED):
+            details = f"coordinator {self.server} unreachable: {details}"
+        return ClpsweepError(code, details, self.server)
+
+    def _call(self, method, request):
+        try:
+            return method(request, metadata=self._metadata, timeout=self.timeout)
+        except grpc.RpcError as e:
+            raise self._error(e) from None
+
+    # ---- the service
+
+    def submit(self, spec):
+        """Submits a sweep, a dict in the JSON sweep format (docs/SWEEP-FORMAT.md),
+        the path of such a file, or a clpsweep.v1.SweepSpec; returns its id.
+
+        ValueError for a malformed sweep (before anything is sent);
+        ClpsweepError INVALID_ARGUMENT for one the coordinator refuses."""
+        request = pb2.SubmitSweepRequest(spec=to_spec(spec))
+        return self._call(self._stub.SubmitSweep, request).sweep_id
+
+    def status(self, sweep_id):
+        """The sweep's status: a dict with state ("PENDING", "RUNNING", "DONE",
+        "CANCELLED", "FAILED"), points_total, points_done, points_failed,
+        points_cached, jobs_total, jobs_done, name, created_at, updated_at."""
+        response = self._call(self._stub.GetSweep, pb2.GetSweepRequest(sweep_id=sweep_id))
+        return status_dict(response.status)
+
+    def spec(self, sweep_id):
+        """The clpsweep.v1.SweepSpec the sweep was submitted with."""
+        return self._call(self._stub.GetSweep, pb2.GetSweepRequest(sweep_id=sweep_id)).spec
+
+    def sweeps(self, limit=100):
+        """The status dicts of the newest sweeps, newest first."""
+        response = self._call(self._stub.ListSweeps, pb2.ListSweepsRequest(limit=limit))
+        return [status_dict(s) for s in response.sweeps]
+
+    def cancel(self, sweep_id):
+        """Cancels the sweep (results already stored stay); its status dict."""
+        response = self._call(self._stub.CancelSweep, pb2.CancelSweepRequest(sweep_id=sweep_id))
+        return status_dict(response.status)
+
+    def wait(self, sweep_id, timeout=None, progress=None):
+        """Follows the sweep (WatchSweep) until it is DONE, CANCELLED or FAILED and
+        returns its final status dict. ``progress(status_dict)`` is called for
+        every update. After ``timeout`` seconds, raises SweepTimeout (a
+        ClpsweepError with code DEADLINE_EXCEEDED and a TimeoutError)."""
+        request = pb2.WatchSweepRequest(sweep_id=sweep_id)
+        stream = self._stub.WatchSweep(request, metadata=self._metadata, timeout=timeout)
+        last = None
+        try:
+            for response in stream:
+                last = status_dict(response.status)
+                if progress is not None:
+                    progress(last)
+                if last["state"] in FINAL_STATES:
+                    return last
+        except grpc.RpcError as e:
+            if e.code() == grpc.StatusCode.DEADLINE_EXCEEDED and timeout is not None:
+                state = f" (last seen {last['state']} {last['points_done']}/" \
+                        f"{last['points_total']} points)" if last else ""
+                raise SweepTimeout(e.code(), f"sweep {sweep_id} did not end within "
+                                             f"{timeout} s{state}", self.server) from None
+            raise self._error(e) from None
+        finally:
+            stream.cancel()
+        final = self.status(sweep_id)
+        if final["state"] in FINAL_STATES:
+            return final
+        raise ClpsweepError(grpc.StatusCode.UNAVAILABLE,
+                            f"the watch of sweep {sweep_id} ended before the sweep", self.server)
+
+    def surface(self, sweep_id, metric, x, y=None, joint=1, where=None):
+        """A metric over one axis (``x``) or two (``x``, ``y``) as a Surface.
+
+        metric: dim_c, dim_c_r2, dim_l, lambda1, lambda2, drift, drift_norm,
+        dc, tracking_error_max, mu_min, mu_mean, mu_max or spectrum; x, y:
+        robot, resolver, r, rho, w0 (or w_over_w0 for spectrum); joint: 1-based;
+        where: filters, e.g. {"robot": 3, "rho": 0.1}. The points are split
+        into one Series per combination of the other axes on which they
+        differ (its ``labels``)."""
+        request = pb2.GetSurfaceRequest(
+            sweep_id=sweep_id, metric=metric, joint=joint, x_axis=x, y_axis=y or "",
+            where={str(k): _where_value(v) for k, v in (where or {}).items()})
+        s = self._call(self._stub.GetSurface, request).surface
+        return Surface(metric=s.metric, x_axis=s.x_axis, y_axis=s.y_axis,
+                       series=[_series(series) for series in s.series])
+
+    def fit_table(self, sweep_id):
+        """The fits (21) and (22) as a list of dicts."""
+        rows = self._call(self._stub.GetFitTable, pb2.GetFitTableRequest(sweep_id=sweep_id)).rows
+        return [{"robot": r.robot, "joint": r.joint, "rho": r.rho, "r": r.r, "kind": r.kind,
+                 "params": dict(r.params), "error": r.error} for r in rows]
+
+    def point(self, sweep_id, index):
+        """One point by its index in the sweep: a dict of its coordinates and
+        result (``status`` "PENDING" while not computed), arrays as NumPy."""
+        response = self._call(self._stub.GetPoint,
+                              pb2.GetPointRequest(sweep_id=sweep_id, index=index))
+        return point_dict(response.coordinates, response.result)
+
+    def export(self, sweep_id):
+        """Every point of the sweep, in index order, as point() gives them."""
+        stream = self._stub.ExportSweep(pb2.ExportSweepRequest(sweep_id=sweep_id),
+                                        metadata=self._metadata)
+        try:
+            return [point_dict(m.coordinates, m.result) for m in stream]
+        except grpc.RpcError as e:
+            raise self._error(e) from None
