@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# The main job: installs what is missing, builds, and runs a study on this
-# machine with the embedded coordinator: examples/small-sweep.json (3R and
-# 4R arms, r from 0.5 to 2.5 m, rho = 0.1 m), results in out/small/.
-# Extra arguments go to `clpsweep run` (e.g. --threads 1); for another
-# spec, call build/client/clpsweep run SPEC.json directly.
+# The main job: installs what is missing, builds, and reproduces the paper's
+# Fig. 4 on this machine with the embedded coordinator: dim_C and dim_L
+# against r for the 2R, 3R and 4R arms (rho = 0.1 m, w0 = 3 rad/s, 500
+# cycles). It prints progress, then where the pictures, the CSV and the
+# database are (out/fig4/). Extra arguments go to `clpsweep run` (e.g.
+# --quick for a one-minute version, --threads 1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup-debian.sh
 scripts/build.sh
-build/client/clpsweep run examples/small-sweep.json --out out/small "$@"
-build/client/clpsweep simulate --robot 3 --r 1 --rho 0.1 --w0 3
+build/client/clpsweep run --preset fig4 --out out/fig4 "$@"

@@ -613,5 +613,133 @@ TEST_F(ServiceTest, RunDoesAWholeSweepLocally) {
   EXPECT_NE(run.out.find("10 cached"), std::string::npos) << run.out;
 }
 
+bool IsPng(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char magic[8] = {0};
+  in.read(magic, 8);
+  return in.gcount() == 8 && std::string(magic, 8) == std::string("\x89PNG\r\n\x1a\n", 8) &&
+         std::filesystem::file_size(path) > 1000;
+}
+
+bool IsSvg(const std::string& path) {
+  std::ifstream in(path);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return text.find("<svg") != std::string::npos && text.find("</svg>") != std::string::npos;
+}
+
+int CountLines(const std::string& path) {
+  std::ifstream in(path);
+  int lines = 0;
+  for (std::string line; std::getline(in, line);) lines += !line.empty();
+  return lines;
+}
+
+// What each preset draws, by file name.
+const std::map<std::string, std::vector<std::string>>& PresetOutputs() {
+  static const auto* outputs = new std::map<std::string, std::vector<std::string>>{
+      {"fig3", {"fig3-phase-planes"}},
+      {"fig4", {"fig4-dimensions"}},
+      {"doublet", {"doublet-bode-3R", "doublet-bode-4R"}},
+      {"noise", {"noise-bode-3R", "noise-bode-4R"}},
+      {"spectra", {"spectra-3R", "spectra-3R-3d", "spectra-4R", "spectra-4R-3d"}},
+      {"dclaw", {}},
+  };
+  return *outputs;
+}
+
+TEST_F(ServiceTest, EveryQuickPresetRunsEndToEndWithItsPicturesAndTables) {
+  for (const auto& [preset, pictures] : PresetOutputs()) {
+    const std::string out = (dir_ / preset).string();
+    const CliRun run = Clpsweep({"run", "--preset", preset, "--quick", "--out", out}, {}, dir_);
+    ASSERT_EQ(run.code, 0) << preset << ": " << run.err;
+    EXPECT_NE(run.out.find("DONE"), std::string::npos) << run.out;
+    for (const std::string& picture : pictures) {
+      EXPECT_TRUE(IsPng(out + "/" + picture + ".png")) << preset << " " << picture;
+      EXPECT_TRUE(IsSvg(out + "/" + picture + ".svg")) << preset << " " << picture;
+    }
+    if (preset == "doublet" || preset == "noise") {
+      // Tables I-IV: one row per robot, joint and rho: 3 x (3 + 4) fits.
+      EXPECT_EQ(CountLines(out + "/" + preset + "-table.csv"), 1 + 3 * 7) << preset;
+      EXPECT_EQ(CountLines(out + "/" + preset + "-table.md"), 2 + 3 * 7) << preset;
+    }
+    if (preset == "dclaw") {
+      // Table V: per joint, the all-rho fit and one per rho.
+      EXPECT_EQ(CountLines(out + "/dclaw-table.csv"), 1 + 3 * 5);
+      EXPECT_EQ(CountLines(out + "/dclaw-table.md"), 2 + 3 * 5);
+    }
+  }
+}
+
+TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
+  StartServer();
+  StartWorker(2);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  CliRun run = Clpsweep({"submit", "--preset", "fig4", "--quick", "--wait"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const std::string png = (dir_ / "fig4.png").string(), svg = (dir_ / "fig4.svg").string();
+  ASSERT_EQ(Clpsweep({"plot", "1", "--kind", "dims", "--out", png}, env, dir_).code, 0);
+  ASSERT_EQ(Clpsweep({"plot", "1", "--kind", "dims", "--out", svg}, env, dir_).code, 0);
+  EXPECT_TRUE(IsPng(png));
+  EXPECT_TRUE(IsSvg(svg));
+  // SPEC section 6, at quick size: the non-redundant 2R repeats (dim_C near
+  // 1), the redundant 3R fills its phase plane (well above 1) where it is
+  // chaotic, below r_s.
+  run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--format", "json"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json surface = nlohmann::json::parse(run.out);
+  for (const nlohmann::json& series : surface["series"]) {
+    const std::string robot = series["labels"]["robot"];
+    std::vector<double> values;
+    for (const nlohmann::json& v : series["values"]) values.push_back(v.get<double>());
+    if (robot == "2") {
+      for (double v : values) EXPECT_NEAR(v, 1.0, 0.1) << "2R";
+    }
+    if (robot == "3") EXPECT_GT(values[1], 1.3) << "3R at r = 0.6";  // r grid 0.2, 0.6, ...
+  }
+  for (const char* preset : {"doublet", "spectra", "fig3", "dclaw", "noise"}) {
+    run = Clpsweep({"submit", "--preset", preset, "--quick", "--wait"}, env, dir_);
+    ASSERT_EQ(run.code, 0) << preset << ": " << run.err;
+  }
+  const std::string bode = (dir_ / "bode.png").string();
+  EXPECT_EQ(Clpsweep({"plot", "2", "--kind", "bode", "--robot", "1", "--out", bode}, env, dir_).code, 0);
+  EXPECT_TRUE(IsPng(bode));
+  const std::string map = (dir_ / "map.svg").string();
+  EXPECT_EQ(Clpsweep({"plot", "3", "--kind", "spectrum", "--out", map}, env, dir_).code, 0);
+  EXPECT_TRUE(IsSvg(map));
+  const std::string phase = (dir_ / "phase.png").string();
+  EXPECT_EQ(Clpsweep({"plot", "4", "--kind", "phase", "--out", phase}, env, dir_).code, 0);
+  EXPECT_TRUE(IsPng(phase));
+  const std::string table = (dir_ / "table5.md").string();
+  EXPECT_EQ(Clpsweep({"plot", "5", "--kind", "dclaw-table", "--out", table}, env, dir_).code, 0);
+  EXPECT_EQ(CountLines(table), 2 + 3 * 5);
+  // Bad kinds and formats are refused.
+  EXPECT_NE(Clpsweep({"plot", "1", "--kind", "pie", "--out", png}, env, dir_).code, 0);
+  EXPECT_NE(Clpsweep({"plot", "1", "--kind", "dims", "--out", "x.jpg"}, env, dir_).code, 0);
+  EXPECT_NE(Clpsweep({"run", "--preset", "fig5", "--quick"}, env, dir_).code, 0);
+}
+
+TEST_F(ServiceTest, RefineAddsPointsAndBracketsTheBoundary) {
+  StartServer();
+  StartWorker(2);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  const std::string spec = (dir_ / "coarse.json").string();
+  std::ofstream(spec) << R"({"name": "coarse", "robots": [3], "r": {"start": 0.3, "stop": 2.7,
+      "step": 0.3}, "rho": [0.1], "cycles": 40, "transient_cycles": 2, "analyses": ["DIMENSIONS"]})";
+  ASSERT_EQ(Clpsweep({"submit", spec, "--wait"}, env, dir_).code, 0);
+  const int64_t before = Status(1).points_total();
+  const CliRun run =
+      Clpsweep({"refine", "1", "--metric", "dim_c", "--tolerance", "0.05"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("3R: r_s = "), std::string::npos) << run.out;
+  const v1::SweepStatus after = Status(1);
+  // Bisecting a 0.3 m gap down to 0.05 m takes three points, and they are
+  // stored in the same sweep.
+  EXPECT_GE(after.points_total(), before + 3);
+  EXPECT_EQ(after.state(), v1::SWEEP_STATE_DONE);
+  ExpectEveryPointOnce(1, after.points_total());
+}
+
 }  // namespace
 }  // namespace clpsweep
