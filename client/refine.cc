@@ -38,6 +38,20 @@ absl::StatusOr<Bracket> BestSplit(std::vector<Sample> samples) {
   }
   best.r_s = 0.5 * (best.lo + best.hi);
   best.samples = n;
+  // Welch-free pooled t: sum of squares about each regime's own mean.
+  double ss = 0;
+  int left_n = 0;
+  for (const auto& [r, v] : points) {
+    const bool left = r <= best.lo;
+    left_n += left;
+    const double mean = left ? best.left_mean : best.right_mean;
+    ss += (v - mean) * (v - mean);
+  }
+  const double pooled_sd = n > 2 ? std::sqrt(ss / (n - 2)) : 0;
+  const double weight = std::sqrt(static_cast<double>(left_n) * (n - left_n) / n);
+  const double difference = std::abs(best.left_mean - best.right_mean);
+  best.significance =
+      pooled_sd > 0 ? difference * weight / pooled_sd : (difference > 0 ? INFINITY : 0);
   return best;
 }
 
@@ -50,6 +64,16 @@ absl::StatusOr<Bracket> RefineBoundary(std::vector<Sample> samples, double toler
   for (int round = 0;; ++round) {
     absl::StatusOr<Bracket> bracket = BestSplit(samples);
     if (!bracket.ok()) return bracket.status();
+    const double change = std::abs(bracket->left_mean - bracket->right_mean) /
+                          std::max(std::abs(bracket->left_mean), std::abs(bracket->right_mean));
+    if (round == 0 &&
+        (bracket->significance < kMinSignificance || !(change >= kMinRelativeChange))) {
+      return absl::NotFoundError(absl::StrCat(
+          "no boundary between two regimes: the best split, at r = ", bracket->r_s,
+          " m, separates means ", bracket->left_mean, " and ", bracket->right_mean,
+          " (relative change ", change, ", significance ", bracket->significance,
+          "; a boundary needs >= ", kMinRelativeChange, " and >= ", kMinSignificance, ")"));
+    }
     if (bracket->hi - bracket->lo <= tolerance) return bracket;
     if (round == max_rounds) {
       return absl::DeadlineExceededError(absl::StrCat("not located to within ", tolerance,

@@ -23,7 +23,17 @@ struct Bracket {
   double r_s = 0;
   double left_mean = 0, right_mean = 0;  // the two regimes' means
   int samples = 0;                       // with values
+  // The split's two-sample t statistic: the difference of the means over
+  // its standard error. Below kMinSignificance the "boundary" is noise, or
+  // a smooth trend with no second regime.
+  double significance = 0;
 };
+
+inline constexpr double kMinSignificance = 4.0;
+// And a split whose means differ by less than this fraction of the larger
+// is no change of regime however steady the metric (the 2R arm's dim_C
+// varies by 1e-4 along r, which would otherwise look significant).
+inline constexpr double kMinRelativeChange = 0.01;
 
 // The split of the sampled r axis that best separates two regimes: over
 // every gap between neighbouring samples (holes skipped), the one that
@@ -41,7 +51,9 @@ using EvaluateAt = std::function<absl::StatusOr<std::vector<Sample>>(const std::
 // boundary may move to another gap as samples arrive; the split is chosen
 // afresh each time), until the bracket is no wider than `tolerance` or
 // `max_rounds` have run (then DEADLINE_EXCEEDED carrying the last bracket in
-// the message).
+// the message). NOT_FOUND, before any point is added, when the best split's
+// significance is below kMinSignificance or its relative change below
+// kMinRelativeChange: there are not two regimes.
 absl::StatusOr<Bracket> RefineBoundary(std::vector<Sample> samples, double tolerance,
                                        int max_rounds, const EvaluateAt& evaluate);
 

@@ -61,6 +61,31 @@ TEST(RefineTest, HolesAreSkippedAndOneOutlierDoesNotWin) {
   EXPECT_GE(bracket->hi, 1.5);
 }
 
+TEST(RefineTest, NoBoundaryWhereThereIsOneRegime) {
+  // Noise alone, and a smooth trend: no second regime to find.
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> noise(-0.05, 0.05);
+  std::vector<Sample> flat, trend;
+  for (int i = 0; i < 20; ++i) {
+    flat.push_back({0.1 + 0.1 * i, 1.04 + noise(rng)});
+    trend.push_back({0.1 + 0.1 * i, 5.0 / (0.5 + 0.1 * i)});
+  }
+  auto never = [](const std::vector<double>&) -> absl::StatusOr<std::vector<Sample>> {
+    ADD_FAILURE() << "no point should be added";
+    return std::vector<Sample>{};
+  };
+  EXPECT_EQ(RefineBoundary(flat, 0.01, 10, never).status().code(), absl::StatusCode::kNotFound);
+  // Steady to 1e-4 with a step of 1e-3: significant, but no change of regime.
+  std::vector<Sample> steady;
+  for (int i = 0; i < 20; ++i)
+    steady.push_back({0.1 + 0.1 * i, (i < 10 ? 1.041 : 1.040) + 1e-5 * (i % 3)});
+  EXPECT_GT(BestSplit(steady)->significance, kMinSignificance);
+  EXPECT_EQ(RefineBoundary(steady, 0.01, 10, never).status().code(), absl::StatusCode::kNotFound);
+  Planted f{1.2};
+  EXPECT_GT(BestSplit(Grid(f, 0.1, 2.8, 10))->significance, 10);
+  EXPECT_LT(BestSplit(flat)->significance, kMinSignificance);
+}
+
 TEST(RefineTest, RefusesTooFewPointsAndBadTolerance) {
   EXPECT_FALSE(BestSplit({{1, 1.0}, {2, 2.0}, {3, std::nullopt}}).ok());
   Planted f{1.0};

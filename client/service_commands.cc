@@ -367,6 +367,7 @@ struct ServiceFlags {
   // refine
   double tolerance = 0.05;
   int max_rounds = 12;
+  double r_min = -1, r_max = -1;
   // plot
   PlotOptions plot;
 };
@@ -585,6 +586,9 @@ absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, const ServiceFl
   const v1::Series& series = surface->series(0);
   std::vector<Sample> samples;
   for (int i = 0; i < series.x_size(); ++i) {
+    if ((f.r_min >= 0 && series.x(i) < f.r_min) || (f.r_max >= 0 && series.x(i) > f.r_max)) {
+      continue;
+    }
     samples.push_back(
         {series.x(i), series.done(i) ? std::optional<double>(series.values(i)) : std::nullopt});
   }
@@ -624,14 +628,19 @@ absl::Status Refine(const ServiceFlags& f, std::ostream& out) {
       return next;
     };
     absl::StatusOr<Bracket> bracket = RefineBoundary(*samples, f.tolerance, f.max_rounds, evaluate);
+    if (bracket.status().code() == absl::StatusCode::kNotFound) {
+      out << absl::StrFormat("%dR: %s\n", joints, bracket.status().message());
+      continue;
+    }
     if (!bracket.ok()) {
       return absl::Status(bracket.status().code(),
                           absl::StrCat(joints, "R: ", bracket.status().message()));
     }
     out << absl::StrFormat(
-        "%dR: r_s = %.4f m, bracket [%.4f, %.4f] m (%s %.4g below, %.4g above; %d points added)\n",
+        "%dR: r_s = %.4f m, bracket [%.4f, %.4f] m (%s %.4g below, %.4g above, significance "
+        "%.1f; %d points added)\n",
         joints, bracket->r_s, bracket->lo, bracket->hi, f.metric, bracket->left_mean,
-        bracket->right_mean, static_cast<int>(final_count - initial));
+        bracket->right_mean, bracket->significance, static_cast<int>(final_count - initial));
   }
   return absl::OkStatus();
 }
@@ -837,6 +846,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
   refine->add_option("--where", f->where, "Fix another axis: AXIS=VALUE (repeatable)");
+  refine->add_option("--r-min", f->r_min, "Search only r >= this, m");
+  refine->add_option("--r-max", f->r_max, "Search only r <= this, m");
   connection_options(refine);
   bind(refine, Refine);
 

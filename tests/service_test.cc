@@ -1,16 +1,15 @@
 // The sweep service as deployed: clpsweep-server and clpsweep-worker run as
 // real processes on loopback, started, killed and restarted by the tests.
+#include <grpcpp/generic/generic_stub.h>
 #include <sqlite3.h>
 
 #include <chrono>
 #include <condition_variable>
-#include <mutex>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <set>
 #include <thread>
-
-#include <grpcpp/generic/generic_stub.h>
 
 #include "absl/strings/str_cat.h"
 #include "client/connection.h"
@@ -464,8 +463,8 @@ TEST_F(ServiceTest, HealthServiceAnswersAndSigtermStopsGracefully) {
   const int port = StartServer();
   // grpc.health.v1.Health/Check with an empty request (the whole server):
   // the response is field 1, SERVING = 1, encoded as the bytes 08 01.
-  auto channel = grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
-                                     grpc::InsecureChannelCredentials());
+  auto channel =
+      grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials());
   grpc::GenericStub generic(channel);
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
@@ -702,7 +701,8 @@ TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
     ASSERT_EQ(run.code, 0) << preset << ": " << run.err;
   }
   const std::string bode = (dir_ / "bode.png").string();
-  EXPECT_EQ(Clpsweep({"plot", "2", "--kind", "bode", "--robot", "1", "--out", bode}, env, dir_).code, 0);
+  EXPECT_EQ(
+      Clpsweep({"plot", "2", "--kind", "bode", "--robot", "1", "--out", bode}, env, dir_).code, 0);
   EXPECT_TRUE(IsPng(bode));
   const std::string map = (dir_ / "map.svg").string();
   EXPECT_EQ(Clpsweep({"plot", "3", "--kind", "spectrum", "--out", map}, env, dir_).code, 0);
@@ -729,10 +729,15 @@ TEST_F(ServiceTest, RefineAddsPointsAndBracketsTheBoundary) {
       "step": 0.3}, "rho": [0.1], "cycles": 40, "transient_cycles": 2, "analyses": ["DIMENSIONS"]})";
   ASSERT_EQ(Clpsweep({"submit", spec, "--wait"}, env, dir_).code, 0);
   const int64_t before = Status(1).points_total();
+  // The drift per cycle falls by an order of magnitude between r = 0.6 and
+  // 0.9 m at this size: a boundary the finder must bracket.
   const CliRun run =
-      Clpsweep({"refine", "1", "--metric", "dim_c", "--tolerance", "0.05"}, env, dir_);
+      Clpsweep({"refine", "1", "--metric", "drift_norm", "--tolerance", "0.05"}, env, dir_);
   ASSERT_EQ(run.code, 0) << run.err;
   EXPECT_NE(run.out.find("3R: r_s = "), std::string::npos) << run.out;
+  const double r_s = std::stod(run.out.substr(run.out.find("r_s = ") + 6));
+  EXPECT_GT(r_s, 0.6);
+  EXPECT_LT(r_s, 0.9);
   const v1::SweepStatus after = Status(1);
   // Bisecting a 0.3 m gap down to 0.05 m takes three points, and they are
   // stored in the same sweep.
