@@ -3,6 +3,7 @@
 #include <cstdlib>
 
 #include "absl/strings/str_cat.h"
+#include "common/channel.h"
 #include "common/secrets.h"
 #include "proto/convert.h"
 
@@ -23,21 +24,12 @@ absl::StatusOr<std::unique_ptr<Connection>> Connection::Open(ConnectionOptions o
     if (!ca.ok()) return ca.status();
     options.tls_ca_pem = *ca;
   }
-  std::shared_ptr<grpc::ChannelCredentials> credentials;
-  if (options.tls_ca_pem.empty()) {
-    credentials = grpc::InsecureChannelCredentials();
-  } else {
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = options.tls_ca_pem;
-    credentials = grpc::SslCredentials(ssl);
-  }
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(256 << 20);
-  args.SetMaxSendMessageSize(64 << 20);
-  if (!options.tls_server_name.empty()) args.SetSslTargetNameOverride(options.tls_server_name);
+  ChannelOptions channel;
+  channel.tls_ca_pem = options.tls_ca_pem;
+  channel.tls_server_name = options.tls_server_name;
+  channel.max_send_bytes = 64 << 20;
   auto connection = std::unique_ptr<Connection>(new Connection);
-  connection->stub_ =
-      v1::SweepService::NewStub(grpc::CreateCustomChannel(options.server, credentials, args));
+  connection->stub_ = v1::SweepService::NewStub(MakeChannel(options.server, channel));
   connection->options_ = std::move(options);
   return connection;
 }

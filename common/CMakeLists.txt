@@ -1,6 +1,6 @@
 # Small pieces shared by the server, the worker and the client.
-add_library(clpsweep_common log.cc secrets.cc)
+add_library(clpsweep_common channel.cc log.cc secrets.cc)
 target_include_directories(clpsweep_common PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(clpsweep_common PUBLIC absl::status absl::statusor absl::strings
+target_link_libraries(clpsweep_common PUBLIC gRPC::grpc++ absl::status absl::statusor absl::strings
   PRIVATE absl::str_format OpenSSL::Crypto)
 clpsweep_target_defaults(clpsweep_common)

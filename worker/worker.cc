@@ -11,6 +11,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "clpsweep/v1/clpsweep.grpc.pb.h"
+#include "common/channel.h"
 #include "common/log.h"
 #include "engine/batch.h"
 #include "engine/sweep.h"
@@ -52,25 +53,12 @@ struct PreparedJob {
 class Worker::Impl {
  public:
   Impl(const WorkerOptions& options, WorkerStats* stats) : options_(options), stats_(stats) {
-    std::shared_ptr<grpc::ChannelCredentials> credentials;
-    if (options_.tls_ca_pem.empty()) {
-      credentials = grpc::InsecureChannelCredentials();
-    } else {
-      grpc::SslCredentialsOptions ssl;
-      ssl.pem_root_certs = options_.tls_ca_pem;
-      credentials = grpc::SslCredentials(ssl);
-    }
-    grpc::ChannelArguments args;
-    args.SetMaxReceiveMessageSize(256 << 20);
-    args.SetMaxSendMessageSize(256 << 20);
+    ChannelOptions channel;
+    channel.tls_ca_pem = options_.tls_ca_pem;
+    channel.tls_server_name = options_.tls_server_name;
     // Reconnect quickly after the coordinator comes back.
-    args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS,
-                static_cast<int>(std::max(100.0, options_.max_backoff_s * 1000)));
-    if (!options_.tls_server_name.empty()) {
-      args.SetSslTargetNameOverride(options_.tls_server_name);
-    }
-    stub_ = v1::WorkerService::NewStub(
-        grpc::CreateCustomChannel(options_.coordinator, credentials, args));
+    channel.max_reconnect_backoff_s = options_.max_backoff_s;
+    stub_ = v1::WorkerService::NewStub(MakeChannel(options_.coordinator, channel));
     if (options_.worker_id.empty()) options_.worker_id = DefaultWorkerId();
     threads_ = options_.threads > 0
                    ? options_.threads
