@@ -710,6 +710,21 @@ TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
   const std::string phase = (dir_ / "phase.png").string();
   EXPECT_EQ(Clpsweep({"plot", "4", "--kind", "phase", "--out", phase}, env, dir_).code, 0);
   EXPECT_TRUE(IsPng(phase));
+  // Sweep 6 is noise: its Bode magnitudes and Tables III-IV.
+  const std::string noise = (dir_ / "noise.svg").string();
+  EXPECT_EQ(
+      Clpsweep({"plot", "6", "--kind", "bode", "--robot", "0", "--out", noise}, env, dir_).code, 0);
+  EXPECT_TRUE(IsSvg(noise));
+  const std::string tables34 = (dir_ / "tables34.csv").string();
+  EXPECT_EQ(
+      Clpsweep({"plot", "6", "--kind", "fractional-table", "--out", tables34}, env, dir_).code, 0);
+  EXPECT_EQ(CountLines(tables34), 1 + 3 * 7);
+  const std::string surface3d = (dir_ / "surface3d.png").string();
+  EXPECT_EQ(
+      Clpsweep({"plot", "3", "--kind", "spectrum3d", "--robot", "1", "--out", surface3d}, env, dir_)
+          .code,
+      0);
+  EXPECT_TRUE(IsPng(surface3d));
   const std::string table = (dir_ / "table5.md").string();
   EXPECT_EQ(Clpsweep({"plot", "5", "--kind", "dclaw-table", "--out", table}, env, dir_).code, 0);
   EXPECT_EQ(CountLines(table), 2 + 3 * 5);
