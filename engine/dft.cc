@@ -2,6 +2,7 @@
 
 #include <fftw3.h>
 
+#include <algorithm>
 #include <cstring>
 #include <memory>
 #include <mutex>
@@ -21,14 +22,14 @@ struct FftwFree {
 
 }  // namespace
 
-std::vector<std::complex<double>> RealDft(absl::Span<const double> x) {
+std::vector<std::complex<double>> RealDft(absl::Span<const double> x, size_t max_bins) {
   const int n = static_cast<int>(x.size());
-  const int half = n / 2 + 1;
+  const int full = n / 2 + 1;
   // fftw_malloc'd buffers are always aligned alike, so the planner picks the
   // same codelets whatever the caller's allocation.
   std::unique_ptr<double, FftwFree> in(static_cast<double*>(fftw_malloc(sizeof(double) * n)));
   std::unique_ptr<fftw_complex, FftwFree> out(
-      static_cast<fftw_complex*>(fftw_malloc(sizeof(fftw_complex) * half)));
+      static_cast<fftw_complex*>(fftw_malloc(sizeof(fftw_complex) * full)));
   fftw_plan plan;
   {
     std::lock_guard<std::mutex> lock(PlannerMutex());
@@ -40,6 +41,8 @@ std::vector<std::complex<double>> RealDft(absl::Span<const double> x) {
     std::lock_guard<std::mutex> lock(PlannerMutex());
     fftw_destroy_plan(plan);
   }
+  const int half = static_cast<int>(std::min<size_t>(
+      full, max_bins == static_cast<size_t>(-1) ? static_cast<size_t>(full) : max_bins + 1));
   std::vector<std::complex<double>> result(half);
   for (int m = 0; m < half; ++m) result[m] = {out.get()[m][0], out.get()[m][1]};
   return result;

@@ -17,8 +17,13 @@ namespace clpsweep::engine {
 // The non-negative half of the DFT of x, unnormalised:
 //   out[m] = sum_{n=0}^{N-1} x[n] exp(-2 pi i m n / N),  m = 0 .. N/2,
 // so out.size() == N/2 + 1. The other half is the complex conjugate mirror.
+// Only bins m = 0 .. min(max_bins, N/2) are returned: callers that need the
+// low bins of a long record (the spectra keep w/w0 <= 10 of a million
+// samples) do not hold the whole half spectrum. The bins returned are the
+// same bits whatever max_bins.
 // REQUIRES: !x.empty().
-std::vector<std::complex<double>> RealDft(absl::Span<const double> x);
+std::vector<std::complex<double>> RealDft(absl::Span<const double> x,
+                                          size_t max_bins = static_cast<size_t>(-1));
 
 }  // namespace clpsweep::engine
 

@@ -68,8 +68,11 @@ absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const doub
         "w_max must exceed the lowest nonzero bin frequency 2 pi / (N dt)");
   }
 
-  const std::vector<std::complex<double>> spectrum_x = RealDft(dx);
-  const std::vector<std::complex<double>> spectrum_q = RealDft(dq);
+  // Only the bins up to w_max are used.
+  const size_t max_bins =
+      static_cast<size_t>(std::min(static_cast<double>(n / 2), std::floor(options.w_max / lo) + 1));
+  const std::vector<std::complex<double>> spectrum_x = RealDft(dx, max_bins);
+  const std::vector<std::complex<double>> spectrum_q = RealDft(dq, max_bins);
   const int bands = options.bands;
   const double log_ratio = std::log(options.w_max / lo);
 
@@ -79,7 +82,8 @@ absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const doub
   // Bins arrive in increasing m and the band index never decreases with m, so
   // one pass with one band's sums at a time suffices: no per-band storage,
   // whatever options.bands is.
-  for (int64_t m = 1; m <= n / 2 && lo * static_cast<double>(m) <= options.w_max; ++m) {
+  const int64_t last = static_cast<int64_t>(spectrum_x.size()) - 1;
+  for (int64_t m = 1; m <= last && lo * static_cast<double>(m) <= options.w_max; ++m) {
     const double position = bands * (std::log(static_cast<double>(m)) / log_ratio);
     const int band = std::min(bands - 1, static_cast<int>(std::floor(position)));
     if (band != current_band) {

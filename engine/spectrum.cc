@@ -52,9 +52,14 @@ absl::StatusOr<Spectrum> VelocitySpectrum(absl::Span<const double> qd, double dt
     }
   }
 
-  const std::vector<std::complex<double>> half = RealDft(qd);
   const double count = static_cast<double>(qd.size());
   const double record_s = count * dt;
+  // Two bins past the last one kept, so that the f_max test below still
+  // sees where the kept range ends.
+  const double last_kept = options.f_max * w0 * record_s / (2 * std::numbers::pi);
+  const size_t max_bins =
+      last_kept < static_cast<double>(qd.size()) ? static_cast<size_t>(last_kept) + 2 : qd.size();
+  const std::vector<std::complex<double>> half = RealDft(qd, max_bins);
   // One formula for the test against f_max and the stored value, so a stored
   // ratio is never above f_max.
   const auto bin_ratio = [record_s, w0](size_t m) {
