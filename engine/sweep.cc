@@ -132,6 +132,23 @@ std::string PointKey(const PointSpec& spec) {
   return Sha256Hex(e);
 }
 
+PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double r, double rho,
+                         double w0) {
+  PointSpec spec;
+  spec.arm = sweep.robots[robot];
+  spec.resolver = sweep.resolvers[resolver];
+  spec.r = r;
+  spec.rho = rho;
+  spec.w0 = w0;
+  spec.dt = sweep.dt;
+  spec.transient_cycles = sweep.transient_cycles;
+  spec.cycles = sweep.cycles;
+  spec.q0 = sweep.q0;
+  spec.analyses = sweep.analyses;
+  spec.experiment = sweep.experiment;
+  return spec;
+}
+
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
                                                     const SweepLimits& limits) {
   std::vector<std::string> reasons;
@@ -186,18 +203,8 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
             point.r = r;
             point.rho = rho;
             point.w0 = w0;
-            PointSpec& spec = point.spec;
-            spec.arm = sweep.robots[robot];
-            spec.resolver = sweep.resolvers[resolver];
-            spec.r = r;
-            spec.rho = rho;
-            spec.w0 = w0;
-            spec.dt = sweep.dt;
-            spec.transient_cycles = sweep.transient_cycles;
-            spec.cycles = sweep.cycles;
-            spec.q0 = sweep.q0;
-            spec.analyses = sweep.analyses;
-            spec.experiment = sweep.experiment;
+            point.spec = SweepPointSpec(sweep, robot, resolver, r, rho, w0);
+            const PointSpec& spec = point.spec;
             if (absl::Status s = ValidatePointSpec(spec); !s.ok()) {
               ++invalid;
               if (static_cast<int>(reasons.size()) < limits.max_reasons) {

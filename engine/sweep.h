@@ -59,6 +59,12 @@ struct SweepPoint {
   std::string key;  // PointKey(spec)
 };
 
+// The spec of the sweep's point at these coordinates: the sweep's shared
+// options with one robot, one resolver and one (r, rho, w0). Not validated.
+// REQUIRES: robot and resolver index into sweep.robots and sweep.resolvers.
+PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double r, double rho,
+                         double w0);
+
 // Expands and validates the whole sweep. InvalidArgument when anything is
 // wrong, with every reason found (one per line: the bad axis or option, or
 // each invalid point with its coordinates), so a user fixes a spec in one

@@ -148,19 +148,8 @@ absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
       at.resolver_index() < 0 || at.resolver_index() >= static_cast<int>(sweep->resolvers.size())) {
     return absl::InvalidArgumentError("point coordinates outside the sweep's robots or resolvers");
   }
-  engine::PointSpec point;
-  point.arm = sweep->robots[at.robot_index()];
-  point.resolver = sweep->resolvers[at.resolver_index()];
-  point.r = at.r();
-  point.rho = at.rho();
-  point.w0 = at.w0();
-  point.dt = sweep->dt;
-  point.transient_cycles = sweep->transient_cycles;
-  point.cycles = sweep->cycles;
-  point.q0 = sweep->q0;
-  point.analyses = sweep->analyses;
-  point.experiment = sweep->experiment;
-  return point;
+  return engine::SweepPointSpec(*sweep, at.robot_index(), at.resolver_index(), at.r(), at.rho(),
+                                at.w0());
 }
 
 v1::Resolver ResolverToProto(engine::ResolverKind kind) {
