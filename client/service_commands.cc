@@ -480,27 +480,30 @@ absl::Status Cancel(const ServiceFlags& f, std::ostream& out) {
   return absl::OkStatus();
 }
 
-absl::Status Surface(const ServiceFlags& f, std::ostream& out) {
-  if (absl::Status s = CheckFormat(f.format, {"table", "csv", "json"}); !s.ok()) return s;
-  v1::GetSurfaceRequest request;
-  request.set_sweep_id(f.sweep_id);
-  request.set_metric(f.metric);
-  request.set_joint(f.joint);
-  request.set_x_axis(f.x_axis);
-  request.set_y_axis(f.y_axis);
-  for (const std::string& w : f.where) {
+// --where AXIS=VALUE filters, as a map.
+absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
+    const std::vector<std::string>& filters) {
+  std::map<std::string, std::string> where;
+  for (const std::string& w : filters) {
     std::vector<std::string> parts = absl::StrSplit(w, absl::MaxSplits('=', 1));
     if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
       return absl::InvalidArgumentError(absl::StrCat("--where needs AXIS=VALUE, got '", w, "'"));
     }
-    (*request.mutable_where())[parts[0]] = parts[1];
+    where[parts[0]] = parts[1];
   }
+  return where;
+}
+
+absl::Status Surface(const ServiceFlags& f, std::ostream& out) {
+  if (absl::Status s = CheckFormat(f.format, {"table", "csv", "json"}); !s.ok()) return s;
+  absl::StatusOr<std::map<std::string, std::string>> where = ParseWhere(f.where);
+  if (!where.ok()) return where.status();
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
-  v1::GetSurfaceResponse response;
-  grpc::Status status = (*c)->stub().GetSurface((*c)->Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, (*c)->server());
-  return Emit(out, FormatSurface(response.surface(), f.format), f.out_file);
+  absl::StatusOr<v1::Surface> surface =
+      GetSurface(**c, f.sweep_id, {f.metric, f.x_axis, f.y_axis, f.joint, *std::move(where)});
+  if (!surface.ok()) return surface.status();
+  return Emit(out, FormatSurface(*surface, f.format), f.out_file);
 }
 
 absl::Status Table(const ServiceFlags& f, std::ostream& out) {
@@ -569,12 +572,9 @@ absl::Status PlotCommand(const ServiceFlags& f, std::ostream& out) {
 
 // The metric along r for one robot, as refine's samples.
 absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, const ServiceFlags& f, int robot) {
-  SurfaceQuery query{f.metric, "r", "", f.joint, {}};
-  for (const std::string& w : f.where) {
-    std::vector<std::string> parts = absl::StrSplit(w, absl::MaxSplits('=', 1));
-    if (parts.size() != 2) return absl::InvalidArgumentError("--where needs AXIS=VALUE");
-    query.where[parts[0]] = parts[1];
-  }
+  absl::StatusOr<std::map<std::string, std::string>> where = ParseWhere(f.where);
+  if (!where.ok()) return where.status();
+  SurfaceQuery query{f.metric, "r", "", f.joint, *std::move(where)};
   query.where["robot"] = absl::StrCat("#", robot);
   absl::StatusOr<v1::Surface> surface = GetSurface(c, f.sweep_id, query);
   if (!surface.ok()) return surface.status();
