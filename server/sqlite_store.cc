@@ -42,6 +42,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 #include "engine/point.h"
@@ -893,7 +894,9 @@ absl::Status SqliteStore::CheckLease(int64_t job_id, const JobRow& job, int64_t 
   }
   if (!(now < job.lease_expires_at)) {
     return absl::FailedPreconditionError(
-        absl::StrCat("job ", job_id, ": lease ", token, " expired at ", job.lease_expires_at));
+        absl::StrCat("job ", job_id, ": lease ", token, " expired at ",
+                     absl::StrFormat("%.3f", job.lease_expires_at), " (now ",
+                     absl::StrFormat("%.3f", now), ")"));
   }
   return absl::OkStatus();
 }
@@ -1478,6 +1481,9 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(true, [&]() -> absl::Status {
     STORE_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
+    // A retry of the completion that finished the job (its reply was lost,
+    // or the call timed out after it landed): acknowledged, nothing changes.
+    if (job.state == "DONE" && job.lease_token == lease_token) return absl::OkStatus();
     STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, now));
     STORE_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobPoints(job_id));
     std::set<std::string> keys;

@@ -540,9 +540,16 @@ TEST_F(SqliteStoreTest, CompleteJobStoresExactlyOnce) {
   ASSERT_TRUE(
       store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 1.0), kT0 + 1)
           .ok());
-  // The same completion again is refused: the job is done.
+  // The same completion again (a retried upload) is acknowledged and
+  // changes nothing, even with other numbers in it.
+  EXPECT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 9.0), kT0 + 2)
+          .ok());
+  EXPECT_EQ(GetStats().results, 2);
+  ExpectSameBits(SimpleResult(1.0), *Point(a.id, 0).result);
+  // An older lease of a done job is still refused.
   EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 1.0), kT0 + 2)
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token - 1, ResultsFor(jobs[0]), kT0 + 2)
           .code(),
       absl::StatusCode::kFailedPrecondition);
   // The other sweep's job lands other numbers for the same keys: ignored.

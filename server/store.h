@@ -141,7 +141,9 @@ class Store {
                                                           const std::vector<JobLease>& leases,
                                                           double now, double ttl) = 0;
   // Stores the job's results and marks it done, if `token` is its current,
-  // unexpired lease; FAILED_PRECONDITION otherwise. Results for keys outside
+  // unexpired lease; FAILED_PRECONDITION otherwise. A repeat of the call
+  // that completed the job (same token) returns OK and changes nothing, so
+  // a worker may retry an upload whose reply it never saw. Results for keys outside
   // the job are refused with INVALID_ARGUMENT, and a job's every point must
   // have a result.
   virtual absl::Status CompleteJob(int64_t job_id, int64_t lease_token,
