@@ -25,6 +25,10 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Threads REQUIRED)
+# cpp-httplib (the coordinator's metrics endpoint) is Debian's compiled
+# library, found through pkg-config, whose flags match how it was built.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 include(ClpsweepWarnings)
 
@@ -47,3 +51,9 @@ if(CLPSWEEP_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
 endif()
+
+# `cmake --install build --prefix /usr/local` puts the three programs in
+# PREFIX/bin (what deploy/docker and deploy/systemd expect).
+include(GNUInstallDirs)
+install(TARGETS clpsweep-server clpsweep-worker clpsweep
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,4 +1,4 @@
-// The commands that talk to a coordinator: submit, list, status, watch,
+// The commands that talk to a coordinator: submit, list, stats, status, watch,
 // cancel, surface, table, point, export; and run, which starts one in
 // process.
 #include <unistd.h>
@@ -437,6 +437,62 @@ absl::Status List(const ServiceFlags& f, std::ostream& out) {
   return absl::OkStatus();
 }
 
+std::string Duration(double seconds) {
+  const auto s = static_cast<int64_t>(seconds);
+  if (s < 3600) return absl::StrFormat("%dm%02ds", s / 60, s % 60);
+  return absl::StrFormat("%dh%02dm", s / 3600, (s % 3600) / 60);
+}
+
+// Every field of a flat message as JSON, under its proto name, with
+// numbers as numbers (proto3's JSON mapping would quote the int64s).
+nlohmann::json FlatJson(const google::protobuf::Message& message) {
+  nlohmann::json out = nlohmann::json::object();
+  const google::protobuf::Descriptor* d = message.GetDescriptor();
+  const google::protobuf::Reflection* r = message.GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const google::protobuf::FieldDescriptor* field = d->field(i);
+    switch (field->cpp_type()) {
+      case google::protobuf::FieldDescriptor::CPPTYPE_INT64:
+        out[field->name()] = r->GetInt64(message, field);
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_DOUBLE:
+        out[field->name()] = r->GetDouble(message, field);
+        break;
+      case google::protobuf::FieldDescriptor::CPPTYPE_STRING:
+        out[field->name()] = r->GetString(message, field);
+        break;
+      default:
+        break;  // none in the messages printed this way
+    }
+  }
+  return out;
+}
+
+absl::Status Stats(const ServiceFlags& f, std::ostream& out) {
+  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  if (!c.ok()) return c.status();
+  v1::GetStatsResponse s;
+  grpc::Status status = (*c)->stub().GetStats((*c)->Context().get(), v1::GetStatsRequest(), &s);
+  if (!status.ok()) return CallError(status, (*c)->server());
+  if (f.json) {
+    out << FlatJson(s).dump() << "\n";
+    return absl::OkStatus();
+  }
+  out << absl::StrFormat("coordinator  %s, engine %s, up %s\n", (*c)->server(),
+                         s.engine_version(), Duration(s.uptime_s()));
+  out << absl::StrFormat("jobs         %d queued, %d leased, %d done, %d failed\n",
+                         s.jobs_queued(), s.jobs_leased(), s.jobs_done(), s.jobs_failed());
+  out << absl::StrFormat("leases       %d expired (over the database's life)\n",
+                         s.leases_expired());
+  out << absl::StrFormat("results      %d stored; since start %d ingested, %d refused\n",
+                         s.results_stored(), s.results_ingested(), s.results_refused());
+  out << absl::StrFormat("rate         %.1f results/s, %.2f jobs/s (last %.0f s)\n",
+                         s.results_per_s(), s.jobs_per_s(), s.window_s());
+  out << absl::StrFormat("workers      %d active (last %.0f s), %d seen since start\n",
+                         s.workers_active(), s.window_s(), s.workers_seen());
+  return absl::OkStatus();
+}
+
 absl::Status Status(const ServiceFlags& f, std::ostream& out) {
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
@@ -754,6 +810,12 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   list->add_flag("--json", f->json, "Print JSON");
   connection_options(list);
   bind(list, List);
+
+  CLI::App* stats =
+      app.add_subcommand("stats", "Show the coordinator's job counts, ingest rate and workers");
+  stats->add_flag("--json", f->json, "Print JSON (the fields of clpsweep.v1.GetStatsResponse)");
+  connection_options(stats);
+  bind(stats, Stats);
 
   CLI::App* status = app.add_subcommand("status", "Show a sweep's state and counts");
   status->add_option("id", f->sweep_id, "Sweep id")->required();

@@ -11,7 +11,10 @@
 namespace clpsweep::server {
 
 Coordinator::Coordinator(Store* store, Clock* clock, CoordinatorOptions options)
-    : store_(store), clock_(clock), options_(std::move(options)) {}
+    : store_(store),
+      clock_(clock),
+      options_(std::move(options)),
+      activity_(clock, options_.activity_window_s) {}
 
 absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
   absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
@@ -145,12 +148,14 @@ absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequ
                      "', the coordinator '", engine::EngineVersion(), "'"));
   }
   if (request.worker_id().empty()) return absl::InvalidArgumentError("worker_id is empty");
+  activity_.WorkerCall(request.worker_id());
   const int max_jobs = std::max(
       1, std::min(request.max_jobs() > 0 ? request.max_jobs() : 1, options_.max_jobs_per_lease));
   absl::StatusOr<std::vector<LeasedJob>> jobs =
       store_->LeaseJobs(request.worker_id(), max_jobs, std::max(0, request.max_points()),
                         clock_->Now(), options_.lease_ttl_s);
   if (!jobs.ok()) return jobs.status();
+  activity_.JobsLeased(static_cast<int64_t>(jobs->size()));
   v1::LeaseJobsResponse response;
   response.set_lease_ttl_s(options_.lease_ttl_s);
   for (const LeasedJob& leased : *jobs) {
@@ -181,6 +186,7 @@ absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequ
 }
 
 absl::StatusOr<v1::HeartbeatResponse> Coordinator::Heartbeat(const v1::HeartbeatRequest& request) {
+  activity_.WorkerCall(request.worker_id());
   std::vector<JobLease> leases;
   for (const v1::JobLease& lease : request.leases()) {
     leases.push_back({lease.job_id(), lease.lease_token()});
@@ -198,6 +204,19 @@ absl::StatusOr<v1::HeartbeatResponse> Coordinator::Heartbeat(const v1::Heartbeat
 }
 
 absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
+  activity_.WorkerCall(request.worker_id());
+  absl::Status status = CompleteJob(request);
+  if (status.ok()) {
+    activity_.ResultsIngested(request.results_size());
+    NotifyAll();
+  } else if (status.code() == absl::StatusCode::kFailedPrecondition ||
+             status.code() == absl::StatusCode::kInvalidArgument) {
+    activity_.ResultsRefused(request.results_size());
+  }
+  return status;
+}
+
+absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
   if (request.engine_version() != engine::EngineVersion()) {
     return absl::FailedPreconditionError(
         absl::StrCat("engine version mismatch: results from '", request.engine_version(),
@@ -213,13 +232,11 @@ absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
     }
     results.push_back({result.key(), *std::move(domain)});
   }
-  absl::Status status =
-      store_->CompleteJob(request.job_id(), request.lease_token(), results, clock_->Now());
-  if (status.ok()) NotifyAll();
-  return status;
+  return store_->CompleteJob(request.job_id(), request.lease_token(), results, clock_->Now());
 }
 
 absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
+  activity_.WorkerCall(request.worker_id());
   absl::Status status = store_->FailJob(request.job_id(), request.lease_token(), request.error(),
                                         request.release(), clock_->Now());
   if (status.ok()) NotifyAll();
@@ -234,7 +251,15 @@ absl::StatusOr<StoredPoint> Coordinator::Point(int64_t sweep_id, int64_t index) 
   return store_->GetPoint(sweep_id, index);
 }
 
-absl::StatusOr<StoreStats> Coordinator::Stats() { return store_->Stats(); }
+absl::StatusOr<CoordinatorStats> Coordinator::Stats() {
+  CoordinatorStats stats;
+  absl::StatusOr<StoreStats> store = store_->Stats();
+  if (!store.ok()) return store.status();
+  stats.store = *store;
+  stats.activity = activity_.Snapshot();
+  stats.engine_version = std::string(engine::EngineVersion());
+  return stats;
+}
 
 int64_t Coordinator::Subscribe(std::function<void()> listener) {
   std::lock_guard<std::mutex> lock(listeners_mutex_);

@@ -18,12 +18,14 @@
 #include "clpsweep/v1/clpsweep.pb.h"
 #include "engine/sweep.h"
 #include "server/clock.h"
+#include "server/metrics.h"
 #include "server/store.h"
 
 namespace clpsweep::server {
 
 struct CoordinatorOptions {
   double lease_ttl_s = 30;         // a lease not renewed for this long expires
+  double activity_window_s = 60;   // of the rates and active workers in Stats()
   int default_points_per_job = 2;  // when a sweep does not say
   int max_jobs_per_lease = 256;    // per LeaseJobs call
   engine::SweepLimits limits;      // sweep size and reasons listed
@@ -55,7 +57,8 @@ class Coordinator {
 
   absl::StatusOr<std::vector<StoredPoint>> Points(int64_t sweep_id, bool with_arrays);
   absl::StatusOr<StoredPoint> Point(int64_t sweep_id, int64_t index);
-  absl::StatusOr<StoreStats> Stats();
+  // The store's counts and the activity since this coordinator started.
+  absl::StatusOr<CoordinatorStats> Stats();
 
   // Calls `listener` (from some RPC's thread, never under a store call)
   // after anything that may have changed a sweep's status; returns a handle
@@ -68,10 +71,13 @@ class Coordinator {
 
  private:
   void NotifyAll();
+  // Complete without the bookkeeping: checks and stores.
+  absl::Status CompleteJob(const v1::CompleteJobRequest& request);
 
   Store* store_;
   Clock* clock_;
   const CoordinatorOptions options_;
+  Activity activity_;
   std::mutex listeners_mutex_;
   int64_t next_listener_ = 1;
   std::map<int64_t, std::function<void()>> listeners_;

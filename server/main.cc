@@ -7,6 +7,8 @@
 #include "common/log.h"
 #include "common/secrets.h"
 #include "server/coordinator.h"
+#include "server/metrics.h"
+#include "server/metrics_http.h"
 #include "server/service.h"
 #include "server/store.h"
 
@@ -17,6 +19,7 @@ struct Flags {
   std::string db = "clpsweep.db";
   std::string client_token_file, worker_token_file;
   std::string tls_cert, tls_key;
+  std::string metrics_listen;
   double lease_ttl = 30;
   int max_attempts = 3;
   int64_t max_points = 100000;
@@ -58,6 +61,8 @@ int main(int argc, char** argv) {
   app.add_option("--shutdown-grace", f.shutdown_grace,
                  "Seconds running calls get to finish on SIGTERM")
       ->capture_default_str();
+  app.add_option("--metrics-listen", f.metrics_listen,
+                 "Serve Prometheus metrics over HTTP at host:port/metrics (default: off)");
   app.add_flag("--quiet", f.quiet, "Log warnings and errors only");
   try {
     app.parse(argc, argv);
@@ -111,12 +116,28 @@ int main(int argc, char** argv) {
   if (!server.ok()) return Fail(server.status());
   clpsweep::LogInfo("listening on port ", (*server)->port(), " (", f.listen, "), database ", f.db,
                     options.tls_cert_pem.empty() ? ", plaintext" : ", TLS");
-  // Tests and scripts read the bound port (useful with port 0) from here.
+  std::unique_ptr<clpsweep::server::MetricsHttpServer> metrics;
+  if (!f.metrics_listen.empty()) {
+    absl::StatusOr<std::unique_ptr<clpsweep::server::MetricsHttpServer>> started =
+        clpsweep::server::StartMetricsHttp(
+            f.metrics_listen, [&coordinator]() -> absl::StatusOr<std::string> {
+              absl::StatusOr<clpsweep::server::CoordinatorStats> stats = coordinator.Stats();
+              if (!stats.ok()) return stats.status();
+              return clpsweep::server::RenderPrometheus(*stats);
+            });
+    if (!started.ok()) return Fail(started.status());
+    metrics = *std::move(started);
+    clpsweep::LogInfo("metrics on http://", f.metrics_listen.substr(0, f.metrics_listen.rfind(':')),
+                      ":", metrics->port(), "/metrics");
+  }
+  // Tests and scripts read the bound ports (useful with port 0) from here.
+  if (metrics) std::cout << "metrics " << metrics->port() << "\n";
   std::cout << "listening " << (*server)->port() << std::endl;
 
   int signal = 0;
   sigwait(&signals, &signal);
   clpsweep::LogInfo("signal ", signal, ": shutting down, grace ", f.shutdown_grace, " s");
+  metrics.reset();
   (*server)->Shutdown(f.shutdown_grace);
   (*server)->Wait();
   clpsweep::LogInfo("stopped");

@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "clpsweep/v1/clpsweep.grpc.pb.h"
+#include "common/channel.h"
 #include "common/log.h"
 #include "common/secrets.h"
 #include "engine/version.h"
@@ -46,6 +47,27 @@ absl::Status Authorize(const CallbackServerContext* context, const ServerOptions
                                            : "a client token cannot call the worker service");
   }
   return absl::UnauthenticatedError("invalid bearer token");
+}
+
+void StatsToProto(const CoordinatorStats& stats, v1::GetStatsResponse* out) {
+  out->set_jobs_queued(stats.store.jobs_queued);
+  out->set_jobs_leased(stats.store.jobs_leased);
+  out->set_jobs_done(stats.store.jobs_done);
+  out->set_jobs_failed(stats.store.jobs_failed);
+  out->set_leases_expired(stats.store.leases_expired);
+  out->set_results_stored(stats.store.results);
+  const ActivitySnapshot& a = stats.activity;
+  out->set_results_ingested(a.results_ingested);
+  out->set_results_refused(a.results_refused);
+  out->set_jobs_leased_total(a.jobs_leased);
+  out->set_workers_seen(a.workers_seen);
+  out->set_results_per_s(a.results_per_s);
+  out->set_jobs_per_s(a.jobs_per_s);
+  out->set_workers_active(a.workers_active);
+  out->set_window_s(a.window_s);
+  out->set_started_at(a.started_at);
+  out->set_uptime_s(a.uptime_s);
+  out->set_engine_version(stats.engine_version);
 }
 
 ServerUnaryReactor* Done(CallbackServerContext* context, const absl::Status& status) {
@@ -368,6 +390,17 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
     return new ExportReactor(*std::move(points));
   }
 
+  ServerUnaryReactor* GetStats(CallbackServerContext* context, const v1::GetStatsRequest*,
+                               v1::GetStatsResponse* response) override {
+    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
+      return Done(context, s);
+    }
+    absl::StatusOr<CoordinatorStats> stats = coordinator_->Stats();
+    if (!stats.ok()) return Done(context, stats.status());
+    StatsToProto(*stats, response);
+    return Done(context, absl::OkStatus());
+  }
+
  private:
   Coordinator* const coordinator_;
   const ServerOptions& options_;
@@ -451,6 +484,12 @@ class GrpcRunningServer : public RunningServer {
     builder.AddListeningPort(options_.listen, credentials, &port_);
     builder.SetMaxReceiveMessageSize(options_.max_message_bytes);
     builder.SetMaxSendMessageSize(options_.max_message_bytes);
+    // Workers ping idle connections to find cut links (common/channel.h);
+    // pings that frequent are expected, not abuse.
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+                               static_cast<int>(kMinPingIntervalS * 1000));
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
     builder.RegisterService(&sweeps_);
     builder.RegisterService(&workers_);
     server_ = builder.BuildAndStart();

@@ -1,7 +1,11 @@
 // The sweep service as deployed: clpsweep-server and clpsweep-worker run as
 // real processes on loopback, started, killed and restarted by the tests.
 #include <grpcpp/generic/generic_stub.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <sqlite3.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <condition_variable>
@@ -9,6 +13,7 @@
 #include <fstream>
 #include <mutex>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -65,7 +70,11 @@ class ServiceTest : public ::testing::Test {
                                      absl::StrCat("127.0.0.1:", port), "--db", db_};
     argv.insert(argv.end(), extra.begin(), extra.end());
     server_ = Process::Start(argv, Env(), (dir_ / "server.log").string());
-    const std::string line = server_.ReadLine(20);
+    std::string line = server_.ReadLine(20);
+    if (line.rfind("metrics ", 0) == 0) {  // with --metrics-listen
+      metrics_port_ = std::stoi(line.substr(8));
+      line = server_.ReadLine(20);
+    }
     EXPECT_EQ(line.rfind("listening ", 0), 0u) << "server said: '" << line << "'";
     port_ = line.size() > 10 ? std::stoi(line.substr(10)) : 0;
     connection_.reset();
@@ -188,6 +197,7 @@ class ServiceTest : public ::testing::Test {
   std::string db_;
   Process server_;
   int port_ = 0;
+  int metrics_port_ = 0;
   std::vector<std::unique_ptr<Process>> workers_;
   std::unique_ptr<client::Connection> connection_, other_;
 };
@@ -459,10 +469,11 @@ TEST_F(ServiceTest, WorkerStopsCleanlyOnSigterm) {
             0);
 }
 
-TEST_F(ServiceTest, HealthServiceAnswersAndSigtermStopsGracefully) {
-  const int port = StartServer();
-  // grpc.health.v1.Health/Check with an empty request (the whole server):
-  // the response is field 1, SERVING = 1, encoded as the bytes 08 01.
+// grpc.health.v1.Health/Check of the whole server (an empty request) on a
+// loopback port: the status it answers (1 SERVING, 2 NOT_SERVING), or -1
+// when the call fails. The response's status is field 1, a varint: the
+// bytes 08 NN.
+int HealthStatus(int port) {
   auto channel =
       grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials());
   grpc::GenericStub generic(channel);
@@ -485,14 +496,19 @@ TEST_F(ServiceTest, HealthServiceAnswersAndSigtermStopsGracefully) {
     std::unique_lock<std::mutex> lock(mutex);
     cv.wait(lock, [&] { return done; });
   }
-  ASSERT_TRUE(status.ok()) << status.error_message();
+  if (!status.ok()) return -1;
   std::vector<grpc::Slice> slices;
-  ASSERT_TRUE(response.Dump(&slices).ok());
+  if (!response.Dump(&slices).ok()) return -1;
   std::string bytes;
   for (const grpc::Slice& slice : slices) {
     bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
   }
-  EXPECT_EQ(bytes, std::string("\x08\x01", 2));
+  return bytes.size() == 2 && bytes[0] == '\x08' ? bytes[1] : -1;
+}
+
+TEST_F(ServiceTest, HealthServiceAnswersAndSigtermStopsGracefully) {
+  const int port = StartServer();
+  EXPECT_EQ(HealthStatus(port), 1);
   server_.Signal(SIGTERM);
   EXPECT_EQ(server_.WaitFor(15), 0);
 }
@@ -586,6 +602,89 @@ TEST_F(ServiceTest, ClientCommandsOverRpc) {
   env.erase("CLPSWEEP_CLIENT_TOKEN");
   run = Clpsweep({"list"}, env, dir_);
   EXPECT_NE(run.code, 0);
+}
+
+// GET http://127.0.0.1:PORT/PATH over HTTP/1.0: the whole response, status
+// line and headers included, or "" when it cannot connect.
+std::string HttpGet(int port, const std::string& path) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::string response;
+  if (connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) == 0) {
+    const std::string request = "GET " + path + " HTTP/1.0\r\nHost: localhost\r\n\r\n";
+    if (send(fd, request.data(), request.size(), 0) == static_cast<ssize_t>(request.size())) {
+      char buffer[4096];
+      ssize_t n;
+      while ((n = recv(fd, buffer, sizeof buffer, 0)) > 0) response.append(buffer, n);
+    }
+  }
+  close(fd);
+  return response;
+}
+
+// The value of one sample (name with its labels) in Prometheus text, or -1.
+double Sample(const std::string& text, const std::string& name) {
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(name + " ", 0) == 0) return std::stod(line.substr(name.size() + 1));
+  }
+  return -1;
+}
+
+TEST_F(ServiceTest, MetricsStatsAndWorkerHealthTellTheSameStory) {
+  StartServer(0, {"--metrics-listen", "127.0.0.1:0"});
+  ASSERT_GT(metrics_port_, 0);
+  Process& worker = StartWorker(2, {"--health-listen", "127.0.0.1:0", "--worker-id", "w-1"});
+  const std::string line = worker.ReadLine(20);
+  ASSERT_EQ(line.rfind("health ", 0), 0u) << "worker said: '" << line << "'";
+  const int health = std::stoi(line.substr(7));
+  // SERVING once its first lease call is answered.
+  for (int i = 0; i < 100 && HealthStatus(health) != 1; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(HealthStatus(health), 1);
+
+  const int64_t id = Submit(SmallSweep(10));
+  ASSERT_EQ(WaitDone(id).state(), v1::SWEEP_STATE_DONE);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  CliRun run = Clpsweep({"stats", "--json"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json stats = nlohmann::json::parse(run.out);
+  EXPECT_EQ(stats["results_stored"], 10);
+  EXPECT_EQ(stats["results_ingested"], 10);
+  EXPECT_EQ(stats["results_refused"], 0);
+  EXPECT_EQ(stats["jobs_done"], CountRows("SELECT count(*) FROM jobs WHERE state = 'DONE'"));
+  EXPECT_EQ(stats["jobs_queued"], 0);
+  EXPECT_EQ(stats["jobs_leased"], 0);
+  EXPECT_EQ(stats["workers_seen"], 1);
+  EXPECT_EQ(stats["workers_active"], 1);
+  EXPECT_GT(stats["results_per_s"].get<double>(), 0);
+  EXPECT_EQ(stats["engine_version"], std::string(engine::EngineVersion()));
+  run = Clpsweep({"stats"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("10 stored; since start 10 ingested, 0 refused"), std::string::npos)
+      << run.out;
+
+  const std::string metrics = HttpGet(metrics_port_, "/metrics");
+  ASSERT_EQ(metrics.rfind("HTTP/1.1 200", 0), 0u) << metrics;
+  EXPECT_EQ(Sample(metrics, "clpsweep_results_stored"), 10);
+  EXPECT_EQ(Sample(metrics, "clpsweep_results_ingested_total"), 10);
+  EXPECT_EQ(Sample(metrics, "clpsweep_jobs{state=\"done\"}"), stats["jobs_done"].get<double>());
+  EXPECT_EQ(Sample(metrics, "clpsweep_jobs{state=\"queued\"}"), 0);
+  EXPECT_EQ(Sample(metrics, "clpsweep_workers_seen"), 1);
+
+  // The coordinator gone, the worker reports NOT_SERVING.
+  server_.Signal(SIGKILL);
+  server_.Wait();
+  for (int i = 0; i < 200 && HealthStatus(health) != 2; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(HealthStatus(health), 2);
 }
 
 TEST_F(ServiceTest, RunDoesAWholeSweepLocally) {
@@ -694,7 +793,9 @@ TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
     if (robot == "2") {
       for (double v : values) EXPECT_NEAR(v, 1.0, 0.1) << "2R";
     }
-    if (robot == "3") EXPECT_GT(values[1], 1.3) << "3R at r = 0.6";  // r grid 0.2, 0.6, ...
+    if (robot == "3") {
+      EXPECT_GT(values[1], 1.3) << "3R at r = 0.6";  // r grid 0.2, 0.6, ...
+    }
   }
   for (const char* preset : {"doublet", "spectra", "fig3", "dclaw", "noise"}) {
     run = Clpsweep({"submit", "--preset", preset, "--quick", "--wait"}, env, dir_);

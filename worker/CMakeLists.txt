@@ -8,5 +8,5 @@ clpsweep_target_defaults(clpsweep_worker)
 
 add_executable(clpsweep-worker main.cc)
 target_link_libraries(clpsweep-worker PRIVATE clpsweep_worker clpsweep_common CLI11::CLI11
-  Threads::Threads)
+  gRPC::grpc++_reflection Threads::Threads)
 clpsweep_target_defaults(clpsweep-worker)

@@ -3,6 +3,10 @@
 #include <iostream>
 #include <thread>
 
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
 #include "CLI/CLI.hpp"
 #include "common/log.h"
 #include "common/secrets.h"
@@ -10,7 +14,7 @@
 
 int main(int argc, char** argv) {
   clpsweep::worker::WorkerOptions options;
-  std::string token_file, tls_ca;
+  std::string token_file, tls_ca, health_listen;
   bool quiet = false;
   CLI::App app{"clpsweep-worker: runs sweep points for a clpsweep coordinator"};
   app.add_option("--coordinator", options.coordinator, "Coordinator address, host:port")
@@ -32,6 +36,9 @@ int main(int argc, char** argv) {
   app.add_option("--jobs-per-thread", options.jobs_per_thread, "Jobs leased per thread per round")
       ->capture_default_str()
       ->check(CLI::Range(1, 64));
+  app.add_option("--health-listen", health_listen,
+                 "Serve the gRPC health service at host:port: SERVING while the coordinator "
+                 "answers (for Kubernetes probes; default: off)");
   app.add_flag("--quiet", quiet, "Log warnings and errors only");
   try {
     app.parse(argc, argv);
@@ -63,6 +70,29 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // The health endpoint: a gRPC server with nothing but the standard health
+  // service, NOT_SERVING until the first lease call gets an answer.
+  std::unique_ptr<grpc::Server> health;
+  if (!health_listen.empty()) {
+    grpc::EnableDefaultHealthCheckService(true);
+    // Reflection lets grpcurl list the endpoint; it also gives the server
+    // a synchronous service, without which gRPC will not build one that
+    // has only the default health service.
+    grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort(health_listen, grpc::InsecureServerCredentials(), &port);
+    health = builder.BuildAndStart();
+    if (!health || port == 0) {
+      std::cerr << "clpsweep-worker: error: cannot serve health on " << health_listen << "\n";
+      return 1;
+    }
+    grpc::HealthCheckServiceInterface* service = health->GetHealthCheckService();
+    service->SetServingStatus(false);
+    options.on_reachability = [service](bool reachable) { service->SetServingStatus(reachable); };
+    clpsweep::LogInfo("health service on port ", port);
+    std::cout << "health " << port << std::endl;
+  }
   clpsweep::worker::Worker worker(options);
   std::thread waiter([&] {
     int signal = 0;

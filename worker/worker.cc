@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <optional>
 #include <set>
 #include <thread>
 #include <vector>
@@ -70,6 +71,7 @@ class Worker::Impl {
             options_.coordinator, ", engine ", engine::EngineVersion());
     std::thread heartbeat([this] { HeartbeatLoop(); });
     absl::Status result = LeaseLoop();
+    Reachable(false);
     {
       std::lock_guard<std::mutex> lock(mutex_);
       stopping_ = true;
@@ -115,6 +117,12 @@ class Worker::Impl {
     return stopping_ && Clock::now() >= deadline_;
   }
 
+  void Reachable(bool reachable) {
+    if (reachable_ == reachable) return;
+    reachable_ = reachable;
+    if (options_.on_reachability) options_.on_reachability(reachable);
+  }
+
   absl::Status LeaseLoop() {
     double backoff = 0.1;
     bool away = false;
@@ -133,12 +141,14 @@ class Worker::Impl {
         }
         if (!away) LogWarning("coordinator unavailable (", status.message(), "); retrying");
         away = true;
+        Reachable(false);
         WaitOrStop(backoff);
         backoff = std::min(2 * backoff, options_.max_backoff_s);
         continue;
       }
       if (away) LogInfo("coordinator reachable again");
       away = false;
+      Reachable(true);
       backoff = 0.1;
       lease_ttl_s_.store(response.lease_ttl_s() > 0 ? response.lease_ttl_s() : 30.0);
       if (response.jobs_size() == 0) {
@@ -324,6 +334,7 @@ class Worker::Impl {
   int threads_ = 1;
   std::unique_ptr<v1::WorkerService::Stub> stub_;
   std::atomic<double> lease_ttl_s_{30.0};
+  std::optional<bool> reachable_;  // as last reported; only Run()'s thread
 
   std::mutex mutex_;
   std::condition_variable cv_;

@@ -13,6 +13,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -33,6 +34,9 @@ struct WorkerOptions {
   double max_backoff_s = 5;  // cap of the retry backoff
   double idle_poll_s = 0.5;  // wait between leases when there is no work
   double rpc_timeout_s = 30;
+  // Called (from Run()'s thread) when the coordinator becomes reachable or
+  // unreachable, and with false once stopping; the health endpoint uses it.
+  std::function<void(bool reachable)> on_reachability;
 };
 
 struct WorkerStats {

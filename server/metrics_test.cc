@@ -1,0 +1,182 @@
+#include "server/metrics.h"
+
+#include <gtest/gtest.h>
+#include <httplib.h>
+
+#include <map>
+#include <regex>
+#include <set>
+#include <sstream>
+
+#include "server/clock.h"
+#include "server/metrics_http.h"
+
+namespace clpsweep::server {
+namespace {
+
+TEST(ActivityTest, CountsSinceStartAndRatesOverTheWindow) {
+  FakeClock clock(1000.0);
+  Activity activity(&clock, /*window_s=*/10);
+  activity.ResultsIngested(30);
+  activity.JobsLeased(3);
+  clock.Advance(5);  // uptime 5 s, shorter than the window: rate over the uptime
+  ActivitySnapshot s = activity.Snapshot();
+  EXPECT_EQ(s.results_ingested, 30);
+  EXPECT_EQ(s.jobs_leased, 3);
+  EXPECT_DOUBLE_EQ(s.uptime_s, 5);
+  EXPECT_DOUBLE_EQ(s.results_per_s, 30.0 / 5);
+  EXPECT_DOUBLE_EQ(s.jobs_per_s, 3.0 / 5);
+
+  clock.Advance(10);  // t = 1015: the first batch left the window
+  activity.ResultsIngested(20);
+  s = activity.Snapshot();
+  EXPECT_EQ(s.results_ingested, 50);      // the total keeps everything
+  EXPECT_DOUBLE_EQ(s.results_per_s, 2.0);  // 20 over the 10 s window
+  EXPECT_DOUBLE_EQ(s.jobs_per_s, 0.0);
+
+  clock.Advance(11);
+  EXPECT_DOUBLE_EQ(activity.Snapshot().results_per_s, 0.0);
+}
+
+TEST(ActivityTest, RefusedResultsAreNotIngested) {
+  FakeClock clock;
+  Activity activity(&clock, 60);
+  activity.ResultsRefused(4);
+  clock.Advance(2);
+  const ActivitySnapshot s = activity.Snapshot();
+  EXPECT_EQ(s.results_refused, 4);
+  EXPECT_EQ(s.results_ingested, 0);
+  EXPECT_DOUBLE_EQ(s.results_per_s, 0.0);
+}
+
+TEST(ActivityTest, WorkersActiveWithinTheWindowAndSeenSinceStart) {
+  FakeClock clock;
+  Activity activity(&clock, 30);
+  activity.WorkerCall("a");
+  activity.WorkerCall("b");
+  clock.Advance(20);
+  activity.WorkerCall("a");  // the same worker again counts once
+  activity.WorkerCall("c");
+  ActivitySnapshot s = activity.Snapshot();
+  EXPECT_EQ(s.workers_seen, 3);
+  EXPECT_EQ(s.workers_active, 3);
+  clock.Advance(15);  // b's last call is 35 s old
+  s = activity.Snapshot();
+  EXPECT_EQ(s.workers_seen, 3);
+  EXPECT_EQ(s.workers_active, 2);
+  clock.Advance(60);
+  EXPECT_EQ(activity.Snapshot().workers_active, 0);
+}
+
+// Parses the text exposition format: sample name -> value, checking that
+// every sample belongs to a family announced by # HELP and # TYPE first.
+std::map<std::string, double> ParseExposition(const std::string& text) {
+  std::map<std::string, double> samples;
+  std::set<std::string> helped, typed;
+  const std::regex sample(R"(^([a-zA-Z_:][a-zA-Z0-9_:]*)(\{[^}]*\})? (\S+)$)");
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("# HELP ", 0) == 0) {
+      helped.insert(line.substr(7, line.find(' ', 7) - 7));
+      continue;
+    }
+    if (line.rfind("# TYPE ", 0) == 0) {
+      const std::string rest = line.substr(7);
+      const std::string name = rest.substr(0, rest.find(' '));
+      const std::string type = rest.substr(rest.find(' ') + 1);
+      EXPECT_TRUE(type == "gauge" || type == "counter") << line;
+      if (type == "counter") {
+        EXPECT_TRUE(name.ends_with("_total")) << line;
+      }
+      typed.insert(name);
+      continue;
+    }
+    std::smatch m;
+    EXPECT_TRUE(std::regex_match(line, m, sample)) << "not a sample line: " << line;
+    if (m.empty()) continue;
+    EXPECT_TRUE(helped.count(m[1]) && typed.count(m[1])) << "no HELP/TYPE before " << line;
+    samples[m[1].str() + m[2].str()] = std::stod(m[3]);
+  }
+  return samples;
+}
+
+CoordinatorStats SomeStats() {
+  CoordinatorStats stats;
+  stats.store.jobs_queued = 7;
+  stats.store.jobs_leased = 2;
+  stats.store.jobs_done = 40;
+  stats.store.jobs_failed = 1;
+  stats.store.leases_expired = 3;
+  stats.store.results = 95;
+  stats.activity.results_ingested = 80;
+  stats.activity.results_refused = 2;
+  stats.activity.jobs_leased = 45;
+  stats.activity.results_per_s = 12.5;
+  stats.activity.workers_active = 2;
+  stats.activity.workers_seen = 5;
+  stats.activity.window_s = 60;
+  stats.activity.started_at = 1.7e9;
+  stats.engine_version = "clpsweep-engine/\"1\"";
+  return stats;
+}
+
+TEST(PrometheusTest, EveryFigureIsAWellFormedSample) {
+  const std::map<std::string, double> samples = ParseExposition(RenderPrometheus(SomeStats()));
+  EXPECT_EQ(samples.at("clpsweep_jobs{state=\"queued\"}"), 7);
+  EXPECT_EQ(samples.at("clpsweep_jobs{state=\"leased\"}"), 2);
+  EXPECT_EQ(samples.at("clpsweep_jobs{state=\"done\"}"), 40);
+  EXPECT_EQ(samples.at("clpsweep_jobs{state=\"failed\"}"), 1);
+  EXPECT_EQ(samples.at("clpsweep_leases_expired_total"), 3);
+  EXPECT_EQ(samples.at("clpsweep_results_stored"), 95);
+  EXPECT_EQ(samples.at("clpsweep_results_ingested_total"), 80);
+  EXPECT_EQ(samples.at("clpsweep_results_refused_total"), 2);
+  EXPECT_EQ(samples.at("clpsweep_jobs_leased_total"), 45);
+  EXPECT_EQ(samples.at("clpsweep_results_per_second"), 12.5);
+  EXPECT_EQ(samples.at("clpsweep_workers_active"), 2);
+  EXPECT_EQ(samples.at("clpsweep_workers_seen"), 5);
+  EXPECT_EQ(samples.at("clpsweep_start_time_seconds"), 1.7e9);
+  // The label value is escaped, so the quote inside does not end it.
+  EXPECT_EQ(samples.at("clpsweep_build_info{engine_version=\"clpsweep-engine/\\\"1\\\"\"}"), 1);
+}
+
+TEST(MetricsHttpTest, ServesTheRenderedTextAndA503OnError) {
+  bool fail = false;
+  absl::StatusOr<std::unique_ptr<MetricsHttpServer>> server =
+      StartMetricsHttp("127.0.0.1:0", [&]() -> absl::StatusOr<std::string> {
+        if (fail) return absl::UnavailableError("database is locked");
+        return RenderPrometheus(SomeStats());
+      });
+  ASSERT_TRUE(server.ok()) << server.status();
+  httplib::Client client("127.0.0.1", (*server)->port());
+  httplib::Result got = client.Get("/metrics");
+  ASSERT_TRUE(got) << httplib::to_string(got.error());
+  EXPECT_EQ(got->status, 200);
+  EXPECT_EQ(got->get_header_value("Content-Type"), "text/plain; version=0.0.4; charset=utf-8");
+  EXPECT_EQ(got->body, RenderPrometheus(SomeStats()));
+  fail = true;
+  got = client.Get("/metrics");
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->status, 503);
+  EXPECT_EQ(got->body, "database is locked\n");
+  got = client.Get("/nothing");
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->status, 404);
+}
+
+TEST(MetricsHttpTest, RefusesBadAndTakenAddresses) {
+  auto render = []() -> absl::StatusOr<std::string> { return std::string(); };
+  for (const char* bad : {"9461", ":9461", "localhost:", "localhost:x", "localhost:70000"}) {
+    absl::StatusOr<std::unique_ptr<MetricsHttpServer>> server = StartMetricsHttp(bad, render);
+    EXPECT_EQ(server.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+  }
+  absl::StatusOr<std::unique_ptr<MetricsHttpServer>> first =
+      StartMetricsHttp("127.0.0.1:0", render);
+  ASSERT_TRUE(first.ok());
+  absl::StatusOr<std::unique_ptr<MetricsHttpServer>> second =
+      StartMetricsHttp("127.0.0.1:" + std::to_string((*first)->port()), render);
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kUnavailable);
+}
+
+}  // namespace
+}  // namespace clpsweep::server
