@@ -12,3 +12,21 @@ add_executable(clpsweep_service_bench service_bench.cc)
 target_link_libraries(clpsweep_service_bench PRIVATE clpsweep_cli clpsweep_server clpsweep_wire
   clpsweep::engine)
 clpsweep_target_defaults(clpsweep_service_bench)
+
+# The CLP step against its peers (Orocos KDL, generic Eigen) and its sin/cos
+# floor, and exact box counting against plain point binning. KDL is needed
+# only here and is optional: without it the KDL cases are left out, and the
+# binary says so when it starts.
+find_package(orocos_kdl QUIET)
+add_executable(clpsweep_peers_bench peers_bench.cc)
+target_link_libraries(clpsweep_peers_bench PRIVATE clpsweep::engine absl::str_format
+  absl::strings benchmark::benchmark)
+if(orocos_kdl_FOUND)
+  target_include_directories(clpsweep_peers_bench SYSTEM PRIVATE ${orocos_kdl_INCLUDE_DIRS})
+  target_link_libraries(clpsweep_peers_bench PRIVATE ${orocos_kdl_LIBRARIES})
+  target_compile_definitions(clpsweep_peers_bench PRIVATE CLPSWEEP_HAVE_KDL)
+  message(STATUS "clpsweep_peers_bench: with Orocos KDL ${orocos_kdl_VERSION}")
+else()
+  message(STATUS "clpsweep_peers_bench: Orocos KDL not found, its cases are left out")
+endif()
+clpsweep_target_defaults(clpsweep_peers_bench)
