@@ -7,9 +7,12 @@ packages=(
   build-essential cmake ninja-build pkg-config git ca-certificates
   libeigen3-dev libfftw3-dev libabsl-dev nlohmann-json3-dev libcli11-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
-  libsqlite3-dev libssl-dev openssl gnuplot-nox
+  libsqlite3-dev libssl-dev openssl libcpp-httplib-dev gnuplot-nox
   python3 python3-grpcio python3-protobuf python3-numpy python3-pytest
-  libgtest-dev libgmock-dev libbenchmark-dev
+  libgtest-dev libgmock-dev libbenchmark-dev liborocos-kdl-dev
+  # The deploy tests: a real Slurm cluster, network namespaces, the
+  # manifests' checks.
+  slurmctld slurmd slurm-client munge iproute2 python3-yaml
 )
 
 missing=()

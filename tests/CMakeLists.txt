@@ -18,3 +18,18 @@ target_compile_definitions(service_test PRIVATE
 clpsweep_target_defaults(service_test)
 add_dependencies(service_test clpsweep-server clpsweep-worker clpsweep)
 gtest_discover_tests(service_test PROPERTIES TIMEOUT 300)
+add_subdirectory(deploy)
+
+# The load test: many clients query and watch while workers upload. CTest
+# runs a small one; `build/tests/clpsweep_load` alone runs the full size
+# (docs/BENCHMARKS.md).
+add_executable(clpsweep_load load_test.cc)
+target_link_libraries(clpsweep_load PRIVATE clpsweep_cli clpsweep_common SQLite::SQLite3
+  CLI11::CLI11 absl::str_format)
+target_compile_definitions(clpsweep_load PRIVATE
+  CLPSWEEP_SERVER_BIN="$<TARGET_FILE:clpsweep-server>"
+  CLPSWEEP_WORKER_BIN="$<TARGET_FILE:clpsweep-worker>")
+clpsweep_target_defaults(clpsweep_load)
+add_dependencies(clpsweep_load clpsweep-server clpsweep-worker)
+add_test(NAME load COMMAND clpsweep_load --clients 8 --watchers 4 --workers 2 --points 200)
+set_tests_properties(load PROPERTIES TIMEOUT 300 LABELS deploy RUN_SERIAL TRUE)

@@ -1,0 +1,552 @@
+#!/usr/bin/env python3
+"""A network partition and a coordinator crash, on real network namespaces.
+
+The coordinator and two workers run as three hosts on one machine, each in
+its own network namespace, the coordinator's joined to each worker's by a
+veth pair:
+
+    worker-1 10.201.1.2 --- 10.201.1.1 coordinator 10.201.2.1 --- 10.201.2.2 worker-2
+
+The coordinator listens on 0.0.0.0 inside its namespace with a short lease
+TTL; the client runs there too, against 127.0.0.1. Each step is checked:
+
+  1. A sweep of 3R CLP points is submitted, two points a job, a few seconds a
+     job on one thread; both workers (one thread, one job at a time) lease.
+  2. Worker 1's link is cut (both ends of its veth down) while it runs a job.
+     Its lease expires, worker 2 leases the job again under a new fencing
+     token and completes it.
+  3. The link comes back. Worker 1's late result is refused by its fencing
+     token; the stored results of that job are worker 2's, one row a point;
+     worker 1 goes back to work by itself.
+  4. A second sweep is submitted and the coordinator is killed with SIGKILL
+     while both workers run jobs, then restarted in the same namespace on the
+     same port and database. The workers carry on by themselves (each stores
+     results through the new process) and both sweeps complete.
+  5. Every point of every sweep has exactly one result; every job is DONE.
+
+Needs root and `ip netns`; exits 77 (skipped), saying why, without them.
+Exits 0 on success and 1 on a failed check (128 + the signal when
+interrupted), then prints the timeline, merged with the programs' logs; on
+failure also the tails of the logs, and the work directory (database, logs)
+is kept. CLPSWEEP_KEEP_WORKDIR=1 keeps it after a success too.
+
+The namespaces carry the test's pid in their names, so parallel runs do not
+collide. Processes are killed and namespaces removed on every exit, SIGINT
+and SIGTERM included; the programs also get SIGKILL if the test itself dies,
+and the namespaces of a run that was killed outright are removed by the next
+run.
+"""
+
+import atexit
+import datetime
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import traceback
+
+import harness
+
+PORT = 7461        # private to the coordinator's namespace: no collision possible
+LEASE_TTL = 3.0    # s; workers heartbeat every TTL/4
+SUBNET = "10.201"  # worker i's link is SUBNET.i.0/24, private to the namespaces too
+NS_PREFIX = "clpsweep-netns-"
+WORKER_FLAGS = ["--threads", "1", "--jobs-per-thread", "1"]
+# About 1.5 s a point on one thread of a 2020s x86 core, so 3 s or more a job.
+POINT = {"robots": [3], "resolver": "CLP", "cycles": 1500, "points_per_job": 2}
+SWEEPS = [
+    dict(POINT, name="netns-partition", r=1.0, rho={"start": 0.05, "stop": 0.2, "count": 24}),
+    dict(POINT, name="netns-crash", r=1.5, rho={"values": [0.1, 0.15, 0.2, 0.25]}),
+]
+
+# The programs die with the test, even when it is killed with SIGKILL.
+DEATHSIG = ["setpriv", "--pdeathsig", "KILL", "--"] if shutil.which("setpriv") else []
+
+
+class Skip(Exception):
+    pass
+
+
+class Timeline:
+    """Events with the seconds since the start, logged as they happen."""
+
+    def __init__(self):
+        self.start = time.monotonic()
+        self.wall = time.time()
+        self.events = []
+
+    def __call__(self, text):
+        t = time.monotonic() - self.start
+        self.events.append((t, text))
+        harness.log(f"[{t:6.1f} s]", text)
+
+    def now(self):
+        return time.monotonic() - self.start
+
+    def dump(self, work=None):
+        """Prints the events, merged with the lines of the programs' logs
+        (marked with the log's name)."""
+        events = [(t, "", text) for t, text in self.events]
+        for name, t, text in log_lines(work) if work else []:
+            events.append((t - self.wall, f"[{name}] ", text))
+        print("timeline (seconds since the start; [log] lines are the programs' own):", flush=True)
+        for t, source, text in sorted(events, key=lambda e: e[0]):
+            print(f"  {t:6.1f} s  {source}{text}", flush=True)
+
+
+LOG_LINE = re.compile(r"([IWE]) (\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3})Z [\w-]+: (.*)")
+
+
+def log_lines(work):
+    """(log name, Unix time, text) of every line the programs logged."""
+    lines = []
+    for name in sorted(os.listdir(work.path)):
+        if not name.endswith(".log"):
+            continue
+        with open(work.file(name), errors="replace") as f:
+            for line in f:
+                m = LOG_LINE.match(line)
+                if m:
+                    t = datetime.datetime.strptime(m.group(2), "%Y-%m-%dT%H:%M:%S.%f")
+                    t = t.replace(tzinfo=datetime.timezone.utc).timestamp()
+                    lines.append((name[:-len(".log")], t, f"{m.group(1)} {m.group(3)}"))
+    return lines
+
+
+def ip(*args, check=True):
+    done = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=30)
+    if check and done.returncode != 0:
+        raise RuntimeError(f"ip {' '.join(args)} failed: {done.stderr.strip()}")
+    return done
+
+
+def namespaces():
+    return [line.split()[0] for line in ip("netns", "list").stdout.splitlines() if line.strip()]
+
+
+def remove_namespace(ns):
+    """Kills whatever still runs in `ns`, then deletes it (and so its veths)."""
+    pids = [int(p) for p in ip("netns", "pids", ns, check=False).stdout.split()]
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    deadline = time.time() + 10
+    while any(os.path.exists(f"/proc/{pid}") for pid in pids) and time.time() < deadline:
+        time.sleep(0.05)
+    ip("netns", "del", ns, check=False)
+
+
+def test_running(pid):
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return b"netns_test" in f.read()
+    except OSError:
+        return False
+
+
+def remove_stale_namespaces():
+    """Removes the namespaces of earlier runs of this test that died."""
+    for ns in namespaces():
+        m = re.fullmatch(re.escape(NS_PREFIX) + r"(\d+)-\w+", ns)
+        if m and int(m.group(1)) != os.getpid() and not test_running(int(m.group(1))):
+            harness.log(f"removing namespace {ns} of a run that died")
+            remove_namespace(ns)
+
+
+class Network:
+    """Three namespaces: the coordinator's and one per worker, each worker's
+    joined to the coordinator's by its own veth pair."""
+
+    def __init__(self, tag):
+        self.coord = f"{NS_PREFIX}{tag}-coord"
+        self.workers = {i: f"{NS_PREFIX}{tag}-w{i}" for i in (1, 2)}
+        self.made = []
+
+    def build(self):
+        try:
+            ip("netns", "add", self.coord)
+        except RuntimeError as e:
+            raise Skip(f"`ip netns add` fails here: {e}")
+        self.made.append(self.coord)
+        for ns in self.workers.values():
+            ip("netns", "add", ns)
+            self.made.append(ns)
+        for ns in self.made:
+            ip("-n", ns, "link", "set", "lo", "up")
+        for i, ns in self.workers.items():
+            # Both ends are made inside their namespaces: none ever exists in
+            # the root namespace, so none can be left there.
+            ip("link", "add", f"to-worker{i}", "netns", self.coord, "type", "veth",
+               "peer", "name", "to-coord", "netns", ns)
+            ip("-n", self.coord, "addr", "add", f"{self.coord_address(i)}/24",
+               "dev", f"to-worker{i}")
+            ip("-n", ns, "addr", "add", f"{SUBNET}.{i}.2/24", "dev", "to-coord")
+            self.set_link(i, "up")
+
+    def coord_address(self, i):
+        return f"{SUBNET}.{i}.1"
+
+    def set_link(self, i, state):
+        """Brings both ends of worker i's link up or down, as when its cable
+        is pulled or plugged back."""
+        ip("-n", self.coord, "link", "set", f"to-worker{i}", state)
+        ip("-n", self.workers[i], "link", "set", "to-coord", state)
+
+    def prefix(self, ns):
+        return ["ip", "netns", "exec", ns, *DEATHSIG]
+
+    def reachable(self, i):
+        """Whether a TCP connection from worker i's namespace to the
+        coordinator's port gets through."""
+        code = ("import socket, sys\n"
+                "socket.create_connection((sys.argv[1], int(sys.argv[2])), timeout=2).close()")
+        done = subprocess.run(["ip", "netns", "exec", self.workers[i], sys.executable, "-c", code,
+                               self.coord_address(i), str(PORT)],
+                              capture_output=True, timeout=20)
+        return done.returncode == 0
+
+    def destroy(self):
+        for ns in reversed(self.made):
+            remove_namespace(ns)
+        self.made.clear()
+
+
+class Run:
+    """Everything a run owns, released by cleanup() exactly once."""
+
+    def __init__(self):
+        self.net = None
+        self.procs = []
+        self.cleaned = False
+
+    def cleanup(self):
+        if self.cleaned:
+            return
+        self.cleaned = True
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM, signal.SIGHUP})
+        try:
+            for p in self.procs:
+                if p.alive():
+                    p.kill()
+            if self.net:
+                self.net.destroy()
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK,
+                                   {signal.SIGINT, signal.SIGTERM, signal.SIGHUP})
+
+
+def on_signal(signum, _frame):
+    raise SystemExit(128 + signum)
+
+
+# --- the database, read directly (server/SCHEMA.md) -------------------------
+
+def job_row(db, job_id):
+    row = harness.query(db, "SELECT state, attempts, lease_token, worker_id, lease_expires_at,"
+                            " updated_at FROM jobs WHERE id = ?", job_id)[0]
+    return dict(zip(("state", "attempts", "token", "worker", "expires", "updated"), row))
+
+
+def current_leases(db, worker):
+    """(job id, token, expires) of the worker's leases that are still current."""
+    return harness.query(db, "SELECT id, lease_token, lease_expires_at FROM jobs WHERE"
+                             " state = 'LEASED' AND worker_id = ? AND lease_expires_at > ?"
+                             " ORDER BY id", worker, time.time())
+
+
+def counter(db, name):
+    return harness.query(db, "SELECT value FROM counters WHERE name = ?", name)[0][0]
+
+
+def max_token(db):
+    return harness.query(db, "SELECT coalesce(max(lease_token), 0) FROM jobs")[0][0]
+
+
+def job_results(db, job_id):
+    """(point key, result rows, status, computed_at) of each point of a job."""
+    return harness.query(
+        db, "SELECT p.point_key, count(r.point_key), max(r.status), max(r.computed_at)"
+            " FROM job_points jp JOIN jobs j ON j.id = jp.job_id"
+            " JOIN sweep_points p ON p.sweep_id = j.sweep_id AND p.idx = jp.idx"
+            " LEFT JOIN results r ON r.point_key = p.point_key"
+            " WHERE jp.job_id = ? GROUP BY p.point_key ORDER BY p.point_key", job_id)
+
+
+def done_since(db, worker, since):
+    return harness.query(db, "SELECT count(*) FROM jobs WHERE state = 'DONE' AND worker_id = ?"
+                             " AND updated_at > ?", worker, since)[0][0]
+
+
+def check(condition, message):
+    if not condition:
+        raise AssertionError(message)
+
+
+# --- the scenario --------------------------------------------------------------
+
+def scenario(run, work, tl):
+    net = run.net
+    db = work.db
+    coord = net.prefix(net.coord)
+    local = f"127.0.0.1:{PORT}"
+    names = {1: "worker-1", 2: "worker-2"}
+
+    def sweep_state(sweep_id):
+        return harness.status(work, local, sweep_id, prefix=coord)
+
+    def start_server():
+        server, port = harness.start_server(
+            work, f"0.0.0.0:{PORT}", prefix=coord, extra=["--lease-ttl", str(LEASE_TTL)])
+        run.procs.append(server)
+        check(port == PORT, f"the coordinator bound port {port}, not {PORT}")
+        return server
+
+    # 1. The coordinator, two workers, a sweep.
+    server = start_server()
+    tl(f"coordinator up in {net.coord}, 0.0.0.0:{PORT}, lease TTL {LEASE_TTL:g} s")
+    workers = {}
+    for i in (1, 2):
+        workers[i] = harness.start_worker(
+            work, f"{net.coord_address(i)}:{PORT}", names[i], prefix=net.prefix(net.workers[i]),
+            extra=WORKER_FLAGS)
+        run.procs.append(workers[i])
+    tl(f"workers up: worker-1 -> {net.coord_address(1)}, worker-2 -> {net.coord_address(2)}"
+       ", one thread and one job each")
+    first = harness.submit(work, local, SWEEPS[0], prefix=coord)
+    sweep_ids = [first["sweep_id"]]
+    tl(f"sweep {sweep_ids[0]} submitted: {first['points_total']} points,"
+       f" {first['jobs_total']} jobs")
+    for i in (1, 2):
+        harness.wait_until(f"{names[i]} to lease a job", lambda: current_leases(db, names[i]), 60)
+    tl("both workers hold leases")
+
+    # 2. Cut worker 1's link in the middle of a job.
+    seen = set()
+    deadline = time.time() + 90
+    while True:
+        check(time.time() < deadline, "worker-1 never held one lease for a whole second")
+        leases = harness.wait_until("worker-1 to lease a job",
+                                    lambda: [lease for lease in current_leases(db, names[1])
+                                             if lease[1] not in seen], 60, period=0.05)
+        job_id, token1, _ = leases[0]
+        seen.add(token1)
+        time.sleep(1.0)  # well inside a job of several seconds
+        row = job_row(db, job_id)
+        if row["state"] == "LEASED" and row["token"] == token1:
+            break
+    check(net.reachable(1), "worker-1 cannot reach the coordinator before the cut")
+    expired_before = counter(db, "leases_expired")
+    net.set_link(1, "down")
+    t_cut = time.time()
+    tl(f"worker-1's link cut, 1 s into job {job_id} (lease token {token1})")
+    check(not net.reachable(1), "the coordinator's port is still reachable from worker-1's"
+                                " namespace with its link down")
+    check(net.reachable(2), "cutting worker-1's link cut worker-2's too")
+
+    expiry1 = job_row(db, job_id)["expires"]
+    frozen = None  # the expiry a second after the cut, when no heartbeat can be on its way
+
+    def released():
+        nonlocal expiry1, frozen
+        row = job_row(db, job_id)
+        if row["token"] != token1:
+            return row
+        expiry1 = row["expires"]
+        if frozen is None and time.time() > t_cut + 1:
+            frozen = expiry1
+        check(frozen is None or expiry1 == frozen,
+              f"worker-1's lease of job {job_id} was renewed after its link was cut")
+        return None
+
+    row = harness.wait_until(f"job {job_id} to be leased again", released, 90, period=0.05)
+    check(row["worker"] == names[2],
+          f"job {job_id} was leased again by {row['worker']}, not worker-2")
+    check(row["token"] > token1, f"the new lease token {row['token']} is not above {token1}")
+    token2 = row["token"]
+    check(counter(db, "leases_expired") > expired_before,
+          "counters.leases_expired did not grow")
+    tl(f"lease {token1} of job {job_id} expired {expiry1 - t_cut:.1f} s after the cut;"
+       f" worker-2 leased the job with token {token2}"
+       f" (leases_expired {expired_before} -> {counter(db, 'leases_expired')})")
+
+    row = harness.wait_until(f"job {job_id} to be completed by worker-2",
+                             lambda: (lambda r: r if r["state"] == "DONE" else None)(
+                                 job_row(db, job_id)), 90)
+    check(row["worker"] == names[2] and row["token"] == token2,
+          f"job {job_id} ended under {row['worker']} token {row['token']},"
+          f" not worker-2 token {token2}")
+    check(row["attempts"] == 2, f"job {job_id} was leased {row['attempts']} times, not 2")
+    stored = job_results(db, job_id)
+    check(stored, f"job {job_id} has no points")
+    for key, rows, status, computed_at in stored:
+        check(rows == 1, f"point {key[:12]} of job {job_id} has {rows} result rows")
+        check(status != "FAILED", f"point {key[:12]} of job {job_id} is FAILED")
+        check(computed_at >= expiry1,
+              f"point {key[:12]} was stored at {computed_at:.3f}, before worker-1's lease"
+              f" expired at {expiry1:.3f}: not by worker-2's lease")
+    check(workers[1].alive(), "worker-1 exited while cut off")
+    tl(f"job {job_id} DONE by worker-2 while worker-1 was still cut off;"
+       f" {len(stored)} results stored after the old lease expired")
+
+    # 3. Restore the link: the late result is refused.
+    token_at_restore = max_token(db)
+    net.set_link(1, "up")
+    t_restore = time.time()
+    tl(f"worker-1's link restored after {time.time() - t_cut:.1f} s")
+    harness.wait_until("worker-1's namespace to reach the coordinator again",
+                       lambda: net.reachable(1), 20)
+    # The worker's channel has no keepalive: its connection, silent since the
+    # cut, comes back at TCP's next retransmission, which backs off
+    # exponentially from the cut (up to about twice the outage, 120 s at most).
+    refusal = re.compile(rf"job {job_id}: (result refused|lease revoked, result dropped)")
+    found = harness.wait_until(f"worker-1 to report its result for job {job_id} refused",
+                               lambda: refusal.search(workers[1].text()), 180)
+    t_refused = time.time()
+    if found.group(1) == "result refused":
+        server_line = re.search(rf"job {job_id} from worker-1: result refused: .*",
+                                server.text())
+        check(server_line, f"worker-1 says its result for job {job_id} was refused, the"
+                           " coordinator's log does not")
+        how = f"coordinator: '{server_line.group(0)}'"
+    else:
+        how = "a heartbeat after the restore reported the lease revoked"
+    tl(f"worker-1's late result for job {job_id} refused {t_refused - t_restore:.1f} s after the"
+       f" restore ({how})")
+    check(job_results(db, job_id) == stored,
+          f"the results of job {job_id} changed after worker-1's late result")
+    check(job_row(db, job_id)["state"] == "DONE" and job_row(db, job_id)["token"] == token2,
+          f"job {job_id} changed after worker-1's late result")
+    back = harness.wait_until("worker-1 to lease a job again after the restore",
+                              lambda: [lease for lease in current_leases(db, names[1])
+                                       if lease[1] > token_at_restore], 90, period=0.1)
+    tl(f"worker-1 back at work by itself: job {back[0][0]} (token {back[0][1]})")
+
+    # 4. kill -9 the coordinator under load, restart it.
+    second = harness.submit(work, local, SWEEPS[1], prefix=coord)
+    sweep_ids.append(second["sweep_id"])
+    tl(f"sweep {sweep_ids[1]} submitted: {second['points_total']} points,"
+       f" {second['jobs_total']} jobs")
+    in_hand = harness.wait_until(
+        "both workers to hold leases",
+        lambda: (lambda a, b: (a, b) if a and b else None)(current_leases(db, names[1]),
+                                                           current_leases(db, names[2])),
+        90, period=0.1)
+    time.sleep(0.5)
+    queued = harness.query(db, "SELECT count(*) FROM jobs WHERE state = 'QUEUED'")[0][0]
+    check(queued >= 2, f"only {queued} jobs queued at the kill: too few to show both workers"
+                       " carrying on (make the sweeps larger)")
+    server.kill()
+    t_kill = time.time()
+    check(server.proc.returncode == -signal.SIGKILL,
+          f"the coordinator ended with {server.proc.returncode}, not by SIGKILL")
+    tl(f"coordinator killed with SIGKILL while worker-1 ran job {in_hand[0][0][0]} and worker-2"
+       f" job {in_hand[1][0][0]} ({queued} jobs queued)")
+    check(not net.reachable(2), "the coordinator's port still answers after SIGKILL")
+    time.sleep(1.0)
+    os.rename(work.file("server.log"), work.file("server-killed.log"))
+    server = start_server()
+    t_restart = time.time()
+    tl(f"coordinator restarted on port {PORT} and the same database,"
+       f" {t_restart - t_kill:.1f} s after the kill")
+    for i in (1, 2):
+        harness.wait_until(f"{names[i]} to store a result through the restarted coordinator",
+                           lambda: done_since(db, names[i], t_restart), 120)
+        tl(f"{names[i]} stored a result through the restarted coordinator")
+    for sweep_id in sweep_ids:
+        final = harness.wait_until(
+            f"sweep {sweep_id} to finish",
+            lambda: (lambda s: s if s["state"] in ("DONE", "FAILED", "CANCELLED") else None)(
+                sweep_state(sweep_id)), 180, period=0.5)
+        check(final["state"] == "DONE" and final["points_failed"] == 0,
+              f"sweep {sweep_id} ended {final['state']} with {final['points_failed']} failed"
+              f" points")
+        tl(f"sweep {sweep_id} DONE: {final['points_done']}/{final['points_total']} points")
+
+    # 5. Nothing lost, nothing twice.
+    for sweep_id in sweep_ids:
+        points = harness.check_every_point_once(db, sweep_id)
+        tl(f"sweep {sweep_id}: each of its {points} points has exactly one result")
+    releases = harness.query(db, "SELECT id, attempts, worker_id FROM jobs WHERE attempts > 1"
+                                 " ORDER BY id")
+    tl(f"leases expired over the run: {counter(db, 'leases_expired')};"
+       f" jobs leased more than once: {releases}")
+    for i in (1, 2):
+        check(workers[i].alive(), f"{names[i]} exited during the run:\n{workers[i].text()}")
+
+    # Everyone stops cleanly on SIGTERM.
+    for i in (1, 2):
+        code = workers[i].stop(timeout=30)
+        check(code == 0, f"{names[i]} ended with {code} on SIGTERM")
+    code = server.stop(timeout=30)
+    check(code == 0, f"the coordinator ended with {code} on SIGTERM")
+    tl("workers and coordinator stopped on SIGTERM, exit status 0")
+
+
+def tails(work, lines=30):
+    for name in sorted(os.listdir(work.path)):
+        if name.endswith(".log"):
+            text = open(work.file(name), errors="replace").read().splitlines()
+            print(f"--- {name} (last {min(lines, len(text))} of {len(text)} lines)")
+            print("\n".join(text[-lines:]), flush=True)
+
+
+def main():
+    if os.geteuid() != 0:
+        harness.skip("network namespaces need root")
+    if shutil.which("ip") is None:
+        harness.skip("no `ip` command (iproute2)")
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGHUP, on_signal)
+    run = Run()
+    atexit.register(run.cleanup)
+    tl = Timeline()
+    work = None
+    skipped = None
+    outcome = 1
+    try:
+        remove_stale_namespaces()
+        run.net = Network(os.getpid())
+        run.net.build()
+        tl(f"namespaces {run.net.coord}, {run.net.workers[1]}, {run.net.workers[2]}")
+        work = harness.Workdir("clpsweep-netns-")
+        scenario(run, work, tl)
+        outcome = 0
+    except Skip as e:
+        skipped = str(e)
+    except AssertionError as e:
+        print(f"FAILED: {e}", flush=True)
+    except KeyboardInterrupt:
+        print("INTERRUPTED by SIGINT", flush=True)
+        outcome = 128 + signal.SIGINT
+    except SystemExit as e:  # from on_signal
+        print(f"INTERRUPTED by signal {e.code - 128}", flush=True)
+        outcome = e.code
+    except Exception:
+        traceback.print_exc()
+    finally:
+        run.cleanup()
+    if skipped:
+        harness.skip(skipped)
+    if outcome != 0 and work:
+        tails(work)
+    tl.dump(work)
+    left = [ns for ns in namespaces() if ns.startswith(f"{NS_PREFIX}{os.getpid()}-")]
+    if left:
+        print(f"FAILED: namespaces left behind: {left}", flush=True)
+        outcome = outcome or 1
+    if outcome == 0:
+        print(f"PASSED in {tl.now():.0f} s", flush=True)
+    if outcome == 0 and not os.environ.get("CLPSWEEP_KEEP_WORKDIR"):
+        shutil.rmtree(work.path, ignore_errors=True)
+    elif work:
+        print(f"logs and database in {work.path}", flush=True)
+    return outcome
+
+
+if __name__ == "__main__":
+    sys.exit(main())
