@@ -12,7 +12,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev liborocos-kdl-dev
   # The deploy tests: a real Slurm cluster, network namespaces, the
   # manifests' checks.
-  slurmctld slurmd slurm-client munge iproute2 python3-yaml
+  slurmctld slurmd slurm-client munge iproute2 python3-yaml docker-compose
 )
 
 missing=()
