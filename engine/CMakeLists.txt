@@ -22,6 +22,13 @@ target_link_libraries(clpsweep_engine
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::span absl::strings
   PRIVATE FFTW3::fftw3 OpenMP::OpenMP_CXX OpenSSL::Crypto absl::str_format)
 clpsweep_target_defaults(clpsweep_engine)
+# The simulation step's square roots become the bare instruction instead of
+# the instruction plus a library call that would set errno for a negative
+# argument (none occurs there). -fno-math-errno only lets the compiler treat
+# the math functions as free of side effects: sqrtsd and libm's sqrt give
+# the same bits, and without __FAST_MATH__ glibc declares no vector variants
+# of sin and cos that the compiler could switch to.
+set_source_files_properties(simulate.cc PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 
 if(CLPSWEEP_BUILD_TESTS)
   add_executable(engine_test

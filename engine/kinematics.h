@@ -6,6 +6,13 @@
 // order, never Eigen reductions whose order depends on the vector size, so
 // they give the same bits.
 //
+// The per-step functions are always inlined, and their loops fully unrolled
+// for a fixed K (ForEachJoint), so that a simulation step keeps the
+// Jacobian in registers instead of passing it through memory between calls.
+// Neither changes an operation or its order: with -ffp-contract=off and
+// without -ffast-math the compiler may not reassociate or fuse, so the bits
+// are those of the plain loops.
+//
 // Frames and units: the base frame has its origin at joint 1, x along the
 // zero of q1, y to its left. Angles are radians, lengths metres; q holds the
 // relative joint angles, th_j = q_1 + ... + q_j the absolute ones.
@@ -16,7 +23,35 @@
 
 #include "Eigen/Core"
 
+// Forces inlining where GCC's size heuristics would keep a call.
+#define CLPSWEEP_ENGINE_INLINE [[gnu::always_inline]] inline
+
 namespace clpsweep::engine {
+
+// Calls body(i) for i = 0 .. k - 1 in that order: a plain loop for
+// K = Eigen::Dynamic, fully unrolled for a fixed K (up to 16, the largest
+// fixed kernel; a larger K is unrolled by 16). The pragma needs a literal,
+// hence the two branches.
+template <int K, typename Body>
+CLPSWEEP_ENGINE_INLINE void ForEachJoint(int k, Body&& body) {
+  if constexpr (K == Eigen::Dynamic) {
+    for (int i = 0; i < k; ++i) body(i);
+  } else {
+#pragma GCC unroll 16
+    for (int i = 0; i < K; ++i) body(i);
+  }
+}
+
+// The same for i = k - 1 down to 0.
+template <int K, typename Body>
+CLPSWEEP_ENGINE_INLINE void ForEachJointReversed(int k, Body&& body) {
+  if constexpr (K == Eigen::Dynamic) {
+    for (int i = k - 1; i >= 0; --i) body(i);
+  } else {
+#pragma GCC unroll 16
+    for (int i = K - 1; i >= 0; --i) body(i);
+  }
+}
 
 template <int K>
 using JointVector = Eigen::Matrix<double, K, 1>;  // k x 1
@@ -39,33 +74,40 @@ struct ArmState {
 // REQUIRES: l.size() == q.size() >= 1; `state` sized alike (for K = Dynamic
 // the jacobian is resized here when needed).
 template <int K>
-void EvaluateArm(const JointVector<K>& l, const JointVector<K>& q, ArmState<K>* state) {
+CLPSWEEP_ENGINE_INLINE void EvaluateArm(const JointVector<K>& l, const JointVector<K>& q,
+                                        ArmState<K>* state) {
   const int k = static_cast<int>(q.size());
   if (state->jacobian.cols() != k) state->jacobian.resize(2, k);
-  // Absolute angles, then the link vectors l_j (cos th_j, sin th_j).
+  // The absolute angles th_j, kept in J's first row until the columns
+  // replace them.
   double th = 0;
   TaskJacobian<K>& J = state->jacobian;
-  for (int j = 0; j < k; ++j) {
+  ForEachJoint<K>(k, [&](int j) {
     th += q[j];
-    J(0, j) = l[j] * std::cos(th);  // temporarily the link vector
-    J(1, j) = l[j] * std::sin(th);
-  }
-  // Suffix sums give (18): column i is the tip seen from joint i, turned by
-  // 90 degrees: J[0][i] = -sum_{j>=i} l_j sin th_j, J[1][i] = sum l_j cos th_j.
+    J(0, j) = th;
+  });
+  // Suffix sums of the link vectors l_j (cos th_j, sin th_j) give (18):
+  // column i is the tip seen from joint i, turned by 90 degrees:
+  // J[0][i] = -sum_{j>=i} l_j sin th_j, J[1][i] = sum_{j>=i} l_j cos th_j.
+  // Each link vector is summed where it is computed rather than stored in
+  // J first: a stored (cos, sin) pair lets the vectorizer read sincos's two
+  // results with one 16-byte load, which the CPU cannot forward from the
+  // two 8-byte stores that wrote them, and which stalls every joint.
   double sx = 0, sy = 0;
-  for (int i = k - 1; i >= 0; --i) {
-    sx += J(0, i);
-    sy += J(1, i);
+  ForEachJointReversed<K>(k, [&](int i) {
+    const double th_i = J(0, i);
+    sx += l[i] * std::cos(th_i);
+    sy += l[i] * std::sin(th_i);
     J(0, i) = -sy;
     J(1, i) = sx;
-  }
+  });
   state->tip = Eigen::Vector2d(sx, sy);  // (17): the suffix sum from joint 1
   double a = 0, b = 0, c = 0;
-  for (int i = 0; i < k; ++i) {
+  ForEachJoint<K>(k, [&](int i) {
     a += J(0, i) * J(0, i);
     b += J(0, i) * J(1, i);
     c += J(1, i) * J(1, i);
-  }
+  });
   state->jjt_a = a;
   state->jjt_b = b;
   state->jjt_c = c;
@@ -77,7 +119,7 @@ void EvaluateArm(const JointVector<K>& l, const JointVector<K>& q, ArmState<K>* 
 struct Eigenvalues2 {
   double min = 0, max = 0;
 };
-inline Eigenvalues2 SymmetricEigenvalues(double a, double b, double c) {
+CLPSWEEP_ENGINE_INLINE Eigenvalues2 SymmetricEigenvalues(double a, double b, double c) {
   const double mean = 0.5 * (a + c);
   const double half_diff = 0.5 * (a - c);
   const double radius = std::sqrt(half_diff * half_diff + b * b);
@@ -99,15 +141,17 @@ double Manipulability(const ArmState<K>& state) {
 // damping = lambda^2 > 0. Returns rad.
 // REQUIRES: det(J J^T + damping I) != 0.
 template <int K>
-void ApplyPseudoinverse(const ArmState<K>& state, double damping, const Eigen::Vector2d& e,
-                        JointVector<K>* dq) {
+CLPSWEEP_ENGINE_INLINE void ApplyPseudoinverse(const ArmState<K>& state, double damping,
+                                               const Eigen::Vector2d& e, JointVector<K>* dq) {
   const double a = state.jjt_a + damping, b = state.jjt_b, c = state.jjt_c + damping;
   const double inv_det = 1.0 / (a * c - b * b);
   const double v0 = (c * e[0] - b * e[1]) * inv_det;
   const double v1 = (a * e[1] - b * e[0]) * inv_det;
   const int k = static_cast<int>(state.jacobian.cols());
   if (dq->size() != k) dq->resize(k);
-  for (int i = 0; i < k; ++i) (*dq)[i] = state.jacobian(0, i) * v0 + state.jacobian(1, i) * v1;
+  ForEachJoint<K>(k, [&](int i) {
+    (*dq)[i] = state.jacobian(0, i) * v0 + state.jacobian(1, i) * v1;
+  });
 }
 
 // The gradient of mu with respect to q (m^2/rad), in closed form: with
@@ -116,7 +160,8 @@ void ApplyPseudoinverse(const ArmState<K>& state, double damping, const Eigen::V
 // exactly when j >= m. O(k^2).
 // REQUIRES: det(J J^T) > 0.
 template <int K>
-void ManipulabilityGradient(const ArmState<K>& state, JointVector<K>* grad) {
+CLPSWEEP_ENGINE_INLINE void ManipulabilityGradient(const ArmState<K>& state,
+                                                   JointVector<K>* grad) {
   const TaskJacobian<K>& J = state.jacobian;
   const int k = static_cast<int>(J.cols());
   if (grad->size() != k) grad->resize(k);
@@ -124,18 +169,18 @@ void ManipulabilityGradient(const ArmState<K>& state, JointVector<K>* grad) {
   const double mu = std::sqrt(det);
   // M^{-1} = [[c, -b], [-b, a]] / det.
   const double ia = state.jjt_c / det, ib = -state.jjt_b / det, ic = state.jjt_a / det;
-  for (int m = 0; m < k; ++m) {
+  ForEachJoint<K>(k, [&](int m) {
     // dM = dJ J^T + J dJ^T; accumulate its three distinct entries.
     double da = 0, db = 0, dc = 0;
-    for (int i = 0; i < k; ++i) {
+    ForEachJoint<K>(k, [&](int i) {
       const int s = i > m ? i : m;
       const double d0 = -J(1, s), d1 = J(0, s);
       da += 2 * d0 * J(0, i);
       db += d0 * J(1, i) + J(0, i) * d1;
       dc += 2 * d1 * J(1, i);
-    }
+    });
     (*grad)[m] = 0.5 * mu * (ia * da + 2 * ib * db + ic * dc);
-  }
+  });
 }
 
 }  // namespace clpsweep::engine

@@ -100,8 +100,11 @@ absl::Status ValidateSimulationRequest(const SimulationRequest& request) {
 
 namespace {
 
+// One run with K joints (Eigen::Dynamic: any k). Flattened: every call with
+// a body, down to the loop bodies that ForEachJoint unrolls, is inlined, so
+// that a step is one straight-line block around its sincos calls.
 template <int K>
-SimulationResult RunKernel(const SimulationRequest& req) {
+[[gnu::flatten]] SimulationResult RunKernel(const SimulationRequest& req) {
   const int k = req.arm.joints();
   const ResolverKind kind = req.resolver.kind;
   const double damping =
@@ -109,14 +112,20 @@ SimulationResult RunKernel(const SimulationRequest& req) {
   const double gain = req.resolver.gp_gain;
   const int channel = req.excitation_channel == Channel::kX ? 0 : 1;
   const bool excited = !req.excitation.empty();
+  const double* const excitation = req.excitation.data();
+  const CircleReference circle = req.reference;
+  const double dt = req.dt;
   const int64_t first = req.window_start;
   const int64_t last = req.window_start + req.window_samples;  // q recorded, no stats
 
   SimulationResult result;
   result.joints = k;
+  double* recorded = nullptr;  // q_j at sample first + s goes to recorded[j * stride + s]
+  int64_t stride = 0;
   if (req.record_q) {
-    result.stride = req.window_samples + 1;
-    result.q.assign(static_cast<size_t>(k) * result.stride, 0.0);
+    stride = result.stride = req.window_samples + 1;
+    result.q.assign(static_cast<size_t>(k) * stride, 0.0);
+    recorded = result.q.data();
   }
 
   JointVector<K> l(k), q(k), dq(k), grad(k), back(k);
@@ -128,44 +137,53 @@ SimulationResult RunKernel(const SimulationRequest& req) {
   state.jacobian.resize(2, k);
 
   auto reference = [&](int64_t n) {
-    Eigen::Vector2d x = req.reference.At(static_cast<double>(n) * req.dt);
-    if (excited) x[channel] += req.excitation[n];
+    Eigen::Vector2d x = circle.At(static_cast<double>(n) * dt);
+    if (excited) x[channel] += excitation[n];
     return x;
   };
 
-  double error_max = 0, mu_min = std::numeric_limits<double>::infinity(), mu_max = 0;
+  // The extremes of |x_ref - f(q)| and of mu = sqrt(det) are kept squared,
+  // with one square root each at the end: sqrt is correctly rounded and so
+  // monotone, which makes the largest root the root of the largest square,
+  // bit for bit (all values here are >= +0). The means need every root.
+  double error2_max = 0, det_min = std::numeric_limits<double>::infinity(), det_max = 0;
   double mu_sum = 0, lmin_sum = 0, lmax_sum = 0;
   Eigen::Vector2d x_now = reference(0);
   for (int64_t n = 0;; ++n) {
+    // x_ref(t_{n+1}) comes first (at the last sample there is none), so that
+    // the step's sincos calls all precede its arithmetic: every vector
+    // register is caller-saved, and a call after EvaluateArm would send the
+    // Jacobian and the sums through the stack.
+    const Eigen::Vector2d x_next = n < last ? reference(n + 1) : x_now;
     EvaluateArm<K>(l, q, &state);
     const double det = state.det();
-    if (!std::isfinite(det) || !std::isfinite(state.tip[0]) || !std::isfinite(state.tip[1])) {
-      result.status = RunStatus::kDiverged;
-    } else if (det <= kSingularDet) {
-      result.status = RunStatus::kSingular;
-    }
-    if (result.status != RunStatus::kOk) {
+    // det alone tells a diverged run: a non-finite tip makes it non-finite
+    // too. J's first column is (-tip_y, tip_x), so jjt_a holds the term
+    // tip_y^2 and jjt_c the term tip_x^2. If tip_x is NaN, jjt_c and det are
+    // NaN. If it is infinite, jjt_c is +inf or NaN (a sum of squares), a c
+    // is then +inf or NaN (0 inf is NaN), and det = a c - b^2 is +inf or NaN
+    // whatever b^2 is in [0, +inf] or NaN. Likewise for tip_y with jjt_a.
+    if (!std::isfinite(det) || det <= kSingularDet) {
+      result.status = std::isfinite(det) ? RunStatus::kSingular : RunStatus::kDiverged;
       result.stop_sample = n;
-      result.stop_time = static_cast<double>(n) * req.dt;
+      result.stop_time = static_cast<double>(n) * dt;
       result.q.clear();
       return result;
     }
     if (n >= first) {
-      if (req.record_q) {
-        double* column = result.q.data() + (n - first);
-        for (int j = 0; j < k; ++j) column[j * result.stride] = q[j];
+      if (recorded != nullptr) {
+        double* column = recorded + (n - first);
+        ForEachJoint<K>(k, [&](int j) { column[j * stride] = q[j]; });
       }
       if (n == last) break;
-      error_max = std::max(error_max, (x_now - state.tip).norm());
-      const double mu = std::sqrt(det);
-      mu_min = std::min(mu_min, mu);
-      mu_max = std::max(mu_max, mu);
-      mu_sum += mu;
+      error2_max = std::max(error2_max, (x_now - state.tip).squaredNorm());
+      det_min = std::min(det_min, det);
+      det_max = std::max(det_max, det);
+      mu_sum += std::sqrt(det);
       const Eigenvalues2 eig = SymmetricEigenvalues(state.jjt_a, state.jjt_b, state.jjt_c);
       lmin_sum += eig.min;
       lmax_sum += eig.max;
     }
-    const Eigen::Vector2d x_next = reference(n + 1);
     // CLP, DLS and GP close the loop on the tip error; OLP integrates the
     // reference velocity only.
     const Eigen::Vector2d e = kind == ResolverKind::kOlp ? x_next - x_now : x_next - state.tip;
@@ -174,20 +192,20 @@ SimulationResult RunKernel(const SimulationRequest& req) {
       // (I - J# J) k0 grad mu: the gradient's component in the null space.
       ManipulabilityGradient<K>(state, &grad);
       Eigen::Vector2d jg(0, 0);
-      for (int i = 0; i < k; ++i) {
+      ForEachJoint<K>(k, [&](int i) {
         jg[0] += state.jacobian(0, i) * grad[i];
         jg[1] += state.jacobian(1, i) * grad[i];
-      }
+      });
       ApplyPseudoinverse<K>(state, 0.0, jg, &back);
-      for (int i = 0; i < k; ++i) dq[i] += gain * (grad[i] - back[i]);
+      ForEachJoint<K>(k, [&](int i) { dq[i] += gain * (grad[i] - back[i]); });
     }
-    for (int i = 0; i < k; ++i) q[i] += dq[i];
+    ForEachJoint<K>(k, [&](int i) { q[i] += dq[i]; });
     x_now = x_next;
   }
   const double count = static_cast<double>(req.window_samples);
-  result.stats.tracking_error_max = error_max;
-  result.stats.mu_min = mu_min;
-  result.stats.mu_max = mu_max;
+  result.stats.tracking_error_max = std::sqrt(error2_max);
+  result.stats.mu_min = std::sqrt(det_min);
+  result.stats.mu_max = std::sqrt(det_max);
   result.stats.mu_mean = mu_sum / count;
   result.stats.lambda_min_mean = lmin_sum / count;
   result.stats.lambda_max_mean = lmax_sum / count;

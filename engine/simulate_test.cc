@@ -1,8 +1,11 @@
 #include "engine/simulate.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
+#include "engine/kinematics.h"
 #include "engine/posture.h"
 #include "gtest/gtest.h"
 
@@ -67,19 +70,79 @@ TEST(SimulateTest, GradientProjectionRaisesManipulability) {
   EXPECT_LT(gp->stats.tracking_error_max, 1e-4);
 }
 
+constexpr ResolverKind kAllResolvers[] = {ResolverKind::kClp, ResolverKind::kOlp,
+                                          ResolverKind::kDls, ResolverKind::kGp};
+
+void ExpectSameStats(const WindowStats& a, const WindowStats& b) {
+  EXPECT_EQ(a.tracking_error_max, b.tracking_error_max);
+  EXPECT_EQ(a.mu_min, b.mu_min);
+  EXPECT_EQ(a.mu_mean, b.mu_mean);
+  EXPECT_EQ(a.mu_max, b.mu_max);
+  EXPECT_EQ(a.lambda_min_mean, b.lambda_min_mean);
+  EXPECT_EQ(a.lambda_max_mean, b.lambda_max_mean);
+}
+
 TEST(SimulateTest, FixedAndDynamicKernelsGiveTheSameBits) {
   for (int k : {2, 3, 5, 8, 16}) {
-    for (ResolverKind kind : {ResolverKind::kClp, ResolverKind::kGp}) {
+    for (ResolverKind kind : kAllResolvers) {
+      SCOPED_TRACE(testing::Message() << "k=" << k << " " << ResolverName(kind));
       SimulationRequest request = Request(k, 1.0, 0.1, kind, 5000);
       request.window_start = 1000;
       const auto fixed = Simulate(request);
       request.kernel = Kernel::kDynamic;
       const auto dynamic = Simulate(request);
       ASSERT_TRUE(fixed.ok() && dynamic.ok());
-      EXPECT_EQ(fixed->q, dynamic->q) << "k=" << k;
-      EXPECT_EQ(fixed->stats.mu_mean, dynamic->stats.mu_mean);
-      EXPECT_EQ(fixed->stats.tracking_error_max, dynamic->stats.tracking_error_max);
-      EXPECT_EQ(fixed->stats.lambda_min_mean, dynamic->stats.lambda_min_mean);
+      ASSERT_EQ(fixed->status, RunStatus::kOk);
+      EXPECT_EQ(dynamic->status, RunStatus::kOk);
+      EXPECT_EQ(fixed->q, dynamic->q);
+      ExpectSameStats(fixed->stats, dynamic->stats);
+    }
+  }
+}
+
+// The window statistics are, bit for bit, their definitions evaluated on the
+// recorded trajectory: the run keeps no other state that could leak into
+// them, and reducing the extremes before their square roots loses nothing.
+TEST(SimulateTest, WindowStatisticsAreTheirDefinitionsOnTheRecordedTrajectory) {
+  for (int k : {3, 16}) {
+    for (ResolverKind kind : kAllResolvers) {
+      SCOPED_TRACE(testing::Message() << "k=" << k << " " << ResolverName(kind));
+      SimulationRequest request = Request(k, 1.2, 0.2, kind, 3000);
+      request.window_start = 700;
+      std::vector<double> excitation(request.window_start + request.window_samples + 1);
+      for (size_t n = 0; n < excitation.size(); ++n) excitation[n] = 1e-4 * std::sin(0.37 * n);
+      request.excitation = excitation;
+      request.excitation_channel = Channel::kY;
+      const auto result = Simulate(request);
+      ASSERT_TRUE(result.ok());
+      ASSERT_EQ(result->status, RunStatus::kOk);
+
+      Eigen::VectorXd l = Eigen::Map<const Eigen::VectorXd>(request.arm.links.data(), k);
+      Eigen::VectorXd q(k);
+      ArmState<Eigen::Dynamic> state;
+      WindowStats expected;
+      expected.mu_min = std::numeric_limits<double>::infinity();
+      for (int64_t s = 0; s < request.window_samples; ++s) {
+        const int64_t n = request.window_start + s;
+        for (int j = 0; j < k; ++j) q[j] = result->joint(j)[s];
+        EvaluateArm<Eigen::Dynamic>(l, q, &state);
+        Eigen::Vector2d x = request.reference.At(static_cast<double>(n) * request.dt);
+        x[1] += excitation[n];
+        expected.tracking_error_max =
+            std::max(expected.tracking_error_max, (x - state.tip).norm());
+        const double mu = std::sqrt(state.det());
+        expected.mu_min = std::min(expected.mu_min, mu);
+        expected.mu_max = std::max(expected.mu_max, mu);
+        expected.mu_mean += mu;
+        const Eigenvalues2 eig = SymmetricEigenvalues(state.jjt_a, state.jjt_b, state.jjt_c);
+        expected.lambda_min_mean += eig.min;
+        expected.lambda_max_mean += eig.max;
+      }
+      const double count = static_cast<double>(request.window_samples);
+      expected.mu_mean /= count;
+      expected.lambda_min_mean /= count;
+      expected.lambda_max_mean /= count;
+      ExpectSameStats(result->stats, expected);
     }
   }
 }
@@ -126,6 +189,31 @@ TEST(SimulateTest, NonFiniteReferenceDiverges) {
   // first non-finite posture.
   EXPECT_EQ(result->stop_sample, 500);
   EXPECT_DOUBLE_EQ(result->stop_time, 0.5);
+}
+
+TEST(SimulateTest, EveryNonFiniteReferenceDivergesUnderEveryResolver) {
+  const double inf = std::numeric_limits<double>::infinity();
+  for (ResolverKind kind : kAllResolvers) {
+    for (int k : {3, 16}) {
+      for (double bad : {inf, -inf, std::nan(""), std::numeric_limits<double>::max()}) {
+        for (Channel channel : {Channel::kX, Channel::kY}) {
+          SCOPED_TRACE(testing::Message() << ResolverName(kind) << " k=" << k << " value " << bad
+                                          << " channel " << static_cast<int>(channel));
+          SimulationRequest request = Request(k, 1.0, 0.1, kind, 1000);
+          request.window_start = 200;
+          std::vector<double> excitation(1201, 0.0);
+          excitation[500] = bad;
+          request.excitation = excitation;
+          request.excitation_channel = channel;
+          const auto result = Simulate(request);
+          ASSERT_TRUE(result.ok());
+          EXPECT_EQ(result->status, RunStatus::kDiverged);
+          EXPECT_EQ(result->stop_sample, 500);
+          EXPECT_TRUE(result->q.empty());
+        }
+      }
+    }
+  }
 }
 
 TEST(SimulateTest, RejectsBadRequests) {
