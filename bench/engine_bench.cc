@@ -1,6 +1,10 @@
-// Cost of the simulation step and of a whole default point.
+// Cost of the simulation step, of a whole default point and its parts, and
+// of a batch of points on one and two threads.
 #include <benchmark/benchmark.h>
 
+#include <vector>
+
+#include "engine/batch.h"
 #include "engine/point.h"
 #include "engine/posture.h"
 #include "engine/simulate.h"
@@ -62,6 +66,55 @@ void BM_DefaultPoint(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_DefaultPoint)->Arg(3)->Arg(16)->Unit(benchmark::kMillisecond);
+
+// A default point split into its simulation and its analyses: the
+// simulation alone (with the window statistics, dim_L and the drift, which
+// come from the run itself), then with each analysis of the samples on.
+// The analyses' cost is the difference from simulation_only.
+enum class Analyses { kNone, kDimensions, kSpectrum, kAll };
+
+void BM_DefaultPointParts(benchmark::State& state, Analyses analyses) {
+  PointSpec spec;
+  spec.arm = EqualArm(static_cast<int>(state.range(0)));
+  spec.r = 1.0;
+  spec.rho = 0.1;
+  spec.analyses.dimensions = analyses == Analyses::kDimensions || analyses == Analyses::kAll;
+  spec.analyses.spectrum = analyses == Analyses::kSpectrum || analyses == Analyses::kAll;
+  spec.analyses.phase_plane = analyses == Analyses::kAll;
+  for (auto _ : state) {
+    PointResult result = RunPoint(spec);
+    benchmark::DoNotOptimize(result);
+  }
+}
+BENCHMARK_CAPTURE(BM_DefaultPointParts, simulation_only, Analyses::kNone)
+    ->Arg(3)->Arg(16)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_DefaultPointParts, with_dimensions, Analyses::kDimensions)
+    ->Arg(3)->Arg(16)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_DefaultPointParts, with_spectrum, Analyses::kSpectrum)
+    ->Arg(3)->Arg(16)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_DefaultPointParts, with_all, Analyses::kAll)
+    ->Arg(3)->Arg(16)->Unit(benchmark::kMillisecond);
+
+// A batch of points on 1 and 2 OpenMP threads: the speed-up is the ratio
+// of the two real times (the machine's other load permitting).
+void BM_Batch(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  std::vector<PointSpec> specs;
+  for (int i = 0; i < 8; ++i) {
+    PointSpec spec;
+    spec.arm = EqualArm(3);
+    spec.r = 0.5 + 0.25 * i;
+    spec.cycles = 100;
+    specs.push_back(spec);
+  }
+  std::vector<PointResult> results(specs.size());
+  for (auto _ : state) {
+    RunBatch(specs, absl::MakeSpan(results), threads);
+    benchmark::DoNotOptimize(results);
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(specs.size()));
+}
+BENCHMARK(BM_Batch)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace clpsweep::engine

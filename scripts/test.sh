@@ -6,7 +6,4 @@ cd "$(dirname "$0")/.."
 scripts/setup-debian.sh
 scripts/build.sh
 ctest --test-dir build --output-on-failure -j"$(nproc)"
-build/bench/clpsweep_bench --benchmark_min_time=0.01 >/dev/null
-build/bench/clpsweep_peers_bench --benchmark_min_time=0.01 >/dev/null
-build/bench/clpsweep_service_bench --quick
-echo "benchmarks: smoke run OK"
+scripts/bench.sh --quick

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Runs the whole benchmark suite of docs/BENCHMARKS.md on a built tree.
+#   scripts/bench.sh           full size: each figure the fastest of 3 runs
+#   scripts/bench.sh --quick   the smoke run of CI: everything runs once, briefly
+set -euo pipefail
+cd "$(dirname "$0")/.."
+quick=0
+if [[ ${1:-} == --quick ]]; then quick=1; fi
+if [[ ! -x build/bench/clpsweep_bench ]]; then
+  echo "bench: build first (scripts/build.sh)" >&2
+  exit 2
+fi
+# Single-threaded figures on one core when taskset is there.
+pin=()
+if command -v taskset >/dev/null && (($(nproc) > 1)); then pin=(taskset -c 1); fi
+if ((quick)); then
+  build/bench/clpsweep_bench --benchmark_min_time=0.01 >/dev/null
+  build/bench/clpsweep_peers_bench --benchmark_min_time=0.01 >/dev/null
+  build/bench/clpsweep_service_bench --quick
+  echo "benchmarks: smoke run OK"
+  exit 0
+fi
+repeat=(--benchmark_repetitions=3 --benchmark_report_aggregates_only=false)
+"${pin[@]}" build/bench/clpsweep_peers_bench --benchmark_min_time=0.3 "${repeat[@]}"
+"${pin[@]}" build/bench/clpsweep_bench --benchmark_filter='BM_Step|BoxCount|Spectrum|DefaultPoint' \
+  --benchmark_min_time=0.1 "${repeat[@]}"
+build/bench/clpsweep_bench --benchmark_filter=BM_Batch --benchmark_min_time=0.1 "${repeat[@]}"
+build/bench/clpsweep_service_bench
+build/tests/clpsweep_load --clients 16 --watchers 8 --workers 2 --points 800
