@@ -39,21 +39,20 @@ void Activity::WorkerCall(const std::string& worker_id) {
   }
 }
 
-void Activity::JobsLeased(int64_t jobs) {
-  const double now = clock_->Now();
-  std::lock_guard<std::mutex> lock(mutex_);
-  jobs_leased_ += jobs;
-  Current(now).jobs += jobs;
-  Trim(now);
-}
-
-void Activity::ResultsIngested(int64_t results) {
+void Activity::Count(int64_t results, int64_t jobs) {
   const double now = clock_->Now();
   std::lock_guard<std::mutex> lock(mutex_);
   results_ingested_ += results;
-  Current(now).results += results;
+  jobs_leased_ += jobs;
+  Second& second = Current(now);
+  second.results += results;
+  second.jobs += jobs;
   Trim(now);
 }
+
+void Activity::JobsLeased(int64_t jobs) { Count(0, jobs); }
+
+void Activity::ResultsIngested(int64_t results) { Count(results, 0); }
 
 void Activity::ResultsRefused(int64_t results) {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -99,8 +98,8 @@ class Exposition {
     absl::StrAppend(&text_, "# HELP ", name, " ", help, "\n# TYPE ", name, " ", type, "\n");
   }
   void Sample(absl::string_view name, double value, absl::string_view labels = "") {
-    absl::StrAppend(&text_, name, labels.empty() ? "" : "{", labels, labels.empty() ? "" : "}",
-                    " ", Number(value), "\n");
+    absl::StrAppend(&text_, name, labels.empty() ? "" : "{", labels, labels.empty() ? "" : "}", " ",
+                    Number(value), "\n");
   }
   std::string Take() { return std::move(text_); }
 

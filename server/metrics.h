@@ -22,7 +22,7 @@ namespace clpsweep::server {
 // The coordinator's activity since it started, over a window of the last
 // `window_s` seconds.
 struct ActivitySnapshot {
-  double started_at = 0;         // Unix seconds
+  double started_at = 0;  // Unix seconds
   double uptime_s = 0;
   double window_s = 0;           // the window of the two rates and of workers_active
   int64_t results_ingested = 0;  // results accepted (a late or duplicate one is not)
@@ -54,8 +54,9 @@ class Activity {
     int64_t results = 0;
     int64_t jobs = 0;
   };
-  Second& Current(double now);  // REQUIRES: mutex_ held
-  void Trim(double now);        // REQUIRES: mutex_ held
+  void Count(int64_t results, int64_t jobs);  // ingested, leased
+  Second& Current(double now);                // REQUIRES: mutex_ held
+  void Trim(double now);                      // REQUIRES: mutex_ held
 
   Clock* const clock_;
   const double window_s_;

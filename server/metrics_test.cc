@@ -30,7 +30,7 @@ TEST(ActivityTest, CountsSinceStartAndRatesOverTheWindow) {
   clock.Advance(10);  // t = 1015: the first batch left the window
   activity.ResultsIngested(20);
   s = activity.Snapshot();
-  EXPECT_EQ(s.results_ingested, 50);      // the total keeps everything
+  EXPECT_EQ(s.results_ingested, 50);       // the total keeps everything
   EXPECT_DOUBLE_EQ(s.results_per_s, 2.0);  // 20 over the 10 s window
   EXPECT_DOUBLE_EQ(s.jobs_per_s, 0.0);
 

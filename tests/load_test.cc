@@ -97,9 +97,9 @@ std::string SweepJson(const Flags& f) {
 
 int Run(const Flags& f) {
   namespace fs = std::filesystem;
-  const fs::path dir =
-      f.dir.empty() ? fs::temp_directory_path() / absl::StrCat("clpsweep_load_", getpid())
-                    : fs::path(f.dir);
+  const fs::path dir = f.dir.empty()
+                           ? fs::temp_directory_path() / absl::StrCat("clpsweep_load_", getpid())
+                           : fs::path(f.dir);
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string db = (dir / "load.db").string();
@@ -107,9 +107,9 @@ int Run(const Flags& f) {
   const std::map<std::string, std::string> env = {
       {"CLPSWEEP_CLIENT_TOKEN", client_token}, {"CLPSWEEP_WORKER_TOKEN", clpsweep::RandomToken()}};
 
-  Process server = Process::Start({CLPSWEEP_SERVER_BIN, "--listen", "127.0.0.1:0", "--db", db,
-                                   "--quiet"},
-                                  env, (dir / "server.log").string());
+  Process server =
+      Process::Start({CLPSWEEP_SERVER_BIN, "--listen", "127.0.0.1:0", "--db", db, "--quiet"}, env,
+                     (dir / "server.log").string());
   const std::string line = server.ReadLine(30);
   if (line.rfind("listening ", 0) != 0) {
     std::cerr << "clpsweep_load: the server did not start (" << line << "); see " << dir << "\n";
@@ -192,9 +192,8 @@ int Run(const Flags& f) {
           clpsweep::v1::GetSweepRequest request;
           request.set_sweep_id(sweep);
           clpsweep::v1::GetSweepResponse response;
-          timed(series["GetSweep"], [&] {
-            return stub.GetSweep((*connection)->Context().get(), request, &response);
-          });
+          timed(series["GetSweep"],
+                [&] { return stub.GetSweep((*connection)->Context().get(), request, &response); });
         }
       }
     });
@@ -254,14 +253,13 @@ int Run(const Flags& f) {
   std::cout << absl::StrFormat(
       "load test: %d points, %d workers x %d threads, %d query clients, %d watchers\n"
       "sweep done in %.2f s: %.0f results/s ingested while queried\n\n",
-      f.points, f.workers, f.worker_threads, f.clients, f.watchers, elapsed,
-      f.points / elapsed);
+      f.points, f.workers, f.worker_threads, f.clients, f.watchers, elapsed, f.points / elapsed);
   std::cout << absl::StrFormat("%-18s %9s %9s %10s %9s %9s %9s\n", "call", "calls", "failed",
                                "calls/s", "p50 ms", "p99 ms", "max ms");
   int failures = 0;
   for (auto& [kind, s] : series) {
-    std::cout << absl::StrFormat("%-18s %9d %9d %10.0f %9.2f %9.2f %9.2f\n", kind,
-                                 s.micros.size(), s.failures, s.micros.size() / elapsed,
+    std::cout << absl::StrFormat("%-18s %9d %9d %10.0f %9.2f %9.2f %9.2f\n", kind, s.micros.size(),
+                                 s.failures, s.micros.size() / elapsed,
                                  Quantile(s.micros, 0.5) / 1e3, Quantile(s.micros, 0.99) / 1e3,
                                  Quantile(s.micros, 1.0) / 1e3);
     if (s.failures > 0) {
