@@ -12,6 +12,7 @@
 #include "common/channel.h"
 #include "common/log.h"
 #include "common/secrets.h"
+#include "common/thread_pool.h"
 #include "engine/version.h"
 #include "proto/convert.h"
 #include "server/surface.h"
@@ -70,11 +71,37 @@ void StatsToProto(const CoordinatorStats& stats, v1::GetStatsResponse* out) {
   out->set_engine_version(stats.engine_version);
 }
 
-ServerUnaryReactor* Done(CallbackServerContext* context, const absl::Status& status) {
-  ServerUnaryReactor* reactor = context->DefaultReactor();
-  reactor->Finish(wire::ToGrpcStatus(status));
-  return reactor;
-}
+// How every unary handler runs: the token is checked on gRPC's thread, the
+// body (which may wait on the store) on the pool (common/thread_pool.h), and
+// the body's status is the call's. The body fills the response; the request
+// and response stay valid until Finish.
+class Calls {
+ public:
+  Calls(const ServerOptions& options, ThreadPool* pool) : options_(options), pool_(pool) {}
+
+  template <typename Body>
+  ServerUnaryReactor* Run(CallbackServerContext* context, Role role, Body body) {
+    ServerUnaryReactor* reactor = context->DefaultReactor();
+    if (absl::Status s = Authorize(context, options_, role); !s.ok()) {
+      reactor->Finish(wire::ToGrpcStatus(s));
+      return reactor;
+    }
+    pool_->Post([context, reactor, body = std::move(body)]() mutable {
+      // A caller that gave up while the call waited for a thread: skip it.
+      // Every write is safe to skip or to repeat (a worker retries).
+      if (context->IsCancelled()) {
+        reactor->Finish(grpc::Status::CANCELLED);
+        return;
+      }
+      reactor->Finish(wire::ToGrpcStatus(body()));
+    });
+    return reactor;
+  }
+
+ private:
+  const ServerOptions& options_;
+  ThreadPool* const pool_;
+};
 
 v1::SweepState StateToProto(SweepState state) {
   switch (state) {
@@ -257,76 +284,71 @@ class ErrorWriter : public grpc::ServerWriteReactor<Response> {
 
 class SweepServiceImpl final : public v1::SweepService::CallbackService {
  public:
-  SweepServiceImpl(Coordinator* coordinator, const ServerOptions& options)
-      : coordinator_(coordinator), options_(options) {}
+  SweepServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* pool)
+      : coordinator_(coordinator), options_(options), calls_(options, pool) {}
 
   ServerUnaryReactor* SubmitSweep(CallbackServerContext* context,
                                   const v1::SubmitSweepRequest* request,
                                   v1::SubmitSweepResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<SweepInfo> info = coordinator_->Submit(request->spec());
-    if (!info.ok()) return Done(context, info.status());
-    LogInfo("sweep ", info->id, " '", info->name, "' accepted: ", info->points_total, " points, ",
-            info->points_cached, " cached");
-    response->set_sweep_id(info->id);
-    InfoToProto(*info, response->mutable_status());
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      absl::StatusOr<SweepInfo> info = coordinator_->Submit(request->spec());
+      if (!info.ok()) return info.status();
+      LogInfo("sweep ", info->id, " '", info->name, "' accepted: ", info->points_total, " points, ",
+              info->points_cached, " cached");
+      response->set_sweep_id(info->id);
+      InfoToProto(*info, response->mutable_status());
+      return absl::OkStatus();
+    });
   }
 
   ServerUnaryReactor* GetSweep(CallbackServerContext* context, const v1::GetSweepRequest* request,
                                v1::GetSweepResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<SweepInfo> info = coordinator_->Get(request->sweep_id());
-    if (!info.ok()) return Done(context, info.status());
-    absl::StatusOr<v1::SweepSpec> spec = coordinator_->GetSpec(request->sweep_id());
-    if (!spec.ok()) return Done(context, spec.status());
-    InfoToProto(*info, response->mutable_status());
-    *response->mutable_spec() = *std::move(spec);
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      absl::StatusOr<SweepInfo> info = coordinator_->Get(request->sweep_id());
+      if (!info.ok()) return info.status();
+      absl::StatusOr<v1::SweepSpec> spec = coordinator_->GetSpec(request->sweep_id());
+      if (!spec.ok()) return spec.status();
+      InfoToProto(*info, response->mutable_status());
+      *response->mutable_spec() = *std::move(spec);
+      return absl::OkStatus();
+    });
   }
 
   ServerUnaryReactor* ListSweeps(CallbackServerContext* context,
                                  const v1::ListSweepsRequest* request,
                                  v1::ListSweepsResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<std::vector<SweepInfo>> sweeps = coordinator_->List(request->limit());
-    if (!sweeps.ok()) return Done(context, sweeps.status());
-    for (const SweepInfo& info : *sweeps) InfoToProto(info, response->add_sweeps());
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      absl::StatusOr<std::vector<SweepInfo>> sweeps = coordinator_->List(request->limit());
+      if (!sweeps.ok()) return sweeps.status();
+      for (const SweepInfo& info : *sweeps) InfoToProto(info, response->add_sweeps());
+      return absl::OkStatus();
+    });
   }
 
   ServerUnaryReactor* CancelSweep(CallbackServerContext* context,
                                   const v1::CancelSweepRequest* request,
                                   v1::CancelSweepResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<SweepInfo> info = coordinator_->Cancel(request->sweep_id());
-    if (!info.ok()) return Done(context, info.status());
-    LogInfo("sweep ", info->id, " cancelled");
-    InfoToProto(*info, response->mutable_status());
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      absl::StatusOr<SweepInfo> info = coordinator_->Cancel(request->sweep_id());
+      if (!info.ok()) return info.status();
+      LogInfo("sweep ", info->id, " cancelled");
+      InfoToProto(*info, response->mutable_status());
+      return absl::OkStatus();
+    });
   }
 
   ServerUnaryReactor* ExtendSweep(CallbackServerContext* context,
                                   const v1::ExtendSweepRequest* request,
                                   v1::ExtendSweepResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    int64_t added = 0;
-    absl::StatusOr<SweepInfo> info = coordinator_->Extend(*request, &added);
-    if (!info.ok()) return Done(context, info.status());
-    LogInfo("sweep ", info->id, " extended by ", added, " points");
-    response->set_points_added(added);
-    InfoToProto(*info, response->mutable_status());
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      int64_t added = 0;
+      absl::StatusOr<SweepInfo> info = coordinator_->Extend(*request, &added);
+      if (!info.ok()) return info.status();
+      LogInfo("sweep ", info->id, " extended by ", added, " points");
+      response->set_points_added(added);
+      InfoToProto(*info, response->mutable_status());
+      return absl::OkStatus();
+    });
   }
 
   grpc::ServerWriteReactor<v1::WatchSweepResponse>* WatchSweep(
@@ -340,43 +362,40 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   ServerUnaryReactor* GetSurface(CallbackServerContext* context,
                                  const v1::GetSurfaceRequest* request,
                                  v1::GetSurfaceResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    const bool arrays = request->metric() == "spectrum";
-    absl::StatusOr<std::vector<StoredPoint>> points =
-        coordinator_->Points(request->sweep_id(), arrays);
-    if (!points.ok()) return Done(context, points.status());
-    absl::StatusOr<v1::Surface> surface = BuildSurface(*points, *request);
-    if (!surface.ok()) return Done(context, surface.status());
-    *response->mutable_surface() = *std::move(surface);
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      const bool arrays = request->metric() == "spectrum";
+      absl::StatusOr<std::vector<StoredPoint>> points =
+          coordinator_->Points(request->sweep_id(), arrays);
+      if (!points.ok()) return points.status();
+      absl::StatusOr<v1::Surface> surface = BuildSurface(*points, *request);
+      if (!surface.ok()) return surface.status();
+      *response->mutable_surface() = *std::move(surface);
+      return absl::OkStatus();
+    });
   }
 
   ServerUnaryReactor* GetFitTable(CallbackServerContext* context,
                                   const v1::GetFitTableRequest* request,
                                   v1::GetFitTableResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<std::vector<StoredPoint>> points =
-        coordinator_->Points(request->sweep_id(), /*with_arrays=*/true);
-    if (!points.ok()) return Done(context, points.status());
-    absl::StatusOr<std::vector<v1::FitRow>> rows = BuildFitTable(*points);
-    if (!rows.ok()) return Done(context, rows.status());
-    for (v1::FitRow& row : *rows) *response->add_rows() = std::move(row);
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      absl::StatusOr<std::vector<StoredPoint>> points =
+          coordinator_->Points(request->sweep_id(), /*with_arrays=*/true);
+      if (!points.ok()) return points.status();
+      absl::StatusOr<std::vector<v1::FitRow>> rows = BuildFitTable(*points);
+      if (!rows.ok()) return rows.status();
+      for (v1::FitRow& row : *rows) *response->add_rows() = std::move(row);
+      return absl::OkStatus();
+    });
   }
 
   ServerUnaryReactor* GetPoint(CallbackServerContext* context, const v1::GetPointRequest* request,
                                v1::GetPointResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<StoredPoint> point = coordinator_->Point(request->sweep_id(), request->index());
-    if (!point.ok()) return Done(context, point.status());
-    PointToProto(*point, response->mutable_coordinates(), response->mutable_result());
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      absl::StatusOr<StoredPoint> point = coordinator_->Point(request->sweep_id(), request->index());
+      if (!point.ok()) return point.status();
+      PointToProto(*point, response->mutable_coordinates(), response->mutable_result());
+      return absl::OkStatus();
+    });
   }
 
   grpc::ServerWriteReactor<v1::ExportSweepResponse>* ExportSweep(
@@ -392,82 +411,81 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
 
   ServerUnaryReactor* GetStats(CallbackServerContext* context, const v1::GetStatsRequest*,
                                v1::GetStatsResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<CoordinatorStats> stats = coordinator_->Stats();
-    if (!stats.ok()) return Done(context, stats.status());
-    StatsToProto(*stats, response);
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      absl::StatusOr<CoordinatorStats> stats = coordinator_->Stats();
+      if (!stats.ok()) return stats.status();
+      StatsToProto(*stats, response);
+      return absl::OkStatus();
+    });
   }
 
  private:
   Coordinator* const coordinator_;
   const ServerOptions& options_;
+  Calls calls_;
 };
 
 class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
  public:
-  WorkerServiceImpl(Coordinator* coordinator, const ServerOptions& options)
-      : coordinator_(coordinator), options_(options) {}
+  WorkerServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* pool)
+      : coordinator_(coordinator), calls_(options, pool) {}
 
   ServerUnaryReactor* LeaseJobs(CallbackServerContext* context, const v1::LeaseJobsRequest* request,
                                 v1::LeaseJobsResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kWorker); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(*request);
-    if (!leased.ok()) return Done(context, leased.status());
-    *response = *std::move(leased);
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kWorker, [=, this]() -> absl::Status {
+      absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(*request);
+      if (!leased.ok()) return leased.status();
+      *response = *std::move(leased);
+      return absl::OkStatus();
+    });
   }
 
   ServerUnaryReactor* Heartbeat(CallbackServerContext* context, const v1::HeartbeatRequest* request,
                                 v1::HeartbeatResponse* response) override {
-    if (absl::Status s = Authorize(context, options_, Role::kWorker); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::StatusOr<v1::HeartbeatResponse> beat = coordinator_->Heartbeat(*request);
-    if (!beat.ok()) return Done(context, beat.status());
-    *response = *std::move(beat);
-    return Done(context, absl::OkStatus());
+    return calls_.Run(context, Role::kWorker, [=, this]() -> absl::Status {
+      absl::StatusOr<v1::HeartbeatResponse> beat = coordinator_->Heartbeat(*request);
+      if (!beat.ok()) return beat.status();
+      *response = *std::move(beat);
+      return absl::OkStatus();
+    });
   }
 
   ServerUnaryReactor* CompleteJob(CallbackServerContext* context,
                                   const v1::CompleteJobRequest* request,
                                   v1::CompleteJobResponse*) override {
-    if (absl::Status s = Authorize(context, options_, Role::kWorker); !s.ok()) {
-      return Done(context, s);
-    }
-    absl::Status status = coordinator_->Complete(*request);
-    if (!status.ok()) {
-      LogWarning("job ", request->job_id(), " from ", request->worker_id(),
-                 ": result refused: ", status.message());
-    }
-    return Done(context, status);
+    return calls_.Run(context, Role::kWorker, [=, this]() -> absl::Status {
+      absl::Status status = coordinator_->Complete(*request);
+      if (!status.ok()) {
+        LogWarning("job ", request->job_id(), " from ", request->worker_id(),
+                   ": result refused: ", status.message());
+      }
+      return status;
+    });
   }
 
   ServerUnaryReactor* FailJob(CallbackServerContext* context, const v1::FailJobRequest* request,
                               v1::FailJobResponse*) override {
-    if (absl::Status s = Authorize(context, options_, Role::kWorker); !s.ok()) {
-      return Done(context, s);
-    }
-    if (!request->release()) {
-      LogWarning("job ", request->job_id(), " failed on ", request->worker_id(), ": ",
-                 request->error());
-    }
-    return Done(context, coordinator_->Fail(*request));
+    return calls_.Run(context, Role::kWorker, [=, this]() -> absl::Status {
+      if (!request->release()) {
+        LogWarning("job ", request->job_id(), " failed on ", request->worker_id(), ": ",
+                   request->error());
+      }
+      return coordinator_->Fail(*request);
+    });
   }
 
  private:
   Coordinator* const coordinator_;
-  const ServerOptions& options_;
+  Calls calls_;
 };
 
 class GrpcRunningServer : public RunningServer {
  public:
   GrpcRunningServer(Coordinator* coordinator, const ServerOptions& options)
-      : options_(options), sweeps_(coordinator, options_), workers_(coordinator, options_) {}
+      : options_(options),
+        pool_(options_.handler_threads),
+        sweeps_(coordinator, options_, &pool_),
+        workers_(coordinator, options_, &pool_) {}
 
   absl::Status Start() {
     grpc::EnableDefaultHealthCheckService(true);
@@ -499,7 +517,12 @@ class GrpcRunningServer : public RunningServer {
     return absl::OkStatus();
   }
 
-  ~GrpcRunningServer() override { Shutdown(1.0); }
+  // Shutdown waits for the calls in flight, which the pool finishes; the pool
+  // is destroyed, and its threads joined, after the server.
+  ~GrpcRunningServer() override {
+    Shutdown(1.0);
+    server_.reset();
+  }
 
   int port() const override { return port_; }
 
@@ -515,6 +538,7 @@ class GrpcRunningServer : public RunningServer {
 
  private:
   const ServerOptions options_;
+  ThreadPool pool_;  // runs the handlers' bodies
   SweepServiceImpl sweeps_;
   WorkerServiceImpl workers_;
   std::unique_ptr<grpc::Server> server_;
@@ -532,6 +556,9 @@ absl::StatusOr<std::unique_ptr<RunningServer>> StartServer(Coordinator* coordina
   }
   if (options.client_token == options.worker_token) {
     return absl::InvalidArgumentError("the client and worker tokens must differ");
+  }
+  if (options.handler_threads < 1) {
+    return absl::InvalidArgumentError("handler_threads must be at least 1");
   }
   if (options.tls_cert_pem.empty() != options.tls_key_pem.empty()) {
     return absl::InvalidArgumentError("TLS needs both a certificate and its key");

@@ -19,6 +19,9 @@ struct ServerOptions {
   std::string worker_token;               // WorkerService calls need this one
   std::string tls_cert_pem, tls_key_pem;  // both set: TLS; both empty: plaintext
   int max_message_bytes = 256 << 20;      // results with spectra are large
+  // Threads running the handlers' bodies. Writes wait on the store's
+  // commits; the more of them wait at once, the more share one commit.
+  int handler_threads = 16;
 };
 
 // A started server. Destroying it shuts it down (in-flight calls get a

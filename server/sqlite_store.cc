@@ -1,6 +1,15 @@
 // The Store of store.h on SQLite: one connection in WAL mode, guarded by a
-// mutex, every method one transaction (BEGIN IMMEDIATE for those that write),
-// so a crash or a failed step leaves the state of before or after the call.
+// mutex. A method that only reads is one transaction of its own. Methods
+// that write share transactions (group commit): a write call queues, and
+// the first one to find no group running leads one. It runs the queued calls
+// in arrival order in one BEGIN IMMEDIATE transaction, each inside a
+// savepoint of its own, takes in those that queue up while they run, and
+// commits once. A call that fails is rolled back to its savepoint, so it
+// changes nothing, and the others go on; no call returns before the COMMIT
+// that holds it has returned. So every call is still atomic, and durable
+// once it returns OK (synchronous = FULL syncs the WAL at each commit),
+// while concurrent writers, workers uploading results, share one commit and
+// one sync instead of paying one each. A lone writer waits for nobody.
 //
 // The schema (version 1) is kSchemaSql below; server/SCHEMA.md describes it
 // for those who read the file directly. Keep the two in step, and bump
@@ -28,6 +37,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <condition_variable>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -39,6 +49,7 @@
 #include <utility>
 #include <vector>
 
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
@@ -88,6 +99,9 @@ namespace {
 
 constexpr int64_t kSchemaVersion = 1;
 constexpr int kBusyTimeoutMs = 5000;
+// The most calls one group commit holds, so the first of them waits at most
+// for this many others.
+constexpr size_t kMaxGroupCalls = 64;
 
 // Schema version 1. Conventions: times are Unix seconds; float64 columns have
 // no declared type (see the file comment); BLOB arrays are little-endian
@@ -655,7 +669,34 @@ class SqliteStore : public Store {
   absl::StatusOr<StoreStats> Stats() override;
 
  private:
+  // A write call waiting for the transaction that runs it.
+  struct PendingWrite {
+    explicit PendingWrite(absl::FunctionRef<absl::Status()> run) : body(run) {}
+    absl::FunctionRef<absl::Status()> body;  // runs the call, returns its status
+    absl::Status status;                     // its outcome, set by the group's leader
+    bool done = false;                       // guarded by queue_mu_
+  };
+
+  // Runs body, which writes, in a group transaction (see the file comment)
+  // and returns what it returned once that transaction has committed; the
+  // commit's error instead if the commit failed. Takes mu_ itself: call it
+  // without holding mu_. body may run more than once (when SQLite abandons
+  // a group's transaction, the calls it held run again in a fresh one), so
+  // it must touch nothing but the database and its own result.
+  template <typename Body>
+  auto Write(Body body) -> decltype(body());
+  // Queues the call and waits until a group has run it, leading the group
+  // itself when no other thread is.
+  void RunInGroup(PendingWrite* write);
+
+  // Takes up to `max` calls from the front of the queue.
+  std::vector<PendingWrite*> TakeQueued(size_t max);
+
   // Everything below runs with mu_ held.
+  // Takes the queued calls and runs them in one transaction, each in a
+  // savepoint of its own, with the calls that queue up while they run;
+  // sets each one's status and returns them all.
+  std::vector<PendingWrite*> CommitGroup();
   absl::Status Exec(const char* sql);
   absl::StatusOr<Statement> Prepare(const char* sql);
   // Runs body in a transaction (BEGIN IMMEDIATE when write), committing when
@@ -697,10 +738,17 @@ class SqliteStore : public Store {
     bool in_use = false;
   };
 
-  std::mutex mu_;  // serialises every call: one connection, one writer
+  std::mutex mu_;  // serialises every use of the connection
   sqlite3* db_;    // guarded by mu_
   const StoreOptions options_;
   std::unordered_map<std::string, CachedStatement> cache_;  // guarded by mu_
+
+  // The group commit's queue. queue_mu_ guards queue_, leading_ and every
+  // PendingWrite::done; it is never held while waiting for mu_.
+  std::mutex queue_mu_;
+  std::condition_variable queue_cv_;
+  std::vector<PendingWrite*> queue_;  // calls waiting for the next group
+  bool leading_ = false;              // a thread is running a group
 };
 
 absl::Status SqliteStore::Exec(const char* sql) {
@@ -746,6 +794,126 @@ auto SqliteStore::Transact(bool write, Body body) -> decltype(body()) {
   return result;
 }
 
+absl::Status StatusOf(const absl::Status& status) { return status; }
+template <typename T>
+absl::Status StatusOf(const absl::StatusOr<T>& result) {
+  return result.status();
+}
+
+template <typename Body>
+auto SqliteStore::Write(Body body) -> decltype(body()) {
+  std::optional<decltype(body())> result;
+  auto run = [&]() -> absl::Status {
+    result.emplace(body());
+    return StatusOf(*result);
+  };
+  PendingWrite write(run);
+  RunInGroup(&write);
+  if (!write.status.ok()) return write.status;
+  return *std::move(result);
+}
+
+void SqliteStore::RunInGroup(PendingWrite* write) {
+  std::unique_lock<std::mutex> lock(queue_mu_);
+  queue_.push_back(write);
+  while (!write->done) {
+    if (leading_) {
+      queue_cv_.wait(lock);
+      continue;
+    }
+    // Lead a group: ours and every call queued before it commits.
+    leading_ = true;
+    lock.unlock();
+    std::vector<PendingWrite*> group;
+    {
+      std::lock_guard<std::mutex> db_lock(mu_);
+      group = CommitGroup();
+    }
+    lock.lock();
+    for (PendingWrite* w : group) w->done = true;
+    leading_ = false;
+    queue_cv_.notify_all();
+  }
+}
+
+std::vector<SqliteStore::PendingWrite*> SqliteStore::TakeQueued(size_t max) {
+  std::lock_guard<std::mutex> lock(queue_mu_);
+  const size_t n = std::min(max, queue_.size());
+  std::vector<PendingWrite*> taken(queue_.begin(), queue_.begin() + static_cast<ptrdiff_t>(n));
+  queue_.erase(queue_.begin(), queue_.begin() + static_cast<ptrdiff_t>(n));
+  return taken;
+}
+
+std::vector<SqliteStore::PendingWrite*> SqliteStore::CommitGroup() {
+  std::vector<PendingWrite*> group = TakeQueued(kMaxGroupCalls);
+  std::vector<PendingWrite*> to_run = group;  // in this transaction, in order
+  while (true) {
+    if (absl::Status begin = Exec("BEGIN IMMEDIATE"); !begin.ok()) {
+      for (PendingWrite* w : to_run) w->status = begin;
+      return group;
+    }
+    std::vector<PendingWrite*> applied;  // released into the transaction
+    size_t next = 0;
+    bool abandoned = false;
+    // Ends the transaction after a failure that leaves it unusable (SQLite
+    // rolls a transaction back by itself on some errors, SQLITE_FULL for
+    // one): `w` gets `status`, and what the transaction held is undone.
+    auto abandon = [&](PendingWrite* w, absl::Status status) {
+      w->status = status.ok() ? absl::UnavailableError("sqlite: the transaction was rolled back")
+                              : std::move(status);
+      if (sqlite3_get_autocommit(db_) == 0) Exec("ROLLBACK").IgnoreError();
+      abandoned = true;
+    };
+    while (!abandoned) {
+      if (next == to_run.size()) {
+        // Calls that arrived while these ran join the same commit.
+        std::vector<PendingWrite*> more = TakeQueued(kMaxGroupCalls - group.size());
+        if (more.empty()) break;
+        group.insert(group.end(), more.begin(), more.end());
+        to_run.insert(to_run.end(), more.begin(), more.end());
+      }
+      PendingWrite* w = to_run[next++];
+      if (absl::Status savepoint = Exec("SAVEPOINT store_call"); !savepoint.ok()) {
+        abandon(w, savepoint);
+        break;
+      }
+      absl::Status status = w->body();
+      if (sqlite3_get_autocommit(db_) != 0) {
+        abandon(w, status);
+      } else if (status.ok()) {
+        if (absl::Status release = Exec("RELEASE store_call"); !release.ok()) {
+          abandon(w, release);
+        } else {
+          applied.push_back(w);
+        }
+      } else {
+        // The call failed: undo its writes and keep the others'.
+        absl::Status undo = Exec("ROLLBACK TO store_call");
+        if (undo.ok()) undo = Exec("RELEASE store_call");
+        if (undo.ok()) {
+          w->status = status;
+        } else {
+          abandon(w, status);
+        }
+      }
+    }
+    if (abandoned) {
+      // What the transaction held is undone: its calls run again in a new
+      // one, then those not run yet. Each pass settles at least one call
+      // (the one that failed), so this ends.
+      std::vector<PendingWrite*> again = std::move(applied);
+      again.insert(again.end(), to_run.begin() + static_cast<ptrdiff_t>(next), to_run.end());
+      to_run = std::move(again);
+      if (to_run.empty()) return group;
+      continue;
+    }
+    absl::Status commit = Exec("COMMIT");
+    if (!commit.ok() && sqlite3_get_autocommit(db_) == 0) Exec("ROLLBACK").IgnoreError();
+    for (PendingWrite* w : applied) w->status = commit;
+    return group;
+  }
+}
+
 absl::Status SqliteStore::Init(bool in_memory) {
   std::lock_guard<std::mutex> lock(mu_);
   sqlite3_busy_timeout(db_, kBusyTimeoutMs);
@@ -762,6 +930,17 @@ absl::Status SqliteStore::Init(bool in_memory) {
   // FULL: each commit syncs the WAL, so a committed result survives power loss.
   STORE_RETURN_IF_ERROR(Exec("PRAGMA synchronous = FULL"));
   STORE_RETURN_IF_ERROR(Exec("PRAGMA foreign_keys = ON"));
+  // Point keys are hashes, so each stored result lands on a leaf of its own
+  // in results and in result_joints' key index; with SQLite's default 2 MiB
+  // of cache most of those leaves are read back from the file on every
+  // CompleteJob. 64 MiB keeps the indexes of a few hundred thousand results.
+  STORE_RETURN_IF_ERROR(Exec("PRAGMA cache_size = -65536"));
+  // A checkpoint (copying the WAL into the database and syncing both) runs
+  // inside the commit that takes the WAL past this many pages. 8192 pages
+  // (32 MiB) rather than SQLite's 1000: checkpoints are rarer, and a page
+  // rewritten by many commits in between (a sweep's row, the jobs' indexes)
+  // is copied once.
+  STORE_RETURN_IF_ERROR(Exec("PRAGMA wal_autocheckpoint = 8192"));
   return Transact(true, [&] { return EnsureSchema(); });
 }
 
@@ -1226,8 +1405,7 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double
     }
   }
 
-  std::lock_guard<std::mutex> lock(mu_);
-  return Transact(true, [&]() -> absl::StatusOr<SweepInfo> {
+  return Write([&]() -> absl::StatusOr<SweepInfo> {
     int64_t sweep_id = 0;
     {
       STORE_ASSIGN_OR_RETURN(
@@ -1264,8 +1442,7 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
   std::sort(
       sorted.begin(), sorted.end(),
       [](const engine::SweepPoint* a, const engine::SweepPoint* b) { return a->index < b->index; });
-  std::lock_guard<std::mutex> lock(mu_);
-  return Transact(true, [&]() -> absl::StatusOr<SweepInfo> {
+  return Write([&]() -> absl::StatusOr<SweepInfo> {
     int points_per_job = 1;
     {
       STORE_ASSIGN_OR_RETURN(Statement s,
@@ -1342,8 +1519,7 @@ absl::StatusOr<std::vector<SweepInfo>> SqliteStore::ListSweeps(int limit) {
 
 absl::StatusOr<SweepInfo> SqliteStore::CancelSweep(int64_t sweep_id, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
-  std::lock_guard<std::mutex> lock(mu_);
-  return Transact(true, [&]() -> absl::StatusOr<SweepInfo> {
+  return Write([&]() -> absl::StatusOr<SweepInfo> {
     STORE_ASSIGN_OR_RETURN(SweepInfo info, LoadSweepInfo(sweep_id));
     if (info.state == SweepState::kDone || info.state == SweepState::kFailed ||
         info.state == SweepState::kCancelled) {
@@ -1370,8 +1546,7 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
                                                               double now, double ttl) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
   if (!(IsFinite(ttl) && ttl > 0)) return absl::InvalidArgumentError("ttl must be finite and > 0");
-  std::lock_guard<std::mutex> lock(mu_);
-  return Transact(true, [&]() -> absl::StatusOr<std::vector<LeasedJob>> {
+  return Write([&]() -> absl::StatusOr<std::vector<LeasedJob>> {
     STORE_RETURN_IF_ERROR(ExpireLeases(now));
     std::vector<LeasedJob> leased;
     std::map<int64_t, std::string> specs;  // by sweep id
@@ -1453,8 +1628,7 @@ absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& 
                                                              double now, double ttl) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
   if (!(IsFinite(ttl) && ttl > 0)) return absl::InvalidArgumentError("ttl must be finite and > 0");
-  std::lock_guard<std::mutex> lock(mu_);
-  return Transact(true, [&]() -> absl::StatusOr<std::vector<JobLease>> {
+  return Write([&]() -> absl::StatusOr<std::vector<JobLease>> {
     std::vector<JobLease> not_current;
     for (const JobLease& lease : leases) {
       absl::StatusOr<JobRow> job = LoadJob(lease.job_id);
@@ -1478,8 +1652,7 @@ absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& 
 absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
                                       const std::vector<KeyedResult>& results, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
-  std::lock_guard<std::mutex> lock(mu_);
-  return Transact(true, [&]() -> absl::Status {
+  return Write([&]() -> absl::Status {
     STORE_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
     // A retry of the completion that finished the job (its reply was lost,
     // or the call timed out after it landed): acknowledged, nothing changes.
@@ -1514,8 +1687,7 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
 absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std::string& error,
                                   bool release, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
-  std::lock_guard<std::mutex> lock(mu_);
-  return Transact(true, [&]() -> absl::Status {
+  return Write([&]() -> absl::Status {
     STORE_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
     STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, now));
     if (!release && job.attempts >= options_.max_attempts) {

@@ -2,6 +2,7 @@
 #include <unistd.h>
 
 #include <bit>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -955,6 +956,75 @@ TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   stats = store->Stats();
   ASSERT_TRUE(stats.ok());
   EXPECT_EQ(stats->results, 3);
+}
+
+// Writes that queue up while a commit is pending run together in the next
+// transaction; each is still all or nothing on its own. Another connection
+// holds the write lock so that every call queues behind the first, then
+// lets them go: one call hits an injected fault, one carries a stale token,
+// and the rest land, and stay after a reopen.
+TEST(SqliteStoreFileTest, ConcurrentWritesCommitTogetherAndFailAlone) {
+  TempDb db("group");
+  constexpr int kJobs = 16;
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_NE(store, nullptr);
+    ASSERT_TRUE(store->CreateSweep(MakeSweep("group", Keys(0, kJobs), 1), kT0).ok());
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", kJobs, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok()) << jobs.status();
+    ASSERT_EQ(jobs->size(), static_cast<size_t>(kJobs));
+    ExecOnFile(db.path(),
+               "CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN NEW.point_key = 'key-5'"
+               " AND NEW.joint = 2 BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
+
+    sqlite3* blocker = nullptr;
+    ASSERT_EQ(sqlite3_open(db.path().c_str(), &blocker), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(blocker, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK);
+    std::vector<absl::Status> statuses(kJobs);
+    std::vector<std::thread> threads;
+    for (int i = 0; i < kJobs; ++i) {
+      threads.emplace_back([&, i] {
+        const LeasedJob& job = (*jobs)[i];
+        const int64_t token = i == 9 ? job.lease_token + 1000 : job.lease_token;
+        statuses[i] = store->CompleteJob(job.job_id, token, ResultsFor(job), kT0 + 1);
+      });
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    ASSERT_EQ(sqlite3_exec(blocker, "COMMIT", nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(blocker);
+    for (std::thread& t : threads) t.join();
+
+    for (int i = 0; i < kJobs; ++i) {
+      const LeasedJob& job = (*jobs)[i];
+      if (job.points[0].key == Key(5)) {
+        EXPECT_FALSE(statuses[i].ok()) << "job " << i;
+      } else if (i == 9) {
+        EXPECT_EQ(statuses[i].code(), absl::StatusCode::kFailedPrecondition) << statuses[i];
+      } else {
+        EXPECT_TRUE(statuses[i].ok()) << "job " << i << ": " << statuses[i];
+      }
+    }
+  }
+  // What the calls that succeeded wrote was committed; the two that failed
+  // left nothing, not even the first joints of key-5.
+  ExecOnFile(db.path(), "DROP TRIGGER fault");
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<StoreStats> stats = store->Stats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->results, kJobs - 2);
+  EXPECT_EQ(stats->jobs_done, kJobs - 2);
+  EXPECT_EQ(stats->jobs_leased, 2);
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(raw, "SELECT count(*) FROM result_joints WHERE point_key = 'key-5'",
+                               -1, &stmt, nullptr),
+            SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 0);
+  sqlite3_finalize(stmt);
+  sqlite3_close(raw);
 }
 
 }  // namespace
