@@ -19,7 +19,7 @@ int main(int argc, char** argv) {
   CLI::App app{"clpsweep-worker: runs sweep points for a clpsweep coordinator"};
   app.add_option("--coordinator", options.coordinator, "Coordinator address, host:port")
       ->capture_default_str();
-  app.add_option("--threads", options.threads, "OpenMP threads (0: every core)")
+  app.add_option("--threads", options.threads, "OpenMP threads running points (0: every core)")
       ->capture_default_str()
       ->check(CLI::Range(0, 4096));
   app.add_option("--token-file", token_file,
@@ -107,7 +107,7 @@ int main(int argc, char** argv) {
   const absl::Status status = worker.Run();
   clpsweep::LogInfo("stopped: ", worker.stats().jobs_done.load(), " jobs, ",
                     worker.stats().points_done.load(), " points done");
-  // OpenMP threads of a batch abandoned at the grace deadline may still run:
+  // OpenMP threads still inside a point at the grace deadline may run on:
   // leave without unwinding them.
   std::cout.flush();
   std::_Exit(status.ok() ? 0 : 1);

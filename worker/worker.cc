@@ -4,13 +4,21 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
 #include <optional>
-#include <set>
+#include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/types/span.h"
 #include "clpsweep/v1/clpsweep.grpc.pb.h"
 #include "common/channel.h"
 #include "common/log.h"
@@ -18,6 +26,24 @@
 #include "engine/sweep.h"
 #include "engine/version.h"
 #include "proto/convert.h"
+
+// The worker is a pipeline, so that its threads never wait for the
+// coordinator:
+// - the lease loop (Run()'s thread) keeps a queue of leased points and leases
+//   the next round while fewer points wait than there are threads, so a
+//   thread that finishes a point always finds another;
+// - an OpenMP team of `threads` compute threads takes points one at a time
+//   from the queue, in lease order, each thread running its point with the
+//   engine's batch on one thread (a point's result depends on nothing else,
+//   so its bits are the same in any batch, on any thread);
+// - an upload thread sends each job's results as soon as its last point is
+//   done, while the compute threads go on with the next jobs;
+// - the heartbeat thread renews the leases in hand.
+// So no thread waits at the end of a round of leases for the slowest point
+// of the round, and then for the uploads and the next lease.
+// On Stop() the worker leases nothing more, runs and uploads the jobs in
+// hand within the grace period, and hands back, unrun, those it could not
+// finish.
 
 namespace clpsweep::worker {
 namespace {
@@ -42,18 +68,59 @@ std::string DefaultWorkerId() {
   return absl::StrCat(host, ":", getpid());
 }
 
-// One leased job ready to run: its points' specs, in the job's order.
-struct PreparedJob {
+// A leased job from its lease until it is uploaded or handed back.
+struct LeasedJob {
   v1::Job job;
-  std::vector<engine::PointSpec> specs;
-  size_t first = 0;  // offset of its points in the batch
+  std::vector<engine::PointSpec> specs;      // its points, in the job's order
+  std::vector<engine::PointResult> results;  // point i's result in slot i
+  size_t left = 0;                           // points not run yet; under Pool::mutex
+  std::atomic<bool> revoked{false};          // the lease is not current: skip, drop
+  Clock::time_point renewed;                 // leased or last heartbeat; under Pool::mutex
 };
+
+// What the compute threads share with the rest of the worker. It is shared,
+// not owned: a thread still inside a point when the grace period ends is
+// left to finish it, and may outlive the worker.
+struct Pool {
+  std::mutex mutex;
+  std::condition_variable work;     // to the compute threads: a point to run, or exit
+  std::condition_variable changed;  // from them: a point taken or a job finished
+  // Points not started, in lease order, and jobs whose every point has run,
+  // waiting for their upload.
+  std::deque<std::pair<std::shared_ptr<LeasedJob>, size_t>> queue;
+  std::deque<std::shared_ptr<LeasedJob>> finished;
+  int running = 0;    // points being run
+  bool exit = false;  // take no more points
+};
+
+void ComputeLoop(const std::shared_ptr<Pool>& pool) {
+  std::unique_lock<std::mutex> lock(pool->mutex);
+  while (true) {
+    pool->work.wait(lock, [&] { return pool->exit || !pool->queue.empty(); });
+    if (pool->exit) return;
+    auto [job, i] = std::move(pool->queue.front());
+    pool->queue.pop_front();
+    ++pool->running;
+    pool->changed.notify_all();  // the lease loop keeps the queue filled
+    lock.unlock();
+    if (!job->revoked.load()) {
+      engine::RunBatch(absl::MakeConstSpan(&job->specs[i], 1), absl::MakeSpan(&job->results[i], 1),
+                       1);
+    }
+    lock.lock();
+    --pool->running;
+    // Past the grace period the job went back unfinished: nothing to upload.
+    if (--job->left == 0 && !pool->exit) pool->finished.push_back(std::move(job));
+    pool->changed.notify_all();
+  }
+}
 
 }  // namespace
 
 class Worker::Impl {
  public:
-  Impl(const WorkerOptions& options, WorkerStats* stats) : options_(options), stats_(stats) {
+  Impl(const WorkerOptions& options, WorkerStats* stats)
+      : options_(options), stats_(stats), pool_(std::make_shared<Pool>()) {
     ChannelOptions channel;
     channel.tls_ca_pem = options_.tls_ca_pem;
     channel.tls_server_name = options_.tls_server_name;
@@ -69,28 +136,45 @@ class Worker::Impl {
   absl::Status Run() {
     LogInfo("worker ", options_.worker_id, " with ", threads_, " threads, coordinator ",
             options_.coordinator, ", engine ", engine::EngineVersion());
+    // The team runs under a thread of its own, so that a stop past the grace
+    // period can leave it behind.
+    std::thread compute([pool = pool_, threads = threads_] {
+#pragma omp parallel num_threads(threads)
+      ComputeLoop(pool);
+    });
+    std::thread uploader([this] { UploadLoop(); });
     std::thread heartbeat([this] { HeartbeatLoop(); });
     absl::Status result = LeaseLoop();
     Reachable(false);
+    FinishJobsInHand();
+    bool detach = false;
     {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stopping_ = true;
+      std::lock_guard<std::mutex> lock(pool_->mutex);
+      pool_->exit = true;
+      uploads_exit_ = true;
       heartbeat_exit_ = true;
+      detach = pool_->running > 0;
     }
-    cv_.notify_all();
+    pool_->work.notify_all();
+    pool_->changed.notify_all();
+    heartbeat_cv_.notify_all();
+    uploader.join();
     heartbeat.join();
+    // A point still running past the grace period: the process is about to
+    // exit, and the thread owns what it touches.
+    detach ? compute.detach() : compute.join();
     return result;
   }
 
   void Stop() {
     {
-      std::lock_guard<std::mutex> lock(mutex_);
+      std::lock_guard<std::mutex> lock(pool_->mutex);
       if (!stopping_) {
         stopping_ = true;
         deadline_ = Clock::now() + Millis(options_.grace_s);
       }
     }
-    cv_.notify_all();
+    pool_->changed.notify_all();
   }
 
  private:
@@ -103,19 +187,15 @@ class Worker::Impl {
 
   // Waits up to `seconds`; true when a stop was asked for.
   bool WaitOrStop(double seconds) {
-    std::unique_lock<std::mutex> lock(mutex_);
-    return cv_.wait_for(lock, Millis(seconds), [this] { return stopping_; });
-  }
-
-  bool stopping() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return stopping_;
+    std::unique_lock<std::mutex> lock(pool_->mutex);
+    return pool_->changed.wait_for(lock, Millis(seconds), [this] { return stopping_; });
   }
 
   bool PastDeadline() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return stopping_ && Clock::now() >= deadline_;
+    std::lock_guard<std::mutex> lock(pool_->mutex);
+    return PastDeadlineLocked();
   }
+  bool PastDeadlineLocked() const { return stopping_ && Clock::now() >= deadline_; }
 
   void Reachable(bool reachable) {
     if (reachable_ == reachable) return;
@@ -126,7 +206,16 @@ class Worker::Impl {
   absl::Status LeaseLoop() {
     double backoff = 0.1;
     bool away = false;
-    while (!stopping()) {
+    while (true) {
+      {
+        // Lease while fewer points wait than there are threads: the next
+        // round comes back before a thread finds the queue empty.
+        std::unique_lock<std::mutex> lock(pool_->mutex);
+        pool_->changed.wait(lock, [this] {
+          return stopping_ || pool_->queue.size() < static_cast<size_t>(threads_);
+        });
+        if (stopping_) return absl::OkStatus();
+      }
       v1::LeaseJobsRequest request;
       request.set_worker_id(options_.worker_id);
       request.set_engine_version(std::string(engine::EngineVersion()));
@@ -155,18 +244,17 @@ class Worker::Impl {
         WaitOrStop(options_.idle_poll_s);
         continue;
       }
-      RunJobs(response);
+      AddJobs(response);
     }
-    return absl::OkStatus();
   }
 
-  void RunJobs(const v1::LeaseJobsResponse& response) {
-    std::vector<PreparedJob> jobs;
-    auto specs = std::make_shared<std::vector<engine::PointSpec>>();
+  // Queues the points of the leased jobs; a job whose points this worker
+  // cannot build as the coordinator meant them is failed at once.
+  void AddJobs(const v1::LeaseJobsResponse& response) {
+    std::vector<std::shared_ptr<LeasedJob>> ready;
     for (const v1::Job& job : response.jobs()) {
-      PreparedJob prepared;
-      prepared.job = job;
-      prepared.first = specs->size();
+      auto leased = std::make_shared<LeasedJob>();
+      leased->job = job;
       absl::Status problem;
       for (const v1::PointJob& point : job.points()) {
         absl::StatusOr<engine::PointSpec> spec =
@@ -182,74 +270,86 @@ class Worker::Impl {
                            ": key mismatch between coordinator and worker"));
           break;
         }
-        prepared.specs.push_back(*std::move(spec));
+        leased->specs.push_back(*std::move(spec));
       }
       if (!problem.ok()) {
         Fail(job, std::string(problem.message()), /*release=*/false);
         continue;
       }
-      specs->insert(specs->end(), prepared.specs.begin(), prepared.specs.end());
-      jobs.push_back(std::move(prepared));
+      leased->results.resize(leased->specs.size());
+      leased->left = leased->specs.size();
+      ready.push_back(std::move(leased));
     }
-    if (jobs.empty()) return;
+    if (ready.empty()) return;
     {
-      std::lock_guard<std::mutex> lock(mutex_);
-      active_.clear();
-      revoked_.clear();
-      for (const PreparedJob& job : jobs)
-        active_.push_back({job.job.job_id(), job.job.lease_token()});
-    }
-    cv_.notify_all();  // heartbeat the new leases right away
-
-    // The batch runs on its own thread so that a stop past the grace
-    // period can hand the jobs back without waiting for it. Its state is
-    // shared, not ours, since a detached batch may outlive this object.
-    struct BatchState {
-      std::mutex mutex;
-      std::condition_variable cv;
-      bool done = false;
-      std::vector<engine::PointResult> results;
-    };
-    auto state = std::make_shared<BatchState>();
-    state->results.resize(specs->size());
-    const int threads = threads_;
-    std::thread batch([specs, state, threads] {
-      engine::RunBatch(*specs, absl::MakeSpan(state->results), threads);
-      std::lock_guard<std::mutex> lock(state->mutex);
-      state->done = true;
-      state->cv.notify_all();
-    });
-    bool finished = false;
-    while (!finished && !PastDeadline()) {
-      std::unique_lock<std::mutex> lock(state->mutex);
-      finished =
-          state->cv.wait_for(lock, std::chrono::milliseconds(100), [&] { return state->done; });
-    }
-    if (!finished) {
-      batch.detach();  // the process is about to exit; the thread owns its data
-      LogWarning("grace period over: handing back ", jobs.size(), " jobs unrun");
-      for (const PreparedJob& job : jobs) Fail(job.job, "worker shutting down", /*release=*/true);
-      ClearActive();
-      return;
-    }
-    batch.join();
-    for (const PreparedJob& job : jobs) Upload(job, state->results);
-    ClearActive();
-  }
-
-  void ClearActive() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    active_.clear();
-  }
-
-  void Upload(const PreparedJob& job, const std::vector<engine::PointResult>& results) {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (revoked_.count(job.job.job_id())) {
-        ++stats_->jobs_refused;
-        LogWarning("job ", job.job.job_id(), ": lease revoked, result dropped");
-        return;
+      std::lock_guard<std::mutex> lock(pool_->mutex);
+      const Clock::time_point now = Clock::now();
+      for (std::shared_ptr<LeasedJob>& job : ready) {
+        job->renewed = now;
+        in_hand_[job->job.job_id()] = job;
+        if (job->left == 0) pool_->finished.push_back(job);
+        for (size_t i = 0; i < job->specs.size(); ++i) pool_->queue.emplace_back(job, i);
       }
+    }
+    pool_->work.notify_all();
+    pool_->changed.notify_all();
+    heartbeat_cv_.notify_all();  // the lease's TTL may have changed the period
+  }
+
+  // After the lease loop: waits until every job in hand is uploaded, or the
+  // grace period is over; then hands back, unrun, the jobs not finished.
+  void FinishJobsInHand() {
+    std::vector<v1::Job> unfinished;
+    {
+      std::unique_lock<std::mutex> lock(pool_->mutex);
+      while (!in_hand_.empty() && !PastDeadlineLocked()) {
+        pool_->changed.wait_for(lock, std::chrono::milliseconds(100));
+      }
+      if (in_hand_.empty()) return;
+      pool_->exit = true;  // no more points: what is left goes back
+      for (auto it = in_hand_.begin(); it != in_hand_.end();) {
+        if (it->second->left > 0) {
+          unfinished.push_back(it->second->job);
+          it = in_hand_.erase(it);
+        } else {
+          ++it;  // run and waiting for its upload, which gives up past the deadline
+        }
+      }
+      pool_->queue.clear();
+    }
+    pool_->work.notify_all();
+    if (unfinished.empty()) return;
+    LogWarning("grace period over: handing back ", unfinished.size(), " jobs unrun");
+    for (const v1::Job& job : unfinished) Fail(job, "worker shutting down", /*release=*/true);
+  }
+
+  void UploadLoop() {
+    while (true) {
+      std::shared_ptr<LeasedJob> job;
+      {
+        std::unique_lock<std::mutex> lock(pool_->mutex);
+        pool_->changed.wait(lock, [this] { return uploads_exit_ || !pool_->finished.empty(); });
+        if (pool_->finished.empty()) return;
+        job = std::move(pool_->finished.front());
+        pool_->finished.pop_front();
+      }
+      Upload(*job);
+      {
+        std::lock_guard<std::mutex> lock(pool_->mutex);
+        // Not a later lease of the same job, should the coordinator have
+        // handed it out again.
+        auto it = in_hand_.find(job->job.job_id());
+        if (it != in_hand_.end() && it->second == job) in_hand_.erase(it);
+      }
+      pool_->changed.notify_all();
+    }
+  }
+
+  void Upload(const LeasedJob& job) {
+    if (job.revoked.load()) {
+      ++stats_->jobs_refused;
+      LogWarning("job ", job.job.job_id(), ": lease revoked, result dropped");
+      return;
     }
     v1::CompleteJobRequest request;
     request.set_worker_id(options_.worker_id);
@@ -258,7 +358,7 @@ class Worker::Impl {
     request.set_engine_version(std::string(engine::EngineVersion()));
     for (size_t i = 0; i < job.specs.size(); ++i) {
       v1::PointResult* out = request.add_results();
-      wire::PointResultToProto(results[job.first + i], out);
+      wire::PointResultToProto(job.results[i], out);
       out->set_key(job.job.points(static_cast<int>(i)).key());
       out->set_engine_version(std::string(engine::EngineVersion()));
     }
@@ -306,18 +406,33 @@ class Worker::Impl {
     }
   }
 
+  // Renews every lease in hand once the oldest renewal is a quarter of the
+  // lease's TTL old.
   void HeartbeatLoop() {
-    std::unique_lock<std::mutex> lock(mutex_);
+    std::unique_lock<std::mutex> lock(pool_->mutex);
     while (!heartbeat_exit_) {
-      const double period = std::max(0.05, lease_ttl_s_.load() / 4);
-      cv_.wait_for(lock, Millis(period));
-      if (heartbeat_exit_ || active_.empty()) continue;
+      const auto period = Millis(std::max(0.05, lease_ttl_s_.load() / 4));
+      std::optional<Clock::time_point> oldest;
+      for (const auto& [id, job] : in_hand_) {
+        if (!oldest || job->renewed < *oldest) oldest = job->renewed;
+      }
+      if (!oldest || Clock::now() < *oldest + period) {
+        // Woken early by new leases (which may bring another TTL) or exit.
+        if (oldest) {
+          heartbeat_cv_.wait_until(lock, *oldest + period);
+        } else {
+          heartbeat_cv_.wait(lock);
+        }
+        continue;
+      }
       v1::HeartbeatRequest request;
       request.set_worker_id(options_.worker_id);
-      for (const auto& [job_id, token] : active_) {
+      const Clock::time_point now = Clock::now();
+      for (const auto& [id, job] : in_hand_) {
         v1::JobLease* lease = request.add_leases();
-        lease->set_job_id(job_id);
-        lease->set_lease_token(token);
+        lease->set_job_id(id);
+        lease->set_lease_token(job->job.lease_token());
+        job->renewed = now;
       }
       lock.unlock();
       v1::HeartbeatResponse response;
@@ -325,7 +440,10 @@ class Worker::Impl {
           wire::FromGrpcStatus(stub_->Heartbeat(Context().get(), request, &response));
       lock.lock();
       if (!status.ok()) continue;  // the lease loop reports outages
-      for (const v1::JobLease& lease : response.revoked()) revoked_.insert(lease.job_id());
+      for (const v1::JobLease& lease : response.revoked()) {
+        auto it = in_hand_.find(lease.job_id());
+        if (it != in_hand_.end()) it->second->revoked.store(true);
+      }
     }
   }
 
@@ -336,13 +454,14 @@ class Worker::Impl {
   std::atomic<double> lease_ttl_s_{30.0};
   std::optional<bool> reachable_;  // as last reported; only Run()'s thread
 
-  std::mutex mutex_;
-  std::condition_variable cv_;
+  // pool_->mutex also guards the members below it.
+  std::shared_ptr<Pool> pool_;
+  std::condition_variable heartbeat_cv_;
   bool stopping_ = false;
+  bool uploads_exit_ = false;
   bool heartbeat_exit_ = false;
   Clock::time_point deadline_{};
-  std::vector<std::pair<int64_t, int64_t>> active_;  // (job id, lease token)
-  std::set<int64_t> revoked_;
+  std::map<int64_t, std::shared_ptr<LeasedJob>> in_hand_;  // by job id: leased, not yet uploaded
 };
 
 Worker::Worker(WorkerOptions options)

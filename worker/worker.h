@@ -1,13 +1,14 @@
-// The worker: leases jobs from a coordinator, runs their points with the
-// engine's OpenMP batch, heartbeats its leases from its own thread and
-// uploads the results.
+// The worker: leases jobs from a coordinator, runs their points on a team of
+// OpenMP threads that take them one by one from a shared queue, uploads each
+// job's results from a thread of its own as soon as the job is done, and
+// heartbeats its leases from another (worker.cc describes the pipeline).
 //
 // Failure handling: while the coordinator is away every call is retried
 // with exponential backoff (the channel reconnects by itself); a result the
 // coordinator refuses as stale (its lease expired and the job went
-// elsewhere) is dropped; on Stop() the worker leases nothing more, and
-// either finishes the batch in hand within the grace period and uploads it,
-// or hands its jobs back unrun.
+// elsewhere) is dropped; on Stop() the worker leases nothing more, finishes
+// and uploads the jobs in hand within the grace period, and hands back, unrun,
+// those it could not finish.
 #ifndef CLPSWEEP_WORKER_WORKER_H_
 #define CLPSWEEP_WORKER_WORKER_H_
 
@@ -29,8 +30,8 @@ struct WorkerOptions {
   std::string tls_server_name;                 // override of the name checked in the certificate
   std::string worker_id;                       // default: host name and pid
   int threads = 0;                             // OpenMP threads; 0: every core
-  int jobs_per_thread = 4;   // jobs leased per thread per round (larger batches balance better)
-  double grace_s = 20;       // after Stop(): time to finish the batch in hand
+  int jobs_per_thread = 4;   // jobs leased per thread per round
+  double grace_s = 20;       // after Stop(): time to finish the jobs in hand
   double max_backoff_s = 5;  // cap of the retry backoff
   double idle_poll_s = 0.5;  // wait between leases when there is no work
   double rpc_timeout_s = 30;

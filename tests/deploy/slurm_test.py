@@ -85,8 +85,8 @@ def leases(db, sweep_id):
 
 def job_rows(db, ids):
     marks = ",".join("?" * len(ids))
-    return harness.query(db, f"SELECT id, state, attempts, lease_token, worker_id, last_error "
-                             f"FROM jobs WHERE id IN ({marks}) ORDER BY id", *ids)
+    return harness.query(db, f"SELECT id, state, attempts, lease_token, worker_id, last_error, "
+                             f"updated_at FROM jobs WHERE id IN ({marks}) ORDER BY id", *ids)
 
 
 def scenario(cluster, work, tl, script):
@@ -165,6 +165,7 @@ def scenario(cluster, work, tl, script):
         tl(f"Slurm job {array1}_1: SIGTERM to the batch shell alone")
         cluster.run("scancel", f"{array1}_2")
         t_cancel = time.monotonic()
+        t_cancel_wall = time.time()
         tl(f"Slurm job {array1}_2: scancel")
 
         array2 = submit_workers("3-4")
@@ -196,22 +197,39 @@ def scenario(cluster, work, tl, script):
         old = dict(soft_leases + hard_leases)
         rows = {r[0]: r for r in job_rows(work.db, sorted(old))}
         for job, _ in soft_leases:
-            _, st, attempts, token, worker, error = rows[job]
+            _, st, attempts, token, worker, error, _ = rows[job]
             check((st, attempts, token, worker) == ("DONE", 1, old[job], soft_worker),
                   f"job {job} of the drained worker: {rows[job]}")
         # Task 2 was killed holding its jobs: their leases expired and other
-        # workers leased them again under newer fencing tokens.
+        # workers leased them again under newer fencing tokens. The worker
+        # uploads each job as soon as it is done, so one may have finished in
+        # the moment between reading the leases and the cancel: that one is
+        # DONE under task 2's own lease, stored before the cancel took effect.
+        # scancel returns before slurmd has killed the step, seconds later on
+        # a loaded machine: 10 s of slack.
+        redone_jobs, finished_first = [], []
         for job, _ in hard_leases:
-            _, st, attempts, token, worker, error = rows[job]
+            _, st, attempts, token, worker, error, updated_at = rows[job]
+            if (st, attempts, token, worker) == ("DONE", 1, old[job], hard_worker):
+                check(updated_at <= t_cancel_wall + 10,
+                      f"job {job} was completed by the cancelled worker "
+                      f"{updated_at - t_cancel_wall:.1f} s after its cancel: {rows[job]}")
+                finished_first.append(job)
+                continue
             check(st == "DONE" and attempts >= 2 and token > old[job]
                   and worker not in (soft_worker, hard_worker),
                   f"job {job} of the cancelled worker was not leased again: {rows[job]}")
+            redone_jobs.append(job)
+        check(redone_jobs, f"every job of the cancelled worker finished before the cancel "
+                           f"({finished_first}): no lease expired")
         expired = harness.query(work.db, "SELECT value FROM counters "
                                          "WHERE name = 'leases_expired'")[0][0]
-        check(expired >= len(hard_leases), f"leases_expired = {expired}")
-        redone = sorted({rows[j][4] for j, _ in hard_leases})
+        check(expired >= len(redone_jobs), f"leases_expired = {expired}")
+        redone = sorted({rows[j][4] for j in redone_jobs})
         tl(f"check: {points2} points stored once; task 1 drained its {len(soft_leases)} jobs; "
-           f"the {len(hard_leases)} jobs of task 2 expired and were run again by {redone}")
+           f"{len(redone_jobs)} jobs of task 2 expired and were run again by {redone}"
+           + (f" ({len(finished_first)} finished just before the cancel)" if finished_first
+              else ""))
         return t1, t2
     finally:
         server.stop()
