@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "engine/posture.h"
+#include "engine/samples.h"
 
 namespace clpsweep::engine {
 
@@ -260,7 +261,7 @@ absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, Po
 
   const AnalysisOptions& analyses = spec.analyses;
   BoxCounter counter;
-  std::vector<double> qd(n);
+  Samples qd(n);  // each joint's loop below sets every element
   const int64_t stride = (n + analyses.phase_plane_points - 1) / analyses.phase_plane_points;
   for (int j = 0; j < k; ++j) {
     JointMetrics& joint = result->joints[j];

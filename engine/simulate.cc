@@ -124,7 +124,8 @@ template <int K>
   int64_t stride = 0;
   if (req.record_q) {
     stride = result.stride = req.window_samples + 1;
-    result.q.assign(static_cast<size_t>(k) * stride, 0.0);
+    // Unset until the run writes it; a run that stops early clears it.
+    result.q.resize(static_cast<size_t>(k) * stride);
     recorded = result.q.data();
   }
 

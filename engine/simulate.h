@@ -16,6 +16,7 @@
 #include "absl/types/span.h"
 #include "engine/arm.h"
 #include "engine/excitation.h"
+#include "engine/samples.h"
 
 namespace clpsweep::engine {
 
@@ -97,7 +98,8 @@ struct SimulationResult {
   int joints = 0;
   int64_t stride = 0;  // window_samples + 1 when q was recorded
   // Joint-major: q[j * stride + s] = q_j at sample window_start + s, rad.
-  std::vector<double> q;
+  // Every element is set when status == kOk; q is empty otherwise.
+  Samples q;
 
   absl::Span<const double> joint(int j) const {
     return absl::MakeConstSpan(q.data() + j * stride, stride);
