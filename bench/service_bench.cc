@@ -5,20 +5,38 @@
 //  2. Overhead of `clpsweep run` (embedded coordinator, local worker, the
 //     same RPCs as the service) over a plain loop of the engine's batch on
 //     the same points.
-// Usage: clpsweep_service_bench [--quick]
+// Usage: clpsweep_service_bench [--quick] [--part ingest|store|run] [--repeat N]
+//                                [--preset NAME]
+//   --quick   small sizes, one repetition (the smoke run of CI)
+//   --part    measure only one of the figures; `store` (not run by default)
+//             sends the ingest traffic straight into the store, without
+//             gRPC, to tell the store's share from the RPCs'
+//   --repeat  repetitions of each measurement (default 3, 1 with --quick).
+//             Ingest reports the median rate; the overhead is the median of
+//             paired ratios, the plain loop and `clpsweep run` alternating
+//             first, so a change in the machine's load hits both sides.
+//   --preset  the overhead on a shipped preset's sweep (fig4: the paper's
+//             Fig. 4, 168 points of 500 cycles) instead of 56 points of 100
+//             cycles; plots are not drawn.
 #include <grpcpp/grpcpp.h>
+#include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/commands.h"
+#include "client/presets.h"
 #include "client/sweep_file.h"
 #include "clpsweep/v1/clpsweep.grpc.pb.h"
 #include "engine/batch.h"
@@ -33,6 +51,47 @@ namespace {
 
 double Seconds(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// CPU seconds used by every thread of this process so far.
+double CpuSeconds() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  auto seconds = [](const timeval& t) { return t.tv_sec + 1e-6 * t.tv_usec; };
+  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
+}
+
+// Wall and CPU seconds of one measurement.
+struct Timing {
+  double wall = 0, cpu = 0;
+};
+
+double Median(std::vector<double> values) {
+  std::sort(values.begin(), values.end());
+  const size_t n = values.size();
+  return n % 2 == 1 ? values[n / 2] : (values[n / 2 - 1] + values[n / 2]) / 2;
+}
+
+// " (median of N, min-max)" for more than one rate; nothing for one.
+std::string Spread(const std::vector<double>& rates) {
+  if (rates.size() < 2) return "";
+  return absl::StrFormat(" (median of %d, %.0f-%.0f)", rates.size(),
+                         *std::min_element(rates.begin(), rates.end()),
+                         *std::max_element(rates.begin(), rates.end()));
+}
+
+// A typical scalar result: every metric, box counts, no arrays.
+engine::PointResult CannedResult() {
+  engine::PointResult canned;
+  canned.status = engine::PointStatus::kOk;
+  canned.joints.resize(3);
+  for (auto& j : canned.joints) {
+    j.dim_c = engine::BoxDimension{1.5, 0.99, {}};
+    for (int level = 2; level <= 10; ++level)
+      j.dim_c->counts.push_back({level, 1.0 / (1 << level), 100});
+  }
+  canned.dim_l = 1.1;
+  return canned;
 }
 
 // Workers that lease and complete jobs with canned results, as fast as the
@@ -61,25 +120,20 @@ double IngestRate(int points, int workers, int points_per_job) {
   v1::SweepSpec spec = *client::ParseSweepJson(spec_json);
   if (!coordinator.Submit(spec).ok()) std::exit(1);
 
-  // A typical scalar result: every metric, box counts, no arrays.
-  engine::PointResult canned;
-  canned.status = engine::PointStatus::kOk;
-  canned.joints.resize(3);
-  for (auto& j : canned.joints) {
-    j.dim_c = engine::BoxDimension{1.5, 0.99, {}};
-    for (int level = 2; level <= 10; ++level)
-      j.dim_c->counts.push_back({level, 1.0 / (1 << level), 100});
-  }
-  canned.dim_l = 1.1;
   v1::PointResult canned_wire;
-  wire::PointResultToProto(canned, &canned_wire);
+  wire::PointResultToProto(CannedResult(), &canned_wire);
 
   const auto start = std::chrono::steady_clock::now();
   std::vector<std::thread> threads;
   for (int w = 0; w < workers; ++w) {
     threads.emplace_back([&, w] {
-      auto stub = v1::WorkerService::NewStub(grpc::CreateChannel(
-          absl::StrCat("127.0.0.1:", (*running)->port()), grpc::InsecureChannelCredentials()));
+      // A connection of its own, as a worker process has: channels to the
+      // same address would otherwise share one.
+      grpc::ChannelArguments args;
+      args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+      auto stub = v1::WorkerService::NewStub(
+          grpc::CreateCustomChannel(absl::StrCat("127.0.0.1:", (*running)->port()),
+                                    grpc::InsecureChannelCredentials(), args));
       while (true) {
         grpc::ClientContext context;
         context.AddMetadata("authorization", absl::StrCat("Bearer ", options.worker_token));
@@ -121,59 +175,183 @@ double IngestRate(int points, int workers, int points_per_job) {
   return points / elapsed;
 }
 
-// `clpsweep run` against RunBatch on the same points; returns the ratio.
-double RunOverhead(const std::string& spec_json, double* plain_s, double* run_s) {
+// The same traffic straight into the store, without gRPC: what the store
+// itself sustains from `callers` threads.
+double StoreRate(int points, int callers, int points_per_job) {
   const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / absl::StrCat("clpsweep_overhead_", getpid());
+      std::filesystem::temp_directory_path() / absl::StrCat("clpsweep_store_", getpid());
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
-  const std::string spec_path = (dir / "spec.json").string();
-  std::ofstream(spec_path) << spec_json;
+  auto store = server::OpenSqliteStore((dir / "store.db").string(), {});
+  server::SystemClock clock;
+  server::Coordinator coordinator(store->get(), &clock, {});
+  const std::string spec_json =
+      absl::StrCat(R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
+                   R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "points_per_job": )",
+                   points_per_job, "}");
+  if (!coordinator.Submit(*client::ParseSweepJson(spec_json)).ok()) std::exit(1);
+  const engine::PointResult canned = CannedResult();
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<std::thread> threads;
+  for (int c = 0; c < callers; ++c) {
+    threads.emplace_back([&, c] {
+      const std::string id = absl::StrCat("caller", c);
+      while (true) {
+        absl::StatusOr<std::vector<server::LeasedJob>> jobs =
+            (*store)->LeaseJobs(id, 4, 0, clock.Now(), 60);
+        if (!jobs.ok() || jobs->empty()) return;
+        for (const server::LeasedJob& job : *jobs) {
+          std::vector<server::KeyedResult> results;
+          for (const server::PointRef& p : job.points) results.push_back({p.key, canned});
+          if (!(*store)->CompleteJob(job.job_id, job.lease_token, results, clock.Now()).ok()) {
+            std::exit(1);
+          }
+        }
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  const double elapsed = Seconds(start);
+  const int64_t done = coordinator.Get(1)->points_done;
+  store->reset();
+  std::filesystem::remove_all(dir);
+  if (done != points) {
+    std::cerr << "store: only " << done << " of " << points << " results stored\n";
+    std::exit(1);
+  }
+  return points / elapsed;
+}
 
+// The plain loop: RunBatch over the sweep's points on every core.
+Timing PlainRun(const std::string& spec_json) {
   v1::SweepSpec spec = *client::ParseSweepJson(spec_json);
   absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
   absl::StatusOr<std::vector<engine::SweepPoint>> points = engine::ExpandSweep(*sweep, {});
   std::vector<engine::PointSpec> specs;
   for (const engine::SweepPoint& p : *points) specs.push_back(p.spec);
   std::vector<engine::PointResult> results(specs.size());
-  auto start = std::chrono::steady_clock::now();
+  const double cpu = CpuSeconds();
+  const auto start = std::chrono::steady_clock::now();
   engine::RunBatch(specs, absl::MakeSpan(results), 0);
-  *plain_s = Seconds(start);
+  return {Seconds(start), CpuSeconds() - cpu};
+}
 
+// `clpsweep run` on the same sweep, into a fresh directory.
+Timing ClpsweepRun(const std::string& spec_json) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / absl::StrCat("clpsweep_overhead_", getpid());
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string spec_path = (dir / "spec.json").string();
+  std::ofstream(spec_path) << spec_json;
   const std::string out = (dir / "out").string();
   const char* argv[] = {"clpsweep", "run", spec_path.c_str(), "--out", out.c_str()};
   std::ostringstream sink, errors;
-  start = std::chrono::steady_clock::now();
+  const double cpu = CpuSeconds();
+  const auto start = std::chrono::steady_clock::now();
   const int code = client::RunCli(5, argv, sink, errors);
-  *run_s = Seconds(start);
+  const Timing timing{Seconds(start), CpuSeconds() - cpu};
   std::filesystem::remove_all(dir);
   if (code != 0) {
     std::cerr << "run failed: " << errors.str();
     std::exit(1);
   }
-  return *run_s / *plain_s;
+  return timing;
 }
 
 }  // namespace
 }  // namespace clpsweep
 
 int main(int argc, char** argv) {
-  const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
-  const int points = quick ? 500 : 20000;
-  for (int workers : {1, 4}) {
-    const double rate = clpsweep::IngestRate(points, workers, 8);
-    std::cout << absl::StrFormat("ingest: %d results, %d workers, 8 points/job: %.0f results/s\n",
-                                 points, workers, rate);
+  bool quick = false;
+  std::string part;  // empty: both
+  std::string preset;
+  int repeat = 0;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--quick") {
+      quick = true;
+    } else if (arg == "--part" && i + 1 < argc &&
+               (std::string(argv[i + 1]) == "ingest" || std::string(argv[i + 1]) == "store" ||
+                std::string(argv[i + 1]) == "run")) {
+      part = argv[++i];
+    } else if (arg == "--repeat" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
+      repeat = std::atoi(argv[++i]);
+    } else if (arg == "--preset" && i + 1 < argc) {
+      preset = argv[++i];
+    } else {
+      std::cerr << "usage: clpsweep_service_bench [--quick] [--part ingest|store|run] "
+                   "[--repeat N] [--preset NAME]\n";
+      return 2;
+    }
   }
-  const std::string spec =
-      quick ? R"({"robots": [3, 4], "r": {"start": 0.5, "stop": 2.5, "step": 0.5},
+  if (repeat == 0) repeat = quick ? 1 : 3;
+
+  if (part.empty() || part == "ingest") {
+    const int points = quick ? 500 : 20000;
+    for (int workers : {1, 4, 16}) {
+      std::vector<double> rates;
+      for (int i = 0; i < repeat; ++i) rates.push_back(clpsweep::IngestRate(points, workers, 8));
+      std::cout << absl::StrFormat(
+          "ingest: %d results, %d workers, 8 points/job: %.0f results/s%s\n", points, workers,
+          clpsweep::Median(rates), clpsweep::Spread(rates));
+    }
+  }
+  if (part == "store") {
+    const int points = quick ? 500 : 20000;
+    for (int callers : {1, 4}) {
+      std::vector<double> rates;
+      for (int i = 0; i < repeat; ++i) rates.push_back(clpsweep::StoreRate(points, callers, 8));
+      std::cout << absl::StrFormat(
+          "store: %d results, %d callers, 8 points/job: %.0f results/s%s\n", points, callers,
+          clpsweep::Median(rates), clpsweep::Spread(rates));
+    }
+  }
+  if (part.empty() || part == "run") {
+    std::string spec = quick ? R"({"robots": [3, 4], "r": {"start": 0.5, "stop": 2.5, "step": 0.5},
       "rho": [0.1], "cycles": 20, "transient_cycles": 2})"
-            : R"({"robots": [3, 4], "r": {"start": 0.1, "stop": 2.8, "step": 0.1},
+                             : R"({"robots": [3, 4], "r": {"start": 0.1, "stop": 2.8, "step": 0.1},
       "rho": [0.1], "cycles": 100, "transient_cycles": 10, "analyses": ["DIMENSIONS"]})";
-  double plain = 0, run = 0;
-  const double ratio = clpsweep::RunOverhead(spec, &plain, &run);
-  std::cout << absl::StrFormat(
-      "run overhead: plain RunBatch %.3f s, clpsweep run %.3f s, ratio %.4f (%+.1f%%)\n", plain,
-      run, ratio, 100 * (ratio - 1));
+    if (!preset.empty()) {
+      absl::StatusOr<std::string> text = clpsweep::client::PresetSpec(preset, quick);
+      if (!text.ok()) {
+        std::cerr << text.status().message() << "\n";
+        return 2;
+      }
+      spec = *text;
+      std::cout << "run overhead on preset " << preset << (quick ? " (quick)" : "") << "\n";
+    }
+    // Untimed: the first batch of a process pays for its page faults and
+    // the engine's one-time set-up, which neither side should be charged.
+    clpsweep::PlainRun(spec);
+    std::vector<double> plains, runs, ratios, plain_cpus, run_cpus;
+    for (int i = 0; i < repeat; ++i) {
+      clpsweep::Timing plain, run;
+      if (i % 2 == 0) {
+        plain = clpsweep::PlainRun(spec);
+        run = clpsweep::ClpsweepRun(spec);
+      } else {
+        run = clpsweep::ClpsweepRun(spec);
+        plain = clpsweep::PlainRun(spec);
+      }
+      plains.push_back(plain.wall);
+      runs.push_back(run.wall);
+      ratios.push_back(run.wall / plain.wall);
+      plain_cpus.push_back(plain.cpu);
+      run_cpus.push_back(run.cpu);
+      if (repeat > 1) {
+        std::cout << absl::StrFormat(
+            "  run overhead %d: plain %.3f s (cpu %.3f s), run %.3f s (cpu %.3f s), ratio %.4f\n",
+            i + 1, plain.wall, plain.cpu, run.wall, run.cpu, run.wall / plain.wall);
+      }
+    }
+    const double ratio = clpsweep::Median(ratios);
+    std::cout << absl::StrFormat(
+        "run overhead: plain RunBatch %.3f s (cpu %.3f s), clpsweep run %.3f s (cpu %.3f s), "
+        "ratio %.4f (%+.1f%%)%s\n",
+        clpsweep::Median(plains), clpsweep::Median(plain_cpus), clpsweep::Median(runs),
+        clpsweep::Median(run_cpus), ratio, 100 * (ratio - 1),
+        repeat > 1 ? absl::StrFormat(", medians of %d pairs", repeat) : "");
+  }
   return 0;
 }
