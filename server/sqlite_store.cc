@@ -941,6 +941,11 @@ absl::Status SqliteStore::Init(bool in_memory) {
   // rewritten by many commits in between (a sweep's row, the jobs' indexes)
   // is copied once.
   STORE_RETURN_IF_ERROR(Exec("PRAGMA wal_autocheckpoint = 8192"));
+  // Statement journals in memory. SQLite keeps one for a statement that
+  // writes inside a transaction, to undo that statement alone should it
+  // fail; in a file, that was an open, writes and an unlink in /var/tmp
+  // every few results, and 40% of the store's write calls.
+  STORE_RETURN_IF_ERROR(Exec("PRAGMA temp_store = MEMORY"));
   return Transact(true, [&] { return EnsureSchema(); });
 }
 
