@@ -8,6 +8,10 @@
 #include <limits>
 #include <vector>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
@@ -153,6 +157,35 @@ class AxisMap {
     // Rounding is monotone, so the quotient is already in [0, 1]; the clamp
     // only documents it.
     return std::clamp(shifted / range_, 0.0, 1.0) * cells_;
+  }
+
+  // ToGrid of v[0 .. count) into out, bit for bit: the same operations, two
+  // values to an instruction where the CPU has SSE2 (whose arithmetic is
+  // IEEE's, as the scalar one is). The division is most of a sample's cost
+  // in the count, and the scalar loop waits on each one in turn. The clamp
+  // is max then min: for the quotients here, all in [+0, 1] (shifted is
+  // never -0: v - min is +0 when they are equal), both are the identity, as
+  // std::clamp is.
+  void ToGridBlock(const double* v, size_t count, double* out) const {
+    size_t k = 0;
+#if defined(__SSE2__)
+    if (!degenerate_) {
+      const __m128d min = _mm_set1_pd(min_);
+      const __m128d range = _mm_set1_pd(range_);
+      const __m128d cells = _mm_set1_pd(cells_);
+      const __m128d zero = _mm_setzero_pd();
+      const __m128d one = _mm_set1_pd(1.0);
+      const __m128d half = _mm_set1_pd(0.5);
+      for (; k + 2 <= count; k += 2) {
+        __m128d value = _mm_loadu_pd(v + k);
+        if (halve_) value = _mm_mul_pd(value, half);
+        const __m128d quotient = _mm_div_pd(_mm_sub_pd(value, min), range);
+        const __m128d clamped = _mm_min_pd(_mm_max_pd(quotient, zero), one);
+        _mm_storeu_pd(out + k, _mm_mul_pd(clamped, cells));
+      }
+    }
+#endif
+    for (; k < count; ++k) out[k] = ToGrid(v[k]);
   }
 
  private:
@@ -353,19 +386,30 @@ absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
 
   const AxisMap map_x(x, static_cast<double>(n));
   const AxisMap map_y(y, static_cast<double>(n));
-  if (geometry == BoxGeometry::kPoints) {
-    for (size_t k = 0; k < x.size(); ++k) {
-      SetBox(bits, BoxOf(map_x.ToGrid(x[k]), n), BoxOf(map_y.ToGrid(y[k]), n));
+  // Grid coordinates are made a block at a time (AxisMap::ToGridBlock).
+  constexpr size_t kBlock = 2048;
+  grid_.resize(2 * kBlock);
+  double* const gx = grid_.data();
+  double* const gy = gx + kBlock;
+  double gx0 = 0, gy0 = 0;  // the polyline's previous sample
+  for (size_t start = 0; start < x.size(); start += kBlock) {
+    const size_t count = std::min(kBlock, x.size() - start);
+    map_x.ToGridBlock(x.data() + start, count, gx);
+    map_y.ToGridBlock(y.data() + start, count, gy);
+    if (geometry == BoxGeometry::kPoints) {
+      for (size_t k = 0; k < count; ++k) SetBox(bits, BoxOf(gx[k], n), BoxOf(gy[k], n));
+      continue;
     }
-  } else {
-    double gx0 = map_x.ToGrid(x[0]);
-    double gy0 = map_y.ToGrid(y[0]);
-    for (size_t k = 1; k < x.size(); ++k) {
-      const double gx1 = map_x.ToGrid(x[k]);
-      const double gy1 = map_y.ToGrid(y[k]);
-      TraceSegment(gx0, gy0, gx1, gy1, n, bits);
-      gx0 = gx1;
-      gy0 = gy1;
+    size_t k = 0;
+    if (start == 0) {
+      gx0 = gx[0];
+      gy0 = gy[0];
+      k = 1;
+    }
+    for (; k < count; ++k) {
+      TraceSegment(gx0, gy0, gx[k], gy[k], n, bits);
+      gx0 = gx[k];
+      gy0 = gy[k];
     }
   }
 

@@ -90,6 +90,8 @@ class BoxCounter {
   // 4^j_max bits in Z (Morton) order, so that the four children of a box at
   // the next coarser level are four adjacent bits.
   std::vector<uint64_t> bits_;
+  // Scratch for one block of grid coordinates, x then y.
+  std::vector<double> grid_;
 };
 
 // The box-counting dimension of the samples (x[n], y[n]).

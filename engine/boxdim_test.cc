@@ -450,6 +450,23 @@ TEST(BoxCountingDimensionTest, DegenerateInputs) {
   for (const BoxCount& c : d->counts) EXPECT_EQ(c.count, int64_t{1} << c.j);
 }
 
+TEST(BoxCountingDimensionTest, PolylinesLongerThanABlockOfGridCoordinatesCountExactly) {
+  // The counter maps samples to the grid 2,048 at a time; the segments that
+  // join one block to the next must count like any other.
+  std::vector<double> x;
+  std::vector<double> y;
+  BoxCounter counter;
+  for (uint32_t seed : {101u, 102u}) {
+    const std::vector<LatticePoint> v = RandomLatticePolyline(seed, 5000);
+    ToDoubles(v, x, y);
+    absl::StatusOr<BoxDimension> d = counter.Count(x, y, BoxGeometry::kPolyline, Levels(3, 9));
+    ASSERT_TRUE(d.ok()) << d.status();
+    for (const BoxCount& c : d->counts) {
+      EXPECT_EQ(c.count, ReferenceCount(v, c.j)) << "seed " << seed << " j " << c.j;
+    }
+  }
+}
+
 TEST(BoxCountingDimensionTest, LevelsMatchAnExactDirectCountOnRandomPolylines) {
   // The bitmap is traced once at j_max and reduced; the reference counts each
   // level on its own. Lattice vertices make segments along grid lines and
