@@ -87,9 +87,9 @@ services:
     depends_on:
       coordinator:
         condition: service_healthy
-    # On SIGTERM a worker finishes the batch in hand within --grace (30 s)
-    # and uploads it, or hands its jobs back; the extra time covers the
-    # upload. Docker sends SIGKILL when this runs out.
+    # On SIGTERM a worker finishes and uploads the jobs in hand within
+    # --grace (30 s) and hands back those it could not finish; the extra
+    # time covers the uploads. Docker sends SIGKILL when this runs out.
     stop_grace_period: 90s
     restart: unless-stopped
 

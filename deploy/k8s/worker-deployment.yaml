@@ -31,8 +31,8 @@ spec:
     spec:
       automountServiceAccountToken: false
       # On SIGTERM (scale-down, rollout, drain, preemption) the worker leases
-      # nothing more, finishes its batch within --grace (30 s) and uploads
-      # it, or hands the jobs back unrun. The remaining 60 s cover the
+      # nothing more, finishes and uploads the jobs in hand within --grace
+      # (30 s), and hands back unrun those it could not finish. The remaining 60 s cover the
       # uploads and hand-backs (each call has a 30 s deadline). Keep this
       # above --grace plus 30.
       terminationGracePeriodSeconds: 90
