@@ -94,32 +94,72 @@ engine::PointResult CannedResult() {
   return canned;
 }
 
+// A fresh SQLite file in a folder of its own, with a coordinator and one
+// sweep of `points` one-cycle points in jobs of `points_per_job`: what the
+// ingest measurements feed. The folder goes with it.
+struct IngestSweep {
+  IngestSweep(const char* name, int points, int points_per_job)
+      : points(points),
+        dir(std::filesystem::temp_directory_path() /
+            absl::StrCat("clpsweep_", name, "_", getpid())) {
+    std::filesystem::remove_all(dir);
+    std::filesystem::create_directories(dir);
+    absl::StatusOr<std::unique_ptr<server::Store>> opened =
+        server::OpenSqliteStore((dir / "ingest.db").string(), {});
+    if (!opened.ok()) Die(opened.status().ToString());
+    store = *std::move(opened);
+    coordinator = std::make_unique<server::Coordinator>(store.get(), &clock,
+                                                        server::CoordinatorOptions{});
+    const std::string spec_json =
+        absl::StrCat(R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
+                     R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "points_per_job": )",
+                     points_per_job, "}");
+    if (absl::StatusOr<server::SweepInfo> info =
+            coordinator->Submit(*client::ParseSweepJson(spec_json));
+        !info.ok()) {
+      Die(info.status().ToString());
+    }
+  }
+  ~IngestSweep() {
+    coordinator.reset();
+    store.reset();
+    std::filesystem::remove_all(dir);
+  }
+  IngestSweep(const IngestSweep&) = delete;
+  IngestSweep& operator=(const IngestSweep&) = delete;
+
+  // Results per second over `elapsed`, once every point has its result.
+  double Rate(double elapsed) {
+    const int64_t done = coordinator->Get(1)->points_done;
+    if (done != points) Die(absl::StrCat("only ", done, " of ", points, " results stored"));
+    return points / elapsed;
+  }
+
+  static void Die(const std::string& why) {
+    std::cerr << "ingest: " << why << "\n";
+    std::exit(1);
+  }
+
+  const int points;
+  const std::filesystem::path dir;
+  server::SystemClock clock;
+  std::unique_ptr<server::Store> store;
+  std::unique_ptr<server::Coordinator> coordinator;
+};
+
 // Workers that lease and complete jobs with canned results, as fast as the
 // coordinator lets them.
 double IngestRate(int points, int workers, int points_per_job) {
-  const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / absl::StrCat("clpsweep_ingest_", getpid());
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  auto store = server::OpenSqliteStore((dir / "ingest.db").string(), {});
-  server::SystemClock clock;
-  server::Coordinator coordinator(store->get(), &clock, {});
+  IngestSweep sweep("ingest", points, points_per_job);
   server::ServerOptions options;
   options.listen = "127.0.0.1:0";
   options.client_token = "client-token-for-the-bench";
   options.worker_token = "worker-token-for-the-bench";
-  auto running = server::StartServer(&coordinator, options);
+  auto running = server::StartServer(sweep.coordinator.get(), options);
   if (!running.ok()) {
     std::cerr << running.status() << "\n";
     std::exit(1);
   }
-  const std::string spec_json =
-      absl::StrCat(R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
-                   R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "points_per_job": )",
-                   points_per_job, "}");
-  v1::SweepSpec spec = *client::ParseSweepJson(spec_json);
-  if (!coordinator.Submit(spec).ok()) std::exit(1);
-
   v1::PointResult canned_wire;
   wire::PointResultToProto(CannedResult(), &canned_wire);
 
@@ -164,32 +204,17 @@ double IngestRate(int points, int workers, int points_per_job) {
   }
   for (std::thread& t : threads) t.join();
   const double elapsed = Seconds(start);
-  const int64_t done = coordinator.Get(1)->points_done;
   (*running)->Shutdown(1);
   running->reset();
-  std::filesystem::remove_all(dir);
-  if (done != points) {
-    std::cerr << "ingest: only " << done << " of " << points << " results stored\n";
-    std::exit(1);
-  }
-  return points / elapsed;
+  return sweep.Rate(elapsed);
 }
 
 // The same traffic straight into the store, without gRPC: what the store
 // itself sustains from `callers` threads.
 double StoreRate(int points, int callers, int points_per_job) {
-  const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / absl::StrCat("clpsweep_store_", getpid());
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  auto store = server::OpenSqliteStore((dir / "store.db").string(), {});
-  server::SystemClock clock;
-  server::Coordinator coordinator(store->get(), &clock, {});
-  const std::string spec_json =
-      absl::StrCat(R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
-                   R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "points_per_job": )",
-                   points_per_job, "}");
-  if (!coordinator.Submit(*client::ParseSweepJson(spec_json)).ok()) std::exit(1);
+  IngestSweep sweep("store", points, points_per_job);
+  server::Store* const store = sweep.store.get();
+  server::SystemClock& clock = sweep.clock;
   const engine::PointResult canned = CannedResult();
   const auto start = std::chrono::steady_clock::now();
   std::vector<std::thread> threads;
@@ -198,12 +223,12 @@ double StoreRate(int points, int callers, int points_per_job) {
       const std::string id = absl::StrCat("caller", c);
       while (true) {
         absl::StatusOr<std::vector<server::LeasedJob>> jobs =
-            (*store)->LeaseJobs(id, 4, 0, clock.Now(), 60);
+            store->LeaseJobs(id, 4, 0, clock.Now(), 60);
         if (!jobs.ok() || jobs->empty()) return;
         for (const server::LeasedJob& job : *jobs) {
           std::vector<server::KeyedResult> results;
           for (const server::PointRef& p : job.points) results.push_back({p.key, canned});
-          if (!(*store)->CompleteJob(job.job_id, job.lease_token, results, clock.Now()).ok()) {
+          if (!store->CompleteJob(job.job_id, job.lease_token, results, clock.Now()).ok()) {
             std::exit(1);
           }
         }
@@ -211,15 +236,7 @@ double StoreRate(int points, int callers, int points_per_job) {
     });
   }
   for (std::thread& t : threads) t.join();
-  const double elapsed = Seconds(start);
-  const int64_t done = coordinator.Get(1)->points_done;
-  store->reset();
-  std::filesystem::remove_all(dir);
-  if (done != points) {
-    std::cerr << "store: only " << done << " of " << points << " results stored\n";
-    std::exit(1);
-  }
-  return points / elapsed;
+  return sweep.Rate(Seconds(start));
 }
 
 // The plain loop: RunBatch over the sweep's points on every core.
