@@ -108,8 +108,8 @@ struct IngestSweep {
         server::OpenSqliteStore((dir / "ingest.db").string(), {});
     if (!opened.ok()) Die(opened.status().ToString());
     store = *std::move(opened);
-    coordinator = std::make_unique<server::Coordinator>(store.get(), &clock,
-                                                        server::CoordinatorOptions{});
+    coordinator =
+        std::make_unique<server::Coordinator>(store.get(), &clock, server::CoordinatorOptions{});
     const std::string spec_json =
         absl::StrCat(R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
                      R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "points_per_job": )",

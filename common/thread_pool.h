@@ -58,7 +58,7 @@ class ThreadPool {
     while (true) {
       cv_.wait(lock, [this] { return exit_ || !tasks_.empty(); });
       if (tasks_.empty()) return;  // exit_ with nothing left to run
-      absl::AnyInvocable<void() &&> task = std::move(tasks_.front());
+      absl::AnyInvocable<void()&&> task = std::move(tasks_.front());
       tasks_.pop_front();
       lock.unlock();
       std::move(task)();

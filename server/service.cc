@@ -391,7 +391,8 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   ServerUnaryReactor* GetPoint(CallbackServerContext* context, const v1::GetPointRequest* request,
                                v1::GetPointResponse* response) override {
     return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
-      absl::StatusOr<StoredPoint> point = coordinator_->Point(request->sweep_id(), request->index());
+      absl::StatusOr<StoredPoint> point =
+          coordinator_->Point(request->sweep_id(), request->index());
       if (!point.ok()) return point.status();
       PointToProto(*point, response->mutable_coordinates(), response->mutable_result());
       return absl::OkStatus();

@@ -30,10 +30,10 @@ struct WorkerOptions {
   std::string tls_server_name;                 // override of the name checked in the certificate
   std::string worker_id;                       // default: host name and pid
   int threads = 0;                             // OpenMP threads; 0: every core
-  int jobs_per_thread = 4;   // jobs leased per thread per round
-  double grace_s = 20;       // after Stop(): time to finish the jobs in hand
-  double max_backoff_s = 5;  // cap of the retry backoff
-  double idle_poll_s = 0.5;  // wait between leases when there is no work
+  int jobs_per_thread = 4;                     // jobs leased per thread per round
+  double grace_s = 20;                         // after Stop(): time to finish the jobs in hand
+  double max_backoff_s = 5;                    // cap of the retry backoff
+  double idle_poll_s = 0.5;                    // wait between leases when there is no work
   double rpc_timeout_s = 30;
   // Called (from Run()'s thread) when the coordinator becomes reachable or
   // unreachable, and with false once stopping; the health endpoint uses it.
