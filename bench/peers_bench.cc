@@ -34,12 +34,14 @@
 // v = (x_ref(t_{n+1}) - f(q_n)) / dt and q_{n+1} = q_n + qd dt. Each timed
 // iteration runs kStepsPerIteration steps from q0.
 //
-// Trigonometry per step: the engine's EvaluateArm takes std::cos and
-// std::sin of each of the k absolute angles th_j, which the compiler fuses
-// into one sincos call each, and CircleReference::At takes cos and sin of
-// the reference phase w0 t_{n+1}: k + 1 sincos calls, nothing else
-// transcendental (the window statistics add three square roots). The floor
-// cases make exactly those k + 1 calls per step, on angles from a real run.
+// Trigonometry per step: evaluated with the library, a step takes std::cos
+// and std::sin of each of the k absolute angles th_j, which the compiler
+// fuses into one sincos call each, and of the reference phase w0 t_{n+1}:
+// k + 1 sincos calls, nothing else transcendental (the window statistics
+// add three square roots). The floor cases make exactly those k + 1 calls
+// per step, on angles from a real run. The engine's step carries its cos
+// and sin from step to step instead (engine/simulate.cc) and calls the
+// library once every 64 steps, so it can run below this floor.
 //
 // Before anything is timed, the peers' joint velocities are compared with
 // the engine's on a recorded trajectory; a peer that differs by more than

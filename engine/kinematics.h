@@ -113,6 +113,69 @@ CLPSWEEP_ENGINE_INLINE void EvaluateArm(const JointVector<K>& l, const JointVect
   state->jjt_c = c;
 }
 
+// EvaluateArm from the absolute angles' cosines and sines (ct[j], st[j] of
+// th_j = q_0 + ... + q_j) instead of the joint angles: for a caller that
+// carries them from step to step (TurnAngles below).
+template <int K>
+CLPSWEEP_ENGINE_INLINE void EvaluateArmFromTrig(const JointVector<K>& l, const JointVector<K>& ct,
+                                                const JointVector<K>& st, ArmState<K>* state) {
+  const int k = static_cast<int>(l.size());
+  if (state->jacobian.cols() != k) state->jacobian.resize(2, k);
+  TaskJacobian<K>& J = state->jacobian;
+  double sx = 0, sy = 0;
+  ForEachJointReversed<K>(k, [&](int i) {
+    sx += l[i] * ct[i];
+    sy += l[i] * st[i];
+    J(0, i) = -sy;
+    J(1, i) = sx;
+  });
+  state->tip = Eigen::Vector2d(sx, sy);
+  double a = 0, b = 0, c = 0;
+  ForEachJoint<K>(k, [&](int i) {
+    a += J(0, i) * J(0, i);
+    b += J(0, i) * J(1, i);
+    c += J(1, i) * J(1, i);
+  });
+  state->jjt_a = a;
+  state->jjt_b = b;
+  state->jjt_c = c;
+}
+
+// Turns below this (rad) are rotated by the series below; larger ones, and
+// non-finite ones, are not (TurnAngles returns false).
+inline constexpr double kMaxSeriesTurn = 1.0 / 32;
+
+// cos(d) - 1 and sin(d) for |d| <= kMaxSeriesTurn by their Taylor series:
+// the first omitted terms, d^10 / 10! and d^9 / 9!, are below 2^-60 of the
+// result there. cos(d) - 1 rather than cos(d), so that a rotation adds a
+// small correction to what it turns instead of rounding it anew.
+CLPSWEEP_ENGINE_INLINE void TurnSeries(double d, double* cos_minus_1, double* sin_d) {
+  const double d2 = d * d;
+  *cos_minus_1 = d2 * (-0.5 + d2 * (1.0 / 24 + d2 * (-1.0 / 720 + d2 * (1.0 / 40320))));
+  *sin_d = d + d * d2 * (-1.0 / 6 + d2 * (1.0 / 120 + d2 * (-1.0 / 5040)));
+}
+
+// Turns the absolute angles' (ct, st) by the step's joint increments dq:
+// th_j grows by dq_0 + ... + dq_j. False when a turn is too large for the
+// series (or not finite); ct and st are then to be computed anew.
+template <int K>
+CLPSWEEP_ENGINE_INLINE bool TurnAngles(const JointVector<K>& dq, JointVector<K>* ct,
+                                       JointVector<K>* st) {
+  const int k = static_cast<int>(dq.size());
+  bool small = true;
+  double turn = 0;
+  ForEachJoint<K>(k, [&](int j) {
+    turn += dq[j];
+    small &= std::abs(turn) <= kMaxSeriesTurn;  // false for NaN
+    double cm, sd;
+    TurnSeries(turn, &cm, &sd);
+    const double c = (*ct)[j], s = (*st)[j];
+    (*ct)[j] = c + (c * cm - s * sd);
+    (*st)[j] = s + (s * cm + c * sd);
+  });
+  return small;
+}
+
 // Eigenvalues lambda_min <= lambda_max of the symmetric [[a, b], [b, c]] in
 // closed form; lambda_min is taken as det / lambda_max, which keeps its
 // relative accuracy near singular postures where m - d would cancel.

@@ -1,6 +1,7 @@
 #include "engine/kinematics.h"
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "Eigen/Eigenvalues"
@@ -164,6 +165,60 @@ TEST(KinematicsTest, FixedAndDynamicSizesGiveTheSameBits) {
     ManipulabilityGradient<Eigen::Dynamic>(dynamic, &gd);
     EXPECT_EQ(Eigen::VectorXd(g3), gd);
   }
+}
+
+// The series of TurnSeries against the library, over the whole range it is
+// used on: cos(d) - 1 against -2 sin^2(d / 2) (which keeps its relative
+// accuracy where cos(d) - 1 would cancel) and sin(d), each to a few ulps of
+// its own size.
+TEST(TurnSeriesTest, MatchesTheLibraryToAFewUlps) {
+  for (int i = -1000; i <= 1000; ++i) {
+    const double d = kMaxSeriesTurn * i / 1000.0;
+    double cm, sd;
+    TurnSeries(d, &cm, &sd);
+    const double half = std::sin(d / 2);
+    const double cm_ref = -2 * half * half;
+    EXPECT_NEAR(cm, cm_ref, 8e-16 * std::abs(cm_ref) + 1e-300) << d;
+    EXPECT_NEAR(sd, std::sin(d), 4e-16 * std::abs(std::sin(d))) << d;
+  }
+}
+
+// Carried over 64 steps of random increments (the kernel's kTrigAnchor),
+// the cosines and sines stay within the worst case of 64 rotations' rounding
+// (about 2 ulps of 1 each: 1.5e-14) of the library's values of the summed
+// angles; observed, the largest difference is 8 ulps.
+TEST(TurnAnglesTest, StaysWithinRoundingOfTheLibrary) {
+  std::mt19937_64 rng(7);
+  // Five joints: the absolute turns stay within 5 / 8 of the series limit.
+  std::uniform_real_distribution<double> step(-kMaxSeriesTurn / 8, kMaxSeriesTurn / 8);
+  constexpr int k = 5;
+  for (int trial = 0; trial < 200; ++trial) {
+    JointVector<k> q, ct, st, dq;
+    double th = 0;
+    for (int j = 0; j < k; ++j) {
+      q[j] = step(rng) * 40;
+      th += q[j];
+      ct[j] = std::cos(th);
+      st[j] = std::sin(th);
+    }
+    for (int n = 0; n < 64; ++n) {
+      for (int j = 0; j < k; ++j) dq[j] = step(rng);
+      ASSERT_TRUE(TurnAngles<k>(dq, &ct, &st));
+      q += dq;
+    }
+    th = 0;
+    for (int j = 0; j < k; ++j) {
+      th += q[j];
+      EXPECT_NEAR(ct[j], std::cos(th), 1.5e-14) << trial << " " << j;
+      EXPECT_NEAR(st[j], std::sin(th), 1.5e-14) << trial << " " << j;
+    }
+  }
+  // A turn the series does not cover, or one that is not finite, is
+  // reported so that the caller evaluates the angles anew.
+  JointVector<2> ct(1, 1), st(0, 0), dq(kMaxSeriesTurn * 0.75, kMaxSeriesTurn * 0.5);
+  EXPECT_FALSE(TurnAngles<2>(dq, &ct, &st));  // the second absolute turn is 1.25 x the limit
+  dq << std::numeric_limits<double>::quiet_NaN(), 0;
+  EXPECT_FALSE(TurnAngles<2>(dq, &ct, &st));
 }
 
 }  // namespace

@@ -223,8 +223,8 @@ TEST(PointTest, EngineVersionPinsTheNumbers) {
   spec.transient_cycles = 1;
   spec.experiment.excitation.kind = ExcitationKind::kDoublet;
   const uint64_t fingerprint = Fingerprint(RunPoint(spec));
-  EXPECT_EQ(EngineVersion(), "clpsweep-engine/1");
-  EXPECT_EQ(fingerprint, 0xa0fe8b9c68828930ull) << std::hex << "fingerprint 0x" << fingerprint;
+  EXPECT_EQ(EngineVersion(), "clpsweep-engine/2");
+  EXPECT_EQ(fingerprint, 0x0b1b1dd0d15cf809ull) << std::hex << "fingerprint 0x" << fingerprint;
 }
 
 }  // namespace

@@ -100,9 +100,12 @@ absl::Status ValidateSimulationRequest(const SimulationRequest& request) {
 
 namespace {
 
+// Steps between fresh evaluations of the carried cos and sin (RunKernel).
+constexpr int64_t kTrigAnchor = 64;
+
 // One run with K joints (Eigen::Dynamic: any k). Flattened: every call with
 // a body, down to the loop bodies that ForEachJoint unrolls, is inlined, so
-// that a step is one straight-line block around its sincos calls.
+// that a step is one straight-line block.
 template <int K>
 [[gnu::flatten]] SimulationResult RunKernel(const SimulationRequest& req) {
   const int k = req.arm.joints();
@@ -137,9 +140,45 @@ template <int K>
   ArmState<K> state;
   state.jacobian.resize(2, k);
 
-  auto reference = [&](int64_t n) {
-    Eigen::Vector2d x = circle.At(static_cast<double>(n) * dt);
-    if (excited) x[channel] += excitation[n];
+  // The step's trigonometry is carried, not recomputed (SPEC section 3 fixes
+  // the step, not how its sines are evaluated): the absolute angles' cos
+  // and sin are turned by each step's increments, and the reference's by
+  // w0 dt, each by a rotation through a short series (kinematics.h). Every
+  // kTrigAnchor steps, and after any turn too large for the series, they are
+  // computed afresh with std::cos and std::sin, so the carried values never
+  // drift more than a few dozen rotations' rounding (about 1e-14) from the
+  // library's. A step then costs arithmetic instead of k + 1 sincos calls.
+  JointVector<K> ct(k), st(k);
+  const auto anchor_arm = [&] {
+    double th = 0;
+    ForEachJoint<K>(k, [&](int j) {
+      th += q[j];
+      ct[j] = std::cos(th);
+      st[j] = std::sin(th);
+    });
+  };
+  bool arm_carried = false;  // ct, st hold the current angles' values
+  const double ref_turn = circle.w0 * dt;
+  double ref_cos_minus_1, ref_sin;
+  if (std::abs(ref_turn) <= kMaxSeriesTurn) {
+    TurnSeries(ref_turn, &ref_cos_minus_1, &ref_sin);
+  } else {
+    ref_cos_minus_1 = std::cos(ref_turn) - 1;
+    ref_sin = std::sin(ref_turn);
+  }
+  double ref_c = 1, ref_s = 0;  // cos and sin of w0 t_m for the last m asked for
+  auto reference = [&](int64_t m) {
+    if (m % kTrigAnchor == 0) {
+      const double phase = circle.w0 * (static_cast<double>(m) * dt);
+      ref_c = std::cos(phase);
+      ref_s = std::sin(phase);
+    } else {
+      const double c = ref_c, s = ref_s;
+      ref_c = c + (c * ref_cos_minus_1 - s * ref_sin);
+      ref_s = s + (s * ref_cos_minus_1 + c * ref_sin);
+    }
+    Eigen::Vector2d x(circle.r + circle.rho * ref_c, circle.rho * ref_s);
+    if (excited) x[channel] += excitation[m];
     return x;
   };
 
@@ -152,11 +191,12 @@ template <int K>
   Eigen::Vector2d x_now = reference(0);
   for (int64_t n = 0;; ++n) {
     // x_ref(t_{n+1}) comes first (at the last sample there is none), so that
-    // the step's sincos calls all precede its arithmetic: every vector
-    // register is caller-saved, and a call after EvaluateArm would send the
-    // Jacobian and the sums through the stack.
+    // any sincos call of the step (at an anchor) precedes its arithmetic:
+    // every vector register is caller-saved, and a call after the arm's
+    // evaluation would send the Jacobian and the sums through the stack.
     const Eigen::Vector2d x_next = n < last ? reference(n + 1) : x_now;
-    EvaluateArm<K>(l, q, &state);
+    if (!arm_carried || n % kTrigAnchor == 0) anchor_arm();
+    EvaluateArmFromTrig<K>(l, ct, st, &state);
     const double det = state.det();
     // det alone tells a diverged run: a non-finite tip makes it non-finite
     // too. J's first column is (-tip_y, tip_x), so jjt_a holds the term
@@ -201,6 +241,7 @@ template <int K>
       ForEachJoint<K>(k, [&](int i) { dq[i] += gain * (grad[i] - back[i]); });
     }
     ForEachJoint<K>(k, [&](int i) { q[i] += dq[i]; });
+    arm_carried = TurnAngles<K>(dq, &ct, &st);
     x_now = x_next;
   }
   const double count = static_cast<double>(req.window_samples);

@@ -142,7 +142,20 @@ TEST(SimulateTest, WindowStatisticsAreTheirDefinitionsOnTheRecordedTrajectory) {
       expected.mu_mean /= count;
       expected.lambda_min_mean /= count;
       expected.lambda_max_mean /= count;
-      ExpectSameStats(result->stats, expected);
+      // The run evaluates the arm from cos and sin carried from step to
+      // step (within about 1e-14 of std::cos and std::sin, see
+      // TurnAnglesStaysWithinRoundingOfTheLibrary), this check from q with
+      // the library: the tip agrees to about k l 1e-14 m, far below 1e-12 m,
+      // and mu and lambda to relative 1e-12.
+      const WindowStats& got = result->stats;
+      EXPECT_NEAR(got.tracking_error_max, expected.tracking_error_max, 1e-12);
+      EXPECT_NEAR(got.mu_min, expected.mu_min, 1e-12 * expected.mu_min);
+      EXPECT_NEAR(got.mu_mean, expected.mu_mean, 1e-12 * expected.mu_mean);
+      EXPECT_NEAR(got.mu_max, expected.mu_max, 1e-12 * expected.mu_max);
+      EXPECT_NEAR(got.lambda_min_mean, expected.lambda_min_mean,
+                  1e-12 * expected.lambda_min_mean);
+      EXPECT_NEAR(got.lambda_max_mean, expected.lambda_max_mean,
+                  1e-12 * expected.lambda_max_mean);
     }
   }
 }
