@@ -11,6 +11,7 @@ add_library(clpsweep_engine
   freqresp.cc
   point.cc
   posture.cc
+  samples.cc
   simulate.cc
   spectrum.cc
   sweep.cc
@@ -42,6 +43,7 @@ if(CLPSWEEP_BUILD_TESTS)
     kinematics_test.cc
     point_test.cc
     posture_test.cc
+    samples_test.cc
     simulate_test.cc
     spectrum_test.cc
     sweep_test.cc

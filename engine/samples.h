@@ -1,10 +1,18 @@
-// Sample buffers that are written in full before they are read, so that
-// sizing one does not first fill it with zeros: for a default 3R point that
-// fill was a pass over 33 MB before the simulation wrote the same memory.
+// Sample buffers: the recorded joint angles and the velocities of a point,
+// written in full before they are read and of the same sizes point after
+// point. Two costs of a plain std::vector<double> are avoided:
+// - sizing one filled it with zeros before the simulation or the velocity
+//   loop wrote the same memory (a tenth of a default 3R point's time);
+// - the largest ones, above what glibc's malloc ever reuses (it maps every
+//   block of 32 MiB or more afresh and unmaps it when freed), cost a page
+//   fault per 4 KiB each time: 134 MB of joint angles a default 16R point,
+//   a third of its simulation on the reference machine. A thread keeps the
+//   last two such blocks it freed and hands one out again for a request of
+//   the same size; they are freed when the thread exits.
 #ifndef CLPSWEEP_ENGINE_SAMPLES_H_
 #define CLPSWEEP_ENGINE_SAMPLES_H_
 
-#include <memory>
+#include <cstddef>
 #include <new>
 #include <type_traits>
 #include <utility>
@@ -12,20 +20,45 @@
 
 namespace clpsweep::engine {
 
-// std::allocator, except that an element constructed without a value is
-// default-initialised (left as it is, for a double) instead of zeroed.
+namespace samples_internal {
+
+// Blocks of this size or more are kept (see above); smaller ones go to and
+// from operator new as std::allocator's do.
+inline constexpr size_t kKeptFrom = size_t{32} << 20;
+
+void* TakeKept(size_t bytes);                // a kept block of exactly `bytes`, or a new one
+void GiveKept(void* block, size_t bytes) noexcept;  // keeps it, or frees the oldest kept
+
+}  // namespace samples_internal
+
+// std::allocator's behaviour, except that an element constructed without a
+// value is default-initialised (left as it is, for a double) instead of
+// zeroed, and the largest blocks are kept per thread (above).
 template <typename T>
-class DefaultInitAllocator : public std::allocator<T> {
+class SampleAllocator {
  public:
   using value_type = T;
-  template <typename U>
-  struct rebind {
-    using other = DefaultInitAllocator<U>;
-  };
 
-  DefaultInitAllocator() noexcept = default;
+  SampleAllocator() noexcept = default;
   template <typename U>
-  DefaultInitAllocator(const DefaultInitAllocator<U>&) noexcept {}  // NOLINT: rebinding
+  SampleAllocator(const SampleAllocator<U>&) noexcept {}  // NOLINT: rebinding
+
+  T* allocate(size_t n) {
+    if (n > static_cast<size_t>(-1) / sizeof(T)) throw std::bad_array_new_length();
+    const size_t bytes = n * sizeof(T);
+    if (bytes >= samples_internal::kKeptFrom) {
+      return static_cast<T*>(samples_internal::TakeKept(bytes));
+    }
+    return static_cast<T*>(::operator new(bytes));
+  }
+  void deallocate(T* p, size_t n) noexcept {
+    const size_t bytes = n * sizeof(T);
+    if (bytes >= samples_internal::kKeptFrom) {
+      samples_internal::GiveKept(p, bytes);
+    } else {
+      ::operator delete(p);
+    }
+  }
 
   template <typename U>
   void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
@@ -38,13 +71,13 @@ class DefaultInitAllocator : public std::allocator<T> {
 };
 
 template <typename T, typename U>
-bool operator==(const DefaultInitAllocator<T>&, const DefaultInitAllocator<U>&) noexcept {
+bool operator==(const SampleAllocator<T>&, const SampleAllocator<U>&) noexcept {
   return true;
 }
 
 // A vector of samples whose resize() and sized constructor leave the new
 // elements unset: write each one before reading it.
-using Samples = std::vector<double, DefaultInitAllocator<double>>;
+using Samples = std::vector<double, SampleAllocator<double>>;
 
 }  // namespace clpsweep::engine
 
