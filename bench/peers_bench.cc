@@ -824,7 +824,8 @@ int main(int argc, char** argv) {
   benchmark::AddCustomContext(
       "task", "EqualArm(k), circle r = 1 m, rho = 0.1 m, w0 = 3 rad/s, dt = 1 ms, arc posture");
   benchmark::AddCustomContext("trig_per_step",
-                              "k + 1 sincos (k absolute joint angles, 1 reference phase)");
+                              "floor: k + 1 sincos (k absolute joint angles, 1 reference "
+                              "phase); the engine carries them, k + 1 sincos every 64 steps");
 #ifdef CLPSWEEP_HAVE_KDL
   benchmark::AddCustomContext(
       "kdl", absl::StrCat(KDL_VERSION_STRING, "; ChainIkSolverVel_wdls for k >= ",
