@@ -58,7 +58,7 @@ WORKER_FLAGS = ["--threads", "1", "--jobs-per-thread", "1"]
 # About 1.5 s a point on one thread of a 2020s x86 core, so 3 s or more a job.
 POINT = {"robots": [3], "resolver": "CLP", "cycles": 1500, "points_per_job": 2}
 SWEEPS = [
-    dict(POINT, name="netns-partition", r=1.0, rho={"start": 0.05, "stop": 0.2, "count": 24}),
+    dict(POINT, name="netns-partition", r=1.0, rho={"start": 0.05, "stop": 0.2, "count": 32}),
     dict(POINT, name="netns-crash", r=1.5, rho={"values": [0.1, 0.15, 0.2, 0.25]}),
 ]
 
@@ -421,10 +421,25 @@ def scenario(run, work, tl):
           f"the results of job {job_id} changed after worker-1's late result")
     check(job_row(db, job_id)["state"] == "DONE" and job_row(db, job_id)["token"] == token2,
           f"job {job_id} changed after worker-1's late result")
-    back = harness.wait_until("worker-1 to lease a job again after the restore",
-                              lambda: [lease for lease in current_leases(db, names[1])
-                                       if lease[1] > token_at_restore], 90, period=0.1)
-    tl(f"worker-1 back at work by itself: job {back[0][0]} (token {back[0][1]})")
+    # Worker-1 leases again by itself, unless worker-2 has leased every job
+    # of the sweep by the time worker-1's channel is back (gRPC's reconnect
+    # backoff can take 10 s after a cut): then the next step, which waits for
+    # both workers to hold leases of a new sweep, is what shows it back.
+    def back_or_drained():
+        mine = [lease for lease in current_leases(db, names[1]) if lease[1] > token_at_restore]
+        if mine:
+            return ("back", mine)
+        queued = harness.query(db, "SELECT count(*) FROM jobs WHERE sweep_id = ? AND"
+                                   " state = 'QUEUED'", sweep_ids[0])[0][0]
+        return ("drained", None) if queued == 0 else None
+
+    how, back = harness.wait_until("worker-1 to lease a job again after the restore",
+                                   back_or_drained, 90, period=0.1)
+    if how == "back":
+        tl(f"worker-1 back at work by itself: job {back[0][0]} (token {back[0][1]})")
+    else:
+        tl(f"sweep {sweep_ids[0]} had no job left for worker-1 when it came back;"
+           " the next sweep must find it leasing")
 
     # 4. kill -9 the coordinator under load, restart it.
     second = harness.submit(work, local, SWEEPS[1], prefix=coord)
