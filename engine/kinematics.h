@@ -70,34 +70,37 @@ struct ArmState {
   double det() const { return jjt_a * jjt_c - jjt_b * jjt_b; }  // det(J J^T), m^4
 };
 
-// Fills `state` for links l and joint angles q.
-// REQUIRES: l.size() == q.size() >= 1; `state` sized alike (for K = Dynamic
-// the jacobian is resized here when needed).
+// The cosines and sines of the absolute angles th_j = q_0 + ... + q_j, from
+// the library.
 template <int K>
-CLPSWEEP_ENGINE_INLINE void EvaluateArm(const JointVector<K>& l, const JointVector<K>& q,
-                                        ArmState<K>* state) {
-  const int k = static_cast<int>(q.size());
-  if (state->jacobian.cols() != k) state->jacobian.resize(2, k);
-  // The absolute angles th_j, kept in J's first row until the columns
-  // replace them.
+CLPSWEEP_ENGINE_INLINE void AbsoluteAngleTrig(const JointVector<K>& q, JointVector<K>* ct,
+                                              JointVector<K>* st) {
   double th = 0;
-  TaskJacobian<K>& J = state->jacobian;
-  ForEachJoint<K>(k, [&](int j) {
+  ForEachJoint<K>(static_cast<int>(q.size()), [&](int j) {
     th += q[j];
-    J(0, j) = th;
+    (*ct)[j] = std::cos(th);
+    (*st)[j] = std::sin(th);
   });
+}
+
+// Fills `state` for links l and the absolute angles' cosines and sines
+// (ct[j], st[j] of th_j = q_0 + ... + q_j): EvaluateArm below takes them from
+// the library, the simulation carries them from step to step (TurnAngles).
+// REQUIRES: l, ct and st of one size >= 1; `state` sized alike (for
+// K = Dynamic the jacobian is resized here when needed).
+template <int K>
+CLPSWEEP_ENGINE_INLINE void EvaluateArmFromTrig(const JointVector<K>& l, const JointVector<K>& ct,
+                                                const JointVector<K>& st, ArmState<K>* state) {
+  const int k = static_cast<int>(l.size());
+  if (state->jacobian.cols() != k) state->jacobian.resize(2, k);
+  TaskJacobian<K>& J = state->jacobian;
   // Suffix sums of the link vectors l_j (cos th_j, sin th_j) give (18):
   // column i is the tip seen from joint i, turned by 90 degrees:
   // J[0][i] = -sum_{j>=i} l_j sin th_j, J[1][i] = sum_{j>=i} l_j cos th_j.
-  // Each link vector is summed where it is computed rather than stored in
-  // J first: a stored (cos, sin) pair lets the vectorizer read sincos's two
-  // results with one 16-byte load, which the CPU cannot forward from the
-  // two 8-byte stores that wrote them, and which stalls every joint.
   double sx = 0, sy = 0;
   ForEachJointReversed<K>(k, [&](int i) {
-    const double th_i = J(0, i);
-    sx += l[i] * std::cos(th_i);
-    sy += l[i] * std::sin(th_i);
+    sx += l[i] * ct[i];
+    sy += l[i] * st[i];
     J(0, i) = -sy;
     J(1, i) = sx;
   });
@@ -113,32 +116,15 @@ CLPSWEEP_ENGINE_INLINE void EvaluateArm(const JointVector<K>& l, const JointVect
   state->jjt_c = c;
 }
 
-// EvaluateArm from the absolute angles' cosines and sines (ct[j], st[j] of
-// th_j = q_0 + ... + q_j) instead of the joint angles: for a caller that
-// carries them from step to step (TurnAngles below).
+// Fills `state` for links l and joint angles q.
+// REQUIRES: l.size() == q.size() >= 1; `state` sized alike (for K = Dynamic
+// the jacobian is resized here when needed).
 template <int K>
-CLPSWEEP_ENGINE_INLINE void EvaluateArmFromTrig(const JointVector<K>& l, const JointVector<K>& ct,
-                                                const JointVector<K>& st, ArmState<K>* state) {
-  const int k = static_cast<int>(l.size());
-  if (state->jacobian.cols() != k) state->jacobian.resize(2, k);
-  TaskJacobian<K>& J = state->jacobian;
-  double sx = 0, sy = 0;
-  ForEachJointReversed<K>(k, [&](int i) {
-    sx += l[i] * ct[i];
-    sy += l[i] * st[i];
-    J(0, i) = -sy;
-    J(1, i) = sx;
-  });
-  state->tip = Eigen::Vector2d(sx, sy);
-  double a = 0, b = 0, c = 0;
-  ForEachJoint<K>(k, [&](int i) {
-    a += J(0, i) * J(0, i);
-    b += J(0, i) * J(1, i);
-    c += J(1, i) * J(1, i);
-  });
-  state->jjt_a = a;
-  state->jjt_b = b;
-  state->jjt_c = c;
+CLPSWEEP_ENGINE_INLINE void EvaluateArm(const JointVector<K>& l, const JointVector<K>& q,
+                                        ArmState<K>* state) {
+  JointVector<K> ct(q.size()), st(q.size());
+  AbsoluteAngleTrig<K>(q, &ct, &st);
+  EvaluateArmFromTrig<K>(l, ct, st, state);
 }
 
 // Turns below this (rad) are rotated by the series below; larger ones, and

@@ -149,14 +149,6 @@ template <int K>
   // drift more than a few dozen rotations' rounding (about 1e-14) from the
   // library's. A step then costs arithmetic instead of k + 1 sincos calls.
   JointVector<K> ct(k), st(k);
-  const auto anchor_arm = [&] {
-    double th = 0;
-    ForEachJoint<K>(k, [&](int j) {
-      th += q[j];
-      ct[j] = std::cos(th);
-      st[j] = std::sin(th);
-    });
-  };
   bool arm_carried = false;  // ct, st hold the current angles' values
   const double ref_turn = circle.w0 * dt;
   double ref_cos_minus_1, ref_sin;
@@ -195,7 +187,7 @@ template <int K>
     // every vector register is caller-saved, and a call after the arm's
     // evaluation would send the Jacobian and the sums through the stack.
     const Eigen::Vector2d x_next = n < last ? reference(n + 1) : x_now;
-    if (!arm_carried || n % kTrigAnchor == 0) anchor_arm();
+    if (!arm_carried || n % kTrigAnchor == 0) AbsoluteAngleTrig<K>(q, &ct, &st);
     EvaluateArmFromTrig<K>(l, ct, st, &state);
     const double det = state.det();
     // det alone tells a diverged run: a non-finite tip makes it non-finite
