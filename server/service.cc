@@ -244,10 +244,23 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
   v1::WatchSweepResponse response_;
 };
 
-// ExportSweep: every point in index order, one message each.
+// ExportSweep: every point in index order, one message each. The points are
+// read on the handlers' pool, as the unary calls' bodies are (Calls above):
+// a large sweep's arrays take the store a while.
 class ExportReactor : public grpc::ServerWriteReactor<v1::ExportSweepResponse> {
  public:
-  explicit ExportReactor(std::vector<StoredPoint> points) : points_(std::move(points)) { Next(); }
+  ExportReactor(Coordinator* coordinator, int64_t sweep_id, ThreadPool* pool) {
+    pool->Post([this, coordinator, sweep_id] {
+      absl::StatusOr<std::vector<StoredPoint>> points =
+          coordinator->Points(sweep_id, /*with_arrays=*/true);
+      if (!points.ok()) {
+        Finish(wire::ToGrpcStatus(points.status()));
+        return;
+      }
+      points_ = *std::move(points);
+      Next();
+    });
+  }
   void OnWriteDone(bool ok) override {
     if (!ok) {
       Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the reader went away"));
@@ -285,7 +298,7 @@ class ErrorWriter : public grpc::ServerWriteReactor<Response> {
 class SweepServiceImpl final : public v1::SweepService::CallbackService {
  public:
   SweepServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* pool)
-      : coordinator_(coordinator), options_(options), calls_(options, pool) {}
+      : coordinator_(coordinator), options_(options), pool_(pool), calls_(options, pool) {}
 
   ServerUnaryReactor* SubmitSweep(CallbackServerContext* context,
                                   const v1::SubmitSweepRequest* request,
@@ -404,10 +417,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
     if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
       return new ErrorWriter<v1::ExportSweepResponse>(s);
     }
-    absl::StatusOr<std::vector<StoredPoint>> points =
-        coordinator_->Points(request->sweep_id(), /*with_arrays=*/true);
-    if (!points.ok()) return new ErrorWriter<v1::ExportSweepResponse>(points.status());
-    return new ExportReactor(*std::move(points));
+    return new ExportReactor(coordinator_, request->sweep_id(), pool_);
   }
 
   ServerUnaryReactor* GetStats(CallbackServerContext* context, const v1::GetStatsRequest*,
@@ -423,6 +433,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
  private:
   Coordinator* const coordinator_;
   const ServerOptions& options_;
+  ThreadPool* const pool_;  // ExportSweep reads its points here
   Calls calls_;
 };
 

@@ -599,6 +599,11 @@ TEST_F(ServiceTest, ClientCommandsOverRpc) {
   run = Clpsweep({"status", "99"}, env, dir_);
   EXPECT_NE(run.code, 0);
   EXPECT_NE(run.err.find("99"), std::string::npos) << run.err;
+  // The export stream's error, from the store read on the handlers' pool.
+  run = Clpsweep({"export", "99", "--format", "csv"}, env, dir_);
+  EXPECT_NE(run.code, 0);
+  EXPECT_NE(run.err.find("99"), std::string::npos) << run.err;
+  EXPECT_EQ(run.out, "");
   env.erase("CLPSWEEP_CLIENT_TOKEN");
   run = Clpsweep({"list"}, env, dir_);
   EXPECT_NE(run.code, 0);
