@@ -6,9 +6,12 @@
 #include <cstring>
 #include <memory>
 #include <mutex>
+#include <new>
 #include <type_traits>
 #include <utility>
 #include <vector>
+
+#include "engine/samples.h"
 
 namespace clpsweep::engine {
 namespace {
@@ -22,6 +25,31 @@ std::mutex& PlannerMutex() {
 struct FftwFree {
   void operator()(void* p) const { fftw_free(p); }
 };
+
+// A transform's buffer. A large one is one of the engine's kept sample
+// blocks (engine/samples.h): page-aligned, as fftw_malloc's are, so a kept
+// plan applies to it, and free of page faults point after point, which
+// glibc's own reuse of blocks this size is not once the samples no longer
+// pass through it. A small one comes from fftw_malloc.
+struct BufferFree {
+  size_t bytes;
+  void operator()(void* p) const {
+    if (bytes >= samples_internal::kKeptFrom) {
+      samples_internal::GiveKept(p, bytes);
+    } else {
+      fftw_free(p);
+    }
+  }
+};
+
+template <typename T>
+std::unique_ptr<T, BufferFree> Buffer(size_t count) {
+  const size_t bytes = sizeof(T) * count;
+  void* p =
+      bytes >= samples_internal::kKeptFrom ? samples_internal::TakeKept(bytes) : fftw_malloc(bytes);
+  if (p == nullptr) throw std::bad_alloc();
+  return std::unique_ptr<T, BufferFree>(static_cast<T*>(p), BufferFree{bytes});
+}
 
 using Plan = std::shared_ptr<std::remove_pointer_t<fftw_plan>>;
 
@@ -61,11 +89,10 @@ Plan PlanFor(int n) {
 std::vector<std::complex<double>> RealDft(absl::Span<const double> x, size_t max_bins) {
   const int n = static_cast<int>(x.size());
   const int full = n / 2 + 1;
-  // fftw_malloc'd buffers are always aligned alike, so the planner picks the
-  // same codelets whatever the caller's allocation.
-  std::unique_ptr<double, FftwFree> in(static_cast<double*>(fftw_malloc(sizeof(double) * n)));
-  std::unique_ptr<fftw_complex, FftwFree> out(
-      static_cast<fftw_complex*>(fftw_malloc(sizeof(fftw_complex) * full)));
+  // The buffers are always aligned alike, so the planner picks the same
+  // codelets whatever the caller's allocation.
+  const auto in = Buffer<double>(n);
+  const auto out = Buffer<fftw_complex>(full);
   const Plan plan = PlanFor(n);
   std::memcpy(in.get(), x.data(), sizeof(double) * n);
   fftw_execute_dft_r2c(plan.get(), in.get(), out.get());

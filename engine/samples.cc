@@ -1,59 +1,85 @@
 #include "engine/samples.h"
 
+#include <sys/mman.h>
+
+#include <algorithm>
+#include <mutex>
 #include <new>
+#include <thread>
+#include <utility>
+#include <vector>
 
 namespace clpsweep::engine::samples_internal {
 namespace {
 
-// A point holds one such block at a time (its joint angles); the second
-// kept one serves sweeps that alternate between two robots.
-constexpr int kKept = 2;
+constexpr size_t kPage = 4096;
 
-// Set once the thread's Kept is destroyed (a plain bool outlives it): a
-// block freed after that, by a static destroyed at exit, is freed at once.
-thread_local bool kept_gone = false;
+size_t Rounded(size_t bytes) { return (bytes + kPage - 1) / kPage * kPage; }
 
+// Mapped on its own: page-aligned, and out of glibc's heaps, whose reuse of
+// a block this size depends on the thread's arena and on what was freed
+// before.
+void* MapBlock(size_t bytes) {
+  void* block = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (block == MAP_FAILED) throw std::bad_alloc();
+  return block;
+}
+
+// The kept blocks of the process, most recently freed first. Leaked on
+// purpose, so that a block freed by a static destroyed at exit still finds
+// it.
 struct Kept {
-  void* block[kKept] = {};
-  size_t bytes[kKept] = {};
-
-  ~Kept() {
-    for (void* b : block) ::operator delete(b);
-    kept_gone = true;
-  }
+  std::mutex mutex;
+  std::vector<std::pair<void*, size_t>> blocks;  // (block, rounded size)
 };
 
-thread_local Kept kept;
+Kept& TheKept() {
+  static Kept* kept = new Kept;
+  return *kept;
+}
 
 }  // namespace
 
+size_t KeptCapacity() {
+  static const size_t capacity = 4 * std::max(1u, std::thread::hardware_concurrency());
+  return capacity;
+}
+
+size_t KeptCount() {
+  Kept& kept = TheKept();
+  std::lock_guard<std::mutex> lock(kept.mutex);
+  return kept.blocks.size();
+}
+
 void* TakeKept(size_t bytes) {
-  if (!kept_gone) {
-    for (int i = 0; i < kKept; ++i) {
-      if (kept.block[i] != nullptr && kept.bytes[i] == bytes) {
-        void* b = kept.block[i];
-        kept.block[i] = nullptr;
-        return b;
-      }
+  const size_t rounded = Rounded(bytes);
+  Kept& kept = TheKept();
+  {
+    std::lock_guard<std::mutex> lock(kept.mutex);
+    auto it = std::find_if(kept.blocks.begin(), kept.blocks.end(),
+                           [&](const auto& b) { return b.second == rounded; });
+    if (it != kept.blocks.end()) {
+      void* block = it->first;
+      kept.blocks.erase(it);
+      return block;
     }
   }
-  return ::operator new(bytes);
+  return MapBlock(rounded);
 }
 
 void GiveKept(void* block, size_t bytes) noexcept {
   if (block == nullptr) return;
-  if (kept_gone) {
-    ::operator delete(block);
-    return;
+  std::pair<void*, size_t> dropped{nullptr, 0};
+  Kept& kept = TheKept();
+  {
+    std::lock_guard<std::mutex> lock(kept.mutex);
+    kept.blocks.insert(kept.blocks.begin(), {block, Rounded(bytes)});
+    if (kept.blocks.size() > KeptCapacity()) {
+      dropped = kept.blocks.back();
+      kept.blocks.pop_back();
+    }
   }
-  // Most recent first; the oldest goes when both slots are full.
-  ::operator delete(kept.block[kKept - 1]);
-  for (int i = kKept - 1; i > 0; --i) {
-    kept.block[i] = kept.block[i - 1];
-    kept.bytes[i] = kept.bytes[i - 1];
-  }
-  kept.block[0] = block;
-  kept.bytes[0] = bytes;
+  if (dropped.first != nullptr) munmap(dropped.first, dropped.second);
 }
 
 }  // namespace clpsweep::engine::samples_internal

@@ -3,12 +3,14 @@
 // point. Two costs of a plain std::vector<double> are avoided:
 // - sizing one filled it with zeros before the simulation or the velocity
 //   loop wrote the same memory (a tenth of a default 3R point's time);
-// - the largest ones, above what glibc's malloc ever reuses (it maps every
-//   block of 32 MiB or more afresh and unmaps it when freed), cost a page
-//   fault per 4 KiB each time: 134 MB of joint angles a default 16R point,
-//   a third of its simulation on the reference machine. A thread keeps the
-//   last two such blocks it freed and hands one out again for a request of
-//   the same size; they are freed when the thread exits.
+// - a fresh block costs a page fault per 4 KiB on first touch: 134 MB of
+//   joint angles a default 16R point, a third of its simulation on the
+//   reference machine, since glibc maps every block of 32 MiB or more afresh
+//   and unmaps it when freed; and which smaller blocks glibc reuses depends
+//   on the thread's arena. Blocks of kKeptFrom bytes or more are therefore
+//   mapped on their own, page-aligned, and the process keeps the last
+//   KeptCapacity() freed for the next request of the same size, from any
+//   thread (a worker's compute threads are new to its process).
 #ifndef CLPSWEEP_ENGINE_SAMPLES_H_
 #define CLPSWEEP_ENGINE_SAMPLES_H_
 
@@ -24,16 +26,18 @@ namespace samples_internal {
 
 // Blocks of this size or more are kept (see above); smaller ones go to and
 // from operator new as std::allocator's do.
-inline constexpr size_t kKeptFrom = size_t{32} << 20;
+inline constexpr size_t kKeptFrom = size_t{4} << 20;
 
-void* TakeKept(size_t bytes);                // a kept block of exactly `bytes`, or a new one
-void GiveKept(void* block, size_t bytes) noexcept;  // keeps it, or frees the oldest kept
+void* TakeKept(size_t bytes);                       // a kept block of the size, or a new one
+void GiveKept(void* block, size_t bytes) noexcept;  // keeps it; past capacity the oldest goes
+size_t KeptCapacity();                              // blocks kept at most: four per hardware thread
+size_t KeptCount();                                 // blocks kept now
 
 }  // namespace samples_internal
 
 // std::allocator's behaviour, except that an element constructed without a
 // value is default-initialised (left as it is, for a double) instead of
-// zeroed, and the largest blocks are kept per thread (above).
+// zeroed, and the largest blocks are kept by the process (above).
 template <typename T>
 class SampleAllocator {
  public:

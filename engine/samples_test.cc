@@ -1,7 +1,9 @@
 #include "engine/samples.h"
 
+#include <cstdint>
 #include <thread>
 #include <utility>
+#include <vector>
 
 #include "gtest/gtest.h"
 
@@ -29,7 +31,7 @@ TEST(SamplesTest, BehavesAsAVectorOfDoubles) {
   for (double v : filled) EXPECT_EQ(v, 2.0);
 }
 
-TEST(SamplesTest, ALargeBlockFreedByAThreadServesItsNextRequestOfThatSize) {
+TEST(SamplesTest, ALargeBlockFreedServesTheNextRequestOfThatSize) {
   const double* first;
   {
     Samples a(kLarge);
@@ -42,17 +44,23 @@ TEST(SamplesTest, ALargeBlockFreedByAThreadServesItsNextRequestOfThatSize) {
     b[kLarge - 1] = 2.0;  // all of it usable
   }
   {
-    Samples other(kLarge + 1);  // another size: not that block, which is still kept
+    Samples other(kLarge + 4096);  // another size: not that block, still kept
     EXPECT_NE(other.data(), first);
   }
+  Samples again(kLarge);
+  EXPECT_EQ(again.data(), first);
 }
 
-TEST(SamplesTest, AnotherThreadDoesNotGetThisThreadsBlocks) {
-  const double* mine;
-  {
-    Samples a(kLarge);
-    mine = a.data();
-  }
+TEST(SamplesTest, LargeBlocksStartOnAPage) {
+  // As fftw_malloc's blocks are aligned at least: the spectrum's kept plans
+  // run on these.
+  Samples a(kLarge);
+  EXPECT_EQ(reinterpret_cast<uintptr_t>(a.data()) % 4096, 0u);
+}
+
+TEST(SamplesTest, ABlockFreedByOneThreadServesAnother) {
+  // A worker's compute threads are new to the process; the blocks of the
+  // threads before them are theirs to take.
   const double* theirs = nullptr;
   std::thread t([&] {
     Samples b(kLarge);
@@ -60,24 +68,30 @@ TEST(SamplesTest, AnotherThreadDoesNotGetThisThreadsBlocks) {
     theirs = b.data();
   });
   t.join();
-  EXPECT_NE(theirs, mine);
-  Samples again(kLarge);
-  EXPECT_EQ(again.data(), mine);
+  Samples mine(kLarge);
+  EXPECT_EQ(mine.data(), theirs);
 }
 
-TEST(SamplesTest, KeepsTheTwoMostRecentBlocks) {
-  const double* blocks[3];
+TEST(SamplesTest, KeepsTheMostRecentBlocksUpToItsCapacity) {
+  const size_t capacity = samples_internal::KeptCapacity();
+  ASSERT_GE(capacity, 2u);
+  // Sizes a page apart, so that no two share a block.
+  auto size = [](size_t i) { return kLarge + i * (4096 / sizeof(double)); };
+  std::vector<const double*> blocks;
   {
-    Samples s[3];
-    for (int i = 0; i < 3; ++i) {
-      s[i].resize(kLarge + static_cast<size_t>(i));
-      blocks[i] = s[i].data();
+    std::vector<Samples> s(capacity + 1);
+    for (size_t i = 0; i < s.size(); ++i) {
+      s[i].resize(size(i));
+      s[i][size(i) - 1] = 1.0;
+      blocks.push_back(s[i].data());
     }
-  }  // destroyed in reverse: sizes 2, 1, 0; the blocks of 1 and 0 stay kept
-  Samples zero(kLarge);
-  EXPECT_EQ(zero.data(), blocks[0]);
-  Samples one(kLarge + 1);
-  EXPECT_EQ(one.data(), blocks[1]);
+    for (Samples& freed : s) Samples().swap(freed);  // block 0 first: the oldest, dropped
+  }
+  EXPECT_EQ(samples_internal::KeptCount(), capacity);
+  for (size_t i = capacity; i >= 1; --i) {
+    Samples again(size(i));
+    EXPECT_EQ(again.data(), blocks[i]) << i;
+  }
 }
 
 }  // namespace
