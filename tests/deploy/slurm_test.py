@@ -48,7 +48,11 @@ POINT = {"robots": [3], "resolver": "CLP", "cycles": 2000, "transient_cycles": 2
          "points_per_job": 1}
 R_AXIS = {"start": 0.8, "stop": 2.3, "count": 16}
 SWEEP_1 = dict(POINT, name="slurm-array", r=R_AXIS, rho=0.1)
-SWEEP_2 = dict(POINT, name="slurm-cancel", r=R_AXIS, rho=0.15)
+# Twice longer points, as many as the two workers lease: the cancelled
+# worker must still hold unfinished jobs when SIGKILL comes, which on a
+# loaded machine can be seconds after KillWait (a job of 2,000 cycles is
+# about a second on the reference machine).
+SWEEP_2 = dict(POINT, name="slurm-cancel", r=dict(R_AXIS, count=8), rho=0.15, cycles=4000)
 DEATHSIG = ["setpriv", "--pdeathsig", "KILL", "--"] if shutil.which("setpriv") else []
 WORKER_ID = re.compile(r"^slurm-(\d+)-(\d+)-(.+)$")
 
