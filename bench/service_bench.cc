@@ -54,16 +54,23 @@ double Seconds(std::chrono::steady_clock::time_point start) {
 }
 
 // CPU seconds used by every thread of this process so far.
-double CpuSeconds() {
+// The process's CPU time and page faults so far.
+struct Usage {
+  double cpu = 0;
+  long faults = 0;
+};
+
+Usage ProcessUsage() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   auto seconds = [](const timeval& t) { return t.tv_sec + 1e-6 * t.tv_usec; };
-  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
+  return {seconds(usage.ru_utime) + seconds(usage.ru_stime), usage.ru_minflt + usage.ru_majflt};
 }
 
 // Wall and CPU seconds of one measurement.
 struct Timing {
   double wall = 0, cpu = 0;
+  long faults = 0;
 };
 
 double Median(std::vector<double> values) {
@@ -247,10 +254,11 @@ Timing PlainRun(const std::string& spec_json) {
   std::vector<engine::PointSpec> specs;
   for (const engine::SweepPoint& p : *points) specs.push_back(p.spec);
   std::vector<engine::PointResult> results(specs.size());
-  const double cpu = CpuSeconds();
+  const Usage before = ProcessUsage();
   const auto start = std::chrono::steady_clock::now();
   engine::RunBatch(specs, absl::MakeSpan(results), 0);
-  return {Seconds(start), CpuSeconds() - cpu};
+  const Usage after = ProcessUsage();
+  return {Seconds(start), after.cpu - before.cpu, after.faults - before.faults};
 }
 
 // `clpsweep run` on the same sweep, into a fresh directory.
@@ -264,10 +272,11 @@ Timing ClpsweepRun(const std::string& spec_json) {
   const std::string out = (dir / "out").string();
   const char* argv[] = {"clpsweep", "run", spec_path.c_str(), "--out", out.c_str()};
   std::ostringstream sink, errors;
-  const double cpu = CpuSeconds();
+  const Usage before = ProcessUsage();
   const auto start = std::chrono::steady_clock::now();
   const int code = client::RunCli(5, argv, sink, errors);
-  const Timing timing{Seconds(start), CpuSeconds() - cpu};
+  const Usage after = ProcessUsage();
+  const Timing timing{Seconds(start), after.cpu - before.cpu, after.faults - before.faults};
   std::filesystem::remove_all(dir);
   if (code != 0) {
     std::cerr << "run failed: " << errors.str();
@@ -358,8 +367,10 @@ int main(int argc, char** argv) {
       run_cpus.push_back(run.cpu);
       if (repeat > 1) {
         std::cout << absl::StrFormat(
-            "  run overhead %d: plain %.3f s (cpu %.3f s), run %.3f s (cpu %.3f s), ratio %.4f\n",
-            i + 1, plain.wall, plain.cpu, run.wall, run.cpu, run.wall / plain.wall);
+            "  run overhead %d: plain %.3f s (cpu %.3f s, %d faults), run %.3f s (cpu %.3f s, %d "
+            "faults), ratio %.4f\n",
+            i + 1, plain.wall, plain.cpu, plain.faults, run.wall, run.cpu, run.faults,
+            run.wall / plain.wall);
       }
     }
     const double ratio = clpsweep::Median(ratios);
