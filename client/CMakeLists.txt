@@ -20,6 +20,7 @@ add_library(clpsweep_cli
   figures.cc
   plot.cc
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc
+  progress.cc
   queries.cc
   refine.cc
   result_json.cc
@@ -39,7 +40,8 @@ target_link_libraries(clpsweep PRIVATE clpsweep_cli)
 clpsweep_target_defaults(clpsweep)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(client_test csv_test.cc plot_test.cc refine_test.cc sweep_file_test.cc)
+  add_executable(client_test csv_test.cc plot_test.cc progress_test.cc refine_test.cc
+    sweep_file_test.cc)
   target_link_libraries(client_test PRIVATE clpsweep_cli GTest::gtest_main)
   clpsweep_target_defaults(client_test)
   gtest_discover_tests(client_test)

@@ -19,6 +19,7 @@
 #include "client/figures.h"
 #include "client/plot.h"
 #include "client/presets.h"
+#include "client/progress.h"
 #include "client/queries.h"
 #include "client/refine.h"
 #include "client/result_json.h"
@@ -77,23 +78,21 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const int64_t total = std::max<int64_t>(1, last.points_total());
     const double fraction = static_cast<double>(last.points_done()) / total;
-    const double rate = elapsed > 0.2 ? (last.points_done() - first_done) / elapsed : 0;
-    const std::string eta =
-        rate > 0 ? absl::StrFormat("%.0fs", (total - last.points_done()) / rate) : "?";
+    const std::string pace =
+        Pace(first_done, last.points_done(), last.points_total(), elapsed, Final(last.state()));
     if (tty) {
       const int width = 30;
       const int filled = static_cast<int>(fraction * width);
-      out << absl::StrFormat("\r[%s%s] %d/%d points  %.1f/s  ETA %s  %s   ",
-                             std::string(filled, '#'), std::string(width - filled, '.'),
-                             last.points_done(), last.points_total(), rate, eta,
-                             StateName(last.state()))
+      out << absl::StrFormat("\r[%s%s] %d/%d points  %s  %s   ", std::string(filled, '#'),
+                             std::string(width - filled, '.'), last.points_done(),
+                             last.points_total(), pace, StateName(last.state()))
           << std::flush;
     } else if (last.points_done() != printed_done || last.state() != printed_state) {
       printed_done = last.points_done();
       printed_state = last.state();
-      out << absl::StrFormat("sweep %d: %s %d/%d points (%d failed, %d cached) %.1f/s ETA %s\n", id,
+      out << absl::StrFormat("sweep %d: %s %d/%d points (%d failed, %d cached) %s\n", id,
                              StateName(last.state()), last.points_done(), last.points_total(),
-                             last.points_failed(), last.points_cached(), rate, eta)
+                             last.points_failed(), last.points_cached(), pace)
           << std::flush;
     }
     if (Final(last.state())) break;
