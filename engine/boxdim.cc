@@ -204,7 +204,11 @@ inline int BoxOf(double g, int n) {
 }
 
 // Marks every box of the n x n grid holding a point of the segment from
-// (x0, y0) to (x1, y1), in grid coordinates.
+// (x0, y0) to (x1, y1), in grid coordinates, which lie in the distinct boxes
+// (i, j) and (i_end, j_end): the end's box is marked, the start's is not
+// (the caller marked it as the previous segment's end). A segment whose ends
+// share a box stays in it, boxes being convex, and marks nothing new: the
+// caller skips it.
 //
 // The walk steps box to box like Amanatides and Woo's, but decides which grid
 // line comes next by the exact sign of the crossing parameters' difference
@@ -214,14 +218,8 @@ inline int BoxOf(double g, int n) {
 // it. So two axes moving the same way step together (the off-diagonal boxes
 // hold no point of the segment), while mixed directions visit the box with the
 // upward axis stepped first, which holds the corner.
-void TraceSegment(double x0, double y0, double x1, double y1, int n, uint64_t* bits) {
-  int i = BoxOf(x0, n);
-  int j = BoxOf(y0, n);
-  const int i_end = BoxOf(x1, n);
-  const int j_end = BoxOf(y1, n);
-  SetBox(bits, i, j);
-  // Boxes are convex, so a segment whose ends share a box stays in it.
-  if (i == i_end && j == j_end) return;
+void TraceSegment(double x0, double y0, double x1, double y1, int i, int j, int i_end, int j_end,
+                  uint64_t* bits) {
   const int sx = i_end >= i ? 1 : -1;
   const int sy = j_end >= j ? 1 : -1;
   int steps_x = std::abs(i_end - i);
@@ -392,6 +390,7 @@ absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
   double* const gx = grid_.data();
   double* const gy = gx + kBlock;
   double gx0 = 0, gy0 = 0;  // the polyline's previous sample
+  int i0 = 0, j0 = 0;       // and its box, already marked
   for (size_t start = 0; start < x.size(); start += kBlock) {
     const size_t count = std::min(kBlock, x.size() - start);
     map_x.ToGridBlock(x.data() + start, count, gx);
@@ -404,10 +403,20 @@ absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
     if (start == 0) {
       gx0 = gx[0];
       gy0 = gy[0];
+      i0 = BoxOf(gx0, n);
+      j0 = BoxOf(gy0, n);
+      SetBox(bits, i0, j0);
       k = 1;
     }
     for (; k < count; ++k) {
-      TraceSegment(gx0, gy0, gx[k], gy[k], n, bits);
+      // Most steps stay in their box: nothing to mark.
+      const int i1 = BoxOf(gx[k], n);
+      const int j1 = BoxOf(gy[k], n);
+      if (i1 != i0 || j1 != j0) {
+        TraceSegment(gx0, gy0, gx[k], gy[k], i0, j0, i1, j1, bits);
+        i0 = i1;
+        j0 = j1;
+      }
       gx0 = gx[k];
       gy0 = gy[k];
     }
