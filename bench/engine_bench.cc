@@ -2,6 +2,8 @@
 // of a batch of points on one and two threads.
 #include <benchmark/benchmark.h>
 
+#include <set>
+#include <tuple>
 #include <vector>
 
 #include "engine/batch.h"
@@ -55,11 +57,25 @@ BENCHMARK_CAPTURE(BM_Step, gp, ResolverKind::kGp, Kernel::kAuto)
 
 // A whole default point: 10 transient and 500 analysed cycles, every
 // analysis on.
+// A robot's first point in the process maps its sample blocks afresh (page
+// faults worth 2.5 times a 16R simulation here), and its first spectrum
+// plans the transform: costs the points after them do not pay. One untimed
+// point of each kind comes first, so that a case timed by a single
+// iteration (16R at the default --benchmark_min_time) is not that point.
+void WarmUp(const PointSpec& spec) {
+  static std::set<std::tuple<int, bool, bool, bool>> warmed;
+  const AnalysisOptions& a = spec.analyses;
+  if (warmed.emplace(spec.arm.joints(), a.dimensions, a.spectrum, a.phase_plane).second) {
+    benchmark::DoNotOptimize(RunPoint(spec));
+  }
+}
+
 void BM_DefaultPoint(benchmark::State& state) {
   PointSpec spec;
   spec.arm = EqualArm(static_cast<int>(state.range(0)));
   spec.r = 1.0;
   spec.rho = 0.1;
+  WarmUp(spec);
   for (auto _ : state) {
     PointResult result = RunPoint(spec);
     benchmark::DoNotOptimize(result);
@@ -81,6 +97,7 @@ void BM_DefaultPointParts(benchmark::State& state, Analyses analyses) {
   spec.analyses.dimensions = analyses == Analyses::kDimensions || analyses == Analyses::kAll;
   spec.analyses.spectrum = analyses == Analyses::kSpectrum || analyses == Analyses::kAll;
   spec.analyses.phase_plane = analyses == Analyses::kAll;
+  WarmUp(spec);
   for (auto _ : state) {
     PointResult result = RunPoint(spec);
     benchmark::DoNotOptimize(result);
