@@ -720,6 +720,11 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   server::SystemClock clock;
   server::CoordinatorOptions coordinator_options;
   coordinator_options.lease_ttl_s = 60;
+  // One local worker and no network: jobs of 8 points where the sweep does
+  // not say, leased a job per thread at a time, halve the service's share of
+  // a run's CPU (2% -> 1% of a fig4 run by perf, against jobs of 2 leased
+  // four per thread) and keep about as many points in hand.
+  coordinator_options.default_points_per_job = 8;
   server::Coordinator coordinator(store->get(), &clock, coordinator_options);
   server::ServerOptions server_options;
   server_options.listen = "127.0.0.1:0";
@@ -748,6 +753,7 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   worker_options.coordinator = address;
   worker_options.token = server_options.worker_token;
   worker_options.threads = f.threads;
+  worker_options.jobs_per_thread = 1;
   worker_options.worker_id = "local";
   worker::Worker local(worker_options);
   absl::Status worker_status;
