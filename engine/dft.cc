@@ -89,8 +89,9 @@ Plan PlanFor(int n) {
 std::vector<std::complex<double>> RealDft(absl::Span<const double> x, size_t max_bins) {
   const int n = static_cast<int>(x.size());
   const int full = n / 2 + 1;
-  // The buffers are always aligned alike, so the planner picks the same
-  // codelets whatever the caller's allocation.
+  // Both kinds of buffer are aligned at least as fftw_malloc aligns (a page
+  // is), as the plan's own were, so a kept plan applies to them whatever the
+  // caller's allocation.
   const auto in = Buffer<double>(n);
   const auto out = Buffer<fftw_complex>(full);
   const Plan plan = PlanFor(n);
