@@ -25,8 +25,13 @@ namespace clpsweep::engine {
 namespace samples_internal {
 
 // Blocks of this size or more are kept (see above); smaller ones go to and
-// from operator new as std::allocator's do.
-inline constexpr size_t kKeptFrom = size_t{4} << 20;
+// from operator new as std::allocator's do. Every buffer the size of a
+// record is above it but for records of a few cycles: once blocks this
+// large no longer pass through glibc, its mmap and trim thresholds stop
+// rising, and a buffer left to it is unmapped or trimmed when freed and
+// faulted in afresh by the next point (a 100-cycle point's velocities and
+// transforms, 1.7 MB each, slowed a one-thread batch 2.2 times with 4 MiB).
+inline constexpr size_t kKeptFrom = size_t{256} << 10;
 
 void* TakeKept(size_t bytes);                       // a kept block of the size, or a new one
 void GiveKept(void* block, size_t bytes) noexcept;  // keeps it; past capacity the oldest goes
