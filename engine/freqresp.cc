@@ -45,20 +45,16 @@ absl::Status ValidateResponseOptions(const ResponseOptions& options) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const double> dx,
-                                                           absl::Span<const double> dq, double dt,
-                                                           const ResponseOptions& options) {
+absl::StatusOr<ResponseEstimator> ResponseEstimator::Create(absl::Span<const double> dx, double dt,
+                                                            const ResponseOptions& options) {
   if (absl::Status status = ValidateResponseOptions(options); !status.ok()) return status;
-  if (dx.size() != dq.size()) {
-    return absl::InvalidArgumentError("excitation and response differ in length");
-  }
   if (dx.size() < 4) {
     return absl::InvalidArgumentError("a frequency response needs at least 4 samples");
   }
   if (!std::isfinite(dt) || dt <= 0) {
     return absl::InvalidArgumentError("dt must be finite and > 0");
   }
-  if (!AllFinite(dx) || !AllFinite(dq)) {
+  if (!AllFinite(dx)) {
     return absl::InvalidArgumentError("excitation and response must be finite");
   }
   const int64_t n = static_cast<int64_t>(dx.size());
@@ -67,14 +63,30 @@ absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const doub
     return absl::InvalidArgumentError(
         "w_max must exceed the lowest nonzero bin frequency 2 pi / (N dt)");
   }
-
+  ResponseEstimator estimator;
+  estimator.samples_ = dx.size();
+  estimator.lo_ = lo;
+  estimator.options_ = options;
   // Only the bins up to w_max are used.
-  const size_t max_bins =
+  estimator.max_bins_ =
       static_cast<size_t>(std::min(static_cast<double>(n / 2), std::floor(options.w_max / lo) + 1));
-  const std::vector<std::complex<double>> spectrum_x = RealDft(dx, max_bins);
-  const std::vector<std::complex<double>> spectrum_q = RealDft(dq, max_bins);
-  const int bands = options.bands;
-  const double log_ratio = std::log(options.w_max / lo);
+  estimator.spectrum_x_ = RealDft(dx, estimator.max_bins_);
+  return estimator;
+}
+
+absl::StatusOr<std::vector<ResponseBand>> ResponseEstimator::Estimate(
+    absl::Span<const double> dq) const {
+  if (dq.size() != samples_) {
+    return absl::InvalidArgumentError("excitation and response differ in length");
+  }
+  if (!AllFinite(dq)) {
+    return absl::InvalidArgumentError("excitation and response must be finite");
+  }
+  const std::vector<std::complex<double>>& spectrum_x = spectrum_x_;
+  const std::vector<std::complex<double>> spectrum_q = RealDft(dq, max_bins_);
+  const double lo = lo_;
+  const int bands = options_.bands;
+  const double log_ratio = std::log(options_.w_max / lo);
 
   std::vector<ResponseBand> out;
   BandSums sums;
@@ -83,7 +95,7 @@ absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const doub
   // one pass with one band's sums at a time suffices: no per-band storage,
   // whatever options.bands is.
   const int64_t last = static_cast<int64_t>(spectrum_x.size()) - 1;
-  for (int64_t m = 1; m <= last && lo * static_cast<double>(m) <= options.w_max; ++m) {
+  for (int64_t m = 1; m <= last && lo * static_cast<double>(m) <= options_.w_max; ++m) {
     const double position = bands * (std::log(static_cast<double>(m)) / log_ratio);
     const int band = std::min(bands - 1, static_cast<int>(std::floor(position)));
     if (band != current_band) {
@@ -103,6 +115,18 @@ absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const doub
   }
   Flush(sums, lo, out);
   return out;
+}
+
+absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const double> dx,
+                                                           absl::Span<const double> dq, double dt,
+                                                           const ResponseOptions& options) {
+  if (absl::Status status = ValidateResponseOptions(options); !status.ok()) return status;
+  if (dx.size() != dq.size()) {
+    return absl::InvalidArgumentError("excitation and response differ in length");
+  }
+  absl::StatusOr<ResponseEstimator> estimator = ResponseEstimator::Create(dx, dt, options);
+  if (!estimator.ok()) return estimator.status();
+  return estimator->Estimate(dq);
 }
 
 }  // namespace clpsweep::engine

@@ -76,6 +76,27 @@ absl::StatusOr<std::vector<ResponseBand>> EstimateResponse(absl::Span<const doub
                                                            absl::Span<const double> dq, double dt,
                                                            const ResponseOptions& options);
 
+// EstimateResponse for one excitation and several responses (a point's
+// joints): dx's transform is made once, in Create, which validates dx, dt
+// and the options as EstimateResponse does; Estimate gives, bit for bit,
+// what EstimateResponse(dx, dq, dt, options) would.
+class ResponseEstimator {
+ public:
+  static absl::StatusOr<ResponseEstimator> Create(absl::Span<const double> dx, double dt,
+                                                  const ResponseOptions& options);
+  // InvalidArgument when dq differs from dx in length or is not finite.
+  absl::StatusOr<std::vector<ResponseBand>> Estimate(absl::Span<const double> dq) const;
+
+ private:
+  ResponseEstimator() = default;
+
+  size_t samples_ = 0;
+  double lo_ = 0;  // 2 pi / (N dt)
+  size_t max_bins_ = 0;
+  ResponseOptions options_;
+  std::vector<std::complex<double>> spectrum_x_;  // DX, bins 0 .. max_bins_
+};
+
 }  // namespace clpsweep::engine
 
 #endif  // CLPSWEEP_ENGINE_FREQRESP_H_

@@ -319,6 +319,33 @@ TEST(EstimateResponseTest, IsDeterministic) {
   }
 }
 
+TEST(ResponseEstimatorTest, OneExcitationManyResponsesGivesEstimateResponsesBits) {
+  constexpr int64_t kN = 5000;
+  const std::vector<double> x = WhiteNoise(kN, 1, 29);
+  const absl::StatusOr<ResponseEstimator> estimator = ResponseEstimator::Create(x, kDt, {});
+  ASSERT_TRUE(estimator.ok()) << estimator.status();
+  for (double tau : {0.005, 0.02, 0.1}) {
+    const std::vector<double> y = LagWithTau(tau).Run(x);
+    const absl::StatusOr<std::vector<ResponseBand>> alone = EstimateResponse(x, y, kDt, {});
+    const absl::StatusOr<std::vector<ResponseBand>> shared = estimator->Estimate(y);
+    ASSERT_TRUE(alone.ok() && shared.ok());
+    ASSERT_FALSE(alone->empty());
+    ASSERT_EQ(alone->size(), shared->size());
+    for (size_t i = 0; i < alone->size(); ++i) {
+      EXPECT_EQ((*alone)[i].w, (*shared)[i].w);
+      EXPECT_EQ((*alone)[i].g, (*shared)[i].g) << tau << " band " << i;
+      EXPECT_EQ((*alone)[i].bins, (*shared)[i].bins);
+    }
+  }
+  std::vector<double> broken(kN, 0.0);
+  broken[7] = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(estimator->Estimate(broken).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(estimator->Estimate(std::vector<double>(kN - 1, 0.0)).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(ResponseEstimator::Create(std::vector<double>(3, 1.0), kDt, {}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 TEST(EstimateResponseTest, RejectsBadInput) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const double inf = std::numeric_limits<double>::infinity();

@@ -200,12 +200,14 @@ absl::Status RunExperiment(const PointSpec& spec, const std::vector<double>& q0,
     return absl::OkStatus();
   }
   const absl::Span<const double> input(dx.data(), n);
-  std::vector<double> dq(n);
+  absl::StatusOr<ResponseEstimator> estimator =
+      ResponseEstimator::Create(input, spec.dt, spec.experiment.response);
+  if (!estimator.ok()) return estimator.status();
+  Samples dq(n);  // each joint's loop below sets every element
   for (int j = 0; j < spec.arm.joints(); ++j) {
     absl::Span<const double> a = perturbed->joint(j), b = nominal->joint(j);
     for (int64_t s = 0; s < n; ++s) dq[s] = a[s] - b[s];
-    absl::StatusOr<std::vector<ResponseBand>> bands =
-        EstimateResponse(input, dq, spec.dt, spec.experiment.response);
+    absl::StatusOr<std::vector<ResponseBand>> bands = estimator->Estimate(dq);
     if (!bands.ok()) return bands.status();
     JointResponse response;
     response.bands = *std::move(bands);
