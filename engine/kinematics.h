@@ -141,6 +141,14 @@ CLPSWEEP_ENGINE_INLINE void TurnSeries(double d, double* cos_minus_1, double* si
   *sin_d = d + d * d2 * (-1.0 / 6 + d2 * (1.0 / 120 + d2 * (-1.0 / 5040)));
 }
 
+// Turns (c, s) = (cos a, sin a) to (cos(a + d), sin(a + d)), given
+// cos(d) - 1 and sin(d) (TurnSeries).
+CLPSWEEP_ENGINE_INLINE void Turn(double cos_minus_1, double sin_d, double* c, double* s) {
+  const double c0 = *c, s0 = *s;
+  *c = c0 + (c0 * cos_minus_1 - s0 * sin_d);
+  *s = s0 + (s0 * cos_minus_1 + c0 * sin_d);
+}
+
 // Turns the absolute angles' (ct, st) by the step's joint increments dq:
 // th_j grows by dq_0 + ... + dq_j. False when a turn is too large for the
 // series (or not finite); ct and st are then to be computed anew.
@@ -155,9 +163,7 @@ CLPSWEEP_ENGINE_INLINE bool TurnAngles(const JointVector<K>& dq, JointVector<K>*
     small &= std::abs(turn) <= kMaxSeriesTurn;  // false for NaN
     double cm, sd;
     TurnSeries(turn, &cm, &sd);
-    const double c = (*ct)[j], s = (*st)[j];
-    (*ct)[j] = c + (c * cm - s * sd);
-    (*st)[j] = s + (s * cm + c * sd);
+    Turn(cm, sd, &(*ct)[j], &(*st)[j]);
   });
   return small;
 }

@@ -165,9 +165,7 @@ template <int K>
       ref_c = std::cos(phase);
       ref_s = std::sin(phase);
     } else {
-      const double c = ref_c, s = ref_s;
-      ref_c = c + (c * ref_cos_minus_1 - s * ref_sin);
-      ref_s = s + (s * ref_cos_minus_1 + c * ref_sin);
+      Turn(ref_cos_minus_1, ref_sin, &ref_c, &ref_s);
     }
     Eigen::Vector2d x(circle.r + circle.rho * ref_c, circle.rho * ref_s);
     if (excited) x[channel] += excitation[m];
