@@ -53,8 +53,7 @@ double Seconds(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
-// CPU seconds used by every thread of this process so far.
-// The process's CPU time and page faults so far.
+// The CPU time of every thread of this process so far, and its page faults.
 struct Usage {
   double cpu = 0;
   long faults = 0;
@@ -67,7 +66,7 @@ Usage ProcessUsage() {
   return {seconds(usage.ru_utime) + seconds(usage.ru_stime), usage.ru_minflt + usage.ru_majflt};
 }
 
-// Wall and CPU seconds of one measurement.
+// Wall and CPU seconds and page faults of one measurement.
 struct Timing {
   double wall = 0, cpu = 0;
   long faults = 0;
