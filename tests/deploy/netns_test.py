@@ -60,8 +60,8 @@ POINT = {"robots": [3], "resolver": "CLP", "cycles": 1500, "points_per_job": 2}
 SWEEPS = [
     dict(POINT, name="netns-partition", r=1.0, rho={"start": 0.05, "stop": 0.2, "count": 32}),
     dict(POINT, name="netns-crash", r=1.5, rho={"values": [0.1, 0.15, 0.2, 0.25]}),
-    # Submitted only if a worker comes back to the restarted coordinator
-    # after the other has run every job left.
+    # Submitted only if the sweeps ran out before the second worker came back
+    # to the restarted coordinator.
     dict(POINT, name="netns-after-restart", r=2.0, rho={"values": [0.1, 0.15, 0.2, 0.25]}),
 ]
 
@@ -472,26 +472,44 @@ def scenario(run, work, tl):
     tl(f"coordinator restarted on port {PORT} and the same database,"
        f" {t_restart - t_kill:.1f} s after the kill")
     # gRPC's reconnect backoff can keep a worker away for 10 s after the
-    # restart, and the other may run every job left by then: a sweep is then
-    # submitted for the late one to show that it carries on.
-    def stored_or_drained(i):
-        if done_since(db, names[i], t_restart):
-            return "stored"
-        open_jobs = harness.query(db, "SELECT count(*) FROM jobs WHERE state IN"
-                                      " ('QUEUED', 'LEASED')")[0][0]
-        return "drained" if open_jobs == 0 and len(sweep_ids) == 2 else None
+    # restart (its connection attempts back off while the coordinator is
+    # down), and the other could run every job left by then. So the first
+    # worker back is paused with SIGSTOP until the late one has stored a
+    # result too: the queued jobs, and those whose paused leases expire, are
+    # left for it. Only if the sweeps ran out first is a small one submitted.
+    def stored(i):
+        return done_since(db, names[i], t_restart) > 0
 
-    for i in (1, 2):
-        how = harness.wait_until(f"{names[i]} to store a result through the restarted coordinator",
-                                 lambda: stored_or_drained(i), 120, period=0.1)
+    early = harness.wait_until("a worker to store a result through the restarted coordinator",
+                               lambda: next((i for i in (1, 2) if stored(i)), None), 120,
+                               period=0.1)
+    tl(f"{names[early]} stored a result through the restarted coordinator")
+    late = 3 - early
+    if not stored(late):
+        workers[early].signal(signal.SIGSTOP)
+        tl(f"{names[early]} paused (SIGSTOP) to leave the jobs to {names[late]}")
+
+        def stored_or_drained():
+            if stored(late):
+                return "stored"
+            open_jobs = harness.query(db, "SELECT count(*) FROM jobs WHERE state IN"
+                                          " ('QUEUED', 'LEASED')")[0][0]
+            return "drained" if open_jobs == 0 else None
+
+        how = harness.wait_until(f"{names[late]} to store a result through the restarted"
+                                 " coordinator", stored_or_drained, 120, period=0.1)
         if how == "drained":
             third = harness.submit(work, local, SWEEPS[2], prefix=coord)
             sweep_ids.append(third["sweep_id"])
-            tl(f"no job was left for {names[i]} when it came back; sweep {sweep_ids[2]}"
+            tl(f"no job was left for {names[late]} when it came back; sweep {sweep_ids[2]}"
                f" submitted: {third['points_total']} points")
-            harness.wait_until(f"{names[i]} to store a result through the restarted coordinator",
-                               lambda: done_since(db, names[i], t_restart), 120)
-        tl(f"{names[i]} stored a result through the restarted coordinator")
+            harness.wait_until(f"{names[late]} to store a result through the restarted"
+                               " coordinator", lambda: stored(late), 120)
+        workers[early].signal(signal.SIGCONT)
+        tl(f"{names[late]} stored a result through the restarted coordinator;"
+           f" {names[early]} resumed (SIGCONT)")
+    else:
+        tl(f"{names[late]} stored a result through the restarted coordinator")
     for sweep_id in sweep_ids:
         final = harness.wait_until(
             f"sweep {sweep_id} to finish",
