@@ -55,8 +55,9 @@ LEASE_TTL = 3.0    # s; workers heartbeat every TTL/4
 SUBNET = "10.201"  # worker i's link is SUBNET.i.0/24, private to the namespaces too
 NS_PREFIX = "clpsweep-netns-"
 WORKER_FLAGS = ["--threads", "1", "--jobs-per-thread", "1"]
-# About 1.5 s a point on one thread of a 2020s x86 core, so 3 s or more a job.
-POINT = {"robots": [3], "resolver": "CLP", "cycles": 1500, "points_per_job": 2}
+# About 1 s a point on one thread of a 2020s x86 core, so 2 s or more a job:
+# step 2 cuts a link 0.5 s into a job and needs the job still running then.
+POINT = {"robots": [3], "resolver": "CLP", "cycles": 2500, "points_per_job": 2}
 SWEEPS = [
     dict(POINT, name="netns-partition", r=1.0, rho={"start": 0.05, "stop": 0.2, "count": 32}),
     dict(POINT, name="netns-crash", r=1.5, rho={"values": [0.1, 0.15, 0.2, 0.25]}),
@@ -332,13 +333,13 @@ def scenario(run, work, tl):
     seen = set()
     deadline = time.time() + 90
     while True:
-        check(time.time() < deadline, "worker-1 never held one lease for a whole second")
+        check(time.time() < deadline, "worker-1 never held one lease for half a second")
         leases = harness.wait_until("worker-1 to lease a job",
                                     lambda: [lease for lease in current_leases(db, names[1])
                                              if lease[1] not in seen], 60, period=0.05)
         job_id, token1, _ = leases[0]
         seen.add(token1)
-        time.sleep(1.0)  # well inside a job of several seconds
+        time.sleep(0.5)  # well inside a job of two seconds or more
         row = job_row(db, job_id)
         if row["state"] == "LEASED" and row["token"] == token1:
             break
@@ -346,7 +347,7 @@ def scenario(run, work, tl):
     expired_before = counter(db, "leases_expired")
     net.set_link(1, "down")
     t_cut = time.time()
-    tl(f"worker-1's link cut, 1 s into job {job_id} (lease token {token1})")
+    tl(f"worker-1's link cut, 0.5 s into job {job_id} (lease token {token1})")
     check(not net.reachable(1), "the coordinator's port is still reachable from worker-1's"
                                 " namespace with its link down")
     check(net.reachable(2), "cutting worker-1's link cut worker-2's too")
