@@ -126,7 +126,8 @@ class Worker::Impl {
     channel.tls_server_name = options_.tls_server_name;
     // Reconnect quickly after the coordinator comes back.
     channel.max_reconnect_backoff_s = options_.max_backoff_s;
-    stub_ = v1::WorkerService::NewStub(MakeChannel(options_.coordinator, channel));
+    channel_ = MakeChannel(options_.coordinator, channel);
+    stub_ = v1::WorkerService::NewStub(channel_);
     if (options_.worker_id.empty()) options_.worker_id = DefaultWorkerId();
     threads_ = options_.threads > 0
                    ? options_.threads
@@ -191,6 +192,33 @@ class Worker::Impl {
     return pool_->changed.wait_for(lock, Millis(seconds), [this] { return stopping_; });
   }
 
+  // Waits out a retry backoff of `seconds`, unless the channel connects
+  // first. The channel backs off its own connection attempts while the
+  // coordinator is away; waiting out both in turn kept a worker away up to
+  // twice the longest backoff after the coordinator came back. A channel that
+  // is connected already (the coordinator itself answered UNAVAILABLE) gets
+  // the whole backoff. True when `stoppable` and a stop was asked for.
+  bool WaitToRetry(double seconds, bool stoppable) {
+    const auto until = Clock::now() + Millis(seconds);
+    const bool connected = channel_->GetState(false) == GRPC_CHANNEL_READY;
+    while (true) {
+      const auto now = Clock::now();
+      if (stoppable && Stopping()) return true;
+      if (now >= until) return false;
+      const auto slice = std::min<Clock::duration>(until - now, std::chrono::milliseconds(100));
+      if (connected) {
+        std::this_thread::sleep_for(slice);
+      } else if (channel_->WaitForConnected(std::chrono::system_clock::now() + slice)) {
+        return false;
+      }
+    }
+  }
+
+  bool Stopping() {
+    std::lock_guard<std::mutex> lock(pool_->mutex);
+    return stopping_;
+  }
+
   bool PastDeadline() {
     std::lock_guard<std::mutex> lock(pool_->mutex);
     return PastDeadlineLocked();
@@ -231,7 +259,7 @@ class Worker::Impl {
         if (!away) LogWarning("coordinator unavailable (", status.message(), "); retrying");
         away = true;
         Reachable(false);
-        WaitOrStop(backoff);
+        WaitToRetry(backoff, /*stoppable=*/true);
         backoff = std::min(2 * backoff, options_.max_backoff_s);
         continue;
       }
@@ -381,13 +409,10 @@ class Worker::Impl {
         LogWarning("job ", job.job.job_id(), ": could not upload before the grace period ended");
         return;
       }
-      WaitFor(backoff);
+      WaitToRetry(backoff, /*stoppable=*/false);  // uploads go on while stopping
       backoff = std::min(2 * backoff, options_.max_backoff_s);
     }
   }
-
-  // Sleeps without returning early on a stop (uploads go on while stopping).
-  void WaitFor(double seconds) { std::this_thread::sleep_for(Millis(seconds)); }
 
   void Fail(const v1::Job& job, const std::string& error, bool release) {
     v1::FailJobRequest request;
@@ -450,6 +475,7 @@ class Worker::Impl {
   WorkerOptions options_;
   WorkerStats* stats_;
   int threads_ = 1;
+  std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::WorkerService::Stub> stub_;
   std::atomic<double> lease_ttl_s_{30.0};
   std::optional<bool> reachable_;  // as last reported; only Run()'s thread

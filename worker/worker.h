@@ -4,7 +4,9 @@
 // heartbeats its leases from another (worker.cc describes the pipeline).
 //
 // Failure handling: while the coordinator is away every call is retried
-// with exponential backoff (the channel reconnects by itself); a result the
+// with exponential backoff, cut short when the channel connects again (so a
+// restarted coordinator sees its workers within the channel's own reconnect
+// backoff, at most max_backoff_s, not twice that); a result the
 // coordinator refuses as stale (its lease expired and the job went
 // elsewhere) is dropped; on Stop() the worker leases nothing more, finishes
 // and uploads the jobs in hand within the grace period, and hands back, unrun,
