@@ -1,9 +1,11 @@
 #include "engine/dft.h"
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <complex>
 #include <cstdint>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <thread>
@@ -84,6 +86,98 @@ TEST(RealDftTest, Parseval) {
     for (const std::complex<double>& c : full) frequency_energy += std::norm(c);
     frequency_energy /= n;
     EXPECT_NEAR(frequency_energy, time_energy, 1e-12 * time_energy) << "n = " << n;
+  }
+}
+
+// The lengths below have a prime factor above 1,000 and ask for few bins, so
+// RealDft takes the chirp-z transform (checked first): even and odd, one
+// prime factor and two.
+TEST(RealDftTest, ChirpZMatchesNaiveDft) {
+  struct Case {
+    int n;
+    size_t max_bins;
+  };
+  for (const Case c : {Case{2 * 3 * 1009, 100}, Case{2 * 2 * 1427, 300}, Case{3 * 1423, 200},
+                       Case{5 * 1031, 1}, Case{4099, 0}, Case{2 * 1009 * 1013, 5}}) {
+    ASSERT_TRUE(dft_internal::UsesChirpZ(c.n, static_cast<int64_t>(c.max_bins) + 1))
+        << "n = " << c.n;
+    const std::vector<double> x = RandomSignal(static_cast<uint32_t>(c.n), c.n);
+    const std::vector<std::complex<double>> fast = RealDft(x, c.max_bins);
+    ASSERT_EQ(fast.size(), c.max_bins + 1) << "n = " << c.n;
+    // The naive sum over the bins asked for only.
+    double scale = 0;
+    for (double v : x) scale += std::abs(v);
+    for (size_t m = 0; m <= c.max_bins; ++m) {
+      std::complex<double> sum = 0;
+      for (int k = 0; k < c.n; ++k) {
+        const double angle = -2 * std::numbers::pi *
+                             static_cast<double>((int64_t{static_cast<int>(m)} * k) % c.n) / c.n;
+        sum += x[k] * std::complex<double>(std::cos(angle), std::sin(angle));
+      }
+      EXPECT_NEAR(fast[m].real(), sum.real(), 1e-13 * scale) << "n = " << c.n << " m = " << m;
+      EXPECT_NEAR(fast[m].imag(), sum.imag(), 1e-13 * scale) << "n = " << c.n << " m = " << m;
+    }
+    EXPECT_EQ(fast[0].imag(), c.n % 2 == 0 ? 0.0 : fast[0].imag());  // exact for an even n
+  }
+}
+
+// The default record (500 cycles at w0 = 3 rad/s, dt = 1 ms: N = 2 * 3 *
+// 174533) and the bins a spectrum keeps of it, against FFTW's own transform.
+// An FFT's error per bin is of order eps log2(N) ||x||_2 (about 5e-12 here);
+// the bound allows 16 times that for the chirp multiplications and the
+// second transform.
+TEST(RealDftTest, ChirpZAgreesWithFftwOnTheDefaultRecord) {
+  constexpr int kN = 1047198;
+  constexpr size_t kBins = 5002;
+  ASSERT_TRUE(dft_internal::UsesChirpZ(kN, kBins + 1));
+  const std::vector<double> x = RandomSignal(7, kN);
+  const std::vector<std::complex<double>> chirp = RealDft(x, kBins);
+  const std::vector<std::complex<double>> fftw = dft_internal::RealDftByFftw(x, kBins + 1);
+  ASSERT_EQ(chirp.size(), kBins + 1);
+  ASSERT_EQ(fftw.size(), kBins + 1);
+  double norm = 0;
+  for (double v : x) norm += v * v;
+  norm = std::sqrt(norm);
+  const double bound = 16 * std::numeric_limits<double>::epsilon() * std::log2(kN) * norm;
+  double worst = 0;
+  for (size_t m = 0; m <= kBins; ++m) worst = std::max(worst, std::abs(chirp[m] - fftw[m]));
+  EXPECT_LT(worst, bound);
+  EXPECT_GT(worst, 0.0);  // two methods: not the same bits
+}
+
+TEST(RealDftTest, ChirpZOnlyForLargePrimeFactorsAndFewBins) {
+  EXPECT_TRUE(dft_internal::UsesChirpZ(1047198, 5003));
+  EXPECT_FALSE(dft_internal::UsesChirpZ(1047198, 1047198 / 2 + 1));  // every bin
+  EXPECT_FALSE(dft_internal::UsesChirpZ(1 << 20, 5003));             // smooth
+  EXPECT_FALSE(dft_internal::UsesChirpZ(3141593, 15003));            // 7 13 19 23 79
+  EXPECT_FALSE(dft_internal::UsesChirpZ(2 * 1009, 3));               // short
+  EXPECT_TRUE(dft_internal::UsesChirpZ(6283185, 30003));             // 3 5 373 1123, odd
+  // The bins may be a quarter of those of the sequence transformed.
+  EXPECT_TRUE(dft_internal::UsesChirpZ(4 * 1427, 357));  // even: 2 * 357 - 1 <= 2854 / 4
+  EXPECT_FALSE(dft_internal::UsesChirpZ(4 * 1427, 358));
+  EXPECT_TRUE(dft_internal::UsesChirpZ(3 * 1423, 1067));  // odd: 1067 <= 4269 / 4
+  EXPECT_FALSE(dft_internal::UsesChirpZ(3 * 1423, 1068));
+}
+
+TEST(RealDftTest, ChirpZDeterministicAcrossCallsAndThreads) {
+  const std::vector<double> x = RandomSignal(43, 2 * 3 * 1009);
+  ASSERT_TRUE(dft_internal::UsesChirpZ(static_cast<int64_t>(x.size()), 101));
+  const std::vector<std::complex<double>> first = RealDft(x, 100);
+  constexpr int kThreads = 4;
+  std::vector<std::vector<std::complex<double>>> results(kThreads);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&x, &results, t] { results[t] = RealDft(x, 100); });
+  }
+  for (std::thread& thread : threads) thread.join();
+  for (const auto& result : results) {
+    ASSERT_EQ(result.size(), first.size());
+    for (size_t m = 0; m < first.size(); ++m) {
+      ASSERT_EQ(std::bit_cast<uint64_t>(result[m].real()),
+                std::bit_cast<uint64_t>(first[m].real()));
+      ASSERT_EQ(std::bit_cast<uint64_t>(result[m].imag()),
+                std::bit_cast<uint64_t>(first[m].imag()));
+    }
   }
 }
 

@@ -218,13 +218,19 @@ TEST(PointTest, SamePointTwiceGivesTheSameBits) {
 // Pins the engine's numbers to its version: if this fails after a change
 // that alters any produced number, bump EngineVersion() and record the new
 // fingerprint here, so that no stale cached result is served.
+// Two doublet points: 3 cycles, whose record of 6,283 = 61 * 103 samples
+// FFTW transforms, and 11 cycles, whose 23,038 = 2 * 11519 samples go
+// through the chirp-z transform (engine/dft.h).
 TEST(PointTest, EngineVersionPinsTheNumbers) {
+  EXPECT_EQ(EngineVersion(), "clpsweep-engine/3");
   PointSpec spec = Spec(3, 1.0, 0.1, 3);
   spec.transient_cycles = 1;
   spec.experiment.excitation.kind = ExcitationKind::kDoublet;
   const uint64_t fingerprint = Fingerprint(RunPoint(spec));
-  EXPECT_EQ(EngineVersion(), "clpsweep-engine/2");
   EXPECT_EQ(fingerprint, 0x0b1b1dd0d15cf809ull) << std::hex << "fingerprint 0x" << fingerprint;
+  spec.cycles = 11;
+  const uint64_t chirp_z = Fingerprint(RunPoint(spec));
+  EXPECT_EQ(chirp_z, 0x2b59df93ec637921ull) << std::hex << "fingerprint 0x" << chirp_z;
 }
 
 }  // namespace
