@@ -41,7 +41,7 @@ namespace dft_internal {
 // Lengths from which the chirp-z transform is considered, and the prime
 // factor above which it is taken (when at most a quarter of the transformed
 // sequence's bins are asked for). Set on the record lengths of 500 to 3,000
-// cycles at the defaults: those with a prime factor above 1,000 take 0.44-0.70
+// cycles at the defaults: those with a prime factor above 1,000 take 0.4-0.6
 // of FFTW's time by the chirp-z transform (BM_KeptBins); for 1,500 cycles'
 // (largest factor 79) the transforms it would need cost 1.5 times FFTW's.
 inline constexpr int64_t kChirpZMinLength = 4096;
