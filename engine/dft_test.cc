@@ -159,45 +159,37 @@ TEST(RealDftTest, ChirpZOnlyForLargePrimeFactorsAndFewBins) {
   EXPECT_FALSE(dft_internal::UsesChirpZ(3 * 1423, 1068));
 }
 
-TEST(RealDftTest, ChirpZDeterministicAcrossCallsAndThreads) {
-  const std::vector<double> x = RandomSignal(43, 2 * 3 * 1009);
-  ASSERT_TRUE(dft_internal::UsesChirpZ(static_cast<int64_t>(x.size()), 101));
-  const std::vector<std::complex<double>> first = RealDft(x, 100);
-  constexpr int kThreads = 4;
-  std::vector<std::vector<std::complex<double>>> results(kThreads);
-  std::vector<std::thread> threads;
-  for (int t = 0; t < kThreads; ++t) {
-    threads.emplace_back([&x, &results, t] { results[t] = RealDft(x, 100); });
-  }
-  for (std::thread& thread : threads) thread.join();
-  for (const auto& result : results) {
-    ASSERT_EQ(result.size(), first.size());
-    for (size_t m = 0; m < first.size(); ++m) {
-      ASSERT_EQ(std::bit_cast<uint64_t>(result[m].real()),
-                std::bit_cast<uint64_t>(first[m].real()));
-      ASSERT_EQ(std::bit_cast<uint64_t>(result[m].imag()),
-                std::bit_cast<uint64_t>(first[m].imag()));
-    }
-  }
-}
-
+// Both methods: 30,030 = 2 3 5 7 11 13 goes to FFTW, 6,054 = 2 3 1009 with
+// 101 bins to the chirp-z transform.
 TEST(RealDftTest, DeterministicAcrossCallsAndThreads) {
-  const std::vector<double> x = RandomSignal(42, 30030);
-  const std::vector<std::complex<double>> first = RealDft(x);
-  constexpr int kThreads = 4;
-  std::vector<std::vector<std::complex<double>>> results(kThreads);
-  std::vector<std::thread> threads;
-  for (int t = 0; t < kThreads; ++t) {
-    threads.emplace_back([&x, &results, t] { results[t] = RealDft(x); });
-  }
-  for (std::thread& thread : threads) thread.join();
-  for (const auto& result : results) {
-    ASSERT_EQ(result.size(), first.size());
-    for (size_t m = 0; m < first.size(); ++m) {
-      ASSERT_EQ(std::bit_cast<uint64_t>(result[m].real()),
-                std::bit_cast<uint64_t>(first[m].real()));
-      ASSERT_EQ(std::bit_cast<uint64_t>(result[m].imag()),
-                std::bit_cast<uint64_t>(first[m].imag()));
+  struct Case {
+    int n;
+    size_t max_bins;
+    bool chirp_z;
+  };
+  for (const Case c :
+       {Case{30030, static_cast<size_t>(-1), false}, Case{2 * 3 * 1009, 100, true}}) {
+    const std::vector<double> x = RandomSignal(42, c.n);
+    ASSERT_EQ(dft_internal::UsesChirpZ(
+                  c.n, static_cast<int64_t>(
+                           std::min<size_t>(c.max_bins, static_cast<size_t>(c.n / 2)) + 1)),
+              c.chirp_z);
+    const std::vector<std::complex<double>> first = RealDft(x, c.max_bins);
+    constexpr int kThreads = 4;
+    std::vector<std::vector<std::complex<double>>> results(kThreads);
+    std::vector<std::thread> threads;
+    for (int t = 0; t < kThreads; ++t) {
+      threads.emplace_back([&x, &results, &c, t] { results[t] = RealDft(x, c.max_bins); });
+    }
+    for (std::thread& thread : threads) thread.join();
+    for (const auto& result : results) {
+      ASSERT_EQ(result.size(), first.size());
+      for (size_t m = 0; m < first.size(); ++m) {
+        ASSERT_EQ(std::bit_cast<uint64_t>(result[m].real()),
+                  std::bit_cast<uint64_t>(first[m].real()));
+        ASSERT_EQ(std::bit_cast<uint64_t>(result[m].imag()),
+                  std::bit_cast<uint64_t>(first[m].imag()));
+      }
     }
   }
 }
