@@ -472,9 +472,10 @@ def scenario(run, work, tl):
     t_restart = time.time()
     tl(f"coordinator restarted on port {PORT} and the same database,"
        f" {t_restart - t_kill:.1f} s after the kill")
-    # gRPC's reconnect backoff can keep a worker away for 10 s after the
+    # gRPC's reconnect backoff can keep a worker away for seconds after the
     # restart (its connection attempts back off while the coordinator is
-    # down), and the other could run every job left by then. So the first
+    # down, up to the worker's 5 s), and the other could run every job left
+    # by then. So the first
     # worker back is paused with SIGSTOP until the late one has stored a
     # result too: the queued jobs, and those whose paused leases expire, are
     # left for it. Only if the sweeps ran out first is a small one submitted.
