@@ -149,16 +149,10 @@ Complex Chirp(int64_t m, int64_t h) {
 // scaled by 1/L for the unnormalised inverse.
 struct ChirpTables {
   int64_t h, k0, j, l;
-  std::unique_ptr<fftw_complex, FftwFree> pre;     // h
-  std::unique_ptr<fftw_complex, FftwFree> kernel;  // l
-  std::vector<Complex> post;                       // j
+  std::unique_ptr<fftw_complex, BufferFree> pre;     // h
+  std::unique_ptr<fftw_complex, BufferFree> kernel;  // l
+  std::vector<Complex> post;                         // j
 };
-
-std::unique_ptr<fftw_complex, FftwFree> ComplexArray(int64_t count) {
-  void* p = fftw_malloc(sizeof(fftw_complex) * static_cast<size_t>(count));
-  if (p == nullptr) throw std::bad_alloc();
-  return std::unique_ptr<fftw_complex, FftwFree>(static_cast<fftw_complex*>(p));
-}
 
 void Put(fftw_complex& to, Complex v) {
   to[0] = v.real();
@@ -193,11 +187,11 @@ std::shared_ptr<const ChirpTables> ChirpTablesFor(int64_t h, int64_t k0, int64_t
   tables->j = j;
   tables->l = NextSmooth(h + j - 1);
   const int64_t l = tables->l;
-  tables->pre = ComplexArray(h);
+  tables->pre = Buffer<fftw_complex>(static_cast<size_t>(h));
   for (int64_t n = 0; n < h; ++n) Put(tables->pre.get()[n], Chirp(n, h));
   tables->post.resize(static_cast<size_t>(j));
   for (int64_t i = 0; i < j; ++i) tables->post[static_cast<size_t>(i)] = Chirp(k0 + i, h);
-  tables->kernel = ComplexArray(l);
+  tables->kernel = Buffer<fftw_complex>(static_cast<size_t>(l));
   fftw_complex* kernel = tables->kernel.get();
   const double scale = 1.0 / static_cast<double>(l);
   for (int64_t t = 0; t < l; ++t) {
