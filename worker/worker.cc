@@ -197,20 +197,20 @@ class Worker::Impl {
   // coordinator is away; waiting out both in turn kept a worker away up to
   // twice the longest backoff after the coordinator came back. A channel that
   // is connected already (the coordinator itself answered UNAVAILABLE) gets
-  // the whole backoff. True when `stoppable` and a stop was asked for.
-  bool WaitToRetry(double seconds, bool stoppable) {
-    const auto until = Clock::now() + Millis(seconds);
-    const bool connected = channel_->GetState(false) == GRPC_CHANNEL_READY;
-    while (true) {
-      const auto now = Clock::now();
-      if (stoppable && Stopping()) return true;
-      if (now >= until) return false;
-      const auto slice = std::min<Clock::duration>(until - now, std::chrono::milliseconds(100));
-      if (connected) {
-        std::this_thread::sleep_for(slice);
-      } else if (channel_->WaitForConnected(std::chrono::system_clock::now() + slice)) {
-        return false;
+  // the whole backoff. When `stoppable`, a stop ends the wait too.
+  void WaitToRetry(double seconds, bool stoppable) {
+    if (channel_->GetState(false) == GRPC_CHANNEL_READY) {
+      if (stoppable) {
+        WaitOrStop(seconds);
+      } else {
+        std::this_thread::sleep_for(Millis(seconds));
       }
+      return;
+    }
+    const auto until = Clock::now() + Millis(seconds);
+    for (auto now = Clock::now(); now < until && !(stoppable && Stopping()); now = Clock::now()) {
+      const auto slice = std::min<Clock::duration>(until - now, std::chrono::milliseconds(100));
+      if (channel_->WaitForConnected(std::chrono::system_clock::now() + slice)) return;
     }
   }
 
