@@ -57,9 +57,9 @@ constexpr char kSmallSweep[] = R"json({
 }
 )json";
 
-std::filesystem::path RepoRoot() {
-  return std::filesystem::path(__FILE__).parent_path().parent_path();
-}
+// The source tree, from the build (not __FILE__, which a compiler cache may
+// rewrite to a relative path).
+std::filesystem::path RepoRoot() { return CLPSWEEP_SOURCE_DIR; }
 
 v1::SweepSpec TextProto(const std::string& text) {
   v1::SweepSpec spec;
