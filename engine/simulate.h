@@ -7,6 +7,8 @@
 #define CLPSWEEP_ENGINE_SIMULATE_H_
 
 #include <cstdint>
+#include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -56,23 +58,31 @@ inline constexpr double kSingularDet = 1e-10;
 // the dynamic one (for tests and benchmarks: the bits are the same).
 enum class Kernel { kAuto, kDynamic };
 
-struct SimulationRequest {
+// A run's inputs, without the choice of which samples are kept.
+struct TrajectoryRequest {
   Arm arm;
   CircleReference reference;
   ResolverOptions resolver;
   double dt = 0.001;       // s
   std::vector<double> q0;  // k initial joint angles, rad
+  // Added to one channel of x_ref(t_n) for n < excitation.size(); beyond it
+  // the reference alone. The span must outlive the run.
+  absl::Span<const double> excitation;
+  Channel excitation_channel = Channel::kX;
+  Kernel kernel = Kernel::kAuto;
+};
+
+// InvalidArgument for any trajectory that cannot be run.
+absl::Status ValidateTrajectoryRequest(const TrajectoryRequest& request);
+
+struct SimulationRequest : TrajectoryRequest {
   // Samples n in [window_start, window_start + window_samples) are the
   // analysis window; q is also kept at n = window_start + window_samples so
   // that every window sample has its velocity qd_n = (q_{n+1} - q_n) / dt.
   int64_t window_start = 0;
   int64_t window_samples = 0;
   bool record_q = true;  // false: window statistics only
-  // Added to one channel of x_ref: empty, or one value per sample for
-  // n = 0 .. window_start + window_samples.
-  absl::Span<const double> excitation;
-  Channel excitation_channel = Channel::kX;
-  Kernel kernel = Kernel::kAuto;
+  // The excitation, when given, covers n = 0 .. window_start + window_samples.
 };
 
 // InvalidArgument for any request the simulation cannot run.
@@ -87,6 +97,78 @@ struct WindowStats {
   double mu_min = 0, mu_mean = 0, mu_max = 0;  // manipulability, m^2
   double lambda_min_mean = 0;                  // mean of the smaller eigenvalue of J J^T, m^2
   double lambda_max_mean = 0;                  // mean of the larger one, m^2
+};
+
+// The running sums behind WindowStats, over the samples handed to them;
+// sums of consecutive segments merge into the sums of the whole.
+struct WindowSums {
+  int64_t count = 0;
+  double error2_max = 0;  // max |x_ref - f(q)|^2, m^2
+  double det_min = std::numeric_limits<double>::infinity(), det_max = 0;  // det(J J^T), m^4
+  double mu_sum = 0, lambda_min_sum = 0, lambda_max_sum = 0;
+
+  void Merge(const WindowSums& other);
+  // The statistics of the samples summed. REQUIRES: count > 0.
+  WindowStats Stats() const;
+};
+
+// What a segment of a run keeps of each sample q_n it passes.
+struct TrajectorySink {
+  // When set, q_j at sample n goes to record[j * stride + (n - origin)].
+  double* record = nullptr;
+  int64_t stride = 0;
+  int64_t origin = 0;
+  // When set, the window statistics of every sample passed are added here.
+  WindowSums* sums = nullptr;
+};
+
+// One run, advanced in segments: the state after Advance(a) then
+// Advance(b) is, bit for bit, the state after Advance(b) alone, so a caller
+// decides from what it has seen (the settling of the transient, say) how far
+// to go next without changing a bit of what it records.
+//
+// The run starts at sample 0 in q0. Advance(end) passes each sample n from
+// sample() to end - 1: it evaluates the arm at q_n, stops the run if the
+// posture is singular (det(J J^T) <= kSingularDet) or a value is not finite,
+// hands q_n to the sink, and steps to q_{n+1}. A stopped run stays stopped:
+// later calls do nothing.
+//
+// Not thread safe; a Trajectory is used by one thread at a time. Throws
+// nothing but std::bad_alloc.
+class Trajectory {
+ public:
+  // InvalidArgument when the request is invalid (ValidateTrajectoryRequest).
+  // The excitation span is referenced, not copied.
+  static absl::StatusOr<Trajectory> Start(const TrajectoryRequest& request);
+
+  Trajectory(Trajectory&&) noexcept;
+  Trajectory& operator=(Trajectory&&) noexcept;
+  ~Trajectory();
+
+  // The run's status: kOk until a sample stopped it.
+  RunStatus status() const;
+  // The sample reached: the state is q_n for n = sample(). For a stopped run,
+  // the sample that stopped it.
+  int64_t sample() const;
+  double time() const;  // sample() dt, s
+  int joints() const;
+  // q_n for n = sample(), rad.
+  absl::Span<const double> q() const;
+
+  // Passes samples sample() .. end - 1 (nothing when end <= sample()).
+  // Returns status().
+  RunStatus Advance(int64_t end, const TrajectorySink& sink = {});
+  // Evaluates the arm at q_n, n = sample(), without stepping: stops the run
+  // as Advance would, then records q_n to the sink (no statistics), so that a
+  // recorded window can end on a sample whose velocity it needs. Returns
+  // status().
+  RunStatus Observe(const TrajectorySink& sink);
+
+  class Impl;
+
+ private:
+  explicit Trajectory(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
 };
 
 struct SimulationResult {
@@ -106,10 +188,11 @@ struct SimulationResult {
   }
 };
 
-// Runs the request. A run that meets a singular posture or diverges is
-// data, reported in the result's status; the returned Status is an error only
-// for an invalid request. Allocates the recorded q once, before the loop;
-// throws nothing but std::bad_alloc.
+// Runs the request: a Trajectory advanced to the window, then through it.
+// A run that meets a singular posture or diverges is data, reported in the
+// result's status; the returned Status is an error only for an invalid
+// request. Allocates the recorded q once, before the loop; throws nothing but
+// std::bad_alloc.
 absl::StatusOr<SimulationResult> Simulate(const SimulationRequest& request);
 
 }  // namespace clpsweep::engine

@@ -229,6 +229,86 @@ TEST(SimulateTest, EveryNonFiniteReferenceDivergesUnderEveryResolver) {
   }
 }
 
+// A run advanced in segments of any length, with probes of a few samples
+// between them (the settling transient's pattern), computes the same bits
+// as one Simulate call: every recorded q and every window statistic.
+TEST(TrajectoryTest, SegmentsGiveTheBitsOfOneRun) {
+  for (int k : {2, 3, 7, 16}) {
+    for (ResolverKind kind : kAllResolvers) {
+      for (Kernel kernel : {Kernel::kAuto, Kernel::kDynamic}) {
+        SCOPED_TRACE(testing::Message() << "k=" << k << " " << ResolverName(kind));
+        SimulationRequest request = Request(k, 1.1, 0.15, kind, 3000);
+        request.kernel = kernel;
+        request.window_start = 2345;
+        std::vector<double> excitation(request.window_start + request.window_samples + 1);
+        for (size_t n = 0; n < excitation.size(); ++n) excitation[n] = 1e-4 * std::cos(0.11 * n);
+        request.excitation = excitation;
+        const auto whole = Simulate(request);
+        ASSERT_TRUE(whole.ok());
+        ASSERT_EQ(whole->status, RunStatus::kOk);
+
+        absl::StatusOr<Trajectory> run = Trajectory::Start(request);
+        ASSERT_TRUE(run.ok());
+        double probe[4 * 16];
+        for (int64_t end : {1, 5, 61, 64, 128, 700, 704, 1999}) {
+          run->Advance(end);
+          ASSERT_EQ(run->sample(), end);
+          // A probe of four samples, the last one observed, not stepped.
+          run->Advance(end + 3, {.record = probe, .stride = 4, .origin = end});
+          run->Observe({.record = probe, .stride = 4, .origin = end});
+          EXPECT_EQ(run->sample(), end + 3);
+          for (int j = 0; j < k; ++j) EXPECT_EQ(probe[j * 4 + 3], run->q()[j]);
+        }
+        run->Advance(request.window_start);
+        std::vector<double> q(static_cast<size_t>(k) * 3001);
+        WindowSums first, second;
+        const TrajectorySink to_q{.record = q.data(), .stride = 3001, .origin = 2345};
+        TrajectorySink sink = to_q;
+        sink.sums = &first;
+        run->Advance(2345 + 1234, sink);
+        sink.sums = &second;
+        run->Advance(2345 + 3000, sink);
+        ASSERT_EQ(run->Observe(to_q), RunStatus::kOk);
+        EXPECT_EQ(first.count, 1234);
+        first.Merge(second);
+        EXPECT_EQ(first.count, 3000);
+        EXPECT_TRUE(std::equal(q.begin(), q.end(), whole->q.data()));
+        const WindowStats stats = first.Stats();
+        EXPECT_EQ(stats.tracking_error_max, whole->stats.tracking_error_max);
+        EXPECT_EQ(stats.mu_min, whole->stats.mu_min);
+        EXPECT_EQ(stats.mu_max, whole->stats.mu_max);
+        // The means of merged segments differ from one running sum's by
+        // rounding alone.
+        EXPECT_NEAR(stats.mu_mean, whole->stats.mu_mean, 1e-14 * whole->stats.mu_mean);
+        EXPECT_NEAR(stats.lambda_max_mean, whole->stats.lambda_max_mean,
+                    1e-14 * whole->stats.lambda_max_mean);
+      }
+    }
+  }
+}
+
+TEST(TrajectoryTest, StoppedRunStaysStopped) {
+  SimulationRequest request = Request(3, 1.0, 0.1, ResolverKind::kClp, 1000);
+  std::vector<double> excitation(1001, 0.0);
+  excitation[500] = std::nan("");
+  request.excitation = excitation;
+  absl::StatusOr<Trajectory> run = Trajectory::Start(request);
+  ASSERT_TRUE(run.ok());
+  EXPECT_EQ(run->Advance(400), RunStatus::kOk);
+  EXPECT_EQ(run->Advance(900), RunStatus::kDiverged);
+  EXPECT_EQ(run->sample(), 500);
+  EXPECT_DOUBLE_EQ(run->time(), 0.5);
+  EXPECT_EQ(run->Advance(950), RunStatus::kDiverged);
+  EXPECT_EQ(run->Observe({}), RunStatus::kDiverged);
+  EXPECT_EQ(run->sample(), 500);
+  // Beyond the excitation's end the reference runs on alone.
+  request.excitation = absl::MakeConstSpan(excitation).subspan(0, 100);
+  absl::StatusOr<Trajectory> longer = Trajectory::Start(request);
+  ASSERT_TRUE(longer.ok());
+  EXPECT_EQ(longer->Advance(5000), RunStatus::kOk);
+  EXPECT_FALSE(Trajectory::Start(SimulationRequest{}).ok());
+}
+
 TEST(SimulateTest, RejectsBadRequests) {
   SimulationRequest request = Request(3, 1.0, 0.1, ResolverKind::kClp, 1000);
   SimulationRequest bad = request;
