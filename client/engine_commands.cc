@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/commands.h"
@@ -23,7 +24,12 @@ struct SimulateFlags {
   double r = 0, rho = 0, w0 = 3.0, dt = 0.001;
   std::string resolver = "clp";
   double dls_lambda = 0.01, gp_gain = 0.1;
-  int cycles = 500, transient = 10;
+  int cycles = 500;
+  std::string transient = "settle";  // settle, fixed, or a count of fixed cycles
+  int transient_cycles = 10;
+  double settle_tol = 1e-7;
+  int settle_cycles = 3, max_transient = 3000, stall_cycles = 700;
+  int dim_l_blocks = 10;
   std::vector<double> q0;
   int j_min = 2, j_max = 10;
   double f_max = 10.0;
@@ -33,10 +39,36 @@ struct SimulateFlags {
   double amplitude = 0.01, sigma = 0.001;
   uint64_t seed = 1;
   int bands = 200;
-  double w_max = 100.0;
+  double w_max = 100.0, w_min = 0.0;
+  std::string estimator = "h1";
+  int response_cycles = 0;
   bool json = false, full = false;
-  std::string phase_plane_csv, spectrum_csv, response_csv;
+  std::string phase_plane_csv, spectrum_csv, response_csv, transient_csv;
 };
+
+// --transient: "settle", "fixed" (--transient-cycles of them), or a count,
+// which means that many fixed cycles.
+absl::StatusOr<engine::TransientOptions> ToTransient(const SimulateFlags& f) {
+  engine::TransientOptions t;
+  int count = 0;
+  if (absl::SimpleAtoi(f.transient, &count)) {
+    t.mode = engine::TransientMode::kFixed;
+    t.fixed_cycles = count;
+  } else {
+    absl::StatusOr<engine::TransientMode> mode = engine::ParseTransientMode(f.transient);
+    if (!mode.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--transient: ", mode.status().message(), ", or a count of cycles"));
+    }
+    t.mode = *mode;
+    t.fixed_cycles = f.transient_cycles;
+  }
+  t.tolerance = f.settle_tol;
+  t.settle_cycles = f.settle_cycles;
+  t.max_cycles = f.max_transient;
+  t.rule.stall_cycles = f.stall_cycles;
+  return t;
+}
 
 absl::StatusOr<engine::PointSpec> ToSpec(const SimulateFlags& f) {
   engine::PointSpec spec;
@@ -61,7 +93,10 @@ absl::StatusOr<engine::PointSpec> ToSpec(const SimulateFlags& f) {
   spec.w0 = f.w0;
   spec.dt = f.dt;
   spec.cycles = f.cycles;
-  spec.transient_cycles = f.transient;
+  absl::StatusOr<engine::TransientOptions> transient = ToTransient(f);
+  if (!transient.ok()) return transient.status();
+  spec.transient = *transient;
+  spec.analyses.dim_l_blocks = f.dim_l_blocks;
   spec.q0 = f.q0;
   spec.analyses.dimensions = !f.no_dimensions;
   spec.analyses.spectrum = !f.no_spectrum || !f.spectrum_csv.empty();
@@ -78,7 +113,11 @@ absl::StatusOr<engine::PointSpec> ToSpec(const SimulateFlags& f) {
   excitation.amplitude = f.amplitude;
   excitation.sigma = f.sigma;
   excitation.seed = f.seed;
-  spec.experiment.response = {f.bands, f.w_max};
+  absl::StatusOr<engine::ResponseEstimatorKind> estimator =
+      engine::ParseResponseEstimator(f.estimator);
+  if (!estimator.ok()) return estimator.status();
+  spec.experiment.response = {f.bands, f.w_max, *estimator, f.w_min};
+  spec.experiment.record_cycles = f.response_cycles;
   if (!f.response_csv.empty() && *kind == engine::ExcitationKind::kNone) {
     return absl::InvalidArgumentError("--response-csv needs --excitation doublet or noise");
   }
@@ -114,6 +153,14 @@ std::string SpectrumCsv(const engine::PointResult& result) {
   return csv;
 }
 
+std::string TransientCsv(const engine::PointResult& result) {
+  std::string csv = "cycle,step\n";
+  for (size_t m = 0; m < result.settle_steps.size(); ++m) {
+    absl::StrAppend(&csv, m + 1, ",", Number(result.settle_steps[m]), "\n");
+  }
+  return csv;
+}
+
 std::string ResponseCsv(const engine::PointResult& result) {
   std::string csv = "joint,w,magnitude,phase,fit_magnitude\n";
   for (size_t j = 0; j < result.joints.size(); ++j) {
@@ -139,6 +186,11 @@ void PrintHuman(const engine::PointSpec& spec, const engine::PointResult& result
     out << "  " << result.error << "\n";
     return;
   }
+  out << absl::StrFormat("  transient           %s, %d cycles: %s",
+                         TransientModeName(spec.transient.mode), result.transient_cycles,
+                         engine::RegimeName(result.regime));
+  if (result.settle_step) out << absl::StrFormat(" (last step %.3e rad)", *result.settle_step);
+  out << "\n";
   out << absl::StrFormat("  tracking error max  %.3e m\n", result.tracking_error_max);
   out << absl::StrFormat("  manipulability      min %.4f  mean %.4f  max %.4f m^2\n", result.mu_min,
                          result.mu_mean, result.mu_max);
@@ -149,11 +201,18 @@ void PrintHuman(const engine::PointSpec& spec, const engine::PointResult& result
   } else {
     out << "  dim_L               undefined: " << result.dim_l_reason << "\n";
   }
-  out << "  joint     dim_C      R^2      drift (rad)  DC (rad/s)\n";
+  if (result.dim_l_blocks) {
+    out << absl::StrFormat("  dim_L over %d blocks min %.4f  max %.4f  std %.4f\n",
+                           result.dim_l_blocks->values.size(), result.dim_l_blocks->min,
+                           result.dim_l_blocks->max, result.dim_l_blocks->std);
+  }
+  out << "  joint     dim_C  std.err      R^2      drift (rad)  DC (rad/s)\n";
   for (size_t j = 0; j < result.joints.size(); ++j) {
     const engine::JointMetrics& joint = result.joints[j];
-    out << absl::StrFormat("  %5d  %8s %8s   %.4e   %.4e\n", j + 1,
+    const bool se = joint.dim_c && joint.dim_c->stderr_dim;
+    out << absl::StrFormat("  %5d  %8s %8s %8s   %.4e   %.4e\n", j + 1,
                            joint.dim_c ? absl::StrFormat("%.4f", joint.dim_c->dim) : "-",
+                           se ? absl::StrFormat("%.4f", *joint.dim_c->stderr_dim) : "-",
                            joint.dim_c ? absl::StrFormat("%.5f", joint.dim_c->r2) : "-",
                            joint.drift, joint.dc);
   }
@@ -190,6 +249,11 @@ absl::Status RunSimulate(const SimulateFlags& flags, std::ostream& out) {
   }
   if (ok && !flags.spectrum_csv.empty()) {
     if (absl::Status s = WriteFileAtomically(flags.spectrum_csv, SpectrumCsv(result)); !s.ok()) {
+      return s;
+    }
+  }
+  if (ok && !flags.transient_csv.empty()) {
+    if (absl::Status s = WriteFileAtomically(flags.transient_csv, TransientCsv(result)); !s.ok()) {
       return s;
     }
   }
@@ -267,7 +331,25 @@ void AddEngineCommands(CLI::App& app, Action* action, std::ostream& out) {
   sim->add_option("--gp-gain", f.gp_gain, "GP gain k0")->capture_default_str();
   sim->add_option("--cycles", f.cycles, "Cycles in the analysis window (Nc)")
       ->capture_default_str();
-  sim->add_option("--transient", f.transient, "Transient cycles discarded first (Nt)")
+  sim->add_option("--transient", f.transient,
+                  "How the transient before the window ends: settle (until the motion settles, "
+                  "stalls or reaches --max-transient), fixed (--transient-cycles), or a count of "
+                  "fixed cycles")
+      ->capture_default_str();
+  sim->add_option("--transient-cycles", f.transient_cycles, "Cycles of the fixed transient (Nt)")
+      ->capture_default_str();
+  sim->add_option("--settle-tol", f.settle_tol,
+                  "Settled: the per-cycle step of the Poincare returns at or below this, rad")
+      ->capture_default_str();
+  sim->add_option("--settle-cycles", f.settle_cycles, "... for this many consecutive cycles")
+      ->capture_default_str();
+  sim->add_option("--max-transient", f.max_transient, "Most cycles of the settle transient")
+      ->capture_default_str();
+  sim->add_option("--stall-cycles", f.stall_cycles,
+                  "Not converging (CHAOTIC): the step has set no new low for this many cycles")
+      ->capture_default_str();
+  sim->add_option("--dim-l-blocks", f.dim_l_blocks,
+                  "Equal blocks of the window whose dim_L gives its spread")
       ->capture_default_str();
   sim->add_option("--q0", f.q0, "Initial joint angles in rad, comma separated (default: arc)")
       ->delimiter(',');
@@ -290,6 +372,16 @@ void AddEngineCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->capture_default_str();
   sim->add_option("--wmax", f.w_max, "Highest frequency of the response, rad/s")
       ->capture_default_str();
+  sim->add_option("--wmin", f.w_min,
+                  "Lowest frequency of the response, rad/s (0: the lowest nonzero bin)")
+      ->capture_default_str();
+  sim->add_option("--estimator", f.estimator,
+                  "Response estimator: h1 (cross-spectrum, with phase) or power_ratio "
+                  "(sqrt of the power ratio, magnitude only)")
+      ->capture_default_str();
+  sim->add_option("--response-cycles", f.response_cycles,
+                  "Record length of the response experiment, cycles (0: --cycles)")
+      ->capture_default_str();
   sim->add_flag("--json", f.json, "Print one JSON object");
   sim->add_flag("--full", f.full, "With --json: include spectra, phase planes and response bands");
   sim->add_option("--phase-plane-csv", f.phase_plane_csv,
@@ -298,6 +390,8 @@ void AddEngineCommands(CLI::App& app, Action* action, std::ostream& out) {
                   "Write the joint-velocity spectra (w/w0 and |X_i|) to this CSV file");
   sim->add_option("--response-csv", f.response_csv,
                   "Write the measured and fitted frequency responses to this CSV file");
+  sim->add_option("--transient-csv", f.transient_csv,
+                  "Write the transient's per-cycle steps (cycle,step in rad) to this CSV file");
   sim->callback([action, simulate, &out] {
     *action = [simulate, &out] { return RunSimulate(*simulate, out); };
   });

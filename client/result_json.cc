@@ -8,20 +8,25 @@ namespace clpsweep::client {
 
 using nlohmann::json;
 
-json BoxDimensionToJson(const engine::BoxDimension& dim) {
-  json counts = json::array();
-  for (const engine::BoxCount& c : dim.counts) {
-    counts.push_back({{"j", c.j}, {"eps", c.eps}, {"count", c.count}});
-  }
-  return {{"dim_c", dim.dim}, {"r2", dim.r2}, {"counts", counts}};
-}
-
 namespace {
 
 template <typename T>
 json Optional(const std::optional<T>& value) {
   return value ? json(*value) : json(nullptr);
 }
+
+}  // namespace
+
+json BoxDimensionToJson(const engine::BoxDimension& dim) {
+  json counts = json::array();
+  for (const engine::BoxCount& c : dim.counts) {
+    counts.push_back({{"j", c.j}, {"eps", c.eps}, {"count", c.count}});
+  }
+  return {
+      {"dim_c", dim.dim}, {"r2", dim.r2}, {"stderr", Optional(dim.stderr_dim)}, {"counts", counts}};
+}
+
+namespace {
 
 json FitToJson(const engine::JointResponse& response) {
   if (!response.fit) return {{"error", response.fit_error}};
@@ -48,9 +53,22 @@ json PointResultToJson(const engine::PointSpec& spec, const engine::PointResult&
   out["w0"] = spec.w0;
   out["dt"] = spec.dt;
   out["cycles"] = spec.cycles;
-  out["transient_cycles"] = spec.transient_cycles;
+  out["transient"] = std::string(engine::TransientModeName(spec.transient.mode));
   out["q0"] = result.q0;
   if (result.status != engine::PointStatus::kOk) return out;
+
+  out["transient_cycles"] = result.transient_cycles;
+  out["settled"] = result.settled;
+  out["regime"] = std::string(engine::RegimeName(result.regime));
+  out["settle_step"] = Optional(result.settle_step);
+  if (result.dim_l_blocks) {
+    out["dim_l_blocks"] = {{"values", result.dim_l_blocks->values},
+                           {"min", result.dim_l_blocks->min},
+                           {"max", result.dim_l_blocks->max},
+                           {"std", result.dim_l_blocks->std}};
+  } else {
+    out["dim_l_blocks"] = nullptr;
+  }
 
   out["tracking_error_max"] = result.tracking_error_max;
   out["mu_min"] = result.mu_min;
@@ -63,10 +81,12 @@ json PointResultToJson(const engine::PointSpec& spec, const engine::PointResult&
   out["drift_norm"] = result.drift_norm;
   out["drift_cycles"] = result.drift_cycles;
   json dim_c = json::array(), r2 = json::array(), drift = json::array(), dc = json::array();
+  json stderr_dim = json::array();
   json box_counts = json::array(), fits = json::array();
   for (const engine::JointMetrics& joint : result.joints) {
     dim_c.push_back(joint.dim_c ? json(joint.dim_c->dim) : json(nullptr));
     r2.push_back(joint.dim_c ? json(joint.dim_c->r2) : json(nullptr));
+    stderr_dim.push_back(joint.dim_c ? Optional(joint.dim_c->stderr_dim) : json(nullptr));
     box_counts.push_back(joint.dim_c ? BoxDimensionToJson(*joint.dim_c)["counts"] : json(nullptr));
     drift.push_back(joint.drift);
     dc.push_back(joint.dc);
@@ -74,6 +94,7 @@ json PointResultToJson(const engine::PointSpec& spec, const engine::PointResult&
   }
   out["dim_c"] = dim_c;
   out["dim_c_r2"] = r2;
+  out["dim_c_stderr"] = stderr_dim;
   out["box_counts"] = box_counts;
   out["drift"] = drift;
   out["dc"] = dc;
@@ -84,6 +105,7 @@ json PointResultToJson(const engine::PointSpec& spec, const engine::PointResult&
         {"fits", fits}};
   }
   if (full) {
+    out["settle_steps"] = result.settle_steps;
     json joints = json::array();
     for (const engine::JointMetrics& joint : result.joints) {
       json j;

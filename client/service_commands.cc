@@ -127,11 +127,12 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
   int joints = 0;
   for (const ExportedPoint& p : points) joints = std::max(joints, p.first.robot());
   std::vector<std::string> header = {"index", "robot", "resolver", "r", "rho", "w0", "status"};
-  for (const char* metric : {"dim_c", "dc", "drift"}) {
+  for (const char* metric : {"dim_c", "dim_c_stderr", "dc", "drift"}) {
     for (int j = 1; j <= joints; ++j) header.push_back(absl::StrCat(metric, "_", j));
   }
-  for (const char* metric : {"dim_l", "lambda1", "lambda2", "drift_norm", "tracking_error_max",
-                             "mu_min", "mu_mean", "mu_max", "error"}) {
+  for (const char* metric : {"dim_l", "dim_l_min", "dim_l_max", "dim_l_std", "lambda1", "lambda2",
+                             "drift_norm", "tracking_error_max", "mu_min", "mu_mean", "mu_max",
+                             "regime", "settled", "transient_cycles", "settle_step", "error"}) {
     header.push_back(metric);
   }
   std::string csv = absl::StrJoin(header, ",") + "\n";
@@ -145,7 +146,7 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
                                     Number(p.first.rho()),
                                     Number(p.first.w0()),
                                     PointStatusName(r.status())};
-    for (int metric = 0; metric < 3; ++metric) {
+    for (int metric = 0; metric < 4; ++metric) {
       for (int j = 0; j < joints; ++j) {
         if (!ok || j >= r.joints_size()) {
           row.push_back("");
@@ -153,16 +154,27 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
         }
         const v1::JointResult& joint = r.joints(j);
         if (metric == 0) row.push_back(joint.has_dim_c() ? Number(joint.dim_c()) : "");
-        if (metric == 1) row.push_back(Number(joint.dc()));
-        if (metric == 2) row.push_back(Number(joint.drift()));
+        if (metric == 1)
+          row.push_back(joint.has_dim_c_stderr() ? Number(joint.dim_c_stderr()) : "");
+        if (metric == 2) row.push_back(Number(joint.dc()));
+        if (metric == 3) row.push_back(Number(joint.drift()));
       }
     }
     auto scalar = [&](double v) { return ok ? Number(v) : std::string(); };
-    row.push_back(ok && r.has_dim_l() ? Number(r.dim_l()) : "");
+    auto optional = [&](bool has, double v) { return ok && has ? Number(v) : std::string(); };
+    row.push_back(optional(r.has_dim_l(), r.dim_l()));
+    row.push_back(optional(r.has_dim_l_min(), r.dim_l_min()));
+    row.push_back(optional(r.has_dim_l_max(), r.dim_l_max()));
+    row.push_back(optional(r.has_dim_l_std(), r.dim_l_std()));
     for (double v : {r.lambda1(), r.lambda2(), r.drift_norm(), r.tracking_error_max(), r.mu_min(),
                      r.mu_mean(), r.mu_max()}) {
       row.push_back(scalar(v));
     }
+    row.push_back(ok ? v1::Regime_Name(r.regime()).substr(std::string("REGIME_").size())
+                     : std::string());
+    row.push_back(ok ? absl::StrCat(r.settled() ? 1 : 0) : std::string());
+    row.push_back(ok ? absl::StrCat(r.transient_cycles()) : std::string());
+    row.push_back(optional(r.has_settle_step(), r.settle_step()));
     std::string error = r.error();
     for (char& ch : error) {
       if (ch == ',' || ch == '\n' || ch == '"') ch = ' ';
@@ -477,10 +489,10 @@ absl::Status Stats(const ServiceFlags& f, std::ostream& out) {
     out << FlatJson(s).dump() << "\n";
     return absl::OkStatus();
   }
-  out << absl::StrFormat("coordinator  %s, engine %s, up %s\n", (*c)->server(),
-                         s.engine_version(), Duration(s.uptime_s()));
-  out << absl::StrFormat("jobs         %d queued, %d leased, %d done, %d failed\n",
-                         s.jobs_queued(), s.jobs_leased(), s.jobs_done(), s.jobs_failed());
+  out << absl::StrFormat("coordinator  %s, engine %s, up %s\n", (*c)->server(), s.engine_version(),
+                         Duration(s.uptime_s()));
+  out << absl::StrFormat("jobs         %d queued, %d leased, %d done, %d failed\n", s.jobs_queued(),
+                         s.jobs_leased(), s.jobs_done(), s.jobs_failed());
   out << absl::StrFormat("leases       %d expired (over the database's life)\n",
                          s.leases_expired());
   out << absl::StrFormat("results      %d stored; since start %d ingested, %d refused\n",

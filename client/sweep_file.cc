@@ -37,12 +37,30 @@ constexpr double kMaxExactInteger = 9007199254740992.0;  // 2^53
 
 constexpr absl::string_view kTopLevel = "top level";
 
-constexpr absl::string_view kTopKeys[] = {
-    "name", "robots", "resolver",         "resolvers", "r",       "rho", "w0",
-    "dt",   "cycles", "transient_cycles", "analyses",  "options", "q0",  "points_per_job"};
+constexpr absl::string_view kTopKeys[] = {"name",
+                                          "robots",
+                                          "resolver",
+                                          "resolvers",
+                                          "r",
+                                          "rho",
+                                          "w0",
+                                          "dt",
+                                          "cycles",
+                                          "transient",
+                                          "transient_cycles",
+                                          "settle_tol",
+                                          "settle_cycles",
+                                          "max_transient_cycles",
+                                          "stall_cycles",
+                                          "analyses",
+                                          "options",
+                                          "q0",
+                                          "points_per_job"};
 constexpr absl::string_view kOptionKeys[] = {
-    "j_min", "j_max", "f_max", "decimation", "phase_plane_points", "channel", "amplitude",
-    "sigma", "seed",  "bands", "w_max"};
+    "j_min",          "j_max",     "f_max",     "decimation", "phase_plane_points",
+    "channel",        "amplitude", "sigma",     "seed",       "bands",
+    "w_max",          "w_min",     "estimator", "dc_scale",   "dim_l_blocks",
+    "response_cycles"};
 constexpr absl::string_view kRobotKeys[] = {"joints", "links", "masses"};
 constexpr absl::string_view kResolverKeys[] = {"kind", "dls_lambda", "gp_gain"};
 constexpr absl::string_view kAxisKeys[] = {"values", "start", "stop", "step", "count"};
@@ -67,6 +85,12 @@ constexpr EnumName kAnalysisNames[] = {{"DIMENSIONS", v1::ANALYSIS_DIMENSIONS},
                                        {"DOUBLET", v1::ANALYSIS_DOUBLET},
                                        {"NOISE", v1::ANALYSIS_NOISE}};
 constexpr EnumName kChannelNames[] = {{"x", v1::CHANNEL_X}, {"y", v1::CHANNEL_Y}};
+constexpr EnumName kTransientNames[] = {{"settle", v1::TRANSIENT_MODE_SETTLE},
+                                        {"fixed", v1::TRANSIENT_MODE_FIXED}};
+constexpr EnumName kEstimatorNames[] = {{"H1", v1::RESPONSE_ESTIMATOR_H1},
+                                        {"POWER_RATIO", v1::RESPONSE_ESTIMATOR_POWER_RATIO}};
+constexpr EnumName kDcScaleNames[] = {{"MEAN", v1::DC_SCALE_MEAN},
+                                      {"INTEGRAL", v1::DC_SCALE_INTEGRAL}};
 
 // ------------------------------------------------------------- messages
 
@@ -386,8 +410,23 @@ class SweepParser {
         if (auto x = Double(v, path)) spec.set_dt(*x);
       } else if (key == "cycles") {
         if (auto n = Int32(v, path)) spec.set_cycles(*n);
+      } else if (key == "transient") {
+        if (v.is_number()) {
+          Expected(path, "a transient mode name (settle, fixed)", v,
+                   " (a count of cycles goes in \"transient_cycles\")");
+        } else if (auto m = Enum(v, path, "transient mode", "TRANSIENT_MODE_", kTransientNames)) {
+          spec.set_transient(static_cast<v1::TransientMode>(*m));
+        }
       } else if (key == "transient_cycles") {
         if (auto n = Int32(v, path)) spec.set_transient_cycles(*n);
+      } else if (key == "settle_tol") {
+        if (auto x = Double(v, path)) spec.set_settle_tol(*x);
+      } else if (key == "settle_cycles") {
+        if (auto n = Int32(v, path)) spec.set_settle_cycles(*n);
+      } else if (key == "max_transient_cycles") {
+        if (auto n = Int32(v, path)) spec.set_max_transient_cycles(*n);
+      } else if (key == "stall_cycles") {
+        if (auto n = Int32(v, path)) spec.set_stall_cycles(*n);
       } else if (key == "analyses") {
         Analyses(v, path, &spec);
       } else if (key == "options") {
@@ -552,8 +591,9 @@ class SweepParser {
     return std::nullopt;
   }
 
-  void Expected(const std::string& path, absl::string_view what, const Json& got) {
-    problems_->Add(path, absl::StrCat("expected ", what, ", got ", Describe(got)));
+  void Expected(const std::string& path, absl::string_view what, const Json& got,
+                absl::string_view hint = "") {
+    problems_->Add(path, absl::StrCat("expected ", what, ", got ", Describe(got), hint));
   }
 
   bool ExpectObject(const Json& v, const std::string& path, absl::string_view what) {
@@ -786,6 +826,20 @@ class SweepParser {
         if (auto n = Int32(x, field)) options->set_bands(*n);
       } else if (key == "w_max") {
         if (auto d = Double(x, field)) options->set_w_max(*d);
+      } else if (key == "w_min") {
+        if (auto d = Double(x, field)) options->set_w_min(*d);
+      } else if (key == "estimator") {
+        if (auto e = Enum(x, field, "estimator", "RESPONSE_ESTIMATOR_", kEstimatorNames)) {
+          options->set_estimator(static_cast<v1::ResponseEstimator>(*e));
+        }
+      } else if (key == "dc_scale") {
+        if (auto e = Enum(x, field, "DC scale", "DC_SCALE_", kDcScaleNames)) {
+          options->set_dc_scale(static_cast<v1::DcScale>(*e));
+        }
+      } else if (key == "dim_l_blocks") {
+        if (auto n = Int32(x, field)) options->set_dim_l_blocks(*n);
+      } else if (key == "response_cycles") {
+        if (auto n = Int32(x, field)) options->set_response_cycles(*n);
       } else if (std::find(std::begin(kTopKeys), std::end(kTopKeys), key) != std::end(kTopKeys)) {
         UnknownKey(field, key, kOptionKeys, "it belongs at the top level, not in \"options\"");
       } else {
@@ -829,6 +883,16 @@ Json OptionsToJson(const v1::AnalysisOptions& o) {
   if (o.has_seed()) out["seed"] = o.seed();
   if (o.has_bands()) out["bands"] = o.bands();
   if (o.has_w_max()) out["w_max"] = o.w_max();
+  if (o.has_w_min()) out["w_min"] = o.w_min();
+  if (o.estimator() != v1::RESPONSE_ESTIMATOR_UNSPECIFIED) {
+    out["estimator"] =
+        EnumToName(o.estimator(), kEstimatorNames, v1::ResponseEstimator_Name(o.estimator()));
+  }
+  if (o.dc_scale() != v1::DC_SCALE_UNSPECIFIED) {
+    out["dc_scale"] = EnumToName(o.dc_scale(), kDcScaleNames, v1::DcScale_Name(o.dc_scale()));
+  }
+  if (o.has_dim_l_blocks()) out["dim_l_blocks"] = o.dim_l_blocks();
+  if (o.has_response_cycles()) out["response_cycles"] = o.response_cycles();
   return out;
 }
 
@@ -914,7 +978,15 @@ nlohmann::ordered_json SweepSpecToJson(const v1::SweepSpec& spec) {
   }
   if (spec.has_dt()) out["dt"] = spec.dt();
   if (spec.has_cycles()) out["cycles"] = spec.cycles();
+  if (spec.transient() != v1::TRANSIENT_MODE_UNSPECIFIED) {
+    out["transient"] =
+        EnumToName(spec.transient(), kTransientNames, v1::TransientMode_Name(spec.transient()));
+  }
   if (spec.has_transient_cycles()) out["transient_cycles"] = spec.transient_cycles();
+  if (spec.has_settle_tol()) out["settle_tol"] = spec.settle_tol();
+  if (spec.has_settle_cycles()) out["settle_cycles"] = spec.settle_cycles();
+  if (spec.has_max_transient_cycles()) out["max_transient_cycles"] = spec.max_transient_cycles();
+  if (spec.has_stall_cycles()) out["stall_cycles"] = spec.stall_cycles();
   if (spec.analyses_size() > 0) {
     Json analyses = Json::array();
     for (int a : spec.analyses()) {

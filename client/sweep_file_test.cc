@@ -308,8 +308,14 @@ TEST(SweepFileTest, UnknownKeysAreRefusedWithTheClosestKnownOne) {
   EXPECT_HAS(ErrorOf(WithBase(R"("Cycles": 20)")), R"(did you mean "cycles"?)");
   EXPECT_HAS(ErrorOf(WithBase(R"("analysis": ["SPECTRUM"])")),
              R"(analysis: unknown key (did you mean "analyses"?))");
+  EXPECT_HAS(ErrorOf(WithBase(R"("transient_cycle": 3)")),
+             R"(transient_cycle: unknown key (did you mean "transient_cycles"?))");
+  // A count where the mode goes is pointed to where counts go.
   EXPECT_HAS(ErrorOf(WithBase(R"("transient": 3)")),
-             R"(transient: unknown key (did you mean "transient_cycles"?))");
+             R"(transient: expected a transient mode name (settle, fixed), got number 3 (a )"
+             R"(count of cycles goes in "transient_cycles"))");
+  EXPECT_HAS(ErrorOf(WithBase(R"("transient": "setle")")),
+             R"(transient: unknown transient mode "setle" (did you mean "settle"?)");
   EXPECT_HAS(ErrorOf(WithBase(R"("Nc": 3)")), R"(Nc: unknown key (did you mean "cycles"?))");
   // Nothing near: the known keys are listed.
   const std::string far = ErrorOf(WithBase(R"("colour": "red")"));

@@ -12,6 +12,7 @@ add_library(clpsweep_engine
   point.cc
   posture.cc
   samples.cc
+  settle.cc
   simulate.cc
   spectrum.cc
   sweep.cc
@@ -44,6 +45,7 @@ if(CLPSWEEP_BUILD_TESTS)
     point_test.cc
     posture_test.cc
     samples_test.cc
+    settle_test.cc
     simulate_test.cc
     spectrum_test.cc
     sweep_test.cc

@@ -17,7 +17,7 @@ std::vector<PointSpec> MixedSpecs() {
       spec.resolver.kind = kind;
       spec.r = 0.5 + 0.3 * k / 4.0;
       spec.rho = 0.1;
-      spec.transient_cycles = 1;
+      spec.transient = FixedTransient(1);
       spec.cycles = 8;
       specs.push_back(spec);
     }

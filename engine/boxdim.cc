@@ -338,16 +338,19 @@ void FitDimension(BoxDimension& result) {
     svv += dv * dv;
   }
   result.dim = suv / suu;
-  if (svv == 0) {
-    result.r2 = 1;
-    return;
-  }
   double residual = 0;
-  for (size_t k = 0; k < levels; ++k) {
-    const double e = v[k] - (v_mean + result.dim * (u[k] - u_mean));
-    residual += e * e;
+  if (svv != 0) {
+    for (size_t k = 0; k < levels; ++k) {
+      const double e = v[k] - (v_mean + result.dim * (u[k] - u_mean));
+      residual += e * e;
+    }
   }
-  result.r2 = 1 - residual / svv;
+  result.r2 = svv == 0 ? 1 : 1 - residual / svv;
+  // The slope's standard error, sqrt(SS_res / (n - 2) / S_uu): defined from
+  // three levels on.
+  if (levels > 2) {
+    result.stderr_dim = std::sqrt(residual / static_cast<double>(levels - 2) / suu);
+  }
 }
 
 }  // namespace

@@ -25,6 +25,7 @@
 #define CLPSWEEP_ENGINE_BOXDIM_H_
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -59,6 +60,12 @@ struct BoxDimension {
   // Coefficient of determination of that fit, 1 - SS_res / SS_tot; 1 when
   // every level has the same count (SS_tot = 0: the fit is exact).
   double r2 = 0;
+  // The standard error of dim as a least-squares slope,
+  // sqrt(SS_res / (n - 2) / sum (u - mean u)^2) over the n levels, u =
+  // ln(1/eps); empty for n = 2 (the line through two points has no error).
+  // It measures how straight the log-log plot is, not how far the finite
+  // levels are from the limit eps -> 0.
+  std::optional<double> stderr_dim;
   // One entry per level, j ascending from j_min to j_max.
   std::vector<BoxCount> counts;
 };

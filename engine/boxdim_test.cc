@@ -332,6 +332,55 @@ TEST(BoxCountingDimensionTest, DenseCircleHasDimensionNearOne) {
   EXPECT_GT(d->r2, 0.999);
 }
 
+// The slope's standard error by the textbook's raw-sum formulas, on the
+// circle's exact counts 4 2^j - 4: b = (n Suv - Su Sv) / (n Suu - Su^2),
+// a = (Sv - b Su) / n, SE = sqrt(sum (v - a - b u)^2 / (n - 2) /
+// (Suu - Su^2 / n)), with u = ln 2^j and v = ln N. Then two levels have no
+// standard error, and an exact power law has none to rounding.
+TEST(BoxCountingDimensionTest, SlopeStandardErrorMatchesAHandComputation) {
+  constexpr int kChords = 1 << 14;
+  std::vector<double> x(kChords + 1), y(kChords + 1);
+  for (int k = 0; k <= kChords; ++k) {
+    const double theta = 2 * std::numbers::pi * k / kChords;
+    x[k] = 0.5 + 0.5 * std::cos(theta);
+    y[k] = 0.5 + 0.5 * std::sin(theta);
+  }
+  absl::StatusOr<BoxDimension> d = BoxCountingDimension(x, y, BoxGeometry::kPolyline, {});
+  ASSERT_TRUE(d.ok());
+  double su = 0, sv = 0, suu = 0, suv = 0;
+  const double n = static_cast<double>(d->counts.size());
+  for (const BoxCount& c : d->counts) {
+    ASSERT_EQ(c.count, 4 * (int64_t{1} << c.j) - 4);
+    const double u = c.j * std::numbers::ln2, v = std::log(4.0 * std::ldexp(1.0, c.j) - 4);
+    su += u;
+    sv += v;
+    suu += u * u;
+    suv += u * v;
+  }
+  const double b = (n * suv - su * sv) / (n * suu - su * su);
+  const double a = (sv - b * su) / n;
+  double ss = 0;
+  for (const BoxCount& c : d->counts) {
+    const double e = std::log(4.0 * std::ldexp(1.0, c.j) - 4) - a - b * c.j * std::numbers::ln2;
+    ss += e * e;
+  }
+  const double se = std::sqrt(ss / (n - 2) / (suu - su * su / n));
+  ASSERT_TRUE(d->stderr_dim);
+  EXPECT_NEAR(*d->stderr_dim, se, 1e-6 * se);
+  EXPECT_GT(se, 1e-3);  // the finite-size curvature of ln(1 - 2^-j)
+
+  absl::StatusOr<BoxDimension> two = BoxCountingDimension(x, y, BoxGeometry::kPolyline, {2, 3});
+  ASSERT_TRUE(two.ok());
+  EXPECT_FALSE(two->stderr_dim);
+  // The diagonal counts exactly 2^j boxes: a straight line in log-log, up to
+  // the rounding of the logarithms.
+  const std::vector<double> diagonal = {0.0, 1.0};
+  absl::StatusOr<BoxDimension> line =
+      BoxCountingDimension(diagonal, diagonal, BoxGeometry::kPolyline, {});
+  ASSERT_TRUE(line.ok() && line->stderr_dim);
+  EXPECT_LT(*line->stderr_dim, 1e-15);
+}
+
 TEST(BoxCountingDimensionTest, FilledSquareCountsFourToTheJ) {
   // A boustrophedon over 1024 rows at y = k / 1023: row k lies in box row k
   // of the 1024 x 1024 grid (1024 k / 1023 is in [k, k + 1), and 1 is in the

@@ -45,12 +45,19 @@ class Fingerprinter {
   void Add(const BoxDimension& d) {
     Add(d.dim);
     Add(d.r2);
+    Add(d.stderr_dim);
     Add(d.counts);
   }
   void Add(const Spectrum& s) {
     Add(s.ratio);
     Add(s.magnitude);
     Add(s.dc);
+  }
+  void Add(const BlockSpread& b) {
+    Add(b.values);
+    Add(b.min);
+    Add(b.max);
+    Add(b.std);
   }
   void Add(const PhasePlane& p) {
     Add(p.q);
@@ -97,6 +104,12 @@ class Fingerprinter {
     Add(r.lambda2);
     Add(r.dim_l);
     Add(r.dim_l_reason);
+    Add(r.dim_l_blocks);
+    Add(r.transient_cycles);
+    Add(r.settled);
+    Add(RegimeName(r.regime));
+    Add(r.settle_step);
+    Add(r.settle_steps);
     Add(r.joints);
   }
 

@@ -80,6 +80,12 @@ struct FractionalFit {
 absl::StatusOr<FractionalFit> FitFractional(absl::Span<const double> w,
                                             absl::Span<const double> magnitude);
 
+// What the DC law is fitted to (SPEC section 3c): the drift term as a rate,
+// |mean qd_i| (rad/s), or as the record's whole drift, T_record |mean qd_i|
+// = |q_i(T) - q_i(0)| (rad): the zero-frequency bin of a transform scaled by
+// dt rather than 1/N.
+enum class DcScale { kMean, kIntegral };
+
 // |qd(0)| = a rho^d / (b + r^c)  (22); r and rho in m, the result in rad/s.
 struct DcLawModel {
   double a = 0, b = 0, c = 0, d = 0;

@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <numbers>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/str_cat.h"
 #include "engine/dft.h"
 
 namespace clpsweep::engine {
@@ -19,11 +21,16 @@ struct BandSums {
   double cross_re = 0;  // sum Re(conj(DX) DQ)
   double cross_im = 0;  // sum Im(conj(DX) DQ)
   double power = 0;     // sum |DX|^2
+  double power_q = 0;   // sum |DQ|^2
 };
 
-void Flush(const BandSums& sums, double lo, std::vector<ResponseBand>& out) {
+void Flush(const BandSums& sums, double lo, ResponseEstimatorKind kind,
+           std::vector<ResponseBand>& out) {
   if (sums.bins == 0 || sums.power == 0) return;
-  const std::complex<double> g(sums.cross_re / sums.power, sums.cross_im / sums.power);
+  const std::complex<double> g =
+      kind == ResponseEstimatorKind::kH1
+          ? std::complex<double>(sums.cross_re / sums.power, sums.cross_im / sums.power)
+          : std::complex<double>(std::sqrt(sums.power_q / sums.power), 0.0);
   if (!std::isfinite(g.real()) || !std::isfinite(g.imag())) return;
   const double mean_bin = static_cast<double>(sums.bin_sum) / sums.bins;
   out.push_back(ResponseBand{.w = lo * mean_bin, .g = g, .bins = sums.bins});
@@ -35,12 +42,38 @@ bool AllFinite(absl::Span<const double> x) {
 
 }  // namespace
 
+absl::string_view ResponseEstimatorName(ResponseEstimatorKind kind) {
+  switch (kind) {
+    case ResponseEstimatorKind::kH1:
+      return "H1";
+    case ResponseEstimatorKind::kPowerRatio:
+      return "POWER_RATIO";
+  }
+  return "UNKNOWN";
+}
+
+absl::StatusOr<ResponseEstimatorKind> ParseResponseEstimator(absl::string_view name) {
+  const std::string upper = absl::AsciiStrToUpper(name);
+  if (upper == "H1") return ResponseEstimatorKind::kH1;
+  if (upper == "POWER_RATIO") return ResponseEstimatorKind::kPowerRatio;
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown response estimator '", name, "' (expected H1 or POWER_RATIO)"));
+}
+
 absl::Status ValidateResponseOptions(const ResponseOptions& options) {
   if (options.bands < 1) {
     return absl::InvalidArgumentError("response bands must be >= 1");
   }
   if (!std::isfinite(options.w_max) || options.w_max <= 0) {
     return absl::InvalidArgumentError("response w_max must be finite and > 0");
+  }
+  if (!std::isfinite(options.w_min) || options.w_min < 0 || options.w_min >= options.w_max) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("response w_min must be finite, >= 0 and below w_max, got ", options.w_min));
+  }
+  if (options.estimator != ResponseEstimatorKind::kH1 &&
+      options.estimator != ResponseEstimatorKind::kPowerRatio) {
+    return absl::InvalidArgumentError("unknown response estimator");
   }
   return absl::OkStatus();
 }
@@ -66,6 +99,7 @@ absl::StatusOr<ResponseEstimator> ResponseEstimator::Create(absl::Span<const dou
   ResponseEstimator estimator;
   estimator.samples_ = dx.size();
   estimator.lo_ = lo;
+  estimator.first_bin_ = std::max<int64_t>(1, static_cast<int64_t>(std::ceil(options.w_min / lo)));
   estimator.options_ = options;
   // Only the bins up to w_max are used.
   estimator.max_bins_ =
@@ -86,7 +120,11 @@ absl::StatusOr<std::vector<ResponseBand>> ResponseEstimator::Estimate(
   const std::vector<std::complex<double>> spectrum_q = RealDft(dq, max_bins_);
   const double lo = lo_;
   const int bands = options_.bands;
-  const double log_ratio = std::log(options_.w_max / lo);
+  // The lower edge's offset from bin 1 in ln units (0 without w_min).
+  const double lower_edge = options_.w_min > 0 ? options_.w_min : lo;
+  const double log_offset = options_.w_min > 0 ? std::log(lower_edge / lo) : 0.0;
+  const double log_ratio = std::log(options_.w_max / lower_edge);
+  const ResponseEstimatorKind kind = options_.estimator;
 
   std::vector<ResponseBand> out;
   BandSums sums;
@@ -95,11 +133,11 @@ absl::StatusOr<std::vector<ResponseBand>> ResponseEstimator::Estimate(
   // one pass with one band's sums at a time suffices: no per-band storage,
   // whatever options.bands is.
   const int64_t last = static_cast<int64_t>(spectrum_x.size()) - 1;
-  for (int64_t m = 1; m <= last && lo * static_cast<double>(m) <= options_.w_max; ++m) {
-    const double position = bands * (std::log(static_cast<double>(m)) / log_ratio);
-    const int band = std::min(bands - 1, static_cast<int>(std::floor(position)));
+  for (int64_t m = first_bin_; m <= last && lo * static_cast<double>(m) <= options_.w_max; ++m) {
+    const double position = bands * ((std::log(static_cast<double>(m)) - log_offset) / log_ratio);
+    const int band = std::clamp(static_cast<int>(std::floor(position)), 0, bands - 1);
     if (band != current_band) {
-      Flush(sums, lo, out);
+      Flush(sums, lo, kind, out);
       sums = BandSums{};
       current_band = band;
     }
@@ -112,8 +150,9 @@ absl::StatusOr<std::vector<ResponseBand>> ResponseEstimator::Estimate(
     sums.cross_re += xr * qr + xi * qi;
     sums.cross_im += xr * qi - xi * qr;
     sums.power += xr * xr + xi * xi;
+    sums.power_q += qr * qr + qi * qi;
   }
-  Flush(sums, lo, out);
+  Flush(sums, lo, kind, out);
   return out;
 }
 

@@ -18,27 +18,46 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 
 namespace clpsweep::engine {
 
+// How G is estimated in a band (SPEC sections 5 and 3c).
+enum class ResponseEstimatorKind {
+  // G = sum conj(DX) DQ / sum |DX|^2: the part of dq linear in dx, with its
+  // phase; what is uncorrelated with dx averages out.
+  kH1,
+  // |G| = sqrt(sum |DQ|^2 / sum |DX|^2), real and >= 0: the power ratio,
+  // which counts every part of dq (uncorrelated ones too), with no phase.
+  kPowerRatio,
+};
+absl::string_view ResponseEstimatorName(ResponseEstimatorKind kind);  // "H1", "POWER_RATIO"
+absl::StatusOr<ResponseEstimatorKind> ParseResponseEstimator(absl::string_view name);  // any case
+
 struct ResponseOptions {
-  // Number of log-spaced bands between the lowest nonzero bin and w_max.
+  // Number of log-spaced bands between the lower edge and w_max.
   int bands = 200;
   // Upper end of the analysed range, rad/s. Bins above the Nyquist frequency
   // pi / dt do not exist, so bands beyond it come out empty (and are skipped).
   double w_max = 100.0;
+  ResponseEstimatorKind estimator = ResponseEstimatorKind::kH1;
+  // Lower edge of the bands, rad/s; bins below it are not used. 0: the
+  // lowest nonzero bin, 2 pi / (N dt).
+  double w_min = 0.0;
 };
 
-// InvalidArgument unless bands >= 1 and w_max is finite and > 0.
+// InvalidArgument unless bands >= 1, w_max is finite and > 0, and w_min is
+// finite, >= 0 and below w_max.
 absl::Status ValidateResponseOptions(const ResponseOptions& options);
 
 // One band of the estimate.
 struct ResponseBand {
   // The mean of the frequencies of the band's bins, rad/s.
   double w = 0;
-  // G = sum conj(DX) DQ / sum |DX|^2 over the band's bins; the unit is that
-  // of dq per unit of dx (rad/m in the experiments).
+  // G over the band's bins by the estimator: H1's complex ratio, or the
+  // power ratio's magnitude (imaginary part 0); the unit is that of dq per
+  // unit of dx (rad/m in the experiments).
   std::complex<double> g;
   // How many DFT bins the band averages (>= 1).
   int bins = 0;
@@ -51,15 +70,16 @@ struct ResponseBand {
 // DX and DQ are the DFTs over the whole record, bin m at
 // w_m = 2 pi m / (N dt), m = 1 .. N/2 (the DC bin is never used).
 //
-// Band assignment, with lo = 2 pi / (N dt), ratio = w_max / lo and
-// B = options.bands: the band edges are e_j = lo * ratio^(j / B), j = 0 .. B,
-// i.e. logspace(lo, w_max, B + 1). Because w_m / lo = m exactly, bin m is
-// assigned through its index alone:
-//   bin m is used iff w_m = lo * m <= w_max, and then it belongs to band
-//   b = min(B - 1, floor(B * ln(m) / ln(ratio))),
+// Band assignment, with lo = 2 pi / (N dt), the lower edge e_0 = w_min (lo
+// when w_min is 0), ratio = w_max / e_0 and B = options.bands: the band edges
+// are e_j = e_0 * ratio^(j / B), j = 0 .. B, i.e. logspace(e_0, w_max,
+// B + 1). Because w_m / lo = m exactly, bin m is assigned through its index
+// alone:
+//   bin m is used iff e_0 <= w_m = lo * m <= w_max, and then it belongs to
+//   band b = min(B - 1, floor(B * (ln(m) - ln(e_0 / lo)) / ln(ratio))),
 // which is e_b <= w_m < e_{b+1} for every band but the last, which is closed
 // at w_max (a bin lying exactly on an interior edge may fall either side, the
-// same way every time). Bin 1 always lands in band 0.
+// same way every time). With w_min = 0, bin 1 always lands in band 0.
 //
 // A band is skipped (absent from the result) when it holds no bins, when
 // sum |DX|^2 over its bins is 0 (the excitation has no energy there), or when
@@ -91,7 +111,8 @@ class ResponseEstimator {
   ResponseEstimator() = default;
 
   size_t samples_ = 0;
-  double lo_ = 0;  // 2 pi / (N dt)
+  double lo_ = 0;          // 2 pi / (N dt)
+  int64_t first_bin_ = 1;  // the lowest bin at or above w_min
   size_t max_bins_ = 0;
   ResponseOptions options_;
   std::vector<std::complex<double>> spectrum_x_;  // DX, bins 0 .. max_bins_

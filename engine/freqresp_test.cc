@@ -203,6 +203,128 @@ TEST(EstimateResponseTest, PeriodicWhiteNoiseThroughALagMatchesTheExactResponse)
   }
 }
 
+// In the periodic steady state DY_m = H_m DX_m exactly, so the power ratio
+// is the |DX|^2-weighted RMS of |H| over the band's bins, never below |H1|
+// (Cauchy-Schwarz), and both are |H| at the band's frequency to within the
+// band's width.
+TEST(EstimateResponseTest, PowerRatioOfALinearFilterIsTheWeightedRmsOfItsGain) {
+  constexpr int64_t kN = 1 << 16;
+  const Lag lag = LagWithTau(0.05);
+  const std::vector<double> x = WhiteNoise(kN, 0.001, 7);
+  const std::vector<double> y = lag.Run(x, lag.Run(x).back());
+  ResponseOptions options;
+  options.estimator = ResponseEstimatorKind::kPowerRatio;
+  const absl::StatusOr<std::vector<ResponseBand>> ratio = EstimateResponse(x, y, kDt, options);
+  options.estimator = ResponseEstimatorKind::kH1;
+  const absl::StatusOr<std::vector<ResponseBand>> h1 = EstimateResponse(x, y, kDt, options);
+  ASSERT_TRUE(ratio.ok() && h1.ok());
+  ExpectBandLayout(*ratio, kN, kDt, options);
+  ASSERT_EQ(ratio->size(), h1->size());
+
+  const double lo = kTwoPi / (kN * kDt);
+  const std::vector<Complex> spectrum_x = RealDft(x);
+  const std::vector<std::vector<int64_t>> groups = ExpectedBands(kN, kDt, options);
+  const double log_q = std::log(100 / lo) / 200;
+  for (size_t i = 0; i < ratio->size(); ++i) {
+    const ResponseBand& band = (*ratio)[i];
+    EXPECT_EQ(band.g.imag(), 0.0);
+    double weighted = 0, power = 0;
+    for (int64_t m : groups[i]) {
+      const double weight = std::norm(spectrum_x[m]);
+      weighted += weight * std::norm(lag.H(lo * static_cast<double>(m)));
+      power += weight;
+    }
+    const double rms = std::sqrt(weighted / power);
+    EXPECT_NEAR(band.g.real(), rms, 1e-9 * rms) << band.w;
+    EXPECT_GE(band.g.real() * (1 + 1e-12), std::abs((*h1)[i].g)) << band.w;
+    EXPECT_LT(std::abs(std::log(band.g.real() / std::abs(lag.H(band.w)))), log_q + 1e-3);
+  }
+}
+
+// y = lag(x) + beta (x^2 - sigma^2): for Gaussian white x the quadratic part
+// is white, of variance 2 beta^2 sigma^4, and uncorrelated with x. H1 keeps
+// the lag alone (the quadratic part averages out, as sqrt(S_nn / S_xx /
+// bins)); the power ratio counts it: |G|^2 = |H|^2 + 2 beta^2 sigma^2, here
+// |H|^2 + 0.5, to within the chi-square spread of a band's noise power,
+// 1 / sqrt(bins). Of 10 bands over the range, the three widest hold 445,
+// 1,025 and 2,360 bins.
+TEST(EstimateResponseTest, PowerRatioCountsWhatIsUncorrelatedWithTheInputAndH1DoesNot) {
+  constexpr int64_t kN = 1 << 18;
+  constexpr double kSigma = 0.001, kBeta = 500;
+  const Lag lag = LagWithTau(0.05);
+  const std::vector<double> x = WhiteNoise(kN, kSigma, 11);
+  std::vector<double> y = lag.Run(x, lag.Run(x).back());
+  for (int64_t n = 0; n < kN; ++n) y[n] += kBeta * (x[n] * x[n] - kSigma * kSigma);
+  ResponseOptions options;
+  options.bands = 10;
+  options.estimator = ResponseEstimatorKind::kPowerRatio;
+  const absl::StatusOr<std::vector<ResponseBand>> ratio = EstimateResponse(x, y, kDt, options);
+  options.estimator = ResponseEstimatorKind::kH1;
+  const absl::StatusOr<std::vector<ResponseBand>> h1 = EstimateResponse(x, y, kDt, options);
+  ASSERT_TRUE(ratio.ok() && h1.ok());
+  ASSERT_EQ(ratio->size(), h1->size());
+  const double lo = kTwoPi / (kN * kDt);
+  const std::vector<Complex> spectrum_x = RealDft(x);
+  const std::vector<std::vector<int64_t>> groups = ExpectedBands(kN, kDt, options);
+  const double excess = 2 * kBeta * kBeta * kSigma * kSigma;
+  int checked = 0;
+  for (size_t i = 0; i < ratio->size(); ++i) {
+    const int bins = (*ratio)[i].bins;
+    if (bins < 250) continue;
+    ++checked;
+    const Complex h = WeightedResponse(lag, spectrum_x, groups[i], lo);
+    double h2 = 0, power = 0;
+    for (int64_t m : groups[i]) {
+      const double weight = std::norm(spectrum_x[m]);
+      h2 += weight * std::norm(lag.H(lo * static_cast<double>(m)));
+      power += weight;
+    }
+    h2 /= power;
+    const double spread = 1 / std::sqrt(static_cast<double>(bins));
+    // Four standard deviations of each estimate's noise.
+    EXPECT_NEAR(std::norm((*ratio)[i].g) - h2, excess, 4 * spread * excess) << bins;
+    EXPECT_LT(std::abs((*h1)[i].g - h), 4 * std::sqrt(excess * spread * spread)) << bins;
+    EXPECT_GT(std::norm((*ratio)[i].g), std::norm((*h1)[i].g) + 0.5 * excess);
+  }
+  EXPECT_EQ(checked, 3);
+}
+
+// With w_min the bands run from w_min to w_max: bins below it are not used,
+// and the band rule is the header's with e_0 = w_min.
+TEST(EstimateResponseTest, LowerEdgeStartsTheBands) {
+  constexpr int64_t kN = 1 << 15;
+  const std::vector<double> x = WhiteNoise(kN, 0.001, 3);
+  const std::vector<double> y = LagWithTau(0.1).Run(x);
+  ResponseOptions options;
+  options.bands = 50;
+  options.w_min = 1.0;
+  const absl::StatusOr<std::vector<ResponseBand>> bands = EstimateResponse(x, y, kDt, options);
+  ASSERT_TRUE(bands.ok());
+  const double lo = kTwoPi / (kN * kDt);
+  std::vector<std::vector<int64_t>> expected(options.bands);
+  for (int64_t m = 1; m <= kN / 2 && lo * static_cast<double>(m) <= options.w_max; ++m) {
+    const double w = lo * static_cast<double>(m);
+    if (w < options.w_min) continue;
+    const double position =
+        options.bands * std::log(w / options.w_min) / std::log(options.w_max / options.w_min);
+    expected[std::clamp(static_cast<int>(std::floor(position)), 0, options.bands - 1)].push_back(m);
+  }
+  std::erase_if(expected, [](const std::vector<int64_t>& b) { return b.empty(); });
+  ASSERT_EQ(bands->size(), expected.size());
+  for (size_t i = 0; i < expected.size(); ++i) {
+    EXPECT_EQ((*bands)[i].bins, static_cast<int>(expected[i].size())) << i;
+    EXPECT_GE((*bands)[i].w, options.w_min);
+  }
+  options.w_min = 200;
+  EXPECT_EQ(EstimateResponse(x, y, kDt, options).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  options.w_min = -1;
+  EXPECT_FALSE(ValidateResponseOptions(options).ok());
+  EXPECT_EQ(*ParseResponseEstimator("power_ratio"), ResponseEstimatorKind::kPowerRatio);
+  EXPECT_EQ(*ParseResponseEstimator("H1"), ResponseEstimatorKind::kH1);
+  EXPECT_FALSE(ParseResponseEstimator("welch").ok());
+}
+
 // The experiment as it runs: noise over the whole record, filter from rest.
 // The record's ends then add a leakage term to each bin,
 // DY_m = H_m DX_m - c y[N-1] / (1 - c e^{-i w_m dt}), which relative to H_m DX_m

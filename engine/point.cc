@@ -24,10 +24,6 @@ absl::string_view PointStatusName(PointStatus status) {
   return "UNKNOWN";
 }
 
-int64_t SamplesForCycles(double cycles, double w0, double dt) {
-  return std::llround(cycles * 2.0 * std::numbers::pi / (w0 * dt));
-}
-
 absl::Status ValidatePointSpec(const PointSpec& spec) {
   if (absl::Status s = ValidateArm(spec.arm); !s.ok()) return s;
   if (absl::Status s = ValidateResolver(spec.resolver); !s.ok()) return s;
@@ -39,10 +35,7 @@ absl::Status ValidatePointSpec(const PointSpec& spec) {
     return absl::InvalidArgumentError(absl::StrCat("dt must be finite and > 0 s, got ", spec.dt));
   }
   if (absl::Status s = CheckReachable(spec.arm, spec.r, spec.rho); !s.ok()) return s;
-  if (spec.transient_cycles < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("transient cycles must be >= 0, got ", spec.transient_cycles));
-  }
+  if (absl::Status s = ValidateTransientOptions(spec.transient); !s.ok()) return s;
   if (spec.cycles < 1 || spec.cycles > kMaxCycles) {
     return absl::InvalidArgumentError(
         absl::StrCat("cycles must be in 1..", kMaxCycles, ", got ", spec.cycles));
@@ -52,7 +45,8 @@ absl::Status ValidatePointSpec(const PointSpec& spec) {
     return absl::InvalidArgumentError(absl::StrCat("dt = ", spec.dt, " s gives ", per_cycle,
                                                    " samples a cycle; at least 4 are needed"));
   }
-  if (per_cycle * (spec.transient_cycles + spec.cycles) > static_cast<double>(kMaxSamples)) {
+  if (per_cycle * (static_cast<double>(MaxTransientCycles(spec.transient)) + spec.cycles) >
+      static_cast<double>(kMaxSamples)) {
     return absl::InvalidArgumentError(absl::StrCat("the point needs more than ", kMaxSamples,
                                                    " samples; use fewer cycles or a larger dt"));
   }
@@ -71,9 +65,22 @@ absl::Status ValidatePointSpec(const PointSpec& spec) {
     return absl::InvalidArgumentError(absl::StrCat("the phase plane needs at least 2 points, got ",
                                                    spec.analyses.phase_plane_points));
   }
+  if (spec.analyses.dim_l_blocks < 2 || spec.analyses.dim_l_blocks > kMaxDimLBlocks) {
+    return absl::InvalidArgumentError(absl::StrCat("dim_L blocks must be in 2..", kMaxDimLBlocks,
+                                                   ", got ", spec.analyses.dim_l_blocks));
+  }
+  if (SamplesForCycles(spec.cycles, spec.w0, spec.dt) < spec.analyses.dim_l_blocks) {
+    return absl::InvalidArgumentError(absl::StrCat("the window has fewer samples than the ",
+                                                   spec.analyses.dim_l_blocks, " dim_L blocks"));
+  }
   if (absl::Status s = ValidateExcitation(spec.experiment.excitation); !s.ok()) return s;
   if (spec.experiment.excitation.kind != ExcitationKind::kNone) {
     if (absl::Status s = ValidateResponseOptions(spec.experiment.response); !s.ok()) return s;
+    const int record = spec.experiment.record_cycles;
+    if (record < 0 || record > kMaxCycles) {
+      return absl::InvalidArgumentError(absl::StrCat("the response record must be 0 (Nc) or 1..",
+                                                     kMaxCycles, " cycles, got ", record));
+    }
   }
   return absl::OkStatus();
 }
@@ -95,19 +102,14 @@ std::vector<double> PoincareDrift(const SimulationResult& sim, int64_t window_st
     const double clamped = std::max(0.0, std::min(s, static_cast<double>(last)));
     const int64_t i = std::min(static_cast<int64_t>(clamped), last);
     const double frac = clamped - static_cast<double>(i);
-    // Cubic (4-point Lagrange) interpolation: linear interpolation errs by
-    // up to dt^2 |q''| / 8, about 1e-7 rad at the defaults, and since the
-    // section falls at a different phase between samples every cycle, that
-    // error alone would read as a drift of a repeating arm. The cubic's
-    // error is O(dt^4 |q^(4)|), below 1e-12 rad. Linear at the window edges.
+    // Cubic interpolation (CubicSectionWeights says why), linear at the
+    // window's edges.
     const bool cubic = i >= 1 && i + 2 <= last;
-    const double u = frac;
-    const double w_m1 = -u * (u - 1) * (u - 2) / 6, w_0 = (u + 1) * (u - 1) * (u - 2) / 2;
-    const double w_1 = -(u + 1) * u * (u - 2) / 2, w_2 = (u + 1) * u * (u - 1) / 6;
+    const CubicWeights c = CubicSectionWeights(frac);
     for (int j = 0; j < k; ++j) {
       absl::Span<const double> qj = sim.joint(j);
       if (cubic) {
-        current[j] = w_m1 * qj[i - 1] + w_0 * qj[i] + w_1 * qj[i + 1] + w_2 * qj[i + 2];
+        current[j] = c.w[0] * qj[i - 1] + c.w[1] * qj[i] + c.w[2] * qj[i + 1] + c.w[3] * qj[i + 2];
       } else {
         current[j] = i < last ? qj[i] + frac * (qj[i + 1] - qj[i]) : qj[i];
       }
@@ -145,6 +147,29 @@ absl::StatusOr<double> LyapunovDimension(double lambda1, double lambda2) {
   return 1.0 - std::log(lambda1) / denominator;
 }
 
+std::optional<BlockSpread> BlockLyapunovDimensions(absl::Span<const WindowSums> blocks) {
+  BlockSpread spread;
+  double sum = 0;
+  for (const WindowSums& block : blocks) {
+    const WindowStats stats = block.Stats();
+    absl::StatusOr<double> dim = LyapunovDimension(stats.lambda_min_mean, stats.lambda_max_mean);
+    if (!dim.ok()) return std::nullopt;
+    spread.values.push_back(*dim);
+    sum += *dim;
+  }
+  const double n = static_cast<double>(spread.values.size());
+  const double mean = sum / n;
+  double ss = 0;
+  spread.min = spread.max = spread.values.front();
+  for (double v : spread.values) {
+    spread.min = std::min(spread.min, v);
+    spread.max = std::max(spread.max, v);
+    ss += (v - mean) * (v - mean);
+  }
+  spread.std = std::sqrt(ss / (n - 1));
+  return spread;
+}
+
 namespace {
 
 PointResult Failed(PointStatus status, std::string error) {
@@ -180,7 +205,9 @@ SimulationRequest BaseRequest(const PointSpec& spec, const std::vector<double>& 
 // over Nc cycles, dq = q(perturbed) - q(nominal) per joint.
 absl::Status RunExperiment(const PointSpec& spec, const std::vector<double>& q0,
                            PointResult* result) {
-  const int64_t n = SamplesForCycles(spec.cycles, spec.w0, spec.dt);
+  const int record_cycles =
+      spec.experiment.record_cycles > 0 ? spec.experiment.record_cycles : spec.cycles;
+  const int64_t n = SamplesForCycles(record_cycles, spec.w0, spec.dt);
   const std::vector<double> dx = ExcitationSignal(spec.experiment.excitation, spec.dt, n + 1);
   SimulationRequest request = BaseRequest(spec, q0);
   request.window_start = 0;
@@ -231,21 +258,36 @@ absl::Status RunExperiment(const PointSpec& spec, const std::vector<double>& q0,
   return absl::OkStatus();
 }
 
-// The metrics run: transient discarded, then the analysis window.
+// The metrics run: the transient (SPEC section 3b), then the analysis
+// window, its statistics summed block by block for dim_L's spread.
 absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, PointResult* result) {
   const int k = spec.arm.joints();
-  const int64_t start = SamplesForCycles(spec.transient_cycles, spec.w0, spec.dt);
   const int64_t n = SamplesForCycles(spec.cycles, spec.w0, spec.dt);
-  SimulationRequest request = BaseRequest(spec, q0);
-  request.window_start = start;
-  request.window_samples = n;
-  absl::StatusOr<SimulationResult> sim = Simulate(request);
-  if (!sim.ok()) return sim.status();
-  if (sim->status != RunStatus::kOk) {
-    *result = Stopped(*sim, "simulation");
+  absl::StatusOr<Trajectory> run = Trajectory::Start(BaseRequest(spec, q0));
+  if (!run.ok()) return run.status();
+  TransientOutcome transient =
+      RunTransient(*run, spec.w0, spec.dt, spec.transient, /*keep_steps=*/true);
+  if (run->status() != RunStatus::kOk) {
+    SimulationResult stopped;
+    stopped.status = run->status();
+    stopped.stop_time = run->time();
+    *result = Stopped(stopped, "transient");
     return absl::OkStatus();
   }
-  const WindowStats& stats = sim->stats;
+  result->transient_cycles = transient.cycles;
+  result->settled = transient.settled;
+  result->regime = transient.regime;
+  result->settle_step = transient.last_step;
+  result->settle_steps = std::move(transient.steps);
+  const int64_t start = run->sample();
+  std::vector<WindowSums> blocks(spec.analyses.dim_l_blocks);
+  const SimulationResult sim = RecordWindow(*run, n, /*record_q=*/true, absl::MakeSpan(blocks));
+  if (sim.status != RunStatus::kOk) {
+    *result = Stopped(sim, "simulation");
+    return absl::OkStatus();
+  }
+  result->dim_l_blocks = BlockLyapunovDimensions(blocks);
+  const WindowStats& stats = sim.stats;
   result->tracking_error_max = stats.tracking_error_max;
   result->mu_min = stats.mu_min;
   result->mu_mean = stats.mu_mean;
@@ -259,7 +301,7 @@ absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, Po
     result->dim_l_reason = std::string(dim_l.status().message());
   }
   const std::vector<double> drift =
-      PoincareDrift(*sim, start, spec.dt, spec.w0, &result->drift_norm, &result->drift_cycles);
+      PoincareDrift(sim, start, spec.dt, spec.w0, &result->drift_norm, &result->drift_cycles);
 
   const AnalysisOptions& analyses = spec.analyses;
   BoxCounter counter;
@@ -267,7 +309,7 @@ absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, Po
   const int64_t stride = (n + analyses.phase_plane_points - 1) / analyses.phase_plane_points;
   for (int j = 0; j < k; ++j) {
     JointMetrics& joint = result->joints[j];
-    absl::Span<const double> q = sim->joint(j);
+    absl::Span<const double> q = sim.joint(j);
     double sum = 0;
     for (int64_t s = 0; s < n; ++s) {
       qd[s] = (q[s + 1] - q[s]) / spec.dt;

@@ -17,6 +17,7 @@
 #include "engine/excitation.h"
 #include "engine/fit.h"
 #include "engine/freqresp.h"
+#include "engine/settle.h"
 #include "engine/simulate.h"
 #include "engine/spectrum.h"
 
@@ -32,7 +33,12 @@ struct AnalysisOptions {
   BoxCountOptions box;
   SpectrumOptions spectrum_options;
   int64_t phase_plane_points = 20000;  // at most this many points per joint
+  // dim_L is also computed over this many equal blocks of the window, whose
+  // spread is its uncertainty (SPEC section 4). 2 .. kMaxDimLBlocks.
+  int dim_l_blocks = 10;
 };
+
+inline constexpr int kMaxDimLBlocks = 1000;
 
 // The frequency-response experiment of SPEC section 5 (off when the
 // excitation kind is kNone).
@@ -40,6 +46,10 @@ struct ResponseExperiment {
   ExcitationOptions excitation;
   ResponseOptions response;
   bool fit = true;  // fit (21) to each joint's measured |G|
+  // The record's length in cycles; 0: the point's cycles (Nc). The doublet
+  // response has no low-frequency plateau, so its fitted alpha depends on it
+  // (docs/REPRODUCTION.md).
+  int record_cycles = 0;
 };
 
 struct PointSpec {
@@ -47,7 +57,7 @@ struct PointSpec {
   ResolverOptions resolver;
   double r = 1.0, rho = 0.1, w0 = 3.0;  // m, m, rad/s
   double dt = 0.001;                    // s
-  int transient_cycles = 10;            // Nt
+  TransientOptions transient;           // SPEC section 3b: SETTLE by default
   int cycles = 500;                     // Nc
   std::vector<double> q0;               // empty: the arc posture
   AnalysisOptions analyses;
@@ -59,13 +69,11 @@ inline constexpr int kMaxCycles = 100000;
 inline constexpr int64_t kMaxSamples = int64_t{1} << 30;
 
 // OK when the point can be run: a valid arm, reachable (r, rho), positive
-// finite w0 and dt, 0 <= Nt, 1 <= Nc <= kMaxCycles, at most kMaxSamples
-// samples, valid analysis and experiment options, q0 empty or one finite
-// angle per joint. InvalidArgument naming the first offence otherwise.
+// finite w0 and dt, valid transient options, 1 <= Nc <= kMaxCycles, at most
+// kMaxSamples samples in the longest transient and the window, valid
+// analysis and experiment options, q0 empty or one finite angle per joint.
+// InvalidArgument naming the first offence otherwise.
 absl::Status ValidatePointSpec(const PointSpec& spec);
-
-// Samples per cycle count: round(cycles 2 pi / (w0 dt)).
-int64_t SamplesForCycles(double cycles, double w0, double dt);
 
 enum class PointStatus { kOk, kSingular, kDiverged, kFailed };
 absl::string_view PointStatusName(PointStatus status);  // "OK", "SINGULAR", ...
@@ -90,6 +98,12 @@ struct JointMetrics {
   std::optional<JointResponse> response;
 };
 
+// A statistic over equal blocks of the window, and its spread.
+struct BlockSpread {
+  std::vector<double> values;        // one per block, in order
+  double min = 0, max = 0, std = 0;  // std: the sample standard deviation (n - 1)
+};
+
 struct PointResult {
   PointStatus status = PointStatus::kFailed;
   std::string error;       // for FAILED, SINGULAR and DIVERGED: what happened
@@ -103,6 +117,16 @@ struct PointResult {
   double lambda1 = 0, lambda2 = 0;             // means of the eigenvalues of J J^T, m^2
   std::optional<double> dim_l;                 // (19); empty with a reason when undefined
   std::string dim_l_reason;
+  // dim_L over equal blocks of the window; empty when a block's is undefined.
+  std::optional<BlockSpread> dim_l_blocks;
+
+  // The transient (SPEC section 3b).
+  int transient_cycles = 0;            // cycles run before the window
+  bool settled = false;                // d_m <= tolerance for settle_cycles cycles
+  Regime regime = Regime::kUnsettled;  // PERIODIC, CHAOTIC or UNSETTLED
+  std::optional<double> settle_step;   // the last d_m seen, rad; empty: none was
+  std::vector<double> settle_steps;    // d_1, d_2, ..., rad
+
   std::vector<JointMetrics> joints;
 };
 
@@ -125,6 +149,10 @@ std::vector<double> PoincareDrift(const SimulationResult& sim, int64_t window_st
 // The dim_L of (19) from the eigenvalue means; InvalidArgument with the reason
 // when lambda2 == 1 (ln lambda2 == 0) or either is not positive.
 absl::StatusOr<double> LyapunovDimension(double lambda1, double lambda2);
+
+// dim_L of each block from its window sums, with their spread; empty when a
+// block's dim_L is undefined. REQUIRES: at least 2 blocks, each with count >= 1.
+std::optional<BlockSpread> BlockLyapunovDimensions(absl::Span<const WindowSums> blocks);
 
 }  // namespace clpsweep::engine
 

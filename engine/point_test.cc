@@ -1,5 +1,6 @@
 #include "engine/point.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "Eigen/Eigenvalues"
@@ -17,6 +18,7 @@ PointSpec Spec(int k, double r, double rho, int cycles) {
   spec.r = r;
   spec.rho = rho;
   spec.cycles = cycles;
+  spec.transient = FixedTransient(10);
   return spec;
 }
 
@@ -84,6 +86,38 @@ TEST(PointTest, RedundantArmDriftsAndIsFractal) {
   EXPECT_LT(result.tracking_error_max, 1e-5);
 }
 
+// Above r_s the 3R arm converges to a periodic orbit (at r = 1.1 within
+// about 360 cycles): a settling transient finds it, and the window after it
+// repeats, so its phase planes are closed curves of dimension near 1 and
+// its drift, still shrinking, is below the tolerance it settled to. Ten
+// fixed cycles measure the convergence instead.
+TEST(PointTest, SettledPointIsPeriodicWithADimensionNearOne) {
+  PointSpec spec = Spec(3, 1.1, 0.1, 50);
+  spec.transient = TransientOptions{};
+  const PointResult settled = RunPoint(spec);
+  ASSERT_EQ(settled.status, PointStatus::kOk) << settled.error;
+  EXPECT_TRUE(settled.settled);
+  EXPECT_EQ(settled.regime, Regime::kPeriodic);
+  EXPECT_GT(settled.transient_cycles, 300);
+  EXPECT_LT(settled.transient_cycles, 400);
+  ASSERT_TRUE(settled.settle_step);
+  EXPECT_LE(*settled.settle_step, spec.transient.tolerance);
+  EXPECT_EQ(static_cast<int>(settled.settle_steps.size()), settled.transient_cycles - 1);
+  EXPECT_LT(settled.drift_norm, spec.transient.tolerance);
+  for (const JointMetrics& joint : settled.joints) {
+    ASSERT_TRUE(joint.dim_c);
+    EXPECT_LT(joint.dim_c->dim, 1.1);
+  }
+  spec.transient = FixedTransient(10);
+  const PointResult early = RunPoint(spec);
+  ASSERT_EQ(early.status, PointStatus::kOk);
+  EXPECT_FALSE(early.settled);
+  EXPECT_EQ(early.regime, Regime::kUnsettled);
+  EXPECT_EQ(early.transient_cycles, 10);
+  EXPECT_GT(early.drift_norm, 1e-4);
+  EXPECT_GT(early.joints[0].dim_c->dim, 1.3);
+}
+
 TEST(PointTest, LyapunovDimensionByHand) {
   // lambda1 lambda2 = 1 gives ln lambda1 = -ln lambda2, dim_L = 2.
   EXPECT_NEAR(*LyapunovDimension((3 - std::sqrt(5.0)) / 2, (3 + std::sqrt(5.0)) / 2), 2.0, 1e-15);
@@ -96,7 +130,7 @@ TEST(PointTest, EigenvalueMeansMatchAnIndependentSolver) {
   // Rerun the window with the same q0 and recompute the means of the
   // eigenvalues of J J^T from the recorded angles with Eigen's solver.
   PointSpec spec = Spec(3, 1.0, 0.1, 5);
-  spec.transient_cycles = 1;
+  spec.transient = FixedTransient(1);
   const PointResult result = RunPoint(spec);
   ASSERT_EQ(result.status, PointStatus::kOk);
   SimulationRequest request;
@@ -124,6 +158,59 @@ TEST(PointTest, EigenvalueMeansMatchAnIndependentSolver) {
   EXPECT_NEAR(result.lambda1, lmin, 1e-12 * lmax);
   EXPECT_NEAR(result.lambda2, lmax, 1e-12 * lmax);
   EXPECT_NEAR(*result.dim_l, 1 - std::log(lmin) / std::log(lmax), 1e-10);
+}
+
+// dim_L of each block of the window by hand: the window rerun from the
+// point's q0 and transient, the eigenvalue means taken over each block
+// [b N / B, (b + 1) N / B) from the recorded angles, dim_L = 1 - ln l1 / ln l2,
+// and the spread's sample standard deviation.
+TEST(PointTest, DimLBlocksMatchAHandComputation) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 20);
+  spec.transient = FixedTransient(3);
+  spec.analyses.dim_l_blocks = 4;
+  const PointResult result = RunPoint(spec);
+  ASSERT_EQ(result.status, PointStatus::kOk);
+  ASSERT_TRUE(result.dim_l_blocks);
+  ASSERT_EQ(result.dim_l_blocks->values.size(), 4u);
+  SimulationRequest request;
+  request.arm = spec.arm;
+  request.reference = {spec.r, spec.rho, spec.w0};
+  request.q0 = result.q0;
+  request.window_start = SamplesForCycles(3, spec.w0, spec.dt);
+  request.window_samples = SamplesForCycles(20, spec.w0, spec.dt);
+  const auto sim = Simulate(request);
+  ASSERT_TRUE(sim.ok());
+  const int64_t n = request.window_samples;
+  Eigen::VectorXd l = Eigen::Map<const Eigen::VectorXd>(spec.arm.links.data(), 3);
+  std::vector<double> dims;
+  for (int b = 0; b < 4; ++b) {
+    double lmin = 0, lmax = 0;
+    const int64_t from = b * n / 4, to = (b + 1) * n / 4;
+    for (int64_t s = from; s < to; ++s) {
+      Eigen::VectorXd q(3);
+      for (int j = 0; j < 3; ++j) q[j] = sim->joint(j)[s];
+      ArmState<Eigen::Dynamic> state;
+      EvaluateArm<Eigen::Dynamic>(l, q, &state);
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> solver(state.jacobian *
+                                                            state.jacobian.transpose());
+      lmin += solver.eigenvalues()[0];
+      lmax += solver.eigenvalues()[1];
+    }
+    lmin /= static_cast<double>(to - from);
+    lmax /= static_cast<double>(to - from);
+    dims.push_back(1 - std::log(lmin) / std::log(lmax));
+    EXPECT_NEAR(result.dim_l_blocks->values[b], dims.back(), 1e-10) << b;
+  }
+  const double mean = (dims[0] + dims[1] + dims[2] + dims[3]) / 4;
+  double ss = 0;
+  for (double d : dims) ss += (d - mean) * (d - mean);
+  EXPECT_NEAR(result.dim_l_blocks->std, std::sqrt(ss / 3), 1e-10);
+  EXPECT_EQ(result.dim_l_blocks->min, *std::min_element(result.dim_l_blocks->values.begin(),
+                                                        result.dim_l_blocks->values.end()));
+  EXPECT_EQ(result.dim_l_blocks->max, *std::max_element(result.dim_l_blocks->values.begin(),
+                                                        result.dim_l_blocks->values.end()));
+  // The blocks' spread is real: the window's dim_L wanders (SPEC section 4).
+  EXPECT_GT(result.dim_l_blocks->max - result.dim_l_blocks->min, 0.01);
 }
 
 TEST(PointTest, PoincareDriftOfALinearRamp) {
@@ -220,17 +307,23 @@ TEST(PointTest, SamePointTwiceGivesTheSameBits) {
 // fingerprint here, so that no stale cached result is served.
 // Two doublet points: 3 cycles, whose record of 6,283 = 61 * 103 samples
 // FFTW transforms, and 11 cycles, whose 23,038 = 2 * 11519 samples go
-// through the chirp-z transform (engine/dft.h).
+// through the chirp-z transform (engine/dft.h); and a settling transient.
 TEST(PointTest, EngineVersionPinsTheNumbers) {
-  EXPECT_EQ(EngineVersion(), "clpsweep-engine/3");
+  EXPECT_EQ(EngineVersion(), "clpsweep-engine/4");
   PointSpec spec = Spec(3, 1.0, 0.1, 3);
-  spec.transient_cycles = 1;
+  spec.transient = FixedTransient(1);
   spec.experiment.excitation.kind = ExcitationKind::kDoublet;
   const uint64_t fingerprint = Fingerprint(RunPoint(spec));
-  EXPECT_EQ(fingerprint, 0x0b1b1dd0d15cf809ull) << std::hex << "fingerprint 0x" << fingerprint;
+  EXPECT_EQ(fingerprint, 0x4148b9972b983672ull) << std::hex << "fingerprint 0x" << fingerprint;
   spec.cycles = 11;
   const uint64_t chirp_z = Fingerprint(RunPoint(spec));
-  EXPECT_EQ(chirp_z, 0x2b59df93ec637921ull) << std::hex << "fingerprint 0x" << chirp_z;
+  EXPECT_EQ(chirp_z, 0xbf8e2842cb8bcfddull) << std::hex << "fingerprint 0x" << chirp_z;
+  PointSpec settle = Spec(3, 1.1, 0.1, 3);
+  settle.transient = TransientOptions{};
+  const PointResult settled = RunPoint(settle);
+  EXPECT_EQ(settled.regime, Regime::kPeriodic);
+  const uint64_t settling = Fingerprint(settled);
+  EXPECT_EQ(settling, 0x41068163f292c9c2ull) << std::hex << "fingerprint 0x" << settling;
 }
 
 }  // namespace

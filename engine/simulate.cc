@@ -237,8 +237,8 @@ class KernelRun final : public Trajectory::Impl {
   CLPSWEEP_ENGINE_INLINE static Eigen::Vector2d ReferencePoint(const CircleReference& circle,
                                                                double c, double s,
                                                                const double* excitation,
-                                                               int64_t excited_until,
-                                                               int channel, int64_t m) {
+                                                               int64_t excited_until, int channel,
+                                                               int64_t m) {
     Eigen::Vector2d x(circle.r + circle.rho * c, circle.rho * s);
     if (m < excited_until) x[channel] += excitation[m];
     return x;
@@ -429,35 +429,46 @@ RunStatus Trajectory::Advance(int64_t end, const TrajectorySink& sink) {
 }
 RunStatus Trajectory::Observe(const TrajectorySink& sink) { return impl_->Observe(sink); }
 
-absl::StatusOr<SimulationResult> Simulate(const SimulationRequest& request) {
-  if (absl::Status s = ValidateSimulationRequest(request); !s.ok()) return s;
-  absl::StatusOr<Trajectory> run = Trajectory::Start(request);
-  if (!run.ok()) return run.status();
+SimulationResult RecordWindow(Trajectory& run, int64_t samples, bool record_q,
+                              absl::Span<WindowSums> blocks) {
   SimulationResult result;
-  result.joints = request.arm.joints();
+  result.joints = run.joints();
+  const int64_t origin = run.sample();
   TrajectorySink window;
-  if (request.record_q) {
-    result.stride = request.window_samples + 1;
+  if (record_q) {
+    result.stride = samples + 1;
     // Unset until the run writes it; a run that stops early clears it.
     result.q.resize(static_cast<size_t>(result.joints) * result.stride);
     window.record = result.q.data();
     window.stride = result.stride;
-    window.origin = request.window_start;
+    window.origin = origin;
   }
-  WindowSums sums;
-  window.sums = &sums;
-  run->Advance(request.window_start);
-  run->Advance(request.window_start + request.window_samples, window);
+  const int64_t count = static_cast<int64_t>(blocks.size());
+  WindowSums total;
+  for (int64_t b = 0; b < count; ++b) {
+    window.sums = &blocks[b];
+    run.Advance(origin + (b + 1) * samples / count, window);
+    total.Merge(blocks[b]);
+  }
   window.sums = nullptr;
-  if (run->Observe(window) != RunStatus::kOk) {
-    result.status = run->status();
-    result.stop_sample = run->sample();
-    result.stop_time = run->time();
+  if (run.Observe(window) != RunStatus::kOk) {
+    result.status = run.status();
+    result.stop_sample = run.sample();
+    result.stop_time = run.time();
     result.q.clear();
     return result;
   }
-  result.stats = sums.Stats();
+  result.stats = total.Stats();
   return result;
+}
+
+absl::StatusOr<SimulationResult> Simulate(const SimulationRequest& request) {
+  if (absl::Status s = ValidateSimulationRequest(request); !s.ok()) return s;
+  absl::StatusOr<Trajectory> run = Trajectory::Start(request);
+  if (!run.ok()) return run.status();
+  run->Advance(request.window_start);
+  WindowSums sums;
+  return RecordWindow(*run, request.window_samples, request.record_q, absl::MakeSpan(&sums, 1));
 }
 
 }  // namespace clpsweep::engine

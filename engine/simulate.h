@@ -188,6 +188,17 @@ struct SimulationResult {
   }
 };
 
+// Records the window that opens at run.sample(): q at its `samples`
+// samples and at the one after (the last velocity needs it), and the window
+// statistics, summed over blocks.size() equal blocks (block b holds samples
+// [b N / B, (b + 1) N / B) of the window, into blocks[b]) and merged into the
+// result's stats. A run that stops in the window gives a result with its
+// status and no q. The result's window starts at the run's sample; it is
+// left after the window's last sample.
+// REQUIRES: samples >= 1; 1 <= blocks.size() <= samples.
+SimulationResult RecordWindow(Trajectory& run, int64_t samples, bool record_q,
+                              absl::Span<WindowSums> blocks);
+
 // Runs the request: a Trajectory advanced to the window, then through it.
 // A run that meets a singular posture or diverges is data, reported in the
 // result's status; the returned Status is an error only for an invalid

@@ -109,13 +109,22 @@ std::string PointKey(const PointSpec& spec) {
   if (spec.resolver.kind == ResolverKind::kGp) AppendHex(&e, spec.resolver.gp_gain);
   e += ";r,rho,w0,dt=";
   for (double v : {spec.r, spec.rho, spec.w0, spec.dt}) AppendHex(&e, v);
-  absl::StrAppend(&e, ";nt=", spec.transient_cycles, ";nc=", spec.cycles, ";q0=");
+  const TransientOptions& t = spec.transient;
+  absl::StrAppend(&e, ";transient=", TransientModeName(t.mode), ",");
+  if (t.mode == TransientMode::kFixed) {
+    absl::StrAppend(&e, t.fixed_cycles);
+  } else {
+    AppendHex(&e, t.tolerance);
+    absl::StrAppend(&e, t.settle_cycles, ",", t.max_cycles, ",", t.rule.stall_cycles);
+  }
+  absl::StrAppend(&e, ";nc=", spec.cycles, ";q0=");
   for (double v : spec.q0) AppendHex(&e, v);
   const AnalysisOptions& a = spec.analyses;
   absl::StrAppend(&e, ";dims=", a.dimensions, ",", a.box.j_min, ",", a.box.j_max);
   absl::StrAppend(&e, ";spectrum=", a.spectrum, ",", a.spectrum_options.decimation, ",");
   AppendHex(&e, a.spectrum_options.f_max);
   absl::StrAppend(&e, ";plane=", a.phase_plane, ",", a.phase_plane_points);
+  absl::StrAppend(&e, ";dim_l_blocks=", a.dim_l_blocks);
   const ExcitationOptions& x = spec.experiment.excitation;
   absl::StrAppend(&e, ";experiment=", ExcitationKindName(x.kind));
   if (x.kind != ExcitationKind::kNone) {
@@ -126,8 +135,12 @@ std::string PointKey(const PointSpec& spec) {
       AppendHex(&e, x.sigma);
       absl::StrAppend(&e, x.seed, ",");
     }
-    absl::StrAppend(&e, spec.experiment.response.bands, ",", spec.experiment.fit, ",");
-    AppendHex(&e, spec.experiment.response.w_max);
+    const ResponseOptions& response = spec.experiment.response;
+    absl::StrAppend(&e, response.bands, ",", spec.experiment.fit, ",");
+    AppendHex(&e, response.w_max);
+    absl::StrAppend(&e, ResponseEstimatorName(response.estimator), ",");
+    AppendHex(&e, response.w_min);
+    absl::StrAppend(&e, spec.experiment.record_cycles);
   }
   return Sha256Hex(e);
 }
@@ -141,7 +154,7 @@ PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double
   spec.rho = rho;
   spec.w0 = w0;
   spec.dt = sweep.dt;
-  spec.transient_cycles = sweep.transient_cycles;
+  spec.transient = sweep.transient;
   spec.cycles = sweep.cycles;
   spec.q0 = sweep.q0;
   spec.analyses = sweep.analyses;

@@ -33,14 +33,15 @@ struct SweepSpec {
   std::string name;
   std::vector<Arm> robots;  // k values or link lists
   std::vector<ResolverOptions> resolvers;
-  AxisSpec r, rho, w0;  // m, m, rad/s
-  double dt = 0.001;    // s
-  int transient_cycles = 10;
+  AxisSpec r, rho, w0;         // m, m, rad/s
+  double dt = 0.001;           // s
+  TransientOptions transient;  // SETTLE by default
   int cycles = 500;
-  std::vector<double> q0;         // empty: the arc posture
-  AnalysisOptions analyses;       // shared by every point
-  ResponseExperiment experiment;  // shared by every point
-  int points_per_job = 0;         // 0: chosen by the coordinator
+  std::vector<double> q0;             // empty: the arc posture
+  AnalysisOptions analyses;           // shared by every point
+  ResponseExperiment experiment;      // shared by every point
+  int points_per_job = 0;             // 0: chosen by the coordinator
+  DcScale dc_scale = DcScale::kMean;  // the DC law's variable; not a point input
 };
 
 struct SweepLimits {
@@ -74,7 +75,7 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
 
 // The canonical key of a point: the hex SHA-256 of an encoding of every input
 // that changes its result (the engine version, links, resolver and its
-// parameter, r, rho, w0, dt, Nt, Nc, q0, analysis and experiment options),
+// parameter, r, rho, w0, dt, the transient options, Nc, q0, analysis and experiment options),
 // floats written as hex floats so the encoding is exact. Masses are not part
 // of it: no result depends on them.
 std::string PointKey(const PointSpec& spec);

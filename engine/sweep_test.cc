@@ -18,7 +18,7 @@ SweepSpec Small() {
   sweep.rho.values = {0.1};
   sweep.w0.values = {3.0};
   sweep.cycles = 20;
-  sweep.transient_cycles = 2;
+  sweep.transient = FixedTransient(2);
   return sweep;
 }
 
@@ -78,7 +78,7 @@ TEST(SweepTest, KeyChangesWithEveryInput) {
   variants[0].r = std::nextafter(base.r, 2.0);  // one ulp
   variants[1].rho = 0.2;
   variants[2].cycles = 499;
-  variants[3].transient_cycles = 9;
+  variants[3].transient = FixedTransient(9);
   variants[4].resolver.kind = ResolverKind::kOlp;
   variants[5].analyses.box.j_max = 9;
   variants[6].experiment.excitation.kind = ExcitationKind::kDoublet;

@@ -17,6 +17,47 @@ engine::AxisSpec AxisFromProto(const v1::Axis& axis) {
   return out;
 }
 
+// The transient: FIXED when asked, or when only transient_cycles is given
+// (a count means a fixed transient), SETTLE otherwise; the options of the
+// other mode are refused rather than ignored.
+absl::StatusOr<engine::TransientOptions> TransientFromProto(const v1::SweepSpec& spec) {
+  engine::TransientOptions out;
+  const bool settle_options = spec.has_settle_tol() || spec.has_settle_cycles() ||
+                              spec.has_max_transient_cycles() || spec.has_stall_cycles();
+  switch (spec.transient()) {
+    case v1::TRANSIENT_MODE_UNSPECIFIED:
+      out.mode = spec.has_transient_cycles() && !settle_options ? engine::TransientMode::kFixed
+                                                                : engine::TransientMode::kSettle;
+      break;
+    case v1::TRANSIENT_MODE_FIXED:
+      out.mode = engine::TransientMode::kFixed;
+      break;
+    case v1::TRANSIENT_MODE_SETTLE:
+      out.mode = engine::TransientMode::kSettle;
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("transient: unknown mode ", static_cast<int>(spec.transient())));
+  }
+  if (out.mode == engine::TransientMode::kFixed && settle_options) {
+    return absl::InvalidArgumentError(
+        "settle_tol, settle_cycles, max_transient_cycles and stall_cycles apply to the settle "
+        "transient, not the fixed one");
+  }
+  if (out.mode == engine::TransientMode::kSettle && spec.has_transient_cycles()) {
+    return absl::InvalidArgumentError(
+        "transient_cycles applies to the fixed transient; the settle transient takes "
+        "max_transient_cycles");
+  }
+  if (spec.has_transient_cycles()) out.fixed_cycles = spec.transient_cycles();
+  if (spec.has_settle_tol()) out.tolerance = spec.settle_tol();
+  if (spec.has_settle_cycles()) out.settle_cycles = spec.settle_cycles();
+  if (spec.has_max_transient_cycles()) out.max_cycles = spec.max_transient_cycles();
+  if (spec.has_stall_cycles()) out.rule.stall_cycles = spec.stall_cycles();
+  if (absl::Status s = engine::ValidateTransientOptions(out); !s.ok()) return s;
+  return out;
+}
+
 absl::StatusOr<engine::ResolverKind> ResolverFromProto(v1::Resolver kind) {
   switch (kind) {
     case v1::RESOLVER_CLP:
@@ -76,7 +117,9 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   out.w0 = spec.has_w0() ? AxisFromProto(spec.w0()) : engine::AxisSpec{{3.0}, {}, {}, {}, {}};
   if (spec.has_dt()) out.dt = spec.dt();
   if (spec.has_cycles()) out.cycles = spec.cycles();
-  if (spec.has_transient_cycles()) out.transient_cycles = spec.transient_cycles();
+  absl::StatusOr<engine::TransientOptions> transient = TransientFromProto(spec);
+  if (!transient.ok()) return transient.status();
+  out.transient = *transient;
   out.q0.assign(spec.q0().begin(), spec.q0().end());
   if (spec.has_points_per_job()) out.points_per_job = spec.points_per_job();
 
@@ -137,6 +180,33 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   if (o.has_seed()) excitation.seed = o.seed();
   if (o.has_bands()) out.experiment.response.bands = o.bands();
   if (o.has_w_max()) out.experiment.response.w_max = o.w_max();
+  if (o.has_w_min()) out.experiment.response.w_min = o.w_min();
+  if (o.has_response_cycles()) out.experiment.record_cycles = o.response_cycles();
+  if (o.has_dim_l_blocks()) analyses.dim_l_blocks = o.dim_l_blocks();
+  switch (o.estimator()) {
+    case v1::RESPONSE_ESTIMATOR_UNSPECIFIED:
+    case v1::RESPONSE_ESTIMATOR_H1:
+      out.experiment.response.estimator = engine::ResponseEstimatorKind::kH1;
+      break;
+    case v1::RESPONSE_ESTIMATOR_POWER_RATIO:
+      out.experiment.response.estimator = engine::ResponseEstimatorKind::kPowerRatio;
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("options.estimator: unknown value ", static_cast<int>(o.estimator())));
+  }
+  switch (o.dc_scale()) {
+    case v1::DC_SCALE_UNSPECIFIED:
+    case v1::DC_SCALE_MEAN:
+      out.dc_scale = engine::DcScale::kMean;
+      break;
+    case v1::DC_SCALE_INTEGRAL:
+      out.dc_scale = engine::DcScale::kIntegral;
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("options.dc_scale: unknown value ", static_cast<int>(o.dc_scale())));
+  }
   return out;
 }
 
@@ -164,6 +234,31 @@ v1::Resolver ResolverToProto(engine::ResolverKind kind) {
       return v1::RESOLVER_GP;
   }
   return v1::RESOLVER_UNSPECIFIED;
+}
+
+v1::Regime RegimeToProto(engine::Regime regime) {
+  switch (regime) {
+    case engine::Regime::kPeriodic:
+      return v1::REGIME_PERIODIC;
+    case engine::Regime::kChaotic:
+      return v1::REGIME_CHAOTIC;
+    case engine::Regime::kUnsettled:
+      return v1::REGIME_UNSETTLED;
+  }
+  return v1::REGIME_UNSPECIFIED;
+}
+
+absl::StatusOr<engine::Regime> RegimeFromProto(v1::Regime regime) {
+  switch (regime) {
+    case v1::REGIME_PERIODIC:
+      return engine::Regime::kPeriodic;
+    case v1::REGIME_CHAOTIC:
+      return engine::Regime::kChaotic;
+    case v1::REGIME_UNSETTLED:
+      return engine::Regime::kUnsettled;
+    default:
+      return absl::InvalidArgumentError("a result needs regime PERIODIC, CHAOTIC or UNSETTLED");
+  }
 }
 
 v1::PointStatus PointStatusToProto(engine::PointStatus status) {
@@ -195,6 +290,18 @@ void PointResultToProto(const engine::PointResult& result, v1::PointResult* out)
   out->set_lambda2(result.lambda2);
   if (result.dim_l) out->set_dim_l(*result.dim_l);
   out->set_dim_l_reason(result.dim_l_reason);
+  if (result.dim_l_blocks) {
+    out->mutable_dim_l_blocks()->Assign(result.dim_l_blocks->values.begin(),
+                                        result.dim_l_blocks->values.end());
+    out->set_dim_l_min(result.dim_l_blocks->min);
+    out->set_dim_l_max(result.dim_l_blocks->max);
+    out->set_dim_l_std(result.dim_l_blocks->std);
+  }
+  out->set_transient_cycles(result.transient_cycles);
+  out->set_settled(result.settled);
+  out->set_regime(RegimeToProto(result.regime));
+  if (result.settle_step) out->set_settle_step(*result.settle_step);
+  out->mutable_settle_steps()->Assign(result.settle_steps.begin(), result.settle_steps.end());
   for (const engine::JointMetrics& joint : result.joints) {
     v1::JointResult* j = out->add_joints();
     j->set_drift(joint.drift);
@@ -202,6 +309,7 @@ void PointResultToProto(const engine::PointResult& result, v1::PointResult* out)
     if (joint.dim_c) {
       j->set_dim_c(joint.dim_c->dim);
       j->set_dim_c_r2(joint.dim_c->r2);
+      if (joint.dim_c->stderr_dim) j->set_dim_c_stderr(*joint.dim_c->stderr_dim);
       for (const engine::BoxCount& c : joint.dim_c->counts) {
         v1::BoxCount* count = j->add_box_counts();
         count->set_j(c.j);
@@ -282,6 +390,50 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
   if (out.dim_l && !finite(*out.dim_l)) {
     return absl::InvalidArgumentError("a result holds a non-finite dim_l");
   }
+  if (in.dim_l_blocks_size() > 0) {
+    if (!in.has_dim_l_min() || !in.has_dim_l_max() || !in.has_dim_l_std()) {
+      return absl::InvalidArgumentError("a result's dim_L blocks come without their spread");
+    }
+    engine::BlockSpread blocks;
+    blocks.values.assign(in.dim_l_blocks().begin(), in.dim_l_blocks().end());
+    blocks.min = in.dim_l_min();
+    blocks.max = in.dim_l_max();
+    blocks.std = in.dim_l_std();
+    for (double v : blocks.values) {
+      if (!finite(v)) return absl::InvalidArgumentError("a result holds a non-finite dim_L block");
+    }
+    if (!finite(blocks.min) || !finite(blocks.max) || !finite(blocks.std)) {
+      return absl::InvalidArgumentError("a result holds a non-finite dim_L spread");
+    }
+    out.dim_l_blocks = std::move(blocks);
+  }
+  // A point that did not end OK has no transient to speak of: its regime may
+  // be left unspecified (UNSETTLED).
+  if (out.status == engine::PointStatus::kOk || in.regime() != v1::REGIME_UNSPECIFIED) {
+    absl::StatusOr<engine::Regime> regime = RegimeFromProto(in.regime());
+    if (!regime.ok()) return regime.status();
+    out.regime = *regime;
+  }
+  out.transient_cycles = in.transient_cycles();
+  out.settled = in.settled();
+  if (out.transient_cycles < 0) {
+    return absl::InvalidArgumentError("a result has a negative transient");
+  }
+  if (out.settled != (out.regime == engine::Regime::kPeriodic)) {
+    return absl::InvalidArgumentError("a result is settled exactly when its regime is PERIODIC");
+  }
+  if (in.has_settle_step()) {
+    if (!finite(in.settle_step()) || in.settle_step() < 0) {
+      return absl::InvalidArgumentError("a result's settle step must be finite and >= 0");
+    }
+    out.settle_step = in.settle_step();
+  }
+  out.settle_steps.assign(in.settle_steps().begin(), in.settle_steps().end());
+  for (double v : out.settle_steps) {
+    if (!finite(v) || v < 0) {
+      return absl::InvalidArgumentError("a result's settle steps must be finite and >= 0");
+    }
+  }
   for (const v1::JointResult& j : in.joints()) {
     engine::JointMetrics joint;
     joint.drift = j.drift();
@@ -293,6 +445,12 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
       engine::BoxDimension dim;
       dim.dim = j.dim_c();
       dim.r2 = j.dim_c_r2();
+      if (j.has_dim_c_stderr()) {
+        if (!finite(j.dim_c_stderr())) {
+          return absl::InvalidArgumentError("a result holds a non-finite dim_c standard error");
+        }
+        dim.stderr_dim = j.dim_c_stderr();
+      }
       for (const v1::BoxCount& c : j.box_counts())
         dim.counts.push_back({c.j(), c.eps(), c.count()});
       joint.dim_c = std::move(dim);

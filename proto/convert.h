@@ -26,6 +26,8 @@ absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
 
 v1::Resolver ResolverToProto(engine::ResolverKind kind);
 v1::PointStatus PointStatusToProto(engine::PointStatus status);
+v1::Regime RegimeToProto(engine::Regime regime);
+absl::StatusOr<engine::Regime> RegimeFromProto(v1::Regime regime);  // refuses UNSPECIFIED
 
 // Results, both ways, bit for bit.
 void PointResultToProto(const engine::PointResult& result, v1::PointResult* out);

@@ -9,13 +9,16 @@ namespace {
 TEST(ConvertTest, PointResultsRoundTripBitForBit) {
   engine::PointSpec spec;
   spec.arm = engine::EqualArm(3);
-  spec.r = 2.0;
-  spec.transient_cycles = 1;
+  spec.r = 1.1;
   spec.cycles = 5;
   spec.analyses.phase_plane = true;
   spec.experiment.excitation.kind = engine::ExcitationKind::kDoublet;
   const engine::PointResult result = engine::RunPoint(spec);
   ASSERT_EQ(result.status, engine::PointStatus::kOk);
+  // The settling transient's fields and dim_L's blocks travel too.
+  ASSERT_EQ(result.regime, engine::Regime::kPeriodic);
+  ASSERT_TRUE(result.dim_l_blocks && result.settle_step);
+  ASSERT_TRUE(result.joints[0].dim_c && result.joints[0].dim_c->stderr_dim);
   v1::PointResult wire;
   PointResultToProto(result, &wire);
   std::string bytes;
@@ -59,7 +62,10 @@ TEST(ConvertTest, SweepDefaultsAndErrors) {
   EXPECT_EQ(sweep->resolvers[0].kind, engine::ResolverKind::kClp);
   EXPECT_EQ(sweep->w0.values, std::vector<double>{3.0});
   EXPECT_EQ(sweep->cycles, 500);
-  EXPECT_EQ(sweep->transient_cycles, 10);
+  EXPECT_EQ(sweep->transient.mode, engine::TransientMode::kSettle);
+  EXPECT_EQ(sweep->transient.max_cycles, 3000);
+  EXPECT_EQ(sweep->dc_scale, engine::DcScale::kMean);
+  EXPECT_EQ(sweep->experiment.response.estimator, engine::ResponseEstimatorKind::kH1);
   EXPECT_DOUBLE_EQ(sweep->dt, 0.001);
   EXPECT_TRUE(sweep->analyses.dimensions && sweep->analyses.spectrum);
   EXPECT_FALSE(sweep->analyses.phase_plane);
@@ -74,6 +80,60 @@ TEST(ConvertTest, SweepDefaultsAndErrors) {
   v1::SweepSpec unspecified = spec;
   unspecified.add_resolvers();
   EXPECT_FALSE(SweepFromProto(unspecified).ok());
+}
+
+// A transient_cycles count alone means the fixed transient (as sweeps
+// written before the settle mode meant); the options of one mode given with
+// the other are refused, and so are bad values.
+TEST(ConvertTest, TransientModeFromItsOptions) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  v1::SweepSpec fixed = spec;
+  fixed.set_transient_cycles(7);
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(fixed);
+  ASSERT_TRUE(sweep.ok());
+  EXPECT_EQ(sweep->transient.mode, engine::TransientMode::kFixed);
+  EXPECT_EQ(sweep->transient.fixed_cycles, 7);
+  v1::SweepSpec settle = spec;
+  settle.set_transient(v1::TRANSIENT_MODE_SETTLE);
+  settle.set_settle_tol(1e-8);
+  settle.set_max_transient_cycles(5000);
+  settle.set_stall_cycles(900);
+  settle.set_settle_cycles(4);
+  sweep = SweepFromProto(settle);
+  ASSERT_TRUE(sweep.ok());
+  EXPECT_EQ(sweep->transient.mode, engine::TransientMode::kSettle);
+  EXPECT_EQ(sweep->transient.tolerance, 1e-8);
+  EXPECT_EQ(sweep->transient.max_cycles, 5000);
+  EXPECT_EQ(sweep->transient.rule.stall_cycles, 900);
+  EXPECT_EQ(sweep->transient.settle_cycles, 4);
+
+  auto refused = [](v1::SweepSpec s, absl::string_view why) {
+    const absl::StatusOr<engine::SweepSpec> got = SweepFromProto(s);
+    EXPECT_EQ(got.status().code(), absl::StatusCode::kInvalidArgument) << why;
+    EXPECT_NE(got.status().message().find(why), absl::string_view::npos) << got.status();
+  };
+  v1::SweepSpec mixed = settle;
+  mixed.set_transient_cycles(10);
+  refused(mixed, "transient_cycles applies to the fixed transient");
+  v1::SweepSpec fixed_with_tol = fixed;
+  fixed_with_tol.set_transient(v1::TRANSIENT_MODE_FIXED);
+  fixed_with_tol.set_settle_tol(1e-7);
+  refused(fixed_with_tol, "apply to the settle transient");
+  v1::SweepSpec bad = settle;
+  bad.set_settle_tol(0);
+  refused(bad, "tolerance must be finite and > 0");
+  bad = settle;
+  bad.set_max_transient_cycles(2);
+  refused(bad, "at least the settle cycles");
+  bad = spec;
+  bad.mutable_options()->set_estimator(static_cast<v1::ResponseEstimator>(9));
+  refused(bad, "options.estimator: unknown value 9");
+  bad = spec;
+  bad.mutable_options()->set_dc_scale(static_cast<v1::DcScale>(7));
+  refused(bad, "options.dc_scale: unknown value 7");
 }
 
 TEST(ConvertTest, StatusCodesMapOneToOne) {

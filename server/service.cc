@@ -391,10 +391,15 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
                                   const v1::GetFitTableRequest* request,
                                   v1::GetFitTableResponse* response) override {
     return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+      absl::StatusOr<v1::SweepSpec> spec = coordinator_->GetSpec(request->sweep_id());
+      if (!spec.ok()) return spec.status();
+      absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
+      if (!sweep.ok()) return sweep.status();
       absl::StatusOr<std::vector<StoredPoint>> points =
           coordinator_->Points(request->sweep_id(), /*with_arrays=*/true);
       if (!points.ok()) return points.status();
-      absl::StatusOr<std::vector<v1::FitRow>> rows = BuildFitTable(*points);
+      absl::StatusOr<std::vector<v1::FitRow>> rows =
+          BuildFitTable(*points, {sweep->dc_scale, sweep->cycles, sweep->dt});
       if (!rows.ok()) return rows.status();
       for (v1::FitRow& row : *rows) *response->add_rows() = std::move(row);
       return absl::OkStatus();

@@ -97,17 +97,19 @@ absl::string_view SweepStateName(SweepState state) {
 
 namespace {
 
-constexpr int64_t kSchemaVersion = 1;
+constexpr int64_t kSchemaVersion = 2;
 constexpr int kBusyTimeoutMs = 5000;
 // The most calls one group commit holds, so the first of them waits at most
 // for this many others.
 constexpr size_t kMaxGroupCalls = 64;
 
-// Schema version 1. Conventions: times are Unix seconds; float64 columns have
-// no declared type (see the file comment); BLOB arrays are little-endian
-// float64 ("f64[]") or int64 ("i64[]"); NULL marks an absent optional value.
+// Schema version 1, which every store starts from: a new file is made at
+// version 1 and migrated up (kMigrations), so that a new file and a migrated
+// one have the same schema by construction. Conventions: times are Unix seconds; float64 columns
+// have no declared type (see the file comment); BLOB arrays are little-endian float64 ("f64[]") or
+// int64 ("i64[]"); NULL marks an absent optional value.
 constexpr char kSchemaSql[] = R"sql(
--- Store-wide facts: ('schema_version', 1).
+-- Store-wide facts: ('schema_version', N).
 CREATE TABLE schema_meta (
   key   TEXT PRIMARY KEY NOT NULL,
   value INTEGER NOT NULL
@@ -170,6 +172,7 @@ CREATE TABLE results (
   joints             INTEGER NOT NULL,  -- rows of result_joints for this key, joint 0 .. joints-1
   computed_at        NOT NULL,       -- float64, s: when the store received it
   q0                 BLOB NOT NULL   -- f64[], rad: the initial posture used
+  -- (version 2 adds columns here: kMigrations)
 ) WITHOUT ROWID;
 
 -- Per-joint metrics of a result. Scalars first, arrays last, so reading the
@@ -202,6 +205,7 @@ CREATE TABLE result_joints (
   response_re        BLOB,           -- f64[]: Re G, rad/m
   response_im        BLOB,           -- f64[]: Im G, rad/m
   response_bins      BLOB,           -- i64[]: DFT bins per band
+  -- (version 2 adds a column after the table's last: kMigrations)
   PRIMARY KEY (point_key, joint),
   CHECK ((dim_c IS NULL) = (dim_c_r2 IS NULL) AND (dim_c IS NULL) = (box_j IS NULL)),
   CHECK (has_spectrum = (spectrum_ratio IS NOT NULL) AND has_spectrum = (spectrum_dc IS NOT NULL)),
@@ -240,6 +244,32 @@ CREATE TABLE job_points (
 INSERT INTO schema_meta (key, value) VALUES ('schema_version', 1);
 INSERT INTO counters (name, value) VALUES ('next_lease_token', 1), ('leases_expired', 0);
 )sql";
+
+// The steps from each schema version to the next: kMigrations[v - 1] takes
+// a file from version v to v + 1, in the transaction that opens the store.
+//
+// Version 2: the transient and the uncertainties (engine 4). Results stored
+// by a version-1 build (engine 3 or older, which did not watch the
+// transient) read as a transient of 0 cycles, not settled, UNSETTLED, with
+// no settle steps, no dim_L blocks and no dim_C standard errors.
+constexpr const char* kMigrations[] = {
+    R"sql(
+ALTER TABLE results ADD COLUMN transient_cycles INTEGER NOT NULL DEFAULT 0
+  CHECK (transient_cycles >= 0);
+ALTER TABLE results ADD COLUMN settled INTEGER NOT NULL DEFAULT 0 CHECK (settled IN (0, 1));
+ALTER TABLE results ADD COLUMN regime TEXT NOT NULL DEFAULT 'UNSETTLED'
+  CHECK (regime IN ('PERIODIC', 'CHAOTIC', 'UNSETTLED'));
+ALTER TABLE results ADD COLUMN settle_step DEFAULT NULL;
+ALTER TABLE results ADD COLUMN dim_l_min DEFAULT NULL;
+ALTER TABLE results ADD COLUMN dim_l_max DEFAULT NULL;
+ALTER TABLE results ADD COLUMN dim_l_std DEFAULT NULL;
+ALTER TABLE results ADD COLUMN dim_l_blocks BLOB DEFAULT NULL;
+ALTER TABLE results ADD COLUMN settle_steps BLOB NOT NULL DEFAULT x'';
+ALTER TABLE result_joints ADD COLUMN dim_c_stderr DEFAULT NULL;
+UPDATE schema_meta SET value = 2 WHERE key = 'schema_version';
+)sql",
+};
+static_assert(std::size(kMigrations) == kSchemaVersion - 1);
 
 // --- Errors -------------------------------------------------------------
 
@@ -438,13 +468,22 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
   };
   if (!IsKnownStatus(r.status)) return bad("unknown status");
   const std::pair<const char*, double> scalars[] = {
-      {"stop_time", r.stop_time},    {"tracking_error_max", r.tracking_error_max},
-      {"mu_min", r.mu_min},          {"mu_mean", r.mu_mean},
-      {"mu_max", r.mu_max},          {"drift_norm", r.drift_norm},
-      {"lambda1", r.lambda1},        {"lambda2", r.lambda2},
-      {"dim_l", r.dim_l.value_or(0)}};
+      {"stop_time", r.stop_time},     {"tracking_error_max", r.tracking_error_max},
+      {"mu_min", r.mu_min},           {"mu_mean", r.mu_mean},
+      {"mu_max", r.mu_max},           {"drift_norm", r.drift_norm},
+      {"lambda1", r.lambda1},         {"lambda2", r.lambda2},
+      {"dim_l", r.dim_l.value_or(0)}, {"settle_step", r.settle_step.value_or(0)}};
   for (const auto& [name, v] : scalars) {
     if (std::isnan(v)) return bad(absl::StrCat(name, " is NaN"));
+  }
+  if (r.transient_cycles < 0) return bad("negative transient cycles");
+  if (r.settled != (r.regime == engine::Regime::kPeriodic)) {
+    return bad("settled must be exactly regime PERIODIC");
+  }
+  if (r.dim_l_blocks) {
+    for (double v : {r.dim_l_blocks->min, r.dim_l_blocks->max, r.dim_l_blocks->std}) {
+      if (std::isnan(v)) return bad("a dim_L spread is NaN");
+    }
   }
   for (size_t i = 0; i < r.joints.size(); ++i) {
     const engine::JointMetrics& j = r.joints[i];
@@ -452,6 +491,7 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
     if (j.dim_c) {
       values.push_back({"dim_c", j.dim_c->dim});
       values.push_back({"dim_c r2", j.dim_c->r2});
+      values.push_back({"dim_c stderr", j.dim_c->stderr_dim.value_or(0)});
     }
     if (j.spectrum) {
       values.push_back({"spectrum dc", j.spectrum->dc});
@@ -483,12 +523,13 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
   "sp.idx, sp.robot, sp.resolver, sp.joints, sp.resolver_kind, sp.r, sp.rho, sp.w0, "         \
   "sp.point_key, r.status, r.error, r.stop_time, r.tracking_error_max, r.mu_min, r.mu_mean, " \
   "r.mu_max, r.drift_norm, r.drift_cycles, r.lambda1, r.lambda2, r.dim_l, r.dim_l_reason, "   \
-  "r.joints, r.q0"
+  "r.joints, r.q0, r.transient_cycles, r.settled, r.regime, r.settle_step, r.dim_l_min, "     \
+  "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps"
 constexpr int kResultColumn = 9;  // r.status
 #define STORE_JOINT_SCALARS                                                               \
   "joint, drift, dc, dim_c, dim_c_r2, has_spectrum, spectrum_dc, has_phase_plane, "       \
   "has_response, fit_k, fit_a, fit_b, fit_alpha, fit_rms_db, fit_error, box_j, box_eps, " \
-  "box_counts"
+  "box_counts, dim_c_stderr"
 
 constexpr char kSelectSweepPoints[] =
     "SELECT " STORE_POINT_COLUMNS
@@ -524,7 +565,7 @@ absl::StatusOr<PointRef> ReadPointRef(const Statement& s) {
   return ref;
 }
 
-// One result_joints row read by kSelectJoints*; the arrays of columns 18..25
+// One result_joints row read by kSelectJoints*; the arrays of columns 19..26
 // only when with_arrays (the optionals stay present either way, with their
 // scalars, so a caller still sees which analyses ran).
 absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arrays) {
@@ -535,6 +576,7 @@ absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arr
     engine::BoxDimension d;
     d.dim = s.Real(3);
     d.r2 = s.Real(4);
+    d.stderr_dim = s.OptReal(18);
     STORE_ASSIGN_OR_RETURN(std::vector<int64_t> level, DecodeI64(s.Bytes(15), "box_j"));
     STORE_ASSIGN_OR_RETURN(std::vector<double> eps, DecodeF64(s.Bytes(16), "box_eps"));
     STORE_ASSIGN_OR_RETURN(std::vector<int64_t> count, DecodeI64(s.Bytes(17), "box_counts"));
@@ -551,16 +593,16 @@ absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arr
     engine::Spectrum sp;
     sp.dc = s.Real(6);
     if (with_arrays) {
-      STORE_ASSIGN_OR_RETURN(sp.ratio, DecodeF64(s.Bytes(18), "spectrum_ratio"));
-      STORE_ASSIGN_OR_RETURN(sp.magnitude, DecodeF64(s.Bytes(19), "spectrum_magnitude"));
+      STORE_ASSIGN_OR_RETURN(sp.ratio, DecodeF64(s.Bytes(19), "spectrum_ratio"));
+      STORE_ASSIGN_OR_RETURN(sp.magnitude, DecodeF64(s.Bytes(20), "spectrum_magnitude"));
     }
     j.spectrum = std::move(sp);
   }
   if (s.Int(7) != 0) {
     engine::PhasePlane pp;
     if (with_arrays) {
-      STORE_ASSIGN_OR_RETURN(pp.q, DecodeF64(s.Bytes(20), "phase_q"));
-      STORE_ASSIGN_OR_RETURN(pp.qd, DecodeF64(s.Bytes(21), "phase_qd"));
+      STORE_ASSIGN_OR_RETURN(pp.q, DecodeF64(s.Bytes(21), "phase_q"));
+      STORE_ASSIGN_OR_RETURN(pp.qd, DecodeF64(s.Bytes(22), "phase_qd"));
     }
     j.phase_plane = std::move(pp);
   }
@@ -577,10 +619,10 @@ absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arr
       response.fit = fit;
     }
     if (with_arrays) {
-      STORE_ASSIGN_OR_RETURN(std::vector<double> w, DecodeF64(s.Bytes(22), "response_w"));
-      STORE_ASSIGN_OR_RETURN(std::vector<double> re, DecodeF64(s.Bytes(23), "response_re"));
-      STORE_ASSIGN_OR_RETURN(std::vector<double> im, DecodeF64(s.Bytes(24), "response_im"));
-      STORE_ASSIGN_OR_RETURN(std::vector<int64_t> bins, DecodeI64(s.Bytes(25), "response_bins"));
+      STORE_ASSIGN_OR_RETURN(std::vector<double> w, DecodeF64(s.Bytes(23), "response_w"));
+      STORE_ASSIGN_OR_RETURN(std::vector<double> re, DecodeF64(s.Bytes(24), "response_re"));
+      STORE_ASSIGN_OR_RETURN(std::vector<double> im, DecodeF64(s.Bytes(25), "response_im"));
+      STORE_ASSIGN_OR_RETURN(std::vector<int64_t> bins, DecodeI64(s.Bytes(26), "response_bins"));
       if (re.size() != w.size() || im.size() != w.size() || bins.size() != w.size()) {
         return absl::DataLossError("result_joints: response arrays differ in length");
       }
@@ -962,16 +1004,26 @@ absl::Status SqliteStore::EnsureSchema() {
       return absl::FailedPreconditionError(
           "sqlite: the database has tables but no schema_meta: not a clpsweep store");
     }
-    return Exec(kSchemaSql);
+    STORE_RETURN_IF_ERROR(Exec(kSchemaSql));
   }
-  STORE_ASSIGN_OR_RETURN(Statement version,
-                         Prepare("SELECT value FROM schema_meta WHERE key = 'schema_version'"));
-  STORE_ASSIGN_OR_RETURN(const bool row, version.Step());
-  if (!row) return absl::FailedPreconditionError("sqlite: schema_meta has no schema_version");
-  if (version.Int(0) != kSchemaVersion) {
+  int64_t found = 0;
+  {
+    STORE_ASSIGN_OR_RETURN(Statement version,
+                           Prepare("SELECT value FROM schema_meta WHERE key = 'schema_version'"));
+    STORE_ASSIGN_OR_RETURN(const bool row, version.Step());
+    if (!row) return absl::FailedPreconditionError("sqlite: schema_meta has no schema_version");
+    found = version.Int(0);
+  }
+  if (found < 1 || found > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrCat("sqlite: the database has schema version ",
-                                                      version.Int(0), "; this build reads version ",
+                                                      found, "; this build reads versions 1 to ",
                                                       kSchemaVersion));
+  }
+  for (int64_t v = found; v < kSchemaVersion; ++v) {
+    if (absl::Status s = Exec(kMigrations[v - 1]); !s.ok()) {
+      return absl::Status(s.code(), absl::StrCat("migrating the schema from version ", v, " to ",
+                                                 v + 1, ": ", s.message()));
+    }
   }
   return absl::OkStatus();
 }
@@ -1077,10 +1129,10 @@ absl::Status SqliteStore::CheckLease(int64_t job_id, const JobRow& job, int64_t 
         job.lease_token ? absl::StrCat(", latest lease ", *job.lease_token) : "", ")"));
   }
   if (!(now < job.lease_expires_at)) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("job ", job_id, ": lease ", token, " expired at ",
-                     absl::StrFormat("%.3f", job.lease_expires_at), " (now ",
-                     absl::StrFormat("%.3f", now), ")"));
+    return absl::FailedPreconditionError(absl::StrCat("job ", job_id, ": lease ", token,
+                                                      " expired at ",
+                                                      absl::StrFormat("%.3f", job.lease_expires_at),
+                                                      " (now ", absl::StrFormat("%.3f", now), ")"));
   }
   return absl::OkStatus();
 }
@@ -1143,9 +1195,10 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
         Statement s,
         Prepare("INSERT INTO results (point_key, status, error, stop_time, tracking_error_max,"
                 " mu_min, mu_mean, mu_max, drift_norm, drift_cycles, lambda1, lambda2, dim_l,"
-                " dim_l_reason, joints, computed_at, q0)"
+                " dim_l_reason, joints, computed_at, q0, transient_cycles, settled, regime,"
+                " settle_step, dim_l_min, dim_l_max, dim_l_std, dim_l_blocks, settle_steps)"
                 " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16,"
-                " ?17)"));
+                " ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, ?25, ?26)"));
     s.BindText(1, key)
         .BindText(2, engine::PointStatusName(result.status))
         .BindText(3, result.error)
@@ -1162,7 +1215,18 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
         .BindText(14, result.dim_l_reason)
         .BindInt(15, static_cast<int64_t>(result.joints.size()))
         .BindReal(16, now)
-        .BindBlob(17, EncodeF64(result.q0));
+        .BindBlob(17, EncodeF64(result.q0))
+        .BindInt(18, result.transient_cycles)
+        .BindInt(19, result.settled)
+        .BindText(20, engine::RegimeName(result.regime))
+        .BindOptReal(21, result.settle_step)
+        .BindBlob(26, EncodeF64(result.settle_steps));
+    if (result.dim_l_blocks) {
+      s.BindReal(22, result.dim_l_blocks->min)
+          .BindReal(23, result.dim_l_blocks->max)
+          .BindReal(24, result.dim_l_blocks->std)
+          .BindBlob(25, EncodeF64(result.dim_l_blocks->values));
+    }
     STORE_RETURN_IF_ERROR(s.Run());
   }
   for (size_t i = 0; i < result.joints.size(); ++i) {
@@ -1173,8 +1237,9 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
                 " has_spectrum, spectrum_dc, has_phase_plane, has_response, fit_k, fit_a, fit_b,"
                 " fit_alpha, fit_rms_db, fit_error, box_j, box_eps, box_counts, spectrum_ratio,"
                 " spectrum_magnitude, phase_q, phase_qd, response_w, response_re, response_im,"
-                " response_bins) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13,"
-                " ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27)"));
+                " response_bins, dim_c_stderr) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10,"
+                " ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, ?25, ?26,"
+                " ?27, ?28)"));
     s.BindText(1, key)
         .BindInt(2, static_cast<int64_t>(i))
         .BindReal(3, j.drift)
@@ -1192,6 +1257,7 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
       }
       s.BindReal(5, j.dim_c->dim)
           .BindReal(6, j.dim_c->r2)
+          .BindOptReal(28, j.dim_c->stderr_dim)
           .BindBlob(17, EncodeI64<int64_t>(level))
           .BindBlob(18, EncodeF64(eps))
           .BindBlob(19, EncodeI64<int64_t>(count));
@@ -1326,6 +1392,24 @@ absl::StatusOr<StoredPoint> SqliteStore::ReadStoredPoint(const Statement& s, boo
   r.dim_l_reason = s.Text(c + 12);
   const int64_t joints = s.Int(c + 13);
   STORE_ASSIGN_OR_RETURN(r.q0, DecodeF64(s.Bytes(c + 14), "results.q0"));
+  r.transient_cycles = static_cast<int>(s.Int(c + 15));
+  r.settled = s.Int(c + 16) != 0;
+  absl::StatusOr<engine::Regime> regime = engine::ParseRegime(s.Text(c + 17));
+  if (!regime.ok())
+    return absl::DataLossError(absl::StrCat("results: ", regime.status().message()));
+  r.regime = *regime;
+  r.settle_step = s.OptReal(c + 18);
+  if (!s.IsNull(c + 22)) {
+    engine::BlockSpread blocks;
+    blocks.min = s.Real(c + 19);
+    blocks.max = s.Real(c + 20);
+    blocks.std = s.Real(c + 21);
+    STORE_ASSIGN_OR_RETURN(blocks.values, DecodeF64(s.Bytes(c + 22), "results.dim_l_blocks"));
+    r.dim_l_blocks = std::move(blocks);
+  }
+  if (with_arrays) {
+    STORE_ASSIGN_OR_RETURN(r.settle_steps, DecodeF64(s.Bytes(c + 23), "results.settle_steps"));
+  }
   STORE_ASSIGN_OR_RETURN(r.joints, LoadJoints(point.ref.key, joints, with_arrays));
   point.result = std::move(r);
   return point;

@@ -113,6 +113,12 @@ engine::PointResult FullResult(uint64_t seed) {
   r.lambda2 = 3.0;  // integral: REAL affinity would have stored an integer
   r.dim_l = -1.2345678901234567e-7;
   r.dim_l_reason = "";
+  r.dim_l_blocks = engine::BlockSpread{{1.25, -0.0, 0.1 + 0.2}, -0.0, 1.25, 0.6180339887498949};
+  r.transient_cycles = 321;
+  r.settled = true;
+  r.regime = engine::Regime::kPeriodic;
+  r.settle_step = std::numeric_limits<double>::denorm_min();
+  r.settle_steps = {1e-3, -0.0, 1e-7, std::bit_cast<double>(uint64_t{0x7ff8000000000123})};
 
   engine::JointMetrics full;
   full.drift = 1e-17;
@@ -120,6 +126,7 @@ engine::PointResult FullResult(uint64_t seed) {
   engine::BoxDimension dim;
   dim.dim = 1.3862943611198906;
   dim.r2 = 0.99999999999999989;
+  dim.stderr_dim = 0.0123;
   for (int j = 2; j <= 10; ++j) {
     dim.counts.push_back({j, std::ldexp(1.0, -j), int64_t{1} << (j + 30)});
   }
@@ -870,7 +877,20 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   });
   query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
-        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 1); });
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 2); });
+  // The transient and the uncertainties of schema 2 (FullResult's).
+  query(
+      "SELECT transient_cycles, settled, regime, typeof(settle_step), typeof(dim_l_std),"
+      " length(dim_l_blocks), length(settle_steps) FROM results",
+      [](sqlite3_stmt* s) {
+        EXPECT_EQ(sqlite3_column_int64(s, 0), 321);
+        EXPECT_EQ(sqlite3_column_int64(s, 1), 1);
+        EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 2)), "PERIODIC");
+        EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 3)), "real");
+        EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 4)), "real");
+        EXPECT_EQ(sqlite3_column_int64(s, 5), 8 * 3);
+        EXPECT_EQ(sqlite3_column_int64(s, 6), 8 * 4);
+      });
   // Scalars are REAL values, -0.0 kept; an absent optional is NULL.
   query("SELECT typeof(mu_min), mu_min, typeof(lambda2), typeof(dim_l), status FROM results",
         [](sqlite3_stmt* s) {
@@ -910,12 +930,83 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
   sqlite3_close(raw);
 }
 
-TEST(SqliteStoreFileTest, RefusesAnotherSchemaVersion) {
+TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
   TempDb db("version");
   { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
-  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 2 WHERE key = 'schema_version'");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 3 WHERE key = 'schema_version'");
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+  EXPECT_NE(store.status().message().find("schema version 3; this build reads versions 1 to 2"),
+            std::string::npos)
+      << store.status();
+}
+
+// A file of schema 1 (made here by taking schema 2's columns away again)
+// opens migrated, with its results kept and read with the documented
+// defaults, and takes results of the new kind.
+TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
+  TempDb db("migrate");
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_TRUE(store->CreateSweep(MakeSweep("old", Keys(0, 2), 2), kT0).ok());
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
+    ASSERT_TRUE(store
+                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token,
+                                  {{Key(0), FullResult(3)}, {Key(1), FullResult(3)}}, kT0 + 1)
+                    .ok());
+  }
+  for (const char* column : {"transient_cycles", "settled", "regime", "settle_step", "dim_l_min",
+                             "dim_l_max", "dim_l_std", "dim_l_blocks", "settle_steps"}) {
+    ExecOnFile(db.path(), absl::StrCat("ALTER TABLE results DROP COLUMN ", column));
+  }
+  ExecOnFile(db.path(), "ALTER TABLE result_joints DROP COLUMN dim_c_stderr");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 1 WHERE key = 'schema_version'");
+
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  absl::StatusOr<std::vector<StoredPoint>> points = store->GetSweepPoints(1, true);
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 2u);
+  const engine::PointResult& old = *(*points)[0].result;
+  EXPECT_EQ(old.transient_cycles, 0);
+  EXPECT_FALSE(old.settled);
+  EXPECT_EQ(old.regime, engine::Regime::kUnsettled);
+  EXPECT_FALSE(old.settle_step);
+  EXPECT_FALSE(old.dim_l_blocks);
+  EXPECT_TRUE(old.settle_steps.empty());
+  EXPECT_FALSE(old.joints[0].dim_c->stderr_dim);
+  // Everything else is as stored, bit for bit.
+  engine::PointResult expected = FullResult(3);
+  expected.transient_cycles = 0;
+  expected.settled = false;
+  expected.regime = engine::Regime::kUnsettled;
+  expected.settle_step.reset();
+  expected.dim_l_blocks.reset();
+  expected.settle_steps.clear();
+  expected.joints[0].dim_c->stderr_dim.reset();
+  ExpectSameBits(expected, old);
+
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(raw, "SELECT value FROM schema_meta WHERE key = 'schema_version'",
+                               -1, &stmt, nullptr),
+            SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 2);
+  sqlite3_finalize(stmt);
+  sqlite3_close(raw);
+
+  ASSERT_TRUE(store->CreateSweep(MakeSweep("new", Keys(5, 1), 1), kT0 + 2).ok());
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0 + 2, kTtl);
+  ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
+  const std::string key = (*jobs)[0].points[0].key;
+  ASSERT_TRUE(
+      store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, {{key, FullResult(3)}}, kT0 + 3)
+          .ok());
+  absl::StatusOr<StoredPoint> fresh = store->GetPoint(2, 0);
+  ASSERT_TRUE(fresh.ok() && fresh->result);
+  EXPECT_EQ(engine::Fingerprint(*fresh->result), engine::Fingerprint(FullResult(3)));
 }
 
 TEST(SqliteStoreFileTest, RefusesADatabaseOfSomethingElse) {

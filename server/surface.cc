@@ -202,6 +202,18 @@ std::string AvailableValues(const std::vector<const StoredPoint*>& points, Axis 
 
 // ---------------------------------------------------------------- metrics
 
+double RegimeValue(engine::Regime regime) {
+  switch (regime) {
+    case engine::Regime::kPeriodic:
+      return 0;
+    case engine::Regime::kUnsettled:
+      return 1;
+    case engine::Regime::kChaotic:
+      return 2;
+  }
+  return 1;
+}
+
 using PointGetter = std::optional<double> (*)(const engine::PointResult&);
 using JointGetter = std::optional<double> (*)(const engine::JointMetrics&);
 
@@ -223,8 +235,42 @@ constexpr Metric kMetrics[] = {
        if (!m.dim_c) return std::nullopt;
        return m.dim_c->r2;
      }},
+    {.name = "dim_c_stderr",
+     .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
+       if (!m.dim_c) return std::nullopt;
+       return m.dim_c->stderr_dim;
+     }},
     {.name = "dim_l",
      .point = [](const engine::PointResult& r) -> std::optional<double> { return r.dim_l; }},
+    {.name = "dim_l_min",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       if (!r.dim_l_blocks) return std::nullopt;
+       return r.dim_l_blocks->min;
+     }},
+    {.name = "dim_l_max",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       if (!r.dim_l_blocks) return std::nullopt;
+       return r.dim_l_blocks->max;
+     }},
+    {.name = "dim_l_std",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       if (!r.dim_l_blocks) return std::nullopt;
+       return r.dim_l_blocks->std;
+     }},
+    // The regime as a number ordered from repeating to wandering, so that a
+    // map of it reads as one (and refine can bisect on it).
+    {.name = "regime",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       return RegimeValue(r.regime);
+     }},
+    {.name = "settled",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.settled; }},
+    {.name = "transient_cycles",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       return r.transient_cycles;
+     }},
+    {.name = "settle_step",
+     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.settle_step; }},
     {.name = "lambda1",
      .point = [](const engine::PointResult& r) -> std::optional<double> { return r.lambda1; }},
     {.name = "lambda2",
@@ -599,15 +645,20 @@ struct DcGroup {
   std::vector<const StoredPoint*> points;
 };
 
-// The samples of joint0 at the rho (or every rho), from the OK points.
-std::vector<engine::DcSample> DcSamples(const DcGroup& group, int joint0,
-                                        std::optional<double> rho) {
+// The samples of joint0 at the rho (or every rho), from the OK points, in
+// the options' DC scale.
+std::vector<engine::DcSample> DcSamples(const DcGroup& group, int joint0, std::optional<double> rho,
+                                        const FitTableOptions& options) {
   std::vector<engine::DcSample> samples;
   for (const StoredPoint* p : group.points) {
     if (rho && p->ref.rho != *rho) continue;
     const engine::PointResult* result = OkResult(*p);
     if (result == nullptr || joint0 >= static_cast<int>(result->joints.size())) continue;
-    const double dc = result->joints[joint0].dc;
+    double dc = result->joints[joint0].dc;
+    if (options.dc_scale == engine::DcScale::kIntegral) {
+      dc *= static_cast<double>(engine::SamplesForCycles(options.cycles, p->ref.w0, options.dt)) *
+            options.dt;
+    }
     if (!std::isfinite(dc) || dc <= 0) continue;
     samples.push_back({.r = p->ref.r, .rho = p->ref.rho, .dc = dc});
   }
@@ -615,7 +666,7 @@ std::vector<engine::DcSample> DcSamples(const DcGroup& group, int joint0,
 }
 
 v1::FitRow DcRow(const PointRef& ref, int joint0, std::optional<double> rho,
-                 const std::vector<engine::DcSample>& samples,
+                 engine::DcScale dc_scale, const std::vector<engine::DcSample>& samples,
                  const absl::StatusOr<engine::DcLawFit>& fit) {
   v1::FitRow row;
   row.set_robot(ref.joints);
@@ -625,6 +676,7 @@ v1::FitRow DcRow(const PointRef& ref, int joint0, std::optional<double> rho,
   SetContext(ref, &row);
   auto& params = *row.mutable_params();
   params["points"] = static_cast<double>(samples.size());
+  params["dc_integral"] = dc_scale == engine::DcScale::kIntegral;
   if (fit.ok()) {
     params["a"] = fit->model.a;
     params["b"] = fit->model.b;
@@ -638,7 +690,8 @@ v1::FitRow DcRow(const PointRef& ref, int joint0, std::optional<double> rho,
   return row;
 }
 
-void AddDcRows(const DcGroup& group, std::vector<v1::FitRow>* rows) {
+void AddDcRows(const DcGroup& group, const FitTableOptions& options,
+               std::vector<v1::FitRow>* rows) {
   // The grid of the group, pending points included: it decides which rows
   // exist, the results only what they hold.
   std::map<double, std::set<double>> r_by_rho;
@@ -650,24 +703,25 @@ void AddDcRows(const DcGroup& group, std::vector<v1::FitRow>* rows) {
   if (all_r.size() < 3 || r_by_rho.size() < 2) return;
   const PointRef& ref = group.points.front()->ref;
   for (int j = 0; j < ref.joints; ++j) {
-    const std::vector<engine::DcSample> samples = DcSamples(group, j, std::nullopt);
+    const std::vector<engine::DcSample> samples = DcSamples(group, j, std::nullopt, options);
     const absl::StatusOr<engine::DcLawFit> fit = engine::FitDcLaw(samples);
-    rows->push_back(DcRow(ref, j, std::nullopt, samples, fit));
+    rows->push_back(DcRow(ref, j, std::nullopt, options.dc_scale, samples, fit));
     for (const auto& [rho, rs] : r_by_rho) {
       if (rs.size() < 3) continue;
-      const std::vector<engine::DcSample> slice = DcSamples(group, j, rho);
+      const std::vector<engine::DcSample> slice = DcSamples(group, j, rho, options);
       const absl::StatusOr<engine::DcLawFit> slice_fit =
           fit.ok() ? engine::FitDcLaw(slice, fit->model.d)
                    : absl::StatusOr<engine::DcLawFit>(absl::FailedPreconditionError(
                          absl::StrCat("no all-rho fit to take d from: ", fit.status().message())));
-      rows->push_back(DcRow(ref, j, rho, slice, slice_fit));
+      rows->push_back(DcRow(ref, j, rho, options.dc_scale, slice, slice_fit));
     }
   }
 }
 
 }  // namespace
 
-absl::StatusOr<std::vector<v1::FitRow>> BuildFitTable(const std::vector<StoredPoint>& points) {
+absl::StatusOr<std::vector<v1::FitRow>> BuildFitTable(const std::vector<StoredPoint>& points,
+                                                      const FitTableOptions& options) {
   std::vector<v1::FitRow> rows;
   for (const StoredPoint& p : points) AddFractionalRows(p, &rows);
 
@@ -675,7 +729,7 @@ absl::StatusOr<std::vector<v1::FitRow>> BuildFitTable(const std::vector<StoredPo
   for (const StoredPoint& p : points) {
     groups[{p.ref.robot, p.ref.resolver, p.ref.w0}].points.push_back(&p);
   }
-  for (const auto& [key, group] : groups) AddDcRows(group, &rows);
+  for (const auto& [key, group] : groups) AddDcRows(group, options, &rows);
   return rows;
 }
 

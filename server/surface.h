@@ -120,9 +120,19 @@ absl::StatusOr<clpsweep::v1::Surface> BuildSurface(const std::vector<StoredPoint
 // of different resolvers or of different w0 stay apart; fractional rows also
 // have index, the point's index in the sweep.
 //
+// The DC law fits options.dc_scale's variable: each point's dc (MEAN), or
+// dc T_record (INTEGRAL) with T_record = N dt, N the samples of
+// options.cycles cycles at the point's w0 (the window's record); its rows
+// say which in the param dc_integral (0 or 1).
+//
 // Never fails at present; a StatusOr so that a later check can.
+struct FitTableOptions {
+  engine::DcScale dc_scale = engine::DcScale::kMean;
+  int cycles = 500;   // Nc of the sweep, for INTEGRAL
+  double dt = 0.001;  // s, for INTEGRAL
+};
 absl::StatusOr<std::vector<clpsweep::v1::FitRow>> BuildFitTable(
-    const std::vector<StoredPoint>& points);
+    const std::vector<StoredPoint>& points, const FitTableOptions& options = {});
 
 }  // namespace clpsweep::server
 

@@ -212,6 +212,50 @@ TEST(BuildSurfaceTest, PerPointMetrics) {
   }
 }
 
+// The transient's and the uncertainties' metrics: the regime as 0
+// (PERIODIC), 1 (UNSETTLED), 2 (CHAOTIC); an absent standard error or dim_L
+// spread is a hole.
+TEST(BuildSurfaceTest, TransientAndUncertaintyMetrics) {
+  std::vector<StoredPoint> points;
+  const engine::Regime regimes[] = {engine::Regime::kChaotic, engine::Regime::kUnsettled,
+                                    engine::Regime::kPeriodic};
+  for (int i = 0; i < 3; ++i) {
+    engine::PointResult result = OkResult(3, 1.0 + i, 0.1);
+    result.regime = regimes[i];
+    result.settled = regimes[i] == engine::Regime::kPeriodic;
+    result.transient_cycles = 100 * (i + 1);
+    if (i > 0) result.settle_step = std::pow(10.0, -3 - 2 * i);
+    if (i < 2) {
+      result.dim_l_blocks = engine::BlockSpread{{1.0, 2.0}, 1.0 - i, 2.0 + i, 0.5 * (i + 1)};
+      result.joints[1].dim_c->stderr_dim = 0.01 * (i + 1);
+    }
+    points.push_back(MakePoint(i, 0, 3, 1.0 + i, 0.1, result));
+  }
+  const std::map<std::string, std::vector<std::optional<double>>> want = {
+      {"regime", {2, 1, 0}},
+      {"settled", {0, 0, 1}},
+      {"transient_cycles", {100, 200, 300}},
+      {"settle_step", {std::nullopt, 1e-5, 1e-7}},
+      {"dim_l_min", {1.0, 0.0, std::nullopt}},
+      {"dim_l_max", {2.0, 3.0, std::nullopt}},
+      {"dim_l_std", {0.5, 1.0, std::nullopt}},
+  };
+  for (const auto& [metric, values] : want) {
+    const absl::StatusOr<v1::Surface> surface = BuildSurface(points, Request(metric, "r"));
+    ASSERT_TRUE(surface.ok()) << metric << ": " << surface.status();
+    ASSERT_EQ(surface->series_size(), 1);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(surface->series(0).done(i), values[i].has_value()) << metric << " " << i;
+      if (values[i]) EXPECT_EQ(surface->series(0).values(i), *values[i]) << metric << " " << i;
+    }
+  }
+  const absl::StatusOr<v1::Surface> stderr_dim =
+      BuildSurface(points, Request("dim_c_stderr", "r", "", {}, 2));
+  ASSERT_TRUE(stderr_dim.ok());
+  EXPECT_EQ(Done(stderr_dim->series(0)), (std::vector<bool>{true, true, false}));
+  EXPECT_EQ(stderr_dim->series(0).values(1), 0.02);
+}
+
 TEST(BuildSurfaceTest, TwoAxesRByRho) {
   const absl::StatusOr<v1::Surface> surface =
       BuildSurface(Grid(), Request("dc", "r", "rho", {{"robot", "4"}}, 4));
@@ -403,7 +447,8 @@ TEST(BuildSurfaceTest, Errors) {
   };
   const absl::StatusOr<v1::Surface> unknown = BuildSurface(points, Request("dim_x", "r"));
   EXPECT_EQ(unknown.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(unknown.status().message().find("dim_c, dim_c_r2, dim_l"), std::string::npos)
+  EXPECT_NE(unknown.status().message().find("dim_c, dim_c_r2, dim_c_stderr, dim_l"),
+            std::string::npos)
       << unknown.status();
 
   EXPECT_EQ(code(Request("dim_l", "")), absl::StatusCode::kInvalidArgument);
@@ -504,6 +549,27 @@ TEST(BuildFitTableTest, RecoversTheDcLawAndItsRhoSlices) {
       EXPECT_EQ(slice.params().at("d"), all.params().at("d"));
     }
   }
+}
+
+// With the INTEGRAL scale the law is fitted to dc T_record: the same law
+// with a multiplied by T_record = N dt (N of 500 cycles at w0 = 3), every
+// other parameter unchanged.
+TEST(BuildFitTableTest, IntegralScaleMultipliesTheDcByTheRecordLength) {
+  FitTableOptions options;
+  options.dc_scale = engine::DcScale::kIntegral;
+  options.cycles = 500;
+  options.dt = 0.001;
+  const absl::StatusOr<std::vector<v1::FitRow>> rows = BuildFitTable(DcGrid(), options);
+  ASSERT_TRUE(rows.ok()) << rows.status();
+  const double record = static_cast<double>(engine::SamplesForCycles(500, 3.0, 0.001)) * 0.001;
+  for (int j = 0; j < 3; ++j) {
+    engine::DcLawModel law = kJointLaws[j];
+    law.a *= record;
+    ExpectLaw((*rows)[j * 5], law, 19);
+    EXPECT_EQ((*rows)[j * 5].params().at("dc_integral"), 1);
+  }
+  const absl::StatusOr<std::vector<v1::FitRow>> mean = BuildFitTable(DcGrid());
+  EXPECT_EQ((*mean)[0].params().at("dc_integral"), 0);
 }
 
 TEST(BuildFitTableTest, SmallGridsHaveNoDcLaw) {

@@ -63,6 +63,7 @@ def _joint_dict(j):
         "dc": j.dc,
         "dim_c": j.dim_c if j.HasField("dim_c") else None,
         "dim_c_r2": j.dim_c_r2 if j.HasField("dim_c_r2") else None,
+        "dim_c_stderr": j.dim_c_stderr if j.HasField("dim_c_stderr") else None,
         "box_counts": {
             "j": np.asarray([b.j for b in j.box_counts], dtype=np.int64),
             "eps": _f64([b.eps for b in j.box_counts]),
@@ -123,6 +124,15 @@ def point_dict(coordinates, result):
         "lambda2": r.lambda2,
         "dim_l": r.dim_l if r.HasField("dim_l") else None,
         "dim_l_reason": r.dim_l_reason,
+        "dim_l_blocks": _f64(r.dim_l_blocks) if len(r.dim_l_blocks) else None,
+        "dim_l_min": r.dim_l_min if r.HasField("dim_l_min") else None,
+        "dim_l_max": r.dim_l_max if r.HasField("dim_l_max") else None,
+        "dim_l_std": r.dim_l_std if r.HasField("dim_l_std") else None,
+        "transient_cycles": r.transient_cycles,
+        "settled": r.settled,
+        "regime": _enum_name(pb2.Regime, r.regime, "REGIME_"),
+        "settle_step": r.settle_step if r.HasField("settle_step") else None,
+        "settle_steps": _f64(r.settle_steps),
         "joints": [_joint_dict(j) for j in r.joints],
     })
     return out

@@ -18,9 +18,12 @@ import os
 from . import _proto
 
 TOP_KEYS = ("name", "robots", "resolver", "resolvers", "r", "rho", "w0", "dt", "cycles",
-            "transient_cycles", "analyses", "options", "q0", "points_per_job")
+            "transient", "transient_cycles", "settle_tol", "settle_cycles",
+            "max_transient_cycles", "stall_cycles", "analyses", "options", "q0",
+            "points_per_job")
 OPTION_KEYS = ("j_min", "j_max", "f_max", "decimation", "phase_plane_points", "channel",
-               "amplitude", "sigma", "seed", "bands", "w_max")
+               "amplitude", "sigma", "seed", "bands", "w_max", "w_min", "estimator",
+               "dc_scale", "dim_l_blocks", "response_cycles")
 ROBOT_KEYS = ("joints", "links", "masses")
 RESOLVER_KEYS = ("kind", "dls_lambda", "gp_gain")
 AXIS_KEYS = ("values", "start", "stop", "step", "count")
@@ -29,6 +32,9 @@ _TOP_ALIASES = {"nc": "cycles", "nt": "transient_cycles", "omega0": "w0"}
 RESOLVERS = ("CLP", "OLP", "DLS", "GP")
 ANALYSES = ("DIMENSIONS", "SPECTRUM", "PHASE_PLANE", "DOUBLET", "NOISE")
 CHANNELS = ("x", "y")
+TRANSIENTS = ("settle", "fixed")
+ESTIMATORS = ("H1", "POWER_RATIO")
+DC_SCALES = ("MEAN", "INTEGRAL")
 
 _INT32 = (-(2**31), 2**31 - 1)
 _INT64 = (-(2**63), 2**63 - 1)
@@ -251,10 +257,24 @@ class _Parser:
                 x = self.double(v, path)
                 if x is not None:
                     spec.dt = x
-            elif key in ("cycles", "transient_cycles", "points_per_job"):
+            elif key in ("cycles", "transient_cycles", "points_per_job", "settle_cycles",
+                         "max_transient_cycles", "stall_cycles"):
                 n = self.integer(v, path, _INT32)
                 if n is not None:
                     setattr(spec, key, n)
+            elif key == "settle_tol":
+                x = self.double(v, path)
+                if x is not None:
+                    spec.settle_tol = x
+            elif key == "transient":
+                if _is_number(v):
+                    self.p.add(path, "expected a transient mode name (settle, fixed), got "
+                                     f"{_describe(v)} (a count of cycles goes in "
+                                     '"transient_cycles")')
+                    continue
+                m = self.enum(v, path, "transient mode", "TRANSIENT_MODE_", TRANSIENTS)
+                if m:
+                    spec.transient = self.pb2.TransientMode.Value("TRANSIENT_MODE_" + m.upper())
             elif key == "analyses":
                 self.analyses(v, path, spec)
             elif key == "options":
@@ -437,7 +457,8 @@ class _Parser:
         options = pb2.AnalysisOptions()
         for key, x in v.items():
             field = _field(path, str(key))
-            if key in ("j_min", "j_max", "decimation", "bands"):
+            if key in ("j_min", "j_max", "decimation", "bands", "dim_l_blocks",
+                       "response_cycles"):
                 n = self.integer(x, field, _INT32)
                 if n is not None:
                     setattr(options, key, n)
@@ -449,7 +470,7 @@ class _Parser:
                 n = self.integer(x, field, _UINT64, "a non-negative integer")
                 if n is not None:
                     options.seed = n
-            elif key in ("f_max", "amplitude", "sigma", "w_max"):
+            elif key in ("f_max", "amplitude", "sigma", "w_max", "w_min"):
                 d = self.double(x, field)
                 if d is not None:
                     setattr(options, key, d)
@@ -457,6 +478,14 @@ class _Parser:
                 c = self.enum(x, field, "channel", "CHANNEL_", CHANNELS)
                 if c:
                     options.channel = pb2.Channel.Value("CHANNEL_" + c.upper())
+            elif key == "estimator":
+                e = self.enum(x, field, "estimator", "RESPONSE_ESTIMATOR_", ESTIMATORS)
+                if e:
+                    options.estimator = pb2.ResponseEstimator.Value("RESPONSE_ESTIMATOR_" + e)
+            elif key == "dc_scale":
+                e = self.enum(x, field, "DC scale", "DC_SCALE_", DC_SCALES)
+                if e:
+                    options.dc_scale = pb2.DcScale.Value("DC_SCALE_" + e)
             elif key in TOP_KEYS:
                 self.unknown_key(field, key, OPTION_KEYS,
                                  'it belongs at the top level, not in "options"')

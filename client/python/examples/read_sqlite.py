@@ -23,11 +23,13 @@ import urllib.parse
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+# Version 2 adds columns (the transient and the uncertainties) and removes
+# none, so this reader's queries hold for both.
+SCHEMA_VERSIONS = (1, 2)
 
 
 def connect(path):
-    """A read-only connection to the file; ValueError for another schema version."""
+    """A read-only connection to the file; ValueError for a schema version it does not know."""
     uri = "file:" + urllib.parse.quote(str(path)) + "?mode=ro"
     con = sqlite3.connect(uri, uri=True)
     try:
@@ -35,10 +37,10 @@ def connect(path):
     except sqlite3.DatabaseError as e:
         con.close()
         raise ValueError(f"{path} is not a clpsweep database: {e}") from None
-    if row is None or row[0] != SCHEMA_VERSION:
+    if row is None or row[0] not in SCHEMA_VERSIONS:
         con.close()
         raise ValueError(f"{path}: schema version {row and row[0]}, this reader knows "
-                         f"{SCHEMA_VERSION}")
+                         f"{', '.join(map(str, SCHEMA_VERSIONS))}")
     return con
 
 
@@ -108,6 +110,21 @@ def dim_c_against_r(con, sweep_id, rho=None, w0=None, resolver=None):
                 dim_c[joint, np.searchsorted(r, r_)] = value
         out[robot] = {"joints": joints, "r": r, "dim_c": dim_c}
     return dict(sorted(out.items()))
+
+
+def regimes(con, sweep_id):
+    """The regime of each point with a result: [(index, robot index, r, regime,
+    transient cycles)] in index order; the regime is None for a point that is
+    not OK, and for files of schema version 1, which did not record it."""
+    version = con.execute("SELECT value FROM schema_meta WHERE key = 'schema_version'").fetchone()
+    recorded = version[0] >= 2
+    rows = con.execute(f"""
+        SELECT sp.idx, sp.robot, sp.r, r.status,
+               {'r.regime, r.transient_cycles' if recorded else 'NULL, NULL'}
+        FROM sweep_points sp JOIN results r ON r.point_key = sp.point_key
+        WHERE sp.sweep_id = ? ORDER BY sp.idx""", (sweep_id,)).fetchall()
+    return [(idx, robot, r, regime if status == "OK" else None, cycles)
+            for idx, robot, r, status, regime, cycles in rows]
 
 
 def point_key(con, sweep_id, index):

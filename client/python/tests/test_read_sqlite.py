@@ -112,3 +112,15 @@ def test_refuses_other_files(tmp_path):
     con.close()
     with pytest.raises(ValueError, match="not a clpsweep database"):
         rs.connect(other)
+
+
+def test_regimes_of_a_fixed_transient(run):
+    db, rows, _ = run
+    got = rs.regimes(rs.connect(db), 1)
+    assert [g[0] for g in got] == list(range(10))
+    # One fixed cycle sees no per-cycle step, so it can tell nothing: UNSETTLED.
+    assert {g[3] for g in got} == {"UNSETTLED"}
+    assert {g[4] for g in got} == {1}
+    by_index = {int(r["index"]): r for r in rows}
+    for idx, _, r, regime, cycles in got:
+        assert by_index[idx]["regime"] == regime and float(by_index[idx]["r"]) == r
