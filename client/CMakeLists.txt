@@ -11,8 +11,11 @@ foreach(preset_file ${CLPSWEEP_PRESET_FILES})
     "      {\"${preset_name}\", R\"clpsweep(${preset_text})clpsweep\"},\n")
 endforeach()
 configure_file(presets.cc.in ${CMAKE_CURRENT_BINARY_DIR}/presets.cc @ONLY)
+# An edit to a preset (not only a new one) makes the next build configure again.
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CLPSWEEP_PRESET_FILES})
 
 add_library(clpsweep_cli
+  boundaries.cc
   cli.cc
   connection.cc
   csv.cc

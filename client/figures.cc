@@ -4,6 +4,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "client/boundaries.h"
 #include "client/csv.h"
 #include "client/plot.h"
 #include "client/queries.h"
@@ -40,12 +41,41 @@ absl::Status Phase(Connection& c, int64_t sweep_id, int64_t index, const std::st
   return plot::PhasePlanes(response.coordinates(), response.result(), out);
 }
 
+// Fig. 4 with its uncertainties, and each robot's r_s where the regimes
+// stored show one (from the points the sweep has: `refine --metric regime`
+// adds points to narrow it).
 absl::Status Dims(Connection& c, int64_t sweep_id, int joint, const std::string& out) {
-  absl::StatusOr<v1::Surface> dim_c = GetSurface(c, sweep_id, {"dim_c", "r", "", joint, {}});
+  auto surface = [&](const char* metric, int j) {
+    return GetSurface(c, sweep_id, {metric, "r", "", j, {}});
+  };
+  absl::StatusOr<v1::Surface> dim_c = surface("dim_c", joint);
   if (!dim_c.ok()) return dim_c.status();
-  absl::StatusOr<v1::Surface> dim_l = GetSurface(c, sweep_id, {"dim_l", "r", "", 1, {}});
+  absl::StatusOr<v1::Surface> dim_l = surface("dim_l", 1);
   if (!dim_l.ok()) return dim_l.status();
-  return plot::Dimensions(*dim_c, *dim_l, out);
+  plot::DimensionsExtras extras;
+  absl::StatusOr<v1::Surface> stderr_dim = surface("dim_c_stderr", joint);
+  absl::StatusOr<v1::Surface> dim_l_min = surface("dim_l_min", 1);
+  absl::StatusOr<v1::Surface> dim_l_max = surface("dim_l_max", 1);
+  absl::StatusOr<v1::Surface> regime = surface("regime", 1);
+  for (const auto* s : {&stderr_dim, &dim_l_min, &dim_l_max, &regime}) {
+    if (!s->ok()) return s->status();
+  }
+  extras.dim_c_stderr = *std::move(stderr_dim);
+  extras.dim_l_min = *std::move(dim_l_min);
+  extras.dim_l_max = *std::move(dim_l_max);
+  extras.regime = *std::move(regime);
+  absl::StatusOr<std::vector<RobotBoundary>> boundaries = LocateBoundaries(c, sweep_id, {});
+  // A sweep over more than r (several rho, say) has no one boundary a robot.
+  if (boundaries.ok()) {
+    for (const RobotBoundary& b : *boundaries) {
+      if (!b.bracket.ok()) continue;
+      extras.boundaries.push_back(
+          {absl::StrCat(b.joints, "R"), b.bracket->r_s, b.bracket->lo, b.bracket->hi});
+    }
+  } else if (boundaries.status().code() != absl::StatusCode::kFailedPrecondition) {
+    return boundaries.status();
+  }
+  return plot::Dimensions(*dim_c, *dim_l, out, extras);
 }
 
 absl::Status Bode(Connection& c, int64_t sweep_id, int robot, const std::string& out) {
@@ -108,6 +138,12 @@ absl::Status RenderPlot(Connection& c, int64_t sweep_id, const PlotOptions& o,
       absl::StrCat("unknown plot kind '", o.kind,
                    "' (expected phase, dims, bode, spectrum, spectrum3d, fractional-table or "
                    "dclaw-table)"));
+}
+
+std::optional<PresetRefinement> RefinementOf(const std::string& preset) {
+  // The fig4 grid's step is 0.05 m; three halvings bracket r_s to 0.00625 m.
+  if (preset == "fig4") return PresetRefinement{{"regime"}, 0.0125, 6};
+  return std::nullopt;
 }
 
 absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& preset,

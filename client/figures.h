@@ -3,10 +3,12 @@
 #ifndef CLPSWEEP_CLIENT_FIGURES_H_
 #define CLPSWEEP_CLIENT_FIGURES_H_
 
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "absl/status/status.h"
+#include "client/boundaries.h"
 #include "client/connection.h"
 
 namespace clpsweep::client {
@@ -18,6 +20,15 @@ namespace clpsweep::client {
 // surfaces per robot, dclaw Table V.
 absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& preset,
                           const std::string& out_dir, std::vector<std::string>* written);
+
+// What a preset refines before its figures are drawn: fig4 locates each
+// robot's r_s from the regime to within `tolerance`.
+struct PresetRefinement {
+  BoundaryQuery query;
+  double tolerance = 0;  // m
+  int max_rounds = 0;    // points added a robot at most
+};
+std::optional<PresetRefinement> RefinementOf(const std::string& preset);
 
 struct PlotOptions {
   std::string kind;   // phase, dims, bode, spectrum, spectrum3d, fractional-table, dclaw-table

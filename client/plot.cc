@@ -592,20 +592,78 @@ absl::Status PhasePlanes(const v1::PointCoordinates& at, const v1::PointResult& 
 
 // ---------------------------------------------------------------- Fig. 4
 
+namespace {
+
+// The series of `surface` with this label and these x, or null.
+const v1::Series* Twin(const v1::Surface& surface, const v1::Series& of) {
+  const std::string label = SeriesLabel(of);
+  for (const v1::Series& series : surface.series()) {
+    if (SeriesLabel(series) == label && series.x_size() == of.x_size() &&
+        std::equal(series.x().begin(), series.x().end(), of.x().begin())) {
+      return &series;
+    }
+  }
+  return nullptr;
+}
+
+// The marker of a regime value (0 PERIODIC, 1 UNSETTLED, 2 CHAOTIC), or the
+// plain dot without a regime.
+int RegimePointType(const v1::Series* regime, int i) {
+  if (regime == nullptr || !regime->done(i)) return 7;
+  const double v = regime->values(i);
+  return v == 0 ? 7 : v == 2 ? 5 : 6;
+}
+
+// "x y lo hi pt" lines of a curve with error bars and the marker of each
+// point's regime; a cell without its bounds gets bars of zero length. Holes
+// break the curve.
+std::string ErrorBarData(const v1::Series& series, const v1::Series* lo, const v1::Series* hi,
+                         bool plus_minus, const v1::Series* regime, int* valid) {
+  std::string out;
+  bool broken = true;
+  *valid = 0;
+  for (int i = 0; i < series.x_size(); ++i) {
+    const double x = series.x(i), y = series.values(i);
+    if (!series.done(i) || !std::isfinite(x) || !std::isfinite(y)) {
+      if (!broken) out += "\n";
+      broken = true;
+      continue;
+    }
+    double low = y, high = y;
+    if (lo != nullptr && lo->done(i) && (plus_minus || (hi != nullptr && hi->done(i)))) {
+      low = plus_minus ? y - lo->values(i) : lo->values(i);
+      high = plus_minus ? y + lo->values(i) : hi->values(i);
+    }
+    absl::StrAppend(&out, Full(x), " ", Full(y), " ", Full(low), " ", Full(high), " ",
+                    RegimePointType(regime, i), "\n");
+    broken = false;
+    ++*valid;
+  }
+  return out;
+}
+
+}  // namespace
+
 absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
-                        const std::string& out_path) {
+                        const std::string& out_path, const DimensionsExtras& extras) {
   absl::StatusOr<Format> format = FormatOf(out_path);
   if (!format.ok()) return format.status();
   const v1::Surface* surfaces[] = {&dim_c, &dim_l};
   const char* names[] = {"dim_C", "dim_L"};
-  for (int s = 0; s < 2; ++s) {
-    for (int k = 0; k < surfaces[s]->series_size(); ++k) {
-      const v1::Series& series = surfaces[s]->series(k);
-      if (absl::Status status = CheckSeries(series, k, names[s]); !status.ok()) return status;
+  const std::pair<const v1::Surface*, const char*> checked[] = {
+      {&dim_c, "dim_C"},
+      {&dim_l, "dim_L"},
+      {&extras.dim_c_stderr, "dim_C's standard error"},
+      {&extras.dim_l_min, "dim_L's block minimum"},
+      {&extras.dim_l_max, "dim_L's block maximum"}};
+  for (const auto& [surface, name] : checked) {
+    for (int k = 0; k < surface->series_size(); ++k) {
+      const v1::Series& series = surface->series(k);
+      if (absl::Status status = CheckSeries(series, k, name); !status.ok()) return status;
       if (series.y_size() > 0) {
         return absl::InvalidArgumentError(
-            absl::StrCat(names[s], " must be a surface over one axis (r), but it has y_axis \"",
-                         surfaces[s]->y_axis(), "\""));
+            absl::StrCat(name, " must be a surface over one axis (r), but it has y_axis \"",
+                         surface->y_axis(), "\""));
       }
     }
   }
@@ -630,6 +688,14 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
       }
     }
   }
+  if (extras.regime.series_size() > 0) {
+    legend.push_back({"PERIODIC", "with points pt 7 ps 0.8 lc rgb '#333333'"});
+    legend.push_back({"UNSETTLED", "with points pt 6 ps 0.8 lc rgb '#333333'"});
+    legend.push_back({"CHAOTIC", "with points pt 5 ps 0.8 lc rgb '#333333'"});
+  }
+  if (!extras.boundaries.empty()) {
+    legend.push_back({"r_s (change of regime)", "with lines dt 2 lw 1.5 lc rgb '#333333'"});
+  }
   const bool show_legend =
       !legend.empty() && !(legend.size() == 1 && legend[0].title == "all points");
 
@@ -650,31 +716,84 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
                                             : std::string();
   const char* titles[] = {"Box-counting dimension (20) of the phase planes",
                           "Lyapunov dimension (19)"};
+  const char* uncertainties[] = {"bars: +- the slope's standard error",
+                                 "bars: the spread over blocks of the window"};
+  // r_s: a dashed line over its bracket, in both panels.
+  std::string marks;
+  for (const RegimeMark& mark : extras.boundaries) {
+    auto it = color_of.find(mark.label);
+    const std::string color = it != color_of.end() ? Color(it->second) : "#555555";
+    absl::StrAppend(&marks, "set object rect from ", Full(mark.lo), ", graph 0 to ", Full(mark.hi),
+                    ", graph 1 fc rgb '", color, "' fs transparent solid 0.15 noborder behind\n",
+                    "set arrow from ", Full(mark.r_s), ", graph 0 to ", Full(mark.r_s),
+                    ", graph 1 nohead dt 2 lw 1.5 lc rgb '", color, "'\n", "set label ",
+                    Quote(absl::StrFormat("r_s %s", Escape(mark.label))), " at ", Full(mark.r_s),
+                    ", graph 0.95 offset 0.4, 0 left font ',9' tc rgb '", color, "'\n");
+  }
   for (int s = 0; s < 2; ++s) {
     const v1::Surface& surface = *surfaces[s];
-    absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, 2, 1, s, Pad())));
+    absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, 2, 1, s, Pad())), marks);
     const std::string metric = MetricLabel(surface.metric(), names[s]);
     std::vector<std::string> curves;
+    bool bars = false;
+    // The scale follows the curves, not their bars: dim_L of a block whose
+    // mean lambda2 is near 1 m^2 is very large, and would squash the rest.
+    double y_min = std::numeric_limits<double>::infinity(), y_max = -y_min;
     for (const v1::Series& series : surface.series()) {
+      for (int i = 0; i < series.values_size(); ++i) {
+        if (series.done(i) && std::isfinite(series.values(i))) {
+          y_min = std::min(y_min, series.values(i));
+          y_max = std::max(y_max, series.values(i));
+        }
+      }
+    }
+    for (const v1::Series& series : surface.series()) {
+      const v1::Series* lo = Twin(s == 0 ? extras.dim_c_stderr : extras.dim_l_min, series);
+      const v1::Series* hi = s == 0 ? nullptr : Twin(extras.dim_l_max, series);
+      const v1::Series* regime = Twin(extras.regime, series);
+      const std::string color = Color(color_of[SeriesLabel(series)]);
+      int valid = 0;
+      if (regime != nullptr || (lo != nullptr && (s == 0 || hi != nullptr))) {
+        const bool with_bars = lo != nullptr && (s == 0 || hi != nullptr);
+        std::string data = ErrorBarData(series, with_bars ? lo : nullptr, hi,
+                                        /*plus_minus=*/s == 0, regime, &valid);
+        if (valid == 0) continue;
+        bars |= with_bars;
+        const std::string file = figure.AddFile(std::move(data));
+        absl::StrAppend(&curves.emplace_back(), file, " using 1:2 with lines lw 1.5 lc rgb '",
+                        color, "' notitle");
+        if (with_bars) {
+          absl::StrAppend(&curves.emplace_back(), file,
+                          " using 1:2:3:4 with yerrorbars pt -1 lw 1 lc rgb '", color, "' notitle");
+        }
+        absl::StrAppend(&curves.emplace_back(), file,
+                        " using 1:2:5 with points pt variable ps 0.8 lc rgb '", color, "' notitle");
+        continue;
+      }
       const std::vector<double> x(series.x().begin(), series.x().end());
       const std::vector<double> v(series.values().begin(), series.values().end());
       const std::vector<bool> done(series.done().begin(), series.done().end());
-      int valid = 0;
       std::string data = CurveData(x, v, done, &valid);
       if (valid == 0) continue;
       curves.push_back(absl::StrCat(figure.AddFile(std::move(data)),
                                     " using 1:2 with linespoints pt 7 ps 0.7 lw 1.5 lc rgb '",
-                                    Color(color_of[SeriesLabel(series)]), "' notitle"));
+                                    color, "' notitle"));
     }
-    const std::string panel_title = absl::StrCat(titles[s], ", ", metric);
+    const std::string panel_title = absl::StrCat(
+        titles[s], ", ", metric, bars ? absl::StrCat(" (", uncertainties[s], ")") : "");
     if (curves.empty()) {
       absl::StrAppend(&figure.script, EmptyPanel(panel_title, "no data"));
       continue;
     }
+    std::string y_range;
+    if (bars && y_min <= y_max) {
+      const double pad = y_min < y_max ? 0.1 * (y_max - y_min) : 0.1;
+      y_range = absl::StrCat("set yrange [", Full(y_min - pad), ":", Full(y_max + pad), "]\n");
+    }
     absl::StrAppend(&figure.script, "set title ", Quote(panel_title), "\nset xlabel ",
                     Quote(x_label), "\nset ylabel ",
-                    Quote(absl::StrCat(metric, " (dimensionless)")), "\n", ranges,
-                    "set offsets 0, 0, graph 0.08, graph 0.08\n", "plot ",
+                    Quote(absl::StrCat(metric, " (dimensionless)")), "\n", ranges, y_range,
+                    y_range.empty() ? "set offsets 0, 0, graph 0.08, graph 0.08\n" : "", "plot ",
                     absl::StrJoin(curves, ", \\\n  "), "\n");
   }
   if (show_legend) {

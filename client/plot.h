@@ -46,12 +46,33 @@ absl::Status CheckGnuplot();
 absl::Status PhasePlanes(const v1::PointCoordinates& at, const v1::PointResult& point,
                          const std::string& out_path);
 
+// What Fig. 4 draws besides its curves. The uncertainty surfaces are over
+// the same series and x as the curves they belong to (a series without its
+// twin here, or with other x, is drawn without bars): dim_C's slope standard
+// error as bars of +- one error, dim_L's block spread as bars from its
+// minimum to its maximum. Each boundary is a robot's r_s (the change of
+// regime along r), drawn in both panels as a dashed line at r_s over a band
+// from lo to hi, in the colour of the series whose label it names. The
+// legend explains the markers and the bars it draws.
+struct RegimeMark {
+  std::string label;               // a series label, as SeriesLabel gives it ("3R")
+  double r_s = 0, lo = 0, hi = 0;  // m
+};
+struct DimensionsExtras {
+  v1::Surface dim_c_stderr, dim_l_min, dim_l_max;
+  // The regime surface (0 PERIODIC, 1 UNSETTLED, 2 CHAOTIC): each point
+  // drawn as a filled circle, an open circle or a filled square.
+  v1::Surface regime;
+  std::vector<RegimeMark> boundaries;
+};
+
 // Fig. 4: two stacked panels against the surfaces' x axis (r, m): dim_C on
 // top, dim_L below, one curve per series (per robot), named from the series
 // labels ("3R"), with one shared legend beside the panels; a series keeps its
-// colour in both panels. Both surfaces must be one-axis surfaces (no y).
+// colour in both panels. Both surfaces must be one-axis surfaces (no y), and
+// so must the extras'.
 absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
-                        const std::string& out_path);
+                        const std::string& out_path, const DimensionsExtras& extras = {});
 
 // Figs. 5-8, one robot: one panel per joint 1..`joints`, 20 log10 |G_i| (dB)
 // against w (rad/s, log axis). The measured bands of each point are drawn as

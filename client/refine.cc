@@ -55,6 +55,22 @@ absl::StatusOr<Bracket> BestSplit(std::vector<Sample> samples) {
   return best;
 }
 
+absl::StatusOr<Bracket> LocateBoundary(std::vector<Sample> samples) {
+  absl::StatusOr<Bracket> bracket = BestSplit(std::move(samples));
+  if (!bracket.ok()) return bracket.status();
+  const double larger = std::max(std::abs(bracket->left_mean), std::abs(bracket->right_mean));
+  const double change =
+      larger > 0 ? std::abs(bracket->left_mean - bracket->right_mean) / larger : 0.0;
+  if (bracket->significance < kMinSignificance || !(change >= kMinRelativeChange)) {
+    return absl::NotFoundError(absl::StrCat(
+        "no boundary between two regimes: the best split, at r = ", bracket->r_s,
+        " m, separates means ", bracket->left_mean, " and ", bracket->right_mean,
+        " (relative change ", change, ", significance ", bracket->significance,
+        "; a boundary needs >= ", kMinRelativeChange, " and >= ", kMinSignificance, ")"));
+  }
+  return bracket;
+}
+
 absl::StatusOr<Bracket> RefineBoundary(std::vector<Sample> samples, double tolerance,
                                        int max_rounds, const EvaluateAt& evaluate) {
   if (!(tolerance > 0) || !std::isfinite(tolerance)) {
@@ -62,18 +78,8 @@ absl::StatusOr<Bracket> RefineBoundary(std::vector<Sample> samples, double toler
         absl::StrCat("the tolerance must be a finite length > 0 m, got ", tolerance));
   }
   for (int round = 0;; ++round) {
-    absl::StatusOr<Bracket> bracket = BestSplit(samples);
+    absl::StatusOr<Bracket> bracket = round == 0 ? LocateBoundary(samples) : BestSplit(samples);
     if (!bracket.ok()) return bracket.status();
-    const double change = std::abs(bracket->left_mean - bracket->right_mean) /
-                          std::max(std::abs(bracket->left_mean), std::abs(bracket->right_mean));
-    if (round == 0 &&
-        (bracket->significance < kMinSignificance || !(change >= kMinRelativeChange))) {
-      return absl::NotFoundError(absl::StrCat(
-          "no boundary between two regimes: the best split, at r = ", bracket->r_s,
-          " m, separates means ", bracket->left_mean, " and ", bracket->right_mean,
-          " (relative change ", change, ", significance ", bracket->significance,
-          "; a boundary needs >= ", kMinRelativeChange, " and >= ", kMinSignificance, ")"));
-    }
     if (bracket->hi - bracket->lo <= tolerance) return bracket;
     if (round == max_rounds) {
       return absl::DeadlineExceededError(absl::StrCat("not located to within ", tolerance,

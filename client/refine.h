@@ -43,6 +43,12 @@ inline constexpr double kMinRelativeChange = 0.01;
 // samples with values.
 absl::StatusOr<Bracket> BestSplit(std::vector<Sample> samples);
 
+// The boundary the samples show as they are: BestSplit's bracket, or
+// NOT_FOUND when its significance is below kMinSignificance or its relative
+// change below kMinRelativeChange (there are not two regimes), or
+// INVALID_ARGUMENT with fewer than 4 samples with values.
+absl::StatusOr<Bracket> LocateBoundary(std::vector<Sample> samples);
+
 // Evaluates the metric at new r values and returns every sample known after
 // adding them (old ones too).
 using EvaluateAt = std::function<absl::StatusOr<std::vector<Sample>>(const std::vector<double>&)>;

@@ -13,6 +13,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "client/boundaries.h"
 #include "client/commands.h"
 #include "client/connection.h"
 #include "client/csv.h"
@@ -378,6 +379,7 @@ struct ServiceFlags {
   // refine
   double tolerance = 0.05;
   int max_rounds = 12;
+  bool log = false;
   double r_min = -1, r_max = -1;
   // plot
   PlotOptions plot;
@@ -637,78 +639,24 @@ absl::Status PlotCommand(const ServiceFlags& f, std::ostream& out) {
   return absl::OkStatus();
 }
 
-// The metric along r for one robot, as refine's samples.
-absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, const ServiceFlags& f, int robot) {
+absl::StatusOr<BoundaryQuery> ToBoundaryQuery(const ServiceFlags& f) {
   absl::StatusOr<std::map<std::string, std::string>> where = ParseWhere(f.where);
   if (!where.ok()) return where.status();
-  SurfaceQuery query{f.metric, "r", "", f.joint, *std::move(where)};
-  query.where["robot"] = absl::StrCat("#", robot);
-  absl::StatusOr<v1::Surface> surface = GetSurface(c, f.sweep_id, query);
-  if (!surface.ok()) return surface.status();
-  if (surface->series_size() != 1) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "the metric along r splits into ", surface->series_size(),
-        " curves for this robot; fix the other axes with --where (e.g. --where rho=0.1)"));
-  }
-  const v1::Series& series = surface->series(0);
-  std::vector<Sample> samples;
-  for (int i = 0; i < series.x_size(); ++i) {
-    if ((f.r_min >= 0 && series.x(i) < f.r_min) || (f.r_max >= 0 && series.x(i) > f.r_max)) {
-      continue;
-    }
-    samples.push_back(
-        {series.x(i), series.done(i) ? std::optional<double>(series.values(i)) : std::nullopt});
-  }
-  return samples;
+  return BoundaryQuery{f.metric, f.joint, *std::move(where), f.r_min, f.r_max, f.log};
 }
 
 // The r_s finder: for each robot of the sweep, adds points along r where
 // the metric changes most until the boundary is bracketed within the
 // tolerance.
 absl::Status Refine(const ServiceFlags& f, std::ostream& out) {
+  absl::StatusOr<BoundaryQuery> query = ToBoundaryQuery(f);
+  if (!query.ok()) return query.status();
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
-  v1::SweepSpec spec;
-  absl::StatusOr<v1::SweepStatus> status = GetStatus(**c, f.sweep_id, &spec);
-  if (!status.ok()) return status.status();
-  absl::StatusOr<v1::SweepStatus> settled = WaitForSweep(**c, f.sweep_id);
-  if (!settled.ok()) return settled.status();
-  for (int robot = 0; robot < spec.robots_size(); ++robot) {
-    const int joints = spec.robots(robot).links_size() > 0 ? spec.robots(robot).links_size()
-                                                           : spec.robots(robot).joints();
-    absl::StatusOr<std::vector<Sample>> samples = SamplesAlongR(**c, f, robot);
-    if (!samples.ok()) return samples.status();
-    const size_t initial = samples->size();
-    size_t final_count = initial;
-    auto evaluate = [&](const std::vector<double>& rs) -> absl::StatusOr<std::vector<Sample>> {
-      v1::ExtendSweepRequest request;
-      request.set_sweep_id(f.sweep_id);
-      for (double r : rs) request.add_r(r);
-      request.add_robot_indexes(robot);
-      v1::ExtendSweepResponse response;
-      grpc::Status extended = (*c)->stub().ExtendSweep((*c)->Context().get(), request, &response);
-      if (!extended.ok()) return CallError(extended, (*c)->server());
-      absl::StatusOr<v1::SweepStatus> done = WaitForSweep(**c, f.sweep_id);
-      if (!done.ok()) return done.status();
-      absl::StatusOr<std::vector<Sample>> next = SamplesAlongR(**c, f, robot);
-      if (next.ok()) final_count = next->size();
-      return next;
-    };
-    absl::StatusOr<Bracket> bracket = RefineBoundary(*samples, f.tolerance, f.max_rounds, evaluate);
-    if (bracket.status().code() == absl::StatusCode::kNotFound) {
-      out << absl::StrFormat("%dR: %s\n", joints, bracket.status().message());
-      continue;
-    }
-    if (!bracket.ok()) {
-      return absl::Status(bracket.status().code(),
-                          absl::StrCat(joints, "R: ", bracket.status().message()));
-    }
-    out << absl::StrFormat(
-        "%dR: r_s = %.4f m, bracket [%.4f, %.4f] m (%s %.4g below, %.4g above, significance "
-        "%.1f; %d points added)\n",
-        joints, bracket->r_s, bracket->lo, bracket->hi, f.metric, bracket->left_mean,
-        bracket->right_mean, bracket->significance, static_cast<int>(final_count - initial));
-  }
+  absl::StatusOr<std::vector<RobotBoundary>> boundaries =
+      RefineBoundaries(**c, f.sweep_id, *query, f.tolerance, f.max_rounds);
+  if (!boundaries.ok()) return boundaries.status();
+  for (const RobotBoundary& b : *boundaries) out << FormatBoundary(b, f.metric) << "\n";
   return absl::OkStatus();
 }
 
@@ -767,10 +715,30 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   worker_options.threads = f.threads;
   worker_options.jobs_per_thread = 1;
   worker_options.worker_id = "local";
+  // Polling a coordinator in the same process costs nothing, and a refinement
+  // waits on each point it adds.
+  worker_options.idle_poll_s = 0.05;
   worker::Worker local(worker_options);
   absl::Status worker_status;
   std::thread worker_thread([&] { worker_status = local.Run(); });
   absl::StatusOr<v1::SweepStatus> last = Watch(**c, id, out, isatty(1));
+  // A preset's refinement adds points, which the local worker computes.
+  std::optional<PresetRefinement> refinement;
+  if (last.ok() && !f.preset.empty()) refinement = RefinementOf(f.preset);
+  if (refinement) {
+    out << "refining r_s from the " << refinement->query.metric << " (to " << refinement->tolerance
+        << " m)\n";
+    absl::StatusOr<std::vector<RobotBoundary>> boundaries =
+        RefineBoundaries(**c, id, refinement->query, refinement->tolerance, refinement->max_rounds);
+    if (!boundaries.ok()) {
+      last = boundaries.status();
+    } else {
+      for (const RobotBoundary& b : *boundaries) {
+        out << "  " << FormatBoundary(b, refinement->query.metric) << "\n";
+      }
+      last = GetStatus(**c, id, nullptr);
+    }
+  }
   local.Stop();
   worker_thread.join();
   if (!last.ok()) return last.status();
@@ -916,7 +884,13 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   CLI::App* refine = app.add_subcommand(
       "refine", "Locate the regime boundary r_s along r by adding points where the metric jumps");
   refine->add_option("id", f->sweep_id, "Sweep id")->required();
-  refine->add_option("--metric", f->metric, "Metric along r (e.g. dim_c, dim_l, dc)")->required();
+  refine
+      ->add_option("--metric", f->metric,
+                   "Metric along r: regime (CHAOTIC against PERIODIC or UNSETTLED), or any "
+                   "surface metric (dim_c, drift, settle_step, ...)")
+      ->required();
+  refine->add_flag("--log", f->log,
+                   "Split on the metric's log10 (for drift or settle_step, which span decades)");
   refine->add_option("--joint", f->joint, "Joint of per-joint metrics")->capture_default_str();
   refine->add_option("--tolerance", f->tolerance, "Width of the final bracket, m")
       ->capture_default_str()
