@@ -30,3 +30,10 @@ else()
   message(STATUS "clpsweep_peers_bench: Orocos KDL not found, its cases are left out")
 endif()
 clpsweep_target_defaults(clpsweep_peers_bench)
+
+# The settling transient's rule against long runs over the fig4 range: its
+# verdicts, errors and cost (docs/MODEL.md); --quick in CI.
+add_executable(clpsweep_settle_rule settle_rule.cc)
+target_link_libraries(clpsweep_settle_rule PRIVATE clpsweep::engine absl::str_format
+  absl::strings OpenMP::OpenMP_CXX)
+clpsweep_target_defaults(clpsweep_settle_rule)

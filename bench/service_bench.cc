@@ -5,8 +5,8 @@
 //  2. Overhead of `clpsweep run` (embedded coordinator, local worker, the
 //     same RPCs as the service) over a plain loop of the engine's batch on
 //     the same points.
-// Usage: clpsweep_service_bench [--quick] [--part ingest|store|run] [--repeat N]
-//                                [--preset NAME]
+// Usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle]
+//                                [--repeat N] [--preset NAME]
 //   --quick   small sizes, one repetition (the smoke run of CI)
 //   --part    measure only one of the figures; `store` (not run by default)
 //             sends the ingest traffic straight into the store, without
@@ -18,6 +18,9 @@
 //   --preset  the overhead on a shipped preset's sweep (fig4: the paper's
 //             Fig. 4, 168 points of 500 cycles) instead of 56 points of 100
 //             cycles; plots are not drawn.
+//   `settle` (not run by default): the fig4 preset's wall time with settling
+//             transients and its r_s refinement, against the same sweep with
+//             the fixed 10-cycle transient of the engine before, as a ratio.
 #include <grpcpp/grpcpp.h>
 #include <sys/resource.h>
 
@@ -260,8 +263,11 @@ Timing PlainRun(const std::string& spec_json) {
   return {Seconds(start), after.cpu - before.cpu, after.faults - before.faults};
 }
 
-// `clpsweep run` on the same sweep, into a fresh directory.
-Timing ClpsweepRun(const std::string& spec_json) {
+// `clpsweep run` on the same sweep, into a fresh directory: the spec file,
+// or with `preset` set, that preset (its refinement included, its plots
+// not).
+Timing ClpsweepRun(const std::string& spec_json, const std::string& preset = "",
+                   bool quick = false) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() / absl::StrCat("clpsweep_overhead_", getpid());
   std::filesystem::remove_all(dir);
@@ -269,11 +275,17 @@ Timing ClpsweepRun(const std::string& spec_json) {
   const std::string spec_path = (dir / "spec.json").string();
   std::ofstream(spec_path) << spec_json;
   const std::string out = (dir / "out").string();
-  const char* argv[] = {"clpsweep", "run", spec_path.c_str(), "--out", out.c_str()};
+  std::vector<const char*> argv = {"clpsweep", "run", "--out", out.c_str()};
+  if (preset.empty()) {
+    argv.push_back(spec_path.c_str());
+  } else {
+    for (const char* arg : {"--preset", preset.c_str(), "--no-plots"}) argv.push_back(arg);
+    if (quick) argv.push_back("--quick");
+  }
   std::ostringstream sink, errors;
   const Usage before = ProcessUsage();
   const auto start = std::chrono::steady_clock::now();
-  const int code = client::RunCli(5, argv, sink, errors);
+  const int code = client::RunCli(static_cast<int>(argv.size()), argv.data(), sink, errors);
   const Usage after = ProcessUsage();
   const Timing timing{Seconds(start), after.cpu - before.cpu, after.faults - before.faults};
   std::filesystem::remove_all(dir);
@@ -298,14 +310,14 @@ int main(int argc, char** argv) {
       quick = true;
     } else if (arg == "--part" && i + 1 < argc &&
                (std::string(argv[i + 1]) == "ingest" || std::string(argv[i + 1]) == "store" ||
-                std::string(argv[i + 1]) == "run")) {
+                std::string(argv[i + 1]) == "run" || std::string(argv[i + 1]) == "settle")) {
       part = argv[++i];
     } else if (arg == "--repeat" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
       repeat = std::atoi(argv[++i]);
     } else if (arg == "--preset" && i + 1 < argc) {
       preset = argv[++i];
     } else {
-      std::cerr << "usage: clpsweep_service_bench [--quick] [--part ingest|store|run] "
+      std::cerr << "usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle] "
                    "[--repeat N] [--preset NAME]\n";
       return 2;
     }
@@ -378,6 +390,53 @@ int main(int argc, char** argv) {
         "ratio %.4f (%+.1f%%)%s\n",
         clpsweep::Median(plains), clpsweep::Median(plain_cpus), clpsweep::Median(runs),
         clpsweep::Median(run_cpus), ratio, 100 * (ratio - 1),
+        repeat > 1 ? absl::StrFormat(", medians of %d pairs", repeat) : "");
+  }
+  if (part == "settle") {
+    // The fig4 preset as it runs now (settling transients, then r_s refined)
+    // against the same sweep with the fixed 10-cycle transient it had before
+    // (what the engine before the settle mode computed, at the same cost a
+    // step), alternating which goes first.
+    const char* name = "fig4";
+    absl::StatusOr<std::string> text = clpsweep::client::PresetSpec(name, quick);
+    const std::string settle_key = R"("transient": "settle",)";
+    const size_t at = text.ok() ? text->find(settle_key) : std::string::npos;
+    if (at == std::string::npos) {
+      std::cerr << "the fig4 preset does not say \"transient\": \"settle\"\n";
+      return 2;
+    }
+    std::string fixed = *text;
+    std::string replacement = R"("transient_cycles": 10,)";
+    if (quick) replacement = R"("transient_cycles": 2,)";
+    fixed.replace(at, settle_key.size(), replacement);
+    for (const char* option : {R"("max_transient_cycles": 400,)", R"("stall_cycles": 150,)"}) {
+      if (size_t p = fixed.find(option); p != std::string::npos) fixed.erase(p, strlen(option));
+    }
+    std::vector<double> settles, fixeds, ratios;
+    for (int i = 0; i < repeat; ++i) {
+      clpsweep::Timing settle, before;
+      if (i % 2 == 0) {
+        settle = clpsweep::ClpsweepRun("", name, quick);
+        before = clpsweep::ClpsweepRun(fixed);
+      } else {
+        before = clpsweep::ClpsweepRun(fixed);
+        settle = clpsweep::ClpsweepRun("", name, quick);
+      }
+      settles.push_back(settle.wall);
+      fixeds.push_back(before.wall);
+      ratios.push_back(settle.wall / before.wall);
+      if (repeat > 1) {
+        std::cout << absl::StrFormat(
+            "  settle %d: fixed %.2f s (cpu %.2f s), settle %.2f s (cpu "
+            "%.2f s), ratio %.3f\n",
+            i + 1, before.wall, before.cpu, settle.wall, settle.cpu, settle.wall / before.wall);
+      }
+    }
+    std::cout << absl::StrFormat(
+        "settle: preset %s%s with settling transients and r_s refined %.2f s, with a fixed "
+        "transient of %s cycles %.2f s, ratio %.3f%s\n",
+        name, quick ? " (quick)" : "", clpsweep::Median(settles), quick ? "2" : "10",
+        clpsweep::Median(fixeds), clpsweep::Median(ratios),
         repeat > 1 ? absl::StrFormat(", medians of %d pairs", repeat) : "");
   }
   return 0;

@@ -17,6 +17,7 @@ if ((quick)); then
   build/bench/clpsweep_bench --benchmark_min_time=0.01 >/dev/null
   build/bench/clpsweep_peers_bench --benchmark_min_time=0.01 >/dev/null
   build/bench/clpsweep_service_bench --quick
+  build/bench/clpsweep_settle_rule --quick >/dev/null
   echo "benchmarks: smoke run OK"
   exit 0
 fi
@@ -26,4 +27,6 @@ repeat=(--benchmark_repetitions=3 --benchmark_report_aggregates_only=false)
   --benchmark_min_time=0.1 "${repeat[@]}"
 build/bench/clpsweep_bench --benchmark_filter=BM_Batch --benchmark_min_time=0.1 "${repeat[@]}"
 build/bench/clpsweep_service_bench
+build/bench/clpsweep_service_bench --part settle --repeat 3
+build/bench/clpsweep_settle_rule
 build/tests/clpsweep_load --clients 16 --watchers 8 --workers 2 --points 800
