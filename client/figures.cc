@@ -8,6 +8,7 @@
 #include "client/csv.h"
 #include "client/plot.h"
 #include "client/queries.h"
+#include "proto/convert.h"
 
 namespace clpsweep::client {
 namespace {
@@ -106,13 +107,42 @@ absl::Status Spectrum(Connection& c, int64_t sweep_id, int robot, int joint, boo
   return plot::SpectrumMap(*surface, surface3d, out);
 }
 
+// How a sweep measured what its fit table holds, in one line: the
+// protocol a table is read with.
+std::string Protocol(const engine::SweepSpec& sweep, const std::string& kind) {
+  const engine::TransientOptions& t = sweep.transient;
+  const std::string transient =
+      t.mode == engine::TransientMode::kFixed
+          ? absl::StrCat("a fixed transient of ", t.fixed_cycles, " cycles")
+          : absl::StrCat("a settling transient (at most ", t.max_cycles, " cycles)");
+  if (kind == "dc_law") {
+    return absl::StrCat("DC as ",
+                        sweep.dc_scale == engine::DcScale::kIntegral
+                            ? "T_record |mean qd_i| (INTEGRAL)"
+                            : "|mean qd_i| (MEAN)",
+                        ", over a window of ", sweep.cycles, " cycles after ", transient, ".");
+  }
+  const engine::ResponseOptions& r = sweep.experiment.response;
+  const int record =
+      sweep.experiment.record_cycles > 0 ? sweep.experiment.record_cycles : sweep.cycles;
+  return absl::StrCat(engine::ResponseEstimatorName(r.estimator), " estimator in ", r.bands,
+                      " bands from ",
+                      r.w_min > 0 ? absl::StrCat(r.w_min, " rad/s") : "the lowest bin", " to ",
+                      r.w_max, " rad/s, over a record of ", record, " cycles from t = 0.");
+}
+
 absl::Status Table(Connection& c, int64_t sweep_id, const std::string& kind,
                    const std::string& out) {
   absl::StatusOr<std::vector<v1::FitRow>> rows = GetFitTable(c, sweep_id);
   if (!rows.ok()) return rows.status();
-  const std::string text = absl::EndsWith(out, ".csv") ? plot::FitTableCsv(*rows, kind)
-                                                       : plot::FitTableMarkdown(*rows, kind);
-  return WriteFileAtomically(out, text);
+  if (absl::EndsWith(out, ".csv")) return WriteFileAtomically(out, plot::FitTableCsv(*rows, kind));
+  v1::SweepSpec spec;
+  absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &spec);
+  if (!status.ok()) return status.status();
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
+  if (!sweep.ok()) return sweep.status();
+  return WriteFileAtomically(
+      out, absl::StrCat(plot::FitTableMarkdown(*rows, kind), "\n", Protocol(*sweep, kind), "\n"));
 }
 
 }  // namespace
@@ -194,7 +224,9 @@ absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& pr
     }
     return absl::OkStatus();
   }
-  if (preset == "dclaw") return tables("dclaw-table", "dclaw-table");
+  if (preset == "dclaw" || preset == "dclaw-transient") {
+    return tables(absl::StrCat(preset, "-table"), "dclaw-table");
+  }
   return absl::InvalidArgumentError(absl::StrCat("no figures for preset '", preset, "'"));
 }
 

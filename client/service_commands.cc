@@ -783,7 +783,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   submit->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
   submit->add_option("--preset", f->preset,
                      "A shipped preset instead of a file: fig3, fig4, "
-                     "doublet, noise, spectra, dclaw");
+                     "doublet, noise, spectra, dclaw, dclaw-transient");
   submit->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
   submit->add_flag("--wait", f->wait, "Follow the sweep to its end");
   submit->add_flag("--json", f->json, "Print the accepted sweep's status as JSON");
@@ -909,7 +909,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   run->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
   run->add_option("--preset", f->preset,
                   "A shipped preset instead of a file: fig3, fig4, "
-                  "doublet, noise, spectra, dclaw (draws its plots)");
+                  "doublet, noise, spectra, dclaw, dclaw-transient (draws its plots)");
   run->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
   run->add_flag("--no-plots", f->no_plots, "With --preset: skip the plots and tables");
   run->add_option("--db", f->db, "SQLite file (default OUT/clpsweep.db)");

@@ -746,6 +746,7 @@ const std::map<std::string, std::vector<std::string>>& PresetOutputs() {
       {"noise", {"noise-bode-3R", "noise-bode-4R"}},
       {"spectra", {"spectra-3R", "spectra-3R-3d", "spectra-4R", "spectra-4R-3d"}},
       {"dclaw", {}},
+      {"dclaw-transient", {}},
   };
   return *outputs;
 }
@@ -763,12 +764,19 @@ TEST_F(ServiceTest, EveryQuickPresetRunsEndToEndWithItsPicturesAndTables) {
     if (preset == "doublet" || preset == "noise") {
       // Tables I-IV: one row per robot, joint and rho: 3 x (3 + 4) fits.
       EXPECT_EQ(CountLines(out + "/" + preset + "-table.csv"), 1 + 3 * 7) << preset;
-      EXPECT_EQ(CountLines(out + "/" + preset + "-table.md"), 2 + 3 * 7) << preset;
+      // The Markdown table ends with the protocol it was measured under.
+      EXPECT_EQ(CountLines(out + "/" + preset + "-table.md"), 3 + 3 * 7) << preset;
+      std::ifstream table(out + "/" + preset + "-table.md");
+      const std::string text((std::istreambuf_iterator<char>(table)),
+                             std::istreambuf_iterator<char>());
+      EXPECT_NE(text.find(preset == "noise" ? "POWER_RATIO estimator" : "H1 estimator"),
+                std::string::npos)
+          << text;
     }
-    if (preset == "dclaw") {
+    if (preset == "dclaw" || preset == "dclaw-transient") {
       // Table V: per joint, the all-rho fit and one per rho.
-      EXPECT_EQ(CountLines(out + "/dclaw-table.csv"), 1 + 3 * 5);
-      EXPECT_EQ(CountLines(out + "/dclaw-table.md"), 2 + 3 * 5);
+      EXPECT_EQ(CountLines(out + "/" + preset + "-table.csv"), 1 + 3 * 5);
+      EXPECT_EQ(CountLines(out + "/" + preset + "-table.md"), 3 + 3 * 5);
     }
   }
 }
@@ -833,7 +841,7 @@ TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
   EXPECT_TRUE(IsPng(surface3d));
   const std::string table = (dir_ / "table5.md").string();
   EXPECT_EQ(Clpsweep({"plot", "5", "--kind", "dclaw-table", "--out", table}, env, dir_).code, 0);
-  EXPECT_EQ(CountLines(table), 2 + 3 * 5);
+  EXPECT_EQ(CountLines(table), 3 + 3 * 5);  // header, rows, the protocol
   // Bad kinds and formats are refused.
   EXPECT_NE(Clpsweep({"plot", "1", "--kind", "pie", "--out", png}, env, dir_).code, 0);
   EXPECT_NE(Clpsweep({"plot", "1", "--kind", "dims", "--out", "x.jpg"}, env, dir_).code, 0);
