@@ -549,6 +549,22 @@ TEST_F(ServiceTest, BadSpecsAreRefusedWithTheirReasonAndLeaveNothing) {
       {R"({"robots": [3], "r": ["one"], "rho": [0.1]})", "r"},
       {R"({"robots": [3], "r": [1.0], "rho": [0.1], "cycles": "many"})", "cycles"},
       {R"({"robots": [1], "r": [1.0], "rho": [0.1]})", "joints"},
+      // The transient and the protocols.
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "settle_tol": 0})",
+       "the settle tolerance must be finite and > 0 rad, got 0"},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "settle_tol": -1e-7})", "tolerance"},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "max_transient_cycles": 2})",
+       "the most transient cycles (2) must be at least the settle cycles (3)"},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "transient": "settle",
+           "transient_cycles": 10})",
+       "transient_cycles applies to the fixed transient"},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "options": {"estimator": "welch"}})",
+       "unknown estimator \"welch\""},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "options": {"dim_l_blocks": 1}})",
+       "dim_L blocks must be in 2..1000"},
+      {R"({"robots": [3], "r": [2.0], "rho": [0.1], "analyses": ["NOISE"],
+           "options": {"w_min": 200}})",
+       "w_min"},
   };
   for (size_t i = 0; i < cases.size(); ++i) {
     const std::string path = (dir_ / absl::StrCat("bad", i, ".json")).string();
@@ -561,6 +577,52 @@ TEST_F(ServiceTest, BadSpecsAreRefusedWithTheirReasonAndLeaveNothing) {
   EXPECT_EQ(CountRows("SELECT count(*) FROM sweeps"), 0);
   EXPECT_EQ(CountRows("SELECT count(*) FROM jobs"), 0);
   EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points"), 0);
+}
+
+// What a client's file parser would catch is refused by the coordinator as
+// well, for a client that sends the message itself: unknown enum values,
+// and options out of range, each with its reason and nothing stored.
+TEST_F(ServiceTest, TheCoordinatorRefusesBadTransientsAndProtocolsOnTheWire) {
+  StartServer();
+  auto stub = v1::SweepService::NewStub(grpc::CreateChannel(
+      absl::StrCat("127.0.0.1:", port_), grpc::InsecureChannelCredentials()));
+  v1::SweepSpec good;
+  good.add_robots()->set_joints(3);
+  good.mutable_r()->add_values(1.0);
+  good.mutable_rho()->add_values(0.1);
+  std::vector<std::pair<v1::SweepSpec, std::string>> cases;
+  v1::SweepSpec bad = good;
+  bad.mutable_options()->set_estimator(static_cast<v1::ResponseEstimator>(9));
+  cases.push_back({bad, "options.estimator: unknown value 9"});
+  bad = good;
+  bad.set_transient(static_cast<v1::TransientMode>(7));
+  cases.push_back({bad, "transient: unknown mode 7"});
+  bad = good;
+  bad.set_settle_tol(0);
+  cases.push_back({bad, "the settle tolerance must be finite and > 0 rad"});
+  bad = good;
+  bad.set_max_transient_cycles(1);
+  cases.push_back({bad, "must be at least the settle cycles"});
+  bad = good;
+  bad.set_stall_cycles(0);
+  cases.push_back({bad, "the stall cycles must be >= 1"});
+  bad = good;
+  bad.mutable_options()->set_dc_scale(static_cast<v1::DcScale>(5));
+  cases.push_back({bad, "options.dc_scale: unknown value 5"});
+  for (const auto& [spec, reason] : cases) {
+    grpc::ClientContext context;
+    context.AddMetadata("authorization", absl::StrCat("Bearer ", kClientToken));
+    v1::SubmitSweepRequest request;
+    *request.mutable_spec() = spec;
+    v1::SubmitSweepResponse response;
+    const grpc::Status status = stub->SubmitSweep(&context, request, &response);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << reason;
+    EXPECT_NE(status.error_message().find(reason), std::string::npos)
+        << reason << " -> " << status.error_message();
+  }
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweeps"), 0);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points"), 0);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM jobs"), 0);
 }
 
 TEST_F(ServiceTest, ClientCommandsOverRpc) {
