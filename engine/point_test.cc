@@ -118,6 +118,26 @@ TEST(PointTest, SettledPointIsPeriodicWithADimensionNearOne) {
   EXPECT_GT(early.joints[0].dim_c->dim, 1.3);
 }
 
+// The paper's r_s for the 3R arm, at the defaults: at r = 1.0 m the motion
+// drifts for ever (it has not settled after 10,000 cycles) and the settling
+// transient calls it CHAOTIC; at 1.05 m it converges (within 1,400 cycles),
+// and its window is a closed curve. So r_s lies in (1.0, 1.05] m, within
+// 0.05 m of the paper's 1.0.
+TEST(PointTest, ThreeLinkRegimeChangesBetweenOneAndOnePointZeroFiveMetres) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 50);
+  spec.transient = TransientOptions{};
+  const PointResult below = RunPoint(spec);
+  ASSERT_EQ(below.status, PointStatus::kOk);
+  EXPECT_EQ(below.regime, Regime::kChaotic);
+  EXPECT_GT(below.joints[0].dim_c->dim, 1.4);
+  spec.r = 1.05;
+  const PointResult above = RunPoint(spec);
+  ASSERT_EQ(above.status, PointStatus::kOk);
+  EXPECT_EQ(above.regime, Regime::kPeriodic);
+  EXPECT_LT(above.transient_cycles, 1500);
+  for (const JointMetrics& joint : above.joints) EXPECT_LT(joint.dim_c->dim, 1.2);
+}
+
 TEST(PointTest, LyapunovDimensionByHand) {
   // lambda1 lambda2 = 1 gives ln lambda1 = -ln lambda2, dim_L = 2.
   EXPECT_NEAR(*LyapunovDimension((3 - std::sqrt(5.0)) / 2, (3 + std::sqrt(5.0)) / 2), 2.0, 1e-15);

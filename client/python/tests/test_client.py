@@ -173,6 +173,14 @@ def test_point_and_export(client, tiny):
     spectrum = p["joints"][0]["spectrum"]
     assert spectrum["ratio"].shape == spectrum["magnitude"].shape
     assert p["joints"][0]["phase_plane"] is None  # not asked for
+    # The transient (one fixed cycle: no per-cycle step, so nothing settled)
+    # and the uncertainties.
+    assert p["transient_cycles"] == 1 and p["regime"] == "UNSETTLED" and not p["settled"]
+    assert p["settle_step"] is None and p["settle_steps"].shape == (0,)
+    assert p["dim_l_blocks"].shape == (10,)
+    assert p["dim_l_min"] == p["dim_l_blocks"].min() and p["dim_l_max"] == p["dim_l_blocks"].max()
+    assert p["dim_l_std"] == pytest.approx(p["dim_l_blocks"].std(ddof=1), rel=1e-12)
+    assert all(j["dim_c_stderr"] > 0 for j in p["joints"])
 
     points = client.export(sweep_id)
     assert [q["index"] for q in points] == list(range(10))
