@@ -8,21 +8,6 @@
 #include "client/queries.h"
 
 namespace clpsweep::client {
-namespace {
-
-absl::StatusOr<std::vector<std::pair<int, int>>> Robots(Connection& c, int64_t sweep_id) {
-  v1::SweepSpec spec;
-  absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &spec);
-  if (!status.ok()) return status.status();
-  std::vector<std::pair<int, int>> robots;
-  for (int i = 0; i < spec.robots_size(); ++i) {
-    const v1::Robot& robot = spec.robots(i);
-    robots.push_back({i, robot.links_size() > 0 ? robot.links_size() : robot.joints()});
-  }
-  return robots;
-}
-
-}  // namespace
 
 absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, int64_t sweep_id, int robot,
                                                   const BoundaryQuery& query) {
@@ -50,7 +35,7 @@ absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, int64_t sweep_i
 
 absl::StatusOr<std::vector<RobotBoundary>> LocateBoundaries(Connection& c, int64_t sweep_id,
                                                             const BoundaryQuery& query) {
-  absl::StatusOr<std::vector<std::pair<int, int>>> robots = Robots(c, sweep_id);
+  absl::StatusOr<std::vector<std::pair<int, int>>> robots = SweepRobots(c, sweep_id);
   if (!robots.ok()) return robots.status();
   std::vector<RobotBoundary> out;
   for (const auto& [robot, joints] : *robots) {
@@ -64,7 +49,7 @@ absl::StatusOr<std::vector<RobotBoundary>> LocateBoundaries(Connection& c, int64
 absl::StatusOr<std::vector<RobotBoundary>> RefineBoundaries(Connection& c, int64_t sweep_id,
                                                             const BoundaryQuery& query,
                                                             double tolerance, int max_rounds) {
-  absl::StatusOr<std::vector<std::pair<int, int>>> robots = Robots(c, sweep_id);
+  absl::StatusOr<std::vector<std::pair<int, int>>> robots = SweepRobots(c, sweep_id);
   if (!robots.ok()) return robots.status();
   absl::StatusOr<v1::SweepStatus> ended = WaitForSweep(c, sweep_id);
   if (!ended.ok()) return ended.status();

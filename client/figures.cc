@@ -13,20 +13,6 @@
 namespace clpsweep::client {
 namespace {
 
-// The sweep's robots, as (index, joints).
-absl::StatusOr<std::vector<std::pair<int, int>>> Robots(Connection& c, int64_t sweep_id) {
-  v1::SweepSpec spec;
-  absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &spec);
-  if (!status.ok()) return status.status();
-  std::vector<std::pair<int, int>> robots;
-  for (int i = 0; i < spec.robots_size(); ++i) {
-    const int joints =
-        spec.robots(i).links_size() > 0 ? spec.robots(i).links_size() : spec.robots(i).joints();
-    robots.push_back({i, joints});
-  }
-  return robots;
-}
-
 absl::Status Phase(Connection& c, int64_t sweep_id, int64_t index, const std::string& out) {
   v1::GetPointRequest request;
   request.set_sweep_id(sweep_id);
@@ -198,7 +184,7 @@ absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& pr
     }
     return absl::OkStatus();
   };
-  absl::StatusOr<std::vector<std::pair<int, int>>> robots = Robots(c, sweep_id);
+  absl::StatusOr<std::vector<std::pair<int, int>>> robots = SweepRobots(c, sweep_id);
   if (!robots.ok()) return robots.status();
   if (preset == "fig3") return both("fig3-phase-planes", {"phase", 0});
   if (preset == "fig4") return both("fig4-dimensions", {"dims"});

@@ -12,6 +12,18 @@ absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::S
   return response.status();
 }
 
+absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(Connection& c, int64_t sweep_id) {
+  v1::SweepSpec spec;
+  absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &spec);
+  if (!status.ok()) return status.status();
+  std::vector<std::pair<int, int>> robots;
+  for (int i = 0; i < spec.robots_size(); ++i) {
+    const v1::Robot& robot = spec.robots(i);
+    robots.push_back({i, robot.links_size() > 0 ? robot.links_size() : robot.joints()});
+  }
+  return robots;
+}
+
 absl::StatusOr<v1::Surface> GetSurface(Connection& c, int64_t sweep_id, const SurfaceQuery& query) {
   v1::GetSurfaceRequest request;
   request.set_sweep_id(sweep_id);

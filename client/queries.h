@@ -16,6 +16,9 @@ namespace clpsweep::client {
 // The sweep's status; its spec too when `spec` is set.
 absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::SweepSpec* spec);
 
+// The sweep's robots, as (index into its spec's robots, joints).
+absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(Connection& c, int64_t sweep_id);
+
 struct SurfaceQuery {
   std::string metric, x_axis, y_axis;
   int joint = 1;

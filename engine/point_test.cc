@@ -146,6 +146,42 @@ TEST(PointTest, LyapunovDimensionByHand) {
   EXPECT_FALSE(LyapunovDimension(0.0, 2.0).ok());
 }
 
+// The window of a point (3 joints, its q0, after `transient` fixed cycles,
+// `cycles` long) run again, and the means of J J^T's eigenvalues over its
+// samples [from, to), by Eigen's solver from the recorded angles.
+struct EigenvalueMeans {
+  double lmin = 0, lmax = 0;
+};
+EigenvalueMeans ByEigenSolver(const PointSpec& spec, const PointResult& result, int transient,
+                              double from, double to) {
+  SimulationRequest request;
+  request.arm = spec.arm;
+  request.reference = {spec.r, spec.rho, spec.w0};
+  request.q0 = result.q0;
+  request.window_start = SamplesForCycles(transient, spec.w0, spec.dt);
+  request.window_samples = SamplesForCycles(spec.cycles, spec.w0, spec.dt);
+  const auto sim = Simulate(request);
+  EXPECT_TRUE(sim.ok());
+  const int64_t n = request.window_samples;
+  const int64_t first = static_cast<int64_t>(from * n), last = static_cast<int64_t>(to * n);
+  const int k = spec.arm.joints();
+  Eigen::VectorXd l = Eigen::Map<const Eigen::VectorXd>(spec.arm.links.data(), k);
+  EigenvalueMeans means;
+  for (int64_t s = first; s < last; ++s) {
+    Eigen::VectorXd q(k);
+    for (int j = 0; j < k; ++j) q[j] = sim->joint(j)[s];
+    ArmState<Eigen::Dynamic> state;
+    EvaluateArm<Eigen::Dynamic>(l, q, &state);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> solver(state.jacobian *
+                                                          state.jacobian.transpose());
+    means.lmin += solver.eigenvalues()[0];
+    means.lmax += solver.eigenvalues()[1];
+  }
+  means.lmin /= static_cast<double>(last - first);
+  means.lmax /= static_cast<double>(last - first);
+  return means;
+}
+
 TEST(PointTest, EigenvalueMeansMatchAnIndependentSolver) {
   // Rerun the window with the same q0 and recompute the means of the
   // eigenvalues of J J^T from the recorded angles with Eigen's solver.
@@ -153,31 +189,10 @@ TEST(PointTest, EigenvalueMeansMatchAnIndependentSolver) {
   spec.transient = FixedTransient(1);
   const PointResult result = RunPoint(spec);
   ASSERT_EQ(result.status, PointStatus::kOk);
-  SimulationRequest request;
-  request.arm = spec.arm;
-  request.reference = {spec.r, spec.rho, spec.w0};
-  request.q0 = result.q0;
-  request.window_start = SamplesForCycles(1, spec.w0, spec.dt);
-  request.window_samples = SamplesForCycles(5, spec.w0, spec.dt);
-  const auto sim = Simulate(request);
-  ASSERT_TRUE(sim.ok());
-  double lmin = 0, lmax = 0;
-  Eigen::VectorXd l = Eigen::Map<const Eigen::VectorXd>(spec.arm.links.data(), 3);
-  for (int64_t s = 0; s < request.window_samples; ++s) {
-    Eigen::VectorXd q(3);
-    for (int j = 0; j < 3; ++j) q[j] = sim->joint(j)[s];
-    ArmState<Eigen::Dynamic> state;
-    EvaluateArm<Eigen::Dynamic>(l, q, &state);
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> solver(state.jacobian *
-                                                          state.jacobian.transpose());
-    lmin += solver.eigenvalues()[0];
-    lmax += solver.eigenvalues()[1];
-  }
-  lmin /= request.window_samples;
-  lmax /= request.window_samples;
-  EXPECT_NEAR(result.lambda1, lmin, 1e-12 * lmax);
-  EXPECT_NEAR(result.lambda2, lmax, 1e-12 * lmax);
-  EXPECT_NEAR(*result.dim_l, 1 - std::log(lmin) / std::log(lmax), 1e-10);
+  const EigenvalueMeans means = ByEigenSolver(spec, result, 1, 0, 1);
+  EXPECT_NEAR(result.lambda1, means.lmin, 1e-12 * means.lmax);
+  EXPECT_NEAR(result.lambda2, means.lmax, 1e-12 * means.lmax);
+  EXPECT_NEAR(*result.dim_l, 1 - std::log(means.lmin) / std::log(means.lmax), 1e-10);
 }
 
 // dim_L of each block of the window by hand: the window rerun from the
@@ -192,33 +207,11 @@ TEST(PointTest, DimLBlocksMatchAHandComputation) {
   ASSERT_EQ(result.status, PointStatus::kOk);
   ASSERT_TRUE(result.dim_l_blocks);
   ASSERT_EQ(result.dim_l_blocks->values.size(), 4u);
-  SimulationRequest request;
-  request.arm = spec.arm;
-  request.reference = {spec.r, spec.rho, spec.w0};
-  request.q0 = result.q0;
-  request.window_start = SamplesForCycles(3, spec.w0, spec.dt);
-  request.window_samples = SamplesForCycles(20, spec.w0, spec.dt);
-  const auto sim = Simulate(request);
-  ASSERT_TRUE(sim.ok());
-  const int64_t n = request.window_samples;
-  Eigen::VectorXd l = Eigen::Map<const Eigen::VectorXd>(spec.arm.links.data(), 3);
   std::vector<double> dims;
   for (int b = 0; b < 4; ++b) {
-    double lmin = 0, lmax = 0;
-    const int64_t from = b * n / 4, to = (b + 1) * n / 4;
-    for (int64_t s = from; s < to; ++s) {
-      Eigen::VectorXd q(3);
-      for (int j = 0; j < 3; ++j) q[j] = sim->joint(j)[s];
-      ArmState<Eigen::Dynamic> state;
-      EvaluateArm<Eigen::Dynamic>(l, q, &state);
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> solver(state.jacobian *
-                                                            state.jacobian.transpose());
-      lmin += solver.eigenvalues()[0];
-      lmax += solver.eigenvalues()[1];
-    }
-    lmin /= static_cast<double>(to - from);
-    lmax /= static_cast<double>(to - from);
-    dims.push_back(1 - std::log(lmin) / std::log(lmax));
+    // Block b is [b N / 4, (b + 1) N / 4): N = 41,888 is a multiple of 4.
+    const EigenvalueMeans means = ByEigenSolver(spec, result, 3, b / 4.0, (b + 1) / 4.0);
+    dims.push_back(1 - std::log(means.lmin) / std::log(means.lmax));
     EXPECT_NEAR(result.dim_l_blocks->values[b], dims.back(), 1e-10) << b;
   }
   const double mean = (dims[0] + dims[1] + dims[2] + dims[3]) / 4;
