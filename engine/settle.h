@@ -16,7 +16,7 @@
 // converging) or UNSETTLED (still converging when the transient ended).
 //
 // "Not converging" is decided from the trend of ln d_m (SettleRule below);
-// docs/MODEL.md gives its design and its error rates over the fig4 range.
+// docs/TRANSIENT.md gives its design and its error rates over the fig4 range.
 //
 // Thread safety: the functions keep no state; a SettleMonitor belongs to one
 // run. Nothing here throws but std::bad_alloc; the same inputs give the same
@@ -51,7 +51,7 @@ absl::StatusOr<Regime> ParseRegime(absl::string_view name);  // any case
 // stall_cycles consecutive cycles. A motion that converges only after a
 // chaotic transient longer than that is judged CHAOTIC too: near r_s such
 // transients last for hundreds of cycles, and their length has no bound as r
-// approaches r_s, so no finite rule avoids the error there (docs/MODEL.md
+// approaches r_s, so no finite rule avoids the error there (docs/TRANSIENT.md
 // measures it over the fig4 range).
 struct SettleRule {
   int stall_cycles = 700;
