@@ -9,6 +9,7 @@ add_library(clpsweep_engine
   excitation.cc
   fit.cc
   freqresp.cc
+  lyapunov.cc
   point.cc
   posture.cc
   samples.cc
@@ -16,6 +17,7 @@ add_library(clpsweep_engine
   simulate.cc
   spectrum.cc
   sweep.cc
+  tangent.cc
   version.cc
 )
 add_library(clpsweep::engine ALIAS clpsweep_engine)
@@ -30,7 +32,7 @@ clpsweep_target_defaults(clpsweep_engine)
 # the math functions as free of side effects: sqrtsd and libm's sqrt give
 # the same bits, and without __FAST_MATH__ glibc declares no vector variants
 # of sin and cos that the compiler could switch to.
-set_source_files_properties(simulate.cc PROPERTIES COMPILE_OPTIONS -fno-math-errno)
+set_source_files_properties(simulate.cc tangent.cc PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 
 if(CLPSWEEP_BUILD_TESTS)
   add_executable(engine_test
@@ -41,6 +43,7 @@ if(CLPSWEEP_BUILD_TESTS)
     excitation_test.cc
     fit_test.cc
     freqresp_test.cc
+    lyapunov_test.cc
     kinematics_test.cc
     point_test.cc
     posture_test.cc
@@ -49,6 +52,7 @@ if(CLPSWEEP_BUILD_TESTS)
     simulate_test.cc
     spectrum_test.cc
     sweep_test.cc
+    tangent_test.cc
   )
   target_link_libraries(engine_test PRIVATE clpsweep::engine GTest::gtest_main)
   clpsweep_target_defaults(engine_test)

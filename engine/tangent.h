@@ -1,0 +1,108 @@
+// The tangent map of one resolver step (docs/MODEL.md section 3): the
+// derivative DF(q_n) of q_(n+1) = F(q_n) with respect to q_n, applied to
+// vectors, derived by hand for the planar kR arm.
+//
+// For CLP, DLS and OLP the step is q' = q + J^T u with u = M^-1 e,
+// M = J J^T + lambda^2 I (lambda = 0 but for DLS) and e = x_next - f(q)
+// (CLP, DLS) or x_next - x_now (OLP). Along a direction v,
+//   DF v = v + dJ^T u + J^T M^-1 (de - dM u),
+// with dJ = sum_m v_m dJ/dq_m, dM = dJ J^T + J dJ^T and de = -J v (closed
+// loop) or 0 (OLP). Column i of dJ/dq_m is (-J[1][s], J[0][s]), s = max(i, m),
+// since th_j depends on q_m exactly when j >= m; so with V_s = v_0 + ... + v_s
+// and T_s = sum_(m > s) v_m J[.][m], column i of dJ is (-(J[1][i] V_i + T1_i),
+// J[0][i] V_i + T0_i): O(k) for each direction, O(k^2) for k of them.
+//
+// GP adds k0 (g - J^T M0^-1 J g), g = grad mu, M0 = J J^T; its derivative
+// needs the Hessian of mu along v, which takes the second derivatives of J
+// (column i of d2J/dq_m dq_n is (-J[0][s], -J[1][s]), s = max(i, m, n)):
+// O(k^2) a direction. engine/tangent.cc writes each term out.
+//
+// Thread safety: a StepTangent holds its point's quantities and must not be
+// shared between threads; the functions keep no state. Nothing here throws
+// but std::bad_alloc.
+#ifndef CLPSWEEP_ENGINE_TANGENT_H_
+#define CLPSWEEP_ENGINE_TANGENT_H_
+
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/types/span.h"
+#include "engine/arm.h"
+#include "engine/lyapunov.h"
+#include "engine/simulate.h"
+
+namespace clpsweep::engine {
+
+class StepTangent {
+ public:
+  // REQUIRES: ValidateArm(arm) and ValidateResolver(resolver) are OK.
+  StepTangent(const Arm& arm, const ResolverOptions& resolver);
+
+  // The point of the derivative: q_n (k angles, rad) and the step's
+  // reference, x_ref(t_n) and x_ref(t_(n+1)) (m). False, and nothing to
+  // apply, when the step itself is undefined there (det M not > 0, or a
+  // value not finite).
+  bool At(absl::Span<const double> q, const Eigen::Vector2d& x_now, const Eigen::Vector2d& x_next);
+
+  // out = DF v. REQUIRES: At() returned true; v and out of size k, apart.
+  void Apply(absl::Span<const double> v, absl::Span<double> out);
+
+  // The step itself, F(q), with the library's sines and cosines (the
+  // simulation carries them between steps instead: the two agree to about
+  // 1e-14 rad). For tests of the derivative by finite differences.
+  // REQUIRES: At() returned true; out of size k.
+  void Step(absl::Span<double> out) const;
+
+  int joints() const { return k_; }
+
+ private:
+  // dJ along v into d0_, d1_ (and the running sums into p0_, p1_).
+  void DirectionalJacobian(absl::Span<const double> v);
+
+  int k_;
+  std::vector<double> l_;
+  ResolverKind kind_;
+  double damping_;  // lambda^2, m^2
+  double gain_;     // k0 of GP
+  // At the point: q, J's rows, M (damped) and its inverse, e, u = M^-1 e.
+  std::vector<double> q_, j0_, j1_;
+  double a_ = 0, b_ = 0, c_ = 0;     // M = [[a, b], [b, c]]
+  double ia_ = 0, ib_ = 0, ic_ = 0;  // M^-1
+  Eigen::Vector2d e_, u_;
+  // GP: the undamped M0^-1, mu, g = grad mu, w = M0^-1 J g, the projection.
+  double ia0_ = 0, ib0_ = 0, ic0_ = 0, mu_ = 0;
+  std::vector<double> g_;
+  Eigen::Vector2d w_;
+  // Scratch for one direction.
+  std::vector<double> d0_, d1_, p0_, p1_, dg_;
+};
+
+// The tangent maps of the steps along a recorded window: step s takes the
+// window's sample s to s + 1, against x_ref at t_(start + s) and
+// t_(start + s + 1) (the reference alone: a window has no excitation).
+// REQUIRES: `window` recorded q (stride > 1) and outlives this; arm and
+// resolver valid; the window starts at sample `start` of a run at step dt.
+class WindowTangents : public TangentSequence {
+ public:
+  WindowTangents(const Arm& arm, const ResolverOptions& resolver, const CircleReference& circle,
+                 double dt, const SimulationResult& window, int64_t start);
+
+  int dimension() const override { return tangent_.joints(); }
+  int64_t steps() const override { return window_.stride - 1; }
+  bool Prepare(int64_t n) override;
+  void Apply(absl::Span<const double> v, absl::Span<double> out) override {
+    tangent_.Apply(v, out);
+  }
+
+ private:
+  StepTangent tangent_;
+  const CircleReference circle_;
+  const double dt_;
+  const SimulationResult& window_;
+  const int64_t start_;
+  std::vector<double> q_;
+};
+
+}  // namespace clpsweep::engine
+
+#endif  // CLPSWEEP_ENGINE_TANGENT_H_
