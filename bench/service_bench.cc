@@ -95,7 +95,9 @@ engine::PointResult CannedResult() {
   canned.status = engine::PointStatus::kOk;
   canned.joints.resize(3);
   for (auto& j : canned.joints) {
-    j.dim_c = engine::BoxDimension{1.5, 0.99, {}};
+    j.dim_c.emplace();
+    j.dim_c->dim = 1.5;
+    j.dim_c->r2 = 0.99;
     for (int level = 2; level <= 10; ++level)
       j.dim_c->counts.push_back({level, 1.0 / (1 << level), 100});
   }

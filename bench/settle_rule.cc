@@ -140,7 +140,11 @@ int main(int argc, char** argv) {
   std::vector<Point> points;
   for (double k : robots) {
     const int n = static_cast<int>(std::floor((r_max - r_min) / r_step + 1e-9)) + 1;
-    for (int i = 0; i < n; ++i) points.push_back({static_cast<int>(k), r_min + i * r_step});
+    for (int i = 0; i < n; ++i) {
+      Point& p = points.emplace_back();
+      p.robot = static_cast<int>(k);
+      p.r = r_min + i * r_step;
+    }
   }
   const double w0 = 3.0, dt = 0.001;
 #pragma omp parallel for schedule(dynamic)

@@ -21,6 +21,8 @@ add_library(clpsweep_cli
   csv.cc
   engine_commands.cc
   figures.cc
+  fit_tables.cc
+  gnuplot.cc
   plot.cc
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc
   progress.cc
@@ -43,7 +45,7 @@ target_link_libraries(clpsweep PRIVATE clpsweep_cli)
 clpsweep_target_defaults(clpsweep)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(client_test csv_test.cc plot_test.cc progress_test.cc refine_test.cc
+  add_executable(client_test csv_test.cc fit_tables_test.cc plot_test.cc progress_test.cc refine_test.cc
     sweep_file_test.cc)
   target_link_libraries(client_test PRIVATE clpsweep_cli GTest::gtest_main)
   target_compile_definitions(client_test PRIVATE CLPSWEEP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

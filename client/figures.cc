@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/boundaries.h"
 #include "client/csv.h"
+#include "client/fit_tables.h"
 #include "client/plot.h"
 #include "client/queries.h"
 #include "proto/convert.h"
@@ -121,14 +122,14 @@ absl::Status Table(Connection& c, int64_t sweep_id, const std::string& kind,
                    const std::string& out) {
   absl::StatusOr<std::vector<v1::FitRow>> rows = GetFitTable(c, sweep_id);
   if (!rows.ok()) return rows.status();
-  if (absl::EndsWith(out, ".csv")) return WriteFileAtomically(out, plot::FitTableCsv(*rows, kind));
+  if (absl::EndsWith(out, ".csv")) return WriteFileAtomically(out, FitTableCsv(*rows, kind));
   v1::SweepSpec spec;
   absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &spec);
   if (!status.ok()) return status.status();
   absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
   if (!sweep.ok()) return sweep.status();
   return WriteFileAtomically(
-      out, absl::StrCat(plot::FitTableMarkdown(*rows, kind), "\n", Protocol(*sweep, kind), "\n"));
+      out, absl::StrCat(FitTableMarkdown(*rows, kind), "\n", Protocol(*sweep, kind), "\n"));
 }
 
 }  // namespace
@@ -158,7 +159,11 @@ absl::Status RenderPlot(Connection& c, int64_t sweep_id, const PlotOptions& o,
 
 std::optional<PresetRefinement> RefinementOf(const std::string& preset) {
   // The fig4 grid's step is 0.05 m; three halvings bracket r_s to 0.00625 m.
-  if (preset == "fig4") return PresetRefinement{{"regime"}, 0.0125, 6};
+  if (preset == "fig4") {
+    BoundaryQuery query;
+    query.metric = "regime";
+    return PresetRefinement{query, 0.0125, 6};
+  }
   return std::nullopt;
 }
 

@@ -1,5 +1,5 @@
-// Pictures of sweep results (the paper's Figs. 3-10) drawn by gnuplot, and the
-// fit tables (Tables I-V) as Markdown and CSV.
+// Pictures of sweep results (the paper's Figs. 3-10) drawn by gnuplot
+// (client/gnuplot.h draws; client/fit_tables.h has Tables I-V).
 //
 // Every picture function renders `out_path`, whose extension picks the format
 // (".png" or ".svg", case-insensitive; anything else is INVALID_ARGUMENT). It
@@ -31,13 +31,12 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "client/gnuplot.h"
 #include "clpsweep/v1/clpsweep.pb.h"
 
 namespace clpsweep::client::plot {
 
-// OK when an executable `gnuplot` is on PATH; FAILED_PRECONDITION with an
-// install hint otherwise.
-absl::Status CheckGnuplot();
+using gnuplot::CheckGnuplot;
 
 // Fig. 3: one panel per joint with a phase plane, q_i (rad) against qd_i
 // (rad/s). The page title gives the robot, resolver, r, rho, w0 and dim_L;
@@ -103,25 +102,6 @@ absl::Status Bode(const std::vector<std::pair<v1::PointCoordinates, v1::PointRes
 // peaks stay visible. A one-axis spectrum is drawn, in either mode, as a
 // curve of |X| (log y) against w/w0.
 absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std::string& out_path);
-
-// The rows of `kind`, one table row each, sorted by robot, robot index,
-// resolver index, w0, r, joint and rho (the fit over all rho first); rows of
-// other kinds are skipped. `kind` is "fractional" (Tables I-IV: robot, joint,
-// rho, a, b, k, alpha, rms_db) or "dc_law" (Table V: robot, joint, rho, which
-// is "all" for the fit over every rho, a, b, c, d, points); any other kind
-// gives "".
-//
-// Markdown: a header row, a separator row and one row per fit, numbers to 4
-// significant digits, "n/a" for a parameter the row lacks (a failed fit).
-// Columns r (fractional only), resolver (index) and w0 are added when they
-// differ between the rows, and an "error" column when some row has an error.
-std::string FitTableMarkdown(const std::vector<v1::FitRow>& rows, const std::string& kind);
-
-// CSV (RFC 4180): a header and one line per fit with every column, numbers
-// round-trip exact (%.17g), missing ones empty, rho "all" as above:
-//   fractional: robot,joint,r,rho,a,b,k,alpha,rms_db,robot_index,resolver_index,w0,index,error
-//   dc_law:     robot,joint,rho,a,b,c,d,rms_ln,points,robot_index,resolver_index,w0,error
-std::string FitTableCsv(const std::vector<v1::FitRow>& rows, const std::string& kind);
 
 }  // namespace clpsweep::client::plot
 

@@ -246,7 +246,9 @@ TEST(BuildSurfaceTest, TransientAndUncertaintyMetrics) {
     ASSERT_EQ(surface->series_size(), 1);
     for (int i = 0; i < 3; ++i) {
       EXPECT_EQ(surface->series(0).done(i), values[i].has_value()) << metric << " " << i;
-      if (values[i]) EXPECT_EQ(surface->series(0).values(i), *values[i]) << metric << " " << i;
+      if (values[i]) {
+        EXPECT_EQ(surface->series(0).values(i), *values[i]) << metric << " " << i;
+      }
     }
   }
   const absl::StatusOr<v1::Surface> stderr_dim =
