@@ -12,6 +12,7 @@
 #include "client/commands.h"
 #include "client/csv.h"
 #include "client/result_json.h"
+#include "common/number.h"
 #include "engine/boxdim.h"
 #include "engine/point.h"
 
@@ -125,7 +126,7 @@ absl::StatusOr<engine::PointSpec> ToSpec(const SimulateFlags& f) {
   return spec;
 }
 
-std::string Number(double v) { return absl::StrFormat("%.17g", v); }
+std::string Number(double v) { return RoundTrip(v); }
 
 std::string PhasePlaneCsv(const engine::PointResult& result) {
   std::string csv = "joint,q,qd\n";

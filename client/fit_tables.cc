@@ -11,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "client/gnuplot.h"
+#include "common/number.h"
 
 namespace clpsweep::client {
 
@@ -155,9 +156,7 @@ std::string FitTableMarkdown(const std::vector<v1::FitRow>& rows, const std::str
 std::string FitTableCsv(const std::vector<v1::FitRow>& rows, const std::string& kind) {
   if (kind != "fractional" && kind != "dc_law") return "";
   const std::vector<const v1::FitRow*> sorted = SortedRows(rows, kind);
-  const auto number = [](double v) {
-    return std::isfinite(v) ? absl::StrFormat("%.17g", v) : std::string();
-  };
+  const auto number = [](double v) { return std::isfinite(v) ? RoundTrip(v) : std::string(); };
   const auto param = [&](const std::string& name) {
     return [name, number](const v1::FitRow& row) {
       const std::optional<double> v = Param(row, name);

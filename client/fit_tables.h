@@ -23,7 +23,7 @@ namespace clpsweep::client {
 std::string FitTableMarkdown(const std::vector<v1::FitRow>& rows, const std::string& kind);
 
 // CSV (RFC 4180): a header and one line per fit with every column, numbers
-// round-trip exact (%.17g), missing ones empty, rho "all" as above:
+// in their shortest round-trip form, missing ones empty, rho "all" as above:
 //   fractional: robot,joint,r,rho,a,b,k,alpha,rms_db,robot_index,resolver_index,w0,index,error
 //   dc_law:     robot,joint,rho,a,b,c,d,rms_ln,points,robot_index,resolver_index,w0,error
 std::string FitTableCsv(const std::vector<v1::FitRow>& rows, const std::string& kind);

@@ -109,11 +109,9 @@ TEST(FitTableTest, FractionalCsv) {
   ASSERT_EQ(lines.size(), 1u + 4u);
   EXPECT_EQ(lines[0],
             "robot,joint,r,rho,a,b,k,alpha,rms_db,robot_index,resolver_index,w0,index,error");
-  EXPECT_EQ(lines[1],
-            "3,1,2,0.10000000000000001,0.01,0.0040000000000000001,0.95999999999999996,"
-            "1.0912345678901234,0.25,0,0,3,11,");
-  EXPECT_EQ(lines[4],
-            "3,2,2,0.29999999999999999,,,,,,0,0,3,12,\"the fit did not converge, | at all\"");
+  // Numbers in their shortest round-trip form.
+  EXPECT_EQ(lines[1], "3,1,2,0.1,0.01,0.004,0.96,1.0912345678901234,0.25,0,0,3,11,");
+  EXPECT_EQ(lines[4], "3,2,2,0.3,,,,,,0,0,3,12,\"the fit did not converge, | at all\"");
   // Every number reads back as the same double.
   const std::vector<std::string> fields = absl::StrSplit(lines[1], ',');
   EXPECT_EQ(std::stod(fields[7]), 1.0912345678901234);
@@ -123,9 +121,7 @@ TEST(FitTableTest, DcLawCsv) {
   const std::vector<std::string> lines = Lines(FitTableCsv(TableRows(), "dc_law"));
   ASSERT_EQ(lines.size(), 1u + 3u);
   EXPECT_EQ(lines[0], "robot,joint,rho,a,b,c,d,rms_ln,points,robot_index,resolver_index,w0,error");
-  EXPECT_EQ(lines[1],
-            "3,1,all,480,0.16,3.3999999999999999,2.1000000000000001,"
-            "0.10000000000000001,40,0,0,3,");
+  EXPECT_EQ(lines[1], "3,1,all,480,0.16,3.4,2.1,0.1,40,0,0,3,");
 }
 
 TEST(FitTableTest, UnknownKindGivesNothing) {

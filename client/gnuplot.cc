@@ -27,6 +27,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "common/number.h"
 
 extern char** environ;
 
@@ -241,7 +242,7 @@ std::string Quote(absl::string_view markup) {
 std::string Short(double v) { return std::isfinite(v) ? absl::StrFormat("%.4g", v) : "n/a"; }
 
 // For data files: round-trip exact.
-std::string Full(double v) { return std::isfinite(v) ? absl::StrFormat("%.17g", v) : "NaN"; }
+std::string Full(double v) { return std::isfinite(v) ? RoundTrip(v) : "NaN"; }
 
 std::string RobotName(int joints) { return absl::StrCat(joints, "R"); }
 

@@ -26,6 +26,7 @@
 #include "client/result_json.h"
 #include "client/sweep_file.h"
 #include "common/log.h"
+#include "common/number.h"
 #include "common/secrets.h"
 #include "proto/convert.h"
 #include "server/coordinator.h"
@@ -55,9 +56,7 @@ nlohmann::json StatusJson(const v1::SweepStatus& s) {
           {"updated_at", s.updated_at()}};
 }
 
-std::string Number(double v) {
-  return std::isfinite(v) ? absl::StrFormat("%.17g", v) : std::string();
-}
+std::string Number(double v) { return std::isfinite(v) ? RoundTrip(v) : std::string(); }
 
 // Follows a sweep to its end, drawing a progress bar with rate and ETA on
 // a terminal, printing a line per change otherwise.

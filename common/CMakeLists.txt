@@ -1,12 +1,12 @@
 # Small pieces shared by the server, the worker and the client.
-add_library(clpsweep_common channel.cc log.cc secrets.cc)
+add_library(clpsweep_common channel.cc log.cc number.cc secrets.cc)
 target_include_directories(clpsweep_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_common PUBLIC gRPC::grpc++ absl::status absl::statusor absl::strings
   PRIVATE absl::str_format OpenSSL::Crypto)
 clpsweep_target_defaults(clpsweep_common)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(common_test thread_pool_test.cc)
+  add_executable(common_test number_test.cc thread_pool_test.cc)
   target_link_libraries(common_test PRIVATE clpsweep_common Threads::Threads GTest::gtest_main)
   clpsweep_target_defaults(common_test)
   gtest_discover_tests(common_test)

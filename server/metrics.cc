@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
+#include "common/number.h"
 
 namespace clpsweep::server {
 
@@ -110,7 +111,7 @@ class Exposition {
     if (value == std::floor(value) && std::fabs(value) < 1e15) {
       return absl::StrCat(static_cast<int64_t>(value));
     }
-    return absl::StrFormat("%.17g", value);
+    return RoundTrip(value);
   }
   std::string text_;
 };
