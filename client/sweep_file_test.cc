@@ -14,6 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
 
 namespace clpsweep::client {
 namespace {
@@ -298,6 +299,35 @@ TEST(SweepFileTest, AcceptsCommentsAndAByteOrderMark) {
       "\xEF\xBB\xBF// Fig. 4, shortened\n"
       "{\"robots\": [3], /* the paper's 3R */ \"r\": 1, \"rho\": 0.1}\n");
   EXPECT_EQ(spec.robots(0).joints(), 3);
+}
+
+// ------------------------------------------------------------- shared cases
+
+// tests/data/sweep_file_cases.json: the cases this reader and the Python one
+// (client/python/tests/test_spec_cases.py) must both pass, word for word.
+TEST(SweepFileTest, SharedCases) {
+  std::ifstream in(RepoRoot() / "tests/data/sweep_file_cases.json");
+  ASSERT_TRUE(in) << "tests/data/sweep_file_cases.json not found";
+  const nlohmann::json cases = nlohmann::json::parse(in)["cases"];
+  ASSERT_GE(cases.size(), 30u);
+  for (const nlohmann::json& c : cases) {
+    const std::string name = c["name"];
+    const absl::StatusOr<v1::SweepSpec> got = ParseSweepJson(c["text"].get<std::string>());
+    if (c.contains("message")) {
+      ASSERT_TRUE(got.ok()) << name << ": " << got.status();
+      EXPECT_TRUE(MessageDifferencer::Equals(*got, TextProto(c["message"])))
+          << name << ": got " << got->ShortDebugString();
+      // And it writes back to a file that reads as the same message.
+      const absl::StatusOr<v1::SweepSpec> again = ParseSweepJson(SweepSpecToJson(*got).dump());
+      ASSERT_TRUE(again.ok()) << name << ": " << again.status();
+      EXPECT_TRUE(MessageDifferencer::Equals(*again, *got)) << name;
+    } else {
+      ASSERT_FALSE(got.ok()) << name;
+      EXPECT_EQ(got.status().code(), absl::StatusCode::kInvalidArgument) << name;
+      EXPECT_TRUE(absl::StrContains(got.status().message(), c["error"].get<std::string>()))
+          << name << ": " << got.status().message();
+    }
+  }
 }
 
 // ------------------------------------------------------------- refused

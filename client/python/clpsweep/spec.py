@@ -569,7 +569,11 @@ def parse_text(text):
     try:
         d = json.loads(stripped, object_pairs_hook=pairs, parse_constant=constant)
     except json.JSONDecodeError as e:
-        raise ValueError(f"invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}") from None
+        message = f"invalid JSON at line {e.lineno}, column {e.colno}: {e.msg}"
+        before = stripped[:e.pos].rstrip()
+        if before.endswith(",") and stripped[e.pos:e.pos + 1] in ("}", "]"):
+            message += " (JSON allows no comma before a closing '}' or ']')"
+        raise ValueError(message) from None
     if duplicates:
         raise ValueError("; ".join(f"{_field('', k)}: duplicate key: each key may be given once"
                                    for k in duplicates))
