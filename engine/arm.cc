@@ -25,6 +25,11 @@ absl::Status ValidateArm(const Arm& arm) {
       return absl::InvalidArgumentError(
           absl::StrCat("link ", j + 1, " must be a finite length > 0 m, got ", arm.links[j]));
     }
+    if (arm.links[j] > kMaxLinkLength) {
+      return absl::InvalidArgumentError(absl::StrCat("link ", j + 1, " is ", arm.links[j],
+                                                     " m; a link is at most ", kMaxLinkLength,
+                                                     " m"));
+    }
   }
   if (!arm.masses.empty()) {
     if (static_cast<int>(arm.masses.size()) != k) {
@@ -65,6 +70,10 @@ absl::Status CheckReachable(const Arm& arm, double r, double rho) {
     return absl::InvalidArgumentError(absl::StrCat("rho must be > 0 m, got ", rho));
   }
   const double outer = TotalLength(arm) * (1 - 1e-6);
+  // Only an arm that skipped ValidateArm can get here with an overflowed sum.
+  if (!std::isfinite(outer)) {
+    return absl::InvalidArgumentError("unreachable: the arm's total length is not finite");
+  }
   if (r + rho > outer) {
     return absl::InvalidArgumentError(absl::StrCat(
         "unreachable: r + rho = ", r + rho, " m exceeds the workspace radius ", outer, " m"));

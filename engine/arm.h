@@ -11,6 +11,9 @@ namespace clpsweep::engine {
 
 // Hyper-redundant arms up to this many joints are supported.
 inline constexpr int kMaxJoints = 64;
+// The longest link accepted, m: past it an arm is not a robot arm, and the
+// sum of kMaxJoints such links stays far from overflowing a double.
+inline constexpr double kMaxLinkLength = 1000.0;
 
 // A planar arm of k revolute joints. Link j joins joint j to joint j+1 (the
 // last one ends at the tip). Masses are recorded with the robot but no
@@ -27,7 +30,8 @@ struct Arm {
 // REQUIRES: joints >= 1.
 Arm EqualArm(int joints, double total_length = 3.0, double total_mass = 3.0);
 
-// OK when 2 <= k <= kMaxJoints, every link is finite and > 0 and the masses
+// OK when 2 <= k <= kMaxJoints, every link is finite, > 0 and at most
+// kMaxLinkLength (checked link by link, before anything is summed) and the masses
 // are empty or one finite, non-negative value per link; InvalidArgument
 // naming the first offence otherwise.
 absl::Status ValidateArm(const Arm& arm);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "gtest/gtest.h"
 
@@ -31,6 +32,23 @@ TEST(ArmTest, RejectsBadArms) {
   arm = EqualArm(3);
   arm.masses.pop_back();
   EXPECT_FALSE(ValidateArm(arm).ok());
+}
+
+// Links whose sum overflows a double (to infinity) would make every circle
+// look reachable; a link past the cap is refused before anything is summed.
+TEST(ArmTest, RefusesLinksPastTheCapBeforeSummingThem) {
+  Arm arm;
+  arm.links = {1e308, 1e308, 1e308};
+  const absl::Status s = ValidateArm(arm);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("at most"), std::string::npos) << s;
+  arm.links = {kMaxLinkLength, kMaxLinkLength};
+  EXPECT_TRUE(ValidateArm(arm).ok());
+  arm.links[1] = std::nextafter(kMaxLinkLength, 2 * kMaxLinkLength);
+  EXPECT_FALSE(ValidateArm(arm).ok());
+  // Even unvalidated, a workspace that overflows reaches nothing.
+  arm.links = {1e308, 1e308, 1e308};
+  EXPECT_FALSE(CheckReachable(arm, 1.0, 0.1).ok());
 }
 
 TEST(ArmTest, InnerRadius) {

@@ -28,9 +28,37 @@ int64_t SamplesForCycles(double cycles, double w0, double dt) {
   return std::llround(cycles * 2.0 * std::numbers::pi / (w0 * dt));
 }
 
+namespace {
+
+// The physical caps of point.h, checked before ValidatePointSpec does any
+// arithmetic on these values (non-finite values are left to the checks
+// there, which name them).
+absl::Status CheckPhysicalCaps(const PointSpec& spec) {
+  const auto over = [](absl::string_view what, double value, double cap, absl::string_view unit) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(what, " = ", value, unit, ": ", what, " is at most ", cap, unit));
+  };
+  if (spec.r > kMaxReach) return over("r", spec.r, kMaxReach, " m");
+  if (spec.rho > kMaxReach) return over("rho", spec.rho, kMaxReach, " m");
+  if (spec.w0 > kMaxW0) return over("w0", spec.w0, kMaxW0, " rad/s");
+  if (spec.dt > kMaxDt) return over("dt", spec.dt, kMaxDt, " s");
+  if (spec.cycles > kMaxCycles) return over("cycles", spec.cycles, kMaxCycles, "");
+  if (spec.transient_cycles > kMaxCycles) {
+    return over("transient cycles", spec.transient_cycles, kMaxCycles, "");
+  }
+  if (spec.analyses.phase_plane_points > kMaxSamples) {
+    return over("phase plane points", static_cast<double>(spec.analyses.phase_plane_points),
+                static_cast<double>(kMaxSamples), "");
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status ValidatePointSpec(const PointSpec& spec) {
   if (absl::Status s = ValidateArm(spec.arm); !s.ok()) return s;
   if (absl::Status s = ValidateResolver(spec.resolver); !s.ok()) return s;
+  if (absl::Status s = CheckPhysicalCaps(spec); !s.ok()) return s;
   if (!(std::isfinite(spec.w0) && spec.w0 > 0)) {
     return absl::InvalidArgumentError(
         absl::StrCat("w0 must be finite and > 0 rad/s, got ", spec.w0));

@@ -55,13 +55,22 @@ struct PointSpec {
 };
 
 // Upper bounds on a point, so one request cannot ask for unbounded work.
-inline constexpr int kMaxCycles = 100000;
+inline constexpr int kMaxCycles = 100000;  // Nc, and Nt too
 inline constexpr int64_t kMaxSamples = int64_t{1} << 30;
+// Physical caps: no arm of at most kMaxJoints links of kMaxLinkLength reaches
+// farther than kMaxReach (r and rho, m), and a circle followed faster than
+// kMaxW0 (rad/s) or sampled less often than every kMaxDt (s) is not a
+// trajectory these arms follow. Each is checked before any arithmetic on the
+// value, so none can overflow.
+inline constexpr double kMaxReach = kMaxJoints * kMaxLinkLength;
+inline constexpr double kMaxW0 = 1e4;
+inline constexpr double kMaxDt = 1.0;
 
 // OK when the point can be run: a valid arm, reachable (r, rho), positive
-// finite w0 and dt, 0 <= Nt, 1 <= Nc <= kMaxCycles, at most kMaxSamples
-// samples, valid analysis and experiment options, q0 empty or one finite
-// angle per joint. InvalidArgument naming the first offence otherwise.
+// finite w0 and dt, 0 <= Nt <= kMaxCycles, 1 <= Nc <= kMaxCycles, at most
+// kMaxSamples samples, the physical caps above, valid analysis and experiment
+// options, q0 empty or one finite angle per joint. InvalidArgument naming the
+// first offence (and the cap, for a value past one) otherwise.
 absl::Status ValidatePointSpec(const PointSpec& spec);
 
 // Samples per cycle count: round(cycles 2 pi / (w0 dt)).

@@ -1,6 +1,10 @@
 #include "engine/point.h"
 
 #include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "Eigen/Eigenvalues"
 #include "engine/fingerprint.h"
@@ -188,6 +192,48 @@ TEST(PointTest, ValidationNamesTheOffence) {
   bad = spec;
   bad.rho = 0;
   EXPECT_EQ(ValidatePointSpec(bad).code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(PointTest, AnOverflowingWorkspaceIsRefusedUpFront) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 5);
+  spec.arm.links = {1e308, 1e308, 1e308};
+  spec.arm.masses.clear();
+  EXPECT_EQ(ValidatePointSpec(spec).code(), absl::StatusCode::kInvalidArgument);
+}
+
+// Values no arm of this kind can have are refused with the cap they break,
+// before any arithmetic on them (Nt + Nc, say, would overflow an int).
+TEST(PointTest, RefusesUnphysicalValuesNamingTheCap) {
+  const PointSpec spec = Spec(3, 1.0, 0.1, 5);
+  ASSERT_TRUE(ValidatePointSpec(spec).ok());
+  std::vector<std::pair<std::string, PointSpec>> cases;
+  PointSpec bad = spec;
+  bad.w0 = 2 * kMaxW0;
+  cases.push_back({"w0", bad});
+  bad = spec;
+  bad.dt = 2 * kMaxDt;
+  cases.push_back({"dt", bad});
+  bad = spec;
+  bad.r = 2 * kMaxReach;
+  cases.push_back({"r", bad});
+  bad = spec;
+  bad.rho = 2 * kMaxReach;
+  cases.push_back({"rho", bad});
+  bad = spec;
+  bad.cycles = kMaxCycles + 1;
+  cases.push_back({"cycles", bad});
+  bad = spec;
+  bad.transient_cycles = std::numeric_limits<int>::max();
+  cases.push_back({"transient cycles", bad});
+  bad = spec;
+  bad.analyses.phase_plane_points = std::numeric_limits<int64_t>::max();
+  cases.push_back({"phase plane", bad});
+  for (const auto& [what, point] : cases) {
+    const absl::Status s = ValidatePointSpec(point);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << what;
+    EXPECT_NE(s.message().find(what), std::string::npos) << what << ": " << s;
+    EXPECT_NE(s.message().find("at most"), std::string::npos) << what << ": " << s;
+  }
 }
 
 TEST(PointTest, DoubletExperimentMeasuresAResponse) {
