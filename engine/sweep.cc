@@ -2,7 +2,9 @@
 
 #include <openssl/evp.h>
 
+#include <algorithm>
 #include <cmath>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -11,7 +13,31 @@
 
 namespace clpsweep::engine {
 
-absl::StatusOr<std::vector<double>> ExpandAxis(const AxisSpec& axis, absl::string_view name,
+namespace {
+
+// 0.0 for -0.0: the same distance, angle or gain, so the same point, key
+// and bits.
+double Canonical(double v) { return v == 0 ? 0.0 : v; }
+
+// InvalidArgument naming the first value that repeats an earlier one
+// (after Canonical, so 0.0 repeats -0.0).
+absl::Status CheckDistinct(const std::vector<double>& values, absl::string_view name) {
+  std::vector<double> sorted = values;
+  std::sort(sorted.begin(), sorted.end());
+  if (std::adjacent_find(sorted.begin(), sorted.end()) == sorted.end()) return absl::OkStatus();
+  std::set<double> seen;
+  for (double v : values) {
+    if (!seen.insert(v).second) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          name, ": ", v, " is given twice (each value of an axis makes points of its own)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// The axis's values as the spec gives them (see ExpandAxis), before they
+// are made canonical and checked for repeats.
+absl::StatusOr<std::vector<double>> AxisValues(const AxisSpec& axis, absl::string_view name,
                                                int64_t max_values) {
   const bool range = axis.start || axis.stop || axis.step || axis.count;
   if (!axis.values.empty() && range) {
@@ -84,9 +110,20 @@ absl::StatusOr<std::vector<double>> ExpandAxis(const AxisSpec& axis, absl::strin
   return values;
 }
 
+}  // namespace
+
+absl::StatusOr<std::vector<double>> ExpandAxis(const AxisSpec& axis, absl::string_view name,
+                                               int64_t max_values) {
+  absl::StatusOr<std::vector<double>> values = AxisValues(axis, name, max_values);
+  if (!values.ok()) return values.status();
+  for (double& v : *values) v = Canonical(v);
+  if (absl::Status s = CheckDistinct(*values, name); !s.ok()) return s;
+  return values;
+}
+
 namespace {
 
-void AppendHex(std::string* out, double v) { absl::StrAppendFormat(out, "%a,", v); }
+void AppendHex(std::string* out, double v) { absl::StrAppendFormat(out, "%a,", Canonical(v)); }
 
 std::string Sha256Hex(absl::string_view data) {
   unsigned char digest[EVP_MAX_MD_SIZE];
@@ -137,74 +174,119 @@ PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double
   PointSpec spec;
   spec.arm = sweep.robots[robot];
   spec.resolver = sweep.resolvers[resolver];
-  spec.r = r;
-  spec.rho = rho;
-  spec.w0 = w0;
+  spec.r = Canonical(r);
+  spec.rho = Canonical(rho);
+  spec.w0 = Canonical(w0);
   spec.dt = sweep.dt;
   spec.transient_cycles = sweep.transient_cycles;
   spec.cycles = sweep.cycles;
   spec.q0 = sweep.q0;
+  for (double& angle : spec.q0) angle = Canonical(angle);
   spec.analyses = sweep.analyses;
   spec.experiment = sweep.experiment;
   return spec;
 }
 
-absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
-                                                    const SweepLimits& limits) {
+namespace {
+
+// Two resolvers that give every point the same result: the same kind, and
+// the same parameter where the kind takes one (PointKey's rule).
+bool SameResolver(const ResolverOptions& a, const ResolverOptions& b) {
+  if (a.kind != b.kind) return false;
+  if (a.kind == ResolverKind::kDls) return Canonical(a.dls_lambda) == Canonical(b.dls_lambda);
+  if (a.kind == ResolverKind::kGp) return Canonical(a.gp_gain) == Canonical(b.gp_gain);
+  return true;
+}
+
+// What is wrong with the sweep's own lists, before any point: the robots,
+// the resolvers (each once: a repeat would repeat every point of it),
+// points_per_job and the rho and w0 axes (and r unless `r` is null). The
+// axes' values go to rho, w0 and *r.
+std::vector<std::string> CheckSweep(const SweepSpec& sweep, const SweepLimits& limits,
+                                    std::vector<double>* r, std::vector<double>* rho,
+                                    std::vector<double>* w0) {
   std::vector<std::string> reasons;
   if (sweep.robots.empty()) reasons.push_back("robots: none given");
   for (size_t i = 0; i < sweep.robots.size(); ++i) {
     if (absl::Status s = ValidateArm(sweep.robots[i]); !s.ok()) {
       reasons.push_back(absl::StrCat("robots[", i, "]: ", s.message()));
+      continue;
+    }
+    for (size_t j = 0; j < i; ++j) {
+      if (sweep.robots[j].links == sweep.robots[i].links) {
+        reasons.push_back(absl::StrCat("robots[", i, "]: the same arm as robots[", j,
+                                       "] (the same links; masses change no result)"));
+        break;
+      }
     }
   }
   if (sweep.resolvers.empty()) reasons.push_back("resolvers: none given");
   for (size_t i = 0; i < sweep.resolvers.size(); ++i) {
     if (absl::Status s = ValidateResolver(sweep.resolvers[i]); !s.ok()) {
       reasons.push_back(absl::StrCat("resolvers[", i, "]: ", s.message()));
+      continue;
+    }
+    for (size_t j = 0; j < i; ++j) {
+      if (SameResolver(sweep.resolvers[j], sweep.resolvers[i])) {
+        reasons.push_back(
+            absl::StrCat("resolvers[", i, "]: the same resolver as resolvers[", j, "]"));
+        break;
+      }
     }
   }
   if (sweep.points_per_job < 0) {
     reasons.push_back(absl::StrCat("points_per_job must be >= 0, got ", sweep.points_per_job));
   }
-  std::vector<double> axes[3];
-  const AxisSpec* specs[3] = {&sweep.r, &sweep.rho, &sweep.w0};
-  const char* names[3] = {"r", "rho", "w0"};
+  const std::pair<const AxisSpec*, std::vector<double>*> axes[] = {
+      {&sweep.r, r}, {&sweep.rho, rho}, {&sweep.w0, w0}};
+  const char* names[] = {"r", "rho", "w0"};
   for (int a = 0; a < 3; ++a) {
-    absl::StatusOr<std::vector<double>> values = ExpandAxis(*specs[a], names[a], limits.max_points);
+    if (axes[a].second == nullptr) continue;
+    absl::StatusOr<std::vector<double>> values =
+        ExpandAxis(*axes[a].first, names[a], limits.max_points);
     if (values.ok()) {
-      axes[a] = *std::move(values);
+      *axes[a].second = *std::move(values);
     } else {
       reasons.push_back(std::string(values.status().message()));
     }
   }
-  if (!reasons.empty()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("invalid sweep: ", absl::StrJoin(reasons, "; ")));
-  }
-  const double total = static_cast<double>(sweep.robots.size()) * sweep.resolvers.size() *
-                       axes[0].size() * axes[1].size() * axes[2].size();
+  return reasons;
+}
+
+// The points of robots x every resolver x r x rho x w0, numbered from
+// first_index in grid order, each validated and keyed; InvalidArgument with
+// a reason per invalid point (up to limits.max_reasons). REQUIRES: the
+// lists passed CheckSweep; robots index into sweep.robots.
+absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
+                                                   const std::vector<int>& robots,
+                                                   const std::vector<double>& r_values,
+                                                   const std::vector<double>& rho_values,
+                                                   const std::vector<double>& w0_values,
+                                                   int64_t first_index, const SweepLimits& limits) {
+  const double total = static_cast<double>(robots.size()) * sweep.resolvers.size() *
+                       r_values.size() * rho_values.size() * w0_values.size();
   if (total > static_cast<double>(limits.max_points)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "invalid sweep: ", total, " points, more than the limit of ", limits.max_points));
   }
+  std::vector<std::string> reasons;
   std::vector<SweepPoint> points;
   points.reserve(static_cast<size_t>(total));
   int64_t invalid = 0;
-  for (int robot = 0; robot < static_cast<int>(sweep.robots.size()); ++robot) {
+  for (int robot : robots) {
     for (int resolver = 0; resolver < static_cast<int>(sweep.resolvers.size()); ++resolver) {
-      for (double r : axes[0]) {
-        for (double rho : axes[1]) {
-          for (double w0 : axes[2]) {
+      for (double r : r_values) {
+        for (double rho : rho_values) {
+          for (double w0 : w0_values) {
             SweepPoint point;
-            point.index = static_cast<int64_t>(points.size()) + invalid;
+            point.index = first_index + static_cast<int64_t>(points.size()) + invalid;
             point.robot = robot;
             point.resolver = resolver;
-            point.r = r;
-            point.rho = rho;
-            point.w0 = w0;
             point.spec = SweepPointSpec(sweep, robot, resolver, r, rho, w0);
             const PointSpec& spec = point.spec;
+            point.r = spec.r;
+            point.rho = spec.rho;
+            point.w0 = spec.w0;
             if (absl::Status s = ValidatePointSpec(spec); !s.ok()) {
               ++invalid;
               if (static_cast<int>(reasons.size()) < limits.max_reasons) {
@@ -230,7 +312,60 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
     }
     return absl::InvalidArgumentError(message);
   }
+  // The checks above leave no two points alike; a key seen twice would
+  // store one result for two points.
+  std::set<absl::string_view> keys;
+  for (const SweepPoint& p : points) {
+    if (!keys.insert(p.key).second) {
+      return absl::InternalError(absl::StrCat("invalid sweep: point ", p.index,
+                                              " has the key of an earlier point"));
+    }
+  }
   return points;
+}
+
+absl::Status Refused(const std::vector<std::string>& reasons) {
+  return absl::InvalidArgumentError(absl::StrCat("invalid sweep: ", absl::StrJoin(reasons, "; ")));
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
+                                                    const SweepLimits& limits) {
+  std::vector<double> r, rho, w0;
+  std::vector<std::string> reasons = CheckSweep(sweep, limits, &r, &rho, &w0);
+  if (!reasons.empty()) return Refused(reasons);
+  std::vector<int> robots(sweep.robots.size());
+  for (size_t i = 0; i < robots.size(); ++i) robots[i] = static_cast<int>(i);
+  return ExpandGrid(sweep, robots, r, rho, w0, /*first_index=*/0, limits);
+}
+
+absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
+                                                       const std::vector<int>& robots,
+                                                       const std::vector<double>& r,
+                                                       int64_t first_index,
+                                                       const SweepLimits& limits) {
+  std::vector<double> rho, w0;
+  std::vector<std::string> reasons = CheckSweep(sweep, limits, /*r=*/nullptr, &rho, &w0);
+  std::vector<int> chosen = robots;
+  if (chosen.empty()) {
+    for (size_t i = 0; i < sweep.robots.size(); ++i) chosen.push_back(static_cast<int>(i));
+  }
+  std::set<int> seen;
+  for (int robot : chosen) {
+    if (robot < 0 || robot >= static_cast<int>(sweep.robots.size())) {
+      reasons.push_back(absl::StrCat("robot ", robot, " is not in the sweep (it has ",
+                                     sweep.robots.size(), ")"));
+    } else if (!seen.insert(robot).second) {
+      reasons.push_back(absl::StrCat("robot ", robot, " is given twice"));
+    }
+  }
+  AxisSpec new_r;
+  new_r.values = r;
+  absl::StatusOr<std::vector<double>> r_values = ExpandAxis(new_r, "r", limits.max_points);
+  if (!r_values.ok()) reasons.push_back(std::string(r_values.status().message()));
+  if (!reasons.empty()) return Refused(reasons);
+  return ExpandGrid(sweep, chosen, *r_values, rho, w0, first_index, limits);
 }
 
 }  // namespace clpsweep::engine

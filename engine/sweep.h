@@ -72,6 +72,18 @@ PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
                                                     const SweepLimits& limits);
 
+// The points a sweep gains at new r values (ExtendSweep): for each robot of
+// `robots` (indexes into sweep.robots, in that order; empty: every robot),
+// every resolver, each r of `r` and the sweep's rho and w0 values, in grid
+// order, numbered from first_index on. Validated as ExpandSweep validates a
+// whole sweep (the same reasons; a robot index or an r value given twice is
+// refused), so a point is the same, key included, however it was added.
+absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
+                                                       const std::vector<int>& robots,
+                                                       const std::vector<double>& r,
+                                                       int64_t first_index,
+                                                       const SweepLimits& limits);
+
 // The canonical key of a point: the hex SHA-256 of an encoding of every input
 // that changes its result (the engine version, links, resolver and its
 // parameter, r, rho, w0, dt, Nt, Nc, q0, analysis and experiment options),

@@ -115,6 +115,99 @@ TEST(SweepTest, RefusesWholeWithEveryReason) {
   EXPECT_NE(m.find("w0"), std::string::npos) << m;
 }
 
+SweepSpec OneRobotAt(std::vector<double> r) {
+  SweepSpec sweep = Small();
+  sweep.robots = {EqualArm(3)};
+  sweep.r = AxisSpec{};
+  sweep.r.values = std::move(r);
+  return sweep;
+}
+
+// -0.0 and 0.0 are the same distance: one point, one key, computed from +0.0.
+TEST(SweepTest, MinusZeroIsTheSamePointAsZero) {
+  absl::StatusOr<std::vector<SweepPoint>> minus = ExpandSweep(OneRobotAt({-0.0}), {});
+  absl::StatusOr<std::vector<SweepPoint>> plus = ExpandSweep(OneRobotAt({0.0}), {});
+  ASSERT_TRUE(minus.ok()) << minus.status();
+  ASSERT_TRUE(plus.ok()) << plus.status();
+  EXPECT_EQ((*minus)[0].key, (*plus)[0].key);
+  EXPECT_FALSE(std::signbit((*minus)[0].r));
+  EXPECT_FALSE(std::signbit((*minus)[0].spec.r));
+  SweepSpec with_q0 = OneRobotAt({0.5});
+  with_q0.q0 = {-0.0, 0.5, 0.5};
+  SweepSpec with_plus_q0 = with_q0;
+  with_plus_q0.q0[0] = 0.0;
+  const std::vector<SweepPoint> a = *ExpandSweep(with_q0, {});
+  EXPECT_EQ(a[0].key, (*ExpandSweep(with_plus_q0, {}))[0].key);
+  EXPECT_FALSE(std::signbit(a[0].spec.q0[0]));
+  EXPECT_EQ(PointKey(a[0].spec), a[0].key);
+}
+
+// A value repeated on an axis, or a robot or resolver given twice, would be
+// the same point twice: refused, with the reason.
+TEST(SweepTest, RefusesWhatWouldRepeatAPoint) {
+  auto message = [](const SweepSpec& sweep) {
+    absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweep(sweep, {});
+    EXPECT_EQ(points.status().code(), absl::StatusCode::kInvalidArgument);
+    return std::string(points.status().message());
+  };
+  EXPECT_NE(message(OneRobotAt({1.25, 1.0, 1.25})).find("r: 1.25 is given twice"),
+            std::string::npos)
+      << message(OneRobotAt({1.25, 1.0, 1.25}));
+  EXPECT_NE(message(OneRobotAt({0.0, -0.0})).find("given twice"), std::string::npos);
+  SweepSpec range = OneRobotAt({});
+  range.r.start = range.r.stop = 1.0;
+  range.r.count = 3;
+  EXPECT_NE(message(range).find("given twice"), std::string::npos) << message(range);
+  SweepSpec robots = Small();
+  robots.robots = {EqualArm(3), EqualArm(4), EqualArm(3)};
+  robots.robots[2].masses = {9, 9, 9};  // masses change no result
+  EXPECT_NE(message(robots).find("robots[2]: the same arm as robots[0]"), std::string::npos)
+      << message(robots);
+  SweepSpec resolvers = Small();
+  resolvers.resolvers = {ResolverOptions{}, ResolverOptions{}};
+  EXPECT_NE(message(resolvers).find("resolvers[1]: the same resolver as resolvers[0]"),
+            std::string::npos)
+      << message(resolvers);
+  // Two DLS resolvers of different damping are two resolvers.
+  ResolverOptions dls{ResolverKind::kDls, 0.01, 0.1};
+  ResolverOptions other_dls{ResolverKind::kDls, 0.02, 0.1};
+  resolvers.resolvers = {dls, other_dls};
+  EXPECT_TRUE(ExpandSweep(resolvers, {}).ok());
+}
+
+// ExtendSweep's points: the same grid at new r values, numbered on from
+// first_index, with the same keys and the same refusals as a submission.
+TEST(SweepTest, ExpandsNewRValuesAsASubmissionWould) {
+  const SweepSpec sweep = Small();
+  absl::StatusOr<std::vector<SweepPoint>> added = ExpandSweepAtR(sweep, {}, {1.25, 1.75}, 10, {});
+  ASSERT_TRUE(added.ok()) << added.status();
+  ASSERT_EQ(added->size(), 4u);  // 2 robots x 2 r
+  SweepSpec submitted = sweep;
+  submitted.r = AxisSpec{};
+  submitted.r.values = {1.25, 1.75};
+  const std::vector<SweepPoint> whole = *ExpandSweep(submitted, {});
+  for (size_t i = 0; i < added->size(); ++i) {
+    EXPECT_EQ((*added)[i].index, 10 + static_cast<int64_t>(i));
+    EXPECT_EQ((*added)[i].key, whole[i].key);
+    EXPECT_EQ((*added)[i].robot, whole[i].robot);
+  }
+  added = ExpandSweepAtR(sweep, {1}, {1.25}, 0, {});
+  ASSERT_TRUE(added.ok()) << added.status();
+  ASSERT_EQ(added->size(), 1u);
+  EXPECT_EQ((*added)[0].spec.arm.joints(), 4);
+
+  auto refused = [&](std::vector<int> robots, std::vector<double> r) {
+    absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweepAtR(sweep, robots, r, 0, {});
+    EXPECT_EQ(points.status().code(), absl::StatusCode::kInvalidArgument);
+    return std::string(points.status().message());
+  };
+  EXPECT_NE(refused({}, {1.25, 1.25}).find("r: 1.25 is given twice"), std::string::npos);
+  EXPECT_NE(refused({0, 0}, {1.25}).find("robot 0 is given twice"), std::string::npos);
+  EXPECT_NE(refused({2}, {1.25}).find("robot 2"), std::string::npos);
+  EXPECT_NE(refused({}, {}).find("r: no values"), std::string::npos);
+  EXPECT_NE(refused({}, {2.95}).find("unreachable"), std::string::npos);
+}
+
 TEST(SweepTest, RefusesSweepsOverTheLimit) {
   SweepSpec sweep = Small();
   SweepLimits limits;

@@ -18,7 +18,8 @@ target_link_libraries(clpsweep-server PRIVATE clpsweep_server CLI11::CLI11)
 clpsweep_target_defaults(clpsweep-server)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(server_test metrics_test.cc sqlite_store_test.cc surface_test.cc)
+  add_executable(server_test coordinator_test.cc metrics_test.cc sqlite_store_test.cc
+    surface_test.cc)
   target_link_libraries(server_test PRIVATE clpsweep_server SQLite::SQLite3 PkgConfig::HTTPLIB
     GTest::gtest_main)
   clpsweep_target_defaults(server_test)

@@ -1,10 +1,9 @@
 #include "server/coordinator.h"
 
-#include <set>
+#include <algorithm>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_join.h"
 #include "engine/version.h"
 #include "proto/convert.h"
 
@@ -68,73 +67,21 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& requ
   absl::StatusOr<std::vector<StoredPoint>> existing =
       store_->GetSweepPoints(request.sweep_id(), false);
   if (!existing.ok()) return existing.status();
-  if (request.r_size() == 0) return absl::InvalidArgumentError("no r values to add");
-  std::vector<int> robots(request.robot_indexes().begin(), request.robot_indexes().end());
-  if (robots.empty()) {
-    for (int i = 0; i < static_cast<int>(sweep->robots.size()); ++i) robots.push_back(i);
-  }
-  for (int robot : robots) {
-    if (robot < 0 || robot >= static_cast<int>(sweep->robots.size())) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("robot index ", robot, " is not in the sweep"));
-    }
-  }
-  // The new points: the sweep's other axes (as stored in its points) at the
-  // new r values, validated whole like a submission.
-  std::set<double> rhos, w0s;
   int64_t next_index = 0;
-  for (const StoredPoint& p : *existing) {
-    rhos.insert(p.ref.rho);
-    w0s.insert(p.ref.w0);
-    next_index = std::max(next_index, p.ref.index + 1);
-  }
-  std::vector<engine::SweepPoint> points;
-  std::vector<std::string> reasons;
-  for (int robot : robots) {
-    for (int resolver = 0; resolver < static_cast<int>(sweep->resolvers.size()); ++resolver) {
-      for (double r : request.r()) {
-        for (double rho : rhos) {
-          for (double w0 : w0s) {
-            engine::SweepPoint point;
-            point.index = next_index + static_cast<int64_t>(points.size());
-            point.robot = robot;
-            point.resolver = resolver;
-            point.r = r;
-            point.rho = rho;
-            point.w0 = w0;
-            v1::PointCoordinates at;
-            at.set_robot_index(robot);
-            at.set_resolver_index(resolver);
-            at.set_r(r);
-            at.set_rho(rho);
-            at.set_w0(w0);
-            absl::StatusOr<engine::PointSpec> spec_at = wire::PointSpecFromProto(*spec, at);
-            if (!spec_at.ok()) return spec_at.status();
-            if (absl::Status s = engine::ValidatePointSpec(*spec_at); !s.ok()) {
-              if (static_cast<int>(reasons.size()) < options_.limits.max_reasons) {
-                reasons.push_back(absl::StrCat("r=", r, " rho=", rho, ": ", s.message()));
-              }
-              continue;
-            }
-            point.spec = *std::move(spec_at);
-            point.key = engine::PointKey(point.spec);
-            points.push_back(std::move(point));
-          }
-        }
-      }
-    }
-  }
-  if (!reasons.empty()) {
+  for (const StoredPoint& p : *existing) next_index = std::max(next_index, p.ref.index + 1);
+  // The same expansion and checks as a submission, at the new r values.
+  const std::vector<int> robots(request.robot_indexes().begin(), request.robot_indexes().end());
+  const std::vector<double> r(request.r().begin(), request.r().end());
+  absl::StatusOr<std::vector<engine::SweepPoint>> points =
+      engine::ExpandSweepAtR(*sweep, robots, r, next_index, options_.limits);
+  if (!points.ok()) return points.status();
+  if (static_cast<int64_t>(existing->size() + points->size()) > options_.limits.max_points) {
     return absl::InvalidArgumentError(
-        absl::StrCat("cannot extend the sweep: ", absl::StrJoin(reasons, "; ")));
-  }
-  if (static_cast<int64_t>(existing->size() + points.size()) > options_.limits.max_points) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("the sweep would have ", existing->size() + points.size(),
+        absl::StrCat("the sweep would have ", existing->size() + points->size(),
                      " points, more than the limit of ", options_.limits.max_points));
   }
   const int64_t before = static_cast<int64_t>(existing->size());
-  absl::StatusOr<SweepInfo> info = store_->AddPoints(request.sweep_id(), points, clock_->Now());
+  absl::StatusOr<SweepInfo> info = store_->AddPoints(request.sweep_id(), *points, clock_->Now());
   if (!info.ok()) return info.status();
   *added = info->points_total - before;
   NotifyAll();

@@ -1,0 +1,117 @@
+// The coordinator's logic over an in-memory store and a fake clock: what it
+// accepts from clients and workers, and what it refuses.
+#include "server/coordinator.h"
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "gtest/gtest.h"
+#include "server/clock.h"
+#include "server/store.h"
+
+namespace clpsweep::server {
+namespace {
+
+// 3R and 4R CLP arms at r = 0.5, 1.0 and rho = 0.1.
+v1::SweepSpec SmallSpec() {
+  v1::SweepSpec spec;
+  spec.set_name("small");
+  spec.add_robots()->set_joints(3);
+  spec.add_robots()->set_joints(4);
+  spec.add_resolvers()->set_kind(v1::RESOLVER_CLP);
+  spec.mutable_r()->add_values(0.5);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  spec.set_cycles(5);
+  spec.set_transient_cycles(1);
+  return spec;
+}
+
+class CoordinatorTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(":memory:", {});
+    ASSERT_TRUE(store.ok()) << store.status();
+    store_ = *std::move(store);
+    coordinator_ = std::make_unique<Coordinator>(store_.get(), &clock_, CoordinatorOptions{});
+  }
+
+  SweepInfo Submit(const v1::SweepSpec& spec) {
+    absl::StatusOr<SweepInfo> info = coordinator_->Submit(spec);
+    EXPECT_TRUE(info.ok()) << info.status();
+    return info.ok() ? *info : SweepInfo{};
+  }
+
+  absl::StatusOr<SweepInfo> Extend(int64_t sweep_id, std::vector<double> r, int64_t* added) {
+    v1::ExtendSweepRequest request;
+    request.set_sweep_id(sweep_id);
+    for (double v : r) request.add_r(v);
+    return coordinator_->Extend(request, added);
+  }
+
+  std::vector<std::string> Keys(int64_t sweep_id) {
+    absl::StatusOr<std::vector<StoredPoint>> points = coordinator_->Points(sweep_id, false);
+    EXPECT_TRUE(points.ok()) << points.status();
+    std::vector<std::string> keys;
+    for (const StoredPoint& p : points.ok() ? *points : std::vector<StoredPoint>{}) {
+      keys.push_back(p.ref.key);
+    }
+    return keys;
+  }
+
+  FakeClock clock_;
+  std::unique_ptr<Store> store_;
+  std::unique_ptr<Coordinator> coordinator_;
+};
+
+TEST_F(CoordinatorTest, ExtendRefusesAnRGivenTwiceAndAddsNothing) {
+  const SweepInfo info = Submit(SmallSpec());
+  ASSERT_EQ(info.points_total, 4);
+  int64_t added = -1;
+  absl::StatusOr<SweepInfo> extended = Extend(info.id, {1.25, 1.25}, &added);
+  EXPECT_EQ(extended.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(extended.status().message().find("1.25 is given twice"), absl::string_view::npos)
+      << extended.status();
+  EXPECT_EQ(coordinator_->Get(info.id)->points_total, 4);
+  extended = Extend(info.id, {1.25}, &added);
+  ASSERT_TRUE(extended.ok()) << extended.status();
+  EXPECT_EQ(added, 2);  // one point per robot
+  // An r the sweep has is skipped, not added again.
+  extended = Extend(info.id, {1.0, 1.5}, &added);
+  ASSERT_TRUE(extended.ok()) << extended.status();
+  EXPECT_EQ(added, 2);
+  EXPECT_EQ(extended->points_total, 8);
+}
+
+TEST_F(CoordinatorTest, SubmitRefusesRepeatedValuesAndResolvers) {
+  v1::SweepSpec spec = SmallSpec();
+  spec.mutable_r()->add_values(0.5);
+  EXPECT_EQ(coordinator_->Submit(spec).status().code(), absl::StatusCode::kInvalidArgument);
+  spec = SmallSpec();
+  spec.add_resolvers()->set_kind(v1::RESOLVER_CLP);
+  absl::StatusOr<SweepInfo> refused = coordinator_->Submit(spec);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("resolvers[1]"), absl::string_view::npos)
+      << refused.status();
+  EXPECT_TRUE(coordinator_->List(10)->empty());
+}
+
+// r = -0.0 and r = 0.0 are one point, in a submission and in an extension.
+TEST_F(CoordinatorTest, MinusZeroAndZeroAreOnePoint) {
+  v1::SweepSpec minus = SmallSpec();
+  minus.mutable_r()->clear_values();
+  minus.mutable_r()->add_values(-0.0);
+  v1::SweepSpec plus = minus;
+  plus.mutable_r()->set_values(0, 0.0);
+  const SweepInfo a = Submit(minus);
+  const SweepInfo b = Submit(plus);
+  EXPECT_EQ(Keys(a.id), Keys(b.id));
+  int64_t added = -1;
+  ASSERT_TRUE(Extend(b.id, {-0.0}, &added).ok());
+  EXPECT_EQ(added, 0);
+}
+
+}  // namespace
+}  // namespace clpsweep::server
