@@ -19,6 +19,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
 #include "absl/types/span.h"
+#include "proto/convert.h"
 
 namespace clpsweep::client {
 namespace {
@@ -661,12 +662,16 @@ class SweepParser {
     if (!unknown_key && !v.contains("kind")) {
       problems_->Add(path, "a resolver object needs \"kind\" (CLP, OLP, DLS or GP)");
     }
-    // A parameter another resolver would ignore is a mistake, not a no-op.
-    if (kind && *kind != v1::RESOLVER_DLS && v.contains("dls_lambda")) {
-      problems_->Add(Field(path, "dls_lambda"), "only a DLS resolver takes dls_lambda");
-    }
-    if (kind && *kind != v1::RESOLVER_GP && v.contains("gp_gain")) {
-      problems_->Add(Field(path, "gp_gain"), "only a GP resolver takes gp_gain");
+    // A parameter another resolver would ignore is a mistake, not a no-op:
+    // the coordinator's own rule (the field is set even when its value was
+    // bad, so that it is judged here all the same).
+    if (kind) {
+      v1::ResolverSpec judged = *resolver;
+      if (v.contains("dls_lambda")) judged.set_dls_lambda(judged.dls_lambda());
+      if (v.contains("gp_gain")) judged.set_gp_gain(judged.gp_gain());
+      for (const wire::FieldProblem& p : wire::ResolverSpecProblems(judged)) {
+        problems_->Add(Field(path, p.field), p.reason);
+      }
     }
   }
 

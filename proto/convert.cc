@@ -35,6 +35,17 @@ absl::StatusOr<engine::ResolverKind> ResolverFromProto(v1::Resolver kind) {
 
 }  // namespace
 
+std::vector<FieldProblem> ResolverSpecProblems(const v1::ResolverSpec& resolver) {
+  std::vector<FieldProblem> problems;
+  if (resolver.kind() != v1::RESOLVER_DLS && resolver.has_dls_lambda()) {
+    problems.push_back({"dls_lambda", "only a DLS resolver takes dls_lambda"});
+  }
+  if (resolver.kind() != v1::RESOLVER_GP && resolver.has_gp_gain()) {
+    problems.push_back({"gp_gain", "only a GP resolver takes gp_gain"});
+  }
+  return problems;
+}
+
 absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   engine::SweepSpec out;
   out.name = spec.name();
@@ -60,6 +71,11 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   for (int i = 0; i < spec.resolvers_size(); ++i) {
     const v1::ResolverSpec& resolver = spec.resolvers(i);
     absl::StatusOr<engine::ResolverKind> kind = ResolverFromProto(resolver.kind());
+    if (const std::vector<FieldProblem> problems = ResolverSpecProblems(resolver);
+        kind.ok() && !problems.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("resolvers[", i, "].", problems[0].field,
+                                                     ": ", problems[0].reason));
+    }
     if (!kind.ok()) {
       return absl::InvalidArgumentError(
           absl::StrCat("resolvers[", i, "]: ", kind.status().message()));

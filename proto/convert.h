@@ -5,6 +5,9 @@
 
 #include <grpcpp/support/status.h>
 
+#include <string>
+#include <vector>
+
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "clpsweep/v1/clpsweep.pb.h"
@@ -15,9 +18,22 @@ namespace clpsweep::wire {
 
 // The domain sweep of a wire spec, defaults filled in (SPEC.md's).
 // InvalidArgument for what the wire allows but a sweep cannot be: an
-// unspecified or unknown enum, a robot with neither joints nor links, both
-// DOUBLET and NOISE. Point-level checks are left to engine::ExpandSweep.
+// unspecified or unknown enum, a robot with neither joints nor links, a
+// resolver parameter of another kind (ResolverSpecProblems), both DOUBLET
+// and NOISE. Point-level checks are left to engine::ExpandSweep.
 absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec);
+
+// A field of a wire message that is wrong whatever the rest says, for the
+// checks that both the coordinator and the sweep-file parser make.
+struct FieldProblem {
+  std::string field;  // relative to the message checked, e.g. "dls_lambda"
+  std::string reason;
+};
+
+// What is wrong with a resolver whatever the sweep: a parameter its kind
+// does not take (dls_lambda but not DLS, gp_gain but not GP), which it would
+// ignore. SweepFromProto refuses a sweep with any of these.
+std::vector<FieldProblem> ResolverSpecProblems(const v1::ResolverSpec& resolver);
 
 // The spec of one point of a wire sweep: the sweep's options at the point's
 // coordinates (robot_index, resolver_index, r, rho, w0).

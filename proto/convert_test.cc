@@ -76,6 +76,31 @@ TEST(ConvertTest, SweepDefaultsAndErrors) {
   EXPECT_FALSE(SweepFromProto(unspecified).ok());
 }
 
+// A parameter that the resolver would ignore is refused, over the RPC as in a
+// sweep file (client/sweep_file.cc asks ResolverSpecProblems too).
+TEST(ConvertTest, RefusesAParameterTheResolverWouldIgnore) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  v1::ResolverSpec* clp = spec.add_resolvers();
+  clp->set_kind(v1::RESOLVER_CLP);
+  clp->set_dls_lambda(0.02);
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
+  EXPECT_EQ(sweep.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(sweep.status().message().find("resolvers[0].dls_lambda: only a DLS resolver takes "
+                                          "dls_lambda"),
+            absl::string_view::npos)
+      << sweep.status();
+  clp->clear_dls_lambda();
+  clp->set_gp_gain(0.5);
+  EXPECT_FALSE(SweepFromProto(spec).ok());
+  clp->set_kind(v1::RESOLVER_GP);
+  EXPECT_TRUE(SweepFromProto(spec).ok());
+  const std::vector<FieldProblem> problems = ResolverSpecProblems(*clp);
+  EXPECT_TRUE(problems.empty());
+}
+
 TEST(ConvertTest, StatusCodesMapOneToOne) {
   for (int code = 0; code <= 16; ++code) {
     const absl::Status s(static_cast<absl::StatusCode>(code), code == 0 ? "" : "why");
