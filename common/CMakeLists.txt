@@ -6,7 +6,7 @@ target_link_libraries(clpsweep_common PUBLIC gRPC::grpc++ absl::status absl::sta
 clpsweep_target_defaults(clpsweep_common)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(common_test thread_pool_test.cc)
+  add_executable(common_test log_test.cc thread_pool_test.cc)
   target_link_libraries(common_test PRIVATE clpsweep_common Threads::Threads GTest::gtest_main)
   clpsweep_target_defaults(common_test)
   gtest_discover_tests(common_test)

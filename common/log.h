@@ -4,6 +4,9 @@
 #ifndef CLPSWEEP_COMMON_LOG_H_
 #define CLPSWEEP_COMMON_LOG_H_
 
+#include <cstddef>
+#include <string>
+
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 
@@ -14,6 +17,15 @@ enum class LogLevel { kInfo, kWarning, kError };
 // Sets the program name printed on every line (default "clpsweep") and
 // whether kInfo lines are printed (default yes).
 void SetLogOptions(absl::string_view program, bool verbose);
+
+// The longest message a log line holds, bytes.
+inline constexpr size_t kMaxLogMessageBytes = 2048;
+
+// What LogLine writes of `message`: its control characters escaped (\n as
+// "\\n", others as "\\xHH"), so that text from a peer cannot start a line
+// of its own, and cut at kMaxLogMessageBytes (never inside a UTF-8
+// character) with "... (N bytes)" when longer.
+std::string LogText(absl::string_view message);
 
 void LogLine(LogLevel level, absl::string_view message);
 

@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <set>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -189,53 +191,92 @@ PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double
 
 namespace {
 
-// Two resolvers that give every point the same result: the same kind, and
-// the same parameter where the kind takes one (PointKey's rule).
-bool SameResolver(const ResolverOptions& a, const ResolverOptions& b) {
-  if (a.kind != b.kind) return false;
-  if (a.kind == ResolverKind::kDls) return Canonical(a.dls_lambda) == Canonical(b.dls_lambda);
-  if (a.kind == ResolverKind::kGp) return Canonical(a.gp_gain) == Canonical(b.gp_gain);
-  return true;
+// The parameter that tells two resolvers of one kind apart (PointKey's
+// rule: only DLS and GP take one).
+double ResolverParameter(const ResolverOptions& resolver) {
+  if (resolver.kind == ResolverKind::kDls) return Canonical(resolver.dls_lambda);
+  if (resolver.kind == ResolverKind::kGp) return Canonical(resolver.gp_gain);
+  return 0;
 }
 
-// What is wrong with the sweep's own lists, before any point: the robots,
-// the resolvers (each once: a repeat would repeat every point of it),
-// points_per_job and the rho and w0 axes (and r unless `r` is null). The
-// axes' values go to rho, w0 and *r.
-std::vector<std::string> CheckSweep(const SweepSpec& sweep, const SweepLimits& limits,
-                                    std::vector<double>* r, std::vector<double>* rho,
-                                    std::vector<double>* w0) {
-  std::vector<std::string> reasons;
-  if (sweep.robots.empty()) reasons.push_back("robots: none given");
-  for (size_t i = 0; i < sweep.robots.size(); ++i) {
-    if (absl::Status s = ValidateArm(sweep.robots[i]); !s.ok()) {
-      reasons.push_back(absl::StrCat("robots[", i, "]: ", s.message()));
-      continue;
+// The reasons a sweep is refused, at most limits.max_reasons of them listed
+// and the rest counted, so a hostile spec gets a message of bounded size.
+class Reasons {
+ public:
+  explicit Reasons(int max) : max_(max) {}
+  void Add(std::string reason) {
+    if (static_cast<int>(listed_.size()) < max_) {
+      listed_.push_back(std::move(reason));
+    } else {
+      ++more_;
     }
-    for (size_t j = 0; j < i; ++j) {
-      if (sweep.robots[j].links == sweep.robots[i].links) {
-        reasons.push_back(absl::StrCat("robots[", i, "]: the same arm as robots[", j,
-                                       "] (the same links; masses change no result)"));
-        break;
+  }
+  bool empty() const { return listed_.empty(); }
+  absl::Status ToStatus() const {
+    std::string message = absl::StrCat("invalid sweep: ", absl::StrJoin(listed_, "; "));
+    if (more_ > 0) absl::StrAppend(&message, "; and ", more_, " more");
+    return absl::InvalidArgumentError(message);
+  }
+
+ private:
+  const int max_;
+  std::vector<std::string> listed_;
+  int64_t more_ = 0;
+};
+
+// What is wrong with the sweep's own lists, before any point: the robots,
+// the resolvers (each once: a repeat would repeat every point of it), q0,
+// points_per_job and the rho and w0 axes (and r unless `r` is null). The
+// axes' values go to rho, w0 and *r. Lists are checked by size before they
+// are read, and for repeats in n log n.
+void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, std::vector<double>* r,
+                std::vector<double>* rho, std::vector<double>* w0, Reasons* reasons) {
+  const auto too_many = [&](absl::string_view what, size_t n) {
+    reasons->Add(absl::StrCat(what, ": ", n, ", more than the limit of ", limits.max_points,
+                              " points"));
+  };
+  if (sweep.robots.empty()) reasons->Add("robots: none given");
+  if (sweep.robots.size() > static_cast<size_t>(limits.max_points)) {
+    too_many("robots", sweep.robots.size());
+  } else {
+    std::map<std::vector<double>, size_t> arms;  // links -> first robot with them
+    for (size_t i = 0; i < sweep.robots.size(); ++i) {
+      if (absl::Status s = ValidateArm(sweep.robots[i]); !s.ok()) {
+        reasons->Add(absl::StrCat("robots[", i, "]: ", s.message()));
+        continue;
+      }
+      auto [first, inserted] = arms.try_emplace(sweep.robots[i].links, i);
+      if (!inserted) {
+        reasons->Add(absl::StrCat("robots[", i, "]: the same arm as robots[", first->second,
+                                  "] (the same links; masses change no result)"));
       }
     }
   }
-  if (sweep.resolvers.empty()) reasons.push_back("resolvers: none given");
-  for (size_t i = 0; i < sweep.resolvers.size(); ++i) {
-    if (absl::Status s = ValidateResolver(sweep.resolvers[i]); !s.ok()) {
-      reasons.push_back(absl::StrCat("resolvers[", i, "]: ", s.message()));
-      continue;
-    }
-    for (size_t j = 0; j < i; ++j) {
-      if (SameResolver(sweep.resolvers[j], sweep.resolvers[i])) {
-        reasons.push_back(
-            absl::StrCat("resolvers[", i, "]: the same resolver as resolvers[", j, "]"));
-        break;
+  if (sweep.resolvers.empty()) reasons->Add("resolvers: none given");
+  if (sweep.resolvers.size() > static_cast<size_t>(limits.max_points)) {
+    too_many("resolvers", sweep.resolvers.size());
+  } else {
+    // (kind, its parameter) -> the first resolver with them.
+    std::map<std::pair<ResolverKind, double>, size_t> kinds;
+    for (size_t i = 0; i < sweep.resolvers.size(); ++i) {
+      const ResolverOptions& resolver = sweep.resolvers[i];
+      if (absl::Status s = ValidateResolver(resolver); !s.ok()) {
+        reasons->Add(absl::StrCat("resolvers[", i, "]: ", s.message()));
+        continue;
+      }
+      auto [first, inserted] = kinds.try_emplace({resolver.kind, ResolverParameter(resolver)}, i);
+      if (!inserted) {
+        reasons->Add(
+            absl::StrCat("resolvers[", i, "]: the same resolver as resolvers[", first->second, "]"));
       }
     }
+  }
+  if (sweep.q0.size() > static_cast<size_t>(kMaxJoints)) {
+    reasons->Add(absl::StrCat("q0: ", sweep.q0.size(), " angles; an arm has at most ", kMaxJoints,
+                              " joints"));
   }
   if (sweep.points_per_job < 0) {
-    reasons.push_back(absl::StrCat("points_per_job must be >= 0, got ", sweep.points_per_job));
+    reasons->Add(absl::StrCat("points_per_job must be >= 0, got ", sweep.points_per_job));
   }
   const std::pair<const AxisSpec*, std::vector<double>*> axes[] = {
       {&sweep.r, r}, {&sweep.rho, rho}, {&sweep.w0, w0}};
@@ -247,10 +288,9 @@ std::vector<std::string> CheckSweep(const SweepSpec& sweep, const SweepLimits& l
     if (values.ok()) {
       *axes[a].second = *std::move(values);
     } else {
-      reasons.push_back(std::string(values.status().message()));
+      reasons->Add(std::string(values.status().message()));
     }
   }
-  return reasons;
 }
 
 // The points of robots x every resolver x r x rho x w0, numbered from
@@ -324,17 +364,14 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
   return points;
 }
 
-absl::Status Refused(const std::vector<std::string>& reasons) {
-  return absl::InvalidArgumentError(absl::StrCat("invalid sweep: ", absl::StrJoin(reasons, "; ")));
-}
-
 }  // namespace
 
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
                                                     const SweepLimits& limits) {
   std::vector<double> r, rho, w0;
-  std::vector<std::string> reasons = CheckSweep(sweep, limits, &r, &rho, &w0);
-  if (!reasons.empty()) return Refused(reasons);
+  Reasons reasons(limits.max_reasons);
+  CheckSweep(sweep, limits, &r, &rho, &w0, &reasons);
+  if (!reasons.empty()) return reasons.ToStatus();
   std::vector<int> robots(sweep.robots.size());
   for (size_t i = 0; i < robots.size(); ++i) robots[i] = static_cast<int>(i);
   return ExpandGrid(sweep, robots, r, rho, w0, /*first_index=*/0, limits);
@@ -346,7 +383,8 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
                                                        int64_t first_index,
                                                        const SweepLimits& limits) {
   std::vector<double> rho, w0;
-  std::vector<std::string> reasons = CheckSweep(sweep, limits, /*r=*/nullptr, &rho, &w0);
+  Reasons reasons(limits.max_reasons);
+  CheckSweep(sweep, limits, /*r=*/nullptr, &rho, &w0, &reasons);
   std::vector<int> chosen = robots;
   if (chosen.empty()) {
     for (size_t i = 0; i < sweep.robots.size(); ++i) chosen.push_back(static_cast<int>(i));
@@ -354,17 +392,17 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
   std::set<int> seen;
   for (int robot : chosen) {
     if (robot < 0 || robot >= static_cast<int>(sweep.robots.size())) {
-      reasons.push_back(absl::StrCat("robot ", robot, " is not in the sweep (it has ",
-                                     sweep.robots.size(), ")"));
+      reasons.Add(absl::StrCat("robot ", robot, " is not in the sweep (it has ",
+                               sweep.robots.size(), ")"));
     } else if (!seen.insert(robot).second) {
-      reasons.push_back(absl::StrCat("robot ", robot, " is given twice"));
+      reasons.Add(absl::StrCat("robot ", robot, " is given twice"));
     }
   }
   AxisSpec new_r;
   new_r.values = r;
   absl::StatusOr<std::vector<double>> r_values = ExpandAxis(new_r, "r", limits.max_points);
-  if (!r_values.ok()) reasons.push_back(std::string(r_values.status().message()));
-  if (!reasons.empty()) return Refused(reasons);
+  if (!r_values.ok()) reasons.Add(std::string(r_values.status().message()));
+  if (!reasons.empty()) return reasons.ToStatus();
   return ExpandGrid(sweep, chosen, *r_values, rho, w0, first_index, limits);
 }
 

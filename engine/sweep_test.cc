@@ -208,6 +208,23 @@ TEST(SweepTest, ExpandsNewRValuesAsASubmissionWould) {
   EXPECT_NE(refused({}, {2.95}).find("unreachable"), std::string::npos);
 }
 
+// A hostile spec is refused at the sweep's level, before its lists are
+// copied into every point or compared pair by pair, with a bounded message.
+TEST(SweepTest, RefusesHugeListsUpFrontWithABoundedMessage) {
+  SweepSpec q0 = Small();
+  q0.q0.assign(1 << 20, 0.1);
+  absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweep(q0, {});
+  EXPECT_EQ(points.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(points.status().message().find("q0: 1048576 angles"), absl::string_view::npos)
+      << points.status().message().substr(0, 300);
+  SweepSpec robots = Small();
+  for (int i = 0; i < 50000; ++i) robots.robots.push_back(EqualArm(3, 3.0 + 1e-9 * (i % 2)));
+  points = ExpandSweep(robots, {});
+  EXPECT_EQ(points.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_LT(points.status().message().size(), 4000u);
+  EXPECT_NE(points.status().message().find("more"), absl::string_view::npos);
+}
+
 TEST(SweepTest, RefusesSweepsOverTheLimit) {
   SweepSpec sweep = Small();
   SweepLimits limits;

@@ -35,6 +35,12 @@ absl::StatusOr<engine::ResolverKind> ResolverFromProto(v1::Resolver kind) {
 
 }  // namespace
 
+absl::Status CheckLength(absl::string_view field, absl::string_view value, size_t max) {
+  if (value.size() <= max) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(field, " is ", value.size(), " bytes, more than the limit of ", max));
+}
+
 std::vector<FieldProblem> ResolverSpecProblems(const v1::ResolverSpec& resolver) {
   std::vector<FieldProblem> problems;
   if (resolver.kind() != v1::RESOLVER_DLS && resolver.has_dls_lambda()) {
@@ -47,6 +53,7 @@ std::vector<FieldProblem> ResolverSpecProblems(const v1::ResolverSpec& resolver)
 }
 
 absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
+  if (absl::Status s = CheckLength("name", spec.name(), kMaxNameBytes); !s.ok()) return s;
   engine::SweepSpec out;
   out.name = spec.name();
   for (int i = 0; i < spec.robots_size(); ++i) {
@@ -277,6 +284,10 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
     default:
       return absl::InvalidArgumentError("a result needs status OK, SINGULAR, DIVERGED or FAILED");
   }
+  if (absl::Status s = CheckLength("error", in.error(), kMaxErrorBytes); !s.ok()) return s;
+  if (absl::Status s = CheckLength("dim_l_reason", in.dim_l_reason(), kMaxErrorBytes); !s.ok()) {
+    return s;
+  }
   out.error = in.error();
   out.stop_time = in.stop_time();
   out.q0.assign(in.q0().begin(), in.q0().end());
@@ -329,6 +340,9 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
       }
       joint.phase_plane = engine::PhasePlane{{j.phase_q().begin(), j.phase_q().end()},
                                              {j.phase_qd().begin(), j.phase_qd().end()}};
+    }
+    if (absl::Status s = CheckLength("fit_error", j.fit_error(), kMaxErrorBytes); !s.ok()) {
+      return s;
     }
     if (j.has_response()) {
       const int n = j.response_w_size();

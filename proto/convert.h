@@ -16,9 +16,20 @@
 
 namespace clpsweep::wire {
 
+// Bounds on the text a peer sends, bytes, so that no request makes the
+// coordinator store, log or send back megabytes of it.
+inline constexpr size_t kMaxNameBytes = 256;      // a sweep's name
+inline constexpr size_t kMaxWorkerIdBytes = 256;  // a worker's id
+inline constexpr size_t kMaxErrorBytes = 4096;    // an error or a reason, in a result or FailJob
+
+// InvalidArgument "FIELD is N bytes, more than the limit of MAX" when
+// `value` is longer than `max` bytes (the value itself is not repeated).
+absl::Status CheckLength(absl::string_view field, absl::string_view value, size_t max);
+
 // The domain sweep of a wire spec, defaults filled in (SPEC.md's).
 // InvalidArgument for what the wire allows but a sweep cannot be: an
-// unspecified or unknown enum, a robot with neither joints nor links, a
+// unspecified or unknown enum, a name over kMaxNameBytes, a robot with
+// neither joints nor links, a
 // resolver parameter of another kind (ResolverSpecProblems), both DOUBLET
 // and NOISE. Point-level checks are left to engine::ExpandSweep.
 absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec);
@@ -43,7 +54,10 @@ absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
 v1::Resolver ResolverToProto(engine::ResolverKind kind);
 v1::PointStatus PointStatusToProto(engine::PointStatus status);
 
-// Results, both ways, bit for bit.
+// Results, both ways, bit for bit. PointResultFromProto refuses
+// (InvalidArgument) what no engine computes: an unknown status, a non-finite
+// scalar, paired arrays of unequal length, an error or reason text over
+// kMaxErrorBytes.
 void PointResultToProto(const engine::PointResult& result, v1::PointResult* out);
 absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& result);
 

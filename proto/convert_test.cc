@@ -101,6 +101,36 @@ TEST(ConvertTest, RefusesAParameterTheResolverWouldIgnore) {
   EXPECT_TRUE(problems.empty());
 }
 
+// Text from a peer is bounded before it is stored or logged.
+TEST(ConvertTest, RefusesTextOverItsBound) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  spec.set_name(std::string(kMaxNameBytes, 'n'));
+  EXPECT_TRUE(SweepFromProto(spec).ok());
+  spec.set_name(std::string(10 << 20, 'n'));
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
+  EXPECT_EQ(sweep.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_LT(sweep.status().message().size(), 200u);
+  EXPECT_NE(sweep.status().message().find("name"), absl::string_view::npos) << sweep.status();
+
+  v1::PointResult result;
+  result.set_status(v1::POINT_STATUS_FAILED);
+  result.set_error(std::string(kMaxErrorBytes, 'e'));
+  EXPECT_TRUE(PointResultFromProto(result).ok());
+  for (int field = 0; field < 3; ++field) {
+    v1::PointResult long_text = result;
+    const std::string text(kMaxErrorBytes + 1, 'e');
+    if (field == 0) long_text.set_error(text);
+    if (field == 1) long_text.set_dim_l_reason(text);
+    if (field == 2) long_text.add_joints()->set_fit_error(text);
+    absl::StatusOr<engine::PointResult> domain = PointResultFromProto(long_text);
+    EXPECT_EQ(domain.status().code(), absl::StatusCode::kInvalidArgument) << field;
+    EXPECT_LT(domain.status().message().size(), 200u);
+  }
+}
+
 TEST(ConvertTest, StatusCodesMapOneToOne) {
   for (int code = 0; code <= 16; ++code) {
     const absl::Status s(static_cast<absl::StatusCode>(code), code == 0 ? "" : "why");

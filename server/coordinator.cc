@@ -8,6 +8,33 @@
 #include "proto/convert.h"
 
 namespace clpsweep::server {
+namespace {
+
+// The most sweeps one ListSweeps returns, and leases one heartbeat renews:
+// enough for any real caller, and a bound on one call's work.
+constexpr int kMaxListLimit = 1000;
+constexpr int kMaxLeasesPerHeartbeat = 16384;
+// Engine versions are short names; a longer one is not repeated back.
+constexpr size_t kMaxEngineVersionBytes = 64;
+
+// Every worker call names its worker: not empty, and bounded.
+absl::Status CheckWorkerId(const std::string& worker_id) {
+  if (worker_id.empty()) return absl::InvalidArgumentError("worker_id is empty");
+  return wire::CheckLength("worker_id", worker_id, wire::kMaxWorkerIdBytes);
+}
+
+absl::Status CheckEngineVersion(const std::string& version, absl::string_view what) {
+  if (version == engine::EngineVersion()) return absl::OkStatus();
+  if (absl::Status s = wire::CheckLength("engine_version", version, kMaxEngineVersionBytes);
+      !s.ok()) {
+    return absl::FailedPreconditionError(s.message());
+  }
+  return absl::FailedPreconditionError(absl::StrCat("engine version mismatch: ", what, " '",
+                                                    version, "', the coordinator runs '",
+                                                    engine::EngineVersion(), "'"));
+}
+
+}  // namespace
 
 Coordinator::Coordinator(Store* store, Clock* clock, CoordinatorOptions options)
     : store_(store),
@@ -49,7 +76,7 @@ absl::StatusOr<v1::SweepSpec> Coordinator::GetSpec(int64_t sweep_id) {
 }
 
 absl::StatusOr<std::vector<SweepInfo>> Coordinator::List(int limit) {
-  return store_->ListSweeps(limit > 0 ? limit : 100);
+  return store_->ListSweeps(limit > 0 ? std::min(limit, kMaxListLimit) : 100);
 }
 
 absl::StatusOr<SweepInfo> Coordinator::Cancel(int64_t sweep_id) {
@@ -89,12 +116,10 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& requ
 }
 
 absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequest& request) {
-  if (request.engine_version() != engine::EngineVersion()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("engine version mismatch: the worker runs '", request.engine_version(),
-                     "', the coordinator '", engine::EngineVersion(), "'"));
+  if (absl::Status s = CheckEngineVersion(request.engine_version(), "the worker runs"); !s.ok()) {
+    return s;
   }
-  if (request.worker_id().empty()) return absl::InvalidArgumentError("worker_id is empty");
+  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
   activity_.WorkerCall(request.worker_id());
   const int max_jobs = std::max(
       1, std::min(request.max_jobs() > 0 ? request.max_jobs() : 1, options_.max_jobs_per_lease));
@@ -133,6 +158,12 @@ absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequ
 }
 
 absl::StatusOr<v1::HeartbeatResponse> Coordinator::Heartbeat(const v1::HeartbeatRequest& request) {
+  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
+  if (request.leases_size() > kMaxLeasesPerHeartbeat) {
+    return absl::InvalidArgumentError(absl::StrCat("a heartbeat renews at most ",
+                                                   kMaxLeasesPerHeartbeat, " leases, not ",
+                                                   request.leases_size()));
+  }
   activity_.WorkerCall(request.worker_id());
   std::vector<JobLease> leases;
   for (const v1::JobLease& lease : request.leases()) {
@@ -151,6 +182,7 @@ absl::StatusOr<v1::HeartbeatResponse> Coordinator::Heartbeat(const v1::Heartbeat
 }
 
 absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
+  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
   activity_.WorkerCall(request.worker_id());
   absl::Status status = CompleteJob(request);
   if (status.ok()) {
@@ -164,14 +196,14 @@ absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
 }
 
 absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
-  if (request.engine_version() != engine::EngineVersion()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("engine version mismatch: results from '", request.engine_version(),
-                     "', the coordinator runs '", engine::EngineVersion(), "'"));
+  if (absl::Status s = CheckEngineVersion(request.engine_version(), "results from"); !s.ok()) {
+    return s;
   }
   std::vector<KeyedResult> results;
   results.reserve(request.results_size());
   for (const v1::PointResult& result : request.results()) {
+    // Keys are hex SHA-256s; anything longer is not one, and is not echoed.
+    if (absl::Status s = wire::CheckLength("a result's key", result.key(), 64); !s.ok()) return s;
     absl::StatusOr<engine::PointResult> domain = wire::PointResultFromProto(result);
     if (!domain.ok()) {
       return absl::InvalidArgumentError(
@@ -183,6 +215,10 @@ absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
 }
 
 absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
+  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
+  if (absl::Status s = wire::CheckLength("error", request.error(), wire::kMaxErrorBytes); !s.ok()) {
+    return s;
+  }
   activity_.WorkerCall(request.worker_id());
   absl::Status status = store_->FailJob(request.job_id(), request.lease_token(), request.error(),
                                         request.release(), clock_->Now());

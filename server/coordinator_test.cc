@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "engine/version.h"
 #include "gtest/gtest.h"
 #include "server/clock.h"
 #include "server/store.h"
@@ -111,6 +112,43 @@ TEST_F(CoordinatorTest, MinusZeroAndZeroAreOnePoint) {
   int64_t added = -1;
   ASSERT_TRUE(Extend(b.id, {-0.0}, &added).ok());
   EXPECT_EQ(added, 0);
+}
+
+TEST_F(CoordinatorTest, RefusesWorkerTextOverItsBound) {
+  Submit(SmallSpec());
+  const std::string huge(1 << 20, 'w');
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id(huge);
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(1);
+  EXPECT_EQ(coordinator_->Lease(lease).status().code(), absl::StatusCode::kInvalidArgument);
+  v1::HeartbeatRequest beat;
+  beat.set_worker_id(huge);
+  EXPECT_EQ(coordinator_->Heartbeat(beat).status().code(), absl::StatusCode::kInvalidArgument);
+
+  lease.set_worker_id("w1");
+  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(lease);
+  ASSERT_TRUE(leased.ok()) << leased.status();
+  ASSERT_EQ(leased->jobs_size(), 1);
+  v1::FailJobRequest fail;
+  fail.set_worker_id("w1");
+  fail.set_job_id(leased->jobs(0).job_id());
+  fail.set_lease_token(leased->jobs(0).lease_token());
+  fail.set_error(huge);
+  absl::Status failed = coordinator_->Fail(fail);
+  EXPECT_EQ(failed.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_LT(failed.message().size(), 200u);
+  fail.set_error("out of memory");
+  EXPECT_TRUE(coordinator_->Fail(fail).ok());
+}
+
+TEST_F(CoordinatorTest, SubmitRefusesANameOverItsBound) {
+  v1::SweepSpec spec = SmallSpec();
+  spec.set_name(std::string(10 << 20, 'n'));
+  absl::StatusOr<SweepInfo> refused = coordinator_->Submit(spec);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_LT(refused.status().message().size(), 200u);
+  EXPECT_TRUE(coordinator_->List(10)->empty());
 }
 
 }  // namespace

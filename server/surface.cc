@@ -23,6 +23,7 @@
 #include "engine/fit.h"
 #include "engine/point.h"
 #include "engine/simulate.h"
+#include "proto/convert.h"
 
 namespace clpsweep::server {
 namespace {
@@ -465,6 +466,23 @@ absl::StatusOr<SurfaceAxes> ParseAxes(const v1::GetSurfaceRequest& request, cons
 
 absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
                                          const v1::GetSurfaceRequest& request) {
+  // Names are matched against short lists and echoed in errors: anything
+  // longer than any of them is refused unread.
+  constexpr size_t kMaxName = 64;
+  for (const auto& [field, value] : {std::pair<const char*, const std::string&>{"metric",
+                                                                               request.metric()},
+                                     {"x_axis", request.x_axis()},
+                                     {"y_axis", request.y_axis()}}) {
+    if (absl::Status s = wire::CheckLength(field, value, kMaxName); !s.ok()) return s;
+  }
+  if (request.where_size() > 16) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(request.where_size(), " filters; there are only a few axes to filter"));
+  }
+  for (const auto& [axis, value] : request.where()) {
+    if (absl::Status s = wire::CheckLength("a filter's axis", axis, kMaxName); !s.ok()) return s;
+    if (absl::Status s = wire::CheckLength("a filter's value", value, kMaxName); !s.ok()) return s;
+  }
   const Metric* metric = FindMetric(request.metric());
   if (metric == nullptr) {
     return absl::InvalidArgumentError(absl::StrCat("unknown metric \"", request.metric(),

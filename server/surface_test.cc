@@ -149,6 +149,18 @@ TEST(BuildSurfaceTest, OneAxisWithFilterGivesOneSeriesPerRobot) {
   EXPECT_TRUE(std::isnan(four.values(2)));
 }
 
+// A request's names are bounded before they are matched or echoed back.
+TEST(BuildSurfaceTest, RefusesNamesOverTheirBound) {
+  const std::string huge(1 << 20, 'm');
+  for (const v1::GetSurfaceRequest& request :
+       {Request(huge, "r"), Request("dim_c", huge), Request("dim_c", "r", huge),
+        Request("dim_c", "r", "", {{huge, "1"}}), Request("dim_c", "r", "", {{"rho", huge}})}) {
+    const absl::StatusOr<v1::Surface> surface = BuildSurface(Grid(), request);
+    EXPECT_EQ(surface.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_LT(surface.status().message().size(), 300u);
+  }
+}
+
 TEST(BuildSurfaceTest, PendingPointIsAHole) {
   const absl::StatusOr<v1::Surface> surface =
       BuildSurface(Grid(), Request("dim_l", "r", "", {{"rho", "0.1"}, {"robot", "3"}}));

@@ -563,6 +563,40 @@ TEST_F(ServiceTest, BadSpecsAreRefusedWithTheirReasonAndLeaveNothing) {
   EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points"), 0);
 }
 
+// The probe's 10 MB names: refused, and neither the log nor the database
+// grows by what a client sent.
+TEST_F(ServiceTest, LongTextFromAClientIsRefusedAndNeverLogged) {
+  StartServer();
+  absl::StatusOr<v1::SweepSpec> spec = client::ParseSweepJson(SmallSweep(5));
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  spec->set_name(std::string(4 << 20, 'n') + "\nE forged log line");
+  for (int i = 0; i < 3; ++i) {
+    v1::SubmitSweepRequest request;
+    *request.mutable_spec() = *spec;
+    v1::SubmitSweepResponse response;
+    grpc::Status status = Client().stub().SubmitSweep(Client().Context().get(), request, &response);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_LT(status.error_message().size(), 300u);
+  }
+  v1::GetSurfaceRequest surface;
+  surface.set_sweep_id(1);
+  surface.set_metric(std::string(4 << 20, 'm'));
+  v1::GetSurfaceResponse surface_response;
+  EXPECT_FALSE(
+      Client().stub().GetSurface(Client().Context().get(), surface, &surface_response).ok());
+  v1::ListSweepsResponse list;
+  EXPECT_TRUE(
+      Client().stub().ListSweeps(Client().Context().get(), v1::ListSweepsRequest(), &list).ok());
+  EXPECT_EQ(list.sweeps_size(), 0);
+  server_.Signal(SIGTERM);
+  EXPECT_EQ(server_.WaitFor(20), 0);
+  EXPECT_LT(std::filesystem::file_size(dir_ / "server.log"), 64u << 10);
+  std::ifstream log(dir_ / "server.log");
+  for (std::string line; std::getline(log, line);) {
+    EXPECT_EQ(line.find("forged"), std::string::npos) << line.substr(0, 200);
+  }
+}
+
 TEST_F(ServiceTest, ClientCommandsOverRpc) {
   StartServer();
   StartWorker(2);
