@@ -234,7 +234,7 @@ double StoreRate(int points, int callers, int points_per_job) {
         for (const server::LeasedJob& job : *jobs) {
           std::vector<server::KeyedResult> results;
           for (const server::PointRef& p : job.points) results.push_back({p.key, canned});
-          if (!store->CompleteJob(job.job_id, job.lease_token, results, clock.Now()).ok()) {
+          if (!store->CompleteJob(job.job_id, job.lease_token, job.worker_id, results, clock.Now()).ok()) {
             std::exit(1);
           }
         }

@@ -3,6 +3,7 @@ add_library(clpsweep_server
   coordinator.cc
   metrics.cc
   metrics_http.cc
+  result_check.cc
   service.cc
   sqlite_store.cc
   surface.cc
@@ -18,8 +19,8 @@ target_link_libraries(clpsweep-server PRIVATE clpsweep_server CLI11::CLI11)
 clpsweep_target_defaults(clpsweep-server)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(server_test coordinator_test.cc metrics_test.cc sqlite_store_test.cc
-    surface_test.cc)
+  add_executable(server_test coordinator_test.cc metrics_test.cc result_check_test.cc
+    sqlite_store_test.cc surface_test.cc)
   target_link_libraries(server_test PRIVATE clpsweep_server SQLite::SQLite3 PkgConfig::HTTPLIB
     GTest::gtest_main)
   clpsweep_target_defaults(server_test)

@@ -1,11 +1,15 @@
 #include "server/coordinator.h"
 
 #include <algorithm>
+#include <map>
+#include <string>
+#include <vector>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "engine/version.h"
 #include "proto/convert.h"
+#include "server/result_check.h"
 
 namespace clpsweep::server {
 namespace {
@@ -199,19 +203,54 @@ absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
   if (absl::Status s = CheckEngineVersion(request.engine_version(), "results from"); !s.ok()) {
     return s;
   }
+  // The job's points, to hold each result against (the store checks the
+  // lease and the keys again, atomically with the write; a job's points
+  // never change, so what is read here stays true).
+  absl::StatusOr<LeasedJob> job = store_->GetJob(request.job_id());
+  if (!job.ok()) return job.status();
+  v1::SweepSpec spec;
+  if (!spec.ParseFromString(job->spec)) {
+    return absl::DataLossError(absl::StrCat("sweep ", job->sweep_id, ": stored spec corrupt"));
+  }
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
+  if (!sweep.ok()) return absl::DataLossError(sweep.status().message());
+  std::map<std::string, const PointRef*> points;
+  for (const PointRef& ref : job->points) points.emplace(ref.key, &ref);
+
   std::vector<KeyedResult> results;
   results.reserve(request.results_size());
   for (const v1::PointResult& result : request.results()) {
     // Keys are hex SHA-256s; anything longer is not one, and is not echoed.
     if (absl::Status s = wire::CheckLength("a result's key", result.key(), 64); !s.ok()) return s;
+    if (absl::Status s = CheckEngineVersion(result.engine_version(),
+                                            absl::StrCat("point ", result.key(), " computed by"));
+        !s.ok()) {
+      return s;
+    }
+    auto point = points.find(result.key());
+    if (point == points.end()) {
+      return absl::InvalidArgumentError(absl::StrCat("job ", request.job_id(), ": result for point ",
+                                                     result.key(), ", not one of the job's"));
+    }
     absl::StatusOr<engine::PointResult> domain = wire::PointResultFromProto(result);
     if (!domain.ok()) {
       return absl::InvalidArgumentError(
           absl::StrCat("point ", result.key(), ": ", domain.status().message()));
     }
+    const PointRef& ref = *point->second;
+    if (ref.robot < 0 || ref.robot >= static_cast<int>(sweep->robots.size()) ||
+        ref.resolver < 0 || ref.resolver >= static_cast<int>(sweep->resolvers.size())) {
+      return absl::DataLossError(absl::StrCat("point ", ref.key, ": outside its sweep's grid"));
+    }
+    const engine::PointSpec point_spec =
+        engine::SweepPointSpec(*sweep, ref.robot, ref.resolver, ref.r, ref.rho, ref.w0);
+    if (absl::Status s = CheckResultFitsPoint(point_spec, *domain); !s.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("point ", ref.key, ": ", s.message()));
+    }
     results.push_back({result.key(), *std::move(domain)});
   }
-  return store_->CompleteJob(request.job_id(), request.lease_token(), results, clock_->Now());
+  return store_->CompleteJob(request.job_id(), request.lease_token(), request.worker_id(), results,
+                             clock_->Now());
 }
 
 absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
@@ -220,7 +259,8 @@ absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
     return s;
   }
   activity_.WorkerCall(request.worker_id());
-  absl::Status status = store_->FailJob(request.job_id(), request.lease_token(), request.error(),
+  absl::Status status = store_->FailJob(request.job_id(), request.lease_token(),
+                                        request.worker_id(), request.error(),
                                         request.release(), clock_->Now());
   if (status.ok()) NotifyAll();
   return status;

@@ -7,7 +7,9 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "engine/point.h"
 #include "engine/version.h"
+#include "proto/convert.h"
 #include "gtest/gtest.h"
 #include "server/clock.h"
 #include "server/store.h"
@@ -149,6 +151,74 @@ TEST_F(CoordinatorTest, SubmitRefusesANameOverItsBound) {
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_LT(refused.status().message().size(), 200u);
   EXPECT_TRUE(coordinator_->List(10)->empty());
+}
+
+// What an honest worker sends for a leased job: the engine's results.
+v1::CompleteJobRequest HonestCompletion(const v1::Job& job, const std::string& worker_id) {
+  v1::CompleteJobRequest request;
+  request.set_worker_id(worker_id);
+  request.set_job_id(job.job_id());
+  request.set_lease_token(job.lease_token());
+  request.set_engine_version(std::string(engine::EngineVersion()));
+  for (const v1::PointJob& point : job.points()) {
+    absl::StatusOr<engine::PointSpec> spec = wire::PointSpecFromProto(job.spec(), point.coordinates());
+    EXPECT_TRUE(spec.ok()) << spec.status();
+    v1::PointResult* result = request.add_results();
+    wire::PointResultToProto(engine::RunPoint(*spec), result);
+    result->set_key(point.key());
+    result->set_engine_version(std::string(engine::EngineVersion()));
+  }
+  return request;
+}
+
+// A completion must be the job's: from the worker holding the lease, for
+// its points and no other, each result of the shape its point implies and
+// of this engine version. Anything else is refused and stores nothing.
+TEST_F(CoordinatorTest, CompletionsMustMatchTheirJob) {
+  const SweepInfo info = Submit(SmallSpec());
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id("w1");
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(2);
+  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(lease);
+  ASSERT_TRUE(leased.ok()) << leased.status();
+  ASSERT_EQ(leased->jobs_size(), 2);
+  const v1::Job& job = leased->jobs(0);
+  const v1::CompleteJobRequest honest = HonestCompletion(job, "w1");
+
+  v1::CompleteJobRequest bad = honest;
+  bad.mutable_results(0)->clear_joints();  // an OK 3R result with 0 joints
+  absl::Status s = coordinator_->Complete(bad);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+  EXPECT_NE(s.message().find("0 joints"), absl::string_view::npos) << s;
+
+  bad = honest;
+  bad.mutable_results(1)->mutable_joints(0)->clear_spectrum_ratio();
+  bad.mutable_results(1)->mutable_joints(0)->clear_spectrum_magnitude();
+  EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
+
+  bad = honest;
+  bad.set_worker_id("w2");
+  s = coordinator_->Complete(bad);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
+
+  bad = honest;
+  bad.mutable_results(0)->set_engine_version("engine-0");
+  s = coordinator_->Complete(bad);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
+  EXPECT_NE(s.message().find("engine-0"), absl::string_view::npos) << s;
+
+  bad = honest;
+  *bad.add_results() = HonestCompletion(leased->jobs(1), "w1").results(0);  // another job's
+  EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
+
+  bad = honest;
+  bad.mutable_results()->RemoveLast();
+  EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
+
+  EXPECT_EQ(coordinator_->Get(info.id)->points_done, 0);
+  ASSERT_TRUE(coordinator_->Complete(honest).ok());
+  EXPECT_EQ(coordinator_->Get(info.id)->points_done, 2);
 }
 
 }  // namespace

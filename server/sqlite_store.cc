@@ -623,6 +623,7 @@ struct JobRow {
   std::string state;
   int64_t attempts = 0;
   std::optional<int64_t> lease_token;
+  std::string worker_id;  // of the latest lease
   double lease_expires_at = 0;
 };
 
@@ -659,10 +660,11 @@ class SqliteStore : public Store {
   absl::StatusOr<std::vector<JobLease>> Heartbeat(const std::string& worker_id,
                                                   const std::vector<JobLease>& leases, double now,
                                                   double ttl) override;
-  absl::Status CompleteJob(int64_t job_id, int64_t lease_token,
+  absl::Status CompleteJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
                            const std::vector<KeyedResult>& results, double now) override;
-  absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& error, bool release,
-                       double now) override;
+  absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                       const std::string& error, bool release, double now) override;
+  absl::StatusOr<LeasedJob> GetJob(int64_t job_id) override;
   absl::StatusOr<std::vector<StoredPoint>> GetSweepPoints(int64_t sweep_id,
                                                           bool with_arrays) override;
   absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) override;
@@ -709,12 +711,14 @@ class SqliteStore : public Store {
   absl::Status AddToCounter(const char* name, int64_t delta);
 
   absl::StatusOr<SweepInfo> LoadSweepInfo(int64_t sweep_id);
+  absl::StatusOr<std::string> GetSpecLocked(int64_t sweep_id);
   // Inserts the points into the sweep and queues jobs of points_per_job for
   // those without a stored result. REQUIRES: points sorted by index, valid.
   absl::Status InsertPoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
                             int points_per_job, double now);
   absl::StatusOr<JobRow> LoadJob(int64_t job_id);
-  absl::Status CheckLease(int64_t job_id, const JobRow& job, int64_t token, double now);
+  absl::Status CheckLease(int64_t job_id, const JobRow& job, int64_t token,
+                          const std::string& worker_id, double now);
   absl::StatusOr<std::vector<JobPoint>> LoadJobPoints(int64_t job_id);
   absl::Status TouchSweep(int64_t sweep_id, double now);
   absl::Status SetJobState(int64_t job_id, absl::string_view state, absl::string_view error,
@@ -1055,8 +1059,8 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
 absl::StatusOr<JobRow> SqliteStore::LoadJob(int64_t job_id) {
   STORE_ASSIGN_OR_RETURN(
       Statement s,
-      Prepare("SELECT sweep_id, state, attempts, lease_token, lease_expires_at FROM jobs"
-              " WHERE id = ?1"));
+      Prepare("SELECT sweep_id, state, attempts, lease_token, lease_expires_at, worker_id"
+              " FROM jobs WHERE id = ?1"));
   STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, job_id).Step());
   if (!row) return absl::NotFoundError(absl::StrCat("job ", job_id, " not found"));
   JobRow job;
@@ -1065,12 +1069,22 @@ absl::StatusOr<JobRow> SqliteStore::LoadJob(int64_t job_id) {
   job.attempts = s.Int(2);
   if (!s.IsNull(3)) job.lease_token = s.Int(3);
   job.lease_expires_at = s.Real(4);
+  job.worker_id = s.Text(5);
   return job;
 }
 
 // A lease is current while the job is LEASED under that token and now is
-// before its expiry (a lease is valid on [leased, expires_at)).
-absl::Status SqliteStore::CheckLease(int64_t job_id, const JobRow& job, int64_t token, double now) {
+// before its expiry (a lease is valid on [leased, expires_at)); only the
+// worker it was leased to may use it.
+absl::Status SqliteStore::CheckLease(int64_t job_id, const JobRow& job, int64_t token,
+                                     const std::string& worker_id, double now) {
+  if (job.lease_token == token && job.worker_id != worker_id) {
+    // Ids come from peers: bounded before they are named.
+    return absl::FailedPreconditionError(
+        absl::StrCat("job ", job_id, ": lease ", token, " is held by worker '",
+                     absl::string_view(job.worker_id).substr(0, 256), "', not '",
+                     absl::string_view(worker_id).substr(0, 256), "'"));
+  }
   if (job.state != "LEASED" || job.lease_token != token) {
     return absl::FailedPreconditionError(absl::StrCat(
         "job ", job_id, ": lease ", token, " is not current (job is ", job.state,
@@ -1490,12 +1504,14 @@ absl::StatusOr<SweepInfo> SqliteStore::GetSweep(int64_t sweep_id) {
 
 absl::StatusOr<std::string> SqliteStore::GetSweepSpec(int64_t sweep_id) {
   std::lock_guard<std::mutex> lock(mu_);
-  return Transact(false, [&]() -> absl::StatusOr<std::string> {
-    STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT spec FROM sweeps WHERE id = ?1"));
-    STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-    if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-    return std::string(s.Bytes(0));
-  });
+  return Transact(false, [&] { return GetSpecLocked(sweep_id); });
+}
+
+absl::StatusOr<std::string> SqliteStore::GetSpecLocked(int64_t sweep_id) {
+  STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT spec FROM sweeps WHERE id = ?1"));
+  STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+  if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+  return std::string(s.Bytes(0));
 }
 
 absl::StatusOr<std::vector<SweepInfo>> SqliteStore::ListSweeps(int limit) {
@@ -1604,6 +1620,7 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
           LeasedJob job;
           job.job_id = job_id;
           job.lease_token = token;
+          job.worker_id = worker_id;
           job.sweep_id = sweep_id;
           job.attempt = static_cast<int>(s.Int(0));
           for (JobPoint& p : points) job.points.push_back(std::move(p.ref));
@@ -1613,10 +1630,12 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
         STORE_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
         auto spec = specs.find(sweep_id);
         if (spec == specs.end()) {
-          STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT spec FROM sweeps WHERE id = ?1"));
-          STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-          if (!row) return absl::DataLossError(absl::StrCat("job ", job_id, ": no sweep"));
-          spec = specs.emplace(sweep_id, std::string(s.Bytes(0))).first;
+          absl::StatusOr<std::string> bytes = GetSpecLocked(sweep_id);
+          if (absl::IsNotFound(bytes.status())) {
+            return absl::DataLossError(absl::StrCat("job ", job_id, ": no sweep"));
+          }
+          if (!bytes.ok()) return bytes.status();
+          spec = specs.emplace(sweep_id, *std::move(bytes)).first;
         }
         leased.back().spec = spec->second;
         points_leased += n;
@@ -1627,8 +1646,7 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
   });
 }
 
-// A lease is its token, whoever holds it: the worker id is not checked.
-absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& /*worker_id*/,
+absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& worker_id,
                                                              const std::vector<JobLease>& leases,
                                                              double now, double ttl) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
@@ -1642,7 +1660,7 @@ absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& 
         continue;
       }
       if (!job.ok()) return job.status();
-      if (!CheckLease(lease.job_id, *job, lease.lease_token, now).ok()) {
+      if (!CheckLease(lease.job_id, *job, lease.lease_token, worker_id, now).ok()) {
         not_current.push_back(lease);
         continue;
       }
@@ -1655,14 +1673,17 @@ absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& 
 }
 
 absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
+                                      const std::string& worker_id,
                                       const std::vector<KeyedResult>& results, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
   return Write([&]() -> absl::Status {
     STORE_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
     // A retry of the completion that finished the job (its reply was lost,
     // or the call timed out after it landed): acknowledged, nothing changes.
-    if (job.state == "DONE" && job.lease_token == lease_token) return absl::OkStatus();
-    STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, now));
+    if (job.state == "DONE" && job.lease_token == lease_token && job.worker_id == worker_id) {
+      return absl::OkStatus();
+    }
+    STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
     STORE_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobPoints(job_id));
     std::set<std::string> keys;
     for (const JobPoint& p : points) keys.insert(p.ref.key);
@@ -1673,7 +1694,10 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
             absl::StrCat("job ", job_id, ": result for point ", r.key, ", not one of the job's"));
       }
       STORE_RETURN_IF_ERROR(ValidateResult(r.key, r.result));
-      covered.insert(r.key);
+      if (!covered.insert(r.key).second) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("job ", job_id, ": two results for point ", r.key));
+      }
     }
     for (const std::string& key : keys) {
       if (covered.count(key) == 0) {
@@ -1689,12 +1713,13 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
   });
 }
 
-absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std::string& error,
+absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token,
+                                  const std::string& worker_id, const std::string& error,
                                   bool release, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
   return Write([&]() -> absl::Status {
     STORE_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
-    STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, now));
+    STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
     if (!release && job.attempts >= options_.max_attempts) {
       return FailJobForGood(job_id, job.sweep_id, error, now);
     }
@@ -1706,6 +1731,23 @@ absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std
     }
     STORE_RETURN_IF_ERROR(SetJobState(job_id, "QUEUED", error, now));
     return TouchSweep(job.sweep_id, now);
+  });
+}
+
+absl::StatusOr<LeasedJob> SqliteStore::GetJob(int64_t job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  return Transact(false, [&]() -> absl::StatusOr<LeasedJob> {
+    STORE_ASSIGN_OR_RETURN(const JobRow row, LoadJob(job_id));
+    LeasedJob job;
+    job.job_id = job_id;
+    job.lease_token = row.lease_token.value_or(0);
+    job.worker_id = row.worker_id;
+    job.sweep_id = row.sweep_id;
+    job.attempt = static_cast<int>(row.attempts);
+    STORE_ASSIGN_OR_RETURN(std::vector<JobPoint> points, LoadJobPoints(job_id));
+    for (JobPoint& p : points) job.points.push_back(std::move(p.ref));
+    STORE_ASSIGN_OR_RETURN(job.spec, GetSpecLocked(row.sweep_id));
+    return job;
   });
 }
 

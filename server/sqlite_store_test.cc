@@ -388,7 +388,7 @@ TEST_F(SqliteStoreTest, FencingTokensAreUniqueAndIncreasing) {
 TEST_F(SqliteStoreTest, ReusesResultsAcrossSweeps) {
   const SweepInfo first = Create(MakeSweep("first", Keys(0, 4), 2));
   for (const LeasedJob& job : Lease(10, kT0)) {
-    ASSERT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+    ASSERT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1).ok());
   }
   EXPECT_EQ(Get(first.id).state, SweepState::kDone);
 
@@ -436,11 +436,11 @@ TEST_F(SqliteStoreTest, LeaseHeartbeatAndExpiry) {
 
   // The old token is refused everywhere and changes nothing.
   absl::Status late =
-      store_->CompleteJob(first.job_id, first.lease_token, ResultsFor(first), kT0 + 16);
+      store_->CompleteJob(first.job_id, first.lease_token, first.worker_id, ResultsFor(first), kT0 + 16);
   EXPECT_EQ(late.code(), absl::StatusCode::kFailedPrecondition) << late;
   EXPECT_EQ(GetStats().results, 0);
   EXPECT_EQ(Get(info.id).points_done, 0);
-  EXPECT_EQ(store_->FailJob(first.job_id, first.lease_token, "x", false, kT0 + 16).code(),
+  EXPECT_EQ(store_->FailJob(first.job_id, first.lease_token, first.worker_id, "x", false, kT0 + 16).code(),
             absl::StatusCode::kFailedPrecondition);
   lost = store_->Heartbeat("worker-1",
                            {{first.job_id, first.lease_token}, {second.job_id, second.lease_token}},
@@ -451,9 +451,78 @@ TEST_F(SqliteStoreTest, LeaseHeartbeatAndExpiry) {
 
   // The current one completes.
   ASSERT_TRUE(
-      store_->CompleteJob(second.job_id, second.lease_token, ResultsFor(second), kT0 + 17).ok());
+      store_->CompleteJob(second.job_id, second.lease_token, second.worker_id, ResultsFor(second), kT0 + 17).ok());
   EXPECT_EQ(Get(info.id).state, SweepState::kDone);
   EXPECT_EQ(GetStats().results, 2);
+}
+
+// A lease is its token and its worker: another worker's completion,
+// failure or heartbeat under the same token is refused and changes nothing.
+TEST_F(SqliteStoreTest, OnlyTheWorkerHoldingTheLeaseUsesIt) {
+  const SweepInfo info = Create(MakeSweep("held", Keys(0, 2), 2));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  const LeasedJob& job = jobs[0];
+  EXPECT_EQ(job.worker_id, "worker-1");
+  absl::Status forged = store_->CompleteJob(job.job_id, job.lease_token, "worker-2",
+                                            ResultsFor(job), kT0 + 1);
+  EXPECT_EQ(forged.code(), absl::StatusCode::kFailedPrecondition) << forged;
+  EXPECT_NE(forged.message().find("worker-1"), absl::string_view::npos) << forged;
+  EXPECT_EQ(store_->FailJob(job.job_id, job.lease_token, "worker-2", "x", false, kT0 + 1).code(),
+            absl::StatusCode::kFailedPrecondition);
+  absl::StatusOr<std::vector<JobLease>> lost =
+      store_->Heartbeat("worker-2", {{job.job_id, job.lease_token}}, kT0 + 9, kTtl);
+  ASSERT_TRUE(lost.ok()) << lost.status();
+  EXPECT_EQ(lost->size(), 1u);
+  EXPECT_EQ(GetStats().results, 0);
+  EXPECT_EQ(Get(info.id).points_done, 0);
+  // Not extended by worker-2's heartbeat: expired at kT0 + kTtl.
+  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, "worker-1", ResultsFor(job),
+                                kT0 + kTtl + 1)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
+  const std::vector<LeasedJob> again = Lease(1, kT0 + kTtl + 1);
+  ASSERT_EQ(again.size(), 1u);
+  ASSERT_TRUE(store_->CompleteJob(again[0].job_id, again[0].lease_token, "worker-1",
+                                  ResultsFor(again[0]), kT0 + kTtl + 2)
+                  .ok());
+  // The holder's retry is acknowledged; another worker's is not.
+  EXPECT_TRUE(store_->CompleteJob(again[0].job_id, again[0].lease_token, "worker-1",
+                                  ResultsFor(again[0]), kT0 + kTtl + 3)
+                  .ok());
+  EXPECT_EQ(store_->CompleteJob(again[0].job_id, again[0].lease_token, "worker-2",
+                                ResultsFor(again[0]), kT0 + kTtl + 3)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
+}
+
+TEST_F(SqliteStoreTest, GetJobShowsItsPointsAndLatestLease) {
+  const SweepInfo info = Create(MakeSweep("jobs", Keys(0, 3), 2));
+  const std::vector<LeasedJob> jobs = Lease(2, kT0);
+  ASSERT_EQ(jobs.size(), 2u);
+  absl::StatusOr<LeasedJob> job = store_->GetJob(jobs[1].job_id);
+  ASSERT_TRUE(job.ok()) << job.status();
+  EXPECT_EQ(job->sweep_id, info.id);
+  EXPECT_EQ(job->lease_token, jobs[1].lease_token);
+  EXPECT_EQ(job->worker_id, "worker-1");
+  EXPECT_EQ(job->spec, jobs[1].spec);
+  ASSERT_EQ(job->points.size(), 1u);
+  EXPECT_EQ(job->points[0].key, Key(2));
+  EXPECT_EQ(job->points[0].joints, 3);
+  EXPECT_EQ(job->attempt, 1);
+  EXPECT_EQ(store_->GetJob(999).status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(SqliteStoreTest, RefusesTwoResultsForOnePoint) {
+  Create(MakeSweep("twice", Keys(0, 2), 2));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  std::vector<KeyedResult> twice = ResultsFor(jobs[0]);
+  twice.push_back({twice[0].key, SimpleResult(42)});
+  EXPECT_EQ(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, "worker-1", twice, kT0 + 1)
+                .code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(GetStats().results, 0);
 }
 
 TEST_F(SqliteStoreTest, ExpiredLeaseIsRefusedBeforeItIsRequeued) {
@@ -462,7 +531,7 @@ TEST_F(SqliteStoreTest, ExpiredLeaseIsRefusedBeforeItIsRequeued) {
   ASSERT_EQ(jobs.size(), 1u);
   // Valid on [kT0, kT0 + ttl): refused at the expiry instant itself.
   EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + kTtl)
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0]), kT0 + kTtl)
           .code(),
       absl::StatusCode::kFailedPrecondition);
   absl::StatusOr<std::vector<JobLease>> lost =
@@ -504,14 +573,14 @@ TEST_F(SqliteStoreTest, FailJobUsesAnAttemptAndStoresTheWorkersError) {
   const SweepInfo info = Create(MakeSweep("bad", Keys(0, 2), 2));
   std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "oom", false, kT0 + 1).ok());
+  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "oom", false, kT0 + 1).ok());
   EXPECT_EQ(GetStats().jobs_queued, 1);
   EXPECT_EQ(Get(info.id).points_done, 0);
   jobs = Lease(1, kT0 + 2);
   ASSERT_EQ(jobs.size(), 1u);
   EXPECT_EQ(jobs[0].attempt, 2);
   ASSERT_TRUE(
-      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "oom again", false, kT0 + 3).ok());
+      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "oom again", false, kT0 + 3).ok());
   EXPECT_EQ(Get(info.id).state, SweepState::kFailed);
   EXPECT_EQ(Point(info.id, 0).result->error, "oom again");
   EXPECT_EQ(GetStats().jobs_failed, 1);
@@ -525,7 +594,7 @@ TEST_F(SqliteStoreTest, FailJobWithReleaseUsesNoAttempt) {
     ASSERT_EQ(jobs.size(), 1u);
     EXPECT_EQ(jobs[0].attempt, 1);
     ASSERT_TRUE(
-        store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "shutting down", true, kT0 + i).ok());
+        store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "shutting down", true, kT0 + i).ok());
   }
   EXPECT_EQ(Get(info.id).state, SweepState::kPending);
   EXPECT_EQ(GetStats().jobs_queued, 1);
@@ -539,23 +608,23 @@ TEST_F(SqliteStoreTest, CompleteJobStoresExactlyOnce) {
   const std::vector<LeasedJob> jobs = Lease(2, kT0);
   ASSERT_EQ(jobs.size(), 2u);
   ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 1.0), kT0 + 1)
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0], 1.0), kT0 + 1)
           .ok());
   // The same completion again (a retried upload) is acknowledged and
   // changes nothing, even with other numbers in it.
   EXPECT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 9.0), kT0 + 2)
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0], 9.0), kT0 + 2)
           .ok());
   EXPECT_EQ(GetStats().results, 2);
   ExpectSameBits(SimpleResult(1.0), *Point(a.id, 0).result);
   // An older lease of a done job is still refused.
   EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token - 1, ResultsFor(jobs[0]), kT0 + 2)
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token - 1, jobs[0].worker_id, ResultsFor(jobs[0]), kT0 + 2)
           .code(),
       absl::StatusCode::kFailedPrecondition);
   // The other sweep's job lands other numbers for the same keys: ignored.
   ASSERT_TRUE(
-      store_->CompleteJob(jobs[1].job_id, jobs[1].lease_token, ResultsFor(jobs[1], 50.0), kT0 + 3)
+      store_->CompleteJob(jobs[1].job_id, jobs[1].lease_token, jobs[1].worker_id, ResultsFor(jobs[1], 50.0), kT0 + 3)
           .ok());
   EXPECT_EQ(GetStats().results, 2);
   ExpectSameBits(SimpleResult(1.0), *Point(b.id, 0).result);
@@ -571,7 +640,7 @@ TEST_F(SqliteStoreTest, SkipsQueuedJobsWhosePointsAnotherSweepStored) {
   ASSERT_EQ(jobs.size(), 1u);
   EXPECT_EQ(jobs[0].sweep_id, a.id);
   ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + 1).ok());
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0]), kT0 + 1).ok());
   EXPECT_EQ(Get(b.id).state, SweepState::kDone);  // every point has its result
   EXPECT_TRUE(Lease(1, kT0 + 2).empty());         // so b's job has nothing to run
   EXPECT_EQ(Get(b.id).jobs_done, 1);
@@ -585,7 +654,7 @@ TEST_F(SqliteStoreTest, FailedResultsAreRetriedByALaterSweep) {
   const SweepInfo a = Create(MakeSweep("a", Keys(0, 2), 2));
   std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "boom", false, kT0).ok());
+  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "boom", false, kT0).ok());
   EXPECT_EQ(Get(a.id).state, SweepState::kFailed);
 
   // FAILED is not cached: the new sweep runs both points again, and they are
@@ -598,7 +667,7 @@ TEST_F(SqliteStoreTest, FailedResultsAreRetriedByALaterSweep) {
   jobs = Lease(1, kT0 + 1);
   ASSERT_EQ(jobs.size(), 1u);
   ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 7.0), kT0 + 2)
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0], 7.0), kT0 + 2)
           .ok());
   EXPECT_EQ(Get(b.id).state, SweepState::kDone);
   EXPECT_EQ(Get(b.id).points_failed, 0);
@@ -615,7 +684,7 @@ TEST_F(SqliteStoreTest, WorkerFailedPointsAreData) {
   std::vector<KeyedResult> results = ResultsFor(jobs[0]);
   results[1].result.status = engine::PointStatus::kFailed;
   results[1].result.error = "invalid spec";
-  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, results, kT0 + 1).ok());
+  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1).ok());
   const SweepInfo done = Get(info.id);
   EXPECT_EQ(done.state, SweepState::kDone);
   EXPECT_EQ(done.points_done, 2);
@@ -633,7 +702,7 @@ TEST_F(SqliteStoreTest, ResultsRoundTripBitForBit) {
   undefined_dim_l.dim_l_reason = "lambda2 == 1";
   const std::vector<KeyedResult> results = {
       {Key(0), FullResult(1)}, {Key(1), undefined_dim_l}, {Key(2), engine::PointResult{}}};
-  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, results, kT0 + 1).ok());
+  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1).ok());
 
   for (int i = 0; i < 3; ++i) {
     const StoredPoint point = Point(info.id, i);
@@ -654,7 +723,7 @@ TEST_F(SqliteStoreTest, WithoutArraysKeepsScalarsAndLeavesArraysOut) {
   ASSERT_EQ(jobs.size(), 1u);
   const engine::PointResult full = FullResult(3);
   ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, {{Key(0), full}}, kT0 + 1).ok());
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, {{Key(0), full}}, kT0 + 1).ok());
   absl::StatusOr<std::vector<StoredPoint>> points = store_->GetSweepPoints(info.id, false);
   ASSERT_TRUE(points.ok()) << points.status();
   ASSERT_EQ(points->size(), 1u);
@@ -686,21 +755,21 @@ TEST_F(SqliteStoreTest, RefusesResultsOutsideTheJobOrMissingOnes) {
   // One good result, then one for a key of another job: nothing lands.
   std::vector<KeyedResult> outside = ResultsFor(job);
   outside.push_back({Key(3), SimpleResult(9)});
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, outside, kT0 + 1).code(),
+  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, outside, kT0 + 1).code(),
             absl::StatusCode::kInvalidArgument);
   std::vector<KeyedResult> missing = ResultsFor(job);
   missing.pop_back();
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, missing, kT0 + 1).code(),
+  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, missing, kT0 + 1).code(),
             absl::StatusCode::kInvalidArgument);
   std::vector<KeyedResult> nan = ResultsFor(job);
   nan[1].result.mu_max = std::nan("");
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, nan, kT0 + 1).code(),
+  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, nan, kT0 + 1).code(),
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(GetStats().results, 0);
   EXPECT_EQ(Get(info.id).points_done, 0);
   EXPECT_EQ(GetStats().jobs_leased, 1);
   // The lease is untouched: the right results still complete it.
-  EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+  EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1).ok());
   EXPECT_EQ(GetStats().results, 2);
 }
 
@@ -715,7 +784,7 @@ TEST_F(SqliteStoreTest, CancelSweep) {
   EXPECT_EQ(cancelled->updated_at, kT0 + 1);
   // The leased job's results are refused, and nothing is left to lease.
   EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + 2).code(),
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0]), kT0 + 2).code(),
       absl::StatusCode::kFailedPrecondition);
   absl::StatusOr<std::vector<JobLease>> lost =
       store_->Heartbeat("worker-1", {{jobs[0].job_id, jobs[0].lease_token}}, kT0 + 2, kTtl);
@@ -730,7 +799,7 @@ TEST_F(SqliteStoreTest, CancelSweep) {
   const std::vector<LeasedJob> more = Lease(1, kT0 + 3);
   ASSERT_EQ(more.size(), 1u);
   ASSERT_TRUE(
-      store_->CompleteJob(more[0].job_id, more[0].lease_token, ResultsFor(more[0]), kT0 + 4).ok());
+      store_->CompleteJob(more[0].job_id, more[0].lease_token, more[0].worker_id, ResultsFor(more[0]), kT0 + 4).ok());
   cancelled = store_->CancelSweep(done.id, kT0 + 5);
   ASSERT_TRUE(cancelled.ok());
   EXPECT_EQ(cancelled->state, SweepState::kDone);
@@ -742,7 +811,7 @@ TEST_F(SqliteStoreTest, StatsCounts) {
   std::vector<LeasedJob> jobs = Lease(3, kT0);
   ASSERT_EQ(jobs.size(), 3u);
   ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0).ok());
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0]), kT0).ok());
   StoreStats stats = GetStats();
   EXPECT_EQ(stats.jobs_queued, 1);
   EXPECT_EQ(stats.jobs_leased, 2);
@@ -765,8 +834,8 @@ TEST_F(SqliteStoreTest, NotFound) {
   EXPECT_EQ(store_->GetPoint(42, 0).status().code(), absl::StatusCode::kNotFound);
   const SweepInfo info = Create(MakeSweep("nf", Keys(0, 2), 2));
   EXPECT_EQ(store_->GetPoint(info.id, 2).status().code(), absl::StatusCode::kNotFound);
-  EXPECT_EQ(store_->CompleteJob(42, 1, {}, kT0).code(), absl::StatusCode::kNotFound);
-  EXPECT_EQ(store_->FailJob(42, 1, "x", false, kT0).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->CompleteJob(42, 1, "w", {}, kT0).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->FailJob(42, 1, "w", "x", false, kT0).code(), absl::StatusCode::kNotFound);
   absl::StatusOr<std::vector<JobLease>> lost = store_->Heartbeat("w", {{42, 1}}, kT0, kTtl);
   ASSERT_TRUE(lost.ok());
   EXPECT_EQ(lost->size(), 1u);  // an unknown job's lease is not current
@@ -782,7 +851,7 @@ TEST_F(SqliteStoreTest, SerialisesCallsFromManyThreads) {
         absl::StatusOr<std::vector<LeasedJob>> jobs = store_->LeaseJobs(id, 1, 0, kT0, kTtl);
         if (!jobs.ok() || jobs->empty()) return;
         for (const LeasedJob& job : *jobs) {
-          EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0).ok());
+          EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0).ok());
         }
       }
     });
@@ -807,7 +876,7 @@ TEST(SqliteStoreFileTest, PersistsAcrossReopen) {
     ASSERT_EQ(jobs->size(), 2u);
     const LeasedJob& job = (*jobs)[0];
     ASSERT_TRUE(store
-                    ->CompleteJob(job.job_id, job.lease_token,
+                    ->CompleteJob(job.job_id, job.lease_token, job.worker_id,
                                   {{Key(0), full}, {Key(1), SimpleResult(1)}}, kT0 + 1)
                     .ok());
     last_token = (*jobs)[1].lease_token;
@@ -849,7 +918,7 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     engine::PointResult result = FullResult(5);
     result.dim_l.reset();
     ASSERT_TRUE(
-        store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, {{Key(0), result}}, kT0 + 1)
+        store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id, {{Key(0), result}}, kT0 + 1)
             .ok());
   }
   const engine::PointResult want = [] {
@@ -940,7 +1009,7 @@ TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   ExecOnFile(db.path(),
              "CREATE TRIGGER fault BEFORE INSERT ON results WHEN NEW.point_key = 'key-2'"
              " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
-  absl::Status status = store->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1);
+  absl::Status status = store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1);
   EXPECT_FALSE(status.ok());
   absl::StatusOr<StoreStats> stats = store->Stats();
   ASSERT_TRUE(stats.ok());
@@ -952,7 +1021,7 @@ TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   EXPECT_EQ(after->updated_at, info->updated_at);
 
   ExecOnFile(db.path(), "DROP TRIGGER fault");
-  EXPECT_TRUE(store->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+  EXPECT_TRUE(store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1).ok());
   stats = store->Stats();
   ASSERT_TRUE(stats.ok());
   EXPECT_EQ(stats->results, 3);
@@ -986,7 +1055,7 @@ TEST(SqliteStoreFileTest, ConcurrentWritesCommitTogetherAndFailAlone) {
       threads.emplace_back([&, i] {
         const LeasedJob& job = (*jobs)[i];
         const int64_t token = i == 9 ? job.lease_token + 1000 : job.lease_token;
-        statuses[i] = store->CompleteJob(job.job_id, token, ResultsFor(job), kT0 + 1);
+        statuses[i] = store->CompleteJob(job.job_id, token, job.worker_id, ResultsFor(job), kT0 + 1);
       });
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(300));

@@ -8,8 +8,9 @@
 // - A point's result is stored once, under its key; a second result for the
 //   same key is ignored, so it lands exactly once whatever workers retry.
 // - A lease is identified by its fencing token, unique and increasing over
-//   the store's whole life; a call carrying a token that is not the job's
-//   current lease is refused with FAILED_PRECONDITION and changes nothing.
+//   the store's whole life, and held by the worker it was leased to; a call
+//   carrying a token that is not the job's current lease, or from another
+//   worker, is refused with FAILED_PRECONDITION and changes nothing.
 // - Errors: NOT_FOUND for an unknown sweep, job or point; FAILED_PRECONDITION
 //   for a stale lease; UNAVAILABLE / DATA_LOSS / INTERNAL from the database.
 // Thread safety: implementations serialise calls internally; any thread may
@@ -71,6 +72,7 @@ struct PointRef {
 struct LeasedJob {
   int64_t job_id = 0;
   int64_t lease_token = 0;
+  std::string worker_id;  // the worker it was leased to
   int64_t sweep_id = 0;
   std::string spec;  // NewSweep::spec of its sweep
   std::vector<PointRef> points;
@@ -135,8 +137,9 @@ class Store {
   virtual absl::StatusOr<std::vector<LeasedJob>> LeaseJobs(const std::string& worker_id,
                                                            int max_jobs, int max_points, double now,
                                                            double ttl) = 0;
-  // Extends each still-current lease to now + ttl; returns those that are
-  // not current any more (expired and re-leased, done, or cancelled).
+  // Extends each lease still current and held by worker_id to now + ttl;
+  // returns the others (expired and re-leased, done, cancelled, or another
+  // worker's).
   virtual absl::StatusOr<std::vector<JobLease>> Heartbeat(const std::string& worker_id,
                                                           const std::vector<JobLease>& leases,
                                                           double now, double ttl) = 0;
@@ -144,15 +147,20 @@ class Store {
   // unexpired lease; FAILED_PRECONDITION otherwise. A repeat of the call
   // that completed the job (same token) returns OK and changes nothing, so
   // a worker may retry an upload whose reply it never saw. Results for keys outside
-  // the job are refused with INVALID_ARGUMENT, and a job's every point must
-  // have a result.
+  // the job, or two for one key, are refused with INVALID_ARGUMENT, and a
+  // job's every point must have a result.
   virtual absl::Status CompleteJob(int64_t job_id, int64_t lease_token,
+                                   const std::string& worker_id,
                                    const std::vector<KeyedResult>& results, double now) = 0;
   // Gives the job back. release: unrun (the worker is shutting down), no
   // attempt used; otherwise an attempt is used and at max_attempts its
   // points are stored FAILED with `error`.
-  virtual absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& error,
-                               bool release, double now) = 0;
+  virtual absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                               const std::string& error, bool release, double now) = 0;
+  // The job as its latest lease handed it out (lease_token and worker_id of
+  // that lease, 0 and "" before the first; attempt the attempts used), in
+  // whatever state it is now. NOT_FOUND for an unknown job.
+  virtual absl::StatusOr<LeasedJob> GetJob(int64_t job_id) = 0;
 
   // Every point of the sweep in index order; with_arrays false leaves the
   // spectra, phase planes and response bands out (cheap surfaces).
