@@ -189,6 +189,24 @@ absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
   if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
   activity_.WorkerCall(request.worker_id());
   absl::Status status = CompleteJob(request);
+  if (status.code() == absl::StatusCode::kDataLoss ||
+      status.code() == absl::StatusCode::kInternal) {
+    // The store itself cannot take these results (a corrupt page, a broken
+    // constraint): retrying the upload would meet the same error forever.
+    // The job fails with the reason, as if its worker had, and runs again
+    // while it has attempts left. (UNAVAILABLE, a full disk or a busy file,
+    // passes: the worker's retry succeeds once it clears.)
+    const std::string reason =
+        absl::StrCat("the coordinator could not store the results: ", status.message());
+    absl::Status failed = store_->FailJob(request.job_id(), request.lease_token(),
+                                          request.worker_id(), reason, /*release=*/false,
+                                          clock_->Now());
+    if (failed.ok()) {
+      NotifyAll();
+      status = absl::FailedPreconditionError(
+          absl::StrCat("job ", request.job_id(), " failed: ", reason));
+    }
+  }
   if (status.ok()) {
     activity_.ResultsIngested(request.results_size());
     NotifyAll();

@@ -2,11 +2,16 @@
 // accepts from clients and workers, and what it refuses.
 #include "server/coordinator.h"
 
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <cstdio>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
 #include "engine/point.h"
 #include "engine/version.h"
 #include "proto/convert.h"
@@ -219,6 +224,70 @@ TEST_F(CoordinatorTest, CompletionsMustMatchTheirJob) {
   EXPECT_EQ(coordinator_->Get(info.id)->points_done, 0);
   ASSERT_TRUE(coordinator_->Complete(honest).ok());
   EXPECT_EQ(coordinator_->Get(info.id)->points_done, 2);
+}
+
+// A store that cannot take a job's results (a fault injected by a trigger
+// here; a corrupt page in the probe) fails the job with the reason, as a
+// worker's error would, instead of refusing its upload every few seconds
+// forever: the job runs again while it has attempts, then its points are
+// stored FAILED with the store's error and the sweep ends.
+TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
+  const std::string path =
+      absl::StrCat(::testing::TempDir(), "/clpsweep_coordinator_fault_", getpid(), ".db");
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
+  StoreOptions store_options;
+  store_options.max_attempts = 2;
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(path, store_options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  FakeClock clock;
+  Coordinator coordinator(store->get(), &clock, CoordinatorOptions{});
+  absl::StatusOr<SweepInfo> info = coordinator.Submit(SmallSpec());
+  ASSERT_TRUE(info.ok()) << info.status();
+
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id("w1");
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(2);
+  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator.Lease(lease);
+  ASSERT_TRUE(leased.ok() && leased->jobs_size() == 2) << leased.status();
+  const std::string broken_key = leased->jobs(0).points(0).key();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db,
+                         absl::StrCat("CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN "
+                                      "NEW.point_key = '",
+                                      broken_key,
+                                      "' BEGIN SELECT RAISE(ABORT, 'injected store fault'); END")
+                             .c_str(),
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+
+  for (int attempt = 1; attempt <= 2; ++attempt) {
+    const absl::Status refused = coordinator.Complete(HonestCompletion(leased->jobs(0), "w1"));
+    // Not a code a worker retries: the job is no longer its to complete.
+    EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
+    EXPECT_NE(refused.message().find("injected store fault"), absl::string_view::npos) << refused;
+    if (attempt == 1) {
+      ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(1), "w1")).ok());
+      leased = coordinator.Lease(lease);
+      ASSERT_TRUE(leased.ok() && leased->jobs_size() == 1) << leased.status();
+    }
+  }
+  absl::StatusOr<SweepInfo> done = coordinator.Get(info->id);
+  ASSERT_TRUE(done.ok());
+  EXPECT_EQ(done->state, SweepState::kDone);
+  EXPECT_EQ(done->points_failed, 2);
+  absl::StatusOr<StoredPoint> point = coordinator.Point(info->id, 0);
+  ASSERT_TRUE(point.ok() && point->result.has_value());
+  EXPECT_EQ(point->result->status, engine::PointStatus::kFailed);
+  EXPECT_NE(point->result->error.find("injected store fault"), std::string::npos)
+      << point->result->error;
+  leased = coordinator.Lease(lease);
+  ASSERT_TRUE(leased.ok());
+  EXPECT_EQ(leased->jobs_size(), 0);
+  store->reset();
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
 }
 
 }  // namespace

@@ -26,6 +26,7 @@ struct Flags {
   int points_per_job = 2;
   double shutdown_grace = 10;
   bool quiet = false;
+  bool full_check = false;
 };
 
 int Fail(const absl::Status& status) {
@@ -63,6 +64,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--metrics-listen", f.metrics_listen,
                  "Serve Prometheus metrics over HTTP at host:port/metrics (default: off)");
+  app.add_flag("--full-check", f.full_check,
+               "At start, check the database with SQLite's integrity_check (every index too; "
+               "minutes for a large file) instead of its quick_check");
   app.add_flag("--quiet", f.quiet, "Log warnings and errors only");
   try {
     app.parse(argc, argv);
@@ -102,6 +106,7 @@ int main(int argc, char** argv) {
 
   clpsweep::server::StoreOptions store_options;
   store_options.max_attempts = f.max_attempts;
+  store_options.full_check = f.full_check;
   absl::StatusOr<std::unique_ptr<clpsweep::server::Store>> store =
       clpsweep::server::OpenSqliteStore(f.db, store_options);
   if (!store.ok()) return Fail(store.status());

@@ -32,10 +32,14 @@
 // the point is not done for that sweep until the retry ends). points_done
 // and points_failed count settled points, and the sweep is DONE (FAILED when
 // every settled result is FAILED) once every point is settled.
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/file.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <bit>
+#include <cerrno>
 #include <cmath>
 #include <condition_variable>
 #include <cstdint>
@@ -53,7 +57,9 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 #include "engine/point.h"
@@ -263,6 +269,110 @@ absl::Status SqliteStatus(int rc, sqlite3* db, absl::string_view context) {
     default:
       return absl::InternalError(message);
   }
+}
+
+// --- The schema's shape ---------------------------------------------------
+
+// Rows of a query on `db`, each cell as text (NULL as "NULL"), with ?1
+// bound to `arg` when it is not empty.
+absl::StatusOr<std::vector<std::vector<std::string>>> QueryText(sqlite3* db, const char* sql,
+                                                                absl::string_view arg = "") {
+  sqlite3_stmt* stmt = nullptr;
+  if (int rc = sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr); rc != SQLITE_OK) {
+    sqlite3_finalize(stmt);
+    return SqliteStatus(rc, db, "read the schema");
+  }
+  if (!arg.empty()) sqlite3_bind_text(stmt, 1, arg.data(), static_cast<int>(arg.size()), nullptr);
+  std::vector<std::vector<std::string>> rows;
+  int rc;
+  while ((rc = sqlite3_step(stmt)) == SQLITE_ROW) {
+    std::vector<std::string>& row = rows.emplace_back();
+    for (int i = 0; i < sqlite3_column_count(stmt); ++i) {
+      const unsigned char* text = sqlite3_column_text(stmt, i);
+      row.push_back(text == nullptr ? "NULL" : reinterpret_cast<const char*>(text));
+    }
+  }
+  sqlite3_finalize(stmt);
+  if (rc != SQLITE_DONE) return SqliteStatus(rc, db, "read the schema");
+  return rows;
+}
+
+// A schema as what the store relies on: each table (its rowid-ness), each
+// column by name (declared type, NOT NULL, default, primary-key position;
+// not its position, so that a column added by a migration matches one in
+// the DDL), and each index (its key columns, uniqueness and origin), keyed
+// "table T", "column T.C", "index T.I". Comments and spelling in the DDL do
+// not count.
+using SchemaShape = std::map<std::string, std::string>;
+
+absl::StatusOr<SchemaShape> ReadSchemaShape(sqlite3* db) {
+  SchemaShape shape;
+  STORE_ASSIGN_OR_RETURN(
+      const auto tables,
+      QueryText(db,
+                "SELECT name, wr, strict FROM pragma_table_list"
+                " WHERE schema = 'main' AND type = 'table' AND name NOT LIKE 'sqlite_%'"));
+  for (const std::vector<std::string>& table : tables) {
+    const std::string& name = table[0];
+    shape["table " + name] = absl::StrCat("without_rowid=", table[1], " strict=", table[2]);
+    STORE_ASSIGN_OR_RETURN(
+        const auto columns,
+        QueryText(db, "SELECT name, type, \"notnull\", dflt_value, pk FROM pragma_table_info(?1)",
+                  name));
+    for (const std::vector<std::string>& c : columns) {
+      shape[absl::StrCat("column ", name, ".", c[0])] =
+          absl::StrCat("type '", c[1], "' not_null=", c[2], " default=", c[3], " pk=", c[4]);
+    }
+    STORE_ASSIGN_OR_RETURN(
+        const auto indexes,
+        QueryText(db, "SELECT name, \"unique\", origin, partial FROM pragma_index_list(?1)", name));
+    for (const std::vector<std::string>& index : indexes) {
+      STORE_ASSIGN_OR_RETURN(const auto keys,
+                             QueryText(db,
+                                       "SELECT coalesce(name, cid), \"desc\", coll"
+                                       " FROM pragma_index_xinfo(?1) WHERE key = 1 ORDER BY seqno",
+                                       index[0]));
+      std::string columns;
+      for (const std::vector<std::string>& k : keys) {
+        absl::StrAppend(&columns, columns.empty() ? "" : ",", k[0], k[1] == "1" ? " DESC" : "",
+                        k[2] == "BINARY" ? "" : " COLLATE " + k[2]);
+      }
+      shape[absl::StrCat("index ", name, ".", index[0])] = absl::StrCat(
+          "(", columns, ") unique=", index[1], " origin=", index[2], " partial=", index[3]);
+    }
+  }
+  return shape;
+}
+
+// What the file's schema lacks or has otherwise than the store's: every
+// table and index of `want` must be in `have` as it is there, and a store
+// table has no column the store does not know. Tables, indexes and triggers
+// an operator added elsewhere are left alone. Empty when they agree.
+std::vector<std::string> SchemaDifferences(const SchemaShape& want, const SchemaShape& have) {
+  // "column T.C" and "index T.I" belong to table T.
+  const auto table_of = [](const std::string& what) {
+    const size_t space = what.find(' ');
+    return what.substr(space + 1, what.find('.') - space - 1);
+  };
+  std::vector<std::string> differences;
+  for (const auto& [what, definition] : want) {
+    const bool of_table = absl::StartsWith(what, "table ");
+    // A missing table is named once, not with each of its columns.
+    if (!of_table && have.count("table " + table_of(what)) == 0) continue;
+    auto it = have.find(what);
+    if (it == have.end()) {
+      differences.push_back(absl::StrCat(what, " is missing"));
+    } else if (it->second != definition) {
+      differences.push_back(absl::StrCat(what, " is ", it->second, ", not ", definition));
+    }
+  }
+  for (const auto& [what, definition] : have) {
+    if (absl::StartsWith(what, "column ") && want.count("table " + table_of(what)) > 0 &&
+        want.count(what) == 0) {
+      differences.push_back(absl::StrCat(what, " is not one of the store's"));
+    }
+  }
+  return differences;
 }
 
 // --- Little-endian arrays -------------------------------------------------
@@ -638,10 +748,15 @@ struct JobPoint {
 
 class SqliteStore : public Store {
  public:
-  SqliteStore(sqlite3* db, const StoreOptions& options) : db_(db), options_(options) {}
+  // lock_fd: the file's flock, released (closed) after the connection, or -1.
+  SqliteStore(sqlite3* db, int lock_fd, const StoreOptions& options)
+      : db_(db), lock_fd_(lock_fd), options_(options) {}
   ~SqliteStore() override {
     for (auto& [sql, cached] : cache_) sqlite3_finalize(cached.stmt);
     sqlite3_close(db_);
+    // Closing any descriptor of the file drops this process's POSIX locks
+    // on it, SQLite's included: only once SQLite is done with it.
+    if (lock_fd_ >= 0) ::close(lock_fd_);
   }
 
   // Sets the connection up and creates or checks the schema.
@@ -706,7 +821,13 @@ class SqliteStore : public Store {
   template <typename Body>
   auto Transact(bool write, Body body) -> decltype(body());
 
-  absl::Status EnsureSchema();
+  // Creates the schema in an empty database (*created), or checks the
+  // version of an existing one.
+  absl::Status EnsureSchema(bool* created);
+  // An existing file's schema against the store's, then SQLite's check of
+  // the file (options_.full_check: integrity_check, else quick_check).
+  // DATA_LOSS naming what is wrong.
+  absl::Status CheckFile();
   absl::StatusOr<int64_t> Counter(const char* name);
   absl::Status AddToCounter(const char* name, int64_t delta);
 
@@ -744,6 +865,7 @@ class SqliteStore : public Store {
 
   std::mutex mu_;  // serialises every use of the connection
   sqlite3* db_;    // guarded by mu_
+  const int lock_fd_;
   const StoreOptions options_;
   std::unordered_map<std::string, CachedStatement> cache_;  // guarded by mu_
 
@@ -950,10 +1072,50 @@ absl::Status SqliteStore::Init(bool in_memory) {
   // fail; in a file, that was an open, writes and an unlink in /var/tmp
   // every few results, and 40% of the store's write calls.
   STORE_RETURN_IF_ERROR(Exec("PRAGMA temp_store = MEMORY"));
-  return Transact(true, [&] { return EnsureSchema(); });
+  bool created = false;
+  STORE_RETURN_IF_ERROR(Transact(true, [&] { return EnsureSchema(&created); }));
+  if (created) return absl::OkStatus();
+  return CheckFile();
 }
 
-absl::Status SqliteStore::EnsureSchema() {
+absl::Status SqliteStore::CheckFile() {
+  // The expected shape is read from the DDL itself, run on a fresh
+  // in-memory database, so this check follows every change to kSchemaSql.
+  sqlite3* fresh = nullptr;
+  const int rc = sqlite3_open_v2(":memory:", &fresh, SQLITE_OPEN_READWRITE, nullptr);
+  std::unique_ptr<sqlite3, int (*)(sqlite3*)> closer(fresh, &sqlite3_close);
+  if (rc != SQLITE_OK) return SqliteStatus(rc, fresh, "open an in-memory database");
+  if (int exec = sqlite3_exec(fresh, kSchemaSql, nullptr, nullptr, nullptr); exec != SQLITE_OK) {
+    return SqliteStatus(exec, fresh, "create the schema in memory");
+  }
+  STORE_ASSIGN_OR_RETURN(const SchemaShape want, ReadSchemaShape(fresh));
+  STORE_ASSIGN_OR_RETURN(const SchemaShape have, ReadSchemaShape(db_));
+  if (std::vector<std::string> differences = SchemaDifferences(want, have); !differences.empty()) {
+    if (differences.size() > 10) {
+      const size_t more = differences.size() - 10;
+      differences.resize(10);
+      differences.push_back(absl::StrCat("and ", more, " more"));
+    }
+    return absl::DataLossError(absl::StrCat("the schema is not the store's: ",
+                                            absl::StrJoin(differences, "; ")));
+  }
+  // SQLite's own check of every page; integrity_check also holds each
+  // index against its table. At most 10 problems are listed.
+  const char* check =
+      options_.full_check ? "PRAGMA integrity_check(10)" : "PRAGMA quick_check(10)";
+  STORE_ASSIGN_OR_RETURN(const auto rows, QueryText(db_, check));
+  std::vector<std::string> problems;
+  for (const std::vector<std::string>& row : rows) {
+    if (row.empty() || row[0] != "ok") problems.push_back(row.empty() ? "?" : row[0]);
+  }
+  if (!problems.empty()) {
+    return absl::DataLossError(absl::StrCat(options_.full_check ? "integrity_check" : "quick_check",
+                                            ": ", absl::StrJoin(problems, "; ")));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::EnsureSchema(bool* created) {
   STORE_ASSIGN_OR_RETURN(
       Statement tables,
       Prepare("SELECT count(*), coalesce(sum(name = 'schema_meta'), 0) FROM sqlite_master"
@@ -966,6 +1128,7 @@ absl::Status SqliteStore::EnsureSchema() {
       return absl::FailedPreconditionError(
           "sqlite: the database has tables but no schema_meta: not a clpsweep store");
     }
+    *created = true;
     return Exec(kSchemaSql);
   }
   STORE_ASSIGN_OR_RETURN(Statement version,
@@ -1038,8 +1201,21 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
     STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     failed_unsettled = s.Int(0);
   }
-  info.points_done = with_result - failed_unsettled;
-  info.points_failed = failed - failed_unsettled;
+  int64_t failed_without_result = 0;
+  {
+    // Points whose job failed for good without a FAILED row for them (the
+    // file could not take one): settled, as failed. Usually none.
+    STORE_ASSIGN_OR_RETURN(
+        Statement s,
+        Prepare("SELECT count(*) FROM jobs j CROSS JOIN job_points jp ON jp.job_id = j.id"
+                " CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
+                " LEFT JOIN results r ON r.point_key = sp.point_key"
+                " WHERE j.sweep_id = ?1 AND j.state = 'FAILED' AND r.point_key IS NULL"));
+    STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
+    failed_without_result = s.Int(0);
+  }
+  info.points_done = with_result - failed_unsettled + failed_without_result;
+  info.points_failed = failed - failed_unsettled + failed_without_result;
   bool any_leased = false;
   {
     STORE_ASSIGN_OR_RETURN(
@@ -1256,11 +1432,30 @@ absl::Status SqliteStore::FailJobForGood(int64_t job_id, int64_t sweep_id, const
                                          double now) {
   STORE_ASSIGN_OR_RETURN(std::vector<JobPoint> points, LoadJobPoints(job_id));
   const engine::PointResult failed = FailedResult(error);
+  STORE_RETURN_IF_ERROR(Exec("SAVEPOINT failed_results"));
+  absl::Status stored;
   for (const JobPoint& point : points) {
     if (point.has_result) continue;
-    STORE_RETURN_IF_ERROR(StoreResult(point.ref.key, failed, now).status());
+    stored = StoreResult(point.ref.key, failed, now).status();
+    if (!stored.ok()) break;
   }
-  STORE_RETURN_IF_ERROR(SetJobState(job_id, "FAILED", error, now));
+  std::string job_error = error;
+  if (stored.ok()) {
+    STORE_RETURN_IF_ERROR(Exec("RELEASE failed_results"));
+  } else if ((absl::IsDataLoss(stored) || absl::IsInternal(stored)) &&
+             sqlite3_get_autocommit(db_) == 0) {
+    // The file cannot hold these rows (a corrupt page, a broken constraint)
+    // and never will: the job fails all the same, its points count as
+    // failed without a row (LoadSweepInfo), and nothing else is held up.
+    // Anything else (a full disk) fails the whole call, to be retried.
+    STORE_RETURN_IF_ERROR(Exec("ROLLBACK TO failed_results"));
+    STORE_RETURN_IF_ERROR(Exec("RELEASE failed_results"));
+    job_error = absl::StrCat(error, "; its points' FAILED results could not be stored: ",
+                             stored.message());
+  } else {
+    return stored;
+  }
+  STORE_RETURN_IF_ERROR(SetJobState(job_id, "FAILED", job_error, now));
   return TouchSweep(sweep_id, now);
 }
 
@@ -1826,13 +2021,41 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
     return absl::InvalidArgumentError(
         absl::StrCat("max_attempts is ", options.max_attempts, "; it must be >= 1"));
   }
+  const bool in_memory = path == ":memory:";
+  // One coordinator per file: the first holds an exclusive flock(2) on it
+  // for as long as its store is open (the kernel drops it when the process
+  // dies, kill -9 included). Readers are not affected: SQLite's own locks
+  // are POSIX record locks, which flock does not touch.
+  int lock_fd = -1;
+  if (!in_memory) {
+    lock_fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (lock_fd < 0) return absl::ErrnoToStatus(errno, absl::StrCat("sqlite: open ", path));
+    if (::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+      const int error = errno;
+      ::close(lock_fd);
+      if (error == EWOULDBLOCK) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "sqlite: the database ", path,
+            " is in use by another coordinator (or clpsweep run); one file serves one"
+            " coordinator at a time"));
+      }
+      return absl::ErrnoToStatus(error, absl::StrCat("sqlite: lock ", path));
+    }
+  }
   sqlite3* db = nullptr;
   const int rc = sqlite3_open_v2(
       path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
-  // The store owns the handle from here, even a failed one.
-  auto store = std::make_unique<SqliteStore>(db, options);
+  // The store owns the handle and the lock from here, even a failed handle.
+  auto store = std::make_unique<SqliteStore>(db, lock_fd, options);
   if (rc != SQLITE_OK) return SqliteStatus(rc, db, absl::StrCat("open ", path));
-  STORE_RETURN_IF_ERROR(store->Init(path == ":memory:"));
+  if (absl::Status s = store->Init(in_memory); !s.ok()) {
+    if (s.code() == absl::StatusCode::kDataLoss) {
+      return absl::DataLossError(absl::StrCat(
+          "sqlite: the database ", path, " is corrupt and is not served: ", s.message(),
+          " (restore it from a backup, or start on a new file)"));
+    }
+    return s;
+  }
   return store;
 }
 

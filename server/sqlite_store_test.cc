@@ -994,6 +994,137 @@ TEST(SqliteStoreFileTest, RefusesADatabaseOfSomethingElse) {
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
 }
 
+// A file of a few MB: 64 sweeps' worth of full results, closed (so its WAL
+// is checkpointed into it).
+void FillFile(const std::string& path) {
+  std::unique_ptr<Store> store = OpenOrDie(path);
+  ASSERT_NE(store, nullptr);
+  for (int sweep = 0; sweep < 64; ++sweep) {
+    absl::StatusOr<SweepInfo> info =
+        store->CreateSweep(MakeSweep("fill", Keys(2 * sweep, 2), 2), kT0);
+    ASSERT_TRUE(info.ok()) << info.status();
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 1u);
+    const LeasedJob& job = (*jobs)[0];
+    ASSERT_TRUE(store
+                    ->CompleteJob(job.job_id, job.lease_token, job.worker_id,
+                                  {{job.points[0].key, FullResult(sweep)},
+                                   {job.points[1].key, FullResult(sweep + 100)}},
+                                  kT0 + 1)
+                    .ok());
+  }
+}
+
+// 64 KiB of garbage written into the middle of the file, as the probe did.
+void WriteGarbageMidway(const std::string& path) {
+  FILE* f = std::fopen(path.c_str(), "r+b");
+  ASSERT_NE(f, nullptr);
+  ASSERT_EQ(std::fseek(f, 0, SEEK_END), 0);
+  const long size = std::ftell(f);
+  ASSERT_GT(size, 1 << 20);
+  std::mt19937_64 rng(7);
+  std::string garbage(64 << 10, '\0');
+  for (char& c : garbage) c = static_cast<char>(rng());
+  ASSERT_EQ(std::fseek(f, size / 2 / 4096 * 4096, SEEK_SET), 0);
+  ASSERT_EQ(std::fwrite(garbage.data(), 1, garbage.size(), f), garbage.size());
+  std::fclose(f);
+}
+
+TEST(SqliteStoreFileTest, RefusesACorruptFileAtStart) {
+  TempDb db("garbage");
+  FillFile(db.path());
+  WriteGarbageMidway(db.path());
+  for (bool full : {false, true}) {
+    StoreOptions options;
+    options.full_check = full;
+    absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), options);
+    EXPECT_EQ(store.status().code(), absl::StatusCode::kDataLoss) << store.status();
+    EXPECT_NE(store.status().message().find("corrupt"), absl::string_view::npos)
+        << store.status();
+  }
+}
+
+// The schema the store expects is the one it creates: a table or index
+// gone or changed is refused, whatever else an operator added.
+TEST(SqliteStoreFileTest, RefusesAFileWhoseSchemaIsNotTheStores) {
+  const std::vector<std::pair<std::string, std::string>> damage = {
+      {"DROP TABLE result_joints", "result_joints"},
+      {"DROP INDEX jobs_by_lease_token", "jobs_by_lease_token"},
+      {"ALTER TABLE jobs DROP COLUMN last_error", "jobs"},
+      {"ALTER TABLE sweeps ADD COLUMN owner TEXT", "sweeps"},
+      {"DROP INDEX jobs_by_state; CREATE INDEX jobs_by_state ON jobs (state)", "jobs_by_state"},
+  };
+  for (const auto& [sql, named] : damage) {
+    TempDb db("schema");
+    { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
+    ExecOnFile(db.path(), sql);
+    absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
+    EXPECT_EQ(store.status().code(), absl::StatusCode::kDataLoss) << sql << ": " << store.status();
+    EXPECT_NE(store.status().message().find(named), absl::string_view::npos)
+        << sql << ": " << store.status();
+  }
+  TempDb db("extras");
+  { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
+  ExecOnFile(db.path(),
+             "CREATE INDEX mine ON results (status); CREATE TABLE notes (text TEXT);"
+             " CREATE TRIGGER t AFTER INSERT ON notes BEGIN SELECT 1; END");
+  EXPECT_NE(OpenOrDie(db.path()), nullptr);
+}
+
+// Two coordinators on one file would each think they own every lease.
+TEST(SqliteStoreFileTest, RefusesASecondStoreOnTheSameFile) {
+  TempDb db("twice");
+  {
+    std::unique_ptr<Store> first = OpenOrDie(db.path());
+    ASSERT_NE(first, nullptr);
+    absl::StatusOr<std::unique_ptr<Store>> second = OpenSqliteStore(db.path(), {});
+    EXPECT_EQ(second.status().code(), absl::StatusCode::kFailedPrecondition) << second.status();
+    EXPECT_NE(second.status().message().find("in use"), absl::string_view::npos)
+        << second.status();
+    // The first one is unharmed.
+    EXPECT_TRUE(first->CreateSweep(MakeSweep("still", Keys(0, 1), 1), kT0).ok());
+  }
+  EXPECT_NE(OpenOrDie(db.path()), nullptr);  // free again once the first has closed
+}
+
+// When even a point's FAILED result cannot be stored, its job still fails
+// for good, with both reasons, and its points count as failed: one bad key
+// never wedges the sweep, and an expired lease of it never stops leasing.
+TEST(SqliteStoreFileTest, AJobFailsForGoodEvenWhenItsFailedResultsCannotBeStored) {
+  TempDb db("unstorable");
+  StoreOptions options;
+  options.max_attempts = 1;
+  std::unique_ptr<Store> store = OpenOrDie(db.path(), options);
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<SweepInfo> info = store->CreateSweep(MakeSweep("bad", Keys(0, 6), 2), kT0);
+  ASSERT_TRUE(info.ok()) << info.status();
+  ExecOnFile(db.path(),
+             "CREATE TRIGGER fault BEFORE INSERT ON results WHEN NEW.point_key IN ('key-0', 'key-2')"
+             " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0, kTtl);
+  ASSERT_TRUE(jobs.ok() && jobs->size() == 2u) << jobs.status();
+  // Reported by its worker (or by the coordinator for a store error).
+  EXPECT_TRUE(store->FailJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", "boom", false, kT0 + 1)
+                  .ok());
+  // Expired, and failed for good by the next lease request, which goes on.
+  jobs = store->LeaseJobs("w", 2, 0, kT0 + kTtl, kTtl);
+  ASSERT_TRUE(jobs.ok()) << jobs.status();
+  ASSERT_EQ(jobs->size(), 1u);
+  ASSERT_TRUE(store
+                  ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+                                ResultsFor((*jobs)[0]), kT0 + kTtl + 1)
+                  .ok());
+  absl::StatusOr<SweepInfo> after = store->GetSweep(info->id);
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->state, SweepState::kDone);
+  EXPECT_EQ(after->points_done, 6);
+  EXPECT_EQ(after->points_failed, 4);
+  absl::StatusOr<StoreStats> stats = store->Stats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->jobs_failed, 2);
+  EXPECT_EQ(stats->results, 2);  // key-4 and key-5; no FAILED row of a job that could not take one
+}
+
 TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   TempDb db("midway");
   std::unique_ptr<Store> store = OpenOrDie(db.path());

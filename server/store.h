@@ -97,6 +97,9 @@ struct StoredPoint {
 
 struct StoreOptions {
   int max_attempts = 3;  // leases of a job before its points are stored FAILED
+  // At open, SQLite's integrity_check (every index against its table too:
+  // minutes for a large file) instead of its quick_check.
+  bool full_check = false;
 };
 
 // Counts for operators.

@@ -15,6 +15,8 @@
 #include <set>
 #include <sstream>
 #include <thread>
+#include <tuple>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "client/connection.h"
@@ -595,6 +597,54 @@ TEST_F(ServiceTest, LongTextFromAClientIsRefusedAndNeverLogged) {
   for (std::string line; std::getline(log, line);) {
     EXPECT_EQ(line.find("forged"), std::string::npos) << line.substr(0, 200);
   }
+}
+
+// What clpsweep-server says, and its exit code, when it refuses to start on db_.
+std::pair<int, std::string> StartRefused(const std::string& db, const std::filesystem::path& dir,
+                                         const std::map<std::string, std::string>& env,
+                                         std::vector<std::string> extra = {},
+                                         double wait_s = 30) {
+  std::vector<std::string> argv = {CLPSWEEP_SERVER_BIN, "--listen", "127.0.0.1:0", "--db", db};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  const std::string log = (dir / "refused.log").string();
+  std::filesystem::remove(log);
+  Process p = Process::Start(argv, env, log);
+  const int code = p.WaitFor(wait_s);
+  std::ifstream in(log);
+  std::stringstream text;
+  text << in.rdbuf();
+  return {code, text.str()};
+}
+
+// The probe's corrupt files (a table dropped, 64 KiB of garbage midway) and
+// a second coordinator on a file in use: each refused at start, saying why.
+TEST_F(ServiceTest, RefusesACorruptOrSharedDatabaseAtStart) {
+  StartServer();
+  const int64_t id = Submit(SmallSweep(5));
+  StartWorker(2);
+  WaitDone(id);
+  auto [code, said] = StartRefused(db_, dir_, Env());
+  EXPECT_EQ(code, 1);
+  EXPECT_NE(said.find("in use by another coordinator"), std::string::npos) << said;
+  EXPECT_EQ(Status(id).state(), v1::SWEEP_STATE_DONE);  // the first one serves on
+  workers_.clear();
+  server_.Signal(SIGTERM);
+  ASSERT_EQ(server_.WaitFor(20), 0);
+
+  std::tie(code, said) = StartRefused(db_, dir_, Env(), {"--full-check"}, 3);
+  EXPECT_EQ(code, -1) << said;  // a sound file: it started and serves
+  const std::string copy = (dir_ / "copy.db").string();
+  std::filesystem::copy_file(db_, copy);
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(copy.c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(db, "DROP TABLE result_joints", nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(db);
+  }
+  std::tie(code, said) = StartRefused(copy, dir_, Env());
+  EXPECT_EQ(code, 1);
+  EXPECT_NE(said.find("is corrupt"), std::string::npos) << said;
+  EXPECT_NE(said.find("result_joints is missing"), std::string::npos) << said;
 }
 
 TEST_F(ServiceTest, ClientCommandsOverRpc) {

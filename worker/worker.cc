@@ -62,6 +62,14 @@ bool Permanent(absl::StatusCode code) {
          code == absl::StatusCode::kUnimplemented;
 }
 
+// Upload errors that retrying cannot mend either: the coordinator's store
+// cannot take these results (it fails the job itself when it can), or the
+// job is gone. The result is dropped; the lease runs out if still held.
+bool UploadCannotLand(absl::StatusCode code) {
+  return Permanent(code) || code == absl::StatusCode::kDataLoss ||
+         code == absl::StatusCode::kInternal || code == absl::StatusCode::kNotFound;
+}
+
 std::string DefaultWorkerId() {
   char host[256] = {0};
   gethostname(host, sizeof host - 1);
@@ -400,7 +408,7 @@ class Worker::Impl {
         stats_->points_done += job.specs.size();
         return;
       }
-      if (Permanent(status.code())) {
+      if (UploadCannotLand(status.code())) {
         ++stats_->jobs_refused;
         LogWarning("job ", job.job.job_id(), ": result refused: ", status.message());
         return;

@@ -8,7 +8,8 @@
 // restarted coordinator sees its workers within the channel's own reconnect
 // backoff, at most max_backoff_s, not twice that); a result the
 // coordinator refuses as stale (its lease expired and the job went
-// elsewhere) is dropped; on Stop() the worker leases nothing more, finishes
+// elsewhere), or that its store cannot take (the coordinator then fails the
+// job with the reason), is dropped; on Stop() the worker leases nothing more, finishes
 // and uploads the jobs in hand within the grace period, and hands back, unrun,
 // those it could not finish.
 #ifndef CLPSWEEP_WORKER_WORKER_H_
