@@ -647,6 +647,39 @@ TEST_F(ServiceTest, RefusesACorruptOrSharedDatabaseAtStart) {
   EXPECT_NE(said.find("result_joints is missing"), std::string::npos) << said;
 }
 
+// The probe's endless refusal: a job whose results the store cannot take
+// (a fault injected on one key here) fails with the store's reason, runs
+// again, and ends FAILED; the sweep finishes.
+TEST_F(ServiceTest, AStoreErrorFailsTheJobInsteadOfLooping) {
+  StartServer(0, {"--max-attempts", "2"});
+  const int64_t id = Submit(SmallSweep(5));
+  server_.Signal(SIGTERM);
+  ASSERT_EQ(server_.WaitFor(20), 0);
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(db_.c_str(), &db), SQLITE_OK);
+    const std::string trigger =
+        "CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN NEW.point_key = (SELECT "
+        "point_key FROM sweep_points WHERE idx = 0) BEGIN SELECT RAISE(ABORT, 'injected fault'); "
+        "END";
+    ASSERT_EQ(sqlite3_exec(db, trigger.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(db);
+  }
+  StartServer(0, {"--max-attempts", "2"});
+  StartWorker(2);
+  const v1::SweepStatus done = WaitDone(id, 60);
+  EXPECT_EQ(done.state(), v1::SWEEP_STATE_DONE);
+  EXPECT_EQ(done.points_failed(), 2);  // the two points of the job holding point 0
+  v1::GetPointRequest request;
+  request.set_sweep_id(id);
+  request.set_index(0);
+  v1::GetPointResponse point;
+  ASSERT_TRUE(Client().stub().GetPoint(Client().Context().get(), request, &point).ok());
+  EXPECT_EQ(point.result().status(), v1::POINT_STATUS_FAILED);
+  EXPECT_NE(point.result().error().find("injected fault"), std::string::npos)
+      << point.result().error();
+}
+
 TEST_F(ServiceTest, ClientCommandsOverRpc) {
   StartServer();
   StartWorker(2);
