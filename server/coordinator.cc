@@ -288,6 +288,13 @@ absl::StatusOr<std::vector<StoredPoint>> Coordinator::Points(int64_t sweep_id, b
   return store_->GetSweepPoints(sweep_id, with_arrays);
 }
 
+absl::StatusOr<std::vector<StoredPoint>> Coordinator::PointsPage(int64_t sweep_id,
+                                                                 int64_t after_index,
+                                                                 int max_points,
+                                                                 int64_t max_bytes) {
+  return store_->GetSweepPointsPage(sweep_id, after_index, max_points, max_bytes);
+}
+
 absl::StatusOr<StoredPoint> Coordinator::Point(int64_t sweep_id, int64_t index) {
   return store_->GetPoint(sweep_id, index);
 }

@@ -56,6 +56,9 @@ class Coordinator {
   absl::Status Fail(const v1::FailJobRequest& request);
 
   absl::StatusOr<std::vector<StoredPoint>> Points(int64_t sweep_id, bool with_arrays);
+  // A page of the sweep's points with their arrays (Store::GetSweepPointsPage).
+  absl::StatusOr<std::vector<StoredPoint>> PointsPage(int64_t sweep_id, int64_t after_index,
+                                                      int max_points, int64_t max_bytes);
   absl::StatusOr<StoredPoint> Point(int64_t sweep_id, int64_t index);
   // The store's counts and the activity since this coordinator started.
   absl::StatusOr<CoordinatorStats> Stats();

@@ -3,6 +3,7 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 
+#include <atomic>
 #include <chrono>
 #include <mutex>
 
@@ -72,21 +73,23 @@ void StatsToProto(const CoordinatorStats& stats, v1::GetStatsResponse* out) {
 }
 
 // How every unary handler runs: the token is checked on gRPC's thread, the
-// body (which may wait on the store) on the pool (common/thread_pool.h), and
-// the body's status is the call's. The body fills the response; the request
-// and response stay valid until Finish.
+// body (which may wait on the store) on `pool` (common/thread_pool.h): the
+// writers' pool or the readers', and the body's status is the call's. The
+// body fills the response; the request and response stay valid until
+// Finish.
 class Calls {
  public:
-  Calls(const ServerOptions& options, ThreadPool* pool) : options_(options), pool_(pool) {}
+  explicit Calls(const ServerOptions& options) : options_(options) {}
 
   template <typename Body>
-  ServerUnaryReactor* Run(CallbackServerContext* context, Role role, Body body) {
+  ServerUnaryReactor* Run(CallbackServerContext* context, Role role, ThreadPool* pool,
+                          Body body) {
     ServerUnaryReactor* reactor = context->DefaultReactor();
     if (absl::Status s = Authorize(context, options_, role); !s.ok()) {
       reactor->Finish(wire::ToGrpcStatus(s));
       return reactor;
     }
-    pool_->Post([context, reactor, body = std::move(body)]() mutable {
+    pool->Post([context, reactor, body = std::move(body)]() mutable {
       // A caller that gave up while the call waited for a thread: skip it.
       // Every write is safe to skip or to repeat (a worker retries).
       if (context->IsCancelled()) {
@@ -100,7 +103,6 @@ class Calls {
 
  private:
   const ServerOptions& options_;
-  ThreadPool* const pool_;
 };
 
 v1::SweepState StateToProto(SweepState state) {
@@ -244,46 +246,83 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
   v1::WatchSweepResponse response_;
 };
 
-// ExportSweep: every point in index order, one message each. The points are
-// read on the handlers' pool, as the unary calls' bodies are (Calls above):
-// a large sweep's arrays take the store a while.
+// ExportSweep: every point in index order, one message each, read from the
+// store a page at a time on the read pool. At most one page is held: the
+// next is read only once the last message of this one has been written
+// (OnWriteDone), so an export the client does not read holds a page and one
+// message, whatever the sweep's size, and a cancelled one reads nothing
+// more. Everything is released in OnDone.
 class ExportReactor : public grpc::ServerWriteReactor<v1::ExportSweepResponse> {
  public:
-  ExportReactor(Coordinator* coordinator, int64_t sweep_id, ThreadPool* pool) {
-    pool->Post([this, coordinator, sweep_id] {
-      absl::StatusOr<std::vector<StoredPoint>> points =
-          coordinator->Points(sweep_id, /*with_arrays=*/true);
-      if (!points.ok()) {
-        Finish(wire::ToGrpcStatus(points.status()));
-        return;
-      }
-      points_ = *std::move(points);
-      Next();
-    });
+  // A page: this many points, or fewer once they hold kPageBytes of arrays.
+  static constexpr int kPagePoints = 16;
+  static constexpr int64_t kPageBytes = 4 << 20;
+
+  ExportReactor(Coordinator* coordinator, int64_t sweep_id, ThreadPool* pool)
+      : coordinator_(coordinator), sweep_id_(sweep_id), pool_(pool) {
+    ReadPageLater();
   }
+
   void OnWriteDone(bool ok) override {
     if (!ok) {
       Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the reader went away"));
       return;
     }
-    Next();
+    WriteNextOrRead();
   }
+  void OnCancel() override { cancelled_.store(true); }
   void OnDone() override { delete this; }
 
  private:
-  void Next() {
-    if (next_ == points_.size()) {
+  void ReadPageLater() {
+    pool_->Post([this] { ReadPage(); });
+  }
+
+  // On the pool: the page after the last point written, then its first
+  // message. Each path ends in Finish or StartWrite, which gRPC follows with
+  // OnDone or OnWriteDone: nothing here touches the reactor after them.
+  void ReadPage() {
+    if (cancelled_.load()) {
+      Finish(grpc::Status::CANCELLED);
+      return;
+    }
+    absl::StatusOr<std::vector<StoredPoint>> page =
+        coordinator_->PointsPage(sweep_id_, after_index_, kPagePoints, kPageBytes);
+    if (!page.ok()) {
+      Finish(wire::ToGrpcStatus(page.status()));
+      return;
+    }
+    page_ = *std::move(page);
+    next_ = 0;
+    if (page_.empty()) {
       Finish(grpc::Status::OK);
       return;
     }
+    WriteNextOrRead();
+  }
+
+  void WriteNextOrRead() {
+    if (next_ == page_.size()) {
+      page_.clear();
+      ReadPageLater();
+      return;
+    }
+    StoredPoint& point = page_[next_++];
+    after_index_ = point.ref.index;
     response_.Clear();
-    PointToProto(points_[next_], response_.mutable_coordinates(), response_.mutable_result());
-    points_[next_].result.reset();  // free as we go
-    ++next_;
+    PointToProto(point, response_.mutable_coordinates(), response_.mutable_result());
+    point.result.reset();  // the message holds it now
     StartWrite(&response_);
   }
 
-  std::vector<StoredPoint> points_;
+  Coordinator* const coordinator_;
+  const int64_t sweep_id_;
+  ThreadPool* const pool_;
+  std::atomic<bool> cancelled_{false};
+  // Used by one step at a time: each step starts the next (a page read, a
+  // write) only when it is done with them.
+  int64_t after_index_ = -1;
+  std::vector<StoredPoint> page_;
   size_t next_ = 0;
   v1::ExportSweepResponse response_;
 };
@@ -297,13 +336,15 @@ class ErrorWriter : public grpc::ServerWriteReactor<Response> {
 
 class SweepServiceImpl final : public v1::SweepService::CallbackService {
  public:
-  SweepServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* pool)
-      : coordinator_(coordinator), options_(options), pool_(pool), calls_(options, pool) {}
+  SweepServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* writes,
+                   ThreadPool* reads)
+      : coordinator_(coordinator), options_(options), writes_(writes), reads_(reads),
+        calls_(options) {}
 
   ServerUnaryReactor* SubmitSweep(CallbackServerContext* context,
                                   const v1::SubmitSweepRequest* request,
                                   v1::SubmitSweepResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, writes_, [=, this]() -> absl::Status {
       absl::StatusOr<SweepInfo> info = coordinator_->Submit(request->spec());
       if (!info.ok()) return info.status();
       LogInfo("sweep ", info->id, " '", info->name, "' accepted: ", info->points_total, " points, ",
@@ -316,7 +357,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
 
   ServerUnaryReactor* GetSweep(CallbackServerContext* context, const v1::GetSweepRequest* request,
                                v1::GetSweepResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
       absl::StatusOr<SweepInfo> info = coordinator_->Get(request->sweep_id());
       if (!info.ok()) return info.status();
       absl::StatusOr<v1::SweepSpec> spec = coordinator_->GetSpec(request->sweep_id());
@@ -330,7 +371,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   ServerUnaryReactor* ListSweeps(CallbackServerContext* context,
                                  const v1::ListSweepsRequest* request,
                                  v1::ListSweepsResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
       absl::StatusOr<std::vector<SweepInfo>> sweeps = coordinator_->List(request->limit());
       if (!sweeps.ok()) return sweeps.status();
       for (const SweepInfo& info : *sweeps) InfoToProto(info, response->add_sweeps());
@@ -341,7 +382,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   ServerUnaryReactor* CancelSweep(CallbackServerContext* context,
                                   const v1::CancelSweepRequest* request,
                                   v1::CancelSweepResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, writes_, [=, this]() -> absl::Status {
       absl::StatusOr<SweepInfo> info = coordinator_->Cancel(request->sweep_id());
       if (!info.ok()) return info.status();
       LogInfo("sweep ", info->id, " cancelled");
@@ -353,7 +394,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   ServerUnaryReactor* ExtendSweep(CallbackServerContext* context,
                                   const v1::ExtendSweepRequest* request,
                                   v1::ExtendSweepResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, writes_, [=, this]() -> absl::Status {
       int64_t added = 0;
       absl::StatusOr<SweepInfo> info = coordinator_->Extend(*request, &added);
       if (!info.ok()) return info.status();
@@ -375,7 +416,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   ServerUnaryReactor* GetSurface(CallbackServerContext* context,
                                  const v1::GetSurfaceRequest* request,
                                  v1::GetSurfaceResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
       const bool arrays = request->metric() == "spectrum";
       absl::StatusOr<std::vector<StoredPoint>> points =
           coordinator_->Points(request->sweep_id(), arrays);
@@ -390,7 +431,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   ServerUnaryReactor* GetFitTable(CallbackServerContext* context,
                                   const v1::GetFitTableRequest* request,
                                   v1::GetFitTableResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
       absl::StatusOr<std::vector<StoredPoint>> points =
           coordinator_->Points(request->sweep_id(), /*with_arrays=*/true);
       if (!points.ok()) return points.status();
@@ -403,7 +444,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
 
   ServerUnaryReactor* GetPoint(CallbackServerContext* context, const v1::GetPointRequest* request,
                                v1::GetPointResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
       absl::StatusOr<StoredPoint> point =
           coordinator_->Point(request->sweep_id(), request->index());
       if (!point.ok()) return point.status();
@@ -417,12 +458,12 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
     if (absl::Status s = Authorize(context, options_, Role::kClient); !s.ok()) {
       return new ErrorWriter<v1::ExportSweepResponse>(s);
     }
-    return new ExportReactor(coordinator_, request->sweep_id(), pool_);
+    return new ExportReactor(coordinator_, request->sweep_id(), reads_);
   }
 
   ServerUnaryReactor* GetStats(CallbackServerContext* context, const v1::GetStatsRequest*,
                                v1::GetStatsResponse* response) override {
-    return calls_.Run(context, Role::kClient, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
       absl::StatusOr<CoordinatorStats> stats = coordinator_->Stats();
       if (!stats.ok()) return stats.status();
       StatsToProto(*stats, response);
@@ -433,18 +474,19 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
  private:
   Coordinator* const coordinator_;
   const ServerOptions& options_;
-  ThreadPool* const pool_;  // ExportSweep reads its points here
+  ThreadPool* const writes_;
+  ThreadPool* const reads_;  // queries, and ExportSweep's pages
   Calls calls_;
 };
 
 class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
  public:
   WorkerServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* pool)
-      : coordinator_(coordinator), calls_(options, pool) {}
+      : coordinator_(coordinator), pool_(pool), calls_(options) {}
 
   ServerUnaryReactor* LeaseJobs(CallbackServerContext* context, const v1::LeaseJobsRequest* request,
                                 v1::LeaseJobsResponse* response) override {
-    return calls_.Run(context, Role::kWorker, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
       absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(*request);
       if (!leased.ok()) return leased.status();
       *response = *std::move(leased);
@@ -454,7 +496,7 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
 
   ServerUnaryReactor* Heartbeat(CallbackServerContext* context, const v1::HeartbeatRequest* request,
                                 v1::HeartbeatResponse* response) override {
-    return calls_.Run(context, Role::kWorker, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
       absl::StatusOr<v1::HeartbeatResponse> beat = coordinator_->Heartbeat(*request);
       if (!beat.ok()) return beat.status();
       *response = *std::move(beat);
@@ -465,7 +507,7 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
   ServerUnaryReactor* CompleteJob(CallbackServerContext* context,
                                   const v1::CompleteJobRequest* request,
                                   v1::CompleteJobResponse*) override {
-    return calls_.Run(context, Role::kWorker, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
       absl::Status status = coordinator_->Complete(*request);
       if (!status.ok()) {
         LogWarning("job ", request->job_id(), " from ", request->worker_id(),
@@ -477,7 +519,7 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
 
   ServerUnaryReactor* FailJob(CallbackServerContext* context, const v1::FailJobRequest* request,
                               v1::FailJobResponse*) override {
-    return calls_.Run(context, Role::kWorker, [=, this]() -> absl::Status {
+    return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
       if (!request->release()) {
         LogWarning("job ", request->job_id(), " failed on ", request->worker_id(), ": ",
                    request->error());
@@ -488,6 +530,7 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
 
  private:
   Coordinator* const coordinator_;
+  ThreadPool* const pool_;  // every worker call writes
   Calls calls_;
 };
 
@@ -495,9 +538,10 @@ class GrpcRunningServer : public RunningServer {
  public:
   GrpcRunningServer(Coordinator* coordinator, const ServerOptions& options)
       : options_(options),
-        pool_(options_.handler_threads),
-        sweeps_(coordinator, options_, &pool_),
-        workers_(coordinator, options_, &pool_) {}
+        writes_(options_.handler_threads),
+        reads_(options_.read_threads),
+        sweeps_(coordinator, options_, &writes_, &reads_),
+        workers_(coordinator, options_, &writes_) {}
 
   absl::Status Start() {
     grpc::EnableDefaultHealthCheckService(true);
@@ -550,7 +594,8 @@ class GrpcRunningServer : public RunningServer {
 
  private:
   const ServerOptions options_;
-  ThreadPool pool_;  // runs the handlers' bodies
+  ThreadPool writes_;  // runs the bodies of the calls that write
+  ThreadPool reads_;   // and of the queries
   SweepServiceImpl sweeps_;
   WorkerServiceImpl workers_;
   std::unique_ptr<grpc::Server> server_;
@@ -569,8 +614,8 @@ absl::StatusOr<std::unique_ptr<RunningServer>> StartServer(Coordinator* coordina
   if (options.client_token == options.worker_token) {
     return absl::InvalidArgumentError("the client and worker tokens must differ");
   }
-  if (options.handler_threads < 1) {
-    return absl::InvalidArgumentError("handler_threads must be at least 1");
+  if (options.handler_threads < 1 || options.read_threads < 1) {
+    return absl::InvalidArgumentError("handler_threads and read_threads must be at least 1");
   }
   if (options.tls_cert_pem.empty() != options.tls_key_pem.empty()) {
     return absl::InvalidArgumentError("TLS needs both a certificate and its key");

@@ -19,9 +19,14 @@ struct ServerOptions {
   std::string worker_token;               // WorkerService calls need this one
   std::string tls_cert_pem, tls_key_pem;  // both set: TLS; both empty: plaintext
   int max_message_bytes = 256 << 20;      // results with spectra are large
-  // Threads running the handlers' bodies. Writes wait on the store's
-  // commits; the more of them wait at once, the more share one commit.
+  // Threads running the bodies of the calls that write (submissions,
+  // cancellations, every worker call). Writes wait on the store's commits;
+  // the more of them wait at once, the more share one commit.
   int handler_threads = 16;
+  // Threads running the queries (and reading exports' pages), apart from
+  // the writers: a query never waits for a thread behind writes stuck on
+  // the store, nor a write behind long queries.
+  int read_threads = 4;
 };
 
 // A started server. Destroying it shuts it down (in-flight calls get a

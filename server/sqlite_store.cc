@@ -1,5 +1,9 @@
-// The Store of store.h on SQLite: one connection in WAL mode, guarded by a
-// mutex. A method that only reads is one transaction of its own. Methods
+// The Store of store.h on SQLite: one connection in WAL mode for writes,
+// guarded by a mutex, and a few more for reads (a file database only), each
+// lent to one read call at a time, so that reads wait neither for commits
+// nor for each other. A method that only reads is one transaction of its
+// own on a read connection: a snapshot of what was committed when it
+// began. Methods
 // that write share transactions (group commit): a write call queues, and
 // the first one to find no group running leads one. It runs the queued calls
 // in arrival order in one BEGIN IMMEDIATE transaction, each inside a
@@ -604,6 +608,10 @@ constexpr char kSelectSweepPoints[] =
     "SELECT " STORE_POINT_COLUMNS
     " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
     " WHERE sp.sweep_id = ?1 ORDER BY sp.idx";
+constexpr char kSelectSweepPointsPage[] =
+    "SELECT " STORE_POINT_COLUMNS
+    " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
+    " WHERE sp.sweep_id = ?1 AND sp.idx > ?2 ORDER BY sp.idx LIMIT ?3";
 constexpr char kSelectSweepPoint[] =
     "SELECT " STORE_POINT_COLUMNS
     " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
@@ -704,6 +712,18 @@ absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arr
   return j;
 }
 
+// The bytes of a result's arrays, as the export pages count them.
+int64_t ArrayBytes(const engine::PointResult& r) {
+  int64_t values = static_cast<int64_t>(r.q0.size());
+  for (const engine::JointMetrics& j : r.joints) {
+    if (j.dim_c) values += 3 * static_cast<int64_t>(j.dim_c->counts.size());
+    if (j.spectrum) values += 2 * static_cast<int64_t>(j.spectrum->ratio.size());
+    if (j.phase_plane) values += 2 * static_cast<int64_t>(j.phase_plane->q.size());
+    if (j.response) values += 4 * static_cast<int64_t>(j.response->bands.size());
+  }
+  return 8 * values;
+}
+
 engine::PointResult FailedResult(const std::string& error) {
   engine::PointResult result;
   result.status = engine::PointStatus::kFailed;
@@ -752,12 +772,19 @@ class SqliteStore : public Store {
   SqliteStore(sqlite3* db, int lock_fd, const StoreOptions& options)
       : db_(db), lock_fd_(lock_fd), options_(options) {}
   ~SqliteStore() override {
+    readers_.clear();
     for (auto& [sql, cached] : cache_) sqlite3_finalize(cached.stmt);
     sqlite3_close(db_);
     // Closing any descriptor of the file drops this process's POSIX locks
     // on it, SQLite's included: only once SQLite is done with it.
     if (lock_fd_ >= 0) ::close(lock_fd_);
   }
+
+  // Opens options_.read_connections connections of their own on the file at
+  // `path` for the read calls. REQUIRES: Init has succeeded on a file.
+  absl::Status OpenReaders(const std::string& path);
+  // Sets a read connection up: read-only, SQLite's waits, its own cache.
+  absl::Status InitReader();
 
   // Sets the connection up and creates or checks the schema.
   absl::Status Init(bool in_memory);
@@ -782,6 +809,9 @@ class SqliteStore : public Store {
   absl::StatusOr<LeasedJob> GetJob(int64_t job_id) override;
   absl::StatusOr<std::vector<StoredPoint>> GetSweepPoints(int64_t sweep_id,
                                                           bool with_arrays) override;
+  absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id,
+                                                              int64_t after_index, int max_points,
+                                                              int64_t max_bytes) override;
   absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) override;
   absl::StatusOr<StoreStats> Stats() override;
 
@@ -805,6 +835,11 @@ class SqliteStore : public Store {
   // Queues the call and waits until a group has run it, leading the group
   // itself when no other thread is.
   void RunInGroup(PendingWrite* write);
+
+  // Runs read(reader) on a free read connection, waiting for one when all
+  // are lent; read(this) when the store has none.
+  template <typename Read>
+  auto OnReader(Read read) -> decltype(read(this));
 
   // Takes up to `max` calls from the front of the queue.
   std::vector<PendingWrite*> TakeQueued(size_t max);
@@ -869,6 +904,13 @@ class SqliteStore : public Store {
   const StoreOptions options_;
   std::unordered_map<std::string, CachedStatement> cache_;  // guarded by mu_
 
+  // The read connections (each a SqliteStore without readers of its own),
+  // and those not lent, guarded by readers_mu_.
+  std::vector<std::unique_ptr<SqliteStore>> readers_;
+  std::mutex readers_mu_;
+  std::condition_variable readers_cv_;
+  std::vector<SqliteStore*> free_readers_;
+
   // The group commit's queue. queue_mu_ guards queue_, leading_ and every
   // PendingWrite::done; it is never held while waiting for mu_.
   std::mutex queue_mu_;
@@ -904,6 +946,48 @@ absl::StatusOr<Statement> SqliteStore::Prepare(const char* sql) {
   CachedStatement& cached = cache_[sql];
   cached = {stmt, true};
   return Statement(stmt, &cached.in_use);
+}
+
+template <typename Read>
+auto SqliteStore::OnReader(Read read) -> decltype(read(this)) {
+  if (readers_.empty()) return read(this);
+  SqliteStore* reader = nullptr;
+  {
+    std::unique_lock<std::mutex> lock(readers_mu_);
+    readers_cv_.wait(lock, [this] { return !free_readers_.empty(); });
+    reader = free_readers_.back();
+    free_readers_.pop_back();
+  }
+  auto result = read(reader);
+  {
+    std::lock_guard<std::mutex> lock(readers_mu_);
+    free_readers_.push_back(reader);
+  }
+  readers_cv_.notify_one();
+  return result;
+}
+
+absl::Status SqliteStore::OpenReaders(const std::string& path) {
+  for (int i = 0; i < options_.read_connections; ++i) {
+    sqlite3* db = nullptr;
+    const int rc = sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
+                                   nullptr);
+    auto reader = std::make_unique<SqliteStore>(db, /*lock_fd=*/-1, options_);
+    if (rc != SQLITE_OK) return SqliteStatus(rc, db, absl::StrCat("open ", path, " to read"));
+    STORE_RETURN_IF_ERROR(reader->InitReader());
+    free_readers_.push_back(reader.get());
+    readers_.push_back(std::move(reader));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::InitReader() {
+  std::lock_guard<std::mutex> lock(mu_);
+  sqlite3_busy_timeout(db_, kBusyTimeoutMs);
+  // A read connection never writes, whatever a bug might ask of it.
+  STORE_RETURN_IF_ERROR(Exec("PRAGMA query_only = 1"));
+  STORE_RETURN_IF_ERROR(Exec("PRAGMA cache_size = -16384"));
+  return Exec("PRAGMA temp_store = MEMORY");
 }
 
 template <typename Body>
@@ -1693,11 +1777,13 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
 }
 
 absl::StatusOr<SweepInfo> SqliteStore::GetSweep(int64_t sweep_id) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetSweep(sweep_id); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&] { return LoadSweepInfo(sweep_id); });
 }
 
 absl::StatusOr<std::string> SqliteStore::GetSweepSpec(int64_t sweep_id) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetSweepSpec(sweep_id); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&] { return GetSpecLocked(sweep_id); });
 }
@@ -1710,6 +1796,7 @@ absl::StatusOr<std::string> SqliteStore::GetSpecLocked(int64_t sweep_id) {
 }
 
 absl::StatusOr<std::vector<SweepInfo>> SqliteStore::ListSweeps(int limit) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->ListSweeps(limit); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<std::vector<SweepInfo>> {
     std::vector<int64_t> ids;
@@ -1930,6 +2017,7 @@ absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token,
 }
 
 absl::StatusOr<LeasedJob> SqliteStore::GetJob(int64_t job_id) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetJob(job_id); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<LeasedJob> {
     STORE_ASSIGN_OR_RETURN(const JobRow row, LoadJob(job_id));
@@ -1948,6 +2036,7 @@ absl::StatusOr<LeasedJob> SqliteStore::GetJob(int64_t job_id) {
 
 absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPoints(int64_t sweep_id,
                                                                      bool with_arrays) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetSweepPoints(sweep_id, with_arrays); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {
     {
@@ -1968,7 +2057,39 @@ absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPoints(int64_t swe
   });
 }
 
+absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPointsPage(int64_t sweep_id,
+                                                                         int64_t after_index,
+                                                                         int max_points,
+                                                                         int64_t max_bytes) {
+  if (!readers_.empty()) {
+    return OnReader([&](SqliteStore* r) {
+      return r->GetSweepPointsPage(sweep_id, after_index, max_points, max_bytes);
+    });
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {
+    {
+      STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT 1 FROM sweeps WHERE id = ?1"));
+      STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+    }
+    STORE_ASSIGN_OR_RETURN(Statement s, Prepare(kSelectSweepPointsPage));
+    s.BindInt(1, sweep_id).BindInt(2, after_index).BindInt(3, std::max(max_points, 1));
+    std::vector<StoredPoint> points;
+    int64_t bytes = 0;
+    while (bytes < max_bytes) {
+      STORE_ASSIGN_OR_RETURN(const bool row, s.Step());
+      if (!row) break;
+      STORE_ASSIGN_OR_RETURN(StoredPoint point, ReadStoredPoint(s, /*with_arrays=*/true));
+      bytes += point.result ? ArrayBytes(*point.result) : 0;
+      points.push_back(std::move(point));
+    }
+    return points;
+  });
+}
+
 absl::StatusOr<StoredPoint> SqliteStore::GetPoint(int64_t sweep_id, int64_t index) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetPoint(sweep_id, index); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<StoredPoint> {
     {
@@ -1986,6 +2107,7 @@ absl::StatusOr<StoredPoint> SqliteStore::GetPoint(int64_t sweep_id, int64_t inde
 }
 
 absl::StatusOr<StoreStats> SqliteStore::Stats() {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->Stats(); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<StoreStats> {
     StoreStats stats;
@@ -2020,6 +2142,9 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
   if (options.max_attempts < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("max_attempts is ", options.max_attempts, "; it must be >= 1"));
+  }
+  if (options.read_connections < 0) {
+    return absl::InvalidArgumentError("read_connections must be >= 0");
   }
   const bool in_memory = path == ":memory:";
   // One coordinator per file: the first holds an exclusive flock(2) on it
@@ -2056,6 +2181,7 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
     }
     return s;
   }
+  if (!in_memory) STORE_RETURN_IF_ERROR(store->OpenReaders(path));
   return store;
 }
 

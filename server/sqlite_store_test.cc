@@ -773,6 +773,39 @@ TEST_F(SqliteStoreTest, RefusesResultsOutsideTheJobOrMissingOnes) {
   EXPECT_EQ(GetStats().results, 2);
 }
 
+TEST_F(SqliteStoreTest, PagesOfASweepCoverItOnceInOrder) {
+  const SweepInfo info = Create(MakeSweep("pages", Keys(0, 5), 5));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, "worker-1",
+                                  ResultsFor(jobs[0]), kT0 + 1)
+                  .ok());
+  std::vector<int64_t> seen;
+  int64_t after = -1;
+  int pages = 0;
+  while (true) {
+    absl::StatusOr<std::vector<StoredPoint>> page =
+        store_->GetSweepPointsPage(info.id, after, 2, int64_t{1} << 30);
+    ASSERT_TRUE(page.ok()) << page.status();
+    if (page->empty()) break;
+    EXPECT_LE(page->size(), 2u);
+    ++pages;
+    for (const StoredPoint& p : *page) {
+      EXPECT_TRUE(p.result.has_value());
+      seen.push_back(p.ref.index);
+    }
+    after = page->back().ref.index;
+  }
+  EXPECT_EQ(seen, (std::vector<int64_t>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(pages, 3);
+  // A byte budget smaller than one point still gives one point a page.
+  absl::StatusOr<std::vector<StoredPoint>> one = store_->GetSweepPointsPage(info.id, -1, 5, 1);
+  ASSERT_TRUE(one.ok());
+  EXPECT_EQ(one->size(), 1u);
+  EXPECT_EQ(store_->GetSweepPointsPage(999, -1, 5, 1).status().code(),
+            absl::StatusCode::kNotFound);
+}
+
 TEST_F(SqliteStoreTest, CancelSweep) {
   const SweepInfo info = Create(MakeSweep("cancel", Keys(0, 6), 2));
   const std::vector<LeasedJob> jobs = Lease(1, kT0);
@@ -1123,6 +1156,35 @@ TEST(SqliteStoreFileTest, AJobFailsForGoodEvenWhenItsFailedResultsCannotBeStored
   ASSERT_TRUE(stats.ok());
   EXPECT_EQ(stats->jobs_failed, 2);
   EXPECT_EQ(stats->results, 2);  // key-4 and key-5; no FAILED row of a job that could not take one
+}
+
+// Reads have connections of their own: a write stuck behind another
+// process's lock (the store's writer waiting out SQLite's busy timeout)
+// holds up no read.
+TEST(SqliteStoreFileTest, ReadsDoNotWaitForAWriteInProgress) {
+  TempDb db("readers");
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<SweepInfo> info = store->CreateSweep(MakeSweep("read", Keys(0, 2), 2), kT0);
+  ASSERT_TRUE(info.ok()) << info.status();
+  sqlite3* blocker = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &blocker), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(blocker, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK);
+  std::thread writer([&] { store->CancelSweep(info->id, kT0 + 1).IgnoreError(); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the writer waits for the lock
+  const auto start = std::chrono::steady_clock::now();
+  absl::StatusOr<SweepInfo> read = store->GetSweep(info->id);
+  absl::StatusOr<std::vector<StoredPoint>> page = store->GetSweepPointsPage(info->id, -1, 8, 1 << 20);
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  sqlite3_exec(blocker, "ROLLBACK", nullptr, nullptr, nullptr);
+  sqlite3_close(blocker);
+  writer.join();
+  ASSERT_TRUE(read.ok()) << read.status();
+  ASSERT_TRUE(page.ok()) << page.status();
+  EXPECT_EQ(read->state, SweepState::kPending);  // the cancel had not committed
+  EXPECT_EQ(page->size(), 2u);
+  EXPECT_LT(waited, 1.0);
 }
 
 TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {

@@ -13,8 +13,8 @@
 //   worker, is refused with FAILED_PRECONDITION and changes nothing.
 // - Errors: NOT_FOUND for an unknown sweep, job or point; FAILED_PRECONDITION
 //   for a stale lease; UNAVAILABLE / DATA_LOSS / INTERNAL from the database.
-// Thread safety: implementations serialise calls internally; any thread may
-// call any method.
+// Thread safety: any thread may call any method. Implementations serialise
+// writes; reads need not wait for writes, nor for each other.
 #ifndef CLPSWEEP_SERVER_STORE_H_
 #define CLPSWEEP_SERVER_STORE_H_
 
@@ -100,6 +100,11 @@ struct StoreOptions {
   // At open, SQLite's integrity_check (every index against its table too:
   // minutes for a large file) instead of its quick_check.
   bool full_check = false;
+  // Connections of their own for the calls that only read (a file database
+  // in WAL mode serves them beside the writer), so that a long read waits
+  // for no commit and holds up no write. 0: every call on one connection
+  // (always so for ":memory:").
+  int read_connections = 4;
 };
 
 // Counts for operators.
@@ -169,6 +174,14 @@ class Store {
   // spectra, phase planes and response bands out (cheap surfaces).
   virtual absl::StatusOr<std::vector<StoredPoint>> GetSweepPoints(int64_t sweep_id,
                                                                   bool with_arrays) = 0;
+  // A page of an export: the sweep's points of index > after_index, in
+  // index order, with their arrays, at most max_points of them and no more
+  // once those read hold max_bytes of arrays (at least one, when any is
+  // left). Empty past the sweep's last point; NOT_FOUND for an unknown sweep.
+  virtual absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id,
+                                                                      int64_t after_index,
+                                                                      int max_points,
+                                                                      int64_t max_bytes) = 0;
   virtual absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) = 0;
   virtual absl::StatusOr<StoreStats> Stats() = 0;
 };

@@ -11,6 +11,8 @@
 #include <condition_variable>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
+#include <iterator>
 #include <mutex>
 #include <set>
 #include <sstream>
@@ -26,6 +28,7 @@
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "proto/convert.h"
+#include "server/store.h"
 #include "tests/process.h"
 
 namespace clpsweep {
@@ -678,6 +681,179 @@ TEST_F(ServiceTest, AStoreErrorFailsTheJobInsteadOfLooping) {
   EXPECT_EQ(point.result().status(), v1::POINT_STATUS_FAILED);
   EXPECT_NE(point.result().error().find("injected fault"), std::string::npos)
       << point.result().error();
+}
+
+// Resident memory of a process, bytes.
+int64_t ResidentBytes(pid_t pid) {
+  std::ifstream status(absl::StrCat("/proc/", pid, "/status"));
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
+  }
+  return -1;
+}
+
+// CPU time a process has used, seconds.
+double CpuSeconds(pid_t pid) {
+  std::ifstream stat(absl::StrCat("/proc/", pid, "/stat"));
+  std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+  std::istringstream fields(text.substr(text.rfind(')') + 2));
+  std::vector<std::string> f{std::istream_iterator<std::string>(fields), {}};
+  return (std::stod(f[11]) + std::stod(f[12])) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+// A sweep of `points` 3R points written into `db` through the store, each
+// with a spectrum of `bins` entries per joint (about 48 KiB a point at
+// 1000): what an export of a large finished sweep has to read.
+int64_t WriteBigSweep(const std::string& db, int points, int bins) {
+  absl::StatusOr<std::unique_ptr<server::Store>> store = server::OpenSqliteStore(db, {});
+  EXPECT_TRUE(store.ok()) << store.status();
+  if (!store.ok()) return 0;
+  server::NewSweep sweep;
+  sweep.name = "big";
+  client::ParseSweepJson(SmallSweep(5))->SerializeToString(&sweep.spec);
+  for (int i = 0; i < points; ++i) {
+    engine::SweepPoint& p = sweep.points.emplace_back();
+    p.index = i;
+    p.r = 1.0 + 1e-4 * i;
+    p.rho = 0.1;
+    p.w0 = 3.0;
+    p.spec.arm = engine::EqualArm(3);
+    p.key = absl::StrCat("big-", i);
+  }
+  sweep.points_per_job = 100;
+  absl::StatusOr<server::SweepInfo> info = (*store)->CreateSweep(sweep, 1000);
+  EXPECT_TRUE(info.ok()) << info.status();
+  engine::PointResult result;
+  result.status = engine::PointStatus::kOk;
+  result.q0 = {0.1, 0.2, 0.3};
+  result.dim_l = 1.5;
+  for (int j = 0; j < 3; ++j) {
+    engine::JointMetrics& joint = result.joints.emplace_back();
+    joint.spectrum.emplace();
+    for (int b = 0; b < bins; ++b) {
+      joint.spectrum->ratio.push_back(0.01 * b);
+      joint.spectrum->magnitude.push_back(1.0 / (b + 1) + j);
+    }
+  }
+  while (true) {
+    absl::StatusOr<std::vector<server::LeasedJob>> jobs =
+        (*store)->LeaseJobs("w", 4, 0, 1001, 1e6);
+    EXPECT_TRUE(jobs.ok()) << jobs.status();
+    if (!jobs.ok() || jobs->empty()) break;
+    for (const server::LeasedJob& job : *jobs) {
+      std::vector<server::KeyedResult> results;
+      for (const server::PointRef& ref : job.points) results.push_back({ref.key, result});
+      EXPECT_TRUE((*store)->CompleteJob(job.job_id, job.lease_token, "w", results, 1002).ok());
+    }
+  }
+  return info.ok() ? info->id : 0;
+}
+
+// The probe's twenty exports that are never read: each used to load the
+// whole sweep, arrays and all, before its first message, and hold it. An
+// export now reads a page at a time, the next only once the last message
+// of one is written: the server holds a page per stream, whatever the
+// sweep's size, and lets it go when the stream ends.
+TEST_F(ServiceTest, UnreadExportsHoldAPageEachNotTheSweep) {
+  const int64_t id = WriteBigSweep(db_, 1200, 1000);
+  StartServer();
+  Status(id);
+  const int64_t before = ResidentBytes(server_.pid());
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<grpc::ClientReader<v1::ExportSweepResponse>>> readers;
+  v1::ExportSweepRequest request;
+  request.set_sweep_id(id);
+  for (int i = 0; i < 20; ++i) {
+    contexts.push_back(Client().Context(/*streaming=*/true));
+    readers.push_back(Client().stub().ExportSweep(contexts.back().get(), request));
+  }
+  std::this_thread::sleep_for(std::chrono::seconds(4));
+  const int64_t held = ResidentBytes(server_.pid());
+  for (auto& context : contexts) context->TryCancel();
+  for (auto& reader : readers) reader->Finish();
+  readers.clear();
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const int64_t after = ResidentBytes(server_.pid());
+  std::cout << "server RSS: " << before / (1 << 20) << " MiB before, " << held / (1 << 20)
+            << " MiB with 20 unread exports of 1200 points, " << after / (1 << 20)
+            << " MiB once they are cancelled\n";
+  EXPECT_LT(held - before, int64_t{200} << 20);
+  // Paging loses and repeats nothing.
+  const std::vector<v1::ExportSweepResponse> all = Export(id);
+  ASSERT_EQ(all.size(), 1200u);
+  for (size_t i = 0; i < all.size(); ++i) {
+    EXPECT_EQ(all[i].coordinates().index(), static_cast<int64_t>(i));
+    EXPECT_EQ(all[i].result().joints(2).spectrum_magnitude_size(), 1000);
+  }
+}
+
+// The probe's thirty exports opened and cancelled at once used to cost the
+// server seconds of CPU each and hold up every call behind them. A
+// cancelled export stops at its next page, and reads never wait behind it.
+TEST_F(ServiceTest, CancelledExportsStopAndStallNothing) {
+  const int64_t id = WriteBigSweep(db_, 1200, 1000);
+  StartServer();
+  Status(id);
+  const double cpu_before = CpuSeconds(server_.pid());
+  v1::ExportSweepRequest request;
+  request.set_sweep_id(id);
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<grpc::ClientReader<v1::ExportSweepResponse>>> readers;
+  for (int i = 0; i < 30; ++i) {
+    contexts.push_back(Client().Context(/*streaming=*/true));
+    readers.push_back(Client().stub().ExportSweep(contexts.back().get(), request));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  for (auto& context : contexts) context->TryCancel();
+  for (auto& reader : readers) reader->Finish();
+  const auto start = std::chrono::steady_clock::now();
+  Status(id);
+  const double get_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const double cpu = CpuSeconds(server_.pid()) - cpu_before;
+  std::cout << "30 cancelled exports: GetSweep right after took " << get_s * 1000
+            << " ms; the server spent " << cpu << " s of CPU\n";
+  EXPECT_LT(get_s, 1.0);
+  EXPECT_LT(cpu, 1.0);
+}
+
+// Reads have threads and connections of their own: twenty submissions
+// stuck behind another process's write lock on the file (the store's
+// writer waiting out SQLite's busy timeout) hold up no query.
+TEST_F(ServiceTest, QueriesDoNotWaitBehindStuckWrites) {
+  StartServer();
+  const int64_t id = Submit(SmallSweep(5));
+  sqlite3* blocker = nullptr;
+  ASSERT_EQ(sqlite3_open(db_.c_str(), &blocker), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(blocker, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK);
+  const v1::SweepSpec spec = *client::ParseSweepJson(SmallSweep(6));
+  std::vector<std::thread> submitters;
+  for (int i = 0; i < 20; ++i) {
+    submitters.emplace_back([&] {
+      client::ConnectionOptions options;
+      options.server = absl::StrCat("127.0.0.1:", port_);
+      options.token = kClientToken;
+      auto c = client::Connection::Open(options);
+      v1::SubmitSweepRequest request;
+      *request.mutable_spec() = spec;
+      v1::SubmitSweepResponse response;
+      (*c)->stub().SubmitSweep((*c)->Context().get(), request, &response);
+    });
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const auto start = std::chrono::steady_clock::now();
+  const v1::SweepStatus status = Status(id);
+  v1::ListSweepsResponse list;
+  EXPECT_TRUE(
+      Client().stub().ListSweeps(Client().Context().get(), v1::ListSweepsRequest(), &list).ok());
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  sqlite3_exec(blocker, "ROLLBACK", nullptr, nullptr, nullptr);
+  sqlite3_close(blocker);
+  for (std::thread& t : submitters) t.join();
+  EXPECT_EQ(status.sweep_id(), id);
+  EXPECT_LT(waited, 1.0);
 }
 
 TEST_F(ServiceTest, ClientCommandsOverRpc) {
