@@ -86,10 +86,13 @@ std::string Spread(const std::vector<double>& rates) {
                          *std::max_element(rates.begin(), rates.end()));
 }
 
-// A typical scalar result: every metric, box counts, no arrays.
+// A typical scalar result: every metric, box counts, no arrays; the shape
+// of a 3R point of the ingest sweeps' (dimensions only), which the
+// coordinator checks.
 engine::PointResult CannedResult() {
   engine::PointResult canned;
   canned.status = engine::PointStatus::kOk;
+  canned.q0 = {0.1, 0.2, 0.3};
   canned.joints.resize(3);
   for (auto& j : canned.joints) {
     j.dim_c = engine::BoxDimension{1.5, 0.99, {}};
@@ -118,7 +121,8 @@ struct IngestSweep {
         std::make_unique<server::Coordinator>(store.get(), &clock, server::CoordinatorOptions{});
     const std::string spec_json =
         absl::StrCat(R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
-                     R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "points_per_job": )",
+                     R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "analyses": ["DIMENSIONS"],)"
+                     R"( "points_per_job": )",
                      points_per_job, "}");
     if (absl::StatusOr<server::SweepInfo> info =
             coordinator->Submit(*client::ParseSweepJson(spec_json));
@@ -168,6 +172,7 @@ double IngestRate(int points, int workers, int points_per_job) {
   }
   v1::PointResult canned_wire;
   wire::PointResultToProto(CannedResult(), &canned_wire);
+  canned_wire.set_engine_version(std::string(engine::EngineVersion()));
 
   const auto start = std::chrono::steady_clock::now();
   std::vector<std::thread> threads;
