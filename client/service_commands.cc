@@ -50,8 +50,8 @@ nlohmann::json StatusJson(const v1::SweepStatus& s) {
           {"state", StateName(s.state())},      {"points_total", s.points_total()},
           {"points_done", s.points_done()},     {"points_failed", s.points_failed()},
           {"points_cached", s.points_cached()}, {"jobs_total", s.jobs_total()},
-          {"jobs_done", s.jobs_done()},         {"created_at", s.created_at()},
-          {"updated_at", s.updated_at()}};
+          {"jobs_done", s.jobs_done()},         {"jobs_cancelled", s.jobs_cancelled()},
+          {"created_at", s.created_at()},       {"updated_at", s.updated_at()}};
 }
 
 std::string Number(double v) {
@@ -502,9 +502,10 @@ absl::Status Status(const ServiceFlags& f, std::ostream& out) {
   } else {
     out << absl::StrFormat(
         "sweep %d '%s': %s\n  points %d total, %d done (%d failed, %d cached)\n  jobs %d total, "
-        "%d done\n",
+        "%d done, %d cancelled\n",
         s->sweep_id(), s->name(), StateName(s->state()), s->points_total(), s->points_done(),
-        s->points_failed(), s->points_cached(), s->jobs_total(), s->jobs_done());
+        s->points_failed(), s->points_cached(), s->jobs_total(), s->jobs_done(),
+        s->jobs_cancelled());
   }
   return absl::OkStatus();
 }

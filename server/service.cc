@@ -131,6 +131,7 @@ void InfoToProto(const SweepInfo& info, v1::SweepStatus* out) {
   out->set_points_cached(info.points_cached);
   out->set_jobs_total(info.jobs_total);
   out->set_jobs_done(info.jobs_done);
+  out->set_jobs_cancelled(info.jobs_cancelled);
   out->set_created_at(info.created_at);
   out->set_updated_at(info.updated_at);
 }

@@ -1304,12 +1304,14 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
   {
     STORE_ASSIGN_OR_RETURN(
         Statement s,
-        Prepare("SELECT count(*), coalesce(sum(state IN ('DONE', 'FAILED', 'CANCELLED')), 0),"
-                " coalesce(sum(state = 'LEASED'), 0) FROM jobs WHERE sweep_id = ?1"));
+        Prepare("SELECT count(*), coalesce(sum(state IN ('DONE', 'FAILED')), 0),"
+                " coalesce(sum(state = 'CANCELLED'), 0), coalesce(sum(state = 'LEASED'), 0)"
+                " FROM jobs WHERE sweep_id = ?1"));
     STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     info.jobs_total = s.Int(0);
     info.jobs_done = s.Int(1);
-    any_leased = s.Int(2) > 0;
+    info.jobs_cancelled = s.Int(2);
+    any_leased = s.Int(3) > 0;
   }
   info.state =
       DeriveState(cancelled, info.points_total, info.points_done, info.points_failed, any_leased);

@@ -813,7 +813,10 @@ TEST_F(SqliteStoreTest, CancelSweep) {
   absl::StatusOr<SweepInfo> cancelled = store_->CancelSweep(info.id, kT0 + 1);
   ASSERT_TRUE(cancelled.ok()) << cancelled.status();
   EXPECT_EQ(cancelled->state, SweepState::kCancelled);
-  EXPECT_EQ(cancelled->jobs_done, 3);  // cancelled ones count as done
+  // Cancelled jobs are counted as such, not as done.
+  EXPECT_EQ(cancelled->jobs_done, 0);
+  EXPECT_EQ(cancelled->jobs_cancelled, 3);
+  EXPECT_EQ(cancelled->jobs_total, 3);
   EXPECT_EQ(cancelled->updated_at, kT0 + 1);
   // The leased job's results are refused, and nothing is left to lease.
   EXPECT_EQ(

@@ -43,7 +43,8 @@ struct SweepInfo {
   int64_t points_failed = 0;  // FAILED among the done
   int64_t points_cached = 0;  // already stored when the sweep was created
   int64_t jobs_total = 0;
-  int64_t jobs_done = 0;  // finished, failed or cancelled
+  int64_t jobs_done = 0;       // finished or failed
+  int64_t jobs_cancelled = 0;  // cancelled before they finished
   double created_at = 0;
   double updated_at = 0;
 };

@@ -48,6 +48,7 @@ def status_dict(s):
         "points_cached": s.points_cached,
         "jobs_total": s.jobs_total,
         "jobs_done": s.jobs_done,
+        "jobs_cancelled": s.jobs_cancelled,
         "created_at": s.created_at,
         "updated_at": s.updated_at,
     }
@@ -279,7 +280,7 @@ class Client:
     def status(self, sweep_id):
         """The sweep's status: a dict with state ("PENDING", "RUNNING", "DONE",
         "CANCELLED", "FAILED"), points_total, points_done, points_failed,
-        points_cached, jobs_total, jobs_done, name, created_at, updated_at."""
+        points_cached, jobs_total, jobs_done, jobs_cancelled, name, created_at, updated_at."""
         response = self._call(self._stub.GetSweep, pb2.GetSweepRequest(sweep_id=sweep_id))
         return status_dict(response.status)
 
