@@ -47,6 +47,15 @@ std::unique_ptr<grpc::ClientContext> Connection::Context(bool streaming) const {
 
 absl::Status CallError(const grpc::Status& status, const std::string& server) {
   absl::Status s = wire::FromGrpcStatus(status);
+  if (wire::FromCoordinator(status)) {
+    // The coordinator answered: its own UNAVAILABLE (a busy or full
+    // database) is not a network problem.
+    if (s.code() == absl::StatusCode::kUnavailable) {
+      return absl::Status(s.code(), absl::StrCat("coordinator ", server,
+                                                 " could not serve the call: ", s.message()));
+    }
+    return s;
+  }
   if (s.code() == absl::StatusCode::kUnavailable ||
       s.code() == absl::StatusCode::kDeadlineExceeded) {
     return absl::Status(s.code(),

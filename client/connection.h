@@ -40,8 +40,9 @@ class Connection {
   std::unique_ptr<v1::SweepService::Stub> stub_;
 };
 
-// The message of a failed call, with the server's address when it could not
-// be reached.
+// The message of a failed call: the coordinator's own error as it said it
+// (naming the coordinator for its UNAVAILABLE), or "coordinator ADDRESS
+// unreachable: ..." when the call never got an answer from it.
 absl::Status CallError(const grpc::Status& status, const std::string& server);
 
 }  // namespace clpsweep::client

@@ -368,7 +368,18 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
 
 grpc::Status ToGrpcStatus(const absl::Status& status) {
   if (status.ok()) return grpc::Status::OK;
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+  v1::CoordinatorError details;
+  details.set_code(static_cast<int>(status.code()));
+  details.set_message(std::string(status.message()));
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()),
+                      details.SerializeAsString());
+}
+
+bool FromCoordinator(const grpc::Status& status) {
+  v1::CoordinatorError details;
+  return !status.ok() && !status.error_details().empty() &&
+         details.ParseFromString(status.error_details()) &&
+         details.code() == static_cast<int>(status.error_code());
 }
 
 absl::Status FromGrpcStatus(const grpc::Status& status) {

@@ -61,9 +61,14 @@ v1::PointStatus PointStatusToProto(engine::PointStatus status);
 void PointResultToProto(const engine::PointResult& result, v1::PointResult* out);
 absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& result);
 
-// The canonical codes map one to one.
+// The canonical codes map one to one. ToGrpcStatus is the coordinator's:
+// its errors carry a v1::CoordinatorError in their details.
 grpc::Status ToGrpcStatus(const absl::Status& status);
 absl::Status FromGrpcStatus(const grpc::Status& status);
+
+// Whether a failed call's status came from the coordinator (ToGrpcStatus)
+// rather than from the transport.
+bool FromCoordinator(const grpc::Status& status);
 
 }  // namespace clpsweep::wire
 

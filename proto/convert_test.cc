@@ -131,6 +131,15 @@ TEST(ConvertTest, RefusesTextOverItsBound) {
   }
 }
 
+TEST(ConvertTest, TheCoordinatorsErrorsAreToldFromTheTransports) {
+  const grpc::Status ours = ToGrpcStatus(absl::UnavailableError("sqlite: disk full"));
+  EXPECT_EQ(ours.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(ours.error_message(), "sqlite: disk full");
+  EXPECT_TRUE(FromCoordinator(ours));
+  EXPECT_FALSE(FromCoordinator(grpc::Status(grpc::StatusCode::UNAVAILABLE, "Socket closed")));
+  EXPECT_FALSE(FromCoordinator(grpc::Status::OK));
+}
+
 TEST(ConvertTest, StatusCodesMapOneToOne) {
   for (int code = 0; code <= 16; ++code) {
     const absl::Status s(static_cast<absl::StatusCode>(code), code == 0 ? "" : "why");

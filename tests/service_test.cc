@@ -856,6 +856,30 @@ TEST_F(ServiceTest, QueriesDoNotWaitBehindStuckWrites) {
   EXPECT_LT(waited, 1.0);
 }
 
+// An error the coordinator returns (here its database, locked by another
+// process, UNAVAILABLE from SQLite) is reported as what it is; only a
+// coordinator that cannot be reached is called unreachable.
+TEST_F(ServiceTest, TheCliSaysWhatFailedNotUnreachable) {
+  StartServer();
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  const std::string spec = (dir_ / "spec.json").string();
+  std::ofstream(spec) << SmallSweep(5);
+  sqlite3* blocker = nullptr;
+  ASSERT_EQ(sqlite3_open(db_.c_str(), &blocker), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(blocker, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK);
+  CliRun run = Clpsweep({"submit", spec}, env, dir_);
+  sqlite3_exec(blocker, "ROLLBACK", nullptr, nullptr, nullptr);
+  sqlite3_close(blocker);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_EQ(run.err.find("unreachable"), std::string::npos) << run.err;
+  EXPECT_NE(run.err.find("database is locked"), std::string::npos) << run.err;
+  server_ = Process();  // gone
+  run = Clpsweep({"status", "1"}, env, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("unreachable"), std::string::npos) << run.err;
+}
+
 TEST_F(ServiceTest, ClientCommandsOverRpc) {
   StartServer();
   StartWorker(2);
