@@ -5,10 +5,12 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <set>
 #include <thread>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -783,6 +785,29 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
 
 }  // namespace
 
+// An integer option read from its text: CLI11 2.1 reads an int64 with
+// strtoll, which clamps a value past the range to 2^63 - 1 without a word,
+// and would ask for another sweep than the one named. Refused instead, as
+// is a value below `min`.
+CLI::Validator Int64Text(int64_t min) {
+  return CLI::Validator(
+      [min](std::string& text) -> std::string {
+        int64_t value = 0;
+        if (!absl::SimpleAtoi(text, &value)) {
+          return absl::StrCat("'", text, "' is not an integer from ",
+                              std::numeric_limits<int64_t>::min(), " to ",
+                              std::numeric_limits<int64_t>::max());
+        }
+        if (value < min) return absl::StrCat(text, " is below ", min);
+        return "";
+      },
+      "INT64");
+}
+
+void AddSweepId(CLI::App* sub, ServiceFlags* f) {
+  sub->add_option("id", f->sweep_id, "Sweep id")->required()->check(Int64Text(1));
+}
+
 void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   auto f = std::make_shared<ServiceFlags>();
   auto connection_options = [f](CLI::App* sub) {
@@ -824,24 +849,24 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   bind(stats, Stats);
 
   CLI::App* status = app.add_subcommand("status", "Show a sweep's state and counts");
-  status->add_option("id", f->sweep_id, "Sweep id")->required();
+  AddSweepId(status, f.get());
   status->add_flag("--json", f->json,
                    "Print JSON: state, points_total, points_done, points_failed, points_cached");
   connection_options(status);
   bind(status, Status);
 
   CLI::App* watch = app.add_subcommand("watch", "Follow a sweep until it ends");
-  watch->add_option("id", f->sweep_id, "Sweep id")->required();
+  AddSweepId(watch, f.get());
   connection_options(watch);
   bind(watch, WatchCommand);
 
   CLI::App* cancel = app.add_subcommand("cancel", "Cancel a sweep (stored results stay)");
-  cancel->add_option("id", f->sweep_id, "Sweep id")->required();
+  AddSweepId(cancel, f.get());
   connection_options(cancel);
   bind(cancel, Cancel);
 
   CLI::App* surface = app.add_subcommand("surface", "A metric over one or two axes of a sweep");
-  surface->add_option("id", f->sweep_id, "Sweep id")->required();
+  AddSweepId(surface, f.get());
   surface
       ->add_option("--metric", f->metric,
                    "dim_c, dim_c_r2, dim_l, lambda1, lambda2, drift, drift_norm, dc, "
@@ -860,7 +885,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
 
   CLI::App* table =
       app.add_subcommand("table", "The fits of a sweep: (21) per point, (22) per robot");
-  table->add_option("id", f->sweep_id, "Sweep id")->required();
+  AddSweepId(table, f.get());
   table->add_option("--format", f->format, "table, csv or json")->capture_default_str();
   table->add_option("--out", f->out_file, "Write to this file instead of stdout");
   connection_options(table);
@@ -868,15 +893,17 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
 
   CLI::App* point =
       app.add_subcommand("point", "One point of a sweep, with spectrum and phase plane");
-  point->add_option("id", f->sweep_id, "Sweep id")->required();
-  point->add_option("index", f->index, "Point index in the sweep")->required();
+  AddSweepId(point, f.get());
+  point->add_option("index", f->index, "Point index in the sweep")
+      ->required()
+      ->check(Int64Text(0));
   point->add_flag("--json", f->json, "One line of JSON (scalar metrics unless --full)");
   point->add_flag("--full", f->full, "With --json: spectra, phase planes and responses too");
   connection_options(point);
   bind(point, Point);
 
   CLI::App* exp = app.add_subcommand("export", "Every point of a sweep as CSV or JSON");
-  exp->add_option("id", f->sweep_id, "Sweep id")->required();
+  AddSweepId(exp, f.get());
   exp->add_option("--format", f->format, "csv or json")->required();
   exp->add_option("--out", f->out_file, "Write to this file instead of stdout");
   connection_options(exp);
@@ -884,7 +911,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
 
   CLI::App* plot_command =
       app.add_subcommand("plot", "Draw a figure or table of a sweep (gnuplot)");
-  plot_command->add_option("id", f->sweep_id, "Sweep id")->required();
+  AddSweepId(plot_command, f.get());
   plot_command
       ->add_option("--kind", f->plot.kind,
                    "phase (Fig. 3), dims (Fig. 4), bode (Figs. 5-8), spectrum or spectrum3d "
@@ -904,7 +931,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
 
   CLI::App* refine = app.add_subcommand(
       "refine", "Locate the regime boundary r_s along r by adding points where the metric jumps");
-  refine->add_option("id", f->sweep_id, "Sweep id")->required();
+  AddSweepId(refine, f.get());
   refine->add_option("--metric", f->metric, "Metric along r (e.g. dim_c, dim_l, dc)")->required();
   refine->add_option("--joint", f->joint, "Joint of per-joint metrics")->capture_default_str();
   refine->add_option("--tolerance", f->tolerance, "Width of the final bracket, m")

@@ -154,6 +154,21 @@ TEST(CliTest, BadBoxdimInputGetsOneLineAndNonZeroExit) {
   EXPECT_NE(Clpsweep("analyze boxdim --input " + malformed).err.find("line 3"), std::string::npos);
 }
 
+// An id past int64 used to be clamped silently to 2^63 - 1, asking for
+// another sweep than the one named; it is refused before any call is made.
+TEST(CliTest, IdsOutOfRangeAreRefusedNotClamped) {
+  for (const std::string args :
+       {"export 99999999999999999999 --format csv", "status 99999999999999999999",
+        "point 1 -99999999999999999999", "cancel 0", "watch -3", "status 1e3"}) {
+    const Outcome run = Clpsweep(args + " --server 127.0.0.1:1");
+    EXPECT_EQ(run.code, 2) << args << ": " << run.err;
+    EXPECT_EQ(Lines(run.err), 1) << args << ": " << run.err;
+    EXPECT_EQ(run.err.find("unreachable"), std::string::npos) << args << ": " << run.err;
+  }
+  const Outcome run = Clpsweep("status 99999999999999999999 --server 127.0.0.1:1");
+  EXPECT_NE(run.err.find("99999999999999999999"), std::string::npos) << run.err;
+}
+
 TEST(CliTest, HelpAndVersion) {
   Outcome run = Clpsweep("--help");
   EXPECT_EQ(run.code, 0);
