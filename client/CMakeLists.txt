@@ -18,6 +18,7 @@ add_library(clpsweep_cli
   csv.cc
   engine_commands.cc
   figures.cc
+  output.cc
   plot.cc
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc
   progress.cc

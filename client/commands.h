@@ -26,7 +26,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out);
 
 // Parses argv, runs the chosen command and returns the process exit code:
 // 0 on success, 2 for a usage error, 1 for any other failure (its message on
-// `err`, one line).
+// `err`, one line), a failed write or flush of `out` included.
 int RunCli(int argc, const char* const* argv, std::ostream& out, std::ostream& err);
 
 }  // namespace clpsweep::client

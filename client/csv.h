@@ -26,9 +26,14 @@ absl::StatusOr<XyData> ParseXyCsv(absl::string_view text);
 // file cannot be read, with the path in the message.
 absl::StatusOr<XyData> ReadXyCsv(const std::string& path);
 
-// Writes `contents` to a temporary file beside `path`, flushes it, then
-// renames it over `path`: readers see the old file or the whole new one,
-// never a part. On error nothing is left behind.
+// Writes `contents` to what `path` names. A regular file (or none yet) is
+// replaced whole: the bytes go to a new file beside it, synced, then renamed
+// over it, so readers see the old file or the whole new one, never a part,
+// and it keeps its mode; through a symlink, the file it names is replaced
+// and the link stays. Anything else (a FIFO, a device such as /dev/stdout,
+// a link to nothing yet) is written into as it is, as a shell's `>` would.
+// A directory is refused. On error nothing is left behind, and the error
+// says what failed (ENOSPC, say).
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents);
 
 }  // namespace clpsweep::client

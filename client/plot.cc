@@ -35,6 +35,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/string_view.h"
+#include "client/csv.h"
 
 extern char** environ;
 
@@ -375,47 +376,15 @@ absl::Status RunGnuplot(const std::string& gnuplot, const std::string& script,
   return absl::InternalError(absl::StrCat("gnuplot failed (", reason, "):\n", ReadTail(log, 8)));
 }
 
-absl::Status SyncFile(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY);
-  if (fd < 0) return ErrnoStatus(errno, absl::StrCat("cannot open ", path));
-  const bool ok = ::fsync(fd) == 0;
-  const int error = errno;
-  ::close(fd);
-  if (!ok) return ErrnoStatus(error, absl::StrCat("cannot sync ", path));
-  return absl::OkStatus();
-}
-
-// Moves the finished picture `from` over `to`; across file systems, by a
-// copy beside `to` that is then renamed. On error `to` is untouched.
+// Puts the finished picture `from` where `to` names, as every --out is
+// written (WriteFileAtomically: a regular file replaced whole, a FIFO or a
+// device written into). On error `to` is untouched.
 absl::Status MoveIntoPlace(const std::string& from, const std::string& to) {
-  if (absl::Status synced = SyncFile(from); !synced.ok()) return synced;
-  if (std::rename(from.c_str(), to.c_str()) == 0) return absl::OkStatus();
-  if (errno != EXDEV) return ErrnoStatus(errno, absl::StrCat("cannot write ", to));
-
-  const fs::path target(to);
-  std::string temp =
-      (target.parent_path() / absl::StrCat(".", target.filename().string(), ".tmp.XXXXXX"))
-          .string();
-  const int fd = ::mkstemp(temp.data());
-  if (fd < 0) return ErrnoStatus(errno, absl::StrCat("cannot write ", to));
   std::ifstream in(from, std::ios::binary);
-  std::ostringstream buffer;
-  buffer << in.rdbuf();
-  const std::string bytes = buffer.str();
-  bool ok = in.good() || in.eof();
-  for (size_t written = 0; ok && written < bytes.size();) {
-    const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
-    if (n < 0 && errno == EINTR) continue;
-    ok = n > 0;
-    if (ok) written += static_cast<size_t>(n);
-  }
-  ok = ok && ::fchmod(fd, 0644) == 0 && ::fsync(fd) == 0;
-  int error = errno;
-  ok = ::close(fd) == 0 && ok;
-  if (ok && std::rename(temp.c_str(), to.c_str()) == 0) return absl::OkStatus();
-  if (ok) error = errno;
-  ::unlink(temp.c_str());
-  return ErrnoStatus(error, absl::StrCat("cannot write ", to));
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  if (!in.good() && !in.eof()) return ErrnoStatus(errno, absl::StrCat("cannot read ", from));
+  return WriteFileAtomically(to, bytes.str());
 }
 
 absl::Status Render(const Figure& figure, Format format, const std::string& out_path) {

@@ -880,6 +880,30 @@ TEST_F(ServiceTest, TheCliSaysWhatFailedNotUnreachable) {
   EXPECT_NE(run.err.find("unreachable"), std::string::npos) << run.err;
 }
 
+// The probe's `export 1 --format csv > /dev/full` returned 0, as did
+// surface, table, list and status: every command now checks its writes.
+TEST_F(ServiceTest, OutputCommandsFailWhenTheirOutputCannotBeWritten) {
+  StartServer();
+  const int64_t id = Submit(SmallSweep(5));
+  StartWorker(2);
+  WaitDone(id);
+  const std::string base = absl::StrCat(
+      "CLPSWEEP_SERVER=127.0.0.1:", port_, " CLPSWEEP_CLIENT_TOKEN=", kClientToken, " ",
+      CLPSWEEP_CLIENT_BIN, " ");
+  const std::string err = (dir_ / "full.err").string();
+  for (const std::string args :
+       {"export 1 --format csv", "export 1 --format json", "surface 1 --metric dim_c --x r",
+        "table 1", "list", "list --json", "status 1", "status 1 --json", "point 1 0 --json",
+        "stats", "export 1 --format csv --out /dev/full"}) {
+    const int status = std::system((base + args + " > /dev/full 2> " + err).c_str());
+    std::ifstream in(err);
+    const std::string said((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_EQ(WEXITSTATUS(status), 1) << args << ": " << said;
+    EXPECT_NE(said.find("No space left on device"), std::string::npos) << args << ": " << said;
+    EXPECT_EQ(std::count(said.begin(), said.end(), '\n'), 1) << args << ": " << said;
+  }
+}
+
 TEST_F(ServiceTest, ClientCommandsOverRpc) {
   StartServer();
   StartWorker(2);
