@@ -1,6 +1,7 @@
 #include "engine/point.h"
 
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <string>
 #include <utility>
@@ -206,29 +207,22 @@ TEST(PointTest, AnOverflowingWorkspaceIsRefusedUpFront) {
 TEST(PointTest, RefusesUnphysicalValuesNamingTheCap) {
   const PointSpec spec = Spec(3, 1.0, 0.1, 5);
   ASSERT_TRUE(ValidatePointSpec(spec).ok());
-  std::vector<std::pair<std::string, PointSpec>> cases;
-  PointSpec bad = spec;
-  bad.w0 = 2 * kMaxW0;
-  cases.push_back({"w0", bad});
-  bad = spec;
-  bad.dt = 2 * kMaxDt;
-  cases.push_back({"dt", bad});
-  bad = spec;
-  bad.r = 2 * kMaxReach;
-  cases.push_back({"r", bad});
-  bad = spec;
-  bad.rho = 2 * kMaxReach;
-  cases.push_back({"rho", bad});
-  bad = spec;
-  bad.cycles = kMaxCycles + 1;
-  cases.push_back({"cycles", bad});
-  bad = spec;
-  bad.transient_cycles = std::numeric_limits<int>::max();
-  cases.push_back({"transient cycles", bad});
-  bad = spec;
-  bad.analyses.phase_plane_points = std::numeric_limits<int64_t>::max();
-  cases.push_back({"phase plane", bad});
-  for (const auto& [what, point] : cases) {
+  const std::vector<std::pair<std::string, std::function<void(PointSpec*)>>> cases = {
+      {"w0", [](PointSpec* p) { p->w0 = 2 * kMaxW0; }},
+      {"dt", [](PointSpec* p) { p->dt = 2 * kMaxDt; }},
+      {"r", [](PointSpec* p) { p->r = 2 * kMaxReach; }},
+      {"rho", [](PointSpec* p) { p->rho = 2 * kMaxReach; }},
+      {"cycles", [](PointSpec* p) { p->cycles = kMaxCycles + 1; }},
+      {"transient cycles",
+       [](PointSpec* p) { p->transient_cycles = std::numeric_limits<int>::max(); }},
+      {"phase plane",
+       [](PointSpec* p) {
+         p->analyses.phase_plane_points = std::numeric_limits<int64_t>::max();
+       }},
+  };
+  for (const auto& [what, spoil] : cases) {
+    PointSpec point = spec;
+    spoil(&point);
     const absl::Status s = ValidatePointSpec(point);
     EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << what;
     EXPECT_NE(s.message().find(what), std::string::npos) << what << ": " << s;

@@ -868,6 +868,8 @@ class SqliteStore : public Store {
 
   absl::StatusOr<SweepInfo> LoadSweepInfo(int64_t sweep_id);
   absl::StatusOr<std::string> GetSpecLocked(int64_t sweep_id);
+  // NOT_FOUND for a sweep the store does not hold.
+  absl::Status CheckSweepExists(int64_t sweep_id);
   // Inserts the points into the sweep and queues jobs of points_per_job for
   // those without a stored result. REQUIRES: points sorted by index, valid.
   absl::Status InsertPoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
@@ -1790,6 +1792,13 @@ absl::StatusOr<std::string> SqliteStore::GetSweepSpec(int64_t sweep_id) {
   return Transact(false, [&] { return GetSpecLocked(sweep_id); });
 }
 
+absl::Status SqliteStore::CheckSweepExists(int64_t sweep_id) {
+  STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT 1 FROM sweeps WHERE id = ?1"));
+  STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+  if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+  return absl::OkStatus();
+}
+
 absl::StatusOr<std::string> SqliteStore::GetSpecLocked(int64_t sweep_id) {
   STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT spec FROM sweeps WHERE id = ?1"));
   STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
@@ -2041,11 +2050,7 @@ absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPoints(int64_t swe
   if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetSweepPoints(sweep_id, with_arrays); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {
-    {
-      STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT 1 FROM sweeps WHERE id = ?1"));
-      STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-    }
+    STORE_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
     STORE_ASSIGN_OR_RETURN(Statement s, Prepare(kSelectSweepPoints));
     s.BindInt(1, sweep_id);
     std::vector<StoredPoint> points;
@@ -2070,11 +2075,7 @@ absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPointsPage(int64_t
   }
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {
-    {
-      STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT 1 FROM sweeps WHERE id = ?1"));
-      STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-    }
+    STORE_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
     STORE_ASSIGN_OR_RETURN(Statement s, Prepare(kSelectSweepPointsPage));
     s.BindInt(1, sweep_id).BindInt(2, after_index).BindInt(3, std::max(max_points, 1));
     std::vector<StoredPoint> points;
@@ -2094,11 +2095,7 @@ absl::StatusOr<StoredPoint> SqliteStore::GetPoint(int64_t sweep_id, int64_t inde
   if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetPoint(sweep_id, index); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<StoredPoint> {
-    {
-      STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT 1 FROM sweeps WHERE id = ?1"));
-      STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-    }
+    STORE_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
     STORE_ASSIGN_OR_RETURN(Statement s, Prepare(kSelectSweepPoint));
     STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).BindInt(2, index).Step());
     if (!row) {
