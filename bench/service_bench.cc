@@ -119,11 +119,11 @@ struct IngestSweep {
     store = *std::move(opened);
     coordinator =
         std::make_unique<server::Coordinator>(store.get(), &clock, server::CoordinatorOptions{});
-    const std::string spec_json =
-        absl::StrCat(R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
-                     R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "analyses": ["DIMENSIONS"],)"
-                     R"( "points_per_job": )",
-                     points_per_job, "}");
+    const std::string spec_json = absl::StrCat(
+        R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
+        R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "analyses": ["DIMENSIONS"],)"
+        R"( "points_per_job": )",
+        points_per_job, "}");
     if (absl::StatusOr<server::SweepInfo> info =
             coordinator->Submit(*client::ParseSweepJson(spec_json));
         !info.ok()) {
@@ -239,7 +239,8 @@ double StoreRate(int points, int callers, int points_per_job) {
         for (const server::LeasedJob& job : *jobs) {
           std::vector<server::KeyedResult> results;
           for (const server::PointRef& p : job.points) results.push_back({p.key, canned});
-          if (!store->CompleteJob(job.job_id, job.lease_token, job.worker_id, results, clock.Now()).ok()) {
+          if (!store->CompleteJob(job.job_id, job.lease_token, job.worker_id, results, clock.Now())
+                   .ok()) {
             std::exit(1);
           }
         }

@@ -16,8 +16,7 @@ absl::Status FlushOutput(std::ostream& out) {
   if (!out.fail()) return absl::OkStatus();
   const auto* fd = dynamic_cast<const FdOutputBuffer*>(out.rdbuf());
   const int error = fd != nullptr ? fd->error() : 0;
-  return absl::UnavailableError(absl::StrCat("cannot write the output",
-                                             error != 0 ? ": " : "",
+  return absl::UnavailableError(absl::StrCat("cannot write the output", error != 0 ? ": " : "",
                                              error != 0 ? std::strerror(error) : ""));
 }
 

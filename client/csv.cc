@@ -120,7 +120,8 @@ absl::Status WriteFileAtomically(const std::string& path, absl::string_view cont
   struct stat named;
   const bool exists = ::stat(path.c_str(), &named) == 0;
   if (exists && S_ISDIR(named.st_mode)) {
-    return absl::FailedPreconditionError(absl::StrCat("cannot write ", path, ": it is a directory"));
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot write ", path, ": it is a directory"));
   }
   struct stat link;
   const bool is_link = ::lstat(path.c_str(), &link) == 0 && S_ISLNK(link.st_mode);
@@ -138,8 +139,7 @@ absl::Status WriteFileAtomically(const std::string& path, absl::string_view cont
     target = resolved;
   }
   static std::atomic<int> serial{0};
-  const std::string temp =
-      absl::StrCat(target, ".tmp.", ::getpid(), ".", serial.fetch_add(1));
+  const std::string temp = absl::StrCat(target, ".tmp.", ::getpid(), ".", serial.fetch_add(1));
   // 0666 less the umask for a new file; an existing one keeps its mode.
   const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
   if (fd < 0) return ErrnoStatus(errno, "cannot write", path);

@@ -894,9 +894,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   CLI::App* point =
       app.add_subcommand("point", "One point of a sweep, with spectrum and phase plane");
   AddSweepId(point, f.get());
-  point->add_option("index", f->index, "Point index in the sweep")
-      ->required()
-      ->check(Int64Text(0));
+  point->add_option("index", f->index, "Point index in the sweep")->required()->check(Int64Text(0));
   point->add_flag("--json", f->json, "One line of JSON (scalar metrics unless --full)");
   point->add_flag("--full", f->full, "With --json: spectra, phase planes and responses too");
   connection_options(point);

@@ -17,7 +17,8 @@ TEST(LogTest, MessagesAreOneBoundedLine) {
   EXPECT_NE(cut.find("10485767 bytes"), std::string::npos) << cut.substr(cut.size() - 80);
   // UTF-8 passes as it is, and is never cut inside a character.
   EXPECT_EQ(LogText("\xc3\xa9t\xc3\xa9"), "\xc3\xa9t\xc3\xa9");
-  const std::string accents = LogText(std::string(kMaxLogMessageBytes - 1, 'a') + "\xc3\xa9\xc3\xa9");
+  const std::string accents =
+      LogText(std::string(kMaxLogMessageBytes - 1, 'a') + "\xc3\xa9\xc3\xa9");
   EXPECT_EQ(accents.substr(0, kMaxLogMessageBytes - 1), std::string(kMaxLogMessageBytes - 1, 'a'));
   EXPECT_EQ(accents[kMaxLogMessageBytes - 1], '.');
 }

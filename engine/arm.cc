@@ -26,9 +26,8 @@ absl::Status ValidateArm(const Arm& arm) {
           absl::StrCat("link ", j + 1, " must be a finite length > 0 m, got ", arm.links[j]));
     }
     if (arm.links[j] > kMaxLinkLength) {
-      return absl::InvalidArgumentError(absl::StrCat("link ", j + 1, " is ", arm.links[j],
-                                                     " m; a link is at most ", kMaxLinkLength,
-                                                     " m"));
+      return absl::InvalidArgumentError(absl::StrCat(
+          "link ", j + 1, " is ", arm.links[j], " m; a link is at most ", kMaxLinkLength, " m"));
     }
   }
   if (!arm.masses.empty()) {

@@ -216,9 +216,7 @@ TEST(PointTest, RefusesUnphysicalValuesNamingTheCap) {
       {"transient cycles",
        [](PointSpec* p) { p->transient_cycles = std::numeric_limits<int>::max(); }},
       {"phase plane",
-       [](PointSpec* p) {
-         p->analyses.phase_plane_points = std::numeric_limits<int64_t>::max();
-       }},
+       [](PointSpec* p) { p->analyses.phase_plane_points = std::numeric_limits<int64_t>::max(); }},
   };
   for (const auto& [what, spoil] : cases) {
     PointSpec point = spec;

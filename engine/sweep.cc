@@ -232,8 +232,8 @@ class Reasons {
 void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, std::vector<double>* r,
                 std::vector<double>* rho, std::vector<double>* w0, Reasons* reasons) {
   const auto too_many = [&](absl::string_view what, size_t n) {
-    reasons->Add(absl::StrCat(what, ": ", n, ", more than the limit of ", limits.max_points,
-                              " points"));
+    reasons->Add(
+        absl::StrCat(what, ": ", n, ", more than the limit of ", limits.max_points, " points"));
   };
   if (sweep.robots.empty()) reasons->Add("robots: none given");
   if (sweep.robots.size() > static_cast<size_t>(limits.max_points)) {
@@ -266,8 +266,8 @@ void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, std::vector<d
       }
       auto [first, inserted] = kinds.try_emplace({resolver.kind, ResolverParameter(resolver)}, i);
       if (!inserted) {
-        reasons->Add(
-            absl::StrCat("resolvers[", i, "]: the same resolver as resolvers[", first->second, "]"));
+        reasons->Add(absl::StrCat("resolvers[", i, "]: the same resolver as resolvers[",
+                                  first->second, "]"));
       }
     }
   }
@@ -357,8 +357,8 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
   std::set<absl::string_view> keys;
   for (const SweepPoint& p : points) {
     if (!keys.insert(p.key).second) {
-      return absl::InternalError(absl::StrCat("invalid sweep: point ", p.index,
-                                              " has the key of an earlier point"));
+      return absl::InternalError(
+          absl::StrCat("invalid sweep: point ", p.index, " has the key of an earlier point"));
     }
   }
   return points;
@@ -392,8 +392,8 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
   std::set<int> seen;
   for (int robot : chosen) {
     if (robot < 0 || robot >= static_cast<int>(sweep.robots.size())) {
-      reasons.Add(absl::StrCat("robot ", robot, " is not in the sweep (it has ",
-                               sweep.robots.size(), ")"));
+      reasons.Add(
+          absl::StrCat("robot ", robot, " is not in the sweep (it has ", sweep.robots.size(), ")"));
     } else if (!seen.insert(robot).second) {
       reasons.Add(absl::StrCat("robot ", robot, " is given twice"));
     }

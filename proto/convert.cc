@@ -80,8 +80,8 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
     absl::StatusOr<engine::ResolverKind> kind = ResolverFromProto(resolver.kind());
     if (const std::vector<FieldProblem> problems = ResolverSpecProblems(resolver);
         kind.ok() && !problems.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("resolvers[", i, "].", problems[0].field,
-                                                     ": ", problems[0].reason));
+      return absl::InvalidArgumentError(
+          absl::StrCat("resolvers[", i, "].", problems[0].field, ": ", problems[0].reason));
     }
     if (!kind.ok()) {
       return absl::InvalidArgumentError(

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <map>
 #include <string>
-#include <vector>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "engine/version.h"
@@ -198,9 +198,9 @@ absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
     // passes: the worker's retry succeeds once it clears.)
     const std::string reason =
         absl::StrCat("the coordinator could not store the results: ", status.message());
-    absl::Status failed = store_->FailJob(request.job_id(), request.lease_token(),
-                                          request.worker_id(), reason, /*release=*/false,
-                                          clock_->Now());
+    absl::Status failed =
+        store_->FailJob(request.job_id(), request.lease_token(), request.worker_id(), reason,
+                        /*release=*/false, clock_->Now());
     if (failed.ok()) {
       NotifyAll();
       status = absl::FailedPreconditionError(
@@ -247,8 +247,8 @@ absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
     }
     auto point = points.find(result.key());
     if (point == points.end()) {
-      return absl::InvalidArgumentError(absl::StrCat("job ", request.job_id(), ": result for point ",
-                                                     result.key(), ", not one of the job's"));
+      return absl::InvalidArgumentError(absl::StrCat(
+          "job ", request.job_id(), ": result for point ", result.key(), ", not one of the job's"));
     }
     absl::StatusOr<engine::PointResult> domain = wire::PointResultFromProto(result);
     if (!domain.ok()) {
@@ -256,8 +256,8 @@ absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
           absl::StrCat("point ", result.key(), ": ", domain.status().message()));
     }
     const PointRef& ref = *point->second;
-    if (ref.robot < 0 || ref.robot >= static_cast<int>(sweep->robots.size()) ||
-        ref.resolver < 0 || ref.resolver >= static_cast<int>(sweep->resolvers.size())) {
+    if (ref.robot < 0 || ref.robot >= static_cast<int>(sweep->robots.size()) || ref.resolver < 0 ||
+        ref.resolver >= static_cast<int>(sweep->resolvers.size())) {
       return absl::DataLossError(absl::StrCat("point ", ref.key, ": outside its sweep's grid"));
     }
     const engine::PointSpec point_spec =
@@ -277,9 +277,9 @@ absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
     return s;
   }
   activity_.WorkerCall(request.worker_id());
-  absl::Status status = store_->FailJob(request.job_id(), request.lease_token(),
-                                        request.worker_id(), request.error(),
-                                        request.release(), clock_->Now());
+  absl::Status status =
+      store_->FailJob(request.job_id(), request.lease_token(), request.worker_id(), request.error(),
+                      request.release(), clock_->Now());
   if (status.ok()) NotifyAll();
   return status;
 }

@@ -14,8 +14,8 @@
 #include "absl/strings/str_cat.h"
 #include "engine/point.h"
 #include "engine/version.h"
-#include "proto/convert.h"
 #include "gtest/gtest.h"
+#include "proto/convert.h"
 #include "server/clock.h"
 #include "server/store.h"
 
@@ -166,7 +166,8 @@ v1::CompleteJobRequest HonestCompletion(const v1::Job& job, const std::string& w
   request.set_lease_token(job.lease_token());
   request.set_engine_version(std::string(engine::EngineVersion()));
   for (const v1::PointJob& point : job.points()) {
-    absl::StatusOr<engine::PointSpec> spec = wire::PointSpecFromProto(job.spec(), point.coordinates());
+    absl::StatusOr<engine::PointSpec> spec =
+        wire::PointSpecFromProto(job.spec(), point.coordinates());
     EXPECT_TRUE(spec.ok()) << spec.status();
     v1::PointResult* result = request.add_results();
     wire::PointResultToProto(engine::RunPoint(*spec), result);
@@ -253,13 +254,13 @@ TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
   const std::string broken_key = leased->jobs(0).points(0).key();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db,
-                         absl::StrCat("CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN "
-                                      "NEW.point_key = '",
-                                      broken_key,
-                                      "' BEGIN SELECT RAISE(ABORT, 'injected store fault'); END")
-                             .c_str(),
-                         nullptr, nullptr, nullptr),
+  ASSERT_EQ(sqlite3_exec(
+                db,
+                absl::StrCat("CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN "
+                             "NEW.point_key = '",
+                             broken_key, "' BEGIN SELECT RAISE(ABORT, 'injected store fault'); END")
+                    .c_str(),
+                nullptr, nullptr, nullptr),
             SQLITE_OK);
   sqlite3_close(db);
 

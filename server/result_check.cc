@@ -28,8 +28,7 @@ int64_t MaxSpectrumEntries(const engine::PointSpec& spec, int64_t n) {
   const engine::SpectrumOptions& o = spec.analyses.spectrum_options;
   const double last_kept =
       o.f_max * spec.w0 * (static_cast<double>(n) * spec.dt) / (2 * std::numbers::pi);
-  const int64_t bins =
-      last_kept < static_cast<double>(n) ? static_cast<int64_t>(last_kept) + 2 : n;
+  const int64_t bins = last_kept < static_cast<double>(n) ? static_cast<int64_t>(last_kept) + 2 : n;
   return (bins + o.decimation - 1) / o.decimation;
 }
 
@@ -66,9 +65,9 @@ absl::Status CheckJoint(const engine::PointSpec& spec, int64_t n, const engine::
     }
   }
   if (j.phase_plane.has_value() != a.phase_plane) {
-    return Mismatch(absl::StrCat(where,
-                                 a.phase_plane ? "no phase plane, which" : "a phase plane, which not",
-                                 " the point asks for"));
+    return Mismatch(
+        absl::StrCat(where, a.phase_plane ? "no phase plane, which" : "a phase plane, which not",
+                     " the point asks for"));
   }
   if (j.phase_plane) {
     // engine/point.cc keeps every stride-th sample of the window.
@@ -109,7 +108,8 @@ absl::Status CheckResultFitsPoint(const engine::PointSpec& spec,
   const size_t k = static_cast<size_t>(spec.arm.joints());
   const bool ok = result.status == engine::PointStatus::kOk;
   if (ok != result.error.empty()) {
-    return Mismatch(ok ? "an OK result with an error" : "a result that is not OK, without an error");
+    return Mismatch(ok ? "an OK result with an error"
+                       : "a result that is not OK, without an error");
   }
   if (!ok) {
     if (!result.joints.empty()) {
@@ -128,8 +128,8 @@ absl::Status CheckResultFitsPoint(const engine::PointSpec& spec,
     return Mismatch(absl::StrCat(result.joints.size(), " joints for an arm of ", k));
   }
   if (result.q0.size() != k || (!spec.q0.empty() && !SameBits(result.q0, spec.q0))) {
-    return Mismatch(absl::StrCat("q0 of ", result.q0.size(),
-                                 " angles is not the point's initial posture"));
+    return Mismatch(
+        absl::StrCat("q0 of ", result.q0.size(), " angles is not the point's initial posture"));
   }
   if (result.dim_l.has_value() == !result.dim_l_reason.empty()) {
     return Mismatch("dim_L must come with no reason, or a reason without it");

@@ -82,8 +82,7 @@ class Calls {
   explicit Calls(const ServerOptions& options) : options_(options) {}
 
   template <typename Body>
-  ServerUnaryReactor* Run(CallbackServerContext* context, Role role, ThreadPool* pool,
-                          Body body) {
+  ServerUnaryReactor* Run(CallbackServerContext* context, Role role, ThreadPool* pool, Body body) {
     ServerUnaryReactor* reactor = context->DefaultReactor();
     if (absl::Status s = Authorize(context, options_, role); !s.ok()) {
       reactor->Finish(wire::ToGrpcStatus(s));
@@ -339,7 +338,10 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
  public:
   SweepServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* writes,
                    ThreadPool* reads)
-      : coordinator_(coordinator), options_(options), writes_(writes), reads_(reads),
+      : coordinator_(coordinator),
+        options_(options),
+        writes_(writes),
+        reads_(reads),
         calls_(options) {}
 
   ServerUnaryReactor* SubmitSweep(CallbackServerContext* context,

@@ -60,8 +60,8 @@
 #include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "absl/strings/str_cat.h"
 #include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/string_view.h"
@@ -809,8 +809,8 @@ class SqliteStore : public Store {
   absl::StatusOr<LeasedJob> GetJob(int64_t job_id) override;
   absl::StatusOr<std::vector<StoredPoint>> GetSweepPoints(int64_t sweep_id,
                                                           bool with_arrays) override;
-  absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id,
-                                                              int64_t after_index, int max_points,
+  absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id, int64_t after_index,
+                                                              int max_points,
                                                               int64_t max_bytes) override;
   absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) override;
   absl::StatusOr<StoreStats> Stats() override;
@@ -972,8 +972,8 @@ auto SqliteStore::OnReader(Read read) -> decltype(read(this)) {
 absl::Status SqliteStore::OpenReaders(const std::string& path) {
   for (int i = 0; i < options_.read_connections; ++i) {
     sqlite3* db = nullptr;
-    const int rc = sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
-                                   nullptr);
+    const int rc =
+        sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr);
     auto reader = std::make_unique<SqliteStore>(db, /*lock_fd=*/-1, options_);
     if (rc != SQLITE_OK) return SqliteStatus(rc, db, absl::StrCat("open ", path, " to read"));
     STORE_RETURN_IF_ERROR(reader->InitReader());
@@ -1182,13 +1182,12 @@ absl::Status SqliteStore::CheckFile() {
       differences.resize(10);
       differences.push_back(absl::StrCat("and ", more, " more"));
     }
-    return absl::DataLossError(absl::StrCat("the schema is not the store's: ",
-                                            absl::StrJoin(differences, "; ")));
+    return absl::DataLossError(
+        absl::StrCat("the schema is not the store's: ", absl::StrJoin(differences, "; ")));
   }
   // SQLite's own check of every page; integrity_check also holds each
   // index against its table. At most 10 problems are listed.
-  const char* check =
-      options_.full_check ? "PRAGMA integrity_check(10)" : "PRAGMA quick_check(10)";
+  const char* check = options_.full_check ? "PRAGMA integrity_check(10)" : "PRAGMA quick_check(10)";
   STORE_ASSIGN_OR_RETURN(const auto rows, QueryText(db_, check));
   std::vector<std::string> problems;
   for (const std::vector<std::string>& row : rows) {
@@ -1538,8 +1537,8 @@ absl::Status SqliteStore::FailJobForGood(int64_t job_id, int64_t sweep_id, const
     // Anything else (a full disk) fails the whole call, to be retried.
     STORE_RETURN_IF_ERROR(Exec("ROLLBACK TO failed_results"));
     STORE_RETURN_IF_ERROR(Exec("RELEASE failed_results"));
-    job_error = absl::StrCat(error, "; its points' FAILED results could not be stored: ",
-                             stored.message());
+    job_error =
+        absl::StrCat(error, "; its points' FAILED results could not be stored: ", stored.message());
   } else {
     return stored;
   }
@@ -2006,9 +2005,8 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
   });
 }
 
-absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token,
-                                  const std::string& worker_id, const std::string& error,
-                                  bool release, double now) {
+absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                                  const std::string& error, bool release, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
   return Write([&]() -> absl::Status {
     STORE_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
@@ -2047,7 +2045,8 @@ absl::StatusOr<LeasedJob> SqliteStore::GetJob(int64_t job_id) {
 
 absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPoints(int64_t sweep_id,
                                                                      bool with_arrays) {
-  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetSweepPoints(sweep_id, with_arrays); });
+  if (!readers_.empty())
+    return OnReader([&](SqliteStore* r) { return r->GetSweepPoints(sweep_id, with_arrays); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {
     STORE_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
@@ -2092,7 +2091,8 @@ absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPointsPage(int64_t
 }
 
 absl::StatusOr<StoredPoint> SqliteStore::GetPoint(int64_t sweep_id, int64_t index) {
-  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetPoint(sweep_id, index); });
+  if (!readers_.empty())
+    return OnReader([&](SqliteStore* r) { return r->GetPoint(sweep_id, index); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<StoredPoint> {
     STORE_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
@@ -2158,10 +2158,10 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
       const int error = errno;
       ::close(lock_fd);
       if (error == EWOULDBLOCK) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            "sqlite: the database ", path,
-            " is in use by another coordinator (or clpsweep run); one file serves one"
-            " coordinator at a time"));
+        return absl::FailedPreconditionError(
+            absl::StrCat("sqlite: the database ", path,
+                         " is in use by another coordinator (or clpsweep run); one file serves one"
+                         " coordinator at a time"));
       }
       return absl::ErrnoToStatus(error, absl::StrCat("sqlite: lock ", path));
     }

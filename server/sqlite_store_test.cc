@@ -388,7 +388,9 @@ TEST_F(SqliteStoreTest, FencingTokensAreUniqueAndIncreasing) {
 TEST_F(SqliteStoreTest, ReusesResultsAcrossSweeps) {
   const SweepInfo first = Create(MakeSweep("first", Keys(0, 4), 2));
   for (const LeasedJob& job : Lease(10, kT0)) {
-    ASSERT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1).ok());
+    ASSERT_TRUE(
+        store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1)
+            .ok());
   }
   EXPECT_EQ(Get(first.id).state, SweepState::kDone);
 
@@ -435,12 +437,13 @@ TEST_F(SqliteStoreTest, LeaseHeartbeatAndExpiry) {
   EXPECT_EQ(GetStats().leases_expired, 1);
 
   // The old token is refused everywhere and changes nothing.
-  absl::Status late =
-      store_->CompleteJob(first.job_id, first.lease_token, first.worker_id, ResultsFor(first), kT0 + 16);
+  absl::Status late = store_->CompleteJob(first.job_id, first.lease_token, first.worker_id,
+                                          ResultsFor(first), kT0 + 16);
   EXPECT_EQ(late.code(), absl::StatusCode::kFailedPrecondition) << late;
   EXPECT_EQ(GetStats().results, 0);
   EXPECT_EQ(Get(info.id).points_done, 0);
-  EXPECT_EQ(store_->FailJob(first.job_id, first.lease_token, first.worker_id, "x", false, kT0 + 16).code(),
+  EXPECT_EQ(store_->FailJob(first.job_id, first.lease_token, first.worker_id, "x", false, kT0 + 16)
+                .code(),
             absl::StatusCode::kFailedPrecondition);
   lost = store_->Heartbeat("worker-1",
                            {{first.job_id, first.lease_token}, {second.job_id, second.lease_token}},
@@ -450,8 +453,10 @@ TEST_F(SqliteStoreTest, LeaseHeartbeatAndExpiry) {
   EXPECT_EQ((*lost)[0].lease_token, first.lease_token);
 
   // The current one completes.
-  ASSERT_TRUE(
-      store_->CompleteJob(second.job_id, second.lease_token, second.worker_id, ResultsFor(second), kT0 + 17).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(second.job_id, second.lease_token, second.worker_id,
+                                ResultsFor(second), kT0 + 17)
+                  .ok());
   EXPECT_EQ(Get(info.id).state, SweepState::kDone);
   EXPECT_EQ(GetStats().results, 2);
 }
@@ -464,8 +469,8 @@ TEST_F(SqliteStoreTest, OnlyTheWorkerHoldingTheLeaseUsesIt) {
   ASSERT_EQ(jobs.size(), 1u);
   const LeasedJob& job = jobs[0];
   EXPECT_EQ(job.worker_id, "worker-1");
-  absl::Status forged = store_->CompleteJob(job.job_id, job.lease_token, "worker-2",
-                                            ResultsFor(job), kT0 + 1);
+  absl::Status forged =
+      store_->CompleteJob(job.job_id, job.lease_token, "worker-2", ResultsFor(job), kT0 + 1);
   EXPECT_EQ(forged.code(), absl::StatusCode::kFailedPrecondition) << forged;
   EXPECT_NE(forged.message().find("worker-1"), absl::string_view::npos) << forged;
   EXPECT_EQ(store_->FailJob(job.job_id, job.lease_token, "worker-2", "x", false, kT0 + 1).code(),
@@ -477,21 +482,24 @@ TEST_F(SqliteStoreTest, OnlyTheWorkerHoldingTheLeaseUsesIt) {
   EXPECT_EQ(GetStats().results, 0);
   EXPECT_EQ(Get(info.id).points_done, 0);
   // Not extended by worker-2's heartbeat: expired at kT0 + kTtl.
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, "worker-1", ResultsFor(job),
-                                kT0 + kTtl + 1)
-                .code(),
-            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(
+      store_->CompleteJob(job.job_id, job.lease_token, "worker-1", ResultsFor(job), kT0 + kTtl + 1)
+          .code(),
+      absl::StatusCode::kFailedPrecondition);
   const std::vector<LeasedJob> again = Lease(1, kT0 + kTtl + 1);
   ASSERT_EQ(again.size(), 1u);
-  ASSERT_TRUE(store_->CompleteJob(again[0].job_id, again[0].lease_token, "worker-1",
-                                  ResultsFor(again[0]), kT0 + kTtl + 2)
+  ASSERT_TRUE(store_
+                  ->CompleteJob(again[0].job_id, again[0].lease_token, "worker-1",
+                                ResultsFor(again[0]), kT0 + kTtl + 2)
                   .ok());
   // The holder's retry is acknowledged; another worker's is not.
-  EXPECT_TRUE(store_->CompleteJob(again[0].job_id, again[0].lease_token, "worker-1",
-                                  ResultsFor(again[0]), kT0 + kTtl + 3)
-                  .ok());
-  EXPECT_EQ(store_->CompleteJob(again[0].job_id, again[0].lease_token, "worker-2",
+  EXPECT_TRUE(store_
+                  ->CompleteJob(again[0].job_id, again[0].lease_token, "worker-1",
                                 ResultsFor(again[0]), kT0 + kTtl + 3)
+                  .ok());
+  EXPECT_EQ(store_
+                ->CompleteJob(again[0].job_id, again[0].lease_token, "worker-2",
+                              ResultsFor(again[0]), kT0 + kTtl + 3)
                 .code(),
             absl::StatusCode::kFailedPrecondition);
 }
@@ -519,9 +527,9 @@ TEST_F(SqliteStoreTest, RefusesTwoResultsForOnePoint) {
   ASSERT_EQ(jobs.size(), 1u);
   std::vector<KeyedResult> twice = ResultsFor(jobs[0]);
   twice.push_back({twice[0].key, SimpleResult(42)});
-  EXPECT_EQ(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, "worker-1", twice, kT0 + 1)
-                .code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, "worker-1", twice, kT0 + 1).code(),
+      absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(GetStats().results, 0);
 }
 
@@ -530,10 +538,11 @@ TEST_F(SqliteStoreTest, ExpiredLeaseIsRefusedBeforeItIsRequeued) {
   const std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
   // Valid on [kT0, kT0 + ttl): refused at the expiry instant itself.
-  EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0]), kT0 + kTtl)
-          .code(),
-      absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_
+                ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                              ResultsFor(jobs[0]), kT0 + kTtl)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
   absl::StatusOr<std::vector<JobLease>> lost =
       store_->Heartbeat("worker-1", {{jobs[0].job_id, jobs[0].lease_token}}, kT0 + kTtl + 1, kTtl);
   ASSERT_TRUE(lost.ok());
@@ -573,14 +582,18 @@ TEST_F(SqliteStoreTest, FailJobUsesAnAttemptAndStoresTheWorkersError) {
   const SweepInfo info = Create(MakeSweep("bad", Keys(0, 2), 2));
   std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "oom", false, kT0 + 1).ok());
+  ASSERT_TRUE(
+      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "oom", false, kT0 + 1)
+          .ok());
   EXPECT_EQ(GetStats().jobs_queued, 1);
   EXPECT_EQ(Get(info.id).points_done, 0);
   jobs = Lease(1, kT0 + 2);
   ASSERT_EQ(jobs.size(), 1u);
   EXPECT_EQ(jobs[0].attempt, 2);
-  ASSERT_TRUE(
-      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "oom again", false, kT0 + 3).ok());
+  ASSERT_TRUE(store_
+                  ->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "oom again",
+                            false, kT0 + 3)
+                  .ok());
   EXPECT_EQ(Get(info.id).state, SweepState::kFailed);
   EXPECT_EQ(Point(info.id, 0).result->error, "oom again");
   EXPECT_EQ(GetStats().jobs_failed, 1);
@@ -593,8 +606,10 @@ TEST_F(SqliteStoreTest, FailJobWithReleaseUsesNoAttempt) {
     const std::vector<LeasedJob> jobs = Lease(1, kT0 + i);
     ASSERT_EQ(jobs.size(), 1u);
     EXPECT_EQ(jobs[0].attempt, 1);
-    ASSERT_TRUE(
-        store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "shutting down", true, kT0 + i).ok());
+    ASSERT_TRUE(store_
+                    ->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                              "shutting down", true, kT0 + i)
+                    .ok());
   }
   EXPECT_EQ(Get(info.id).state, SweepState::kPending);
   EXPECT_EQ(GetStats().jobs_queued, 1);
@@ -607,25 +622,29 @@ TEST_F(SqliteStoreTest, CompleteJobStoresExactlyOnce) {
   const SweepInfo b = Create(MakeSweep("b", Keys(0, 2), 2));
   const std::vector<LeasedJob> jobs = Lease(2, kT0);
   ASSERT_EQ(jobs.size(), 2u);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0], 1.0), kT0 + 1)
-          .ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0], 1.0), kT0 + 1)
+                  .ok());
   // The same completion again (a retried upload) is acknowledged and
   // changes nothing, even with other numbers in it.
-  EXPECT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0], 9.0), kT0 + 2)
-          .ok());
+  EXPECT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0], 9.0), kT0 + 2)
+                  .ok());
   EXPECT_EQ(GetStats().results, 2);
   ExpectSameBits(SimpleResult(1.0), *Point(a.id, 0).result);
   // An older lease of a done job is still refused.
-  EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token - 1, jobs[0].worker_id, ResultsFor(jobs[0]), kT0 + 2)
-          .code(),
-      absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_
+                ->CompleteJob(jobs[0].job_id, jobs[0].lease_token - 1, jobs[0].worker_id,
+                              ResultsFor(jobs[0]), kT0 + 2)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
   // The other sweep's job lands other numbers for the same keys: ignored.
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[1].job_id, jobs[1].lease_token, jobs[1].worker_id, ResultsFor(jobs[1], 50.0), kT0 + 3)
-          .ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[1].job_id, jobs[1].lease_token, jobs[1].worker_id,
+                                ResultsFor(jobs[1], 50.0), kT0 + 3)
+                  .ok());
   EXPECT_EQ(GetStats().results, 2);
   ExpectSameBits(SimpleResult(1.0), *Point(b.id, 0).result);
   ExpectSameBits(SimpleResult(2.0), *Point(a.id, 1).result);
@@ -639,8 +658,10 @@ TEST_F(SqliteStoreTest, SkipsQueuedJobsWhosePointsAnotherSweepStored) {
   std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
   EXPECT_EQ(jobs[0].sweep_id, a.id);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0]), kT0 + 1).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0]), kT0 + 1)
+                  .ok());
   EXPECT_EQ(Get(b.id).state, SweepState::kDone);  // every point has its result
   EXPECT_TRUE(Lease(1, kT0 + 2).empty());         // so b's job has nothing to run
   EXPECT_EQ(Get(b.id).jobs_done, 1);
@@ -654,7 +675,9 @@ TEST_F(SqliteStoreTest, FailedResultsAreRetriedByALaterSweep) {
   const SweepInfo a = Create(MakeSweep("a", Keys(0, 2), 2));
   std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "boom", false, kT0).ok());
+  ASSERT_TRUE(
+      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "boom", false, kT0)
+          .ok());
   EXPECT_EQ(Get(a.id).state, SweepState::kFailed);
 
   // FAILED is not cached: the new sweep runs both points again, and they are
@@ -666,9 +689,10 @@ TEST_F(SqliteStoreTest, FailedResultsAreRetriedByALaterSweep) {
   EXPECT_EQ(b.state, SweepState::kPending);
   jobs = Lease(1, kT0 + 1);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0], 7.0), kT0 + 2)
-          .ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0], 7.0), kT0 + 2)
+                  .ok());
   EXPECT_EQ(Get(b.id).state, SweepState::kDone);
   EXPECT_EQ(Get(b.id).points_failed, 0);
   // The OK result replaced the FAILED one for every sweep holding the key.
@@ -684,7 +708,9 @@ TEST_F(SqliteStoreTest, WorkerFailedPointsAreData) {
   std::vector<KeyedResult> results = ResultsFor(jobs[0]);
   results[1].result.status = engine::PointStatus::kFailed;
   results[1].result.error = "invalid spec";
-  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1).ok());
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1)
+          .ok());
   const SweepInfo done = Get(info.id);
   EXPECT_EQ(done.state, SweepState::kDone);
   EXPECT_EQ(done.points_done, 2);
@@ -702,7 +728,9 @@ TEST_F(SqliteStoreTest, ResultsRoundTripBitForBit) {
   undefined_dim_l.dim_l_reason = "lambda2 == 1";
   const std::vector<KeyedResult> results = {
       {Key(0), FullResult(1)}, {Key(1), undefined_dim_l}, {Key(2), engine::PointResult{}}};
-  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1).ok());
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1)
+          .ok());
 
   for (int i = 0; i < 3; ++i) {
     const StoredPoint point = Point(info.id, i);
@@ -722,8 +750,10 @@ TEST_F(SqliteStoreTest, WithoutArraysKeepsScalarsAndLeavesArraysOut) {
   const std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
   const engine::PointResult full = FullResult(3);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, {{Key(0), full}}, kT0 + 1).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                {{Key(0), full}}, kT0 + 1)
+                  .ok());
   absl::StatusOr<std::vector<StoredPoint>> points = store_->GetSweepPoints(info.id, false);
   ASSERT_TRUE(points.ok()) << points.status();
   ASSERT_EQ(points->size(), 1u);
@@ -755,12 +785,14 @@ TEST_F(SqliteStoreTest, RefusesResultsOutsideTheJobOrMissingOnes) {
   // One good result, then one for a key of another job: nothing lands.
   std::vector<KeyedResult> outside = ResultsFor(job);
   outside.push_back({Key(3), SimpleResult(9)});
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, outside, kT0 + 1).code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, outside, kT0 + 1).code(),
+      absl::StatusCode::kInvalidArgument);
   std::vector<KeyedResult> missing = ResultsFor(job);
   missing.pop_back();
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, missing, kT0 + 1).code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, missing, kT0 + 1).code(),
+      absl::StatusCode::kInvalidArgument);
   std::vector<KeyedResult> nan = ResultsFor(job);
   nan[1].result.mu_max = std::nan("");
   EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, nan, kT0 + 1).code(),
@@ -769,7 +801,9 @@ TEST_F(SqliteStoreTest, RefusesResultsOutsideTheJobOrMissingOnes) {
   EXPECT_EQ(Get(info.id).points_done, 0);
   EXPECT_EQ(GetStats().jobs_leased, 1);
   // The lease is untouched: the right results still complete it.
-  EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1).ok());
+  EXPECT_TRUE(
+      store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1)
+          .ok());
   EXPECT_EQ(GetStats().results, 2);
 }
 
@@ -777,8 +811,9 @@ TEST_F(SqliteStoreTest, PagesOfASweepCoverItOnceInOrder) {
   const SweepInfo info = Create(MakeSweep("pages", Keys(0, 5), 5));
   const std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, "worker-1",
-                                  ResultsFor(jobs[0]), kT0 + 1)
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, "worker-1",
+                                ResultsFor(jobs[0]), kT0 + 1)
                   .ok());
   std::vector<int64_t> seen;
   int64_t after = -1;
@@ -802,8 +837,7 @@ TEST_F(SqliteStoreTest, PagesOfASweepCoverItOnceInOrder) {
   absl::StatusOr<std::vector<StoredPoint>> one = store_->GetSweepPointsPage(info.id, -1, 5, 1);
   ASSERT_TRUE(one.ok());
   EXPECT_EQ(one->size(), 1u);
-  EXPECT_EQ(store_->GetSweepPointsPage(999, -1, 5, 1).status().code(),
-            absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->GetSweepPointsPage(999, -1, 5, 1).status().code(), absl::StatusCode::kNotFound);
 }
 
 TEST_F(SqliteStoreTest, CancelSweep) {
@@ -819,9 +853,11 @@ TEST_F(SqliteStoreTest, CancelSweep) {
   EXPECT_EQ(cancelled->jobs_total, 3);
   EXPECT_EQ(cancelled->updated_at, kT0 + 1);
   // The leased job's results are refused, and nothing is left to lease.
-  EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0]), kT0 + 2).code(),
-      absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_
+                ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                              ResultsFor(jobs[0]), kT0 + 2)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
   absl::StatusOr<std::vector<JobLease>> lost =
       store_->Heartbeat("worker-1", {{jobs[0].job_id, jobs[0].lease_token}}, kT0 + 2, kTtl);
   ASSERT_TRUE(lost.ok());
@@ -834,8 +870,10 @@ TEST_F(SqliteStoreTest, CancelSweep) {
   const SweepInfo done = Create(MakeSweep("done", Keys(10, 1), 1), kT0 + 3);
   const std::vector<LeasedJob> more = Lease(1, kT0 + 3);
   ASSERT_EQ(more.size(), 1u);
-  ASSERT_TRUE(
-      store_->CompleteJob(more[0].job_id, more[0].lease_token, more[0].worker_id, ResultsFor(more[0]), kT0 + 4).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(more[0].job_id, more[0].lease_token, more[0].worker_id,
+                                ResultsFor(more[0]), kT0 + 4)
+                  .ok());
   cancelled = store_->CancelSweep(done.id, kT0 + 5);
   ASSERT_TRUE(cancelled.ok());
   EXPECT_EQ(cancelled->state, SweepState::kDone);
@@ -846,8 +884,10 @@ TEST_F(SqliteStoreTest, StatsCounts) {
   Create(MakeSweep("stats", Keys(0, 8), 2));  // 4 jobs
   std::vector<LeasedJob> jobs = Lease(3, kT0);
   ASSERT_EQ(jobs.size(), 3u);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, ResultsFor(jobs[0]), kT0).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0]), kT0)
+                  .ok());
   StoreStats stats = GetStats();
   EXPECT_EQ(stats.jobs_queued, 1);
   EXPECT_EQ(stats.jobs_leased, 2);
@@ -887,7 +927,9 @@ TEST_F(SqliteStoreTest, SerialisesCallsFromManyThreads) {
         absl::StatusOr<std::vector<LeasedJob>> jobs = store_->LeaseJobs(id, 1, 0, kT0, kTtl);
         if (!jobs.ok() || jobs->empty()) return;
         for (const LeasedJob& job : *jobs) {
-          EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0).ok());
+          EXPECT_TRUE(
+              store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0)
+                  .ok());
         }
       }
     });
@@ -953,9 +995,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     ASSERT_EQ(jobs->size(), 1u);
     engine::PointResult result = FullResult(5);
     result.dim_l.reset();
-    ASSERT_TRUE(
-        store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id, {{Key(0), result}}, kT0 + 1)
-            .ok());
+    ASSERT_TRUE(store
+                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
+                                  {{Key(0), result}}, kT0 + 1)
+                    .ok());
   }
   const engine::PointResult want = [] {
     engine::PointResult r = FullResult(5);
@@ -1075,8 +1118,7 @@ TEST(SqliteStoreFileTest, RefusesACorruptFileAtStart) {
     options.full_check = full;
     absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), options);
     EXPECT_EQ(store.status().code(), absl::StatusCode::kDataLoss) << store.status();
-    EXPECT_NE(store.status().message().find("corrupt"), absl::string_view::npos)
-        << store.status();
+    EXPECT_NE(store.status().message().find("corrupt"), absl::string_view::npos) << store.status();
   }
 }
 
@@ -1115,8 +1157,7 @@ TEST(SqliteStoreFileTest, RefusesASecondStoreOnTheSameFile) {
     ASSERT_NE(first, nullptr);
     absl::StatusOr<std::unique_ptr<Store>> second = OpenSqliteStore(db.path(), {});
     EXPECT_EQ(second.status().code(), absl::StatusCode::kFailedPrecondition) << second.status();
-    EXPECT_NE(second.status().message().find("in use"), absl::string_view::npos)
-        << second.status();
+    EXPECT_NE(second.status().message().find("in use"), absl::string_view::npos) << second.status();
     // The first one is unharmed.
     EXPECT_TRUE(first->CreateSweep(MakeSweep("still", Keys(0, 1), 1), kT0).ok());
   }
@@ -1134,14 +1175,15 @@ TEST(SqliteStoreFileTest, AJobFailsForGoodEvenWhenItsFailedResultsCannotBeStored
   ASSERT_NE(store, nullptr);
   absl::StatusOr<SweepInfo> info = store->CreateSweep(MakeSweep("bad", Keys(0, 6), 2), kT0);
   ASSERT_TRUE(info.ok()) << info.status();
-  ExecOnFile(db.path(),
-             "CREATE TRIGGER fault BEFORE INSERT ON results WHEN NEW.point_key IN ('key-0', 'key-2')"
-             " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
+  ExecOnFile(
+      db.path(),
+      "CREATE TRIGGER fault BEFORE INSERT ON results WHEN NEW.point_key IN ('key-0', 'key-2')"
+      " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
   absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0, kTtl);
   ASSERT_TRUE(jobs.ok() && jobs->size() == 2u) << jobs.status();
   // Reported by its worker (or by the coordinator for a store error).
-  EXPECT_TRUE(store->FailJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", "boom", false, kT0 + 1)
-                  .ok());
+  EXPECT_TRUE(
+      store->FailJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", "boom", false, kT0 + 1).ok());
   // Expired, and failed for good by the next lease request, which goes on.
   jobs = store->LeaseJobs("w", 2, 0, kT0 + kTtl, kTtl);
   ASSERT_TRUE(jobs.ok()) << jobs.status();
@@ -1177,7 +1219,8 @@ TEST(SqliteStoreFileTest, ReadsDoNotWaitForAWriteInProgress) {
   std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the writer waits for the lock
   const auto start = std::chrono::steady_clock::now();
   absl::StatusOr<SweepInfo> read = store->GetSweep(info->id);
-  absl::StatusOr<std::vector<StoredPoint>> page = store->GetSweepPointsPage(info->id, -1, 8, 1 << 20);
+  absl::StatusOr<std::vector<StoredPoint>> page =
+      store->GetSweepPointsPage(info->id, -1, 8, 1 << 20);
   const double waited =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   sqlite3_exec(blocker, "ROLLBACK", nullptr, nullptr, nullptr);
@@ -1205,7 +1248,8 @@ TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   ExecOnFile(db.path(),
              "CREATE TRIGGER fault BEFORE INSERT ON results WHEN NEW.point_key = 'key-2'"
              " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
-  absl::Status status = store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1);
+  absl::Status status =
+      store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1);
   EXPECT_FALSE(status.ok());
   absl::StatusOr<StoreStats> stats = store->Stats();
   ASSERT_TRUE(stats.ok());
@@ -1217,7 +1261,9 @@ TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   EXPECT_EQ(after->updated_at, info->updated_at);
 
   ExecOnFile(db.path(), "DROP TRIGGER fault");
-  EXPECT_TRUE(store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1).ok());
+  EXPECT_TRUE(
+      store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1)
+          .ok());
   stats = store->Stats();
   ASSERT_TRUE(stats.ok());
   EXPECT_EQ(stats->results, 3);
@@ -1251,7 +1297,8 @@ TEST(SqliteStoreFileTest, ConcurrentWritesCommitTogetherAndFailAlone) {
       threads.emplace_back([&, i] {
         const LeasedJob& job = (*jobs)[i];
         const int64_t token = i == 9 ? job.lease_token + 1000 : job.lease_token;
-        statuses[i] = store->CompleteJob(job.job_id, token, job.worker_id, ResultsFor(job), kT0 + 1);
+        statuses[i] =
+            store->CompleteJob(job.job_id, token, job.worker_id, ResultsFor(job), kT0 + 1);
       });
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(300));

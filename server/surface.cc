@@ -469,10 +469,10 @@ absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
   // Names are matched against short lists and echoed in errors: anything
   // longer than any of them is refused unread.
   constexpr size_t kMaxName = 64;
-  for (const auto& [field, value] : {std::pair<const char*, const std::string&>{"metric",
-                                                                               request.metric()},
-                                     {"x_axis", request.x_axis()},
-                                     {"y_axis", request.y_axis()}}) {
+  for (const auto& [field, value] :
+       {std::pair<const char*, const std::string&>{"metric", request.metric()},
+        {"x_axis", request.x_axis()},
+        {"y_axis", request.y_axis()}}) {
     if (absl::Status s = wire::CheckLength(field, value, kMaxName); !s.ok()) return s;
   }
   if (request.where_size() > 16) {

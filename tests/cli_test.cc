@@ -175,14 +175,15 @@ TEST(CliTest, AFailedWriteOfTheOutputIsAnError) {
   const std::string curve = TempFile("clpsweep_full_curve.csv", "x,y\n0,0\n1,1\n");
   for (const std::string& args : std::vector<std::string>{
            "simulate --robot 3 --r 1 --rho 0.1 --cycles 5 --transient 1 --json > /dev/full",
-        "simulate --robot 3 --r 1 --rho 0.1 --cycles 5 --transient 1 > /dev/full",
-        "analyze boxdim --input " + curve + " --json > /dev/full", "--help > /dev/full",
-        "simulate --robot 3 --r 1 --rho 0.1 --cycles 5 --transient 1 --spectrum-csv /dev/full"}) {
+           "simulate --robot 3 --r 1 --rho 0.1 --cycles 5 --transient 1 > /dev/full",
+           "analyze boxdim --input " + curve + " --json > /dev/full", "--help > /dev/full",
+           "simulate --robot 3 --r 1 --rho 0.1 --cycles 5 --transient 1 --spectrum-csv "
+           "/dev/full"}) {
     const Outcome run = Clpsweep(args);
     EXPECT_EQ(run.code, 1) << args << ": " << run.err;
     EXPECT_EQ(Lines(run.err), 1) << args << ": " << run.err;
-    EXPECT_NE(run.err.find("No space left on device"), std::string::npos) << args << ": "
-                                                                         << run.err;
+    EXPECT_NE(run.err.find("No space left on device"), std::string::npos)
+        << args << ": " << run.err;
   }
 }
 

@@ -1,7 +1,7 @@
 // The sweep service as deployed: clpsweep-server and clpsweep-worker run as
 // real processes on loopback, started, killed and restarted by the tests.
-#include <grpcpp/generic/generic_stub.h>
 #include <arpa/inet.h>
+#include <grpcpp/generic/generic_stub.h>
 #include <netinet/in.h>
 #include <sqlite3.h>
 #include <sys/socket.h>
@@ -605,8 +605,7 @@ TEST_F(ServiceTest, LongTextFromAClientIsRefusedAndNeverLogged) {
 // What clpsweep-server says, and its exit code, when it refuses to start on db_.
 std::pair<int, std::string> StartRefused(const std::string& db, const std::filesystem::path& dir,
                                          const std::map<std::string, std::string>& env,
-                                         std::vector<std::string> extra = {},
-                                         double wait_s = 30) {
+                                         std::vector<std::string> extra = {}, double wait_s = 30) {
   std::vector<std::string> argv = {CLPSWEEP_SERVER_BIN, "--listen", "127.0.0.1:0", "--db", db};
   argv.insert(argv.end(), extra.begin(), extra.end());
   const std::string log = (dir / "refused.log").string();
@@ -736,8 +735,7 @@ int64_t WriteBigSweep(const std::string& db, int points, int bins) {
     }
   }
   while (true) {
-    absl::StatusOr<std::vector<server::LeasedJob>> jobs =
-        (*store)->LeaseJobs("w", 4, 0, 1001, 1e6);
+    absl::StatusOr<std::vector<server::LeasedJob>> jobs = (*store)->LeaseJobs("w", 4, 0, 1001, 1e6);
     EXPECT_TRUE(jobs.ok()) << jobs.status();
     if (!jobs.ok() || jobs->empty()) break;
     for (const server::LeasedJob& job : *jobs) {
@@ -887,9 +885,9 @@ TEST_F(ServiceTest, OutputCommandsFailWhenTheirOutputCannotBeWritten) {
   const int64_t id = Submit(SmallSweep(5));
   StartWorker(2);
   WaitDone(id);
-  const std::string base = absl::StrCat(
-      "CLPSWEEP_SERVER=127.0.0.1:", port_, " CLPSWEEP_CLIENT_TOKEN=", kClientToken, " ",
-      CLPSWEEP_CLIENT_BIN, " ");
+  const std::string base =
+      absl::StrCat("CLPSWEEP_SERVER=127.0.0.1:", port_, " CLPSWEEP_CLIENT_TOKEN=", kClientToken,
+                   " ", CLPSWEEP_CLIENT_BIN, " ");
   const std::string err = (dir_ / "full.err").string();
   for (const std::string args :
        {"export 1 --format csv", "export 1 --format json", "surface 1 --metric dim_c --x r",
