@@ -13,6 +13,9 @@ list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 
 option(CLPSWEEP_BUILD_TESTS "Build the tests" ON)
 option(CLPSWEEP_BUILD_BENCHMARKS "Build the benchmarks" ON)
+# The fuzz targets of tests/fuzz/ linked with libFuzzer (needs clang; see
+# scripts/fuzz.sh) rather than with the corpus-replay main the tests use.
+option(CLPSWEEP_FUZZ "Link the fuzz targets with libFuzzer" OFF)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(FFTW3 REQUIRED)

@@ -12,10 +12,18 @@ foreach(preset_file ${CLPSWEEP_PRESET_FILES})
 endforeach()
 configure_file(presets.cc.in ${CMAKE_CURRENT_BINARY_DIR}/presets.cc @ONLY)
 
+# The file formats the client reads and writes (sweep files, two-column
+# CSV), on their own so that the fuzz targets need nothing else.
+add_library(clpsweep_client_files csv.cc sweep_file.cc)
+target_include_directories(clpsweep_client_files PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_client_files
+  PUBLIC clpsweep_wire nlohmann_json::nlohmann_json absl::status absl::statusor
+  PRIVATE absl::strings)
+clpsweep_target_defaults(clpsweep_client_files)
+
 add_library(clpsweep_cli
   cli.cc
   connection.cc
-  csv.cc
   engine_commands.cc
   figures.cc
   output.cc
@@ -26,12 +34,11 @@ add_library(clpsweep_cli
   refine.cc
   result_json.cc
   service_commands.cc
-  sweep_file.cc
 )
 target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_cli
-  PUBLIC clpsweep::engine clpsweep_wire CLI11::CLI11 nlohmann_json::nlohmann_json absl::status
-  absl::statusor
+  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files CLI11::CLI11
+  nlohmann_json::nlohmann_json absl::status absl::statusor
   PRIVATE clpsweep_server clpsweep_worker clpsweep_common absl::strings
   absl::str_format)
 clpsweep_target_defaults(clpsweep_cli)

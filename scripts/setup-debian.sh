@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package clpsweep needs to build, test and run.
 # Idempotent; needs root (or sudo) and the Debian package mirrors.
+#   scripts/setup-debian.sh          what the build and every test need
+#   scripts/setup-debian.sh --fuzz   and clang with libFuzzer (scripts/fuzz.sh)
 set -euo pipefail
 
 packages=(
@@ -14,6 +16,10 @@ packages=(
   # manifests' checks.
   slurmctld slurmd slurm-client munge iproute2 python3-yaml docker-compose
 )
+
+# scripts/fuzz.sh only: clang and its libFuzzer and sanitizer runtimes.
+fuzz_packages=(clang libclang-rt-14-dev)
+if [[ ${1:-} == --fuzz ]]; then packages+=("${fuzz_packages[@]}"); fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -19,6 +19,7 @@ clpsweep_target_defaults(service_test)
 add_dependencies(service_test clpsweep-server clpsweep-worker clpsweep)
 gtest_discover_tests(service_test PROPERTIES TIMEOUT 300)
 add_subdirectory(deploy)
+add_subdirectory(fuzz)
 
 # The load test: many clients query and watch while workers upload. CTest
 # runs a small one; `build/tests/clpsweep_load` alone runs the full size
