@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <cerrno>
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -37,6 +38,26 @@ absl::Status ErrnoStatus(int error, absl::string_view what, const std::string& p
   return absl::UnavailableError(message);
 }
 
+// A line as a refusal quotes it: its first 40 bytes (never cut inside a
+// UTF-8 character) with control characters as \xHH, so that a refusal is
+// one short line whatever the file holds.
+std::string Excerpt(absl::string_view line) {
+  constexpr size_t kMaxBytes = 40;
+  size_t n = std::min(line.size(), kMaxBytes);
+  while (n > 0 && n < line.size() && (static_cast<unsigned char>(line[n]) & 0xC0) == 0x80) --n;
+  std::string out;
+  for (char c : line.substr(0, n)) {
+    const unsigned char u = static_cast<unsigned char>(c);
+    if (u < 0x20 || u == 0x7f) {
+      absl::StrAppend(&out, "\\x", absl::Hex(u, absl::kZeroPad2));
+    } else {
+      out.push_back(c);
+    }
+  }
+  if (n < line.size()) out += "...";
+  return out;
+}
+
 }  // namespace
 
 absl::StatusOr<XyData> ParseXyCsv(absl::string_view text) {
@@ -61,11 +82,11 @@ absl::StatusOr<XyData> ParseXyCsv(absl::string_view text) {
     }
     if (!numeric_first || !ParseDouble(fields[1], &y)) {
       return absl::InvalidArgumentError(
-          absl::StrCat("line ", line_number, ": not a number in '", line, "'"));
+          absl::StrCat("line ", line_number, ": not a number in '", Excerpt(line), "'"));
     }
     if (!std::isfinite(x) || !std::isfinite(y)) {
       return absl::InvalidArgumentError(
-          absl::StrCat("line ", line_number, ": non-finite value in '", line, "'"));
+          absl::StrCat("line ", line_number, ": non-finite value in '", Excerpt(line), "'"));
     }
     data.x.push_back(x);
     data.y.push_back(y);

@@ -41,6 +41,17 @@ TEST(CsvTest, RefusesMalformedInputNamingTheLine) {
   EXPECT_FALSE(ParseXyCsv("x,y\na,b\n").ok());  // only the first line may be a header
 }
 
+// Found by fuzz_csv: a refusal quoted the whole line, however long.
+TEST(CsvTest, ARefusalQuotesACutLine) {
+  const absl::StatusOr<XyData> data =
+      ParseXyCsv("x,y\n1,\r" + std::string(100000, 'z') + "\n");
+  ASSERT_FALSE(data.ok());
+  EXPECT_LT(data.status().message().size(), 100u) << data.status();
+  EXPECT_NE(data.status().message().find("line 2: not a number in '1,\\x0dzzz"),
+            absl::string_view::npos)
+      << data.status();
+}
+
 TEST(CsvTest, MissingFileIsNotFound) {
   EXPECT_EQ(ReadXyCsv("/nonexistent/file.csv").status().code(), absl::StatusCode::kNotFound);
 }

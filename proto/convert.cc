@@ -66,6 +66,10 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
       }
       arm.links.assign(robot.links().begin(), robot.links().end());
       arm.masses.assign(robot.masses().begin(), robot.masses().end());
+    } else if (robot.joints() > engine::kMaxJoints) {
+      // Refused before EqualArm allocates a link per joint.
+      return absl::InvalidArgumentError(absl::StrCat(
+          "robots[", i, "]: ", robot.joints(), " joints; an arm has at most ", engine::kMaxJoints));
     } else if (robot.joints() > 0) {
       arm = engine::EqualArm(robot.joints());
       if (robot.masses_size() > 0) arm.masses.assign(robot.masses().begin(), robot.masses().end());

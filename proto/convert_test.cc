@@ -71,6 +71,11 @@ TEST(ConvertTest, SweepDefaultsAndErrors) {
   v1::SweepSpec no_robot = spec;
   no_robot.mutable_robots(0)->set_joints(0);
   EXPECT_FALSE(SweepFromProto(no_robot).ok());
+  // Found by fuzz_convert: a robot of a billion equal links was allocated
+  // whole (8 GiB) before any check.
+  v1::SweepSpec huge = spec;
+  huge.mutable_robots(0)->set_joints(1 << 30);
+  EXPECT_EQ(SweepFromProto(huge).status().code(), absl::StatusCode::kInvalidArgument);
   v1::SweepSpec unspecified = spec;
   unspecified.add_resolvers();
   EXPECT_FALSE(SweepFromProto(unspecified).ok());
