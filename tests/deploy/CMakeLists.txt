@@ -24,4 +24,5 @@ endfunction()
 
 clpsweep_deploy_test(slurm slurm_test.py 600)
 clpsweep_deploy_test(netns netns_test.py 600)
+clpsweep_deploy_test(chaos chaos_test.py 600)
 clpsweep_deploy_test(deploy_manifests manifests_test.py 180)
