@@ -13,8 +13,10 @@ packages=(
   python3 python3-grpcio python3-protobuf python3-numpy python3-pytest
   libgtest-dev libgmock-dev libbenchmark-dev liborocos-kdl-dev
   # The deploy tests: a real Slurm cluster, network namespaces, the
-  # manifests' checks.
+  # manifests' checks, the container image built and run with podman (runc
+  # as its runtime, a Debian base image made with debootstrap).
   slurmctld slurmd slurm-client munge iproute2 python3-yaml docker-compose
+  podman runc debootstrap
 )
 
 # scripts/fuzz.sh only: clang and its libFuzzer and sanitizer runtimes.
