@@ -2,6 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <limits>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "Eigen/Eigenvalues"
 #include "engine/fingerprint.h"
@@ -288,6 +293,39 @@ TEST(PointTest, ValidationNamesTheOffence) {
   bad = spec;
   bad.rho = 0;
   EXPECT_EQ(ValidatePointSpec(bad).code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(PointTest, AnOverflowingWorkspaceIsRefusedUpFront) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 5);
+  spec.arm.links = {1e308, 1e308, 1e308};
+  spec.arm.masses.clear();
+  EXPECT_EQ(ValidatePointSpec(spec).code(), absl::StatusCode::kInvalidArgument);
+}
+
+// Values no arm of this kind can have are refused with the cap they break,
+// before any arithmetic on them (Nt + Nc, say, would overflow an int).
+TEST(PointTest, RefusesUnphysicalValuesNamingTheCap) {
+  const PointSpec spec = Spec(3, 1.0, 0.1, 5);
+  ASSERT_TRUE(ValidatePointSpec(spec).ok());
+  const std::vector<std::pair<std::string, std::function<void(PointSpec*)>>> cases = {
+      {"w0", [](PointSpec* p) { p->w0 = 2 * kMaxW0; }},
+      {"dt", [](PointSpec* p) { p->dt = 2 * kMaxDt; }},
+      {"r", [](PointSpec* p) { p->r = 2 * kMaxReach; }},
+      {"rho", [](PointSpec* p) { p->rho = 2 * kMaxReach; }},
+      {"cycles", [](PointSpec* p) { p->cycles = kMaxCycles + 1; }},
+      {"transient cycles",
+       [](PointSpec* p) { p->transient_cycles = std::numeric_limits<int>::max(); }},
+      {"phase plane",
+       [](PointSpec* p) { p->analyses.phase_plane_points = std::numeric_limits<int64_t>::max(); }},
+  };
+  for (const auto& [what, spoil] : cases) {
+    PointSpec point = spec;
+    spoil(&point);
+    const absl::Status s = ValidatePointSpec(point);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << what;
+    EXPECT_NE(s.message().find(what), std::string::npos) << what << ": " << s;
+    EXPECT_NE(s.message().find("at most"), std::string::npos) << what << ": " << s;
+  }
 }
 
 TEST(PointTest, DoubletExperimentMeasuresAResponse) {

@@ -76,7 +76,25 @@ absl::StatusOr<engine::ResolverKind> ResolverFromProto(v1::Resolver kind) {
 
 }  // namespace
 
+absl::Status CheckLength(absl::string_view field, absl::string_view value, size_t max) {
+  if (value.size() <= max) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(field, " is ", value.size(), " bytes, more than the limit of ", max));
+}
+
+std::vector<FieldProblem> ResolverSpecProblems(const v1::ResolverSpec& resolver) {
+  std::vector<FieldProblem> problems;
+  if (resolver.kind() != v1::RESOLVER_DLS && resolver.has_dls_lambda()) {
+    problems.push_back({"dls_lambda", "only a DLS resolver takes dls_lambda"});
+  }
+  if (resolver.kind() != v1::RESOLVER_GP && resolver.has_gp_gain()) {
+    problems.push_back({"gp_gain", "only a GP resolver takes gp_gain"});
+  }
+  return problems;
+}
+
 absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
+  if (absl::Status s = CheckLength("name", spec.name(), kMaxNameBytes); !s.ok()) return s;
   engine::SweepSpec out;
   out.name = spec.name();
   for (int i = 0; i < spec.robots_size(); ++i) {
@@ -89,6 +107,10 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
       }
       arm.links.assign(robot.links().begin(), robot.links().end());
       arm.masses.assign(robot.masses().begin(), robot.masses().end());
+    } else if (robot.joints() > engine::kMaxJoints) {
+      // Refused before EqualArm allocates a link per joint.
+      return absl::InvalidArgumentError(absl::StrCat(
+          "robots[", i, "]: ", robot.joints(), " joints; an arm has at most ", engine::kMaxJoints));
     } else if (robot.joints() > 0) {
       arm = engine::EqualArm(robot.joints());
       if (robot.masses_size() > 0) arm.masses.assign(robot.masses().begin(), robot.masses().end());
@@ -101,6 +123,11 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   for (int i = 0; i < spec.resolvers_size(); ++i) {
     const v1::ResolverSpec& resolver = spec.resolvers(i);
     absl::StatusOr<engine::ResolverKind> kind = ResolverFromProto(resolver.kind());
+    if (const std::vector<FieldProblem> problems = ResolverSpecProblems(resolver);
+        kind.ok() && !problems.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("resolvers[", i, "].", problems[0].field, ": ", problems[0].reason));
+    }
     if (!kind.ok()) {
       return absl::InvalidArgumentError(
           absl::StrCat("resolvers[", i, "]: ", kind.status().message()));
@@ -369,6 +396,10 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
     default:
       return absl::InvalidArgumentError("a result needs status OK, SINGULAR, DIVERGED or FAILED");
   }
+  if (absl::Status s = CheckLength("error", in.error(), kMaxErrorBytes); !s.ok()) return s;
+  if (absl::Status s = CheckLength("dim_l_reason", in.dim_l_reason(), kMaxErrorBytes); !s.ok()) {
+    return s;
+  }
   out.error = in.error();
   out.stop_time = in.stop_time();
   out.q0.assign(in.q0().begin(), in.q0().end());
@@ -472,6 +503,9 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
       joint.phase_plane = engine::PhasePlane{{j.phase_q().begin(), j.phase_q().end()},
                                              {j.phase_qd().begin(), j.phase_qd().end()}};
     }
+    if (absl::Status s = CheckLength("fit_error", j.fit_error(), kMaxErrorBytes); !s.ok()) {
+      return s;
+    }
     if (j.has_response()) {
       const int n = j.response_w_size();
       if (j.response_re_size() != n || j.response_im_size() != n || j.response_bins_size() != n) {
@@ -496,7 +530,18 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
 
 grpc::Status ToGrpcStatus(const absl::Status& status) {
   if (status.ok()) return grpc::Status::OK;
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+  v1::CoordinatorError details;
+  details.set_code(static_cast<int>(status.code()));
+  details.set_message(std::string(status.message()));
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()),
+                      details.SerializeAsString());
+}
+
+bool FromCoordinator(const grpc::Status& status) {
+  v1::CoordinatorError details;
+  return !status.ok() && !status.error_details().empty() &&
+         details.ParseFromString(status.error_details()) &&
+         details.code() == static_cast<int>(status.error_code());
 }
 
 absl::Status FromGrpcStatus(const grpc::Status& status) {

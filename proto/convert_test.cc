@@ -77,6 +77,11 @@ TEST(ConvertTest, SweepDefaultsAndErrors) {
   v1::SweepSpec no_robot = spec;
   no_robot.mutable_robots(0)->set_joints(0);
   EXPECT_FALSE(SweepFromProto(no_robot).ok());
+  // Found by fuzz_convert: a robot of a billion equal links was allocated
+  // whole (8 GiB) before any check.
+  v1::SweepSpec huge = spec;
+  huge.mutable_robots(0)->set_joints(1 << 30);
+  EXPECT_EQ(SweepFromProto(huge).status().code(), absl::StatusCode::kInvalidArgument);
   v1::SweepSpec unspecified = spec;
   unspecified.add_resolvers();
   EXPECT_FALSE(SweepFromProto(unspecified).ok());
@@ -134,6 +139,70 @@ TEST(ConvertTest, TransientModeFromItsOptions) {
   bad = spec;
   bad.mutable_options()->set_dc_scale(static_cast<v1::DcScale>(7));
   refused(bad, "options.dc_scale: unknown value 7");
+}
+
+// A parameter that the resolver would ignore is refused, over the RPC as in a
+// sweep file (client/sweep_file.cc asks ResolverSpecProblems too).
+TEST(ConvertTest, RefusesAParameterTheResolverWouldIgnore) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  v1::ResolverSpec* clp = spec.add_resolvers();
+  clp->set_kind(v1::RESOLVER_CLP);
+  clp->set_dls_lambda(0.02);
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
+  EXPECT_EQ(sweep.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(sweep.status().message().find("resolvers[0].dls_lambda: only a DLS resolver takes "
+                                          "dls_lambda"),
+            absl::string_view::npos)
+      << sweep.status();
+  clp->clear_dls_lambda();
+  clp->set_gp_gain(0.5);
+  EXPECT_FALSE(SweepFromProto(spec).ok());
+  clp->set_kind(v1::RESOLVER_GP);
+  EXPECT_TRUE(SweepFromProto(spec).ok());
+  const std::vector<FieldProblem> problems = ResolverSpecProblems(*clp);
+  EXPECT_TRUE(problems.empty());
+}
+
+// Text from a peer is bounded before it is stored or logged.
+TEST(ConvertTest, RefusesTextOverItsBound) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  spec.set_name(std::string(kMaxNameBytes, 'n'));
+  EXPECT_TRUE(SweepFromProto(spec).ok());
+  spec.set_name(std::string(10 << 20, 'n'));
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
+  EXPECT_EQ(sweep.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_LT(sweep.status().message().size(), 200u);
+  EXPECT_NE(sweep.status().message().find("name"), absl::string_view::npos) << sweep.status();
+
+  v1::PointResult result;
+  result.set_status(v1::POINT_STATUS_FAILED);
+  result.set_error(std::string(kMaxErrorBytes, 'e'));
+  EXPECT_TRUE(PointResultFromProto(result).ok());
+  for (int field = 0; field < 3; ++field) {
+    v1::PointResult long_text = result;
+    const std::string text(kMaxErrorBytes + 1, 'e');
+    if (field == 0) long_text.set_error(text);
+    if (field == 1) long_text.set_dim_l_reason(text);
+    if (field == 2) long_text.add_joints()->set_fit_error(text);
+    absl::StatusOr<engine::PointResult> domain = PointResultFromProto(long_text);
+    EXPECT_EQ(domain.status().code(), absl::StatusCode::kInvalidArgument) << field;
+    EXPECT_LT(domain.status().message().size(), 200u);
+  }
+}
+
+TEST(ConvertTest, TheCoordinatorsErrorsAreToldFromTheTransports) {
+  const grpc::Status ours = ToGrpcStatus(absl::UnavailableError("sqlite: disk full"));
+  EXPECT_EQ(ours.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(ours.error_message(), "sqlite: disk full");
+  EXPECT_TRUE(FromCoordinator(ours));
+  EXPECT_FALSE(FromCoordinator(grpc::Status(grpc::StatusCode::UNAVAILABLE, "Socket closed")));
+  EXPECT_FALSE(FromCoordinator(grpc::Status::OK));
 }
 
 TEST(ConvertTest, StatusCodesMapOneToOne) {

@@ -1,14 +1,44 @@
 #include "server/coordinator.h"
 
-#include <set>
+#include <algorithm>
+#include <map>
+#include <string>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_join.h"
 #include "engine/version.h"
 #include "proto/convert.h"
+#include "server/result_check.h"
 
 namespace clpsweep::server {
+namespace {
+
+// The most sweeps one ListSweeps returns, and leases one heartbeat renews:
+// enough for any real caller, and a bound on one call's work.
+constexpr int kMaxListLimit = 1000;
+constexpr int kMaxLeasesPerHeartbeat = 16384;
+// Engine versions are short names; a longer one is not repeated back.
+constexpr size_t kMaxEngineVersionBytes = 64;
+
+// Every worker call names its worker: not empty, and bounded.
+absl::Status CheckWorkerId(const std::string& worker_id) {
+  if (worker_id.empty()) return absl::InvalidArgumentError("worker_id is empty");
+  return wire::CheckLength("worker_id", worker_id, wire::kMaxWorkerIdBytes);
+}
+
+absl::Status CheckEngineVersion(const std::string& version, absl::string_view what) {
+  if (version == engine::EngineVersion()) return absl::OkStatus();
+  if (absl::Status s = wire::CheckLength("engine_version", version, kMaxEngineVersionBytes);
+      !s.ok()) {
+    return absl::FailedPreconditionError(s.message());
+  }
+  return absl::FailedPreconditionError(absl::StrCat("engine version mismatch: ", what, " '",
+                                                    version, "', the coordinator runs '",
+                                                    engine::EngineVersion(), "'"));
+}
+
+}  // namespace
 
 Coordinator::Coordinator(Store* store, Clock* clock, CoordinatorOptions options)
     : store_(store),
@@ -50,7 +80,7 @@ absl::StatusOr<v1::SweepSpec> Coordinator::GetSpec(int64_t sweep_id) {
 }
 
 absl::StatusOr<std::vector<SweepInfo>> Coordinator::List(int limit) {
-  return store_->ListSweeps(limit > 0 ? limit : 100);
+  return store_->ListSweeps(limit > 0 ? std::min(limit, kMaxListLimit) : 100);
 }
 
 absl::StatusOr<SweepInfo> Coordinator::Cancel(int64_t sweep_id) {
@@ -68,73 +98,21 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& requ
   absl::StatusOr<std::vector<StoredPoint>> existing =
       store_->GetSweepPoints(request.sweep_id(), false);
   if (!existing.ok()) return existing.status();
-  if (request.r_size() == 0) return absl::InvalidArgumentError("no r values to add");
-  std::vector<int> robots(request.robot_indexes().begin(), request.robot_indexes().end());
-  if (robots.empty()) {
-    for (int i = 0; i < static_cast<int>(sweep->robots.size()); ++i) robots.push_back(i);
-  }
-  for (int robot : robots) {
-    if (robot < 0 || robot >= static_cast<int>(sweep->robots.size())) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("robot index ", robot, " is not in the sweep"));
-    }
-  }
-  // The new points: the sweep's other axes (as stored in its points) at the
-  // new r values, validated whole like a submission.
-  std::set<double> rhos, w0s;
   int64_t next_index = 0;
-  for (const StoredPoint& p : *existing) {
-    rhos.insert(p.ref.rho);
-    w0s.insert(p.ref.w0);
-    next_index = std::max(next_index, p.ref.index + 1);
-  }
-  std::vector<engine::SweepPoint> points;
-  std::vector<std::string> reasons;
-  for (int robot : robots) {
-    for (int resolver = 0; resolver < static_cast<int>(sweep->resolvers.size()); ++resolver) {
-      for (double r : request.r()) {
-        for (double rho : rhos) {
-          for (double w0 : w0s) {
-            engine::SweepPoint point;
-            point.index = next_index + static_cast<int64_t>(points.size());
-            point.robot = robot;
-            point.resolver = resolver;
-            point.r = r;
-            point.rho = rho;
-            point.w0 = w0;
-            v1::PointCoordinates at;
-            at.set_robot_index(robot);
-            at.set_resolver_index(resolver);
-            at.set_r(r);
-            at.set_rho(rho);
-            at.set_w0(w0);
-            absl::StatusOr<engine::PointSpec> spec_at = wire::PointSpecFromProto(*spec, at);
-            if (!spec_at.ok()) return spec_at.status();
-            if (absl::Status s = engine::ValidatePointSpec(*spec_at); !s.ok()) {
-              if (static_cast<int>(reasons.size()) < options_.limits.max_reasons) {
-                reasons.push_back(absl::StrCat("r=", r, " rho=", rho, ": ", s.message()));
-              }
-              continue;
-            }
-            point.spec = *std::move(spec_at);
-            point.key = engine::PointKey(point.spec);
-            points.push_back(std::move(point));
-          }
-        }
-      }
-    }
-  }
-  if (!reasons.empty()) {
+  for (const StoredPoint& p : *existing) next_index = std::max(next_index, p.ref.index + 1);
+  // The same expansion and checks as a submission, at the new r values.
+  const std::vector<int> robots(request.robot_indexes().begin(), request.robot_indexes().end());
+  const std::vector<double> r(request.r().begin(), request.r().end());
+  absl::StatusOr<std::vector<engine::SweepPoint>> points =
+      engine::ExpandSweepAtR(*sweep, robots, r, next_index, options_.limits);
+  if (!points.ok()) return points.status();
+  if (static_cast<int64_t>(existing->size() + points->size()) > options_.limits.max_points) {
     return absl::InvalidArgumentError(
-        absl::StrCat("cannot extend the sweep: ", absl::StrJoin(reasons, "; ")));
-  }
-  if (static_cast<int64_t>(existing->size() + points.size()) > options_.limits.max_points) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("the sweep would have ", existing->size() + points.size(),
+        absl::StrCat("the sweep would have ", existing->size() + points->size(),
                      " points, more than the limit of ", options_.limits.max_points));
   }
   const int64_t before = static_cast<int64_t>(existing->size());
-  absl::StatusOr<SweepInfo> info = store_->AddPoints(request.sweep_id(), points, clock_->Now());
+  absl::StatusOr<SweepInfo> info = store_->AddPoints(request.sweep_id(), *points, clock_->Now());
   if (!info.ok()) return info.status();
   *added = info->points_total - before;
   NotifyAll();
@@ -142,12 +120,10 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& requ
 }
 
 absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequest& request) {
-  if (request.engine_version() != engine::EngineVersion()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("engine version mismatch: the worker runs '", request.engine_version(),
-                     "', the coordinator '", engine::EngineVersion(), "'"));
+  if (absl::Status s = CheckEngineVersion(request.engine_version(), "the worker runs"); !s.ok()) {
+    return s;
   }
-  if (request.worker_id().empty()) return absl::InvalidArgumentError("worker_id is empty");
+  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
   activity_.WorkerCall(request.worker_id());
   const int max_jobs = std::max(
       1, std::min(request.max_jobs() > 0 ? request.max_jobs() : 1, options_.max_jobs_per_lease));
@@ -186,6 +162,12 @@ absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequ
 }
 
 absl::StatusOr<v1::HeartbeatResponse> Coordinator::Heartbeat(const v1::HeartbeatRequest& request) {
+  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
+  if (request.leases_size() > kMaxLeasesPerHeartbeat) {
+    return absl::InvalidArgumentError(absl::StrCat("a heartbeat renews at most ",
+                                                   kMaxLeasesPerHeartbeat, " leases, not ",
+                                                   request.leases_size()));
+  }
   activity_.WorkerCall(request.worker_id());
   std::vector<JobLease> leases;
   for (const v1::JobLease& lease : request.leases()) {
@@ -204,8 +186,27 @@ absl::StatusOr<v1::HeartbeatResponse> Coordinator::Heartbeat(const v1::Heartbeat
 }
 
 absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
+  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
   activity_.WorkerCall(request.worker_id());
   absl::Status status = CompleteJob(request);
+  if (status.code() == absl::StatusCode::kDataLoss ||
+      status.code() == absl::StatusCode::kInternal) {
+    // The store itself cannot take these results (a corrupt page, a broken
+    // constraint): retrying the upload would meet the same error forever.
+    // The job fails with the reason, as if its worker had, and runs again
+    // while it has attempts left. (UNAVAILABLE, a full disk or a busy file,
+    // passes: the worker's retry succeeds once it clears.)
+    const std::string reason =
+        absl::StrCat("the coordinator could not store the results: ", status.message());
+    absl::Status failed =
+        store_->FailJob(request.job_id(), request.lease_token(), request.worker_id(), reason,
+                        /*release=*/false, clock_->Now());
+    if (failed.ok()) {
+      NotifyAll();
+      status = absl::FailedPreconditionError(
+          absl::StrCat("job ", request.job_id(), " failed: ", reason));
+    }
+  }
   if (status.ok()) {
     activity_.ResultsIngested(request.results_size());
     NotifyAll();
@@ -217,34 +218,81 @@ absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
 }
 
 absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
-  if (request.engine_version() != engine::EngineVersion()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("engine version mismatch: results from '", request.engine_version(),
-                     "', the coordinator runs '", engine::EngineVersion(), "'"));
+  if (absl::Status s = CheckEngineVersion(request.engine_version(), "results from"); !s.ok()) {
+    return s;
   }
+  // The job's points, to hold each result against (the store checks the
+  // lease and the keys again, atomically with the write; a job's points
+  // never change, so what is read here stays true).
+  absl::StatusOr<LeasedJob> job = store_->GetJob(request.job_id());
+  if (!job.ok()) return job.status();
+  v1::SweepSpec spec;
+  if (!spec.ParseFromString(job->spec)) {
+    return absl::DataLossError(absl::StrCat("sweep ", job->sweep_id, ": stored spec corrupt"));
+  }
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
+  if (!sweep.ok()) return absl::DataLossError(sweep.status().message());
+  std::map<std::string, const PointRef*> points;
+  for (const PointRef& ref : job->points) points.emplace(ref.key, &ref);
+
   std::vector<KeyedResult> results;
   results.reserve(request.results_size());
   for (const v1::PointResult& result : request.results()) {
+    // Keys are hex SHA-256s; anything longer is not one, and is not echoed.
+    if (absl::Status s = wire::CheckLength("a result's key", result.key(), 64); !s.ok()) return s;
+    if (absl::Status s = CheckEngineVersion(result.engine_version(),
+                                            absl::StrCat("point ", result.key(), " computed by"));
+        !s.ok()) {
+      return s;
+    }
+    auto point = points.find(result.key());
+    if (point == points.end()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "job ", request.job_id(), ": result for point ", result.key(), ", not one of the job's"));
+    }
     absl::StatusOr<engine::PointResult> domain = wire::PointResultFromProto(result);
     if (!domain.ok()) {
       return absl::InvalidArgumentError(
           absl::StrCat("point ", result.key(), ": ", domain.status().message()));
     }
+    const PointRef& ref = *point->second;
+    if (ref.robot < 0 || ref.robot >= static_cast<int>(sweep->robots.size()) || ref.resolver < 0 ||
+        ref.resolver >= static_cast<int>(sweep->resolvers.size())) {
+      return absl::DataLossError(absl::StrCat("point ", ref.key, ": outside its sweep's grid"));
+    }
+    const engine::PointSpec point_spec =
+        engine::SweepPointSpec(*sweep, ref.robot, ref.resolver, ref.r, ref.rho, ref.w0);
+    if (absl::Status s = CheckResultFitsPoint(point_spec, *domain); !s.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("point ", ref.key, ": ", s.message()));
+    }
     results.push_back({result.key(), *std::move(domain)});
   }
-  return store_->CompleteJob(request.job_id(), request.lease_token(), results, clock_->Now());
+  return store_->CompleteJob(request.job_id(), request.lease_token(), request.worker_id(), results,
+                             clock_->Now());
 }
 
 absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
+  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
+  if (absl::Status s = wire::CheckLength("error", request.error(), wire::kMaxErrorBytes); !s.ok()) {
+    return s;
+  }
   activity_.WorkerCall(request.worker_id());
-  absl::Status status = store_->FailJob(request.job_id(), request.lease_token(), request.error(),
-                                        request.release(), clock_->Now());
+  absl::Status status =
+      store_->FailJob(request.job_id(), request.lease_token(), request.worker_id(), request.error(),
+                      request.release(), clock_->Now());
   if (status.ok()) NotifyAll();
   return status;
 }
 
 absl::StatusOr<std::vector<StoredPoint>> Coordinator::Points(int64_t sweep_id, bool with_arrays) {
   return store_->GetSweepPoints(sweep_id, with_arrays);
+}
+
+absl::StatusOr<std::vector<StoredPoint>> Coordinator::PointsPage(int64_t sweep_id,
+                                                                 int64_t after_index,
+                                                                 int max_points,
+                                                                 int64_t max_bytes) {
+  return store_->GetSweepPointsPage(sweep_id, after_index, max_points, max_bytes);
 }
 
 absl::StatusOr<StoredPoint> Coordinator::Point(int64_t sweep_id, int64_t index) {

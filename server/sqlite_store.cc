@@ -1,5 +1,9 @@
-// The Store of store.h on SQLite: one connection in WAL mode, guarded by a
-// mutex. A method that only reads is one transaction of its own. Methods
+// The Store of store.h on SQLite: one connection in WAL mode for writes,
+// guarded by a mutex, and a few more for reads (a file database only), each
+// lent to one read call at a time, so that reads wait neither for commits
+// nor for each other. A method that only reads is one transaction of its
+// own on a read connection: a snapshot of what was committed when it
+// began. Methods
 // that write share transactions (group commit): a write call queues, and
 // the first one to find no group running leads one. It runs the queued calls
 // in arrival order in one BEGIN IMMEDIATE transaction, each inside a
@@ -32,10 +36,14 @@
 // the point is not done for that sweep until the retry ends). points_done
 // and points_failed count settled points, and the sweep is DONE (FAILED when
 // every settled result is FAILED) once every point is settled.
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/file.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <bit>
+#include <cerrno>
 #include <cmath>
 #include <condition_variable>
 #include <cstdint>
@@ -52,8 +60,10 @@
 #include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 #include "engine/point.h"
@@ -293,6 +303,110 @@ absl::Status SqliteStatus(int rc, sqlite3* db, absl::string_view context) {
     default:
       return absl::InternalError(message);
   }
+}
+
+// --- The schema's shape ---------------------------------------------------
+
+// Rows of a query on `db`, each cell as text (NULL as "NULL"), with ?1
+// bound to `arg` when it is not empty.
+absl::StatusOr<std::vector<std::vector<std::string>>> QueryText(sqlite3* db, const char* sql,
+                                                                absl::string_view arg = "") {
+  sqlite3_stmt* stmt = nullptr;
+  if (int rc = sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr); rc != SQLITE_OK) {
+    sqlite3_finalize(stmt);
+    return SqliteStatus(rc, db, "read the schema");
+  }
+  if (!arg.empty()) sqlite3_bind_text(stmt, 1, arg.data(), static_cast<int>(arg.size()), nullptr);
+  std::vector<std::vector<std::string>> rows;
+  int rc;
+  while ((rc = sqlite3_step(stmt)) == SQLITE_ROW) {
+    std::vector<std::string>& row = rows.emplace_back();
+    for (int i = 0; i < sqlite3_column_count(stmt); ++i) {
+      const unsigned char* text = sqlite3_column_text(stmt, i);
+      row.push_back(text == nullptr ? "NULL" : reinterpret_cast<const char*>(text));
+    }
+  }
+  sqlite3_finalize(stmt);
+  if (rc != SQLITE_DONE) return SqliteStatus(rc, db, "read the schema");
+  return rows;
+}
+
+// A schema as what the store relies on: each table (its rowid-ness), each
+// column by name (declared type, NOT NULL, default, primary-key position;
+// not its position, so that a column added by a migration matches one in
+// the DDL), and each index (its key columns, uniqueness and origin), keyed
+// "table T", "column T.C", "index T.I". Comments and spelling in the DDL do
+// not count.
+using SchemaShape = std::map<std::string, std::string>;
+
+absl::StatusOr<SchemaShape> ReadSchemaShape(sqlite3* db) {
+  SchemaShape shape;
+  STORE_ASSIGN_OR_RETURN(
+      const auto tables,
+      QueryText(db,
+                "SELECT name, wr, strict FROM pragma_table_list"
+                " WHERE schema = 'main' AND type = 'table' AND name NOT LIKE 'sqlite_%'"));
+  for (const std::vector<std::string>& table : tables) {
+    const std::string& name = table[0];
+    shape["table " + name] = absl::StrCat("without_rowid=", table[1], " strict=", table[2]);
+    STORE_ASSIGN_OR_RETURN(
+        const auto columns,
+        QueryText(db, "SELECT name, type, \"notnull\", dflt_value, pk FROM pragma_table_info(?1)",
+                  name));
+    for (const std::vector<std::string>& c : columns) {
+      shape[absl::StrCat("column ", name, ".", c[0])] =
+          absl::StrCat("type '", c[1], "' not_null=", c[2], " default=", c[3], " pk=", c[4]);
+    }
+    STORE_ASSIGN_OR_RETURN(
+        const auto indexes,
+        QueryText(db, "SELECT name, \"unique\", origin, partial FROM pragma_index_list(?1)", name));
+    for (const std::vector<std::string>& index : indexes) {
+      STORE_ASSIGN_OR_RETURN(const auto keys,
+                             QueryText(db,
+                                       "SELECT coalesce(name, cid), \"desc\", coll"
+                                       " FROM pragma_index_xinfo(?1) WHERE key = 1 ORDER BY seqno",
+                                       index[0]));
+      std::string columns;
+      for (const std::vector<std::string>& k : keys) {
+        absl::StrAppend(&columns, columns.empty() ? "" : ",", k[0], k[1] == "1" ? " DESC" : "",
+                        k[2] == "BINARY" ? "" : " COLLATE " + k[2]);
+      }
+      shape[absl::StrCat("index ", name, ".", index[0])] = absl::StrCat(
+          "(", columns, ") unique=", index[1], " origin=", index[2], " partial=", index[3]);
+    }
+  }
+  return shape;
+}
+
+// What the file's schema lacks or has otherwise than the store's: every
+// table and index of `want` must be in `have` as it is there, and a store
+// table has no column the store does not know. Tables, indexes and triggers
+// an operator added elsewhere are left alone. Empty when they agree.
+std::vector<std::string> SchemaDifferences(const SchemaShape& want, const SchemaShape& have) {
+  // "column T.C" and "index T.I" belong to table T.
+  const auto table_of = [](const std::string& what) {
+    const size_t space = what.find(' ');
+    return what.substr(space + 1, what.find('.') - space - 1);
+  };
+  std::vector<std::string> differences;
+  for (const auto& [what, definition] : want) {
+    const bool of_table = absl::StartsWith(what, "table ");
+    // A missing table is named once, not with each of its columns.
+    if (!of_table && have.count("table " + table_of(what)) == 0) continue;
+    auto it = have.find(what);
+    if (it == have.end()) {
+      differences.push_back(absl::StrCat(what, " is missing"));
+    } else if (it->second != definition) {
+      differences.push_back(absl::StrCat(what, " is ", it->second, ", not ", definition));
+    }
+  }
+  for (const auto& [what, definition] : have) {
+    if (absl::StartsWith(what, "column ") && want.count("table " + table_of(what)) > 0 &&
+        want.count(what) == 0) {
+      differences.push_back(absl::StrCat(what, " is not one of the store's"));
+    }
+  }
+  return differences;
 }
 
 // --- Little-endian arrays -------------------------------------------------
@@ -535,6 +649,10 @@ constexpr char kSelectSweepPoints[] =
     "SELECT " STORE_POINT_COLUMNS
     " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
     " WHERE sp.sweep_id = ?1 ORDER BY sp.idx";
+constexpr char kSelectSweepPointsPage[] =
+    "SELECT " STORE_POINT_COLUMNS
+    " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
+    " WHERE sp.sweep_id = ?1 AND sp.idx > ?2 ORDER BY sp.idx LIMIT ?3";
 constexpr char kSelectSweepPoint[] =
     "SELECT " STORE_POINT_COLUMNS
     " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
@@ -636,6 +754,18 @@ absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arr
   return j;
 }
 
+// The bytes of a result's arrays, as the export pages count them.
+int64_t ArrayBytes(const engine::PointResult& r) {
+  int64_t values = static_cast<int64_t>(r.q0.size());
+  for (const engine::JointMetrics& j : r.joints) {
+    if (j.dim_c) values += 3 * static_cast<int64_t>(j.dim_c->counts.size());
+    if (j.spectrum) values += 2 * static_cast<int64_t>(j.spectrum->ratio.size());
+    if (j.phase_plane) values += 2 * static_cast<int64_t>(j.phase_plane->q.size());
+    if (j.response) values += 4 * static_cast<int64_t>(j.response->bands.size());
+  }
+  return 8 * values;
+}
+
 engine::PointResult FailedResult(const std::string& error) {
   engine::PointResult result;
   result.status = engine::PointStatus::kFailed;
@@ -665,6 +795,7 @@ struct JobRow {
   std::string state;
   int64_t attempts = 0;
   std::optional<int64_t> lease_token;
+  std::string worker_id;  // of the latest lease
   double lease_expires_at = 0;
 };
 
@@ -679,11 +810,23 @@ struct JobPoint {
 
 class SqliteStore : public Store {
  public:
-  SqliteStore(sqlite3* db, const StoreOptions& options) : db_(db), options_(options) {}
+  // lock_fd: the file's flock, released (closed) after the connection, or -1.
+  SqliteStore(sqlite3* db, int lock_fd, const StoreOptions& options)
+      : db_(db), lock_fd_(lock_fd), options_(options) {}
   ~SqliteStore() override {
+    readers_.clear();
     for (auto& [sql, cached] : cache_) sqlite3_finalize(cached.stmt);
     sqlite3_close(db_);
+    // Closing any descriptor of the file drops this process's POSIX locks
+    // on it, SQLite's included: only once SQLite is done with it.
+    if (lock_fd_ >= 0) ::close(lock_fd_);
   }
+
+  // Opens options_.read_connections connections of their own on the file at
+  // `path` for the read calls. REQUIRES: Init has succeeded on a file.
+  absl::Status OpenReaders(const std::string& path);
+  // Sets a read connection up: read-only, SQLite's waits, its own cache.
+  absl::Status InitReader();
 
   // Sets the connection up and creates or checks the schema.
   absl::Status Init(bool in_memory);
@@ -701,12 +844,16 @@ class SqliteStore : public Store {
   absl::StatusOr<std::vector<JobLease>> Heartbeat(const std::string& worker_id,
                                                   const std::vector<JobLease>& leases, double now,
                                                   double ttl) override;
-  absl::Status CompleteJob(int64_t job_id, int64_t lease_token,
+  absl::Status CompleteJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
                            const std::vector<KeyedResult>& results, double now) override;
-  absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& error, bool release,
-                       double now) override;
+  absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                       const std::string& error, bool release, double now) override;
+  absl::StatusOr<LeasedJob> GetJob(int64_t job_id) override;
   absl::StatusOr<std::vector<StoredPoint>> GetSweepPoints(int64_t sweep_id,
                                                           bool with_arrays) override;
+  absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id, int64_t after_index,
+                                                              int max_points,
+                                                              int64_t max_bytes) override;
   absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) override;
   absl::StatusOr<StoreStats> Stats() override;
 
@@ -731,6 +878,11 @@ class SqliteStore : public Store {
   // itself when no other thread is.
   void RunInGroup(PendingWrite* write);
 
+  // Runs read(reader) on a free read connection, waiting for one when all
+  // are lent; read(this) when the store has none.
+  template <typename Read>
+  auto OnReader(Read read) -> decltype(read(this));
+
   // Takes up to `max` calls from the front of the queue.
   std::vector<PendingWrite*> TakeQueued(size_t max);
 
@@ -746,17 +898,27 @@ class SqliteStore : public Store {
   template <typename Body>
   auto Transact(bool write, Body body) -> decltype(body());
 
-  absl::Status EnsureSchema();
+  // Creates the schema in an empty database (*created), or checks the
+  // version of an existing one.
+  absl::Status EnsureSchema(bool* created);
+  // An existing file's schema against the store's, then SQLite's check of
+  // the file (options_.full_check: integrity_check, else quick_check).
+  // DATA_LOSS naming what is wrong.
+  absl::Status CheckFile();
   absl::StatusOr<int64_t> Counter(const char* name);
   absl::Status AddToCounter(const char* name, int64_t delta);
 
   absl::StatusOr<SweepInfo> LoadSweepInfo(int64_t sweep_id);
+  absl::StatusOr<std::string> GetSpecLocked(int64_t sweep_id);
+  // NOT_FOUND for a sweep the store does not hold.
+  absl::Status CheckSweepExists(int64_t sweep_id);
   // Inserts the points into the sweep and queues jobs of points_per_job for
   // those without a stored result. REQUIRES: points sorted by index, valid.
   absl::Status InsertPoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
                             int points_per_job, double now);
   absl::StatusOr<JobRow> LoadJob(int64_t job_id);
-  absl::Status CheckLease(int64_t job_id, const JobRow& job, int64_t token, double now);
+  absl::Status CheckLease(int64_t job_id, const JobRow& job, int64_t token,
+                          const std::string& worker_id, double now);
   absl::StatusOr<std::vector<JobPoint>> LoadJobPoints(int64_t job_id);
   absl::Status TouchSweep(int64_t sweep_id, double now);
   absl::Status SetJobState(int64_t job_id, absl::string_view state, absl::string_view error,
@@ -782,8 +944,16 @@ class SqliteStore : public Store {
 
   std::mutex mu_;  // serialises every use of the connection
   sqlite3* db_;    // guarded by mu_
+  const int lock_fd_;
   const StoreOptions options_;
   std::unordered_map<std::string, CachedStatement> cache_;  // guarded by mu_
+
+  // The read connections (each a SqliteStore without readers of its own),
+  // and those not lent, guarded by readers_mu_.
+  std::vector<std::unique_ptr<SqliteStore>> readers_;
+  std::mutex readers_mu_;
+  std::condition_variable readers_cv_;
+  std::vector<SqliteStore*> free_readers_;
 
   // The group commit's queue. queue_mu_ guards queue_, leading_ and every
   // PendingWrite::done; it is never held while waiting for mu_.
@@ -820,6 +990,48 @@ absl::StatusOr<Statement> SqliteStore::Prepare(const char* sql) {
   CachedStatement& cached = cache_[sql];
   cached = {stmt, true};
   return Statement(stmt, &cached.in_use);
+}
+
+template <typename Read>
+auto SqliteStore::OnReader(Read read) -> decltype(read(this)) {
+  if (readers_.empty()) return read(this);
+  SqliteStore* reader = nullptr;
+  {
+    std::unique_lock<std::mutex> lock(readers_mu_);
+    readers_cv_.wait(lock, [this] { return !free_readers_.empty(); });
+    reader = free_readers_.back();
+    free_readers_.pop_back();
+  }
+  auto result = read(reader);
+  {
+    std::lock_guard<std::mutex> lock(readers_mu_);
+    free_readers_.push_back(reader);
+  }
+  readers_cv_.notify_one();
+  return result;
+}
+
+absl::Status SqliteStore::OpenReaders(const std::string& path) {
+  for (int i = 0; i < options_.read_connections; ++i) {
+    sqlite3* db = nullptr;
+    const int rc =
+        sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr);
+    auto reader = std::make_unique<SqliteStore>(db, /*lock_fd=*/-1, options_);
+    if (rc != SQLITE_OK) return SqliteStatus(rc, db, absl::StrCat("open ", path, " to read"));
+    STORE_RETURN_IF_ERROR(reader->InitReader());
+    free_readers_.push_back(reader.get());
+    readers_.push_back(std::move(reader));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::InitReader() {
+  std::lock_guard<std::mutex> lock(mu_);
+  sqlite3_busy_timeout(db_, kBusyTimeoutMs);
+  // A read connection never writes, whatever a bug might ask of it.
+  STORE_RETURN_IF_ERROR(Exec("PRAGMA query_only = 1"));
+  STORE_RETURN_IF_ERROR(Exec("PRAGMA cache_size = -16384"));
+  return Exec("PRAGMA temp_store = MEMORY");
 }
 
 template <typename Body>
@@ -988,10 +1200,55 @@ absl::Status SqliteStore::Init(bool in_memory) {
   // fail; in a file, that was an open, writes and an unlink in /var/tmp
   // every few results, and 40% of the store's write calls.
   STORE_RETURN_IF_ERROR(Exec("PRAGMA temp_store = MEMORY"));
-  return Transact(true, [&] { return EnsureSchema(); });
+  bool created = false;
+  STORE_RETURN_IF_ERROR(Transact(true, [&] { return EnsureSchema(&created); }));
+  if (created) return absl::OkStatus();
+  return CheckFile();
 }
 
-absl::Status SqliteStore::EnsureSchema() {
+absl::Status SqliteStore::CheckFile() {
+  // The expected shape is read from the DDL itself, run on a fresh
+  // in-memory database, so this check follows every change to kSchemaSql.
+  sqlite3* fresh = nullptr;
+  const int rc = sqlite3_open_v2(":memory:", &fresh, SQLITE_OPEN_READWRITE, nullptr);
+  std::unique_ptr<sqlite3, int (*)(sqlite3*)> closer(fresh, &sqlite3_close);
+  if (rc != SQLITE_OK) return SqliteStatus(rc, fresh, "open an in-memory database");
+  // A new file is made as version 1 and migrated, so the expected shape is too.
+  if (int exec = sqlite3_exec(fresh, kSchemaSql, nullptr, nullptr, nullptr); exec != SQLITE_OK) {
+    return SqliteStatus(exec, fresh, "create the schema in memory");
+  }
+  for (const char* migration : kMigrations) {
+    if (int exec = sqlite3_exec(fresh, migration, nullptr, nullptr, nullptr); exec != SQLITE_OK) {
+      return SqliteStatus(exec, fresh, "migrate the schema in memory");
+    }
+  }
+  STORE_ASSIGN_OR_RETURN(const SchemaShape want, ReadSchemaShape(fresh));
+  STORE_ASSIGN_OR_RETURN(const SchemaShape have, ReadSchemaShape(db_));
+  if (std::vector<std::string> differences = SchemaDifferences(want, have); !differences.empty()) {
+    if (differences.size() > 10) {
+      const size_t more = differences.size() - 10;
+      differences.resize(10);
+      differences.push_back(absl::StrCat("and ", more, " more"));
+    }
+    return absl::DataLossError(
+        absl::StrCat("the schema is not the store's: ", absl::StrJoin(differences, "; ")));
+  }
+  // SQLite's own check of every page; integrity_check also holds each
+  // index against its table. At most 10 problems are listed.
+  const char* check = options_.full_check ? "PRAGMA integrity_check(10)" : "PRAGMA quick_check(10)";
+  STORE_ASSIGN_OR_RETURN(const auto rows, QueryText(db_, check));
+  std::vector<std::string> problems;
+  for (const std::vector<std::string>& row : rows) {
+    if (row.empty() || row[0] != "ok") problems.push_back(row.empty() ? "?" : row[0]);
+  }
+  if (!problems.empty()) {
+    return absl::DataLossError(absl::StrCat(options_.full_check ? "integrity_check" : "quick_check",
+                                            ": ", absl::StrJoin(problems, "; ")));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::EnsureSchema(bool* created) {
   STORE_ASSIGN_OR_RETURN(
       Statement tables,
       Prepare("SELECT count(*), coalesce(sum(name = 'schema_meta'), 0) FROM sqlite_master"
@@ -1004,6 +1261,7 @@ absl::Status SqliteStore::EnsureSchema() {
       return absl::FailedPreconditionError(
           "sqlite: the database has tables but no schema_meta: not a clpsweep store");
     }
+    *created = true;
     STORE_RETURN_IF_ERROR(Exec(kSchemaSql));
   }
   int64_t found = 0;
@@ -1086,18 +1344,33 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
     STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     failed_unsettled = s.Int(0);
   }
-  info.points_done = with_result - failed_unsettled;
-  info.points_failed = failed - failed_unsettled;
+  int64_t failed_without_result = 0;
+  {
+    // Points whose job failed for good without a FAILED row for them (the
+    // file could not take one): settled, as failed. Usually none.
+    STORE_ASSIGN_OR_RETURN(
+        Statement s,
+        Prepare("SELECT count(*) FROM jobs j CROSS JOIN job_points jp ON jp.job_id = j.id"
+                " CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
+                " LEFT JOIN results r ON r.point_key = sp.point_key"
+                " WHERE j.sweep_id = ?1 AND j.state = 'FAILED' AND r.point_key IS NULL"));
+    STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
+    failed_without_result = s.Int(0);
+  }
+  info.points_done = with_result - failed_unsettled + failed_without_result;
+  info.points_failed = failed - failed_unsettled + failed_without_result;
   bool any_leased = false;
   {
     STORE_ASSIGN_OR_RETURN(
         Statement s,
-        Prepare("SELECT count(*), coalesce(sum(state IN ('DONE', 'FAILED', 'CANCELLED')), 0),"
-                " coalesce(sum(state = 'LEASED'), 0) FROM jobs WHERE sweep_id = ?1"));
+        Prepare("SELECT count(*), coalesce(sum(state IN ('DONE', 'FAILED')), 0),"
+                " coalesce(sum(state = 'CANCELLED'), 0), coalesce(sum(state = 'LEASED'), 0)"
+                " FROM jobs WHERE sweep_id = ?1"));
     STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     info.jobs_total = s.Int(0);
     info.jobs_done = s.Int(1);
-    any_leased = s.Int(2) > 0;
+    info.jobs_cancelled = s.Int(2);
+    any_leased = s.Int(3) > 0;
   }
   info.state =
       DeriveState(cancelled, info.points_total, info.points_done, info.points_failed, any_leased);
@@ -1107,8 +1380,8 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
 absl::StatusOr<JobRow> SqliteStore::LoadJob(int64_t job_id) {
   STORE_ASSIGN_OR_RETURN(
       Statement s,
-      Prepare("SELECT sweep_id, state, attempts, lease_token, lease_expires_at FROM jobs"
-              " WHERE id = ?1"));
+      Prepare("SELECT sweep_id, state, attempts, lease_token, lease_expires_at, worker_id"
+              " FROM jobs WHERE id = ?1"));
   STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, job_id).Step());
   if (!row) return absl::NotFoundError(absl::StrCat("job ", job_id, " not found"));
   JobRow job;
@@ -1117,12 +1390,22 @@ absl::StatusOr<JobRow> SqliteStore::LoadJob(int64_t job_id) {
   job.attempts = s.Int(2);
   if (!s.IsNull(3)) job.lease_token = s.Int(3);
   job.lease_expires_at = s.Real(4);
+  job.worker_id = s.Text(5);
   return job;
 }
 
 // A lease is current while the job is LEASED under that token and now is
-// before its expiry (a lease is valid on [leased, expires_at)).
-absl::Status SqliteStore::CheckLease(int64_t job_id, const JobRow& job, int64_t token, double now) {
+// before its expiry (a lease is valid on [leased, expires_at)); only the
+// worker it was leased to may use it.
+absl::Status SqliteStore::CheckLease(int64_t job_id, const JobRow& job, int64_t token,
+                                     const std::string& worker_id, double now) {
+  if (job.lease_token == token && job.worker_id != worker_id) {
+    // Ids come from peers: bounded before they are named.
+    return absl::FailedPreconditionError(
+        absl::StrCat("job ", job_id, ": lease ", token, " is held by worker '",
+                     absl::string_view(job.worker_id).substr(0, 256), "', not '",
+                     absl::string_view(worker_id).substr(0, 256), "'"));
+  }
   if (job.state != "LEASED" || job.lease_token != token) {
     return absl::FailedPreconditionError(absl::StrCat(
         "job ", job_id, ": lease ", token, " is not current (job is ", job.state,
@@ -1308,11 +1591,30 @@ absl::Status SqliteStore::FailJobForGood(int64_t job_id, int64_t sweep_id, const
                                          double now) {
   STORE_ASSIGN_OR_RETURN(std::vector<JobPoint> points, LoadJobPoints(job_id));
   const engine::PointResult failed = FailedResult(error);
+  STORE_RETURN_IF_ERROR(Exec("SAVEPOINT failed_results"));
+  absl::Status stored;
   for (const JobPoint& point : points) {
     if (point.has_result) continue;
-    STORE_RETURN_IF_ERROR(StoreResult(point.ref.key, failed, now).status());
+    stored = StoreResult(point.ref.key, failed, now).status();
+    if (!stored.ok()) break;
   }
-  STORE_RETURN_IF_ERROR(SetJobState(job_id, "FAILED", error, now));
+  std::string job_error = error;
+  if (stored.ok()) {
+    STORE_RETURN_IF_ERROR(Exec("RELEASE failed_results"));
+  } else if ((absl::IsDataLoss(stored) || absl::IsInternal(stored)) &&
+             sqlite3_get_autocommit(db_) == 0) {
+    // The file cannot hold these rows (a corrupt page, a broken constraint)
+    // and never will: the job fails all the same, its points count as
+    // failed without a row (LoadSweepInfo), and nothing else is held up.
+    // Anything else (a full disk) fails the whole call, to be retried.
+    STORE_RETURN_IF_ERROR(Exec("ROLLBACK TO failed_results"));
+    STORE_RETURN_IF_ERROR(Exec("RELEASE failed_results"));
+    job_error =
+        absl::StrCat(error, "; its points' FAILED results could not be stored: ", stored.message());
+  } else {
+    return stored;
+  }
+  STORE_RETURN_IF_ERROR(SetJobState(job_id, "FAILED", job_error, now));
   return TouchSweep(sweep_id, now);
 }
 
@@ -1568,21 +1870,33 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
 }
 
 absl::StatusOr<SweepInfo> SqliteStore::GetSweep(int64_t sweep_id) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetSweep(sweep_id); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&] { return LoadSweepInfo(sweep_id); });
 }
 
 absl::StatusOr<std::string> SqliteStore::GetSweepSpec(int64_t sweep_id) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetSweepSpec(sweep_id); });
   std::lock_guard<std::mutex> lock(mu_);
-  return Transact(false, [&]() -> absl::StatusOr<std::string> {
-    STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT spec FROM sweeps WHERE id = ?1"));
-    STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-    if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-    return std::string(s.Bytes(0));
-  });
+  return Transact(false, [&] { return GetSpecLocked(sweep_id); });
+}
+
+absl::Status SqliteStore::CheckSweepExists(int64_t sweep_id) {
+  STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT 1 FROM sweeps WHERE id = ?1"));
+  STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+  if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> SqliteStore::GetSpecLocked(int64_t sweep_id) {
+  STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT spec FROM sweeps WHERE id = ?1"));
+  STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+  if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+  return std::string(s.Bytes(0));
 }
 
 absl::StatusOr<std::vector<SweepInfo>> SqliteStore::ListSweeps(int limit) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->ListSweeps(limit); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<std::vector<SweepInfo>> {
     std::vector<int64_t> ids;
@@ -1688,6 +2002,7 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
           LeasedJob job;
           job.job_id = job_id;
           job.lease_token = token;
+          job.worker_id = worker_id;
           job.sweep_id = sweep_id;
           job.attempt = static_cast<int>(s.Int(0));
           for (JobPoint& p : points) job.points.push_back(std::move(p.ref));
@@ -1697,10 +2012,12 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
         STORE_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
         auto spec = specs.find(sweep_id);
         if (spec == specs.end()) {
-          STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT spec FROM sweeps WHERE id = ?1"));
-          STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-          if (!row) return absl::DataLossError(absl::StrCat("job ", job_id, ": no sweep"));
-          spec = specs.emplace(sweep_id, std::string(s.Bytes(0))).first;
+          absl::StatusOr<std::string> bytes = GetSpecLocked(sweep_id);
+          if (absl::IsNotFound(bytes.status())) {
+            return absl::DataLossError(absl::StrCat("job ", job_id, ": no sweep"));
+          }
+          if (!bytes.ok()) return bytes.status();
+          spec = specs.emplace(sweep_id, *std::move(bytes)).first;
         }
         leased.back().spec = spec->second;
         points_leased += n;
@@ -1711,8 +2028,7 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
   });
 }
 
-// A lease is its token, whoever holds it: the worker id is not checked.
-absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& /*worker_id*/,
+absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& worker_id,
                                                              const std::vector<JobLease>& leases,
                                                              double now, double ttl) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
@@ -1726,7 +2042,7 @@ absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& 
         continue;
       }
       if (!job.ok()) return job.status();
-      if (!CheckLease(lease.job_id, *job, lease.lease_token, now).ok()) {
+      if (!CheckLease(lease.job_id, *job, lease.lease_token, worker_id, now).ok()) {
         not_current.push_back(lease);
         continue;
       }
@@ -1739,14 +2055,17 @@ absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& 
 }
 
 absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
+                                      const std::string& worker_id,
                                       const std::vector<KeyedResult>& results, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
   return Write([&]() -> absl::Status {
     STORE_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
     // A retry of the completion that finished the job (its reply was lost,
     // or the call timed out after it landed): acknowledged, nothing changes.
-    if (job.state == "DONE" && job.lease_token == lease_token) return absl::OkStatus();
-    STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, now));
+    if (job.state == "DONE" && job.lease_token == lease_token && job.worker_id == worker_id) {
+      return absl::OkStatus();
+    }
+    STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
     STORE_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobPoints(job_id));
     std::set<std::string> keys;
     for (const JobPoint& p : points) keys.insert(p.ref.key);
@@ -1757,7 +2076,10 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
             absl::StrCat("job ", job_id, ": result for point ", r.key, ", not one of the job's"));
       }
       STORE_RETURN_IF_ERROR(ValidateResult(r.key, r.result));
-      covered.insert(r.key);
+      if (!covered.insert(r.key).second) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("job ", job_id, ": two results for point ", r.key));
+      }
     }
     for (const std::string& key : keys) {
       if (covered.count(key) == 0) {
@@ -1773,12 +2095,12 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
   });
 }
 
-absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std::string& error,
-                                  bool release, double now) {
+absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                                  const std::string& error, bool release, double now) {
   STORE_RETURN_IF_ERROR(CheckNow(now));
   return Write([&]() -> absl::Status {
     STORE_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
-    STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, now));
+    STORE_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
     if (!release && job.attempts >= options_.max_attempts) {
       return FailJobForGood(job_id, job.sweep_id, error, now);
     }
@@ -1793,15 +2115,31 @@ absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std
   });
 }
 
+absl::StatusOr<LeasedJob> SqliteStore::GetJob(int64_t job_id) {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->GetJob(job_id); });
+  std::lock_guard<std::mutex> lock(mu_);
+  return Transact(false, [&]() -> absl::StatusOr<LeasedJob> {
+    STORE_ASSIGN_OR_RETURN(const JobRow row, LoadJob(job_id));
+    LeasedJob job;
+    job.job_id = job_id;
+    job.lease_token = row.lease_token.value_or(0);
+    job.worker_id = row.worker_id;
+    job.sweep_id = row.sweep_id;
+    job.attempt = static_cast<int>(row.attempts);
+    STORE_ASSIGN_OR_RETURN(std::vector<JobPoint> points, LoadJobPoints(job_id));
+    for (JobPoint& p : points) job.points.push_back(std::move(p.ref));
+    STORE_ASSIGN_OR_RETURN(job.spec, GetSpecLocked(row.sweep_id));
+    return job;
+  });
+}
+
 absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPoints(int64_t sweep_id,
                                                                      bool with_arrays) {
+  if (!readers_.empty())
+    return OnReader([&](SqliteStore* r) { return r->GetSweepPoints(sweep_id, with_arrays); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {
-    {
-      STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT 1 FROM sweeps WHERE id = ?1"));
-      STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-    }
+    STORE_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
     STORE_ASSIGN_OR_RETURN(Statement s, Prepare(kSelectSweepPoints));
     s.BindInt(1, sweep_id);
     std::vector<StoredPoint> points;
@@ -1815,14 +2153,39 @@ absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPoints(int64_t swe
   });
 }
 
+absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPointsPage(int64_t sweep_id,
+                                                                         int64_t after_index,
+                                                                         int max_points,
+                                                                         int64_t max_bytes) {
+  if (!readers_.empty()) {
+    return OnReader([&](SqliteStore* r) {
+      return r->GetSweepPointsPage(sweep_id, after_index, max_points, max_bytes);
+    });
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {
+    STORE_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
+    STORE_ASSIGN_OR_RETURN(Statement s, Prepare(kSelectSweepPointsPage));
+    s.BindInt(1, sweep_id).BindInt(2, after_index).BindInt(3, std::max(max_points, 1));
+    std::vector<StoredPoint> points;
+    int64_t bytes = 0;
+    while (bytes < max_bytes) {
+      STORE_ASSIGN_OR_RETURN(const bool row, s.Step());
+      if (!row) break;
+      STORE_ASSIGN_OR_RETURN(StoredPoint point, ReadStoredPoint(s, /*with_arrays=*/true));
+      bytes += point.result ? ArrayBytes(*point.result) : 0;
+      points.push_back(std::move(point));
+    }
+    return points;
+  });
+}
+
 absl::StatusOr<StoredPoint> SqliteStore::GetPoint(int64_t sweep_id, int64_t index) {
+  if (!readers_.empty())
+    return OnReader([&](SqliteStore* r) { return r->GetPoint(sweep_id, index); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<StoredPoint> {
-    {
-      STORE_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT 1 FROM sweeps WHERE id = ?1"));
-      STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-    }
+    STORE_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
     STORE_ASSIGN_OR_RETURN(Statement s, Prepare(kSelectSweepPoint));
     STORE_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).BindInt(2, index).Step());
     if (!row) {
@@ -1833,6 +2196,7 @@ absl::StatusOr<StoredPoint> SqliteStore::GetPoint(int64_t sweep_id, int64_t inde
 }
 
 absl::StatusOr<StoreStats> SqliteStore::Stats() {
+  if (!readers_.empty()) return OnReader([&](SqliteStore* r) { return r->Stats(); });
   std::lock_guard<std::mutex> lock(mu_);
   return Transact(false, [&]() -> absl::StatusOr<StoreStats> {
     StoreStats stats;
@@ -1868,13 +2232,45 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
     return absl::InvalidArgumentError(
         absl::StrCat("max_attempts is ", options.max_attempts, "; it must be >= 1"));
   }
+  if (options.read_connections < 0) {
+    return absl::InvalidArgumentError("read_connections must be >= 0");
+  }
+  const bool in_memory = path == ":memory:";
+  // One coordinator per file: the first holds an exclusive flock(2) on it
+  // for as long as its store is open (the kernel drops it when the process
+  // dies, kill -9 included). Readers are not affected: SQLite's own locks
+  // are POSIX record locks, which flock does not touch.
+  int lock_fd = -1;
+  if (!in_memory) {
+    lock_fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (lock_fd < 0) return absl::ErrnoToStatus(errno, absl::StrCat("sqlite: open ", path));
+    if (::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+      const int error = errno;
+      ::close(lock_fd);
+      if (error == EWOULDBLOCK) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("sqlite: the database ", path,
+                         " is in use by another coordinator (or clpsweep run); one file serves one"
+                         " coordinator at a time"));
+      }
+      return absl::ErrnoToStatus(error, absl::StrCat("sqlite: lock ", path));
+    }
+  }
   sqlite3* db = nullptr;
   const int rc = sqlite3_open_v2(
       path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
-  // The store owns the handle from here, even a failed one.
-  auto store = std::make_unique<SqliteStore>(db, options);
+  // The store owns the handle and the lock from here, even a failed handle.
+  auto store = std::make_unique<SqliteStore>(db, lock_fd, options);
   if (rc != SQLITE_OK) return SqliteStatus(rc, db, absl::StrCat("open ", path));
-  STORE_RETURN_IF_ERROR(store->Init(path == ":memory:"));
+  if (absl::Status s = store->Init(in_memory); !s.ok()) {
+    if (s.code() == absl::StatusCode::kDataLoss) {
+      return absl::DataLossError(absl::StrCat(
+          "sqlite: the database ", path, " is corrupt and is not served: ", s.message(),
+          " (restore it from a backup, or start on a new file)"));
+    }
+    return s;
+  }
+  if (!in_memory) STORE_RETURN_IF_ERROR(store->OpenReaders(path));
   return store;
 }
 

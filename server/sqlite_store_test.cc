@@ -395,7 +395,9 @@ TEST_F(SqliteStoreTest, FencingTokensAreUniqueAndIncreasing) {
 TEST_F(SqliteStoreTest, ReusesResultsAcrossSweeps) {
   const SweepInfo first = Create(MakeSweep("first", Keys(0, 4), 2));
   for (const LeasedJob& job : Lease(10, kT0)) {
-    ASSERT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+    ASSERT_TRUE(
+        store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1)
+            .ok());
   }
   EXPECT_EQ(Get(first.id).state, SweepState::kDone);
 
@@ -442,12 +444,13 @@ TEST_F(SqliteStoreTest, LeaseHeartbeatAndExpiry) {
   EXPECT_EQ(GetStats().leases_expired, 1);
 
   // The old token is refused everywhere and changes nothing.
-  absl::Status late =
-      store_->CompleteJob(first.job_id, first.lease_token, ResultsFor(first), kT0 + 16);
+  absl::Status late = store_->CompleteJob(first.job_id, first.lease_token, first.worker_id,
+                                          ResultsFor(first), kT0 + 16);
   EXPECT_EQ(late.code(), absl::StatusCode::kFailedPrecondition) << late;
   EXPECT_EQ(GetStats().results, 0);
   EXPECT_EQ(Get(info.id).points_done, 0);
-  EXPECT_EQ(store_->FailJob(first.job_id, first.lease_token, "x", false, kT0 + 16).code(),
+  EXPECT_EQ(store_->FailJob(first.job_id, first.lease_token, first.worker_id, "x", false, kT0 + 16)
+                .code(),
             absl::StatusCode::kFailedPrecondition);
   lost = store_->Heartbeat("worker-1",
                            {{first.job_id, first.lease_token}, {second.job_id, second.lease_token}},
@@ -457,10 +460,84 @@ TEST_F(SqliteStoreTest, LeaseHeartbeatAndExpiry) {
   EXPECT_EQ((*lost)[0].lease_token, first.lease_token);
 
   // The current one completes.
-  ASSERT_TRUE(
-      store_->CompleteJob(second.job_id, second.lease_token, ResultsFor(second), kT0 + 17).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(second.job_id, second.lease_token, second.worker_id,
+                                ResultsFor(second), kT0 + 17)
+                  .ok());
   EXPECT_EQ(Get(info.id).state, SweepState::kDone);
   EXPECT_EQ(GetStats().results, 2);
+}
+
+// A lease is its token and its worker: another worker's completion,
+// failure or heartbeat under the same token is refused and changes nothing.
+TEST_F(SqliteStoreTest, OnlyTheWorkerHoldingTheLeaseUsesIt) {
+  const SweepInfo info = Create(MakeSweep("held", Keys(0, 2), 2));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  const LeasedJob& job = jobs[0];
+  EXPECT_EQ(job.worker_id, "worker-1");
+  absl::Status forged =
+      store_->CompleteJob(job.job_id, job.lease_token, "worker-2", ResultsFor(job), kT0 + 1);
+  EXPECT_EQ(forged.code(), absl::StatusCode::kFailedPrecondition) << forged;
+  EXPECT_NE(forged.message().find("worker-1"), absl::string_view::npos) << forged;
+  EXPECT_EQ(store_->FailJob(job.job_id, job.lease_token, "worker-2", "x", false, kT0 + 1).code(),
+            absl::StatusCode::kFailedPrecondition);
+  absl::StatusOr<std::vector<JobLease>> lost =
+      store_->Heartbeat("worker-2", {{job.job_id, job.lease_token}}, kT0 + 9, kTtl);
+  ASSERT_TRUE(lost.ok()) << lost.status();
+  EXPECT_EQ(lost->size(), 1u);
+  EXPECT_EQ(GetStats().results, 0);
+  EXPECT_EQ(Get(info.id).points_done, 0);
+  // Not extended by worker-2's heartbeat: expired at kT0 + kTtl.
+  EXPECT_EQ(
+      store_->CompleteJob(job.job_id, job.lease_token, "worker-1", ResultsFor(job), kT0 + kTtl + 1)
+          .code(),
+      absl::StatusCode::kFailedPrecondition);
+  const std::vector<LeasedJob> again = Lease(1, kT0 + kTtl + 1);
+  ASSERT_EQ(again.size(), 1u);
+  ASSERT_TRUE(store_
+                  ->CompleteJob(again[0].job_id, again[0].lease_token, "worker-1",
+                                ResultsFor(again[0]), kT0 + kTtl + 2)
+                  .ok());
+  // The holder's retry is acknowledged; another worker's is not.
+  EXPECT_TRUE(store_
+                  ->CompleteJob(again[0].job_id, again[0].lease_token, "worker-1",
+                                ResultsFor(again[0]), kT0 + kTtl + 3)
+                  .ok());
+  EXPECT_EQ(store_
+                ->CompleteJob(again[0].job_id, again[0].lease_token, "worker-2",
+                              ResultsFor(again[0]), kT0 + kTtl + 3)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
+}
+
+TEST_F(SqliteStoreTest, GetJobShowsItsPointsAndLatestLease) {
+  const SweepInfo info = Create(MakeSweep("jobs", Keys(0, 3), 2));
+  const std::vector<LeasedJob> jobs = Lease(2, kT0);
+  ASSERT_EQ(jobs.size(), 2u);
+  absl::StatusOr<LeasedJob> job = store_->GetJob(jobs[1].job_id);
+  ASSERT_TRUE(job.ok()) << job.status();
+  EXPECT_EQ(job->sweep_id, info.id);
+  EXPECT_EQ(job->lease_token, jobs[1].lease_token);
+  EXPECT_EQ(job->worker_id, "worker-1");
+  EXPECT_EQ(job->spec, jobs[1].spec);
+  ASSERT_EQ(job->points.size(), 1u);
+  EXPECT_EQ(job->points[0].key, Key(2));
+  EXPECT_EQ(job->points[0].joints, 3);
+  EXPECT_EQ(job->attempt, 1);
+  EXPECT_EQ(store_->GetJob(999).status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(SqliteStoreTest, RefusesTwoResultsForOnePoint) {
+  Create(MakeSweep("twice", Keys(0, 2), 2));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  std::vector<KeyedResult> twice = ResultsFor(jobs[0]);
+  twice.push_back({twice[0].key, SimpleResult(42)});
+  EXPECT_EQ(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, "worker-1", twice, kT0 + 1).code(),
+      absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(GetStats().results, 0);
 }
 
 TEST_F(SqliteStoreTest, ExpiredLeaseIsRefusedBeforeItIsRequeued) {
@@ -468,10 +545,11 @@ TEST_F(SqliteStoreTest, ExpiredLeaseIsRefusedBeforeItIsRequeued) {
   const std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
   // Valid on [kT0, kT0 + ttl): refused at the expiry instant itself.
-  EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + kTtl)
-          .code(),
-      absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_
+                ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                              ResultsFor(jobs[0]), kT0 + kTtl)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
   absl::StatusOr<std::vector<JobLease>> lost =
       store_->Heartbeat("worker-1", {{jobs[0].job_id, jobs[0].lease_token}}, kT0 + kTtl + 1, kTtl);
   ASSERT_TRUE(lost.ok());
@@ -511,14 +589,18 @@ TEST_F(SqliteStoreTest, FailJobUsesAnAttemptAndStoresTheWorkersError) {
   const SweepInfo info = Create(MakeSweep("bad", Keys(0, 2), 2));
   std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "oom", false, kT0 + 1).ok());
+  ASSERT_TRUE(
+      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "oom", false, kT0 + 1)
+          .ok());
   EXPECT_EQ(GetStats().jobs_queued, 1);
   EXPECT_EQ(Get(info.id).points_done, 0);
   jobs = Lease(1, kT0 + 2);
   ASSERT_EQ(jobs.size(), 1u);
   EXPECT_EQ(jobs[0].attempt, 2);
-  ASSERT_TRUE(
-      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "oom again", false, kT0 + 3).ok());
+  ASSERT_TRUE(store_
+                  ->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "oom again",
+                            false, kT0 + 3)
+                  .ok());
   EXPECT_EQ(Get(info.id).state, SweepState::kFailed);
   EXPECT_EQ(Point(info.id, 0).result->error, "oom again");
   EXPECT_EQ(GetStats().jobs_failed, 1);
@@ -531,8 +613,10 @@ TEST_F(SqliteStoreTest, FailJobWithReleaseUsesNoAttempt) {
     const std::vector<LeasedJob> jobs = Lease(1, kT0 + i);
     ASSERT_EQ(jobs.size(), 1u);
     EXPECT_EQ(jobs[0].attempt, 1);
-    ASSERT_TRUE(
-        store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "shutting down", true, kT0 + i).ok());
+    ASSERT_TRUE(store_
+                    ->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                              "shutting down", true, kT0 + i)
+                    .ok());
   }
   EXPECT_EQ(Get(info.id).state, SweepState::kPending);
   EXPECT_EQ(GetStats().jobs_queued, 1);
@@ -545,25 +629,29 @@ TEST_F(SqliteStoreTest, CompleteJobStoresExactlyOnce) {
   const SweepInfo b = Create(MakeSweep("b", Keys(0, 2), 2));
   const std::vector<LeasedJob> jobs = Lease(2, kT0);
   ASSERT_EQ(jobs.size(), 2u);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 1.0), kT0 + 1)
-          .ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0], 1.0), kT0 + 1)
+                  .ok());
   // The same completion again (a retried upload) is acknowledged and
   // changes nothing, even with other numbers in it.
-  EXPECT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 9.0), kT0 + 2)
-          .ok());
+  EXPECT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0], 9.0), kT0 + 2)
+                  .ok());
   EXPECT_EQ(GetStats().results, 2);
   ExpectSameBits(SimpleResult(1.0), *Point(a.id, 0).result);
   // An older lease of a done job is still refused.
-  EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token - 1, ResultsFor(jobs[0]), kT0 + 2)
-          .code(),
-      absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_
+                ->CompleteJob(jobs[0].job_id, jobs[0].lease_token - 1, jobs[0].worker_id,
+                              ResultsFor(jobs[0]), kT0 + 2)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
   // The other sweep's job lands other numbers for the same keys: ignored.
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[1].job_id, jobs[1].lease_token, ResultsFor(jobs[1], 50.0), kT0 + 3)
-          .ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[1].job_id, jobs[1].lease_token, jobs[1].worker_id,
+                                ResultsFor(jobs[1], 50.0), kT0 + 3)
+                  .ok());
   EXPECT_EQ(GetStats().results, 2);
   ExpectSameBits(SimpleResult(1.0), *Point(b.id, 0).result);
   ExpectSameBits(SimpleResult(2.0), *Point(a.id, 1).result);
@@ -577,8 +665,10 @@ TEST_F(SqliteStoreTest, SkipsQueuedJobsWhosePointsAnotherSweepStored) {
   std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
   EXPECT_EQ(jobs[0].sweep_id, a.id);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + 1).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0]), kT0 + 1)
+                  .ok());
   EXPECT_EQ(Get(b.id).state, SweepState::kDone);  // every point has its result
   EXPECT_TRUE(Lease(1, kT0 + 2).empty());         // so b's job has nothing to run
   EXPECT_EQ(Get(b.id).jobs_done, 1);
@@ -592,7 +682,9 @@ TEST_F(SqliteStoreTest, FailedResultsAreRetriedByALaterSweep) {
   const SweepInfo a = Create(MakeSweep("a", Keys(0, 2), 2));
   std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(store_->FailJob(jobs[0].job_id, jobs[0].lease_token, "boom", false, kT0).ok());
+  ASSERT_TRUE(
+      store_->FailJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, "boom", false, kT0)
+          .ok());
   EXPECT_EQ(Get(a.id).state, SweepState::kFailed);
 
   // FAILED is not cached: the new sweep runs both points again, and they are
@@ -604,9 +696,10 @@ TEST_F(SqliteStoreTest, FailedResultsAreRetriedByALaterSweep) {
   EXPECT_EQ(b.state, SweepState::kPending);
   jobs = Lease(1, kT0 + 1);
   ASSERT_EQ(jobs.size(), 1u);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0], 7.0), kT0 + 2)
-          .ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0], 7.0), kT0 + 2)
+                  .ok());
   EXPECT_EQ(Get(b.id).state, SweepState::kDone);
   EXPECT_EQ(Get(b.id).points_failed, 0);
   // The OK result replaced the FAILED one for every sweep holding the key.
@@ -622,7 +715,9 @@ TEST_F(SqliteStoreTest, WorkerFailedPointsAreData) {
   std::vector<KeyedResult> results = ResultsFor(jobs[0]);
   results[1].result.status = engine::PointStatus::kFailed;
   results[1].result.error = "invalid spec";
-  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, results, kT0 + 1).ok());
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1)
+          .ok());
   const SweepInfo done = Get(info.id);
   EXPECT_EQ(done.state, SweepState::kDone);
   EXPECT_EQ(done.points_done, 2);
@@ -640,7 +735,9 @@ TEST_F(SqliteStoreTest, ResultsRoundTripBitForBit) {
   undefined_dim_l.dim_l_reason = "lambda2 == 1";
   const std::vector<KeyedResult> results = {
       {Key(0), FullResult(1)}, {Key(1), undefined_dim_l}, {Key(2), engine::PointResult{}}};
-  ASSERT_TRUE(store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, results, kT0 + 1).ok());
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1)
+          .ok());
 
   for (int i = 0; i < 3; ++i) {
     const StoredPoint point = Point(info.id, i);
@@ -660,8 +757,10 @@ TEST_F(SqliteStoreTest, WithoutArraysKeepsScalarsAndLeavesArraysOut) {
   const std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
   const engine::PointResult full = FullResult(3);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, {{Key(0), full}}, kT0 + 1).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                {{Key(0), full}}, kT0 + 1)
+                  .ok());
   absl::StatusOr<std::vector<StoredPoint>> points = store_->GetSweepPoints(info.id, false);
   ASSERT_TRUE(points.ok()) << points.status();
   ASSERT_EQ(points->size(), 1u);
@@ -693,22 +792,59 @@ TEST_F(SqliteStoreTest, RefusesResultsOutsideTheJobOrMissingOnes) {
   // One good result, then one for a key of another job: nothing lands.
   std::vector<KeyedResult> outside = ResultsFor(job);
   outside.push_back({Key(3), SimpleResult(9)});
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, outside, kT0 + 1).code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, outside, kT0 + 1).code(),
+      absl::StatusCode::kInvalidArgument);
   std::vector<KeyedResult> missing = ResultsFor(job);
   missing.pop_back();
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, missing, kT0 + 1).code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, missing, kT0 + 1).code(),
+      absl::StatusCode::kInvalidArgument);
   std::vector<KeyedResult> nan = ResultsFor(job);
   nan[1].result.mu_max = std::nan("");
-  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, nan, kT0 + 1).code(),
+  EXPECT_EQ(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, nan, kT0 + 1).code(),
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(GetStats().results, 0);
   EXPECT_EQ(Get(info.id).points_done, 0);
   EXPECT_EQ(GetStats().jobs_leased, 1);
   // The lease is untouched: the right results still complete it.
-  EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+  EXPECT_TRUE(
+      store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1)
+          .ok());
   EXPECT_EQ(GetStats().results, 2);
+}
+
+TEST_F(SqliteStoreTest, PagesOfASweepCoverItOnceInOrder) {
+  const SweepInfo info = Create(MakeSweep("pages", Keys(0, 5), 5));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, "worker-1",
+                                ResultsFor(jobs[0]), kT0 + 1)
+                  .ok());
+  std::vector<int64_t> seen;
+  int64_t after = -1;
+  int pages = 0;
+  while (true) {
+    absl::StatusOr<std::vector<StoredPoint>> page =
+        store_->GetSweepPointsPage(info.id, after, 2, int64_t{1} << 30);
+    ASSERT_TRUE(page.ok()) << page.status();
+    if (page->empty()) break;
+    EXPECT_LE(page->size(), 2u);
+    ++pages;
+    for (const StoredPoint& p : *page) {
+      EXPECT_TRUE(p.result.has_value());
+      seen.push_back(p.ref.index);
+    }
+    after = page->back().ref.index;
+  }
+  EXPECT_EQ(seen, (std::vector<int64_t>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(pages, 3);
+  // A byte budget smaller than one point still gives one point a page.
+  absl::StatusOr<std::vector<StoredPoint>> one = store_->GetSweepPointsPage(info.id, -1, 5, 1);
+  ASSERT_TRUE(one.ok());
+  EXPECT_EQ(one->size(), 1u);
+  EXPECT_EQ(store_->GetSweepPointsPage(999, -1, 5, 1).status().code(), absl::StatusCode::kNotFound);
 }
 
 TEST_F(SqliteStoreTest, CancelSweep) {
@@ -718,12 +854,17 @@ TEST_F(SqliteStoreTest, CancelSweep) {
   absl::StatusOr<SweepInfo> cancelled = store_->CancelSweep(info.id, kT0 + 1);
   ASSERT_TRUE(cancelled.ok()) << cancelled.status();
   EXPECT_EQ(cancelled->state, SweepState::kCancelled);
-  EXPECT_EQ(cancelled->jobs_done, 3);  // cancelled ones count as done
+  // Cancelled jobs are counted as such, not as done.
+  EXPECT_EQ(cancelled->jobs_done, 0);
+  EXPECT_EQ(cancelled->jobs_cancelled, 3);
+  EXPECT_EQ(cancelled->jobs_total, 3);
   EXPECT_EQ(cancelled->updated_at, kT0 + 1);
   // The leased job's results are refused, and nothing is left to lease.
-  EXPECT_EQ(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0 + 2).code(),
-      absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store_
+                ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                              ResultsFor(jobs[0]), kT0 + 2)
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
   absl::StatusOr<std::vector<JobLease>> lost =
       store_->Heartbeat("worker-1", {{jobs[0].job_id, jobs[0].lease_token}}, kT0 + 2, kTtl);
   ASSERT_TRUE(lost.ok());
@@ -736,8 +877,10 @@ TEST_F(SqliteStoreTest, CancelSweep) {
   const SweepInfo done = Create(MakeSweep("done", Keys(10, 1), 1), kT0 + 3);
   const std::vector<LeasedJob> more = Lease(1, kT0 + 3);
   ASSERT_EQ(more.size(), 1u);
-  ASSERT_TRUE(
-      store_->CompleteJob(more[0].job_id, more[0].lease_token, ResultsFor(more[0]), kT0 + 4).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(more[0].job_id, more[0].lease_token, more[0].worker_id,
+                                ResultsFor(more[0]), kT0 + 4)
+                  .ok());
   cancelled = store_->CancelSweep(done.id, kT0 + 5);
   ASSERT_TRUE(cancelled.ok());
   EXPECT_EQ(cancelled->state, SweepState::kDone);
@@ -748,8 +891,10 @@ TEST_F(SqliteStoreTest, StatsCounts) {
   Create(MakeSweep("stats", Keys(0, 8), 2));  // 4 jobs
   std::vector<LeasedJob> jobs = Lease(3, kT0);
   ASSERT_EQ(jobs.size(), 3u);
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, ResultsFor(jobs[0]), kT0).ok());
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0]), kT0)
+                  .ok());
   StoreStats stats = GetStats();
   EXPECT_EQ(stats.jobs_queued, 1);
   EXPECT_EQ(stats.jobs_leased, 2);
@@ -772,8 +917,8 @@ TEST_F(SqliteStoreTest, NotFound) {
   EXPECT_EQ(store_->GetPoint(42, 0).status().code(), absl::StatusCode::kNotFound);
   const SweepInfo info = Create(MakeSweep("nf", Keys(0, 2), 2));
   EXPECT_EQ(store_->GetPoint(info.id, 2).status().code(), absl::StatusCode::kNotFound);
-  EXPECT_EQ(store_->CompleteJob(42, 1, {}, kT0).code(), absl::StatusCode::kNotFound);
-  EXPECT_EQ(store_->FailJob(42, 1, "x", false, kT0).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->CompleteJob(42, 1, "w", {}, kT0).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store_->FailJob(42, 1, "w", "x", false, kT0).code(), absl::StatusCode::kNotFound);
   absl::StatusOr<std::vector<JobLease>> lost = store_->Heartbeat("w", {{42, 1}}, kT0, kTtl);
   ASSERT_TRUE(lost.ok());
   EXPECT_EQ(lost->size(), 1u);  // an unknown job's lease is not current
@@ -789,7 +934,9 @@ TEST_F(SqliteStoreTest, SerialisesCallsFromManyThreads) {
         absl::StatusOr<std::vector<LeasedJob>> jobs = store_->LeaseJobs(id, 1, 0, kT0, kTtl);
         if (!jobs.ok() || jobs->empty()) return;
         for (const LeasedJob& job : *jobs) {
-          EXPECT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0).ok());
+          EXPECT_TRUE(
+              store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0)
+                  .ok());
         }
       }
     });
@@ -814,7 +961,7 @@ TEST(SqliteStoreFileTest, PersistsAcrossReopen) {
     ASSERT_EQ(jobs->size(), 2u);
     const LeasedJob& job = (*jobs)[0];
     ASSERT_TRUE(store
-                    ->CompleteJob(job.job_id, job.lease_token,
+                    ->CompleteJob(job.job_id, job.lease_token, job.worker_id,
                                   {{Key(0), full}, {Key(1), SimpleResult(1)}}, kT0 + 1)
                     .ok());
     last_token = (*jobs)[1].lease_token;
@@ -855,9 +1002,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     ASSERT_EQ(jobs->size(), 1u);
     engine::PointResult result = FullResult(5);
     result.dim_l.reset();
-    ASSERT_TRUE(
-        store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, {{Key(0), result}}, kT0 + 1)
-            .ok());
+    ASSERT_TRUE(store
+                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
+                                  {{Key(0), result}}, kT0 + 1)
+                    .ok());
   }
   const engine::PointResult want = [] {
     engine::PointResult r = FullResult(5);
@@ -1016,6 +1164,166 @@ TEST(SqliteStoreFileTest, RefusesADatabaseOfSomethingElse) {
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
 }
 
+// A file of a few MB: 64 sweeps' worth of full results, closed (so its WAL
+// is checkpointed into it).
+void FillFile(const std::string& path) {
+  std::unique_ptr<Store> store = OpenOrDie(path);
+  ASSERT_NE(store, nullptr);
+  for (int sweep = 0; sweep < 64; ++sweep) {
+    absl::StatusOr<SweepInfo> info =
+        store->CreateSweep(MakeSweep("fill", Keys(2 * sweep, 2), 2), kT0);
+    ASSERT_TRUE(info.ok()) << info.status();
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 1u);
+    const LeasedJob& job = (*jobs)[0];
+    ASSERT_TRUE(store
+                    ->CompleteJob(job.job_id, job.lease_token, job.worker_id,
+                                  {{job.points[0].key, FullResult(sweep)},
+                                   {job.points[1].key, FullResult(sweep + 100)}},
+                                  kT0 + 1)
+                    .ok());
+  }
+}
+
+// 64 KiB of garbage written into the middle of the file, as the probe did.
+void WriteGarbageMidway(const std::string& path) {
+  FILE* f = std::fopen(path.c_str(), "r+b");
+  ASSERT_NE(f, nullptr);
+  ASSERT_EQ(std::fseek(f, 0, SEEK_END), 0);
+  const long size = std::ftell(f);
+  ASSERT_GT(size, 1 << 20);
+  std::mt19937_64 rng(7);
+  std::string garbage(64 << 10, '\0');
+  for (char& c : garbage) c = static_cast<char>(rng());
+  ASSERT_EQ(std::fseek(f, size / 2 / 4096 * 4096, SEEK_SET), 0);
+  ASSERT_EQ(std::fwrite(garbage.data(), 1, garbage.size(), f), garbage.size());
+  std::fclose(f);
+}
+
+TEST(SqliteStoreFileTest, RefusesACorruptFileAtStart) {
+  TempDb db("garbage");
+  FillFile(db.path());
+  WriteGarbageMidway(db.path());
+  for (bool full : {false, true}) {
+    StoreOptions options;
+    options.full_check = full;
+    absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), options);
+    EXPECT_EQ(store.status().code(), absl::StatusCode::kDataLoss) << store.status();
+    EXPECT_NE(store.status().message().find("corrupt"), absl::string_view::npos) << store.status();
+  }
+}
+
+// The schema the store expects is the one it creates: a table or index
+// gone or changed is refused, whatever else an operator added.
+TEST(SqliteStoreFileTest, RefusesAFileWhoseSchemaIsNotTheStores) {
+  const std::vector<std::pair<std::string, std::string>> damage = {
+      {"DROP TABLE result_joints", "result_joints"},
+      {"DROP INDEX jobs_by_lease_token", "jobs_by_lease_token"},
+      {"ALTER TABLE jobs DROP COLUMN last_error", "jobs"},
+      {"ALTER TABLE sweeps ADD COLUMN owner TEXT", "sweeps"},
+      {"DROP INDEX jobs_by_state; CREATE INDEX jobs_by_state ON jobs (state)", "jobs_by_state"},
+  };
+  for (const auto& [sql, named] : damage) {
+    TempDb db("schema");
+    { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
+    ExecOnFile(db.path(), sql);
+    absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
+    EXPECT_EQ(store.status().code(), absl::StatusCode::kDataLoss) << sql << ": " << store.status();
+    EXPECT_NE(store.status().message().find(named), absl::string_view::npos)
+        << sql << ": " << store.status();
+  }
+  TempDb db("extras");
+  { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
+  ExecOnFile(db.path(),
+             "CREATE INDEX mine ON results (status); CREATE TABLE notes (text TEXT);"
+             " CREATE TRIGGER t AFTER INSERT ON notes BEGIN SELECT 1; END");
+  EXPECT_NE(OpenOrDie(db.path()), nullptr);
+}
+
+// Two coordinators on one file would each think they own every lease.
+TEST(SqliteStoreFileTest, RefusesASecondStoreOnTheSameFile) {
+  TempDb db("twice");
+  {
+    std::unique_ptr<Store> first = OpenOrDie(db.path());
+    ASSERT_NE(first, nullptr);
+    absl::StatusOr<std::unique_ptr<Store>> second = OpenSqliteStore(db.path(), {});
+    EXPECT_EQ(second.status().code(), absl::StatusCode::kFailedPrecondition) << second.status();
+    EXPECT_NE(second.status().message().find("in use"), absl::string_view::npos) << second.status();
+    // The first one is unharmed.
+    EXPECT_TRUE(first->CreateSweep(MakeSweep("still", Keys(0, 1), 1), kT0).ok());
+  }
+  EXPECT_NE(OpenOrDie(db.path()), nullptr);  // free again once the first has closed
+}
+
+// When even a point's FAILED result cannot be stored, its job still fails
+// for good, with both reasons, and its points count as failed: one bad key
+// never wedges the sweep, and an expired lease of it never stops leasing.
+TEST(SqliteStoreFileTest, AJobFailsForGoodEvenWhenItsFailedResultsCannotBeStored) {
+  TempDb db("unstorable");
+  StoreOptions options;
+  options.max_attempts = 1;
+  std::unique_ptr<Store> store = OpenOrDie(db.path(), options);
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<SweepInfo> info = store->CreateSweep(MakeSweep("bad", Keys(0, 6), 2), kT0);
+  ASSERT_TRUE(info.ok()) << info.status();
+  ExecOnFile(
+      db.path(),
+      "CREATE TRIGGER fault BEFORE INSERT ON results WHEN NEW.point_key IN ('key-0', 'key-2')"
+      " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0, kTtl);
+  ASSERT_TRUE(jobs.ok() && jobs->size() == 2u) << jobs.status();
+  // Reported by its worker (or by the coordinator for a store error).
+  EXPECT_TRUE(
+      store->FailJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", "boom", false, kT0 + 1).ok());
+  // Expired, and failed for good by the next lease request, which goes on.
+  jobs = store->LeaseJobs("w", 2, 0, kT0 + kTtl, kTtl);
+  ASSERT_TRUE(jobs.ok()) << jobs.status();
+  ASSERT_EQ(jobs->size(), 1u);
+  ASSERT_TRUE(store
+                  ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+                                ResultsFor((*jobs)[0]), kT0 + kTtl + 1)
+                  .ok());
+  absl::StatusOr<SweepInfo> after = store->GetSweep(info->id);
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->state, SweepState::kDone);
+  EXPECT_EQ(after->points_done, 6);
+  EXPECT_EQ(after->points_failed, 4);
+  absl::StatusOr<StoreStats> stats = store->Stats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->jobs_failed, 2);
+  EXPECT_EQ(stats->results, 2);  // key-4 and key-5; no FAILED row of a job that could not take one
+}
+
+// Reads have connections of their own: a write stuck behind another
+// process's lock (the store's writer waiting out SQLite's busy timeout)
+// holds up no read.
+TEST(SqliteStoreFileTest, ReadsDoNotWaitForAWriteInProgress) {
+  TempDb db("readers");
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<SweepInfo> info = store->CreateSweep(MakeSweep("read", Keys(0, 2), 2), kT0);
+  ASSERT_TRUE(info.ok()) << info.status();
+  sqlite3* blocker = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &blocker), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(blocker, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK);
+  std::thread writer([&] { store->CancelSweep(info->id, kT0 + 1).IgnoreError(); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the writer waits for the lock
+  const auto start = std::chrono::steady_clock::now();
+  absl::StatusOr<SweepInfo> read = store->GetSweep(info->id);
+  absl::StatusOr<std::vector<StoredPoint>> page =
+      store->GetSweepPointsPage(info->id, -1, 8, 1 << 20);
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  sqlite3_exec(blocker, "ROLLBACK", nullptr, nullptr, nullptr);
+  sqlite3_close(blocker);
+  writer.join();
+  ASSERT_TRUE(read.ok()) << read.status();
+  ASSERT_TRUE(page.ok()) << page.status();
+  EXPECT_EQ(read->state, SweepState::kPending);  // the cancel had not committed
+  EXPECT_EQ(page->size(), 2u);
+  EXPECT_LT(waited, 1.0);
+}
+
 TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   TempDb db("midway");
   std::unique_ptr<Store> store = OpenOrDie(db.path());
@@ -1031,7 +1339,8 @@ TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   ExecOnFile(db.path(),
              "CREATE TRIGGER fault BEFORE INSERT ON results WHEN NEW.point_key = 'key-2'"
              " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
-  absl::Status status = store->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1);
+  absl::Status status =
+      store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1);
   EXPECT_FALSE(status.ok());
   absl::StatusOr<StoreStats> stats = store->Stats();
   ASSERT_TRUE(stats.ok());
@@ -1043,7 +1352,9 @@ TEST(SqliteStoreFileTest, AFailureMidwayLeavesNothing) {
   EXPECT_EQ(after->updated_at, info->updated_at);
 
   ExecOnFile(db.path(), "DROP TRIGGER fault");
-  EXPECT_TRUE(store->CompleteJob(job.job_id, job.lease_token, ResultsFor(job), kT0 + 1).ok());
+  EXPECT_TRUE(
+      store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0 + 1)
+          .ok());
   stats = store->Stats();
   ASSERT_TRUE(stats.ok());
   EXPECT_EQ(stats->results, 3);
@@ -1077,7 +1388,8 @@ TEST(SqliteStoreFileTest, ConcurrentWritesCommitTogetherAndFailAlone) {
       threads.emplace_back([&, i] {
         const LeasedJob& job = (*jobs)[i];
         const int64_t token = i == 9 ? job.lease_token + 1000 : job.lease_token;
-        statuses[i] = store->CompleteJob(job.job_id, token, ResultsFor(job), kT0 + 1);
+        statuses[i] =
+            store->CompleteJob(job.job_id, token, job.worker_id, ResultsFor(job), kT0 + 1);
       });
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(300));

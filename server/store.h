@@ -8,12 +8,13 @@
 // - A point's result is stored once, under its key; a second result for the
 //   same key is ignored, so it lands exactly once whatever workers retry.
 // - A lease is identified by its fencing token, unique and increasing over
-//   the store's whole life; a call carrying a token that is not the job's
-//   current lease is refused with FAILED_PRECONDITION and changes nothing.
+//   the store's whole life, and held by the worker it was leased to; a call
+//   carrying a token that is not the job's current lease, or from another
+//   worker, is refused with FAILED_PRECONDITION and changes nothing.
 // - Errors: NOT_FOUND for an unknown sweep, job or point; FAILED_PRECONDITION
 //   for a stale lease; UNAVAILABLE / DATA_LOSS / INTERNAL from the database.
-// Thread safety: implementations serialise calls internally; any thread may
-// call any method.
+// Thread safety: any thread may call any method. Implementations serialise
+// writes; reads need not wait for writes, nor for each other.
 #ifndef CLPSWEEP_SERVER_STORE_H_
 #define CLPSWEEP_SERVER_STORE_H_
 
@@ -42,7 +43,8 @@ struct SweepInfo {
   int64_t points_failed = 0;  // FAILED among the done
   int64_t points_cached = 0;  // already stored when the sweep was created
   int64_t jobs_total = 0;
-  int64_t jobs_done = 0;  // finished, failed or cancelled
+  int64_t jobs_done = 0;       // finished or failed
+  int64_t jobs_cancelled = 0;  // cancelled before they finished
   double created_at = 0;
   double updated_at = 0;
 };
@@ -71,6 +73,7 @@ struct PointRef {
 struct LeasedJob {
   int64_t job_id = 0;
   int64_t lease_token = 0;
+  std::string worker_id;  // the worker it was leased to
   int64_t sweep_id = 0;
   std::string spec;  // NewSweep::spec of its sweep
   std::vector<PointRef> points;
@@ -95,6 +98,14 @@ struct StoredPoint {
 
 struct StoreOptions {
   int max_attempts = 3;  // leases of a job before its points are stored FAILED
+  // At open, SQLite's integrity_check (every index against its table too:
+  // minutes for a large file) instead of its quick_check.
+  bool full_check = false;
+  // Connections of their own for the calls that only read (a file database
+  // in WAL mode serves them beside the writer), so that a long read waits
+  // for no commit and holds up no write. 0: every call on one connection
+  // (always so for ":memory:").
+  int read_connections = 4;
 };
 
 // Counts for operators.
@@ -135,8 +146,9 @@ class Store {
   virtual absl::StatusOr<std::vector<LeasedJob>> LeaseJobs(const std::string& worker_id,
                                                            int max_jobs, int max_points, double now,
                                                            double ttl) = 0;
-  // Extends each still-current lease to now + ttl; returns those that are
-  // not current any more (expired and re-leased, done, or cancelled).
+  // Extends each lease still current and held by worker_id to now + ttl;
+  // returns the others (expired and re-leased, done, cancelled, or another
+  // worker's).
   virtual absl::StatusOr<std::vector<JobLease>> Heartbeat(const std::string& worker_id,
                                                           const std::vector<JobLease>& leases,
                                                           double now, double ttl) = 0;
@@ -144,20 +156,33 @@ class Store {
   // unexpired lease; FAILED_PRECONDITION otherwise. A repeat of the call
   // that completed the job (same token) returns OK and changes nothing, so
   // a worker may retry an upload whose reply it never saw. Results for keys outside
-  // the job are refused with INVALID_ARGUMENT, and a job's every point must
-  // have a result.
+  // the job, or two for one key, are refused with INVALID_ARGUMENT, and a
+  // job's every point must have a result.
   virtual absl::Status CompleteJob(int64_t job_id, int64_t lease_token,
+                                   const std::string& worker_id,
                                    const std::vector<KeyedResult>& results, double now) = 0;
   // Gives the job back. release: unrun (the worker is shutting down), no
   // attempt used; otherwise an attempt is used and at max_attempts its
   // points are stored FAILED with `error`.
-  virtual absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& error,
-                               bool release, double now) = 0;
+  virtual absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                               const std::string& error, bool release, double now) = 0;
+  // The job as its latest lease handed it out (lease_token and worker_id of
+  // that lease, 0 and "" before the first; attempt the attempts used), in
+  // whatever state it is now. NOT_FOUND for an unknown job.
+  virtual absl::StatusOr<LeasedJob> GetJob(int64_t job_id) = 0;
 
   // Every point of the sweep in index order; with_arrays false leaves the
   // spectra, phase planes and response bands out (cheap surfaces).
   virtual absl::StatusOr<std::vector<StoredPoint>> GetSweepPoints(int64_t sweep_id,
                                                                   bool with_arrays) = 0;
+  // A page of an export: the sweep's points of index > after_index, in
+  // index order, with their arrays, at most max_points of them and no more
+  // once those read hold max_bytes of arrays (at least one, when any is
+  // left). Empty past the sweep's last point; NOT_FOUND for an unknown sweep.
+  virtual absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id,
+                                                                      int64_t after_index,
+                                                                      int max_points,
+                                                                      int64_t max_bytes) = 0;
   virtual absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) = 0;
   virtual absl::StatusOr<StoreStats> Stats() = 0;
 };

@@ -154,6 +154,39 @@ TEST(CliTest, BadBoxdimInputGetsOneLineAndNonZeroExit) {
   EXPECT_NE(Clpsweep("analyze boxdim --input " + malformed).err.find("line 3"), std::string::npos);
 }
 
+// An id past int64 used to be clamped silently to 2^63 - 1, asking for
+// another sweep than the one named; it is refused before any call is made.
+TEST(CliTest, IdsOutOfRangeAreRefusedNotClamped) {
+  for (const std::string args :
+       {"export 99999999999999999999 --format csv", "status 99999999999999999999",
+        "point 1 -99999999999999999999", "cancel 0", "watch -3", "status 1e3"}) {
+    const Outcome run = Clpsweep(args + " --server 127.0.0.1:1");
+    EXPECT_EQ(run.code, 2) << args << ": " << run.err;
+    EXPECT_EQ(Lines(run.err), 1) << args << ": " << run.err;
+    EXPECT_EQ(run.err.find("unreachable"), std::string::npos) << args << ": " << run.err;
+  }
+  const Outcome run = Clpsweep("status 99999999999999999999 --server 127.0.0.1:1");
+  EXPECT_NE(run.err.find("99999999999999999999"), std::string::npos) << run.err;
+}
+
+// An output that cannot be written (a full disk: /dev/full) is an error,
+// with one line, whichever way the output goes.
+TEST(CliTest, AFailedWriteOfTheOutputIsAnError) {
+  const std::string curve = TempFile("clpsweep_full_curve.csv", "x,y\n0,0\n1,1\n");
+  for (const std::string& args : std::vector<std::string>{
+           "simulate --robot 3 --r 1 --rho 0.1 --cycles 5 --transient 1 --json > /dev/full",
+           "simulate --robot 3 --r 1 --rho 0.1 --cycles 5 --transient 1 > /dev/full",
+           "analyze boxdim --input " + curve + " --json > /dev/full", "--help > /dev/full",
+           "simulate --robot 3 --r 1 --rho 0.1 --cycles 5 --transient 1 --spectrum-csv "
+           "/dev/full"}) {
+    const Outcome run = Clpsweep(args);
+    EXPECT_EQ(run.code, 1) << args << ": " << run.err;
+    EXPECT_EQ(Lines(run.err), 1) << args << ": " << run.err;
+    EXPECT_NE(run.err.find("No space left on device"), std::string::npos)
+        << args << ": " << run.err;
+  }
+}
+
 TEST(CliTest, HelpAndVersion) {
   Outcome run = Clpsweep("--help");
   EXPECT_EQ(run.code, 0);

@@ -1,0 +1,295 @@
+// The coordinator's logic over an in-memory store and a fake clock: what it
+// accepts from clients and workers, and what it refuses.
+#include "server/coordinator.h"
+
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "engine/point.h"
+#include "engine/version.h"
+#include "gtest/gtest.h"
+#include "proto/convert.h"
+#include "server/clock.h"
+#include "server/store.h"
+
+namespace clpsweep::server {
+namespace {
+
+// 3R and 4R CLP arms at r = 0.5, 1.0 and rho = 0.1.
+v1::SweepSpec SmallSpec() {
+  v1::SweepSpec spec;
+  spec.set_name("small");
+  spec.add_robots()->set_joints(3);
+  spec.add_robots()->set_joints(4);
+  spec.add_resolvers()->set_kind(v1::RESOLVER_CLP);
+  spec.mutable_r()->add_values(0.5);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  spec.set_cycles(5);
+  spec.set_transient_cycles(1);
+  return spec;
+}
+
+class CoordinatorTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(":memory:", {});
+    ASSERT_TRUE(store.ok()) << store.status();
+    store_ = *std::move(store);
+    coordinator_ = std::make_unique<Coordinator>(store_.get(), &clock_, CoordinatorOptions{});
+  }
+
+  SweepInfo Submit(const v1::SweepSpec& spec) {
+    absl::StatusOr<SweepInfo> info = coordinator_->Submit(spec);
+    EXPECT_TRUE(info.ok()) << info.status();
+    return info.ok() ? *info : SweepInfo{};
+  }
+
+  absl::StatusOr<SweepInfo> Extend(int64_t sweep_id, std::vector<double> r, int64_t* added) {
+    v1::ExtendSweepRequest request;
+    request.set_sweep_id(sweep_id);
+    for (double v : r) request.add_r(v);
+    return coordinator_->Extend(request, added);
+  }
+
+  std::vector<std::string> Keys(int64_t sweep_id) {
+    absl::StatusOr<std::vector<StoredPoint>> points = coordinator_->Points(sweep_id, false);
+    EXPECT_TRUE(points.ok()) << points.status();
+    std::vector<std::string> keys;
+    for (const StoredPoint& p : points.ok() ? *points : std::vector<StoredPoint>{}) {
+      keys.push_back(p.ref.key);
+    }
+    return keys;
+  }
+
+  FakeClock clock_;
+  std::unique_ptr<Store> store_;
+  std::unique_ptr<Coordinator> coordinator_;
+};
+
+TEST_F(CoordinatorTest, ExtendRefusesAnRGivenTwiceAndAddsNothing) {
+  const SweepInfo info = Submit(SmallSpec());
+  ASSERT_EQ(info.points_total, 4);
+  int64_t added = -1;
+  absl::StatusOr<SweepInfo> extended = Extend(info.id, {1.25, 1.25}, &added);
+  EXPECT_EQ(extended.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(extended.status().message().find("1.25 is given twice"), absl::string_view::npos)
+      << extended.status();
+  EXPECT_EQ(coordinator_->Get(info.id)->points_total, 4);
+  extended = Extend(info.id, {1.25}, &added);
+  ASSERT_TRUE(extended.ok()) << extended.status();
+  EXPECT_EQ(added, 2);  // one point per robot
+  // An r the sweep has is skipped, not added again.
+  extended = Extend(info.id, {1.0, 1.5}, &added);
+  ASSERT_TRUE(extended.ok()) << extended.status();
+  EXPECT_EQ(added, 2);
+  EXPECT_EQ(extended->points_total, 8);
+}
+
+TEST_F(CoordinatorTest, SubmitRefusesRepeatedValuesAndResolvers) {
+  v1::SweepSpec spec = SmallSpec();
+  spec.mutable_r()->add_values(0.5);
+  EXPECT_EQ(coordinator_->Submit(spec).status().code(), absl::StatusCode::kInvalidArgument);
+  spec = SmallSpec();
+  spec.add_resolvers()->set_kind(v1::RESOLVER_CLP);
+  absl::StatusOr<SweepInfo> refused = coordinator_->Submit(spec);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("resolvers[1]"), absl::string_view::npos)
+      << refused.status();
+  EXPECT_TRUE(coordinator_->List(10)->empty());
+}
+
+// r = -0.0 and r = 0.0 are one point, in a submission and in an extension.
+TEST_F(CoordinatorTest, MinusZeroAndZeroAreOnePoint) {
+  v1::SweepSpec minus = SmallSpec();
+  minus.mutable_r()->clear_values();
+  minus.mutable_r()->add_values(-0.0);
+  v1::SweepSpec plus = minus;
+  plus.mutable_r()->set_values(0, 0.0);
+  const SweepInfo a = Submit(minus);
+  const SweepInfo b = Submit(plus);
+  EXPECT_EQ(Keys(a.id), Keys(b.id));
+  int64_t added = -1;
+  ASSERT_TRUE(Extend(b.id, {-0.0}, &added).ok());
+  EXPECT_EQ(added, 0);
+}
+
+TEST_F(CoordinatorTest, RefusesWorkerTextOverItsBound) {
+  Submit(SmallSpec());
+  const std::string huge(1 << 20, 'w');
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id(huge);
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(1);
+  EXPECT_EQ(coordinator_->Lease(lease).status().code(), absl::StatusCode::kInvalidArgument);
+  v1::HeartbeatRequest beat;
+  beat.set_worker_id(huge);
+  EXPECT_EQ(coordinator_->Heartbeat(beat).status().code(), absl::StatusCode::kInvalidArgument);
+
+  lease.set_worker_id("w1");
+  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(lease);
+  ASSERT_TRUE(leased.ok()) << leased.status();
+  ASSERT_EQ(leased->jobs_size(), 1);
+  v1::FailJobRequest fail;
+  fail.set_worker_id("w1");
+  fail.set_job_id(leased->jobs(0).job_id());
+  fail.set_lease_token(leased->jobs(0).lease_token());
+  fail.set_error(huge);
+  absl::Status failed = coordinator_->Fail(fail);
+  EXPECT_EQ(failed.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_LT(failed.message().size(), 200u);
+  fail.set_error("out of memory");
+  EXPECT_TRUE(coordinator_->Fail(fail).ok());
+}
+
+TEST_F(CoordinatorTest, SubmitRefusesANameOverItsBound) {
+  v1::SweepSpec spec = SmallSpec();
+  spec.set_name(std::string(10 << 20, 'n'));
+  absl::StatusOr<SweepInfo> refused = coordinator_->Submit(spec);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_LT(refused.status().message().size(), 200u);
+  EXPECT_TRUE(coordinator_->List(10)->empty());
+}
+
+// What an honest worker sends for a leased job: the engine's results.
+v1::CompleteJobRequest HonestCompletion(const v1::Job& job, const std::string& worker_id) {
+  v1::CompleteJobRequest request;
+  request.set_worker_id(worker_id);
+  request.set_job_id(job.job_id());
+  request.set_lease_token(job.lease_token());
+  request.set_engine_version(std::string(engine::EngineVersion()));
+  for (const v1::PointJob& point : job.points()) {
+    absl::StatusOr<engine::PointSpec> spec =
+        wire::PointSpecFromProto(job.spec(), point.coordinates());
+    EXPECT_TRUE(spec.ok()) << spec.status();
+    v1::PointResult* result = request.add_results();
+    wire::PointResultToProto(engine::RunPoint(*spec), result);
+    result->set_key(point.key());
+    result->set_engine_version(std::string(engine::EngineVersion()));
+  }
+  return request;
+}
+
+// A completion must be the job's: from the worker holding the lease, for
+// its points and no other, each result of the shape its point implies and
+// of this engine version. Anything else is refused and stores nothing.
+TEST_F(CoordinatorTest, CompletionsMustMatchTheirJob) {
+  const SweepInfo info = Submit(SmallSpec());
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id("w1");
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(2);
+  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(lease);
+  ASSERT_TRUE(leased.ok()) << leased.status();
+  ASSERT_EQ(leased->jobs_size(), 2);
+  const v1::Job& job = leased->jobs(0);
+  const v1::CompleteJobRequest honest = HonestCompletion(job, "w1");
+
+  v1::CompleteJobRequest bad = honest;
+  bad.mutable_results(0)->clear_joints();  // an OK 3R result with 0 joints
+  absl::Status s = coordinator_->Complete(bad);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+  EXPECT_NE(s.message().find("0 joints"), absl::string_view::npos) << s;
+
+  bad = honest;
+  bad.mutable_results(1)->mutable_joints(0)->clear_spectrum_ratio();
+  bad.mutable_results(1)->mutable_joints(0)->clear_spectrum_magnitude();
+  EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
+
+  bad = honest;
+  bad.set_worker_id("w2");
+  s = coordinator_->Complete(bad);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
+
+  bad = honest;
+  bad.mutable_results(0)->set_engine_version("engine-0");
+  s = coordinator_->Complete(bad);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
+  EXPECT_NE(s.message().find("engine-0"), absl::string_view::npos) << s;
+
+  bad = honest;
+  *bad.add_results() = HonestCompletion(leased->jobs(1), "w1").results(0);  // another job's
+  EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
+
+  bad = honest;
+  bad.mutable_results()->RemoveLast();
+  EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
+
+  EXPECT_EQ(coordinator_->Get(info.id)->points_done, 0);
+  ASSERT_TRUE(coordinator_->Complete(honest).ok());
+  EXPECT_EQ(coordinator_->Get(info.id)->points_done, 2);
+}
+
+// A store that cannot take a job's results (a fault injected by a trigger
+// here; a corrupt page in the probe) fails the job with the reason, as a
+// worker's error would, instead of refusing its upload every few seconds
+// forever: the job runs again while it has attempts, then its points are
+// stored FAILED with the store's error and the sweep ends.
+TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
+  const std::string path =
+      absl::StrCat(::testing::TempDir(), "/clpsweep_coordinator_fault_", getpid(), ".db");
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
+  StoreOptions store_options;
+  store_options.max_attempts = 2;
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(path, store_options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  FakeClock clock;
+  Coordinator coordinator(store->get(), &clock, CoordinatorOptions{});
+  absl::StatusOr<SweepInfo> info = coordinator.Submit(SmallSpec());
+  ASSERT_TRUE(info.ok()) << info.status();
+
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id("w1");
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(2);
+  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator.Lease(lease);
+  ASSERT_TRUE(leased.ok() && leased->jobs_size() == 2) << leased.status();
+  const std::string broken_key = leased->jobs(0).points(0).key();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(
+                db,
+                absl::StrCat("CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN "
+                             "NEW.point_key = '",
+                             broken_key, "' BEGIN SELECT RAISE(ABORT, 'injected store fault'); END")
+                    .c_str(),
+                nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+
+  for (int attempt = 1; attempt <= 2; ++attempt) {
+    const absl::Status refused = coordinator.Complete(HonestCompletion(leased->jobs(0), "w1"));
+    // Not a code a worker retries: the job is no longer its to complete.
+    EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
+    EXPECT_NE(refused.message().find("injected store fault"), absl::string_view::npos) << refused;
+    if (attempt == 1) {
+      ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(1), "w1")).ok());
+      leased = coordinator.Lease(lease);
+      ASSERT_TRUE(leased.ok() && leased->jobs_size() == 1) << leased.status();
+    }
+  }
+  absl::StatusOr<SweepInfo> done = coordinator.Get(info->id);
+  ASSERT_TRUE(done.ok());
+  EXPECT_EQ(done->state, SweepState::kDone);
+  EXPECT_EQ(done->points_failed, 2);
+  absl::StatusOr<StoredPoint> point = coordinator.Point(info->id, 0);
+  ASSERT_TRUE(point.ok() && point->result.has_value());
+  EXPECT_EQ(point->result->status, engine::PointStatus::kFailed);
+  EXPECT_NE(point->result->error.find("injected store fault"), std::string::npos)
+      << point->result->error;
+  leased = coordinator.Lease(lease);
+  ASSERT_TRUE(leased.ok());
+  EXPECT_EQ(leased->jobs_size(), 0);
+  store->reset();
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
+}
+
+}  // namespace
+}  // namespace clpsweep::server
