@@ -314,7 +314,7 @@ TEST(PointTest, RefusesUnphysicalValuesNamingTheCap) {
       {"rho", [](PointSpec* p) { p->rho = 2 * kMaxReach; }},
       {"cycles", [](PointSpec* p) { p->cycles = kMaxCycles + 1; }},
       {"transient cycles",
-       [](PointSpec* p) { p->transient_cycles = std::numeric_limits<int>::max(); }},
+       [](PointSpec* p) { p->transient = FixedTransient(std::numeric_limits<int>::max()); }},
       {"phase plane",
        [](PointSpec* p) { p->analyses.phase_plane_points = std::numeric_limits<int64_t>::max(); }},
   };
