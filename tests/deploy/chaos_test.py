@@ -49,6 +49,11 @@ from netns import Network, Skip, Timeline, namespaces, remove_stale_namespaces
 
 PORT = 7461
 LEASE_TTL = 2.0    # s; workers heartbeat every TTL/4
+# Leases of a job before its points are stored FAILED. The faults come every 0.5 to 2 s and
+# each can cost every job in flight its lease; on a loaded machine a job of 0.2 s can lose
+# three in a row (the default), which is the retry limit working, not a lost point. The
+# promise tested here is that nothing is lost or doubled, so the limit is set out of reach.
+MAX_ATTEMPTS = 1000
 SUBNET = "10.202"  # apart from netns_test's
 NS_PREFIX = "clpsweep-chaos-"
 DISK_MB = 64       # the tmpfs under the database
@@ -162,7 +167,8 @@ class Chaos:
             try:
                 self.server, port = harness.start_server(
                     self.work, f"0.0.0.0:{PORT}", prefix=self.net.prefix(self.net.coord),
-                    extra=["--lease-ttl", str(LEASE_TTL)], timeout=30)
+                    extra=["--lease-ttl", str(LEASE_TTL),
+                           "--max-attempts", str(MAX_ATTEMPTS)], timeout=30)
                 self.run.procs.append(self.server)
                 check(port == PORT, f"the coordinator bound port {port}")
                 return
