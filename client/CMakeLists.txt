@@ -30,6 +30,7 @@ add_library(clpsweep_cli
   engine_commands.cc
   figures.cc
   fit_tables.cc
+  formats.cc
   gnuplot.cc
   output.cc
   plot.cc

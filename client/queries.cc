@@ -1,5 +1,11 @@
 #include "client/queries.h"
 
+#include <chrono>
+
+#include "absl/strings/str_format.h"
+#include "client/formats.h"
+#include "client/progress.h"
+
 namespace clpsweep::client {
 
 absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::SweepSpec* spec) {
@@ -80,6 +86,59 @@ absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id) {
       status.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE, "the watch ended before the sweep")
                   : status,
       c.server());
+}
+
+// Follows a sweep to its end, drawing a progress bar with rate and ETA on
+// a terminal, printing a line per change otherwise.
+absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& out, bool tty) {
+  v1::WatchSweepRequest request;
+  request.set_sweep_id(id);
+  auto context = c.Context(/*streaming=*/true);
+  auto reader = c.stub().WatchSweep(context.get(), request);
+  v1::WatchSweepResponse response;
+  v1::SweepStatus last;
+  const auto start = std::chrono::steady_clock::now();
+  int64_t first_done = -1;
+  int64_t printed_done = -1;
+  v1::SweepState printed_state = v1::SWEEP_STATE_UNSPECIFIED;
+  while (reader->Read(&response)) {
+    last = response.status();
+    if (first_done < 0) first_done = last.points_done();
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const int64_t total = std::max<int64_t>(1, last.points_total());
+    const double fraction = static_cast<double>(last.points_done()) / total;
+    const std::string pace =
+        Pace(first_done, last.points_done(), last.points_total(), elapsed, Final(last.state()));
+    if (tty) {
+      const int width = 30;
+      const int filled = static_cast<int>(fraction * width);
+      out << absl::StrFormat("\r[%s%s] %d/%d points  %s  %s   ", std::string(filled, '#'),
+                             std::string(width - filled, '.'), last.points_done(),
+                             last.points_total(), pace, StateName(last.state()))
+          << std::flush;
+    } else if (last.points_done() != printed_done || last.state() != printed_state) {
+      printed_done = last.points_done();
+      printed_state = last.state();
+      out << absl::StrFormat("sweep %d: %s %d/%d points (%d failed, %d cached) %s\n", id,
+                             StateName(last.state()), last.points_done(), last.points_total(),
+                             last.points_failed(), last.points_cached(), pace)
+          << std::flush;
+    }
+    if (Final(last.state())) break;
+  }
+  if (tty) out << "\n";
+  if (!Final(last.state())) {
+    context->TryCancel();
+    grpc::Status status = reader->Finish();
+    return CallError(status.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                                                "the watch ended before the sweep")
+                                 : status,
+                     c.server());
+  }
+  context->TryCancel();
+  reader->Finish();
+  return last;
 }
 
 }  // namespace clpsweep::client

@@ -4,6 +4,7 @@
 #define CLPSWEEP_CLIENT_QUERIES_H_
 
 #include <map>
+#include <ostream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -34,6 +35,10 @@ absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t swee
 
 // Waits (on the WatchSweep stream) until the sweep ends; its last status.
 absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id);
+
+// Follows a sweep to its end, drawing a progress bar with rate and ETA on
+// a terminal (`tty`), printing a line per change otherwise; its last status.
+absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& out, bool tty);
 
 }  // namespace clpsweep::client
 
