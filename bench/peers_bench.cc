@@ -21,15 +21,15 @@
 //     sincos_chained       each step's angles wait on the previous step's
 //                          results, as in the CLP recursion: the latency floor
 //   BM_BoxCount/<method>   ns per sample of a 10^6-sample phase plane, j = 2..10
-//     exact_traversal      the engine's BoxCounter, polyline mode (SPEC 4)
+//     exact_traversal      the engine's BoxCounter, polyline mode (docs/MODEL.md section 4)
 //     point_bitmap         the engine's BoxCounter, point mode
 //     point_sort           plain point binning: sort and deduplicate the
 //                          Morton keys of the sample cells
 //
 // Every step case runs the same task from the same posture: the arm of
 // EqualArm(k) (l_T = 3 m, so unit links for the 3R arm), the circle r = 1 m,
-// rho = 0.1 m, w0 = 3 rad/s, dt = 1 ms, the arc posture of SPEC section 2, and
-// the CLP law of SPEC section 3, q_{n+1} = q_n + J#(q_n) (x_ref(t_{n+1}) -
+// rho = 0.1 m, w0 = 3 rad/s, dt = 1 ms, the arc posture of docs/MODEL.md section 2, and
+// the CLP law of docs/MODEL.md section 3, q_{n+1} = q_n + J#(q_n) (x_ref(t_{n+1}) -
 // f(q_n)); the peers write it in velocity form, qd = J# v with
 // v = (x_ref(t_{n+1}) - f(q_n)) / dt and q_{n+1} = q_n + qd dt. Each timed
 // iteration runs kStepsPerIteration steps from q0.
@@ -110,7 +110,7 @@ constexpr int64_t kCheckSamples = 2000;
 constexpr int64_t kFloorSamples = 1024;
 
 // The box-counting data: joint 1 of the 3R arm, 10^6 samples after a
-// transient of 10 circles (SPEC section 3).
+// transient of 10 circles (docs/MODEL.md section 3).
 constexpr int64_t kBoxSamples = 1000000;
 constexpr int kBoxArm = 3;
 constexpr int64_t kBoxTransientCycles = 10;
@@ -558,8 +558,8 @@ uint32_t Spread(uint32_t v) {
 // Plain point binning: each sample's cell at the finest level as a Morton
 // key, sorted and deduplicated; a coarser level's cells are the keys shifted
 // right by two bits per level, which keeps them sorted, so each level is
-// one pass over the distinct keys. The cells and the fit follow SPEC
-// section 4 (and so equal the engine's point mode).
+// one pass over the distinct keys. The cells and the fit follow
+// docs/MODEL.md section 4 (and so equal the engine's point mode).
 class PointSortCounter {
  public:
   BoxDimension Count(absl::Span<const double> x, absl::Span<const double> y,

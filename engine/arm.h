@@ -1,4 +1,4 @@
-// The planar kR arm (SPEC section 1) and the reachability of a reference
+// The planar kR arm (docs/MODEL.md section 1) and the reachability of a reference
 // circle in its workspace.
 #ifndef CLPSWEEP_ENGINE_ARM_H_
 #define CLPSWEEP_ENGINE_ARM_H_

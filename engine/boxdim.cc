@@ -21,7 +21,7 @@ namespace clpsweep::engine {
 namespace {
 
 constexpr int kMaxLevel = 12;
-// SPEC section 4: an axis whose range is below this maps to 0.
+// docs/MODEL.md section 4: an axis whose range is below this maps to 0.
 constexpr double kMinRange = 1e-12;
 
 // ---------------------------------------------------------------------------

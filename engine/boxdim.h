@@ -1,4 +1,4 @@
-// Box-counting dimension of a planar sample set (SPEC section 4, dim_C, the
+// Box-counting dimension of a planar sample set (docs/MODEL.md section 4, dim_C, the
 // paper's (20)): the slope of ln N(eps) against ln(1/eps), where N(eps) counts
 // the boxes of side eps = 2^-j of the unit square that the normalised samples
 // touch.
@@ -36,7 +36,7 @@ namespace clpsweep::engine {
 
 // The levels counted: eps = 2^-j for j = j_min .. j_max.
 struct BoxCountOptions {
-  // Coarsest level. Default 2 (a 4 x 4 grid), SPEC section 4.
+  // Coarsest level. Default 2 (a 4 x 4 grid), docs/MODEL.md section 4.
   int j_min = 2;
   // Finest level. Default 10 (a 1024 x 1024 grid). The scratch bitmap holds
   // 4^j_max bits: 128 KiB at 10, 2 MiB at the largest allowed, 12.

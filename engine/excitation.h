@@ -1,4 +1,4 @@
-// Excitation signals of the frequency-response experiments (SPEC section 5).
+// Excitation signals of the frequency-response experiments (docs/MODEL.md section 5).
 #ifndef CLPSWEEP_ENGINE_EXCITATION_H_
 #define CLPSWEEP_ENGINE_EXCITATION_H_
 

@@ -1,4 +1,4 @@
-// The model fits of SPEC sections 5 and 6: the fractional-order magnitude law
+// The model fits of docs/MODEL.md sections 5 and 6: the fractional-order magnitude law
 // (21) of the Bode diagrams (Tables I-IV) and the DC law (22) of the joint
 // velocity drift (Table V).
 //
@@ -80,7 +80,7 @@ struct FractionalFit {
 absl::StatusOr<FractionalFit> FitFractional(absl::Span<const double> w,
                                             absl::Span<const double> magnitude);
 
-// What the DC law is fitted to (SPEC section 3c): the drift term as a rate,
+// What the DC law is fitted to (docs/MODEL.md section 3c): the drift term as a rate,
 // |mean qd_i| (rad/s), or as the record's whole drift, T_record |mean qd_i|
 // = |q_i(T) - q_i(0)| (rad): the zero-frequency bin of a transform scaled by
 // dt rather than 1/N.
@@ -112,7 +112,7 @@ struct DcLawFit {
 // (ln a, ln b, ln c[, ln d]).
 //
 // fixed_d: when set, d is held at that value and only a, b, c are fitted (the
-// per-rho slices of SPEC section 6, which take d from the whole sweep's fit).
+// per-rho slices of docs/MODEL.md section 6, which take d from the whole sweep's fit).
 //
 // Starts: every pair of c in {1, 2, 3.5, 5} and b in {0.05, 0.3, 2} (the
 // paper's c span 1.2-4.8 and b 0.14-2), with ln a (and d, when free) set to

@@ -34,7 +34,7 @@ class Gaussian {
 
 // 200 log-spaced frequencies over the range of the paper's Bode diagrams:
 // from the lowest bin of a 500-cycle record at w0 = 3 rad/s (2 pi / 1047 s =
-// 0.006 rad/s, with margin) to the 100 rad/s of SPEC section 5.
+// 0.006 rad/s, with margin) to the 100 rad/s of docs/MODEL.md section 5.
 std::vector<double> PaperFrequencies() {
   constexpr int kCount = 200;
   std::vector<double> w(kCount);

@@ -1,4 +1,4 @@
-// The frequency-response estimate of SPEC section 5, shared by the doublet and
+// The frequency-response estimate of docs/MODEL.md section 5, shared by the doublet and
 // the white-noise experiments: an H1 estimator averaged over log-spaced
 // frequency bands of one whole-record DFT.
 //
@@ -23,7 +23,7 @@
 
 namespace clpsweep::engine {
 
-// How G is estimated in a band (SPEC sections 5 and 3c).
+// How G is estimated in a band (docs/MODEL.md sections 5 and 3c).
 enum class ResponseEstimatorKind {
   // G = sum conj(DX) DQ / sum |DX|^2: the part of dq linear in dx, with its
   // phase; what is uncorrelated with dx averages out.

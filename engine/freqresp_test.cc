@@ -53,7 +53,7 @@ struct Lag {
 
 Lag LagWithTau(double tau) { return Lag{.c = std::exp(-kDt / tau)}; }
 
-// The doublet of SPEC section 5: +amplitude on [0.9, 1.0) s, -amplitude on
+// The doublet of docs/MODEL.md section 5: +amplitude on [0.9, 1.0) s, -amplitude on
 // [1.0, 1.1) s.
 std::vector<double> Doublet(int64_t n, double amplitude) {
   std::vector<double> x(n, 0.0);

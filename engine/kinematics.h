@@ -1,4 +1,4 @@
-// Kinematics of the planar kR arm (SPEC section 1, the paper's (17)-(18)).
+// Kinematics of the planar kR arm (docs/MODEL.md section 1, the paper's (17)-(18)).
 //
 // Every function is a template on the number of joints K: a fixed K (the
 // fast path for small arms, all on the stack) or Eigen::Dynamic (any k up to

@@ -286,7 +286,7 @@ absl::Status RunExperiment(const PointSpec& spec, const std::vector<double>& q0,
   return absl::OkStatus();
 }
 
-// The metrics run: the transient (SPEC section 3b), then the analysis
+// The metrics run: the transient (docs/MODEL.md section 3b), then the analysis
 // window, its statistics summed block by block for dim_L's spread.
 absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, PointResult* result) {
   const int k = spec.arm.joints();

@@ -1,5 +1,5 @@
 // One sweep point: its full specification and every metric computed for it
-// (SPEC sections 2-5). This is the unit the service stores, caches and
+// (docs/MODEL.md sections 2-5). This is the unit the service stores, caches and
 // hands to workers.
 #ifndef CLPSWEEP_ENGINE_POINT_H_
 #define CLPSWEEP_ENGINE_POINT_H_
@@ -34,13 +34,13 @@ struct AnalysisOptions {
   SpectrumOptions spectrum_options;
   int64_t phase_plane_points = 20000;  // at most this many points per joint
   // dim_L is also computed over this many equal blocks of the window, whose
-  // spread is its uncertainty (SPEC section 4). 2 .. kMaxDimLBlocks.
+  // spread is its uncertainty (docs/MODEL.md section 4). 2 .. kMaxDimLBlocks.
   int dim_l_blocks = 10;
 };
 
 inline constexpr int kMaxDimLBlocks = 1000;
 
-// The frequency-response experiment of SPEC section 5 (off when the
+// The frequency-response experiment of docs/MODEL.md section 5 (off when the
 // excitation kind is kNone).
 struct ResponseExperiment {
   ExcitationOptions excitation;
@@ -57,7 +57,7 @@ struct PointSpec {
   ResolverOptions resolver;
   double r = 1.0, rho = 0.1, w0 = 3.0;  // m, m, rad/s
   double dt = 0.001;                    // s
-  TransientOptions transient;           // SPEC section 3b: SETTLE by default
+  TransientOptions transient;           // docs/MODEL.md section 3b: SETTLE by default
   int cycles = 500;                     // Nc
   std::vector<double> q0;               // empty: the arc posture
   AnalysisOptions analyses;
@@ -129,7 +129,7 @@ struct PointResult {
   // dim_L over equal blocks of the window; empty when a block's is undefined.
   std::optional<BlockSpread> dim_l_blocks;
 
-  // The transient (SPEC section 3b).
+  // The transient (docs/MODEL.md section 3b).
   int transient_cycles = 0;            // cycles run before the window
   bool settled = false;                // d_m <= tolerance for settle_cycles cycles
   Regime regime = Regime::kUnsettled;  // PERIODIC, CHAOTIC or UNSETTLED
@@ -145,10 +145,10 @@ struct PointResult {
 // threads at once; throws nothing but std::bad_alloc.
 PointResult RunPoint(const PointSpec& spec);
 
-// The drift of SPEC section 4: q sampled at t = m 2 pi / w0, for the section
+// The drift of docs/MODEL.md section 4: q sampled at t = m 2 pi / w0, for the section
 // times inside the recorded window, by cubic interpolation between samples
 // (linear within one sample of the window's edges; see point.cc for why
-// SPEC's linear interpolation is not enough); returns
+// plain linear interpolation is not enough); returns
 // the mean |dq| per joint and writes the mean norm and count. Exposed for
 // tests.
 // REQUIRES: sim recorded q; window_start, dt and w0 those of the run.

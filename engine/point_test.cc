@@ -227,7 +227,7 @@ TEST(PointTest, DimLBlocksMatchAHandComputation) {
                                                         result.dim_l_blocks->values.end()));
   EXPECT_EQ(result.dim_l_blocks->max, *std::max_element(result.dim_l_blocks->values.begin(),
                                                         result.dim_l_blocks->values.end()));
-  // The blocks' spread is real: the window's dim_L wanders (SPEC section 4).
+  // The blocks' spread is real: the window's dim_L wanders (docs/MODEL.md section 4).
   EXPECT_GT(result.dim_l_blocks->max - result.dim_l_blocks->min, 0.01);
 }
 

@@ -1,4 +1,4 @@
-// The initial "arc posture" of SPEC section 2.
+// The initial "arc posture" of docs/MODEL.md section 2.
 #ifndef CLPSWEEP_ENGINE_POSTURE_H_
 #define CLPSWEEP_ENGINE_POSTURE_H_
 

@@ -1,4 +1,4 @@
-// The transient (SPEC section 3b): how long a run is simulated and
+// The transient (docs/MODEL.md section 3b): how long a run is simulated and
 // discarded before its analysis window opens, and what it tells about the
 // motion.
 //

@@ -177,7 +177,7 @@ class KernelRun final : public Trajectory::Impl {
       q_[j] = req.q0[j];
     }
     state_.jacobian.resize(2, k);
-    // The step's trigonometry is carried, not recomputed (SPEC section 3
+    // The step's trigonometry is carried, not recomputed (docs/MODEL.md section 3
     // fixes the step, not how its sines are evaluated): the absolute angles'
     // cos and sin are turned by each step's increments, and the reference's
     // by w0 dt, each by a rotation through a short series (kinematics.h).

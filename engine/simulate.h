@@ -1,4 +1,4 @@
-// The trajectory of one arm under one redundancy resolver (SPEC section 3).
+// The trajectory of one arm under one redundancy resolver (docs/MODEL.md section 3).
 //
 // One step per sample, t_n = n dt. The caller chooses which samples are kept
 // (the analysis window) so memory is bounded by what the analyses need:

@@ -1,4 +1,4 @@
-// Amplitude spectrum of a joint velocity (SPEC section 4, Figs. 9-10):
+// Amplitude spectrum of a joint velocity (docs/MODEL.md section 4, Figs. 9-10):
 //   X(w_m) = (1/N) sum_{n=0}^{N-1} qd_n exp(-i w_m t_n),  t_n = n dt,
 //   w_m = 2 pi m / (N dt),
 // kept for the non-negative bins up to w/w0 = f_max. With this normalisation a
@@ -19,7 +19,7 @@
 namespace clpsweep::engine {
 
 struct SpectrumOptions {
-  // Highest frequency kept, in units of w/w0. Default 10 (SPEC section 4).
+  // Highest frequency kept, in units of w/w0. Default 10 (docs/MODEL.md section 4).
   // Must be finite and > 0.
   double f_max = 10.0;
   // Bins per stored entry; 1 stores every bin. Must be >= 1.

@@ -1,4 +1,4 @@
-// Sweeps (SPEC section 7): a grid of points over robots x resolvers x r x
+// Sweeps (docs/MODEL.md section 7): a grid of points over robots x resolvers x r x
 // rho x w0 with shared options, expanded and validated as a whole, and the
 // canonical key that identifies a point's result across sweeps.
 #ifndef CLPSWEEP_ENGINE_SWEEP_H_

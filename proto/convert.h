@@ -26,7 +26,7 @@ inline constexpr size_t kMaxErrorBytes = 4096;    // an error or a reason, in a 
 // `value` is longer than `max` bytes (the value itself is not repeated).
 absl::Status CheckLength(absl::string_view field, absl::string_view value, size_t max);
 
-// The domain sweep of a wire spec, defaults filled in (SPEC.md's).
+// The domain sweep of a wire spec, defaults filled in (docs/MODEL.md's).
 // InvalidArgument for what the wire allows but a sweep cannot be: an
 // unspecified or unknown enum, a name over kMaxNameBytes, a robot with
 // neither joints nor links, a

@@ -1,4 +1,4 @@
-// Surfaces and fit tables of a sweep (SPEC sections 6 and 7): what the
+// Surfaces and fit tables of a sweep (docs/MODEL.md sections 6 and 7): what the
 // coordinator's GetSurface and GetFitTable answer, built from the points the
 // store returns. Pure functions of their inputs: no store, clock or RPC here,
 // and safe to call from many threads at once.
@@ -42,7 +42,7 @@
 
 namespace clpsweep::server {
 
-// The surface of one metric over one or two axes of a sweep (SPEC section
+// The surface of one metric over one or two axes of a sweep (docs/MODEL.md section
 // 7): Fig. 4 is dim_c (joint j) and dim_l against r, one series per robot;
 // Figs. 9-10 are "spectrum" (|X_joint| over r and w_over_w0).
 //
@@ -89,7 +89,7 @@ namespace clpsweep::server {
 absl::StatusOr<clpsweep::v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
                                                    const clpsweep::v1::GetSurfaceRequest& request);
 
-// The table of fits (SPEC sections 5 and 6, Tables I-V), from the points with
+// The table of fits (docs/MODEL.md sections 5 and 6, Tables I-V), from the points with
 // a result of status OK; points without one are skipped. FitRow.robot is the
 // robot's joints (as PointCoordinates.robot), joint is 1-based.
 //

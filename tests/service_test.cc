@@ -1194,7 +1194,7 @@ TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
   ASSERT_EQ(Clpsweep({"plot", "1", "--kind", "dims", "--out", svg}, env, dir_).code, 0);
   EXPECT_TRUE(IsPng(png));
   EXPECT_TRUE(IsSvg(svg));
-  // SPEC section 6, at quick size: the non-redundant 2R repeats (dim_C near
+  // docs/MODEL.md section 6, at quick size: the non-redundant 2R repeats (dim_C near
   // 1), the redundant 3R fills its phase plane (well above 1) where it is
   // chaotic, below r_s.
   run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--format", "json"}, env, dir_);
