@@ -45,9 +45,7 @@
 #include "engine/batch.h"
 #include "engine/version.h"
 #include "proto/convert.h"
-#include "server/coordinator.h"
-#include "server/service.h"
-#include "server/store.h"
+#include "server/embedded.h"
 
 namespace clpsweep {
 namespace {
@@ -108,9 +106,10 @@ engine::PointResult CannedResult() {
   return canned;
 }
 
-// A fresh SQLite file in a folder of its own, with a coordinator and one
-// sweep of `points` one-cycle points in jobs of `points_per_job`: what the
-// ingest measurements feed. The folder goes with it.
+// A fresh SQLite file in a folder of its own, with a coordinator serving on
+// a loopback port and one sweep of `points` one-cycle points in jobs of
+// `points_per_job`: what the ingest measurements feed. The folder goes with
+// it.
 struct IngestSweep {
   IngestSweep(const char* name, int points, int points_per_job)
       : points(points),
@@ -118,26 +117,28 @@ struct IngestSweep {
             absl::StrCat("clpsweep_", name, "_", getpid())) {
     std::filesystem::remove_all(dir);
     std::filesystem::create_directories(dir);
-    absl::StatusOr<std::unique_ptr<server::Store>> opened =
-        server::OpenSqliteStore((dir / "ingest.db").string(), {});
-    if (!opened.ok()) Die(opened.status().ToString());
-    store = *std::move(opened);
-    coordinator =
-        std::make_unique<server::Coordinator>(store.get(), &clock, server::CoordinatorOptions{});
+    server::EmbeddedOptions options;
+    options.db = (dir / "ingest.db").string();
+    options.server.listen = "127.0.0.1:0";
+    options.server.client_token = "client-token-for-the-bench";
+    options.server.worker_token = kWorkerToken;
+    absl::StatusOr<std::unique_ptr<server::EmbeddedCoordinator>> started =
+        server::EmbeddedCoordinator::Start(options);
+    if (!started.ok()) Die(started.status().ToString());
+    embedded = *std::move(started);
     const std::string spec_json = absl::StrCat(
         R"({"robots": [3], "r": {"start": 0.5, "stop": 2.5, "count": )", points,
         R"(}, "rho": [0.1], "cycles": 1, "transient_cycles": 0, "analyses": ["DIMENSIONS"],)"
         R"( "points_per_job": )",
         points_per_job, "}");
     if (absl::StatusOr<server::SweepInfo> info =
-            coordinator->Submit(*client::ParseSweepJson(spec_json));
+            embedded->coordinator().Submit(*client::ParseSweepJson(spec_json));
         !info.ok()) {
       Die(info.status().ToString());
     }
   }
   ~IngestSweep() {
-    coordinator.reset();
-    store.reset();
+    embedded.reset();
     std::filesystem::remove_all(dir);
   }
   IngestSweep(const IngestSweep&) = delete;
@@ -145,7 +146,7 @@ struct IngestSweep {
 
   // Results per second over `elapsed`, once every point has its result.
   double Rate(double elapsed) {
-    const int64_t done = coordinator->Get(1)->points_done;
+    const int64_t done = embedded->coordinator().Get(1)->points_done;
     if (done != points) Die(absl::StrCat("only ", done, " of ", points, " results stored"));
     return points / elapsed;
   }
@@ -155,26 +156,17 @@ struct IngestSweep {
     std::exit(1);
   }
 
+  static constexpr const char* kWorkerToken = "worker-token-for-the-bench";
   const int points;
   const std::filesystem::path dir;
-  server::SystemClock clock;
-  std::unique_ptr<server::Store> store;
-  std::unique_ptr<server::Coordinator> coordinator;
+  std::unique_ptr<server::EmbeddedCoordinator> embedded;
 };
 
 // Workers that lease and complete jobs with canned results, as fast as the
 // coordinator lets them.
 double IngestRate(int points, int workers, int points_per_job) {
   IngestSweep sweep("ingest", points, points_per_job);
-  server::ServerOptions options;
-  options.listen = "127.0.0.1:0";
-  options.client_token = "client-token-for-the-bench";
-  options.worker_token = "worker-token-for-the-bench";
-  auto running = server::StartServer(sweep.coordinator.get(), options);
-  if (!running.ok()) {
-    std::cerr << running.status() << "\n";
-    std::exit(1);
-  }
+  const std::string address = sweep.embedded->loopback_address();
   v1::PointResult canned_wire;
   wire::PointResultToProto(CannedResult(), &canned_wire);
   canned_wire.set_engine_version(std::string(engine::EngineVersion()));
@@ -188,11 +180,10 @@ double IngestRate(int points, int workers, int points_per_job) {
       grpc::ChannelArguments args;
       args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
       auto stub = v1::WorkerService::NewStub(
-          grpc::CreateCustomChannel(absl::StrCat("127.0.0.1:", (*running)->port()),
-                                    grpc::InsecureChannelCredentials(), args));
+          grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
       while (true) {
         grpc::ClientContext context;
-        context.AddMetadata("authorization", absl::StrCat("Bearer ", options.worker_token));
+        context.AddMetadata("authorization", absl::StrCat("Bearer ", IngestSweep::kWorkerToken));
         v1::LeaseJobsRequest lease;
         lease.set_worker_id(absl::StrCat("bench", w));
         lease.set_engine_version(std::string(engine::EngineVersion()));
@@ -201,7 +192,7 @@ double IngestRate(int points, int workers, int points_per_job) {
         if (!stub->LeaseJobs(&context, lease, &jobs).ok() || jobs.jobs_size() == 0) return;
         for (const v1::Job& job : jobs.jobs()) {
           grpc::ClientContext done_context;
-          done_context.AddMetadata("authorization", absl::StrCat("Bearer ", options.worker_token));
+          done_context.AddMetadata("authorization", absl::StrCat("Bearer ", IngestSweep::kWorkerToken));
           v1::CompleteJobRequest complete;
           complete.set_worker_id(lease.worker_id());
           complete.set_job_id(job.job_id());
@@ -219,18 +210,15 @@ double IngestRate(int points, int workers, int points_per_job) {
     });
   }
   for (std::thread& t : threads) t.join();
-  const double elapsed = Seconds(start);
-  (*running)->Shutdown(1);
-  running->reset();
-  return sweep.Rate(elapsed);
+  return sweep.Rate(Seconds(start));
 }
 
 // The same traffic straight into the store, without gRPC: what the store
 // itself sustains from `callers` threads.
 double StoreRate(int points, int callers, int points_per_job) {
   IngestSweep sweep("store", points, points_per_job);
-  server::Store* const store = sweep.store.get();
-  server::SystemClock& clock = sweep.clock;
+  server::Store* const store = &sweep.embedded->store();
+  server::Clock& clock = sweep.embedded->clock();
   const engine::PointResult canned = CannedResult();
   const auto start = std::chrono::steady_clock::now();
   std::vector<std::thread> threads;

@@ -23,9 +23,10 @@ target_link_libraries(clpsweep_client_files
   PRIVATE absl::strings)
 clpsweep_target_defaults(clpsweep_client_files)
 
+# The commands that run the engine or query a coordinator, and what they
+# print, plot and refine with: no server, no SQLite, no HTTP server.
 add_library(clpsweep_cli
   boundaries.cc
-  cli.cc
   connection.cc
   engine_commands.cc
   figures.cc
@@ -45,12 +46,24 @@ target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_cli
   PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files CLI11::CLI11
   nlohmann_json::nlohmann_json absl::status absl::statusor
-  PRIVATE clpsweep_server clpsweep_worker clpsweep_common absl::strings
-  absl::str_format)
+  PRIVATE clpsweep_common absl::strings absl::str_format)
 clpsweep_target_defaults(clpsweep_cli)
 
+# `clpsweep run`: a coordinator and a worker in process, the one command
+# that needs them.
+add_library(clpsweep_run run_command.cc)
+target_link_libraries(clpsweep_run
+  PUBLIC clpsweep_cli
+  PRIVATE clpsweep_server clpsweep_worker clpsweep_common absl::strings absl::str_format)
+clpsweep_target_defaults(clpsweep_run)
+
+# RunCli: every command group on one command line.
+add_library(clpsweep_app cli.cc)
+target_link_libraries(clpsweep_app PUBLIC clpsweep_cli PRIVATE clpsweep_run)
+clpsweep_target_defaults(clpsweep_app)
+
 add_executable(clpsweep main.cc)
-target_link_libraries(clpsweep PRIVATE clpsweep_cli)
+target_link_libraries(clpsweep PRIVATE clpsweep_app)
 clpsweep_target_defaults(clpsweep)
 
 if(CLPSWEEP_BUILD_TESTS)

@@ -19,10 +19,13 @@ using Action = std::function<absl::Status()>;
 // elsewhere, no server involved.
 void AddEngineCommands(CLI::App& app, Action* action, std::ostream& out);
 
-// submit, list, status, watch, cancel, surface, table, point, export (a
-// coordinator given by --server or $CLPSWEEP_SERVER) and run (one started in
-// process).
+// submit, list, status, watch, cancel, surface, table, point, export, plot,
+// refine: a coordinator given by --server or $CLPSWEEP_SERVER.
 void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out);
+
+// run: a coordinator and a worker started in process (target clpsweep_run,
+// the one client library that links the server and the worker).
+void AddRunCommand(CLI::App& app, Action* action, std::ostream& out);
 
 // Parses argv, runs the chosen command and returns the process exit code:
 // 0 on success, 2 for a usage error, 1 for any other failure (its message on

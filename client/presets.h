@@ -9,6 +9,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "clpsweep/v1/clpsweep.pb.h"
 
 namespace clpsweep::client {
 
@@ -18,6 +19,12 @@ absl::StatusOr<std::string> PresetSpec(absl::string_view name, bool quick);
 
 // fig3, fig4, doublet, noise, spectra, dclaw.
 std::vector<std::string> PresetNames();
+
+// The sweep a command runs: the spec file `spec_file`, or preset `preset`
+// (its quick variant when `quick`). INVALID_ARGUMENT for both or neither,
+// and for `quick` without a preset; the file's or the preset's errors.
+absl::StatusOr<v1::SweepSpec> LoadSweepSpec(const std::string& spec_file,
+                                            const std::string& preset, bool quick);
 
 }  // namespace clpsweep::client
 

@@ -1,14 +1,10 @@
 // The commands that talk to a coordinator: submit, list, stats, status, watch,
-// cancel, surface, table, point, export; and run, which starts one in
-// process.
+// cancel, surface, table, point, export, plot, refine (run, which starts one
+// in process, is in run_command.cc).
 #include <unistd.h>
 
-#include <cmath>
-#include <filesystem>
 #include <limits>
 #include <map>
-#include <set>
-#include <thread>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -23,19 +19,10 @@
 #include "client/formats.h"
 #include "client/plot.h"
 #include "client/presets.h"
-#include "client/progress.h"
 #include "client/queries.h"
 #include "client/refine.h"
 #include "client/result_json.h"
-#include "client/sweep_file.h"
-#include "common/log.h"
-#include "common/number.h"
-#include "common/secrets.h"
 #include "proto/convert.h"
-#include "server/coordinator.h"
-#include "server/service.h"
-#include "server/store.h"
-#include "worker/worker.h"
 
 namespace clpsweep::client {
 namespace {
@@ -66,11 +53,8 @@ struct ServiceFlags {
   int joint = 1;
   std::vector<std::string> where;
   int limit = 100;
-  // run
-  std::string db, out_dir = "clpsweep-out";
-  int threads = 0;
   std::string preset;
-  bool quick = false, no_plots = false;
+  bool quick = false;
   // refine
   double tolerance = 0.05;
   int max_rounds = 12;
@@ -80,26 +64,12 @@ struct ServiceFlags {
   PlotOptions plot;
 };
 
-// The sweep to submit: a spec file, or a preset.
-absl::StatusOr<v1::SweepSpec> LoadSpec(const ServiceFlags& f) {
-  if (f.preset.empty() == f.spec_file.empty()) {
-    return absl::InvalidArgumentError("give either a spec file or --preset NAME");
-  }
-  if (f.quick && f.preset.empty()) return absl::InvalidArgumentError("--quick needs --preset");
-  if (f.spec_file.empty()) {
-    absl::StatusOr<std::string> text = PresetSpec(f.preset, f.quick);
-    if (!text.ok()) return text.status();
-    return ParseSweepJson(*text);
-  }
-  return ReadSweepFile(f.spec_file);
-}
-
 absl::StatusOr<std::unique_ptr<Connection>> Connect(const ServiceFlags& f) {
   return Connection::Open(f.connection);
 }
 
 absl::Status Submit(const ServiceFlags& f, std::ostream& out) {
-  absl::StatusOr<v1::SweepSpec> spec = LoadSpec(f);
+  absl::StatusOr<v1::SweepSpec> spec = LoadSweepSpec(f.spec_file, f.preset, f.quick);
   if (!spec.ok()) return spec.status();
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
@@ -356,106 +326,6 @@ absl::Status Refine(const ServiceFlags& f, std::ostream& out) {
   return absl::OkStatus();
 }
 
-// A whole sweep on this machine: an embedded coordinator on a loopback port
-// with fresh tokens, a local worker on every core, and the same RPCs as the
-// distributed service.
-absl::Status Run(const ServiceFlags& f, std::ostream& out) {
-  absl::StatusOr<v1::SweepSpec> spec = LoadSpec(f);
-  if (!spec.ok()) return spec.status();
-  std::error_code error;
-  std::filesystem::create_directories(f.out_dir, error);
-  if (error) {
-    return absl::PermissionDeniedError(
-        absl::StrCat("cannot create ", f.out_dir, ": ", error.message()));
-  }
-  const std::string db =
-      f.db.empty() ? (std::filesystem::path(f.out_dir) / "clpsweep.db").string() : f.db;
-  SetLogOptions("clpsweep run", /*verbose=*/false);
-  absl::StatusOr<std::unique_ptr<server::Store>> store = server::OpenSqliteStore(db, {});
-  if (!store.ok()) return store.status();
-  server::SystemClock clock;
-  server::CoordinatorOptions coordinator_options;
-  coordinator_options.lease_ttl_s = 60;
-  // One local worker and no network: jobs of 8 points where the sweep does
-  // not say, leased a job per thread at a time, halve the service's share of
-  // a run's CPU (2% -> 1% of a fig4 run by perf, against jobs of 2 leased
-  // four per thread) and keep about as many points in hand.
-  coordinator_options.default_points_per_job = 8;
-  server::Coordinator coordinator(store->get(), &clock, coordinator_options);
-  server::ServerOptions server_options;
-  server_options.listen = "127.0.0.1:0";
-  server_options.client_token = RandomToken();
-  server_options.worker_token = RandomToken();
-  absl::StatusOr<std::unique_ptr<server::RunningServer>> running =
-      server::StartServer(&coordinator, server_options);
-  if (!running.ok()) return running.status();
-  const std::string address = absl::StrCat("127.0.0.1:", (*running)->port());
-
-  ConnectionOptions connection;
-  connection.server = address;
-  connection.token = server_options.client_token;
-  absl::StatusOr<std::unique_ptr<Connection>> c = Connection::Open(connection);
-  if (!c.ok()) return c.status();
-  v1::SubmitSweepRequest request;
-  *request.mutable_spec() = *spec;
-  v1::SubmitSweepResponse response;
-  grpc::Status submitted = (*c)->stub().SubmitSweep((*c)->Context().get(), request, &response);
-  if (!submitted.ok()) return CallError(submitted, address);
-  const int64_t id = response.sweep_id();
-  out << absl::StrFormat("sweep %d '%s': %d points (%d cached), database %s\n", id, spec->name(),
-                         response.status().points_total(), response.status().points_cached(), db);
-
-  worker::WorkerOptions worker_options;
-  worker_options.coordinator = address;
-  worker_options.token = server_options.worker_token;
-  worker_options.threads = f.threads;
-  worker_options.jobs_per_thread = 1;
-  worker_options.worker_id = "local";
-  // Polling a coordinator in the same process costs nothing, and a refinement
-  // waits on each point it adds.
-  worker_options.idle_poll_s = 0.05;
-  worker::Worker local(worker_options);
-  absl::Status worker_status;
-  std::thread worker_thread([&] { worker_status = local.Run(); });
-  absl::StatusOr<v1::SweepStatus> last = Watch(**c, id, out, isatty(1));
-  // A preset's refinement adds points, which the local worker computes.
-  std::optional<PresetRefinement> refinement;
-  if (last.ok() && !f.preset.empty()) refinement = RefinementOf(f.preset);
-  if (refinement) {
-    out << "refining r_s from the " << refinement->query.metric << " (to " << refinement->tolerance
-        << " m)\n";
-    absl::StatusOr<std::vector<RobotBoundary>> boundaries =
-        RefineBoundaries(**c, id, refinement->query, refinement->tolerance, refinement->max_rounds);
-    if (!boundaries.ok()) {
-      last = boundaries.status();
-    } else {
-      for (const RobotBoundary& b : *boundaries) {
-        out << "  " << FormatBoundary(b, refinement->query.metric) << "\n";
-      }
-      last = GetStatus(**c, id, nullptr);
-    }
-  }
-  local.Stop();
-  worker_thread.join();
-  if (!last.ok()) return last.status();
-  if (!worker_status.ok()) return worker_status;
-
-  absl::StatusOr<std::vector<ExportedPoint>> points = ExportAll(**c, id);
-  if (!points.ok()) return points.status();
-  const std::string csv = (std::filesystem::path(f.out_dir) / "results.csv").string();
-  if (absl::Status s = WriteFileAtomically(csv, ExportCsv(*points)); !s.ok()) return s;
-  std::vector<std::string> pictures;
-  if (!f.preset.empty() && !f.no_plots) {
-    if (absl::Status s = RenderPreset(**c, id, f.preset, f.out_dir, &pictures); !s.ok()) return s;
-  }
-  (*running)->Shutdown(1.0);
-  out << absl::StrFormat("sweep %d %s: %d points done, %d failed\n  results  %s\n  database %s\n",
-                         id, StateName(last->state()), last->points_done(), last->points_failed(),
-                         csv, db);
-  for (const std::string& picture : pictures) out << "  output   " << picture << "\n";
-  return absl::OkStatus();
-}
-
 }  // namespace
 
 // An integer option read from its text: CLI11 2.1 reads an int64 with
@@ -622,21 +492,6 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   refine->add_option("--r-max", f->r_max, "Search only r <= this, m");
   connection_options(refine);
   bind(refine, Refine);
-
-  CLI::App* run = app.add_subcommand(
-      "run", "Run a whole sweep on this machine (embedded coordinator, local worker)");
-  run->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
-  run->add_option("--preset", f->preset,
-                  "A shipped preset instead of a file: fig3, fig4, "
-                  "doublet, noise, spectra, dclaw, dclaw-transient (draws its plots)");
-  run->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
-  run->add_flag("--no-plots", f->no_plots, "With --preset: skip the plots and tables");
-  run->add_option("--db", f->db, "SQLite file (default OUT/clpsweep.db)");
-  run->add_option("--out", f->out_dir, "Output folder")->capture_default_str();
-  run->add_option("--threads", f->threads, "Worker threads (0: every core)")
-      ->capture_default_str()
-      ->check(CLI::Range(0, 4096));
-  bind(run, Run);
 }
 
 }  // namespace clpsweep::client

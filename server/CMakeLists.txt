@@ -1,6 +1,7 @@
 # The coordinator: a library (store, logic, RPC edge) and a thin main.
 add_library(clpsweep_server
   coordinator.cc
+  embedded.cc
   metrics.cc
   metrics_http.cc
   result_check.cc

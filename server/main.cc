@@ -6,11 +6,9 @@
 #include "CLI/CLI.hpp"
 #include "common/log.h"
 #include "common/secrets.h"
-#include "server/coordinator.h"
+#include "server/embedded.h"
 #include "server/metrics.h"
 #include "server/metrics_http.h"
-#include "server/service.h"
-#include "server/store.h"
 
 namespace {
 
@@ -85,42 +83,36 @@ int main(int argc, char** argv) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  clpsweep::server::ServerOptions options;
-  options.listen = f.listen;
+  clpsweep::server::EmbeddedOptions options;
+  options.db = f.db;
+  options.server.listen = f.listen;
   absl::StatusOr<std::string> client_token =
       clpsweep::ReadToken(f.client_token_file, "CLPSWEEP_CLIENT_TOKEN");
   if (!client_token.ok()) return Fail(client_token.status());
   absl::StatusOr<std::string> worker_token =
       clpsweep::ReadToken(f.worker_token_file, "CLPSWEEP_WORKER_TOKEN");
   if (!worker_token.ok()) return Fail(worker_token.status());
-  options.client_token = *client_token;
-  options.worker_token = *worker_token;
+  options.server.client_token = *client_token;
+  options.server.worker_token = *worker_token;
   if (!f.tls_cert.empty() || !f.tls_key.empty()) {
     absl::StatusOr<std::string> cert = clpsweep::ReadSecretFile(f.tls_cert);
     if (!cert.ok()) return Fail(cert.status());
     absl::StatusOr<std::string> key = clpsweep::ReadSecretFile(f.tls_key);
     if (!key.ok()) return Fail(key.status());
-    options.tls_cert_pem = *cert;
-    options.tls_key_pem = *key;
+    options.server.tls_cert_pem = *cert;
+    options.server.tls_key_pem = *key;
   }
-
-  clpsweep::server::StoreOptions store_options;
-  store_options.max_attempts = f.max_attempts;
-  store_options.full_check = f.full_check;
-  absl::StatusOr<std::unique_ptr<clpsweep::server::Store>> store =
-      clpsweep::server::OpenSqliteStore(f.db, store_options);
-  if (!store.ok()) return Fail(store.status());
-  clpsweep::server::SystemClock clock;
-  clpsweep::server::CoordinatorOptions coordinator_options;
-  coordinator_options.lease_ttl_s = f.lease_ttl;
-  coordinator_options.default_points_per_job = f.points_per_job;
-  coordinator_options.limits.max_points = f.max_points;
-  clpsweep::server::Coordinator coordinator(store->get(), &clock, coordinator_options);
-  absl::StatusOr<std::unique_ptr<clpsweep::server::RunningServer>> server =
-      clpsweep::server::StartServer(&coordinator, options);
+  options.store.max_attempts = f.max_attempts;
+  options.store.full_check = f.full_check;
+  options.coordinator.lease_ttl_s = f.lease_ttl;
+  options.coordinator.default_points_per_job = f.points_per_job;
+  options.coordinator.limits.max_points = f.max_points;
+  absl::StatusOr<std::unique_ptr<clpsweep::server::EmbeddedCoordinator>> server =
+      clpsweep::server::EmbeddedCoordinator::Start(options);
   if (!server.ok()) return Fail(server.status());
+  clpsweep::server::Coordinator& coordinator = (*server)->coordinator();
   clpsweep::LogInfo("listening on port ", (*server)->port(), " (", f.listen, "), database ", f.db,
-                    options.tls_cert_pem.empty() ? ", plaintext" : ", TLS");
+                    options.server.tls_cert_pem.empty() ? ", plaintext" : ", TLS");
   std::unique_ptr<clpsweep::server::MetricsHttpServer> metrics;
   if (!f.metrics_listen.empty()) {
     absl::StatusOr<std::unique_ptr<clpsweep::server::MetricsHttpServer>> started =

@@ -1,0 +1,152 @@
+// `clpsweep run`: a whole sweep on this machine. The one command that links
+// the coordinator (and with it SQLite and the HTTP server) and the worker;
+// every other command only talks to a coordinator.
+#include <unistd.h>
+
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/boundaries.h"
+#include "client/commands.h"
+#include "client/connection.h"
+#include "client/csv.h"
+#include "client/figures.h"
+#include "client/formats.h"
+#include "client/presets.h"
+#include "client/queries.h"
+#include "common/log.h"
+#include "common/secrets.h"
+#include "server/embedded.h"
+#include "worker/worker.h"
+
+namespace clpsweep::client {
+namespace {
+
+struct RunFlags {
+  std::string spec_file, preset;
+  bool quick = false, no_plots = false;
+  std::string db, out_dir = "clpsweep-out";
+  int threads = 0;
+};
+
+// A whole sweep on this machine: an embedded coordinator on a loopback port
+// with fresh tokens, a local worker on every core, and the same RPCs as the
+// distributed service.
+absl::Status Run(const RunFlags& f, std::ostream& out) {
+  absl::StatusOr<v1::SweepSpec> spec = LoadSweepSpec(f.spec_file, f.preset, f.quick);
+  if (!spec.ok()) return spec.status();
+  std::error_code error;
+  std::filesystem::create_directories(f.out_dir, error);
+  if (error) {
+    return absl::PermissionDeniedError(
+        absl::StrCat("cannot create ", f.out_dir, ": ", error.message()));
+  }
+  const std::string db =
+      f.db.empty() ? (std::filesystem::path(f.out_dir) / "clpsweep.db").string() : f.db;
+  SetLogOptions("clpsweep run", /*verbose=*/false);
+  server::EmbeddedOptions options;
+  options.db = db;
+  options.coordinator.lease_ttl_s = 60;
+  // One local worker and no network: jobs of 8 points where the sweep does
+  // not say, leased a job per thread at a time, halve the service's share of
+  // a run's CPU (2% -> 1% of a fig4 run by perf, against jobs of 2 leased
+  // four per thread) and keep about as many points in hand.
+  options.coordinator.default_points_per_job = 8;
+  options.server.listen = "127.0.0.1:0";
+  options.server.client_token = RandomToken();
+  options.server.worker_token = RandomToken();
+  absl::StatusOr<std::unique_ptr<server::EmbeddedCoordinator>> running =
+      server::EmbeddedCoordinator::Start(options);
+  if (!running.ok()) return running.status();
+  const std::string address = (*running)->loopback_address();
+
+  ConnectionOptions connection;
+  connection.server = address;
+  connection.token = options.server.client_token;
+  absl::StatusOr<std::unique_ptr<Connection>> c = Connection::Open(connection);
+  if (!c.ok()) return c.status();
+  v1::SubmitSweepRequest request;
+  *request.mutable_spec() = *spec;
+  v1::SubmitSweepResponse response;
+  grpc::Status submitted = (*c)->stub().SubmitSweep((*c)->Context().get(), request, &response);
+  if (!submitted.ok()) return CallError(submitted, address);
+  const int64_t id = response.sweep_id();
+  out << absl::StrFormat("sweep %d '%s': %d points (%d cached), database %s\n", id, spec->name(),
+                         response.status().points_total(), response.status().points_cached(), db);
+
+  worker::WorkerOptions worker_options;
+  worker_options.coordinator = address;
+  worker_options.token = options.server.worker_token;
+  worker_options.threads = f.threads;
+  worker_options.jobs_per_thread = 1;
+  worker_options.worker_id = "local";
+  // Polling a coordinator in the same process costs nothing, and a refinement
+  // waits on each point it adds.
+  worker_options.idle_poll_s = 0.05;
+  worker::Worker local(worker_options);
+  absl::Status worker_status;
+  std::thread worker_thread([&] { worker_status = local.Run(); });
+  absl::StatusOr<v1::SweepStatus> last = Watch(**c, id, out, isatty(1));
+  // A preset's refinement adds points, which the local worker computes.
+  std::optional<PresetRefinement> refinement;
+  if (last.ok() && !f.preset.empty()) refinement = RefinementOf(f.preset);
+  if (refinement) {
+    out << "refining r_s from the " << refinement->query.metric << " (to " << refinement->tolerance
+        << " m)\n";
+    absl::StatusOr<std::vector<RobotBoundary>> boundaries =
+        RefineBoundaries(**c, id, refinement->query, refinement->tolerance, refinement->max_rounds);
+    if (!boundaries.ok()) {
+      last = boundaries.status();
+    } else {
+      for (const RobotBoundary& b : *boundaries) {
+        out << "  " << FormatBoundary(b, refinement->query.metric) << "\n";
+      }
+      last = GetStatus(**c, id, nullptr);
+    }
+  }
+  local.Stop();
+  worker_thread.join();
+  if (!last.ok()) return last.status();
+  if (!worker_status.ok()) return worker_status;
+
+  absl::StatusOr<std::vector<ExportedPoint>> points = ExportAll(**c, id);
+  if (!points.ok()) return points.status();
+  const std::string csv = (std::filesystem::path(f.out_dir) / "results.csv").string();
+  if (absl::Status s = WriteFileAtomically(csv, ExportCsv(*points)); !s.ok()) return s;
+  std::vector<std::string> pictures;
+  if (!f.preset.empty() && !f.no_plots) {
+    if (absl::Status s = RenderPreset(**c, id, f.preset, f.out_dir, &pictures); !s.ok()) return s;
+  }
+  (*running)->Shutdown(1.0);
+  out << absl::StrFormat("sweep %d %s: %d points done, %d failed\n  results  %s\n  database %s\n",
+                         id, StateName(last->state()), last->points_done(), last->points_failed(),
+                         csv, db);
+  for (const std::string& picture : pictures) out << "  output   " << picture << "\n";
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+void AddRunCommand(CLI::App& app, Action* action, std::ostream& out) {
+  auto f = std::make_shared<RunFlags>();
+  CLI::App* run = app.add_subcommand(
+      "run", "Run a whole sweep on this machine (embedded coordinator, local worker)");
+  run->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
+  run->add_option("--preset", f->preset,
+                  "A shipped preset instead of a file: fig3, fig4, "
+                  "doublet, noise, spectra, dclaw, dclaw-transient (draws its plots)");
+  run->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
+  run->add_flag("--no-plots", f->no_plots, "With --preset: skip the plots and tables");
+  run->add_option("--db", f->db, "SQLite file (default OUT/clpsweep.db)");
+  run->add_option("--out", f->out_dir, "Output folder")->capture_default_str();
+  run->add_option("--threads", f->threads, "Worker threads (0: every core)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 4096));
+  run->callback([action, f, &out] { *action = [f, &out] { return Run(*f, out); }; });
+}
+
+}  // namespace clpsweep::client

@@ -1,0 +1,34 @@
+#include "server/embedded.h"
+
+#include "absl/strings/str_cat.h"
+
+namespace clpsweep::server {
+
+absl::StatusOr<std::unique_ptr<EmbeddedCoordinator>> EmbeddedCoordinator::Start(
+    const EmbeddedOptions& options) {
+  std::unique_ptr<EmbeddedCoordinator> embedded(new EmbeddedCoordinator());
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(options.db, options.store);
+  if (!store.ok()) return store.status();
+  embedded->store_ = *std::move(store);
+  embedded->coordinator_ = std::make_unique<Coordinator>(
+      embedded->store_.get(), &embedded->clock_, options.coordinator);
+  absl::StatusOr<std::unique_ptr<RunningServer>> server =
+      StartServer(embedded->coordinator_.get(), options.server);
+  if (!server.ok()) return server.status();
+  embedded->server_ = *std::move(server);
+  return embedded;
+}
+
+EmbeddedCoordinator::~EmbeddedCoordinator() {
+  // The server first (its own destructor gives running calls 1 s, unless
+  // Shutdown came before): no call reaches the coordinator or the store after.
+  server_.reset();
+  coordinator_.reset();
+  store_.reset();
+}
+
+std::string EmbeddedCoordinator::loopback_address() const {
+  return absl::StrCat("127.0.0.1:", port());
+}
+
+}  // namespace clpsweep::server
