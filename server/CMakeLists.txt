@@ -12,6 +12,7 @@ add_library(clpsweep_server
 target_include_directories(clpsweep_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_server
   PUBLIC clpsweep_wire clpsweep::engine clpsweep_common absl::status absl::statusor
+  absl::synchronization
   PRIVATE SQLite::SQLite3 PkgConfig::HTTPLIB gRPC::grpc++_reflection absl::strings absl::str_format absl::span)
 clpsweep_target_defaults(clpsweep_server)
 

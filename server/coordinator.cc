@@ -63,7 +63,7 @@ absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
     return absl::InternalError("cannot encode the sweep spec");
   }
   absl::StatusOr<SweepInfo> info = store_->CreateSweep(created, clock_->Now());
-  if (info.ok()) NotifyAll();
+  if (info.ok()) Publish(info->id);
   return info;
 }
 
@@ -85,7 +85,7 @@ absl::StatusOr<std::vector<SweepInfo>> Coordinator::List(int limit) {
 
 absl::StatusOr<SweepInfo> Coordinator::Cancel(int64_t sweep_id) {
   absl::StatusOr<SweepInfo> info = store_->CancelSweep(sweep_id, clock_->Now());
-  if (info.ok()) NotifyAll();
+  if (info.ok()) Publish(sweep_id);
   return info;
 }
 
@@ -115,7 +115,7 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& requ
   absl::StatusOr<SweepInfo> info = store_->AddPoints(request.sweep_id(), *points, clock_->Now());
   if (!info.ok()) return info.status();
   *added = info->points_total - before;
-  NotifyAll();
+  Publish(request.sweep_id());
   return info;
 }
 
@@ -156,8 +156,9 @@ absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequ
       at->set_resolver_index(ref.resolver);
     }
   }
-  // Leasing may have requeued or failed expired jobs.
-  NotifyAll();
+  // Leasing may have requeued expired jobs, or stored their points FAILED,
+  // which every sweep holding them sees.
+  PublishAll();
   return response;
 }
 
@@ -202,14 +203,16 @@ absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
         store_->FailJob(request.job_id(), request.lease_token(), request.worker_id(), reason,
                         /*release=*/false, clock_->Now());
     if (failed.ok()) {
-      NotifyAll();
+      PublishAll();
       status = absl::FailedPreconditionError(
           absl::StrCat("job ", request.job_id(), " failed: ", reason));
     }
   }
   if (status.ok()) {
     activity_.ResultsIngested(request.results_size());
-    NotifyAll();
+    // Results are stored by point: every sweep holding one of these points
+    // may have moved, not only the job's.
+    PublishAll();
   } else if (status.code() == absl::StatusCode::kFailedPrecondition ||
              status.code() == absl::StatusCode::kInvalidArgument) {
     activity_.ResultsRefused(request.results_size());
@@ -280,7 +283,9 @@ absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
   absl::Status status =
       store_->FailJob(request.job_id(), request.lease_token(), request.worker_id(), request.error(),
                       request.release(), clock_->Now());
-  if (status.ok()) NotifyAll();
+  // At its last attempt the job's points are stored FAILED, which every
+  // sweep holding them sees.
+  if (status.ok()) PublishAll();
   return status;
 }
 
@@ -309,21 +314,49 @@ absl::StatusOr<CoordinatorStats> Coordinator::Stats() {
   return stats;
 }
 
-int64_t Coordinator::Subscribe(std::function<void()> listener) {
-  std::lock_guard<std::mutex> lock(listeners_mutex_);
+int64_t Coordinator::Subscribe(int64_t sweep_id, SweepListener listener) {
+  absl::MutexLock lock(&listeners_mutex_);
   const int64_t handle = next_listener_++;
-  listeners_.emplace(handle, std::move(listener));
+  watched_[sweep_id].listeners.emplace(handle, std::move(listener));
+  sweep_of_.emplace(handle, sweep_id);
   return handle;
 }
 
 void Coordinator::Unsubscribe(int64_t handle) {
-  std::lock_guard<std::mutex> lock(listeners_mutex_);
-  listeners_.erase(handle);
+  absl::MutexLock lock(&listeners_mutex_);
+  auto it = sweep_of_.find(handle);
+  if (it == sweep_of_.end()) return;
+  auto watched = watched_.find(it->second);
+  watched->second.listeners.erase(handle);
+  if (watched->second.listeners.empty()) watched_.erase(watched);
+  sweep_of_.erase(it);
 }
 
-void Coordinator::NotifyAll() {
-  std::lock_guard<std::mutex> lock(listeners_mutex_);
-  for (auto& [handle, listener] : listeners_) listener();
+void Coordinator::Publish(int64_t sweep_id) {
+  uint64_t read = 0;
+  {
+    absl::MutexLock lock(&listeners_mutex_);
+    if (watched_.find(sweep_id) == watched_.end()) return;
+    read = ++next_read_;
+  }
+  // Outside the lock: other sweeps' changes, and this one's listeners
+  // (un)subscribing, do not wait on the store.
+  const absl::StatusOr<SweepInfo> status = store_->GetSweep(sweep_id);
+  absl::MutexLock lock(&listeners_mutex_);
+  auto watched = watched_.find(sweep_id);
+  // Read before a status already handed out: older, or no newer, than it.
+  if (watched == watched_.end() || read < watched->second.delivered) return;
+  watched->second.delivered = read;
+  for (auto& [handle, listener] : watched->second.listeners) listener(status);
+}
+
+void Coordinator::PublishAll() {
+  std::vector<int64_t> sweeps;
+  {
+    absl::MutexLock lock(&listeners_mutex_);
+    for (const auto& [sweep_id, watched] : watched_) sweeps.push_back(sweep_id);
+  }
+  for (int64_t sweep_id : sweeps) Publish(sweep_id);
 }
 
 }  // namespace clpsweep::server

@@ -10,11 +10,12 @@
 #include <cstdint>
 #include <functional>
 #include <map>
-#include <mutex>
 #include <string>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "clpsweep/v1/clpsweep.pb.h"
 #include "engine/sweep.h"
 #include "server/clock.h"
@@ -63,17 +64,38 @@ class Coordinator {
   // The store's counts and the activity since this coordinator started.
   absl::StatusOr<CoordinatorStats> Stats();
 
-  // Calls `listener` (from some RPC's thread, never under a store call)
-  // after anything that may have changed a sweep's status; returns a handle
-  // for Unsubscribe. The listener must be quick and must not call back into
-  // Subscribe/Unsubscribe.
-  int64_t Subscribe(std::function<void()> listener);
+  // The listener contract. Subscribe registers `listener` for one sweep;
+  // the coordinator then calls it with the sweep's status after anything
+  // that may have changed it, and whenever Publish asks. The status is read
+  // from the store once per change for all the sweep's listeners (not once
+  // per listener), outside the listeners' lock, and handed to them in the order it was read: a
+  // listener never sees an older status after a newer one (a status read
+  // before one already handed out is dropped). Listeners run under the
+  // listeners' lock, from some RPC's thread: each must be quick, must not
+  // call the store or the coordinator, and must not call back into
+  // Subscribe, Unsubscribe or Publish. No call reaches a listener once
+  // Unsubscribe has returned.
+  using SweepListener = std::function<void(const absl::StatusOr<SweepInfo>& status)>;
+  int64_t Subscribe(int64_t sweep_id, SweepListener listener);
   void Unsubscribe(int64_t handle);
+  // Reads the sweep's status and hands it to its listeners (nothing is read
+  // when it has none): how a new listener gets its first status.
+  void Publish(int64_t sweep_id);
 
   double lease_ttl_s() const { return options_.lease_ttl_s; }
 
  private:
-  void NotifyAll();
+  // The listeners of one sweep, and the sequence number of the status
+  // handed to them last.
+  struct Watched {
+    std::map<int64_t, SweepListener> listeners;
+    uint64_t delivered = 0;
+  };
+
+  // Publish for every sweep with listeners: after a change that may have
+  // touched any sweep. Results are stored by point, and a point may be in
+  // several sweeps: a result stored for one job's sweep moves the others.
+  void PublishAll();
   // Complete without the bookkeeping: checks and stores.
   absl::Status CompleteJob(const v1::CompleteJobRequest& request);
 
@@ -81,9 +103,11 @@ class Coordinator {
   Clock* clock_;
   const CoordinatorOptions options_;
   Activity activity_;
-  std::mutex listeners_mutex_;
-  int64_t next_listener_ = 1;
-  std::map<int64_t, std::function<void()>> listeners_;
+  absl::Mutex listeners_mutex_;
+  int64_t next_listener_ ABSL_GUARDED_BY(listeners_mutex_) = 1;
+  uint64_t next_read_ ABSL_GUARDED_BY(listeners_mutex_) = 0;  // numbers the status reads
+  std::map<int64_t, Watched> watched_ ABSL_GUARDED_BY(listeners_mutex_);  // by sweep
+  std::map<int64_t, int64_t> sweep_of_ ABSL_GUARDED_BY(listeners_mutex_);  // handle -> sweep
 };
 
 }  // namespace clpsweep::server

@@ -5,6 +5,7 @@
 #include <sqlite3.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -225,6 +226,164 @@ TEST_F(CoordinatorTest, CompletionsMustMatchTheirJob) {
   EXPECT_EQ(coordinator_->Get(info.id)->points_done, 0);
   ASSERT_TRUE(coordinator_->Complete(honest).ok());
   EXPECT_EQ(coordinator_->Get(info.id)->points_done, 2);
+}
+
+// A store that counts the sweep-status reads it answers, and those asked
+// while a listener runs, around a real in-memory store.
+class CountingStore : public Store {
+ public:
+  explicit CountingStore(std::unique_ptr<Store> store) : store_(std::move(store)) {}
+
+  int status_reads() const { return status_reads_.load(); }
+  int reads_in_listeners() const { return reads_in_listeners_.load(); }
+  // Set by a test's listeners while they run (on the calling thread).
+  static thread_local bool in_listener;
+
+  absl::StatusOr<SweepInfo> GetSweep(int64_t sweep_id) override {
+    ++status_reads_;
+    if (in_listener) ++reads_in_listeners_;
+    return store_->GetSweep(sweep_id);
+  }
+
+  absl::StatusOr<SweepInfo> CreateSweep(const NewSweep& sweep, double now) override {
+    return store_->CreateSweep(sweep, now);
+  }
+  absl::StatusOr<SweepInfo> AddPoints(int64_t sweep_id,
+                                      const std::vector<engine::SweepPoint>& points,
+                                      double now) override {
+    return store_->AddPoints(sweep_id, points, now);
+  }
+  absl::StatusOr<std::string> GetSweepSpec(int64_t sweep_id) override {
+    return store_->GetSweepSpec(sweep_id);
+  }
+  absl::StatusOr<std::vector<SweepInfo>> ListSweeps(int limit) override {
+    return store_->ListSweeps(limit);
+  }
+  absl::StatusOr<SweepInfo> CancelSweep(int64_t sweep_id, double now) override {
+    return store_->CancelSweep(sweep_id, now);
+  }
+  absl::StatusOr<std::vector<LeasedJob>> LeaseJobs(const std::string& worker_id, int max_jobs,
+                                                   int max_points, double now,
+                                                   double ttl) override {
+    return store_->LeaseJobs(worker_id, max_jobs, max_points, now, ttl);
+  }
+  absl::StatusOr<std::vector<JobLease>> Heartbeat(const std::string& worker_id,
+                                                  const std::vector<JobLease>& leases, double now,
+                                                  double ttl) override {
+    return store_->Heartbeat(worker_id, leases, now, ttl);
+  }
+  absl::Status CompleteJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                           const std::vector<KeyedResult>& results, double now) override {
+    return store_->CompleteJob(job_id, lease_token, worker_id, results, now);
+  }
+  absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                       const std::string& error, bool release, double now) override {
+    return store_->FailJob(job_id, lease_token, worker_id, error, release, now);
+  }
+  absl::StatusOr<LeasedJob> GetJob(int64_t job_id) override { return store_->GetJob(job_id); }
+  absl::StatusOr<std::vector<StoredPoint>> GetSweepPoints(int64_t sweep_id,
+                                                          bool with_arrays) override {
+    return store_->GetSweepPoints(sweep_id, with_arrays);
+  }
+  absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id,
+                                                              int64_t after_index, int max_points,
+                                                              int64_t max_bytes) override {
+    return store_->GetSweepPointsPage(sweep_id, after_index, max_points, max_bytes);
+  }
+  absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) override {
+    return store_->GetPoint(sweep_id, index);
+  }
+  absl::StatusOr<StoreStats> Stats() override { return store_->Stats(); }
+
+ private:
+  std::unique_ptr<Store> store_;
+  std::atomic<int> status_reads_{0};
+  std::atomic<int> reads_in_listeners_{0};
+};
+
+thread_local bool CountingStore::in_listener = false;
+
+// The listener contract (coordinator.h): however many watch a sweep, a
+// change costs one status read of each watched sweep, made before the
+// listeners run, and each listener is handed its sweep's new status. A
+// result is stored by point, so a job of another sweep holding the same
+// points moves a watched sweep too; once nobody watches, nothing is read.
+TEST(CoordinatorListenerTest, OneStatusReadPerWatchedSweepOutsideTheListeners) {
+  absl::StatusOr<std::unique_ptr<Store>> opened = OpenSqliteStore(":memory:", {});
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  CountingStore store(*std::move(opened));
+  FakeClock clock;
+  Coordinator coordinator(&store, &clock, CoordinatorOptions{});
+  v1::SweepSpec elsewhere = SmallSpec();
+  elsewhere.mutable_rho()->set_values(0, 0.2);  // other points
+  absl::StatusOr<SweepInfo> watched = coordinator.Submit(SmallSpec());
+  absl::StatusOr<SweepInfo> twin = coordinator.Submit(SmallSpec());  // the same points
+  absl::StatusOr<SweepInfo> other = coordinator.Submit(elsewhere);
+  ASSERT_TRUE(watched.ok() && twin.ok() && other.ok());
+
+  constexpr int kWatchers = 5;
+  std::vector<std::vector<int64_t>> seen(kWatchers);  // points_done handed to each
+  std::vector<int64_t> handles;
+  for (int w = 0; w < kWatchers; ++w) {
+    handles.push_back(
+        coordinator.Subscribe(watched->id, [&seen, w](const absl::StatusOr<SweepInfo>& status) {
+          CountingStore::in_listener = true;
+          seen[w].push_back(status.ok() ? status->points_done : -1);
+          CountingStore::in_listener = false;
+        }));
+  }
+  std::vector<int64_t> other_seen;
+  handles.push_back(coordinator.Subscribe(
+      other->id, [&other_seen](const absl::StatusOr<SweepInfo>& status) {
+        other_seen.push_back(status.ok() ? status->points_done : -1);
+      }));
+
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id("w1");
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(6);
+  int before = store.status_reads();
+  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator.Lease(lease);
+  ASSERT_TRUE(leased.ok()) << leased.status();
+  EXPECT_EQ(store.status_reads(), before + 2);  // leasing may requeue: both watched sweeps
+  // Oldest sweep first, two jobs of two points each.
+  ASSERT_EQ(leased->jobs_size(), 6);
+  ASSERT_EQ(leased->jobs(2).sweep_id(), twin->id);
+  for (auto& s : seen) s.clear();
+  other_seen.clear();
+
+  // The twin's first job holds the watched sweep's first two points.
+  before = store.status_reads();
+  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(2), "w1")).ok());
+  EXPECT_EQ(store.status_reads(), before + 2);  // one each for 5 + 1 listeners
+  for (int w = 0; w < kWatchers; ++w) {
+    EXPECT_EQ(seen[w], std::vector<int64_t>({2})) << "watcher " << w;
+  }
+  EXPECT_EQ(other_seen, std::vector<int64_t>({0}));
+
+  // Publish, as a new watcher asks for its first status: one read, for
+  // that sweep's listeners only.
+  before = store.status_reads();
+  coordinator.Publish(watched->id);
+  EXPECT_EQ(store.status_reads(), before + 1);
+  for (int w = 0; w < kWatchers; ++w) {
+    EXPECT_EQ(seen[w], std::vector<int64_t>({2, 2})) << "watcher " << w;
+  }
+  EXPECT_EQ(other_seen.size(), 1u);
+  EXPECT_EQ(store.reads_in_listeners(), 0);
+
+  // An unsubscribed listener hears nothing more; with none left, nothing
+  // is read.
+  for (int w = 1; w < kWatchers; ++w) coordinator.Unsubscribe(handles[w]);
+  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(1), "w1")).ok());
+  EXPECT_EQ(seen[0].back(), 4);
+  EXPECT_EQ(seen[1].size(), 2u);
+  coordinator.Unsubscribe(handles[0]);
+  coordinator.Unsubscribe(handles[kWatchers]);
+  before = store.status_reads();
+  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(0), "w1")).ok());
+  coordinator.Publish(watched->id);
+  EXPECT_EQ(store.status_reads(), before);
 }
 
 // A store that cannot take a job's results (a fault injected by a trigger

@@ -163,17 +163,24 @@ void PointToProto(const StoredPoint& point, v1::PointCoordinates* at, v1::PointR
 // by the coordinator's change notifications, so it holds no thread.
 class WatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
  public:
-  WatchReactor(Coordinator* coordinator, int64_t sweep_id)
-      : coordinator_(coordinator), sweep_id_(sweep_id) {
-    // Subscribed before the first write and unsubscribed in OnDone, so no
-    // notification can reach a deleted reactor. The coordinator calls
-    // listeners under its own lock: never subscribe while holding mutex_.
-    handle_ = coordinator_->Subscribe([this] {
+  WatchReactor(Coordinator* coordinator, int64_t sweep_id) : coordinator_(coordinator) {
+    // Subscribed before the first status is asked for, so no change in
+    // between is missed, and unsubscribed in OnDone, so no status reaches a
+    // deleted reactor. The coordinator calls listeners under its own lock:
+    // never call it while holding mutex_. The listener reads nothing: the
+    // coordinator hands it the status. One handed over before handle_ is set
+    // is dropped (the Publish below hands over one as new), so that the call
+    // cannot end, and OnDone run, before the handle is known.
+    const int64_t handle =
+        coordinator_->Subscribe(sweep_id, [this](const absl::StatusOr<SweepInfo>& status) {
+          std::lock_guard<std::mutex> lock(mutex_);
+          if (handle_ != 0) OfferLocked(status);
+        });
+    {
       std::lock_guard<std::mutex> lock(mutex_);
-      WriteLocked(/*force=*/false);
-    });
-    std::lock_guard<std::mutex> lock(mutex_);
-    WriteLocked(/*force=*/true);
+      handle_ = handle;
+    }
+    coordinator_->Publish(sweep_id);  // the first status
   }
 
   void OnWriteDone(bool ok) override {
@@ -185,7 +192,7 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
       FinishLocked(grpc::Status::OK);
     } else if (pending_) {
       pending_ = false;
-      WriteLocked(/*force=*/true);
+      WriteLocked();
     }
   }
 
@@ -195,36 +202,44 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
   }
 
   void OnDone() override {
-    if (handle_ != 0) coordinator_->Unsubscribe(handle_);
+    coordinator_->Unsubscribe(handle_);
     delete this;
   }
 
  private:
-  void WriteLocked(bool force) {
+  // A status from the coordinator: written now, or kept for when the write
+  // in flight is done; one that changes nothing the watcher sees is
+  // dropped, and changes short of the end are written at most every 100 ms
+  // (a throttled one waits for the next change).
+  void OfferLocked(const absl::StatusOr<SweepInfo>& status) {
     if (finished_) return;
+    latest_ = status;
     if (writing_) {
       pending_ = true;
       return;
     }
-    absl::StatusOr<SweepInfo> info = coordinator_->Get(sweep_id_);
-    if (!info.ok()) {
-      FinishLocked(wire::ToGrpcStatus(info.status()));
-      return;
-    }
-    const bool final = IsFinal(info->state);
-    const auto now = std::chrono::steady_clock::now();
-    if (!force && !final) {
-      if (info->points_done == last_done_ && info->state == last_state_) return;
-      if (now - last_write_ < std::chrono::milliseconds(100)) {
+    if (latest_.ok() && !IsFinal(latest_->state)) {
+      if (latest_->points_done == last_done_ && latest_->state == last_state_) return;
+      if (std::chrono::steady_clock::now() - last_write_ < std::chrono::milliseconds(100)) {
         pending_ = true;
         return;
       }
     }
-    last_done_ = info->points_done;
-    last_state_ = info->state;
-    last_write_ = now;
-    final_sent_ = final;
-    InfoToProto(*info, response_.mutable_status());
+    WriteLocked();
+  }
+
+  // Writes the latest status (or ends the call with its error).
+  void WriteLocked() {
+    if (finished_) return;
+    if (!latest_.ok()) {
+      FinishLocked(wire::ToGrpcStatus(latest_.status()));
+      return;
+    }
+    last_done_ = latest_->points_done;
+    last_state_ = latest_->state;
+    last_write_ = std::chrono::steady_clock::now();
+    final_sent_ = IsFinal(latest_->state);
+    InfoToProto(*latest_, response_.mutable_status());
     writing_ = true;
     StartWrite(&response_);
   }
@@ -236,9 +251,9 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
   }
 
   Coordinator* const coordinator_;
-  const int64_t sweep_id_;
-  std::mutex mutex_;
   int64_t handle_ = 0;
+  std::mutex mutex_;
+  absl::StatusOr<SweepInfo> latest_ = absl::UnavailableError("no status yet");
   bool writing_ = false, pending_ = false, final_sent_ = false, finished_ = false;
   int64_t last_done_ = -1;
   SweepState last_state_ = SweepState::kPending;
