@@ -67,8 +67,8 @@ target_link_libraries(clpsweep PRIVATE clpsweep_app)
 clpsweep_target_defaults(clpsweep)
 
 if(CLPSWEEP_BUILD_TESTS)
-  add_executable(client_test csv_test.cc fit_tables_test.cc plot_test.cc progress_test.cc refine_test.cc
-    sweep_file_test.cc)
+  add_executable(client_test csv_test.cc fit_tables_test.cc formats_test.cc plot_test.cc
+    progress_test.cc refine_test.cc sweep_file_test.cc)
   target_link_libraries(client_test PRIVATE clpsweep_cli GTest::gtest_main)
   target_compile_definitions(client_test PRIVATE CLPSWEEP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   clpsweep_target_defaults(client_test)

@@ -137,6 +137,25 @@ absl::Status WriteThrough(const std::string& path, absl::string_view contents) {
 
 }  // namespace
 
+std::string CsvField(absl::string_view text) {
+  if (text.find_first_of(",\"\n\r") == absl::string_view::npos) return std::string(text);
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+
+std::string CsvRow(const std::vector<std::string>& fields) {
+  std::string out;
+  for (size_t i = 0; i < fields.size(); ++i) {
+    if (i > 0) out += ',';
+    out += CsvField(fields[i]);
+  }
+  return out + "\n";
+}
+
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents) {
   struct stat named;
   const bool exists = ::stat(path.c_str(), &named) == 0;

@@ -1,4 +1,5 @@
-// Reading two-column numeric CSV files and writing files all-or-nothing.
+// CSV: reading two-column numeric files, writing rows with RFC 4180's
+// quoting, and writing files all-or-nothing.
 #ifndef CLPSWEEP_CLIENT_CSV_H_
 #define CLPSWEEP_CLIENT_CSV_H_
 
@@ -25,6 +26,14 @@ absl::StatusOr<XyData> ParseXyCsv(absl::string_view text);
 // Reads `path` and parses it as above; NotFound / PermissionDenied when the
 // file cannot be read, with the path in the message.
 absl::StatusOr<XyData> ReadXyCsv(const std::string& path);
+
+// A field as RFC 4180 writes it: as it is, unless it holds a comma, a
+// double quote, CR or LF; then inside double quotes, each double quote
+// doubled. The one escaping rule of every CSV the client writes.
+std::string CsvField(absl::string_view text);
+
+// The fields, each as CsvField writes it, joined by commas, and a LF.
+std::string CsvRow(const std::vector<std::string>& fields);
 
 // Writes `contents` to what `path` names. A regular file (or none yet) is
 // replaced whole: the bytes go to a new file beside it, synced, then renamed

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "client/csv.h"
 #include "client/gnuplot.h"
 #include "common/number.h"
 
@@ -67,16 +68,6 @@ std::vector<std::string> ParamNames(const std::string& kind) {
 
 std::string RhoCell(const v1::FitRow& row, const std::function<std::string(double)>& number) {
   return row.kind() == "dc_law" && row.rho() == 0 ? "all" : number(row.rho());
-}
-
-std::string CsvField(absl::string_view text) {
-  if (text.find_first_of(",\"\n\r") == absl::string_view::npos) return std::string(text);
-  std::string out = "\"";
-  for (char c : text) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
 }
 
 std::string MarkdownCell(absl::string_view text) {
@@ -181,15 +172,15 @@ std::string FitTableCsv(const std::vector<v1::FitRow>& rows, const std::string& 
     columns.push_back({name, param(name)});
   }
   if (kind == "fractional") columns.push_back({"index", param("index")});
-  columns.push_back({"error", [](const v1::FitRow& row) { return CsvField(row.error()); }});
+  columns.push_back({"error", [](const v1::FitRow& row) { return row.error(); }});
 
   std::vector<std::string> header;
   for (const Column& column : columns) header.push_back(column.header);
-  std::string out = absl::StrCat(absl::StrJoin(header, ","), "\n");
+  std::string out = CsvRow(header);
   for (const v1::FitRow* row : sorted) {
     std::vector<std::string> cells;
     for (const Column& column : columns) cells.push_back(column.cell(*row));
-    absl::StrAppend(&out, absl::StrJoin(cells, ","), "\n");
+    out += CsvRow(cells);
   }
   return out;
 }

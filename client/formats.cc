@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "client/csv.h"
 #include "client/result_json.h"
 #include "common/number.h"
 #include "proto/convert.h"
@@ -62,7 +63,7 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
                              "regime", "settled", "transient_cycles", "settle_step", "error"}) {
     header.push_back(metric);
   }
-  std::string csv = absl::StrJoin(header, ",") + "\n";
+  std::string csv = CsvRow(header);
   for (const ExportedPoint& p : points) {
     const v1::PointResult& r = p.second;
     const bool ok = r.status() == v1::POINT_STATUS_OK;
@@ -102,12 +103,8 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
     row.push_back(ok ? absl::StrCat(r.settled() ? 1 : 0) : std::string());
     row.push_back(ok ? absl::StrCat(r.transient_cycles()) : std::string());
     row.push_back(optional(r.has_settle_step(), r.settle_step()));
-    std::string error = r.error();
-    for (char& ch : error) {
-      if (ch == ',' || ch == '\n' || ch == '"') ch = ' ';
-    }
-    row.push_back(error);
-    csv += absl::StrJoin(row, ",") + "\n";
+    row.push_back(r.error());
+    csv += CsvRow(row);
   }
   return csv;
 }
@@ -165,7 +162,7 @@ std::string FormatSurface(const v1::Surface& surface, const std::string& format)
     header.push_back(surface.x_axis());
     if (!surface.y_axis().empty()) header.push_back(surface.y_axis());
     header.push_back(surface.metric());
-    out = absl::StrJoin(header, ",") + "\n";
+    out = CsvRow(header);
     for (const v1::Series& s : surface.series()) {
       const int nx = s.x_size(), ny = std::max(1, s.y_size());
       for (int iy = 0; iy < ny; ++iy) {
@@ -179,7 +176,7 @@ std::string FormatSurface(const v1::Surface& surface, const std::string& format)
           if (s.y_size() > 0) row.push_back(Number(s.y(iy)));
           const int cell = iy * nx + ix;
           row.push_back(s.done(cell) ? Number(s.values(cell)) : "");
-          out += absl::StrJoin(row, ",") + "\n";
+          out += CsvRow(row);
         }
       }
     }
@@ -243,7 +240,7 @@ std::string FormatFitTable(const std::vector<v1::FitRow>& rows, const std::strin
   header.push_back("error");
   std::string out;
   if (csv) {
-    out = absl::StrJoin(header, ",") + "\n";
+    out = CsvRow(header);
   } else {
     for (const std::string& h : header) absl::StrAppend(&out, absl::StrFormat("%-11s ", h));
     out += "\n";
@@ -260,7 +257,7 @@ std::string FormatFitTable(const std::vector<v1::FitRow>& rows, const std::strin
     }
     cells.push_back(row.error());
     if (csv) {
-      out += absl::StrJoin(cells, ",") + "\n";
+      out += CsvRow(cells);
     } else {
       if (cells[3].size() > 10) cells[3] = absl::StrFormat("%.4g", row.r());
       if (cells[4].size() > 10) cells[4] = absl::StrFormat("%.4g", row.rho());

@@ -1,0 +1,122 @@
+// The client's pure formatters: what `table`, `surface` and `export` print.
+#include "client/formats.h"
+
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_split.h"
+#include "gtest/gtest.h"
+
+namespace clpsweep::client {
+namespace {
+
+// The fields of one CSV line as RFC 4180 reads them (quoted fields may hold
+// commas; "" inside quotes is one quote). No line breaks inside fields here.
+std::vector<std::string> ReadCsvLine(const std::string& line) {
+  std::vector<std::string> fields(1);
+  bool quoted = false;
+  for (size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (quoted) {
+      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+        fields.back() += '"';
+        ++i;
+      } else if (c == '"') {
+        quoted = false;
+      } else {
+        fields.back() += c;
+      }
+    } else if (c == '"') {
+      quoted = true;
+    } else if (c == ',') {
+      fields.emplace_back();
+    } else {
+      fields.back() += c;
+    }
+  }
+  return fields;
+}
+
+std::vector<std::string> Lines(const std::string& text) {
+  std::vector<std::string> lines = absl::StrSplit(text, '\n');
+  EXPECT_EQ(lines.back(), "");  // every line ends in LF
+  lines.pop_back();
+  return lines;
+}
+
+// `table --format csv`: a fit's error holding a comma and a quote stays one
+// field, and reads back as it was.
+TEST(FormatsTest, FitTableCsvQuotesAnErrorWithACommaAndAQuote) {
+  v1::FitRow ok;
+  ok.set_kind("fractional");
+  ok.set_robot(3);
+  ok.set_joint(1);
+  ok.set_r(0.5);
+  ok.set_rho(0.1);
+  (*ok.mutable_params())["a"] = 2.5;
+  v1::FitRow failed = ok;
+  failed.mutable_params()->clear();
+  failed.set_error("too few bands, 2 of 3 (\"doublet\")");
+  const std::vector<std::string> lines = Lines(FormatFitTable({ok, failed}, "csv"));
+  ASSERT_EQ(lines.size(), 3u);
+  const std::vector<std::string> header = ReadCsvLine(lines[0]);
+  EXPECT_EQ(header, std::vector<std::string>({"kind", "robot", "joint", "r", "rho", "a", "error"}));
+  EXPECT_EQ(ReadCsvLine(lines[1]),
+            std::vector<std::string>({"fractional", "3", "1", "0.5", "0.1", "2.5", ""}));
+  EXPECT_EQ(lines[2], "fractional,3,1,0.5,0.1,,\"too few bands, 2 of 3 (\"\"doublet\"\")\"");
+  const std::vector<std::string> row = ReadCsvLine(lines[2]);
+  ASSERT_EQ(row.size(), header.size());
+  EXPECT_EQ(row.back(), failed.error());
+}
+
+// `export --format csv`: a point's error is kept whole, quoted, not blanked.
+TEST(FormatsTest, ExportCsvKeepsAnErrorWholeInOneField) {
+  v1::PointCoordinates at;
+  at.set_index(7);
+  at.set_robot(3);
+  at.set_resolver(v1::RESOLVER_CLP);
+  at.set_r(1.25);
+  at.set_rho(0.1);
+  at.set_w0(3);
+  v1::PointResult result;
+  result.set_status(v1::POINT_STATUS_FAILED);
+  result.set_error("singular, at step 12\nand after");
+  const std::vector<std::string> lines = Lines(ExportCsv({{at, result}}));
+  // The error's LF is inside quotes: the row spans two lines of text.
+  ASSERT_EQ(lines.size(), 3u);
+  const std::vector<std::string> header = ReadCsvLine(lines[0]);
+  EXPECT_EQ(header.back(), "error");
+  const std::vector<std::string> row = ReadCsvLine(lines[1] + "\n" + lines[2]);
+  ASSERT_EQ(row.size(), header.size());
+  EXPECT_EQ(row[0], "7");
+  EXPECT_EQ(row[2], "clp");
+  EXPECT_EQ(row[3], "1.25");
+  EXPECT_EQ(row[6], "FAILED");
+  EXPECT_EQ(row.back(), result.error());
+}
+
+// `surface --format csv`: a label holding a comma is one field.
+TEST(FormatsTest, SurfaceCsvQuotesALabel) {
+  v1::Surface surface;
+  surface.set_metric("dim_c");
+  surface.set_x_axis("r");
+  v1::Series* s = surface.add_series();
+  (*s->mutable_labels())["robot"] = "3R, equal";
+  s->add_x(0.5);
+  s->add_values(1.5);
+  s->add_done(true);
+  s->add_x(1.0);
+  s->add_values(0);
+  s->add_done(false);
+  EXPECT_EQ(FormatSurface(surface, "csv"), "robot,r,dim_c\n\"3R, equal\",0.5,1.5\n\"3R, equal\",1,\n");
+}
+
+TEST(FormatsTest, StateNamesAndTheEnd) {
+  EXPECT_EQ(StateName(v1::SWEEP_STATE_DONE), "DONE");
+  EXPECT_TRUE(Final(v1::SWEEP_STATE_CANCELLED));
+  EXPECT_TRUE(Final(v1::SWEEP_STATE_FAILED));
+  EXPECT_FALSE(Final(v1::SWEEP_STATE_RUNNING));
+}
+
+}  // namespace
+}  // namespace clpsweep::client
