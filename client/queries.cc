@@ -66,16 +66,16 @@ absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t swee
   return points;
 }
 
-absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id) {
+absl::StatusOr<v1::SweepStatus> WaitForSweep(
+    Connection& c, int64_t sweep_id, const std::function<void(const v1::SweepStatus&)>& on_status) {
   v1::WatchSweepRequest request;
   request.set_sweep_id(sweep_id);
   auto context = c.Context(/*streaming=*/true);
   auto reader = c.stub().WatchSweep(context.get(), request);
   v1::WatchSweepResponse response;
   while (reader->Read(&response)) {
-    const v1::SweepState state = response.status().state();
-    if (state == v1::SWEEP_STATE_DONE || state == v1::SWEEP_STATE_CANCELLED ||
-        state == v1::SWEEP_STATE_FAILED) {
+    if (on_status) on_status(response.status());
+    if (Final(response.status().state())) {
       context->TryCancel();
       reader->Finish();
       return response.status();
@@ -88,21 +88,12 @@ absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id) {
       c.server());
 }
 
-// Follows a sweep to its end, drawing a progress bar with rate and ETA on
-// a terminal, printing a line per change otherwise.
 absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& out, bool tty) {
-  v1::WatchSweepRequest request;
-  request.set_sweep_id(id);
-  auto context = c.Context(/*streaming=*/true);
-  auto reader = c.stub().WatchSweep(context.get(), request);
-  v1::WatchSweepResponse response;
-  v1::SweepStatus last;
   const auto start = std::chrono::steady_clock::now();
   int64_t first_done = -1;
   int64_t printed_done = -1;
   v1::SweepState printed_state = v1::SWEEP_STATE_UNSPECIFIED;
-  while (reader->Read(&response)) {
-    last = response.status();
+  absl::StatusOr<v1::SweepStatus> ended = WaitForSweep(c, id, [&](const v1::SweepStatus& last) {
     if (first_done < 0) first_done = last.points_done();
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -125,20 +116,9 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
                              last.points_failed(), last.points_cached(), pace)
           << std::flush;
     }
-    if (Final(last.state())) break;
-  }
+  });
   if (tty) out << "\n";
-  if (!Final(last.state())) {
-    context->TryCancel();
-    grpc::Status status = reader->Finish();
-    return CallError(status.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE,
-                                                "the watch ended before the sweep")
-                                 : status,
-                     c.server());
-  }
-  context->TryCancel();
-  reader->Finish();
-  return last;
+  return ended;
 }
 
 }  // namespace clpsweep::client

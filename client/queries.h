@@ -3,6 +3,7 @@
 #ifndef CLPSWEEP_CLIENT_QUERIES_H_
 #define CLPSWEEP_CLIENT_QUERIES_H_
 
+#include <functional>
 #include <map>
 #include <ostream>
 #include <string>
@@ -34,7 +35,11 @@ using ExportedPoint = std::pair<v1::PointCoordinates, v1::PointResult>;
 absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t sweep_id);
 
 // Waits (on the WatchSweep stream) until the sweep ends; its last status.
-absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id);
+// `on_status`, when set, is called with every status the stream sends, the
+// last one included.
+absl::StatusOr<v1::SweepStatus> WaitForSweep(
+    Connection& c, int64_t sweep_id,
+    const std::function<void(const v1::SweepStatus&)>& on_status = nullptr);
 
 // Follows a sweep to its end, drawing a progress bar with rate and ETA on
 // a terminal (`tty`), printing a line per change otherwise; its last status.

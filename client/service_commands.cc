@@ -245,13 +245,9 @@ absl::Status Table(const ServiceFlags& f, std::ostream& out) {
   if (absl::Status s = CheckFormat(f.format, {"table", "csv", "json"}); !s.ok()) return s;
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
-  v1::GetFitTableRequest request;
-  request.set_sweep_id(f.sweep_id);
-  v1::GetFitTableResponse response;
-  grpc::Status status = (*c)->stub().GetFitTable((*c)->Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, (*c)->server());
-  std::vector<v1::FitRow> rows(response.rows().begin(), response.rows().end());
-  return Emit(out, FormatFitTable(rows, f.format), f.out_file);
+  absl::StatusOr<std::vector<v1::FitRow>> rows = GetFitTable(**c, f.sweep_id);
+  if (!rows.ok()) return rows.status();
+  return Emit(out, FormatFitTable(*rows, f.format), f.out_file);
 }
 
 absl::Status Point(const ServiceFlags& f, std::ostream& out) {
