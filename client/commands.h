@@ -7,6 +7,7 @@
 
 #include <functional>
 #include <ostream>
+#include <string>
 
 #include "CLI/CLI.hpp"
 #include "absl/status/status.h"
@@ -26,6 +27,13 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out);
 // run: a coordinator and a worker started in process (target clpsweep_run,
 // the one client library that links the server and the worker).
 void AddRunCommand(CLI::App& app, Action* action, std::ostream& out);
+
+// The sweep a command takes, named by its options: a spec file (the
+// positional argument) or --preset NAME, with --quick for the preset's quick
+// variant; LoadSweepSpec (client/presets.h) reads it. `preset_note` ends the
+// help of --preset.
+void AddSweepSpecOptions(CLI::App* sub, std::string* spec_file, std::string* preset, bool* quick,
+                         const std::string& preset_note);
 
 // Parses argv, runs the chosen command and returns the process exit code:
 // 0 on success, 2 for a usage error, 1 for any other failure (its message on

@@ -135,11 +135,7 @@ void AddRunCommand(CLI::App& app, Action* action, std::ostream& out) {
   auto f = std::make_shared<RunFlags>();
   CLI::App* run = app.add_subcommand(
       "run", "Run a whole sweep on this machine (embedded coordinator, local worker)");
-  run->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
-  run->add_option("--preset", f->preset,
-                  "A shipped preset instead of a file: fig3, fig4, "
-                  "doublet, noise, spectra, dclaw, dclaw-transient (draws its plots)");
-  run->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
+  AddSweepSpecOptions(run, &f->spec_file, &f->preset, &f->quick, " (draws its plots)");
   run->add_flag("--no-plots", f->no_plots, "With --preset: skip the plots and tables");
   run->add_option("--db", f->db, "SQLite file (default OUT/clpsweep.db)");
   run->add_option("--out", f->out_dir, "Output folder")->capture_default_str();

@@ -347,6 +347,15 @@ void AddSweepId(CLI::App* sub, ServiceFlags* f) {
   sub->add_option("id", f->sweep_id, "Sweep id")->required()->check(Int64Text(1));
 }
 
+void AddSweepSpecOptions(CLI::App* sub, std::string* spec_file, std::string* preset, bool* quick,
+                         const std::string& preset_note) {
+  sub->add_option("spec", *spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
+  sub->add_option("--preset", *preset,
+                  absl::StrCat("A shipped preset instead of a file: ",
+                               absl::StrJoin(PresetNames(), ", "), preset_note));
+  sub->add_flag("--quick", *quick, "The preset's quick variant (fewer cycles and points)");
+}
+
 void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   auto f = std::make_shared<ServiceFlags>();
   auto connection_options = [f](CLI::App* sub) {
@@ -365,11 +374,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   };
 
   CLI::App* submit = app.add_subcommand("submit", "Submit a sweep spec (JSON) to a coordinator");
-  submit->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
-  submit->add_option("--preset", f->preset,
-                     "A shipped preset instead of a file: fig3, fig4, "
-                     "doublet, noise, spectra, dclaw, dclaw-transient");
-  submit->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
+  AddSweepSpecOptions(submit, &f->spec_file, &f->preset, &f->quick, "");
   submit->add_flag("--wait", f->wait, "Follow the sweep to its end");
   submit->add_flag("--json", f->json, "Print the accepted sweep's status as JSON");
   connection_options(submit);
