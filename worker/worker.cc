@@ -76,8 +76,9 @@ std::string DefaultWorkerId() {
   return absl::StrCat(host, ":", getpid());
 }
 
-// A leased job from its lease until it is uploaded or handed back.
-struct LeasedJob {
+// A job this worker holds, from its lease until it is uploaded or handed
+// back (server::LeasedJob is the store's record of a lease).
+struct HeldJob {
   v1::Job job;
   std::vector<engine::PointSpec> specs;      // its points, in the job's order
   std::vector<engine::PointResult> results;  // point i's result in slot i
@@ -95,8 +96,8 @@ struct Pool {
   std::condition_variable changed;  // from them: a point taken or a job finished
   // Points not started, in lease order, and jobs whose every point has run,
   // waiting for their upload.
-  std::deque<std::pair<std::shared_ptr<LeasedJob>, size_t>> queue;
-  std::deque<std::shared_ptr<LeasedJob>> finished;
+  std::deque<std::pair<std::shared_ptr<HeldJob>, size_t>> queue;
+  std::deque<std::shared_ptr<HeldJob>> finished;
   int running = 0;    // points being run
   bool exit = false;  // take no more points
 };
@@ -287,9 +288,9 @@ class Worker::Impl {
   // Queues the points of the leased jobs; a job whose points this worker
   // cannot build as the coordinator meant them is failed at once.
   void AddJobs(const v1::LeaseJobsResponse& response) {
-    std::vector<std::shared_ptr<LeasedJob>> ready;
+    std::vector<std::shared_ptr<HeldJob>> ready;
     for (const v1::Job& job : response.jobs()) {
-      auto leased = std::make_shared<LeasedJob>();
+      auto leased = std::make_shared<HeldJob>();
       leased->job = job;
       absl::Status problem;
       for (const v1::PointJob& point : job.points()) {
@@ -320,7 +321,7 @@ class Worker::Impl {
     {
       std::lock_guard<std::mutex> lock(pool_->mutex);
       const Clock::time_point now = Clock::now();
-      for (std::shared_ptr<LeasedJob>& job : ready) {
+      for (std::shared_ptr<HeldJob>& job : ready) {
         job->renewed = now;
         in_hand_[job->job.job_id()] = job;
         if (job->left == 0) pool_->finished.push_back(job);
@@ -361,7 +362,7 @@ class Worker::Impl {
 
   void UploadLoop() {
     while (true) {
-      std::shared_ptr<LeasedJob> job;
+      std::shared_ptr<HeldJob> job;
       {
         std::unique_lock<std::mutex> lock(pool_->mutex);
         pool_->changed.wait(lock, [this] { return uploads_exit_ || !pool_->finished.empty(); });
@@ -381,7 +382,7 @@ class Worker::Impl {
     }
   }
 
-  void Upload(const LeasedJob& job) {
+  void Upload(const HeldJob& job) {
     if (job.revoked.load()) {
       ++stats_->jobs_refused;
       LogWarning("job ", job.job.job_id(), ": lease revoked, result dropped");
@@ -495,7 +496,7 @@ class Worker::Impl {
   bool uploads_exit_ = false;
   bool heartbeat_exit_ = false;
   Clock::time_point deadline_{};
-  std::map<int64_t, std::shared_ptr<LeasedJob>> in_hand_;  // by job id: leased, not yet uploaded
+  std::map<int64_t, std::shared_ptr<HeldJob>> in_hand_;  // by job id: leased, not yet uploaded
 };
 
 Worker::Worker(WorkerOptions options)
