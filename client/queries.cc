@@ -1,5 +1,6 @@
 #include "client/queries.h"
 
+#include <algorithm>
 #include <chrono>
 
 #include "absl/strings/str_format.h"

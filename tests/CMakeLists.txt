@@ -9,7 +9,7 @@ add_dependencies(cli_test clpsweep)
 gtest_discover_tests(cli_test)
 
 add_executable(service_test service_test.cc)
-target_link_libraries(service_test PRIVATE clpsweep_cli clpsweep_wire SQLite::SQLite3
+target_link_libraries(service_test PRIVATE clpsweep_cli clpsweep_server clpsweep_wire SQLite::SQLite3
   GTest::gtest_main)
 target_compile_definitions(service_test PRIVATE
   CLPSWEEP_SERVER_BIN="$<TARGET_FILE:clpsweep-server>"
