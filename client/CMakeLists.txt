@@ -20,7 +20,7 @@ add_library(clpsweep_client_files csv.cc sweep_file.cc)
 target_include_directories(clpsweep_client_files PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_client_files
   PUBLIC clpsweep_wire nlohmann_json::nlohmann_json absl::status absl::statusor
-  PRIVATE absl::strings)
+  PRIVATE clpsweep_file absl::strings)
 clpsweep_target_defaults(clpsweep_client_files)
 
 # The commands that run the engine or query a coordinator, and what they

@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/channel.h"
+#include "common/file.h"
 #include "common/secrets.h"
 #include "proto/convert.h"
 
@@ -20,7 +21,7 @@ absl::StatusOr<std::unique_ptr<Connection>> Connection::Open(ConnectionOptions o
     options.token = *token;
   }
   if (!options.tls_ca_file.empty()) {
-    absl::StatusOr<std::string> ca = ReadSecretFile(options.tls_ca_file);
+    absl::StatusOr<std::string> ca = ReadFile(options.tls_ca_file);
     if (!ca.ok()) return ca.status();
     options.tls_ca_pem = *ca;
   }

@@ -1,5 +1,5 @@
-// CSV: reading two-column numeric files, writing rows with RFC 4180's
-// quoting, and writing files all-or-nothing.
+// CSV: reading two-column numeric files and writing rows with RFC 4180's
+// quoting (files are written whole by common/file.h).
 #ifndef CLPSWEEP_CLIENT_CSV_H_
 #define CLPSWEEP_CLIENT_CSV_H_
 
@@ -34,16 +34,6 @@ std::string CsvField(absl::string_view text);
 
 // The fields, each as CsvField writes it, joined by commas, and a LF.
 std::string CsvRow(const std::vector<std::string>& fields);
-
-// Writes `contents` to what `path` names. A regular file (or none yet) is
-// replaced whole: the bytes go to a new file beside it, synced, then renamed
-// over it, so readers see the old file or the whole new one, never a part,
-// and it keeps its mode; through a symlink, the file it names is replaced
-// and the link stays. Anything else (a FIFO, a device such as /dev/stdout,
-// a link to nothing yet) is written into as it is, as a shell's `>` would.
-// A directory is refused. On error nothing is left behind, and the error
-// says what failed (ENOSPC, say).
-absl::Status WriteFileAtomically(const std::string& path, absl::string_view contents);
 
 }  // namespace clpsweep::client
 

@@ -12,6 +12,7 @@
 #include "client/commands.h"
 #include "client/csv.h"
 #include "client/result_json.h"
+#include "common/file.h"
 #include "common/number.h"
 #include "engine/boxdim.h"
 #include "engine/point.h"

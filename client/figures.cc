@@ -5,10 +5,10 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "client/boundaries.h"
-#include "client/csv.h"
 #include "client/fit_tables.h"
 #include "client/plot.h"
 #include "client/queries.h"
+#include "common/file.h"
 #include "proto/convert.h"
 
 namespace clpsweep::client {

@@ -27,7 +27,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
-#include "client/csv.h"
+#include "common/file.h"
 #include "common/number.h"
 
 extern char** environ;
@@ -40,13 +40,6 @@ namespace fs = std::filesystem;
 constexpr auto kGnuplotTimeout = std::chrono::seconds(120);
 
 // ---------------------------------------------------------------- running gnuplot
-
-absl::Status ErrnoStatus(int error, absl::string_view what) {
-  const std::string message = absl::StrCat(what, ": ", std::strerror(error));
-  if (error == ENOENT) return absl::NotFoundError(message);
-  if (error == EACCES || error == EPERM) return absl::PermissionDeniedError(message);
-  return absl::UnavailableError(message);
-}
 
 std::optional<std::string> FindOnPath(absl::string_view program) {
   const char* path = std::getenv("PATH");
@@ -70,7 +63,7 @@ class TempDir {
     if (error) base = "/tmp";
     std::string name = (base / "clpsweep-plot-XXXXXX").string();
     if (::mkdtemp(name.data()) == nullptr) {
-      return ErrnoStatus(errno,
+      return ErrnoError(errno,
                          absl::StrCat("cannot create a temporary directory in ", base.string()));
     }
     return TempDir(std::move(name));
@@ -91,11 +84,11 @@ class TempDir {
 
 absl::Status WriteFile(const std::string& path, absl::string_view contents) {
   FILE* file = std::fopen(path.c_str(), "wb");
-  if (file == nullptr) return ErrnoStatus(errno, absl::StrCat("cannot write ", path));
+  if (file == nullptr) return ErrnoError(errno, absl::StrCat("cannot write ", path));
   bool ok = std::fwrite(contents.data(), 1, contents.size(), file) == contents.size();
   const int error = errno;
   ok = std::fclose(file) == 0 && ok;
-  if (!ok) return ErrnoStatus(error, absl::StrCat("cannot write ", path));
+  if (!ok) return ErrnoError(error, absl::StrCat("cannot write ", path));
   return absl::OkStatus();
 }
 
@@ -122,7 +115,7 @@ absl::Status RunGnuplot(const std::string& gnuplot, const std::string& script,
   pid_t pid = 0;
   const int spawned = ::posix_spawn(&pid, gnuplot.c_str(), &actions, nullptr, argv, environ);
   posix_spawn_file_actions_destroy(&actions);
-  if (spawned != 0) return ErrnoStatus(spawned, absl::StrCat("cannot run ", gnuplot));
+  if (spawned != 0) return ErrnoError(spawned, absl::StrCat("cannot run ", gnuplot));
 
   const auto deadline = std::chrono::steady_clock::now() + kGnuplotTimeout;
   auto pause = std::chrono::milliseconds(2);
@@ -130,7 +123,7 @@ absl::Status RunGnuplot(const std::string& gnuplot, const std::string& script,
   while (true) {
     const pid_t done = ::waitpid(pid, &status, WNOHANG);
     if (done == pid) break;
-    if (done < 0 && errno != EINTR) return ErrnoStatus(errno, "cannot wait for gnuplot");
+    if (done < 0 && errno != EINTR) return ErrnoError(errno, "cannot wait for gnuplot");
     if (std::chrono::steady_clock::now() > deadline) {
       ::kill(pid, SIGKILL);
       while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
@@ -151,11 +144,9 @@ absl::Status RunGnuplot(const std::string& gnuplot, const std::string& script,
 // written (WriteFileAtomically: a regular file replaced whole, a FIFO or a
 // device written into). On error `to` is untouched.
 absl::Status MoveIntoPlace(const std::string& from, const std::string& to) {
-  std::ifstream in(from, std::ios::binary);
-  std::ostringstream bytes;
-  bytes << in.rdbuf();
-  if (!in.good() && !in.eof()) return ErrnoStatus(errno, absl::StrCat("cannot read ", from));
-  return WriteFileAtomically(to, bytes.str());
+  absl::StatusOr<std::string> bytes = ReadFile(from);
+  if (!bytes.ok()) return bytes.status();
+  return WriteFileAtomically(to, *bytes);
 }
 
 }  // namespace

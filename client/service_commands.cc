@@ -14,7 +14,6 @@
 #include "client/boundaries.h"
 #include "client/commands.h"
 #include "client/connection.h"
-#include "client/csv.h"
 #include "client/figures.h"
 #include "client/formats.h"
 #include "client/plot.h"
@@ -22,6 +21,7 @@
 #include "client/queries.h"
 #include "client/refine.h"
 #include "client/result_json.h"
+#include "common/file.h"
 #include "proto/convert.h"
 
 namespace clpsweep::client {

@@ -1,7 +1,6 @@
 #include "client/sweep_file.h"
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -19,6 +18,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
 #include "absl/types/span.h"
+#include "common/file.h"
 #include "proto/convert.h"
 
 namespace clpsweep::client {
@@ -930,19 +930,9 @@ absl::StatusOr<v1::SweepSpec> ParseSweepJson(absl::string_view text_view) {
 }
 
 absl::StatusOr<v1::SweepSpec> ReadSweepFile(const std::string& path) {
-  const std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"),
-                                                             &std::fclose);
-  if (file == nullptr) {
-    return absl::ErrnoToStatus(errno, absl::StrCat("cannot open sweep file ", path));
-  }
-  std::string text;
-  char buffer[1 << 16];
-  size_t n;
-  while ((n = std::fread(buffer, 1, sizeof(buffer), file.get())) > 0) text.append(buffer, n);
-  if (std::ferror(file.get())) {
-    return absl::ErrnoToStatus(errno, absl::StrCat("cannot read sweep file ", path));
-  }
-  absl::StatusOr<v1::SweepSpec> spec = ParseSweepJson(text);
+  absl::StatusOr<std::string> text = ReadFile(path);
+  if (!text.ok()) return text.status();
+  absl::StatusOr<v1::SweepSpec> spec = ParseSweepJson(*text);
   if (!spec.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", spec.status().message()));
   }

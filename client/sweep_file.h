@@ -29,8 +29,8 @@ namespace clpsweep::client {
 // defaults to the rest.
 absl::StatusOr<v1::SweepSpec> ParseSweepJson(absl::string_view text);
 
-// Reads the file at `path` and parses it. NotFound, PermissionDenied (or the
-// code of the errno) naming the path when it cannot be read; InvalidArgument
+// Reads the file at `path` and parses it. ReadFile's errors (common/file.h:
+// NotFound, PermissionDenied, ...) naming the path; InvalidArgument
 // as ParseSweepJson, its message prefixed with "PATH: ".
 absl::StatusOr<v1::SweepSpec> ReadSweepFile(const std::string& path);
 

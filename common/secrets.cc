@@ -3,35 +3,20 @@
 #include <openssl/crypto.h>
 #include <openssl/rand.h>
 
-#include <cerrno>
 #include <cstdlib>
-#include <cstring>
-#include <fstream>
-#include <sstream>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/file.h"
 
 namespace clpsweep {
-
-absl::StatusOr<std::string> ReadSecretFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    const std::string message = absl::StrCat("cannot read ", path, ": ", std::strerror(errno));
-    if (errno == EACCES) return absl::PermissionDeniedError(message);
-    return absl::NotFoundError(message);
-  }
-  std::ostringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
-}
 
 absl::StatusOr<std::string> ReadToken(const std::string& file, const char* env) {
   std::string token;
   std::string source;
   if (!file.empty()) {
-    absl::StatusOr<std::string> contents = ReadSecretFile(file);
+    absl::StatusOr<std::string> contents = ReadFile(file);
     if (!contents.ok()) return contents.status();
     token = std::string(absl::StripAsciiWhitespace(*contents));
     source = file;

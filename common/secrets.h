@@ -1,4 +1,5 @@
-// Bearer tokens and TLS material, read from files or the environment.
+// Bearer tokens, read from files or the environment (TLS material is read
+// with ReadFile, common/file.h).
 #ifndef CLPSWEEP_COMMON_SECRETS_H_
 #define CLPSWEEP_COMMON_SECRETS_H_
 
@@ -13,10 +14,6 @@ namespace clpsweep {
 // one, naming both; INVALID_ARGUMENT for a token shorter than 16 characters
 // or holding whitespace or control characters.
 absl::StatusOr<std::string> ReadToken(const std::string& file, const char* env);
-
-// The whole contents of a file (certificates, keys); NOT_FOUND or
-// PERMISSION_DENIED naming the path.
-absl::StatusOr<std::string> ReadSecretFile(const std::string& path);
 
 // A fresh random token (32 bytes from the system's CSPRNG, hex).
 std::string RandomToken();

@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "CLI/CLI.hpp"
+#include "common/file.h"
 #include "common/log.h"
 #include "common/secrets.h"
 #include "server/embedded.h"
@@ -95,9 +96,9 @@ int main(int argc, char** argv) {
   options.server.client_token = *client_token;
   options.server.worker_token = *worker_token;
   if (!f.tls_cert.empty() || !f.tls_key.empty()) {
-    absl::StatusOr<std::string> cert = clpsweep::ReadSecretFile(f.tls_cert);
+    absl::StatusOr<std::string> cert = clpsweep::ReadFile(f.tls_cert);
     if (!cert.ok()) return Fail(cert.status());
-    absl::StatusOr<std::string> key = clpsweep::ReadSecretFile(f.tls_key);
+    absl::StatusOr<std::string> key = clpsweep::ReadFile(f.tls_key);
     if (!key.ok()) return Fail(key.status());
     options.server.tls_cert_pem = *cert;
     options.server.tls_key_pem = *key;

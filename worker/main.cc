@@ -8,6 +8,7 @@
 #include <grpcpp/health_check_service_interface.h>
 
 #include "CLI/CLI.hpp"
+#include "common/file.h"
 #include "common/log.h"
 #include "common/secrets.h"
 #include "worker/worker.h"
@@ -55,7 +56,7 @@ int main(int argc, char** argv) {
   }
   options.token = *token;
   if (!tls_ca.empty()) {
-    absl::StatusOr<std::string> ca = clpsweep::ReadSecretFile(tls_ca);
+    absl::StatusOr<std::string> ca = clpsweep::ReadFile(tls_ca);
     if (!ca.ok()) {
       std::cerr << "clpsweep-worker: error: " << ca.status().message() << "\n";
       return 1;
