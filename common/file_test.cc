@@ -42,8 +42,8 @@ TEST(ReadFileTest, ReadsAWholeFileAndNamesAMissingOne) {
   EXPECT_NE(read.status().message().find(path), absl::string_view::npos) << read.status();
 }
 
-TEST(CsvTest, AtomicWriteReplacesWholeAndLeavesNothingOnError) {
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "clpsweep_csv_test";
+TEST(WriteFileAtomicallyTest, ReplacesWholeAndLeavesNothingOnError) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "clpsweep_file_test";
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   const std::string path = (dir / "out.csv").string();
