@@ -40,6 +40,10 @@ TEST(ReadFileTest, ReadsAWholeFileAndNamesAMissingOne) {
   read = ReadFile(path);
   EXPECT_EQ(read.status().code(), absl::StatusCode::kNotFound);
   EXPECT_NE(read.status().message().find(path), absl::string_view::npos) << read.status();
+  // A directory opens, but is no file to read.
+  const absl::Status directory = ReadFile(::testing::TempDir()).status();
+  EXPECT_EQ(directory.code(), absl::StatusCode::kFailedPrecondition) << directory;
+  EXPECT_NE(directory.message().find("directory"), absl::string_view::npos) << directory;
 }
 
 TEST(WriteFileAtomicallyTest, ReplacesWholeAndLeavesNothingOnError) {
