@@ -192,7 +192,8 @@ double IngestRate(int points, int workers, int points_per_job) {
         if (!stub->LeaseJobs(&context, lease, &jobs).ok() || jobs.jobs_size() == 0) return;
         for (const v1::Job& job : jobs.jobs()) {
           grpc::ClientContext done_context;
-          done_context.AddMetadata("authorization", absl::StrCat("Bearer ", IngestSweep::kWorkerToken));
+          done_context.AddMetadata("authorization",
+                                   absl::StrCat("Bearer ", IngestSweep::kWorkerToken));
           v1::CompleteJobRequest complete;
           complete.set_worker_id(lease.worker_id());
           complete.set_job_id(job.job_id());

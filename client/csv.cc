@@ -108,5 +108,4 @@ std::string CsvRow(const std::vector<std::string>& fields) {
   return out + "\n";
 }
 
-
 }  // namespace clpsweep::client

@@ -1,6 +1,7 @@
 #include "client/csv.h"
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -48,12 +49,13 @@ TEST(CsvTest, MissingFileIsNotFound) {
 
 // RFC 4180: a field is quoted only when it must be, with its quotes doubled.
 TEST(CsvTest, RowsQuoteOnlyWhatMustBe) {
-  EXPECT_EQ(CsvField("plain text 1.5"), "plain text 1.5");
-  EXPECT_EQ(CsvField(""), "");
-  EXPECT_EQ(CsvField("a,b"), "\"a,b\"");
-  EXPECT_EQ(CsvField("say \"hi\""), "\"say \"\"hi\"\"\"");
-  EXPECT_EQ(CsvField("line\nbreak"), "\"line\nbreak\"");
-  EXPECT_EQ(CsvField("cr\r"), "\"cr\r\"");
+  const std::pair<std::string, std::string> kFields[] = {{"plain text 1.5", "plain text 1.5"},
+                                                         {"", ""},
+                                                         {"a,b", "\"a,b\""},
+                                                         {"say \"hi\"", "\"say \"\"hi\"\"\""},
+                                                         {"line\nbreak", "\"line\nbreak\""},
+                                                         {"cr\r", "\"cr\r\""}};
+  for (const auto& [text, written] : kFields) EXPECT_EQ(CsvField(text), written) << text;
   EXPECT_EQ(CsvRow({"x", "", "1,2"}), "x,,\"1,2\"\n");
   EXPECT_EQ(CsvRow({}), "\n");
 }

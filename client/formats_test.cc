@@ -108,7 +108,8 @@ TEST(FormatsTest, SurfaceCsvQuotesALabel) {
   s->add_x(1.0);
   s->add_values(0);
   s->add_done(false);
-  EXPECT_EQ(FormatSurface(surface, "csv"), "robot,r,dim_c\n\"3R, equal\",0.5,1.5\n\"3R, equal\",1,\n");
+  EXPECT_EQ(FormatSurface(surface, "csv"),
+            "robot,r,dim_c\n\"3R, equal\",0.5,1.5\n\"3R, equal\",1,\n");
 }
 
 TEST(FormatsTest, StateNamesAndTheEnd) {

@@ -64,7 +64,7 @@ class TempDir {
     std::string name = (base / "clpsweep-plot-XXXXXX").string();
     if (::mkdtemp(name.data()) == nullptr) {
       return ErrnoError(errno,
-                         absl::StrCat("cannot create a temporary directory in ", base.string()));
+                        absl::StrCat("cannot create a temporary directory in ", base.string()));
     }
     return TempDir(std::move(name));
   }

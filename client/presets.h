@@ -23,8 +23,8 @@ std::vector<std::string> PresetNames();
 // The sweep a command runs: the spec file `spec_file`, or preset `preset`
 // (its quick variant when `quick`). INVALID_ARGUMENT for both or neither,
 // and for `quick` without a preset; the file's or the preset's errors.
-absl::StatusOr<v1::SweepSpec> LoadSweepSpec(const std::string& spec_file,
-                                            const std::string& preset, bool quick);
+absl::StatusOr<v1::SweepSpec> LoadSweepSpec(const std::string& spec_file, const std::string& preset,
+                                            bool quick);
 
 }  // namespace clpsweep::client
 

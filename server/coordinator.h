@@ -106,7 +106,7 @@ class Coordinator {
   absl::Mutex listeners_mutex_;
   int64_t next_listener_ ABSL_GUARDED_BY(listeners_mutex_) = 1;
   uint64_t next_read_ ABSL_GUARDED_BY(listeners_mutex_) = 0;  // numbers the status reads
-  std::map<int64_t, Watched> watched_ ABSL_GUARDED_BY(listeners_mutex_);  // by sweep
+  std::map<int64_t, Watched> watched_ ABSL_GUARDED_BY(listeners_mutex_);   // by sweep
   std::map<int64_t, int64_t> sweep_of_ ABSL_GUARDED_BY(listeners_mutex_);  // handle -> sweep
 };
 

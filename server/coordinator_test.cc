@@ -285,8 +285,8 @@ class CountingStore : public Store {
                                                           bool with_arrays) override {
     return store_->GetSweepPoints(sweep_id, with_arrays);
   }
-  absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id,
-                                                              int64_t after_index, int max_points,
+  absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id, int64_t after_index,
+                                                              int max_points,
                                                               int64_t max_bytes) override {
     return store_->GetSweepPointsPage(sweep_id, after_index, max_points, max_bytes);
   }
@@ -333,8 +333,8 @@ TEST(CoordinatorListenerTest, OneStatusReadPerWatchedSweepOutsideTheListeners) {
         }));
   }
   std::vector<int64_t> other_seen;
-  handles.push_back(coordinator.Subscribe(
-      other->id, [&other_seen](const absl::StatusOr<SweepInfo>& status) {
+  handles.push_back(
+      coordinator.Subscribe(other->id, [&other_seen](const absl::StatusOr<SweepInfo>& status) {
         other_seen.push_back(status.ok() ? status->points_done : -1);
       }));
 

@@ -10,8 +10,8 @@ absl::StatusOr<std::unique_ptr<EmbeddedCoordinator>> EmbeddedCoordinator::Start(
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(options.db, options.store);
   if (!store.ok()) return store.status();
   embedded->store_ = *std::move(store);
-  embedded->coordinator_ = std::make_unique<Coordinator>(
-      embedded->store_.get(), &embedded->clock_, options.coordinator);
+  embedded->coordinator_ =
+      std::make_unique<Coordinator>(embedded->store_.get(), &embedded->clock_, options.coordinator);
   absl::StatusOr<std::unique_ptr<RunningServer>> server =
       StartServer(embedded->coordinator_.get(), options.server);
   if (!server.ok()) return server.status();

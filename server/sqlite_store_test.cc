@@ -1149,10 +1149,10 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0 + 2, kTtl);
   ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
   const std::string key = (*jobs)[0].points[0].key;
-  ASSERT_TRUE(
-      store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
-                         {{key, FullResult(3)}}, kT0 + 3)
-          .ok());
+  ASSERT_TRUE(store
+                  ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
+                                {{key, FullResult(3)}}, kT0 + 3)
+                  .ok());
   absl::StatusOr<StoredPoint> fresh = store->GetPoint(2, 0);
   ASSERT_TRUE(fresh.ok() && fresh->result);
   EXPECT_EQ(engine::Fingerprint(*fresh->result), engine::Fingerprint(FullResult(3)));

@@ -1,11 +1,11 @@
 // clpsweep-worker: computes sweep points for a coordinator until SIGTERM.
-#include <csignal>
-#include <iostream>
-#include <thread>
-
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+
+#include <csignal>
+#include <iostream>
+#include <thread>
 
 #include "CLI/CLI.hpp"
 #include "common/file.h"
