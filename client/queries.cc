@@ -1,5 +1,12 @@
 #include "client/queries.h"
 
+#include <algorithm>
+#include <chrono>
+
+#include "absl/strings/str_format.h"
+#include "client/formats.h"
+#include "client/progress.h"
+
 namespace clpsweep::client {
 
 absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::SweepSpec* spec) {
@@ -60,16 +67,16 @@ absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t swee
   return points;
 }
 
-absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id) {
+absl::StatusOr<v1::SweepStatus> WaitForSweep(
+    Connection& c, int64_t sweep_id, const std::function<void(const v1::SweepStatus&)>& on_status) {
   v1::WatchSweepRequest request;
   request.set_sweep_id(sweep_id);
   auto context = c.Context(/*streaming=*/true);
   auto reader = c.stub().WatchSweep(context.get(), request);
   v1::WatchSweepResponse response;
   while (reader->Read(&response)) {
-    const v1::SweepState state = response.status().state();
-    if (state == v1::SWEEP_STATE_DONE || state == v1::SWEEP_STATE_CANCELLED ||
-        state == v1::SWEEP_STATE_FAILED) {
+    if (on_status) on_status(response.status());
+    if (Final(response.status().state())) {
       context->TryCancel();
       reader->Finish();
       return response.status();
@@ -80,6 +87,39 @@ absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id) {
       status.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE, "the watch ended before the sweep")
                   : status,
       c.server());
+}
+
+absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& out, bool tty) {
+  const auto start = std::chrono::steady_clock::now();
+  int64_t first_done = -1;
+  int64_t printed_done = -1;
+  v1::SweepState printed_state = v1::SWEEP_STATE_UNSPECIFIED;
+  absl::StatusOr<v1::SweepStatus> ended = WaitForSweep(c, id, [&](const v1::SweepStatus& last) {
+    if (first_done < 0) first_done = last.points_done();
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const int64_t total = std::max<int64_t>(1, last.points_total());
+    const double fraction = static_cast<double>(last.points_done()) / total;
+    const std::string pace =
+        Pace(first_done, last.points_done(), last.points_total(), elapsed, Final(last.state()));
+    if (tty) {
+      const int width = 30;
+      const int filled = static_cast<int>(fraction * width);
+      out << absl::StrFormat("\r[%s%s] %d/%d points  %s  %s   ", std::string(filled, '#'),
+                             std::string(width - filled, '.'), last.points_done(),
+                             last.points_total(), pace, StateName(last.state()))
+          << std::flush;
+    } else if (last.points_done() != printed_done || last.state() != printed_state) {
+      printed_done = last.points_done();
+      printed_state = last.state();
+      out << absl::StrFormat("sweep %d: %s %d/%d points (%d failed, %d cached) %s\n", id,
+                             StateName(last.state()), last.points_done(), last.points_total(),
+                             last.points_failed(), last.points_cached(), pace)
+          << std::flush;
+    }
+  });
+  if (tty) out << "\n";
+  return ended;
 }
 
 }  // namespace clpsweep::client

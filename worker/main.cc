@@ -1,13 +1,14 @@
 // clpsweep-worker: computes sweep points for a coordinator until SIGTERM.
-#include <csignal>
-#include <iostream>
-#include <thread>
-
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 
+#include <csignal>
+#include <iostream>
+#include <thread>
+
 #include "CLI/CLI.hpp"
+#include "common/file.h"
 #include "common/log.h"
 #include "common/secrets.h"
 #include "worker/worker.h"
@@ -55,7 +56,7 @@ int main(int argc, char** argv) {
   }
   options.token = *token;
   if (!tls_ca.empty()) {
-    absl::StatusOr<std::string> ca = clpsweep::ReadSecretFile(tls_ca);
+    absl::StatusOr<std::string> ca = clpsweep::ReadFile(tls_ca);
     if (!ca.ok()) {
       std::cerr << "clpsweep-worker: error: " << ca.status().message() << "\n";
       return 1;
