@@ -53,7 +53,7 @@ LEASE_TTL = 2.0    # s; workers heartbeat every TTL/4
 # each can cost every job in flight its lease; on a loaded machine a job of 0.2 s can lose
 # three in a row (the default), which is the retry limit working, not a lost point. The
 # promise tested here is that nothing is lost or doubled, so the limit is set out of reach.
-MAX_ATTEMPTS = 1000
+MAX_ATTEMPTS = 100  # the server's most
 SUBNET = "10.202"  # apart from netns_test's
 NS_PREFIX = "clpsweep-chaos-"
 DISK_MB = 64       # the tmpfs under the database
