@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "absl/strings/str_cat.h"
+#include "engine/point_internal.h"
 #include "engine/posture.h"
 #include "engine/samples.h"
 
@@ -286,35 +287,20 @@ absl::Status RunExperiment(const PointSpec& spec, const std::vector<double>& q0,
   return absl::OkStatus();
 }
 
-// The metrics run: the transient (SPEC section 3b), then the analysis
-// window, its statistics summed block by block for dim_L's spread.
-absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, PointResult* result) {
+// The analyses of a metrics run that reached the end of its window.
+absl::Status AnalyzeMetrics(const PointSpec& spec, point_internal::MetricsRun& run,
+                            PointResult* result) {
   const int k = spec.arm.joints();
   const int64_t n = SamplesForCycles(spec.cycles, spec.w0, spec.dt);
-  absl::StatusOr<Trajectory> run = Trajectory::Start(BaseRequest(spec, q0));
-  if (!run.ok()) return run.status();
-  TransientOutcome transient =
-      RunTransient(*run, spec.w0, spec.dt, spec.transient, /*keep_steps=*/true);
-  if (run->status() != RunStatus::kOk) {
-    SimulationResult stopped;
-    stopped.status = run->status();
-    stopped.stop_time = run->time();
-    *result = Stopped(stopped, "transient");
-    return absl::OkStatus();
-  }
+  TransientOutcome& transient = run.transient;
   result->transient_cycles = transient.cycles;
   result->settled = transient.settled;
   result->regime = transient.regime;
   result->settle_step = transient.last_step;
   result->settle_steps = std::move(transient.steps);
-  const int64_t start = run->sample();
-  std::vector<WindowSums> blocks(spec.analyses.dim_l_blocks);
-  const SimulationResult sim = RecordWindow(*run, n, /*record_q=*/true, absl::MakeSpan(blocks));
-  if (sim.status != RunStatus::kOk) {
-    *result = Stopped(sim, "simulation");
-    return absl::OkStatus();
-  }
-  result->dim_l_blocks = BlockLyapunovDimensions(blocks);
+  const int64_t start = run.window_start;
+  const SimulationResult& sim = run.window;
+  result->dim_l_blocks = BlockLyapunovDimensions(run.blocks);
   const WindowStats& stats = sim.stats;
   result->tracking_error_max = stats.tracking_error_max;
   result->mu_min = stats.mu_min;
@@ -372,32 +358,110 @@ absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, Po
 
 }  // namespace
 
-PointResult RunPoint(const PointSpec& spec) {
-  if (absl::Status s = ValidatePointSpec(spec); !s.ok()) {
-    return Failed(PointStatus::kFailed, std::string(s.message()));
+namespace point_internal {
+
+absl::StatusOr<std::vector<double>> InitialPosture(const PointSpec& spec) {
+  if (absl::Status s = ValidatePointSpec(spec); !s.ok()) return s;
+  if (!spec.q0.empty()) return spec.q0;
+  return ArcPosture(spec.arm, CircleReference{spec.r, spec.rho, spec.w0}.At(0));
+}
+
+TrajectoryRequest MetricsRequest(const PointSpec& spec, const std::vector<double>& q0) {
+  return BaseRequest(spec, q0);
+}
+
+void MetricsRun::StartWindow(const PointSpec& spec, int64_t sample) {
+  window_start = sample;
+  window_samples = SamplesForCycles(spec.cycles, spec.w0, spec.dt);
+  blocks.assign(spec.analyses.dim_l_blocks, WindowSums{});
+}
+
+void MetricsRun::AllocateWindow(int joints) {
+  window = SimulationResult{};
+  window.joints = joints;
+  window.stride = window_samples + 1;
+  // Unset until the run writes it.
+  window.q.resize(static_cast<size_t>(joints) * window.stride);
+}
+
+int64_t MetricsRun::BlockEnd(int block) const {
+  const int64_t count = static_cast<int64_t>(blocks.size());
+  return window_start + (block + 1) * window_samples / count;
+}
+
+void MetricsRun::Stop(RunStatus run_status, double time, absl::string_view in) {
+  status = run_status;
+  stop_time = time;
+  stage = std::string(in);
+  window.q.clear();
+}
+
+void MetricsRun::EndWindow() {
+  WindowSums total;
+  for (const WindowSums& block : blocks) total.Merge(block);
+  window.stats = total.Stats();
+}
+
+// The metrics run with the one-point kernel: the transient (SPEC section
+// 3b), then the analysis window, its statistics summed block by block for
+// dim_L's spread. RecordWindow is this window, with the same segments.
+absl::StatusOr<MetricsRun> SimulateMetrics(const PointSpec& spec, const std::vector<double>& q0) {
+  absl::StatusOr<Trajectory> run = Trajectory::Start(BaseRequest(spec, q0));
+  if (!run.ok()) return run.status();
+  MetricsRun metrics;
+  metrics.transient = RunTransient(*run, spec.w0, spec.dt, spec.transient, /*keep_steps=*/true);
+  if (run->status() != RunStatus::kOk) {
+    metrics.Stop(run->status(), run->time(), "transient");
+    return metrics;
   }
-  std::vector<double> q0 = spec.q0;
-  if (q0.empty()) {
-    absl::StatusOr<std::vector<double>> arc =
-        ArcPosture(spec.arm, CircleReference{spec.r, spec.rho, spec.w0}.At(0));
-    if (!arc.ok()) return Failed(PointStatus::kFailed, std::string(arc.status().message()));
-    q0 = *std::move(arc);
+  metrics.StartWindow(spec, run->sample());
+  const SimulationResult sim = RecordWindow(*run, metrics.window_samples, /*record_q=*/true,
+                                            absl::MakeSpan(metrics.blocks));
+  if (sim.status != RunStatus::kOk) {
+    metrics.Stop(sim.status, sim.stop_time, "simulation");
+    return metrics;
+  }
+  metrics.window = std::move(sim);
+  return metrics;
+}
+
+PointResult FinishPoint(const PointSpec& spec, std::vector<double> q0, MetricsRun& run) {
+  if (run.status != RunStatus::kOk) {
+    SimulationResult stopped;
+    stopped.status = run.status;
+    stopped.stop_time = run.stop_time;
+    PointResult result = Stopped(stopped, run.stage);
+    result.q0 = std::move(q0);
+    return result;
   }
   PointResult result;
   result.status = PointStatus::kOk;
   result.q0 = q0;
   result.joints.resize(spec.arm.joints());
-  if (absl::Status s = RunMetrics(spec, q0, &result); !s.ok()) {
+  if (absl::Status s = AnalyzeMetrics(spec, run, &result); !s.ok()) {
     return Failed(PointStatus::kFailed, std::string(s.message()));
   }
-  if (result.status == PointStatus::kOk &&
-      spec.experiment.excitation.kind != ExcitationKind::kNone) {
+  if (spec.experiment.excitation.kind != ExcitationKind::kNone) {
     if (absl::Status s = RunExperiment(spec, q0, &result); !s.ok()) {
       return Failed(PointStatus::kFailed, std::string(s.message()));
     }
   }
   result.q0 = std::move(q0);
   return result;
+}
+
+PointResult FailedPoint(absl::string_view error) {
+  return Failed(PointStatus::kFailed, std::string(error));
+}
+
+}  // namespace point_internal
+
+PointResult RunPoint(const PointSpec& spec) {
+  absl::StatusOr<std::vector<double>> q0 = point_internal::InitialPosture(spec);
+  if (!q0.ok()) return point_internal::FailedPoint(q0.status().message());
+  absl::StatusOr<point_internal::MetricsRun> run = point_internal::SimulateMetrics(spec, *q0);
+  if (!run.ok()) return point_internal::FailedPoint(run.status().message());
+  return point_internal::FinishPoint(spec, *std::move(q0), *run);
 }
 
 }  // namespace clpsweep::engine

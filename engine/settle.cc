@@ -106,54 +106,84 @@ int64_t SamplesForCycles(double cycles, double w0, double dt) {
   return std::llround(cycles * 2.0 * std::numbers::pi / (w0 * dt));
 }
 
+TransientProbes::TransientProbes(absl::Span<const double> q0, double w0, double dt,
+                                 const TransientOptions& options, bool keep_steps)
+    : k_(static_cast<int>(q0.size())),
+      w0_(w0),
+      dt_(dt),
+      period_(2.0 * std::numbers::pi / (w0 * dt)),
+      fixed_(options.mode == TransientMode::kFixed),
+      keep_steps_(keep_steps),
+      last_cycle_(MaxTransientCycles(options)),
+      monitor_(options),
+      previous_(q0.begin(), q0.end()),  // P_0 = q_0
+      end_cycle_(last_cycle_) {
+  Plan();
+}
+
+// The window opens at the start of cycle `end_cycle_`; the transient looks
+// at sections 1 .. end_cycle_ - 1, each through the four samples around it,
+// all before the window (for 4 or more samples a cycle, floor(m P) + 2 <
+// round((m + 1) P)).
+void TransientProbes::Plan() {
+  if (done_ || m_ >= last_cycle_) {
+    done_ = true;
+    return;
+  }
+  section_ = static_cast<double>(m_) * period_;
+  first_sample_ = static_cast<int64_t>(std::floor(section_)) - 1;
+}
+
+void TransientProbes::Take(absl::Span<const double> probe) {
+  const CubicWeights c = CubicSectionWeights(section_ - static_cast<double>(first_sample_ + 1));
+  double step = 0;
+  for (int j = 0; j < k_; ++j) {
+    const double* y = probe.data() + 4 * j;
+    const double p = c.w[0] * y[0] + c.w[1] * y[1] + c.w[2] * y[2] + c.w[3] * y[3];
+    step = std::max(step, std::abs(p - previous_[j]));
+    previous_[j] = p;
+  }
+  outcome_.last_step = step;
+  if (keep_steps_) outcome_.steps.push_back(step);
+  verdict_ = monitor_.Add(step);
+  judged_chaotic_ |= verdict_ == SettleMonitor::Verdict::kNotConverging;
+  if (!fixed_ && verdict_ != SettleMonitor::Verdict::kContinue) {
+    end_cycle_ = m_ + 1;
+    done_ = true;
+    return;
+  }
+  ++m_;
+  Plan();
+}
+
+int64_t TransientProbes::window_sample() const { return SamplesForCycles(end_cycle_, w0_, dt_); }
+
+TransientOutcome TransientProbes::Finish() {
+  if (done_) {
+    outcome_.settled = verdict_ == SettleMonitor::Verdict::kSettled;
+    outcome_.regime = outcome_.settled  ? Regime::kPeriodic
+                      : judged_chaotic_ ? Regime::kChaotic
+                                        : Regime::kUnsettled;
+    outcome_.cycles = end_cycle_;
+  }
+  return std::move(outcome_);
+}
+
 TransientOutcome RunTransient(Trajectory& run, double w0, double dt,
                               const TransientOptions& options, bool keep_steps) {
   const int k = run.joints();
-  const double period = 2.0 * std::numbers::pi / (w0 * dt);
-  const bool fixed = options.mode == TransientMode::kFixed;
-  const int last_cycle = MaxTransientCycles(options);
-  // The window opens at the start of cycle `end_cycle`; the transient looks
-  // at sections 1 .. end_cycle - 1, each through the four samples around it,
-  // all before the window (for 4 or more samples a cycle, floor(m P) + 2 <
-  // round((m + 1) P)).
-  TransientOutcome outcome;
-  SettleMonitor monitor(options);
-  std::vector<double> previous(run.q().begin(), run.q().end());  // P_0 = q_0
+  TransientProbes probes(run.q(), w0, dt, options, keep_steps);
   std::vector<double> probe(4 * static_cast<size_t>(k));
-  SettleMonitor::Verdict verdict = SettleMonitor::Verdict::kContinue;
-  bool judged_chaotic = false;
-  int end_cycle = last_cycle;
-  for (int m = 1; m < last_cycle; ++m) {
-    const double section = static_cast<double>(m) * period;
-    const int64_t i = static_cast<int64_t>(std::floor(section));
-    const TrajectorySink to_probe{.record = probe.data(), .stride = 4, .origin = i - 1};
-    run.Advance(i - 1);
-    run.Advance(i + 2, to_probe);
-    if (run.Observe(to_probe) != RunStatus::kOk) return outcome;
-    const CubicWeights c = CubicSectionWeights(section - static_cast<double>(i));
-    double step = 0;
-    for (int j = 0; j < k; ++j) {
-      const double* y = probe.data() + 4 * j;
-      const double p = c.w[0] * y[0] + c.w[1] * y[1] + c.w[2] * y[2] + c.w[3] * y[3];
-      step = std::max(step, std::abs(p - previous[j]));
-      previous[j] = p;
-    }
-    outcome.last_step = step;
-    if (keep_steps) outcome.steps.push_back(step);
-    verdict = monitor.Add(step);
-    judged_chaotic |= verdict == SettleMonitor::Verdict::kNotConverging;
-    if (!fixed && verdict != SettleMonitor::Verdict::kContinue) {
-      end_cycle = m + 1;
-      break;
-    }
+  while (!probes.done()) {
+    const int64_t first = probes.first_sample();
+    const TrajectorySink to_probe{.record = probe.data(), .stride = 4, .origin = first};
+    run.Advance(first);
+    run.Advance(first + 3, to_probe);
+    if (run.Observe(to_probe) != RunStatus::kOk) return probes.Finish();
+    probes.Take(probe);
   }
-  outcome.settled = verdict == SettleMonitor::Verdict::kSettled;
-  outcome.regime = outcome.settled  ? Regime::kPeriodic
-                   : judged_chaotic ? Regime::kChaotic
-                                    : Regime::kUnsettled;
-  outcome.cycles = end_cycle;
-  run.Advance(SamplesForCycles(end_cycle, w0, dt));
-  return outcome;
+  run.Advance(probes.window_sample());
+  return probes.Finish();
 }
 
 }  // namespace clpsweep::engine

@@ -32,6 +32,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "absl/types/span.h"
 #include "engine/simulate.h"
 
 namespace clpsweep::engine {
@@ -129,6 +130,52 @@ struct TransientOutcome {
 
 // Samples in `cycles` cycles: round(cycles 2 pi / (w0 dt)).
 int64_t SamplesForCycles(double cycles, double w0, double dt);
+
+// The transient of one run as the samples it looks at, for a caller that
+// advances the run itself (RunTransient below, and the lockstep kernel,
+// which advances several runs together): while !done(), the run is to be
+// advanced to first_sample(), its q recorded at the four samples
+// first_sample() .. first_sample() + 3 (the last one observed, not stepped
+// from) and handed to Take(); once done(), the run is to be advanced to
+// window_sample(), where the window opens, and Finish() gives the outcome.
+// The same probes taken give the same bits, whoever advanced the run.
+class TransientProbes {
+ public:
+  // q0: the run's sample 0, rad. REQUIRES: ValidateTransientOptions(options)
+  // is OK; 2 pi / (w0 dt) >= 4.
+  TransientProbes(absl::Span<const double> q0, double w0, double dt,
+                  const TransientOptions& options, bool keep_steps);
+
+  bool done() const { return done_; }
+  // REQUIRES: !done().
+  int64_t first_sample() const { return first_sample_; }
+  // q at the four samples, joint-major: probe[4 j + i] = q_j at sample
+  // first_sample() + i. REQUIRES: !done(); probe.size() == 4 k.
+  void Take(absl::Span<const double> probe);
+  // REQUIRES: done().
+  int64_t window_sample() const;
+  // The outcome; for a run that stopped before done(), what was seen so
+  // far (cycles 0, not settled, UNSETTLED). Call once.
+  TransientOutcome Finish();
+
+ private:
+  void Plan();  // first_sample_ for cycle m_, or done_
+
+  int k_;
+  double w0_, dt_, period_;
+  bool fixed_, keep_steps_;
+  int last_cycle_;
+  SettleMonitor monitor_;
+  std::vector<double> previous_;  // P_(m-1)
+  int m_ = 1;                     // the cycle whose section is probed next
+  double section_ = 0;            // m_ period_, samples
+  int64_t first_sample_ = 0;
+  bool done_ = false;
+  SettleMonitor::Verdict verdict_ = SettleMonitor::Verdict::kContinue;
+  bool judged_chaotic_ = false;
+  int end_cycle_;
+  TransientOutcome outcome_;
+};
 
 // Runs the transient of `run`, which must be at sample 0 and follow a
 // circle of w0 (rad/s) at step dt (s), and leaves it at the window's first
