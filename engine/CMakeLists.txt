@@ -9,6 +9,10 @@ add_library(clpsweep_engine
   excitation.cc
   fit.cc
   freqresp.cc
+  lockstep.cc
+  lockstep_avx2.cc
+  lockstep_avx512.cc
+  lockstep_baseline.cc
   lyapunov.cc
   point.cc
   posture.cc
@@ -32,7 +36,15 @@ clpsweep_target_defaults(clpsweep_engine)
 # the math functions as free of side effects: sqrtsd and libm's sqrt give
 # the same bits, and without __FAST_MATH__ glibc declares no vector variants
 # of sin and cos that the compiler could switch to.
-set_source_files_properties(simulate.cc tangent.cc PROPERTIES COMPILE_OPTIONS -fno-math-errno)
+set_source_files_properties(simulate.cc tangent.cc lockstep.cc lockstep_baseline.cc PROPERTIES
+  COMPILE_OPTIONS -fno-math-errno)
+# The lockstep kernel for wider vector units, chosen at run time
+# (engine/lockstep.h): each file is built for its instruction set and no
+# other, without -mfma, so that no fused multiply-add can change a bit.
+set_source_files_properties(lockstep_avx2.cc PROPERTIES
+  COMPILE_OPTIONS "-fno-math-errno;-mavx2")
+set_source_files_properties(lockstep_avx512.cc PROPERTIES
+  COMPILE_OPTIONS "-fno-math-errno;-mavx512f;-mavx512dq")
 
 if(CLPSWEEP_BUILD_TESTS)
   add_executable(engine_test
@@ -45,6 +57,7 @@ if(CLPSWEEP_BUILD_TESTS)
     freqresp_test.cc
     lyapunov_test.cc
     kinematics_test.cc
+    lockstep_test.cc
     point_test.cc
     posture_test.cc
     samples_test.cc

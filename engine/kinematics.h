@@ -20,6 +20,7 @@
 #define CLPSWEEP_ENGINE_KINEMATICS_H_
 
 #include <cmath>
+#include <cstdint>
 
 #include "Eigen/Core"
 
@@ -130,6 +131,10 @@ CLPSWEEP_ENGINE_INLINE void EvaluateArm(const JointVector<K>& l, const JointVect
 // Turns below this (rad) are rotated by the series below; larger ones, and
 // non-finite ones, are not (TurnAngles returns false).
 inline constexpr double kMaxSeriesTurn = 1.0 / 32;
+
+// A run's carried cos and sin are computed afresh at every sample that is a
+// multiple of this, and after any turn too large for the series.
+inline constexpr int64_t kTrigAnchor = 64;
 
 // cos(d) - 1 and sin(d) for |d| <= kMaxSeriesTurn by their Taylor series:
 // the first omitted terms, d^10 / 10! and d^9 / 9!, are below 2^-60 of the

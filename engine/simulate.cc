@@ -145,9 +145,6 @@ class Trajectory::Impl {
 
 namespace {
 
-// Steps between fresh evaluations of the carried cos and sin.
-constexpr int64_t kTrigAnchor = 64;
-
 // The run with K joints (Eigen::Dynamic: any k). Its whole state lives
 // here, so that a run advanced in segments computes what one long loop
 // would: the same operations on the same values in the same order.
