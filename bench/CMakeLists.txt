@@ -37,3 +37,13 @@ add_executable(clpsweep_settle_rule settle_rule.cc)
 target_link_libraries(clpsweep_settle_rule PRIVATE clpsweep::engine absl::str_format
   absl::strings OpenMP::OpenMP_CXX)
 clpsweep_target_defaults(clpsweep_settle_rule)
+
+# Points in lockstep against the one-point kernel, and a whole default point
+# against a naive simulation-only loop built -O3 with libm
+# (bench/naive_loop.h). The naive loop is a yardstick, not the engine: -O3
+# is for it alone.
+add_executable(clpsweep_lockstep_bench lockstep_bench.cc naive_loop.cc)
+target_link_libraries(clpsweep_lockstep_bench PRIVATE clpsweep::engine absl::strings
+  benchmark::benchmark_main)
+clpsweep_target_defaults(clpsweep_lockstep_bench)
+set_source_files_properties(naive_loop.cc PROPERTIES COMPILE_OPTIONS -O3)
