@@ -15,6 +15,8 @@
 //                                  RunBatch on one thread; items: points
 //     one_point                    each point alone (RunPoint)
 //     lockstep                     the batch in lockstep, as the worker runs it
+//     lockstep_simulation_only     the same without box counting: the rest
+//                                  is the analyses' share
 //   BM_DefaultPoint3R/<kernel>     eight default 3R points (r = 1.0 m down to
 //                                  0.965 m, everything else at its default),
 //                                  items: points
@@ -91,7 +93,7 @@ BENCHMARK(BM_StepsLockstep)
     ->ArgNames({"k", "groups"});
 
 // Radii above r_s, where the fig4 points settle.
-std::vector<PointSpec> SettledSpecs(int k) {
+std::vector<PointSpec> SettledSpecs(int k, bool analyses = true) {
   const int count = k == 16 ? 8 : 16;
   std::vector<PointSpec> specs;
   for (int i = 0; i < count; ++i) {
@@ -99,6 +101,7 @@ std::vector<PointSpec> SettledSpecs(int k) {
     spec.arm = EqualArm(k);
     spec.r = 1.5 + 1.2 * i / count;
     spec.rho = 0.1;
+    spec.analyses.dimensions = analyses;
     spec.analyses.spectrum = false;
     spec.analyses.phase_plane = false;
     specs.push_back(spec);
@@ -111,25 +114,31 @@ void RunPoints(benchmark::State& state, const std::vector<PointSpec>& specs, boo
   options.threads = 1;
   options.lockstep = lockstep;
   std::vector<PointResult> results(specs.size());
-  // One untimed round: the sample blocks mapped, the plans made
+  // One untimed point first: the sample blocks mapped, the plans made
   // (engine_bench.cc's WarmUp says why).
-  RunBatch(specs, absl::MakeSpan(results), options);
-  int periodic = 0;
-  for (const PointResult& r : results) periodic += r.regime == Regime::kPeriodic;
+  RunBatch(absl::MakeConstSpan(specs).subspan(0, 1), absl::MakeSpan(results).subspan(0, 1),
+           options);
   for (auto _ : state) {
     RunBatch(specs, absl::MakeSpan(results), options);
     benchmark::DoNotOptimize(results);
   }
+  int periodic = 0;
+  for (const PointResult& r : results) periodic += r.regime == Regime::kPeriodic;
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(specs.size()));
   state.counters["periodic"] = periodic;
 }
 
-void BM_SettledPoints(benchmark::State& state, bool lockstep) {
-  RunPoints(state, SettledSpecs(static_cast<int>(state.range(0))), lockstep);
+void BM_SettledPoints(benchmark::State& state, bool lockstep, bool analyses) {
+  RunPoints(state, SettledSpecs(static_cast<int>(state.range(0)), analyses), lockstep);
 }
-BENCHMARK_CAPTURE(BM_SettledPoints, one_point, false)
+BENCHMARK_CAPTURE(BM_SettledPoints, one_point, false, true)
     ->Arg(3)->Arg(4)->Arg(16)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
-BENCHMARK_CAPTURE(BM_SettledPoints, lockstep, true)
+BENCHMARK_CAPTURE(BM_SettledPoints, lockstep, true, true)
+    ->Arg(3)->Arg(4)->Arg(16)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+// The same points without box counting: what is left is the simulation
+// (with the window statistics, dim_L and the drift, which the run yields),
+// so the difference from `lockstep` is the analyses' share.
+BENCHMARK_CAPTURE(BM_SettledPoints, lockstep_simulation_only, true, false)
     ->Arg(3)->Arg(4)->Arg(16)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 
 std::vector<PointSpec> DefaultSpecs() {
