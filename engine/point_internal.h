@@ -26,7 +26,7 @@ absl::StatusOr<std::vector<double>> InitialPosture(const PointSpec& spec);
 TrajectoryRequest MetricsRequest(const PointSpec& spec, const std::vector<double>& q0);
 
 // What the metrics run gives before the analyses: its transient, then its
-// window (SPEC section 3b), or where it stopped.
+// window (docs/MODEL.md section 3b), or where it stopped.
 struct MetricsRun {
   RunStatus status = RunStatus::kOk;
   double stop_time = 0;  // s, when stopped
