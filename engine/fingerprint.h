@@ -89,6 +89,15 @@ class Fingerprinter {
     Add(j.phase_plane);
     Add(j.response);
   }
+  void Add(const LyapunovResult& l) {
+    Add(l.spectrum.exponents);
+    Add(l.spectrum.block_std);
+    Add(l.spectrum.kaplan_yorke);
+    Add(l.spectrum.convergence);
+    Add(l.spectrum.convergence_steps);
+    Add(l.step_seconds);
+    Add(l.steps_per_cycle);
+  }
   void Add(const PointResult& r) {
     Add(PointStatusName(r.status));
     Add(r.error);
@@ -111,6 +120,8 @@ class Fingerprinter {
     Add(r.settle_step);
     Add(r.settle_steps);
     Add(r.joints);
+    // Only when present, so that the results without it keep their digests.
+    if (r.lyapunov) Add(*r.lyapunov);
   }
 
   uint64_t hash() const { return hash_; }

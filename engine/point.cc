@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "engine/posture.h"
 #include "engine/samples.h"
+#include "engine/tangent.h"
 
 namespace clpsweep::engine {
 
@@ -100,6 +101,24 @@ absl::Status ValidatePointSpec(const PointSpec& spec) {
   if (SamplesForCycles(spec.cycles, spec.w0, spec.dt) < spec.analyses.dim_l_blocks) {
     return absl::InvalidArgumentError(absl::StrCat("the window has fewer samples than the ",
                                                    spec.analyses.dim_l_blocks, " dim_L blocks"));
+  }
+  if (spec.analyses.lyapunov) {
+    const LyapunovOptions& o = spec.analyses.lyapunov_options;
+    if (o.blocks > kMaxLyapunovBlocks) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "the Lyapunov blocks must be at most ", kMaxLyapunovBlocks, ", got ", o.blocks));
+    }
+    if (o.convergence_points > kMaxConvergencePoints) {
+      return absl::InvalidArgumentError(absl::StrCat("the Lyapunov convergence points must be at most ",
+                                                     kMaxConvergencePoints, ", got ",
+                                                     o.convergence_points));
+    }
+    // The window's n samples after the first are its n steps.
+    if (absl::Status s =
+            ValidateLyapunovOptions(o, SamplesForCycles(spec.cycles, spec.w0, spec.dt));
+        !s.ok()) {
+      return s;
+    }
   }
   if (absl::Status s = ValidateExcitation(spec.experiment.excitation); !s.ok()) return s;
   if (spec.experiment.excitation.kind != ExcitationKind::kNone) {
@@ -196,6 +215,18 @@ std::optional<BlockSpread> BlockLyapunovDimensions(absl::Span<const WindowSums> 
   }
   spread.std = std::sqrt(ss / (n - 1));
   return spread;
+}
+
+std::vector<double> LyapunovResult::ExponentsPerSecond() const {
+  std::vector<double> out;
+  for (double v : spectrum.exponents) out.push_back(PerSecond(v));
+  return out;
+}
+
+std::vector<double> LyapunovResult::ExponentsPerCycle() const {
+  std::vector<double> out;
+  for (double v : spectrum.exponents) out.push_back(PerCycle(v));
+  return out;
 }
 
 namespace {
@@ -332,6 +363,20 @@ absl::Status RunMetrics(const PointSpec& spec, const std::vector<double>& q0, Po
       PoincareDrift(sim, start, spec.dt, spec.w0, &result->drift_norm, &result->drift_cycles);
 
   const AnalysisOptions& analyses = spec.analyses;
+  if (analyses.lyapunov) {
+    WindowTangents tangents(spec.arm, spec.resolver, {spec.r, spec.rho, spec.w0}, spec.dt, sim,
+                            start);
+    absl::StatusOr<LyapunovSpectrum> spectrum = Benettin(tangents, analyses.lyapunov_options);
+    if (!spectrum.ok()) {
+      return absl::Status(spectrum.status().code(),
+                          absl::StrCat("LYAPUNOV: ", spectrum.status().message()));
+    }
+    LyapunovResult lyapunov;
+    lyapunov.spectrum = *std::move(spectrum);
+    lyapunov.step_seconds = spec.dt;
+    lyapunov.steps_per_cycle = 2.0 * std::numbers::pi / (spec.w0 * spec.dt);
+    result->lyapunov = std::move(lyapunov);
+  }
   BoxCounter counter;
   Samples qd(n);  // each joint's loop below sets every element
   const int64_t stride = (n + analyses.phase_plane_points - 1) / analyses.phase_plane_points;

@@ -17,6 +17,7 @@
 #include "engine/excitation.h"
 #include "engine/fit.h"
 #include "engine/freqresp.h"
+#include "engine/lyapunov.h"
 #include "engine/settle.h"
 #include "engine/simulate.h"
 #include "engine/spectrum.h"
@@ -36,9 +37,16 @@ struct AnalysisOptions {
   // dim_L is also computed over this many equal blocks of the window, whose
   // spread is its uncertainty (SPEC section 4). 2 .. kMaxDimLBlocks.
   int dim_l_blocks = 10;
+  // The Lyapunov spectrum of the resolver's map along the window (off by
+  // default: it costs about k + 1 simulations; docs/MODEL.md section 4b).
+  bool lyapunov = false;
+  LyapunovOptions lyapunov_options;  // m, blocks and convergence points
 };
 
 inline constexpr int kMaxDimLBlocks = 1000;
+// Bounds on what one point's LYAPUNOV stores: blocks and convergence points.
+inline constexpr int kMaxLyapunovBlocks = 1000;
+inline constexpr int kMaxConvergencePoints = 10000;
 
 // The frequency-response experiment of SPEC section 5 (off when the
 // excitation kind is kNone).
@@ -113,6 +121,18 @@ struct BlockSpread {
   double min = 0, max = 0, std = 0;  // std: the sample standard deviation (n - 1)
 };
 
+// The LYAPUNOV analysis: the spectrum per step, with the scales to per second
+// and per cycle (so every form is exact from what is stored).
+struct LyapunovResult {
+  LyapunovSpectrum spectrum;    // per step (ln a step), block_std and convergence too
+  double step_seconds = 0;      // dt, s
+  double steps_per_cycle = 0;   // 2 pi / (w0 dt)
+  double PerSecond(double per_step) const { return per_step / step_seconds; }
+  double PerCycle(double per_step) const { return per_step * steps_per_cycle; }
+  std::vector<double> ExponentsPerSecond() const;
+  std::vector<double> ExponentsPerCycle() const;
+};
+
 struct PointResult {
   PointStatus status = PointStatus::kFailed;
   std::string error;       // for FAILED, SINGULAR and DIVERGED: what happened
@@ -137,6 +157,9 @@ struct PointResult {
   std::vector<double> settle_steps;    // d_1, d_2, ..., rad
 
   std::vector<JointMetrics> joints;
+
+  // LYAPUNOV, when it was asked for.
+  std::optional<LyapunovResult> lyapunov;
 };
 
 // Runs every analysis of `spec`. Never fails as a call: an invalid spec or an

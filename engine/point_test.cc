@@ -4,6 +4,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <numbers>
 #include <string>
 #include <utility>
 #include <vector>
@@ -11,6 +12,8 @@
 #include "Eigen/Eigenvalues"
 #include "engine/fingerprint.h"
 #include "engine/kinematics.h"
+#include "engine/posture.h"
+#include "engine/tangent.h"
 #include "engine/version.h"
 #include "gtest/gtest.h"
 
@@ -347,6 +350,91 @@ TEST(PointTest, DoubletExperimentMeasuresAResponse) {
   }
 }
 
+// LYAPUNOV in a point is Benettin's method on the tangent maps of the
+// point's own window: the same numbers as running it by hand on a recorded
+// window from the same transient, per second and per cycle by the exact
+// scales, and a Kaplan-Yorke dimension of those exponents.
+TEST(PointTest, LyapunovIsTheSpectrumOfThePointsWindow) {
+  PointSpec spec = Spec(3, 1.2, 0.1, 4);
+  spec.analyses.lyapunov = true;
+  spec.analyses.lyapunov_options.convergence_points = 8;
+  const PointResult result = RunPoint(spec);
+  ASSERT_EQ(result.status, PointStatus::kOk) << result.error;
+  ASSERT_TRUE(result.lyapunov);
+  const LyapunovResult& l = *result.lyapunov;
+
+  SimulationRequest request;
+  request.arm = spec.arm;
+  request.reference = {spec.r, spec.rho, spec.w0};
+  request.resolver = spec.resolver;
+  request.q0 = *ArcPosture(request.arm, request.reference.At(0));
+  request.window_start = SamplesForCycles(10, spec.w0, spec.dt);
+  request.window_samples = SamplesForCycles(spec.cycles, spec.w0, spec.dt);
+  const SimulationResult sim = *Simulate(request);
+  WindowTangents tangents(spec.arm, spec.resolver, {spec.r, spec.rho, spec.w0}, spec.dt, sim,
+                          request.window_start);
+  const absl::StatusOr<LyapunovSpectrum> by_hand =
+      Benettin(tangents, spec.analyses.lyapunov_options);
+  ASSERT_TRUE(by_hand.ok()) << by_hand.status();
+  // The point's window is the same run advanced in segments (the same bits,
+  // simulate.h): the exponents agree to the last bit.
+  EXPECT_EQ(l.spectrum.exponents, by_hand->exponents);
+  EXPECT_EQ(l.spectrum.block_std, by_hand->block_std);
+  EXPECT_EQ(l.spectrum.convergence_steps.size(), 8u);
+  EXPECT_EQ(l.spectrum.convergence.size(), 8u * 3);
+  EXPECT_EQ(l.spectrum.kaplan_yorke, KaplanYorke(l.spectrum.exponents));
+
+  const double per_cycle = 2 * std::numbers::pi / (spec.w0 * spec.dt);
+  const std::vector<double> second = l.ExponentsPerSecond(), cycle = l.ExponentsPerCycle();
+  for (int j = 0; j < 3; ++j) {
+    EXPECT_EQ(second[j], l.spectrum.exponents[j] / spec.dt);
+    EXPECT_DOUBLE_EQ(cycle[j], l.spectrum.exponents[j] * per_cycle);
+  }
+  // The task-space directions contract by orders of magnitude each step.
+  EXPECT_LT(l.spectrum.exponents[2], -3);
+}
+
+// Off by default: a point without it has none, and its other numbers are the
+// same bits whether LYAPUNOV ran or not.
+TEST(PointTest, LyapunovIsOffByDefaultAndChangesNothingElse) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 3);
+  const PointResult plain = RunPoint(spec);
+  EXPECT_FALSE(plain.lyapunov);
+  spec.analyses.lyapunov = true;
+  PointResult with = RunPoint(spec);
+  ASSERT_TRUE(with.lyapunov);
+  with.lyapunov.reset();
+  EXPECT_EQ(Fingerprint(with), Fingerprint(plain));
+}
+
+// m <= 0, and a window too short for one re-orthonormalisation in each
+// block, are refused before anything runs, with the reason.
+TEST(PointTest, LyapunovRefusesBadOptions) {
+  PointSpec spec = Spec(3, 1.0, 0.1, 1);  // 2094 steps
+  spec.analyses.lyapunov = true;
+  spec.analyses.lyapunov_options.reorthonormalize_every = 0;
+  absl::Status s = ValidatePointSpec(spec);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("re-orthonormalisations must be >= 1"), std::string::npos) << s;
+  PointResult result = RunPoint(spec);
+  EXPECT_EQ(result.status, PointStatus::kFailed);
+  EXPECT_FALSE(result.lyapunov);
+  spec.analyses.lyapunov_options.reorthonormalize_every = 300;  // 10 blocks need 3000 steps
+  s = ValidatePointSpec(spec);
+  EXPECT_NE(s.message().find("too short"), std::string::npos) << s;
+  spec.analyses.lyapunov_options.reorthonormalize_every = 209;  // 2090 steps: it fits
+  EXPECT_TRUE(ValidatePointSpec(spec).ok());
+  spec.analyses.lyapunov_options.convergence_points = kMaxConvergencePoints + 1;
+  EXPECT_FALSE(ValidatePointSpec(spec).ok());
+  spec.analyses.lyapunov_options.convergence_points = 100;
+  spec.analyses.lyapunov_options.blocks = kMaxLyapunovBlocks + 1;
+  EXPECT_FALSE(ValidatePointSpec(spec).ok());
+  // Off, the options are not looked at.
+  spec.analyses.lyapunov = false;
+  spec.analyses.lyapunov_options.reorthonormalize_every = 0;
+  EXPECT_TRUE(ValidatePointSpec(spec).ok());
+}
+
 TEST(PointTest, SamePointTwiceGivesTheSameBits) {
   PointSpec spec = Spec(4, 1.5, 0.1, 20);
   spec.experiment.excitation.kind = ExcitationKind::kWhiteNoise;
@@ -375,6 +463,13 @@ TEST(PointTest, EngineVersionPinsTheNumbers) {
   EXPECT_EQ(settled.regime, Regime::kPeriodic);
   const uint64_t settling = Fingerprint(settled);
   EXPECT_EQ(settling, 0x41068163f292c9c2ull) << std::hex << "fingerprint 0x" << settling;
+  // LYAPUNOV, new in engine 4 and off by default (the pins above are those
+  // of engine 4 before it).
+  spec = Spec(3, 1.0, 0.1, 3);
+  spec.transient = FixedTransient(1);
+  spec.analyses.lyapunov = true;
+  const uint64_t lyapunov = Fingerprint(RunPoint(spec));
+  EXPECT_EQ(lyapunov, 0x0ull) << std::hex << "fingerprint 0x" << lyapunov;
 }
 
 }  // namespace

@@ -164,6 +164,12 @@ std::string PointKey(const PointSpec& spec) {
   AppendHex(&e, a.spectrum_options.f_max);
   absl::StrAppend(&e, ";plane=", a.phase_plane, ",", a.phase_plane_points);
   absl::StrAppend(&e, ";dim_l_blocks=", a.dim_l_blocks);
+  // Only when on, so that the keys of points without it stay as they were.
+  if (a.lyapunov) {
+    const LyapunovOptions& l = a.lyapunov_options;
+    absl::StrAppend(&e, ";lyapunov=", l.reorthonormalize_every, ",", l.blocks, ",",
+                    l.convergence_points);
+  }
   const ExcitationOptions& x = spec.experiment.excitation;
   absl::StrAppend(&e, ";experiment=", ExcitationKindName(x.kind));
   if (x.kind != ExcitationKind::kNone) {
