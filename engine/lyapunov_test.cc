@@ -89,7 +89,15 @@ TEST(BenettinTest, HenonMap) {
   ASSERT_TRUE(s.ok()) << s.status();
   EXPECT_NEAR(s->exponents[0], 0.4192, 3e-3);
   EXPECT_NEAR(s->exponents[1], -1.6232, 3e-3);
-  EXPECT_NEAR(s->exponents[0] + s->exponents[1], std::log(0.3), 1e-10);
+  // ln |R_11| + ln |R_22| = ln |det| = ln 0.3 at every step, to a few ulps;
+  // what is left is the rounding of the two running sums, which reach
+  // 1.6e6 (a double's spacing there is 2.3e-10): over 10^6 additions it
+  // wanders by about 1e-7, 1e-13 a step (7.4e-14 measured), so 1e-12. The
+  // running estimates obey the same identity at every point kept.
+  EXPECT_NEAR(s->exponents[0] + s->exponents[1], std::log(0.3), 1e-12);
+  for (size_t t = 0; t < s->convergence_steps.size(); ++t) {
+    EXPECT_NEAR(s->convergence[2 * t] + s->convergence[2 * t + 1], std::log(0.3), 1e-12) << t;
+  }
   // D_KY = 1 + 0.4192 / 1.6232 = 1.258.
   EXPECT_NEAR(s->kaplan_yorke, 1 + s->exponents[0] / -s->exponents[1], 1e-12);
   EXPECT_NEAR(s->kaplan_yorke, 1.258, 3e-3);

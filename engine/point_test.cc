@@ -469,7 +469,7 @@ TEST(PointTest, EngineVersionPinsTheNumbers) {
   spec.transient = FixedTransient(1);
   spec.analyses.lyapunov = true;
   const uint64_t lyapunov = Fingerprint(RunPoint(spec));
-  EXPECT_EQ(lyapunov, 0x0ull) << std::hex << "fingerprint 0x" << lyapunov;
+  EXPECT_EQ(lyapunov, 0x1eb8f66a3dbab20cull) << std::hex << "fingerprint 0x" << lyapunov;
 }
 
 }  // namespace
