@@ -1,5 +1,6 @@
 #include "proto/convert.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -179,6 +180,9 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
         excitation.kind = kind;
         break;
       }
+      case v1::ANALYSIS_LYAPUNOV:
+        analyses.lyapunov = true;
+        break;
       default:
         return absl::InvalidArgumentError(absl::StrCat("analyses[", i,
                                                        "]: unspecified or unknown value ",
@@ -210,6 +214,9 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   if (o.has_w_min()) out.experiment.response.w_min = o.w_min();
   if (o.has_response_cycles()) out.experiment.record_cycles = o.response_cycles();
   if (o.has_dim_l_blocks()) analyses.dim_l_blocks = o.dim_l_blocks();
+  if (o.has_lyapunov_every()) analyses.lyapunov_options.reorthonormalize_every = o.lyapunov_every();
+  if (o.has_lyapunov_blocks()) analyses.lyapunov_options.blocks = o.lyapunov_blocks();
+  if (o.has_lyapunov_points()) analyses.lyapunov_options.convergence_points = o.lyapunov_points();
   switch (o.estimator()) {
     case v1::RESPONSE_ESTIMATOR_UNSPECIFIED:
     case v1::RESPONSE_ESTIMATOR_H1:
@@ -302,6 +309,54 @@ v1::PointStatus PointStatusToProto(engine::PointStatus status) {
   return v1::POINT_STATUS_UNSPECIFIED;
 }
 
+namespace {
+
+void LyapunovToProto(const engine::LyapunovResult& in, v1::LyapunovSpectrum* out) {
+  const engine::LyapunovSpectrum& s = in.spectrum;
+  out->mutable_exponents()->Assign(s.exponents.begin(), s.exponents.end());
+  out->mutable_block_std()->Assign(s.block_std.begin(), s.block_std.end());
+  out->set_kaplan_yorke(s.kaplan_yorke);
+  out->mutable_convergence()->Assign(s.convergence.begin(), s.convergence.end());
+  out->mutable_convergence_steps()->Assign(s.convergence_steps.begin(), s.convergence_steps.end());
+  out->set_step_seconds(in.step_seconds);
+  out->set_steps_per_cycle(in.steps_per_cycle);
+}
+
+// The spectrum's arrays must pair up (k exponents, k spreads, rows of k) and
+// every value be finite; the scales positive.
+absl::StatusOr<engine::LyapunovResult> LyapunovFromProto(const v1::LyapunovSpectrum& in) {
+  engine::LyapunovResult out;
+  engine::LyapunovSpectrum& s = out.spectrum;
+  s.exponents.assign(in.exponents().begin(), in.exponents().end());
+  s.block_std.assign(in.block_std().begin(), in.block_std().end());
+  s.kaplan_yorke = in.kaplan_yorke();
+  s.convergence.assign(in.convergence().begin(), in.convergence().end());
+  s.convergence_steps.assign(in.convergence_steps().begin(), in.convergence_steps().end());
+  out.step_seconds = in.step_seconds();
+  out.steps_per_cycle = in.steps_per_cycle();
+  const size_t k = s.exponents.size();
+  if (k == 0 || s.block_std.size() != k || s.convergence.size() != k * s.convergence_steps.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "a result's Lyapunov spectrum has ", k, " exponents, ", s.block_std.size(),
+        " spreads and ", s.convergence.size(), " convergence values for ",
+        s.convergence_steps.size(), " steps"));
+  }
+  const auto finite = [](const std::vector<double>& v) {
+    return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
+  };
+  if (!finite(s.exponents) || !finite(s.block_std) || !finite(s.convergence) ||
+      !std::isfinite(s.kaplan_yorke)) {
+    return absl::InvalidArgumentError("a result holds a non-finite Lyapunov value");
+  }
+  if (!(std::isfinite(out.step_seconds) && out.step_seconds > 0 &&
+        std::isfinite(out.steps_per_cycle) && out.steps_per_cycle > 0)) {
+    return absl::InvalidArgumentError("a result's Lyapunov scales must be finite and > 0");
+  }
+  return out;
+}
+
+}  // namespace
+
 void PointResultToProto(const engine::PointResult& result, v1::PointResult* out) {
   out->set_status(PointStatusToProto(result.status));
   out->set_error(result.error);
@@ -329,6 +384,7 @@ void PointResultToProto(const engine::PointResult& result, v1::PointResult* out)
   out->set_regime(RegimeToProto(result.regime));
   if (result.settle_step) out->set_settle_step(*result.settle_step);
   out->mutable_settle_steps()->Assign(result.settle_steps.begin(), result.settle_steps.end());
+  if (result.lyapunov) LyapunovToProto(*result.lyapunov, out->mutable_lyapunov());
   for (const engine::JointMetrics& joint : result.joints) {
     v1::JointResult* j = out->add_joints();
     j->set_drift(joint.drift);
@@ -460,6 +516,11 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
     out.settle_step = in.settle_step();
   }
   out.settle_steps.assign(in.settle_steps().begin(), in.settle_steps().end());
+  if (in.has_lyapunov()) {
+    absl::StatusOr<engine::LyapunovResult> lyapunov = LyapunovFromProto(in.lyapunov());
+    if (!lyapunov.ok()) return lyapunov.status();
+    out.lyapunov = *std::move(lyapunov);
+  }
   for (double v : out.settle_steps) {
     if (!finite(v) || v < 0) {
       return absl::InvalidArgumentError("a result's settle steps must be finite and >= 0");

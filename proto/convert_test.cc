@@ -1,5 +1,7 @@
 #include "proto/convert.h"
 
+#include <cmath>
+
 #include "engine/fingerprint.h"
 #include "gtest/gtest.h"
 
@@ -13,8 +15,10 @@ TEST(ConvertTest, PointResultsRoundTripBitForBit) {
   spec.cycles = 5;
   spec.analyses.phase_plane = true;
   spec.experiment.excitation.kind = engine::ExcitationKind::kDoublet;
+  spec.analyses.lyapunov = true;
   const engine::PointResult result = engine::RunPoint(spec);
   ASSERT_EQ(result.status, engine::PointStatus::kOk);
+  ASSERT_TRUE(result.lyapunov);
   // The settling transient's fields and dim_L's blocks travel too.
   ASSERT_EQ(result.regime, engine::Regime::kPeriodic);
   ASSERT_TRUE(result.dim_l_blocks && result.settle_step);
@@ -49,6 +53,47 @@ TEST(ConvertTest, RefusesMalformedResults) {
   joint->set_has_spectrum(true);
   joint->add_spectrum_ratio(0);
   EXPECT_FALSE(PointResultFromProto(bad).ok());  // ratio without magnitude
+  bad.clear_joints();
+  ASSERT_TRUE(PointResultFromProto(bad).ok());
+  v1::LyapunovSpectrum* l = bad.mutable_lyapunov();
+  EXPECT_FALSE(PointResultFromProto(bad).ok());  // no exponents
+  l->add_exponents(0.1);
+  l->add_block_std(0.01);
+  l->add_convergence(0.1);
+  l->add_convergence_steps(100);
+  l->set_step_seconds(0.001);
+  l->set_steps_per_cycle(2094.4);
+  ASSERT_TRUE(PointResultFromProto(bad).ok());
+  l->add_convergence(0.2);  // a row of 2 for a spectrum of 1
+  EXPECT_FALSE(PointResultFromProto(bad).ok());
+  l->mutable_convergence()->RemoveLast();
+  l->set_exponents(0, std::nan(""));
+  EXPECT_FALSE(PointResultFromProto(bad).ok());
+  l->set_exponents(0, 0.1);
+  l->set_step_seconds(0);
+  EXPECT_FALSE(PointResultFromProto(bad).ok());
+}
+
+// LYAPUNOV and its options cross the wire to the point's spec.
+TEST(ConvertTest, LyapunovAnalysisAndOptions) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
+  ASSERT_TRUE(sweep.ok());
+  EXPECT_FALSE(sweep->analyses.lyapunov);
+  spec.add_analyses(v1::ANALYSIS_LYAPUNOV);
+  spec.mutable_options()->set_lyapunov_every(3);
+  spec.mutable_options()->set_lyapunov_blocks(5);
+  spec.mutable_options()->set_lyapunov_points(40);
+  sweep = SweepFromProto(spec);
+  ASSERT_TRUE(sweep.ok()) << sweep.status();
+  EXPECT_TRUE(sweep->analyses.lyapunov);
+  EXPECT_FALSE(sweep->analyses.dimensions);  // analyses named: only those
+  EXPECT_EQ(sweep->analyses.lyapunov_options.reorthonormalize_every, 3);
+  EXPECT_EQ(sweep->analyses.lyapunov_options.blocks, 5);
+  EXPECT_EQ(sweep->analyses.lyapunov_options.convergence_points, 40);
 }
 
 TEST(ConvertTest, SweepDefaultsAndErrors) {
