@@ -107,7 +107,7 @@ absl::string_view SweepStateName(SweepState state) {
 
 namespace {
 
-constexpr int64_t kSchemaVersion = 2;
+constexpr int64_t kSchemaVersion = 3;
 constexpr int kBusyTimeoutMs = 5000;
 // The most calls one group commit holds, so the first of them waits at most
 // for this many others.
@@ -277,6 +277,21 @@ ALTER TABLE results ADD COLUMN dim_l_blocks BLOB DEFAULT NULL;
 ALTER TABLE results ADD COLUMN settle_steps BLOB NOT NULL DEFAULT x'';
 ALTER TABLE result_joints ADD COLUMN dim_c_stderr DEFAULT NULL;
 UPDATE schema_meta SET value = 2 WHERE key = 'schema_version';
+)sql",
+    // Version 3: LYAPUNOV, in a table of its own (a row only for a result
+    // whose point asked for it), so results without it are untouched.
+    R"sql(
+CREATE TABLE result_lyapunov (
+  point_key         TEXT PRIMARY KEY NOT NULL REFERENCES results (point_key),
+  kaplan_yorke      NOT NULL,        -- float64
+  step_seconds      NOT NULL,        -- float64, s: dt
+  steps_per_cycle   NOT NULL,        -- float64: 2 pi / (w0 dt)
+  exponents         BLOB NOT NULL,   -- f64[]: per step, k of them
+  block_std         BLOB NOT NULL,   -- f64[]: per step, k
+  convergence_steps BLOB NOT NULL,   -- i64[]: the steps of the running estimates
+  convergence       BLOB NOT NULL    -- f64[]: per step, k for each of convergence_steps
+) WITHOUT ROWID;
+UPDATE schema_meta SET value = 3 WHERE key = 'schema_version';
 )sql",
 };
 static_assert(std::size(kMigrations) == kSchemaVersion - 1);
@@ -934,6 +949,12 @@ class SqliteStore : public Store {
   absl::Status ExpireLeases(double now);
   absl::StatusOr<std::vector<engine::JointMetrics>> LoadJoints(const std::string& key,
                                                                int64_t count, bool with_arrays);
+  // LYAPUNOV's row of a result (schema 3), if any; without the arrays, no
+  // convergence curve.
+  absl::Status StoreLyapunov(const std::string& key, const engine::LyapunovResult& lyapunov);
+  absl::StatusOr<std::optional<engine::LyapunovResult>> LoadLyapunov(const std::string& key,
+                                                                     size_t joints,
+                                                                     bool with_arrays);
   // The point of the current row of a kSelectSweepPoint* statement.
   absl::StatusOr<StoredPoint> ReadStoredPoint(const Statement& s, bool with_arrays);
 
@@ -1470,6 +1491,9 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
     STORE_ASSIGN_OR_RETURN(Statement joints,
                            Prepare("DELETE FROM result_joints WHERE point_key = ?1"));
     STORE_RETURN_IF_ERROR(joints.BindText(1, key).Run());
+    STORE_ASSIGN_OR_RETURN(Statement lyapunov,
+                           Prepare("DELETE FROM result_lyapunov WHERE point_key = ?1"));
+    STORE_RETURN_IF_ERROR(lyapunov.BindText(1, key).Run());
     STORE_ASSIGN_OR_RETURN(Statement old, Prepare("DELETE FROM results WHERE point_key = ?1"));
     STORE_RETURN_IF_ERROR(old.BindText(1, key).Run());
   }
@@ -1578,6 +1602,7 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
     }
     STORE_RETURN_IF_ERROR(s.Run());
   }
+  if (result.lyapunov) STORE_RETURN_IF_ERROR(StoreLyapunov(key, *result.lyapunov));
   // Every sweep holding the key has changed.
   STORE_ASSIGN_OR_RETURN(
       Statement touch,
@@ -1649,6 +1674,61 @@ absl::Status SqliteStore::ExpireLeases(double now) {
   return absl::OkStatus();
 }
 
+absl::Status SqliteStore::StoreLyapunov(const std::string& key,
+                                        const engine::LyapunovResult& lyapunov) {
+  const engine::LyapunovSpectrum& l = lyapunov.spectrum;
+  STORE_ASSIGN_OR_RETURN(
+      Statement s,
+      Prepare("INSERT INTO result_lyapunov (point_key, kaplan_yorke, step_seconds,"
+              " steps_per_cycle, exponents, block_std, convergence_steps, convergence)"
+              " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)"));
+  return s.BindText(1, key)
+      .BindReal(2, l.kaplan_yorke)
+      .BindReal(3, lyapunov.step_seconds)
+      .BindReal(4, lyapunov.steps_per_cycle)
+      .BindBlob(5, EncodeF64(l.exponents))
+      .BindBlob(6, EncodeF64(l.block_std))
+      .BindBlob(7, EncodeI64<int64_t>(l.convergence_steps))
+      .BindBlob(8, EncodeF64(l.convergence))
+      .Run();
+}
+
+absl::StatusOr<std::optional<engine::LyapunovResult>> SqliteStore::LoadLyapunov(
+    const std::string& key, size_t joints, bool with_arrays) {
+  STORE_ASSIGN_OR_RETURN(
+      Statement s,
+      Prepare(with_arrays ? "SELECT kaplan_yorke, step_seconds, steps_per_cycle, exponents,"
+                            " block_std, convergence_steps, convergence"
+                            " FROM result_lyapunov WHERE point_key = ?1"
+                          : "SELECT kaplan_yorke, step_seconds, steps_per_cycle, exponents,"
+                            " block_std FROM result_lyapunov WHERE point_key = ?1"));
+  STORE_ASSIGN_OR_RETURN(const bool row, s.BindText(1, key).Step());
+  if (!row) return std::nullopt;
+  engine::LyapunovResult out;
+  engine::LyapunovSpectrum& l = out.spectrum;
+  l.kaplan_yorke = s.Real(0);
+  out.step_seconds = s.Real(1);
+  out.steps_per_cycle = s.Real(2);
+  STORE_ASSIGN_OR_RETURN(l.exponents, DecodeF64(s.Bytes(3), "result_lyapunov.exponents"));
+  STORE_ASSIGN_OR_RETURN(l.block_std, DecodeF64(s.Bytes(4), "result_lyapunov.block_std"));
+  if (l.exponents.size() != joints || l.block_std.size() != joints) {
+    return absl::DataLossError(absl::StrCat("result_lyapunov for ", key, ": ", l.exponents.size(),
+                                            " exponents and ", l.block_std.size(),
+                                            " spreads for ", joints, " joints"));
+  }
+  if (with_arrays) {
+    STORE_ASSIGN_OR_RETURN(l.convergence_steps,
+                           DecodeI64(s.Bytes(5), "result_lyapunov.convergence_steps"));
+    STORE_ASSIGN_OR_RETURN(l.convergence, DecodeF64(s.Bytes(6), "result_lyapunov.convergence"));
+    if (l.convergence.size() != joints * l.convergence_steps.size()) {
+      return absl::DataLossError(absl::StrCat("result_lyapunov for ", key, ": ",
+                                              l.convergence.size(), " convergence values for ",
+                                              l.convergence_steps.size(), " steps of ", joints));
+    }
+  }
+  return out;
+}
+
 absl::StatusOr<std::vector<engine::JointMetrics>> SqliteStore::LoadJoints(const std::string& key,
                                                                           int64_t count,
                                                                           bool with_arrays) {
@@ -1713,6 +1793,8 @@ absl::StatusOr<StoredPoint> SqliteStore::ReadStoredPoint(const Statement& s, boo
     STORE_ASSIGN_OR_RETURN(r.settle_steps, DecodeF64(s.Bytes(c + 23), "results.settle_steps"));
   }
   STORE_ASSIGN_OR_RETURN(r.joints, LoadJoints(point.ref.key, joints, with_arrays));
+  STORE_ASSIGN_OR_RETURN(r.lyapunov,
+                         LoadLyapunov(point.ref.key, static_cast<size_t>(joints), with_arrays));
   point.result = std::move(r);
   return point;
 }

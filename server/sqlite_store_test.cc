@@ -170,6 +170,17 @@ engine::PointResult FullResult(uint64_t seed) {
   bare.dc = 5.0;
 
   r.joints = {full, partial, bare};
+
+  // LYAPUNOV: arrays of any bits (stored as bytes), scalars as REALs.
+  engine::LyapunovResult lyapunov;
+  lyapunov.spectrum.exponents = {std::bit_cast<double>(rng()), -0.0, -8.25};
+  lyapunov.spectrum.block_std = {std::numeric_limits<double>::denorm_min(), 0.1 + 0.2, 0.0};
+  lyapunov.spectrum.kaplan_yorke = 1.0 / 3.0;
+  lyapunov.spectrum.convergence_steps = {1, int64_t{1} << 40};
+  lyapunov.spectrum.convergence = RandomBits(&rng, 2);  // 6 values: 2 rows of 3
+  lyapunov.step_seconds = 0.001;
+  lyapunov.steps_per_cycle = 2094.3951023931954;
+  r.lyapunov = std::move(lyapunov);
   return r;
 }
 
@@ -782,6 +793,13 @@ TEST_F(SqliteStoreTest, WithoutArraysKeepsScalarsAndLeavesArraysOut) {
   EXPECT_EQ(j.response->fit->model.alpha, full.joints[0].response->fit->model.alpha);
   EXPECT_EQ(cheap.joints[1].response->fit_error, "fit did not converge");
   EXPECT_FALSE(cheap.joints[2].spectrum.has_value());
+  // LYAPUNOV's exponents are kept (surfaces read them), its curve left out.
+  ASSERT_TRUE(cheap.lyapunov.has_value());
+  EXPECT_EQ(std::bit_cast<uint64_t>(cheap.lyapunov->spectrum.exponents[0]),
+            std::bit_cast<uint64_t>(full.lyapunov->spectrum.exponents[0]));
+  EXPECT_EQ(cheap.lyapunov->spectrum.kaplan_yorke, full.lyapunov->spectrum.kaplan_yorke);
+  EXPECT_TRUE(cheap.lyapunov->spectrum.convergence.empty());
+  EXPECT_TRUE(cheap.lyapunov->spectrum.convergence_steps.empty());
 }
 
 TEST_F(SqliteStoreTest, RefusesResultsOutsideTheJobOrMissingOnes) {
@@ -1025,7 +1043,19 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   });
   query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
-        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 2); });
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 3); });
+  // LYAPUNOV's row of schema 3 (FullResult's): scalars REAL, arrays packed.
+  query(
+      "SELECT typeof(kaplan_yorke), steps_per_cycle, length(exponents), length(block_std),"
+      " length(convergence_steps), length(convergence) FROM result_lyapunov",
+      [](sqlite3_stmt* s) {
+        EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "real");
+        EXPECT_EQ(sqlite3_column_double(s, 1), 2094.3951023931954);
+        EXPECT_EQ(sqlite3_column_int64(s, 2), 8 * 3);
+        EXPECT_EQ(sqlite3_column_int64(s, 3), 8 * 3);
+        EXPECT_EQ(sqlite3_column_int64(s, 4), 8 * 2);
+        EXPECT_EQ(sqlite3_column_int64(s, 5), 8 * 6);
+      });
   // The transient and the uncertainties of schema 2 (FullResult's).
   query(
       "SELECT transient_cycles, settled, regime, typeof(settle_step), typeof(dim_l_std),"
@@ -1081,10 +1111,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
 TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
   TempDb db("version");
   { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
-  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 3 WHERE key = 'schema_version'");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 4 WHERE key = 'schema_version'");
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 3; this build reads versions 1 to 2"),
+  EXPECT_NE(store.status().message().find("schema version 4; this build reads versions 1 to 3"),
             std::string::npos)
       << store.status();
 }
@@ -1100,7 +1130,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
     absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
     ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
     ASSERT_TRUE(store
-                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token,
+                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
                                   {{Key(0), FullResult(3)}, {Key(1), FullResult(3)}}, kT0 + 1)
                     .ok());
   }
@@ -1109,6 +1139,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
     ExecOnFile(db.path(), absl::StrCat("ALTER TABLE results DROP COLUMN ", column));
   }
   ExecOnFile(db.path(), "ALTER TABLE result_joints DROP COLUMN dim_c_stderr");
+  ExecOnFile(db.path(), "DROP TABLE result_lyapunov");  // schema 3's
   ExecOnFile(db.path(), "UPDATE schema_meta SET value = 1 WHERE key = 'schema_version'");
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
@@ -1132,6 +1163,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   expected.dim_l_blocks.reset();
   expected.settle_steps.clear();
   expected.joints[0].dim_c->stderr_dim.reset();
+  expected.lyapunov.reset();
   ExpectSameBits(expected, old);
 
   sqlite3* raw = nullptr;
