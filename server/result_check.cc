@@ -101,6 +101,57 @@ absl::Status CheckJoint(const engine::PointSpec& spec, int64_t n, const engine::
   return absl::OkStatus();
 }
 
+// LYAPUNOV: present exactly when asked for, k exponents and k spreads, the
+// convergence rows of k, no more than the points asked for, at increasing
+// steps up to the window's, and the scales of the point's dt and w0. A
+// value's bits are the worker's; a non-finite one is refused, since the
+// engine fails the point instead of giving one.
+absl::Status CheckLyapunov(const engine::PointSpec& spec, int64_t n,
+                           const engine::PointResult& result) {
+  const bool asked = spec.analyses.lyapunov;
+  if (result.lyapunov.has_value() != asked) {
+    return Mismatch(asked ? "no Lyapunov spectrum, which the point asks for"
+                          : "a Lyapunov spectrum, which the point does not ask for");
+  }
+  if (!asked) return absl::OkStatus();
+  const engine::LyapunovResult& l = *result.lyapunov;
+  const size_t k = static_cast<size_t>(spec.arm.joints());
+  const engine::LyapunovSpectrum& s = l.spectrum;
+  if (s.exponents.size() != k || s.block_std.size() != k) {
+    return Mismatch(absl::StrCat("a Lyapunov spectrum of ", s.exponents.size(), " exponents and ",
+                                 s.block_std.size(), " spreads for an arm of ", k));
+  }
+  const size_t rows = s.convergence_steps.size();
+  if (rows < 1 || rows > static_cast<size_t>(spec.analyses.lyapunov_options.convergence_points) ||
+      s.convergence.size() != rows * k) {
+    return Mismatch(absl::StrCat("a Lyapunov convergence of ", rows, " steps and ",
+                                 s.convergence.size(), " values (1 to ",
+                                 spec.analyses.lyapunov_options.convergence_points,
+                                 " rows of ", k, ")"));
+  }
+  for (size_t i = 0; i < rows; ++i) {
+    const int64_t step = s.convergence_steps[i];
+    if (step < 1 || step > n || (i > 0 && step <= s.convergence_steps[i - 1])) {
+      return Mismatch(absl::StrCat("Lyapunov convergence step ", i, " is ", step,
+                                   "; the steps increase within 1..", n));
+    }
+  }
+  const auto finite = [](const std::vector<double>& v) {
+    return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
+  };
+  if (!finite(s.exponents) || !finite(s.block_std) || !finite(s.convergence) ||
+      !std::isfinite(s.kaplan_yorke) || s.kaplan_yorke < 0 ||
+      s.kaplan_yorke > static_cast<double>(k)) {
+    return Mismatch("a Lyapunov value that is not finite, or a Kaplan-Yorke dimension out of 0..k");
+  }
+  const double steps_per_cycle = 2.0 * std::numbers::pi / (spec.w0 * spec.dt);
+  if (std::bit_cast<uint64_t>(l.step_seconds) != std::bit_cast<uint64_t>(spec.dt) ||
+      std::bit_cast<uint64_t>(l.steps_per_cycle) != std::bit_cast<uint64_t>(steps_per_cycle)) {
+    return Mismatch("Lyapunov scales that are not the point's dt and steps a cycle");
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status CheckResultFitsPoint(const engine::PointSpec& spec,
@@ -135,6 +186,7 @@ absl::Status CheckResultFitsPoint(const engine::PointSpec& spec,
     return Mismatch("dim_L must come with no reason, or a reason without it");
   }
   const int64_t n = engine::SamplesForCycles(spec.cycles, spec.w0, spec.dt);
+  if (absl::Status s = CheckLyapunov(spec, n, result); !s.ok()) return s;
   for (size_t i = 0; i < result.joints.size(); ++i) {
     if (absl::Status s = CheckJoint(spec, n, result.joints[i], absl::StrCat("joint ", i + 1, ": "));
         !s.ok()) {

@@ -14,7 +14,8 @@ namespace clpsweep::server {
 // itself when given), each analysis the spec asks for present and no other,
 // with the array lengths the point implies (box counts j_min..j_max, the
 // phase plane's decimated length, a spectrum no longer than the bins up to
-// f_max, at most `bands` response bands); for SINGULAR and DIVERGED no
+// f_max, at most `bands` response bands; LYAPUNOV's k exponents, spreads,
+// convergence rows and the point's scales); for SINGULAR and DIVERGED no
 // joints and q0 of the arm's length; for FAILED no joints; an error exactly
 // when the status is not OK. InvalidArgument naming the first mismatch
 // otherwise (a hole in a surface stored as data is worse than a refusal).

@@ -1,6 +1,8 @@
 #include "server/result_check.h"
 
+#include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "engine/point.h"
@@ -42,6 +44,10 @@ std::vector<engine::PointSpec> Specs() {
   noise.experiment.excitation.kind = engine::ExcitationKind::kWhiteNoise;
   noise.analyses.dimensions = false;
   specs.push_back(noise);
+  engine::PointSpec lyapunov = Spec(3, 1.2, 3);
+  lyapunov.analyses.lyapunov = true;
+  lyapunov.analyses.lyapunov_options.convergence_points = 7;
+  specs.push_back(lyapunov);
   engine::PointSpec singular = Spec(3, 1.0, 5);
   singular.q0 = {0, 0, 0};
   specs.push_back(singular);
@@ -53,7 +59,7 @@ TEST(CheckResultFitsPointTest, WhatTheEngineComputesFits) {
   const std::vector<engine::PointSpec> specs = Specs();
   const engine::PointStatus kOk = engine::PointStatus::kOk;
   const std::vector<engine::PointStatus> statuses = {
-      kOk, kOk, kOk, kOk, kOk, engine::PointStatus::kSingular, engine::PointStatus::kFailed};
+      kOk, kOk, kOk, kOk, kOk, kOk, engine::PointStatus::kSingular, engine::PointStatus::kFailed};
   for (size_t i = 0; i < specs.size(); ++i) {
     const engine::PointSpec& spec = specs[i];
     const engine::PointResult result = engine::RunPoint(spec);
@@ -120,10 +126,48 @@ TEST(CheckResultFitsPointTest, RefusesEachMismatchNamingIt) {
   r = good;
   r.dim_l.reset();
   cases.push_back({"dim_L", r});
+  r = good;
+  r.lyapunov.emplace();
+  cases.push_back({"a Lyapunov spectrum, which the point does not ask for", r});
   for (const Case& c : cases) {
     const absl::Status s = CheckResultFitsPoint(spec, c.result);
     EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << c.what;
     EXPECT_NE(s.message().find(c.what), absl::string_view::npos) << c.what << ": " << s;
+  }
+}
+
+TEST(CheckResultFitsPointTest, RefusesEachLyapunovMismatchNamingIt) {
+  const engine::PointSpec spec = Specs()[5];
+  ASSERT_TRUE(spec.analyses.lyapunov);
+  const engine::PointResult good = engine::RunPoint(spec);
+  ASSERT_EQ(good.status, engine::PointStatus::kOk) << good.error;
+  ASSERT_TRUE(CheckResultFitsPoint(spec, good).ok());
+  std::vector<std::pair<std::string, engine::PointResult>> cases;
+  engine::PointResult r = good;
+  r.lyapunov.reset();
+  cases.push_back({"no Lyapunov spectrum", r});
+  r = good;
+  r.lyapunov->spectrum.exponents.pop_back();
+  cases.push_back({"2 exponents", r});
+  r = good;
+  r.lyapunov->spectrum.convergence.pop_back();
+  cases.push_back({"convergence of 7 steps", r});
+  r = good;
+  std::swap(r.lyapunov->spectrum.convergence_steps[0], r.lyapunov->spectrum.convergence_steps[1]);
+  cases.push_back({"convergence step 1", r});
+  r = good;
+  r.lyapunov->spectrum.exponents[0] = std::nan("");
+  cases.push_back({"not finite", r});
+  r = good;
+  r.lyapunov->spectrum.kaplan_yorke = 3.5;
+  cases.push_back({"Kaplan-Yorke", r});
+  r = good;
+  r.lyapunov->steps_per_cycle *= 2;
+  cases.push_back({"scales", r});
+  for (const auto& [what, result] : cases) {
+    const absl::Status s = CheckResultFitsPoint(spec, result);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << what;
+    EXPECT_NE(s.message().find(what), absl::string_view::npos) << what << ": " << s;
   }
 }
 
