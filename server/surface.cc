@@ -215,6 +215,18 @@ double RegimeValue(engine::Regime regime) {
   return 1;
 }
 
+// The largest exponent of a spectrum (per step) and its block spread; the
+// QR's order is descending only for windows long enough, so it is looked for.
+std::pair<double, double> LargestExponent(const engine::LyapunovResult& l) {
+  const std::vector<double>& e = l.spectrum.exponents;
+  size_t best = 0;
+  for (size_t j = 1; j < e.size(); ++j) {
+    if (e[j] > e[best]) best = j;
+  }
+  if (e.empty()) return {std::nan(""), std::nan("")};
+  return {e[best], best < l.spectrum.block_std.size() ? l.spectrum.block_std[best] : std::nan("")};
+}
+
 using PointGetter = std::optional<double> (*)(const engine::PointResult&);
 using JointGetter = std::optional<double> (*)(const engine::JointMetrics&);
 
@@ -292,6 +304,36 @@ constexpr Metric kMetrics[] = {
      .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_mean; }},
     {.name = "mu_max",
      .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_max; }},
+    // LYAPUNOV (absent when the point did not ask for it): the largest
+    // exponent per second (1/s) and per cycle, its spread over the blocks
+    // (1/s), the sum per second, and the Kaplan-Yorke dimension.
+    {.name = "lyap_max",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       if (!r.lyapunov) return std::nullopt;
+       return r.lyapunov->PerSecond(LargestExponent(*r.lyapunov).first);
+     }},
+    {.name = "lyap_max_cycle",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       if (!r.lyapunov) return std::nullopt;
+       return r.lyapunov->PerCycle(LargestExponent(*r.lyapunov).first);
+     }},
+    {.name = "lyap_max_std",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       if (!r.lyapunov) return std::nullopt;
+       return r.lyapunov->PerSecond(LargestExponent(*r.lyapunov).second);
+     }},
+    {.name = "lyap_sum",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       if (!r.lyapunov) return std::nullopt;
+       double sum = 0;
+       for (double v : r.lyapunov->spectrum.exponents) sum += v;
+       return r.lyapunov->PerSecond(sum);
+     }},
+    {.name = "kaplan_yorke",
+     .point = [](const engine::PointResult& r) -> std::optional<double> {
+       if (!r.lyapunov) return std::nullopt;
+       return r.lyapunov->spectrum.kaplan_yorke;
+     }},
     {.name = "spectrum", .spectrum = true},
 };
 

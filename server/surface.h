@@ -47,7 +47,9 @@ namespace clpsweep::server {
 // Figs. 9-10 are "spectrum" (|X_joint| over r and w_over_w0).
 //
 // Metrics. Per point: dim_l, lambda1, lambda2, drift_norm,
-// tracking_error_max, mu_min, mu_mean, mu_max. Per joint (request.joint(),
+// tracking_error_max, mu_min, mu_mean, mu_max; with LYAPUNOV, lyap_max (the
+// largest exponent, 1/s), lyap_max_cycle (per cycle), lyap_max_std (its
+// spread over blocks, 1/s), lyap_sum (1/s) and kaplan_yorke. Per joint (request.joint(),
 // 1-based, 0 meaning 1): dim_c, dim_c_r2, drift, dc, spectrum. The joint is
 // ignored by per-point metrics; for a per-joint metric it must not exceed
 // the joints of any robot left after the filters (INVALID_ARGUMENT

@@ -270,6 +270,46 @@ TEST(BuildSurfaceTest, TransientAndUncertaintyMetrics) {
   EXPECT_EQ(stderr_dim->series(0).values(1), 0.02);
 }
 
+// LYAPUNOV's metrics: the largest exponent wherever the QR put it, per
+// second (/dt) and per cycle (x steps a cycle), its block spread, the sum,
+// Kaplan-Yorke; a point without LYAPUNOV is a hole.
+TEST(BuildSurfaceTest, LyapunovMetrics) {
+  std::vector<StoredPoint> points;
+  for (int i = 0; i < 3; ++i) {
+    engine::PointResult result = OkResult(3, 1.0 + i, 0.1);
+    if (i < 2) {
+      engine::LyapunovResult l;
+      // Exponents per step; the largest second in the first point.
+      l.spectrum.exponents = i == 0 ? std::vector<double>{-0.5, 0.25, -4.0}
+                                    : std::vector<double>{-0.125, -1.0, -3.0};
+      l.spectrum.block_std = {0.5, 0.0625, 0.25};
+      l.spectrum.kaplan_yorke = 1.5 - i;
+      l.step_seconds = 0.5;
+      l.steps_per_cycle = 8;
+      result.lyapunov = l;
+    }
+    points.push_back(MakePoint(i, 0, 3, 1.0 + i, 0.1, result));
+  }
+  const std::map<std::string, std::vector<std::optional<double>>> want = {
+      {"lyap_max", {0.5, -0.25, std::nullopt}},
+      {"lyap_max_cycle", {2.0, -1.0, std::nullopt}},
+      {"lyap_max_std", {0.125, 1.0, std::nullopt}},
+      {"lyap_sum", {-8.5, -8.25, std::nullopt}},
+      {"kaplan_yorke", {1.5, 0.5, std::nullopt}},
+  };
+  for (const auto& [metric, values] : want) {
+    const absl::StatusOr<v1::Surface> surface = BuildSurface(points, Request(metric, "r"));
+    ASSERT_TRUE(surface.ok()) << metric << ": " << surface.status();
+    ASSERT_EQ(surface->series_size(), 1);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(surface->series(0).done(i), values[i].has_value()) << metric << " " << i;
+      if (values[i]) {
+        EXPECT_EQ(surface->series(0).values(i), *values[i]) << metric << " " << i;
+      }
+    }
+  }
+}
+
 TEST(BuildSurfaceTest, TwoAxesRByRho) {
   const absl::StatusOr<v1::Surface> surface =
       BuildSurface(Grid(), Request("dc", "r", "rho", {{"robot", "4"}}, 4));
