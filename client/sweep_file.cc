@@ -61,7 +61,7 @@ constexpr absl::string_view kOptionKeys[] = {
     "j_min",          "j_max",     "f_max",     "decimation", "phase_plane_points",
     "channel",        "amplitude", "sigma",     "seed",       "bands",
     "w_max",          "w_min",     "estimator", "dc_scale",   "dim_l_blocks",
-    "response_cycles"};
+    "response_cycles", "lyapunov_every", "lyapunov_blocks", "lyapunov_points"};
 constexpr absl::string_view kRobotKeys[] = {"joints", "links", "masses"};
 constexpr absl::string_view kResolverKeys[] = {"kind", "dls_lambda", "gp_gain"};
 constexpr absl::string_view kAxisKeys[] = {"values", "start", "stop", "step", "count"};
@@ -84,7 +84,8 @@ constexpr EnumName kAnalysisNames[] = {{"DIMENSIONS", v1::ANALYSIS_DIMENSIONS},
                                        {"SPECTRUM", v1::ANALYSIS_SPECTRUM},
                                        {"PHASE_PLANE", v1::ANALYSIS_PHASE_PLANE},
                                        {"DOUBLET", v1::ANALYSIS_DOUBLET},
-                                       {"NOISE", v1::ANALYSIS_NOISE}};
+                                       {"NOISE", v1::ANALYSIS_NOISE},
+                                       {"LYAPUNOV", v1::ANALYSIS_LYAPUNOV}};
 constexpr EnumName kChannelNames[] = {{"x", v1::CHANNEL_X}, {"y", v1::CHANNEL_Y}};
 constexpr EnumName kTransientNames[] = {{"settle", v1::TRANSIENT_MODE_SETTLE},
                                         {"fixed", v1::TRANSIENT_MODE_FIXED}};
@@ -845,6 +846,12 @@ class SweepParser {
         if (auto n = Int32(x, field)) options->set_dim_l_blocks(*n);
       } else if (key == "response_cycles") {
         if (auto n = Int32(x, field)) options->set_response_cycles(*n);
+      } else if (key == "lyapunov_every") {
+        if (auto n = Int32(x, field)) options->set_lyapunov_every(*n);
+      } else if (key == "lyapunov_blocks") {
+        if (auto n = Int32(x, field)) options->set_lyapunov_blocks(*n);
+      } else if (key == "lyapunov_points") {
+        if (auto n = Int32(x, field)) options->set_lyapunov_points(*n);
       } else if (std::find(std::begin(kTopKeys), std::end(kTopKeys), key) != std::end(kTopKeys)) {
         UnknownKey(field, key, kOptionKeys, "it belongs at the top level, not in \"options\"");
       } else {
@@ -898,6 +905,9 @@ Json OptionsToJson(const v1::AnalysisOptions& o) {
   }
   if (o.has_dim_l_blocks()) out["dim_l_blocks"] = o.dim_l_blocks();
   if (o.has_response_cycles()) out["response_cycles"] = o.response_cycles();
+  if (o.has_lyapunov_every()) out["lyapunov_every"] = o.lyapunov_every();
+  if (o.has_lyapunov_blocks()) out["lyapunov_blocks"] = o.lyapunov_blocks();
+  if (o.has_lyapunov_points()) out["lyapunov_points"] = o.lyapunov_points();
   return out;
 }
 

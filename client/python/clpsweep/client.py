@@ -92,6 +92,26 @@ def _joint_dict(j):
     return out
 
 
+def _lyapunov_dict(l):
+    """LYAPUNOV's spectrum: exponents per step, per second and per cycle,
+    their block spreads per second, Kaplan-Yorke, and the convergence curve
+    per second (one row of k per entry of ``convergence_steps``)."""
+    per_step = _f64(l.exponents)
+    k = len(per_step)
+    steps = np.asarray(l.convergence_steps, dtype=np.int64)
+    return {
+        "per_step": per_step,
+        "per_second": per_step / l.step_seconds,
+        "per_cycle": per_step * l.steps_per_cycle,
+        "block_std_per_second": _f64(l.block_std) / l.step_seconds,
+        "kaplan_yorke": l.kaplan_yorke,
+        "step_seconds": l.step_seconds,
+        "steps_per_cycle": l.steps_per_cycle,
+        "convergence_steps": steps,
+        "convergence_per_second": _f64(l.convergence).reshape(len(steps), k) / l.step_seconds,
+    }
+
+
 def point_dict(coordinates, result):
     """A point (its coordinates and result) as a plain dict with NumPy arrays."""
     c, r = coordinates, result
@@ -135,6 +155,7 @@ def point_dict(coordinates, result):
         "settle_step": r.settle_step if r.HasField("settle_step") else None,
         "settle_steps": _f64(r.settle_steps),
         "joints": [_joint_dict(j) for j in r.joints],
+        "lyapunov": _lyapunov_dict(r.lyapunov) if r.HasField("lyapunov") else None,
     })
     return out
 

@@ -23,14 +23,15 @@ TOP_KEYS = ("name", "robots", "resolver", "resolvers", "r", "rho", "w0", "dt", "
             "points_per_job")
 OPTION_KEYS = ("j_min", "j_max", "f_max", "decimation", "phase_plane_points", "channel",
                "amplitude", "sigma", "seed", "bands", "w_max", "w_min", "estimator",
-               "dc_scale", "dim_l_blocks", "response_cycles")
+               "dc_scale", "dim_l_blocks", "response_cycles", "lyapunov_every",
+               "lyapunov_blocks", "lyapunov_points")
 ROBOT_KEYS = ("joints", "links", "masses")
 RESOLVER_KEYS = ("kind", "dls_lambda", "gp_gain")
 AXIS_KEYS = ("values", "start", "stop", "step", "count")
 _TOP_ALIASES = {"nc": "cycles", "nt": "transient_cycles", "omega0": "w0"}
 
 RESOLVERS = ("CLP", "OLP", "DLS", "GP")
-ANALYSES = ("DIMENSIONS", "SPECTRUM", "PHASE_PLANE", "DOUBLET", "NOISE")
+ANALYSES = ("DIMENSIONS", "SPECTRUM", "PHASE_PLANE", "DOUBLET", "NOISE", "LYAPUNOV")
 CHANNELS = ("x", "y")
 TRANSIENTS = ("settle", "fixed")
 ESTIMATORS = ("H1", "POWER_RATIO")
@@ -458,7 +459,8 @@ class _Parser:
         for key, x in v.items():
             field = _field(path, str(key))
             if key in ("j_min", "j_max", "decimation", "bands", "dim_l_blocks",
-                       "response_cycles"):
+                       "response_cycles", "lyapunov_every", "lyapunov_blocks",
+                       "lyapunov_points"):
                 n = self.integer(x, field, _INT32)
                 if n is not None:
                     setattr(options, key, n)

@@ -181,6 +181,7 @@ def test_point_and_export(client, tiny):
     assert p["dim_l_min"] == p["dim_l_blocks"].min() and p["dim_l_max"] == p["dim_l_blocks"].max()
     assert p["dim_l_std"] == pytest.approx(p["dim_l_blocks"].std(ddof=1), rel=1e-12)
     assert all(j["dim_c_stderr"] > 0 for j in p["joints"])
+    assert p["lyapunov"] is None  # not asked for
 
     points = client.export(sweep_id)
     assert [q["index"] for q in points] == list(range(10))
@@ -191,6 +192,27 @@ def test_point_and_export(client, tiny):
     for robot, first in ((3, 0), (4, 5)):
         exported = [q["joints"][0]["dim_c"] for q in points[first:first + 5]]
         np.testing.assert_array_equal(surface.find(robot=robot).values, exported)
+
+
+def test_lyapunov_spectrum(client):
+    sweep_id = client.submit(dict(TINY, name="py-lyapunov", robots=[3], r=[1.2],
+                                  analyses=["LYAPUNOV"],
+                                  options={"lyapunov_points": 20}))
+    assert client.wait(sweep_id, timeout=60)["state"] == "DONE"
+    p = client.point(sweep_id, 0)
+    l = p["lyapunov"]
+    assert l["per_step"].shape == (3,) and l["block_std_per_second"].shape == (3,)
+    np.testing.assert_array_equal(l["per_second"], l["per_step"] / 0.001)
+    assert l["steps_per_cycle"] == pytest.approx(2 * np.pi / (3.0 * 0.001), rel=1e-15)
+    assert l["convergence_per_second"].shape == (20, 3)
+    # The curve ends at the result; the task-space directions contract.
+    np.testing.assert_array_equal(l["convergence_per_second"][-1], l["per_second"])
+    assert l["per_step"].min() < -3
+    assert 0 <= l["kaplan_yorke"] <= 3
+    surface = client.surface(sweep_id, "lyap_max", x="r")
+    assert surface.series[0].values[0] == l["per_second"].max()
+    exported = client.export(sweep_id)[0]["lyapunov"]
+    np.testing.assert_array_equal(exported["per_step"], l["per_step"])
 
 
 def test_a_second_submission_is_served_from_the_cache(client, tiny):
