@@ -3,6 +3,7 @@
 add_executable(clpsweep_bench
   analysis_bench.cc
   engine_bench.cc
+  lyapunov_bench.cc
 )
 target_link_libraries(clpsweep_bench PRIVATE clpsweep::engine benchmark::benchmark_main)
 clpsweep_target_defaults(clpsweep_bench)

@@ -31,6 +31,7 @@ add_library(clpsweep_cli
   figures.cc
   fit_tables.cc
   gnuplot.cc
+  lyapunov_plot.cc
   output.cc
   plot.cc
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc

@@ -43,8 +43,10 @@ struct SimulateFlags {
   double w_max = 100.0, w_min = 0.0;
   std::string estimator = "h1";
   int response_cycles = 0;
+  bool lyapunov = false;
+  int lyapunov_every = 1, lyapunov_blocks = 10, lyapunov_points = 100;
   bool json = false, full = false;
-  std::string phase_plane_csv, spectrum_csv, response_csv, transient_csv;
+  std::string phase_plane_csv, spectrum_csv, response_csv, transient_csv, lyapunov_csv;
 };
 
 // --transient: "settle", "fixed" (--transient-cycles of them), or a count,
@@ -119,6 +121,8 @@ absl::StatusOr<engine::PointSpec> ToSpec(const SimulateFlags& f) {
   if (!estimator.ok()) return estimator.status();
   spec.experiment.response = {f.bands, f.w_max, *estimator, f.w_min};
   spec.experiment.record_cycles = f.response_cycles;
+  spec.analyses.lyapunov = f.lyapunov || !f.lyapunov_csv.empty();
+  spec.analyses.lyapunov_options = {f.lyapunov_every, f.lyapunov_blocks, f.lyapunov_points};
   if (!f.response_csv.empty() && *kind == engine::ExcitationKind::kNone) {
     return absl::InvalidArgumentError("--response-csv needs --excitation doublet or noise");
   }
@@ -158,6 +162,24 @@ std::string TransientCsv(const engine::PointResult& result) {
   std::string csv = "cycle,step\n";
   for (size_t m = 0; m < result.settle_steps.size(); ++m) {
     absl::StrAppend(&csv, m + 1, ",", Number(result.settle_steps[m]), "\n");
+  }
+  return csv;
+}
+
+// The running estimates of the spectrum, per second, one row per kept step.
+std::string LyapunovCsv(const engine::PointResult& result) {
+  const engine::LyapunovResult& l = *result.lyapunov;
+  const size_t k = l.spectrum.exponents.size();
+  std::string csv = "step,t";
+  for (size_t j = 1; j <= k; ++j) absl::StrAppend(&csv, ",lambda_", j);
+  csv += "\n";
+  for (size_t t = 0; t < l.spectrum.convergence_steps.size(); ++t) {
+    const int64_t step = l.spectrum.convergence_steps[t];
+    absl::StrAppend(&csv, step, ",", Number(static_cast<double>(step) * l.step_seconds));
+    for (size_t j = 0; j < k; ++j) {
+      absl::StrAppend(&csv, ",", Number(l.PerSecond(l.spectrum.convergence[t * k + j])));
+    }
+    csv += "\n";
   }
   return csv;
 }
@@ -206,6 +228,18 @@ void PrintHuman(const engine::PointSpec& spec, const engine::PointResult& result
     out << absl::StrFormat("  dim_L over %d blocks min %.4f  max %.4f  std %.4f\n",
                            result.dim_l_blocks->values.size(), result.dim_l_blocks->min,
                            result.dim_l_blocks->max, result.dim_l_blocks->std);
+  }
+  if (result.lyapunov) {
+    const engine::LyapunovResult& l = *result.lyapunov;
+    out << absl::StrFormat("  Lyapunov (m = %d)   Kaplan-Yorke %.4f\n",
+                           spec.analyses.lyapunov_options.reorthonormalize_every,
+                           l.spectrum.kaplan_yorke);
+    out << "  exponent   per second  +- blocks    per cycle     per step\n";
+    for (size_t j = 0; j < l.spectrum.exponents.size(); ++j) {
+      const double e = l.spectrum.exponents[j];
+      out << absl::StrFormat("  %8d  %11.4e  %9.2e  %11.4e  %11.4e\n", j + 1, l.PerSecond(e),
+                             l.PerSecond(l.spectrum.block_std[j]), l.PerCycle(e), e);
+    }
   }
   out << "  joint     dim_C  std.err      R^2      drift (rad)  DC (rad/s)\n";
   for (size_t j = 0; j < result.joints.size(); ++j) {
@@ -260,6 +294,11 @@ absl::Status RunSimulate(const SimulateFlags& flags, std::ostream& out) {
   }
   if (ok && !flags.response_csv.empty()) {
     if (absl::Status s = WriteFileAtomically(flags.response_csv, ResponseCsv(result)); !s.ok()) {
+      return s;
+    }
+  }
+  if (ok && !flags.lyapunov_csv.empty()) {
+    if (absl::Status s = WriteFileAtomically(flags.lyapunov_csv, LyapunovCsv(result)); !s.ok()) {
       return s;
     }
   }
@@ -383,6 +422,20 @@ void AddEngineCommands(CLI::App& app, Action* action, std::ostream& out) {
   sim->add_option("--response-cycles", f.response_cycles,
                   "Record length of the response experiment, cycles (0: --cycles)")
       ->capture_default_str();
+  sim->add_flag("--lyapunov", f.lyapunov,
+                "The Lyapunov spectrum of the resolver's map over the window, and Kaplan-Yorke");
+  sim->add_option("--lyapunov-every", f.lyapunov_every,
+                  "Steps between the QR re-orthonormalisations of the tangent vectors (m)")
+      ->capture_default_str();
+  sim->add_option("--lyapunov-blocks", f.lyapunov_blocks,
+                  "Equal blocks of the window whose exponents give their spread")
+      ->capture_default_str();
+  sim->add_option("--lyapunov-points", f.lyapunov_points,
+                  "Points of the running estimate kept (the convergence curve)")
+      ->capture_default_str();
+  sim->add_option("--lyapunov-csv", f.lyapunov_csv,
+                  "Write the running estimates (step,t,lambda_1..k per second) to this CSV file "
+                  "(implies --lyapunov)");
   sim->add_flag("--json", f.json, "Print one JSON object");
   sim->add_flag("--full", f.full, "With --json: include spectra, phase planes and response bands");
   sim->add_option("--phase-plane-csv", f.phase_plane_csv,

@@ -7,6 +7,7 @@
 #include "client/boundaries.h"
 #include "client/csv.h"
 #include "client/fit_tables.h"
+#include "client/lyapunov_plot.h"
 #include "client/plot.h"
 #include "client/queries.h"
 #include "proto/convert.h"
@@ -64,6 +65,18 @@ absl::Status Dims(Connection& c, int64_t sweep_id, int joint, const std::string&
     return boundaries.status();
   }
   return plot::Dimensions(*dim_c, *dim_l, out, extras);
+}
+
+// The Fig. 4 companion: lambda_1 against r per robot, with its spread and
+// each point's regime.
+absl::Status Lyapunov(Connection& c, int64_t sweep_id, const std::string& out) {
+  std::vector<v1::Surface> surfaces;
+  for (const char* metric : {"lyap_max", "lyap_max_std", "regime"}) {
+    absl::StatusOr<v1::Surface> surface = GetSurface(c, sweep_id, {metric, "r", "", 1, {}});
+    if (!surface.ok()) return surface.status();
+    surfaces.push_back(*std::move(surface));
+  }
+  return plot::LargestLyapunovExponent(surfaces[0], surfaces[1], surfaces[2], out);
 }
 
 absl::Status Bode(Connection& c, int64_t sweep_id, int robot, const std::string& out) {
@@ -147,14 +160,15 @@ absl::Status RenderPlot(Connection& c, int64_t sweep_id, const PlotOptions& o,
   if (o.kind == "phase") return Phase(c, sweep_id, o.index, out);
   if (o.kind == "dims") return Dims(c, sweep_id, o.joint, out);
   if (o.kind == "bode") return Bode(c, sweep_id, o.robot, out);
+  if (o.kind == "lyapunov") return Lyapunov(c, sweep_id, out);
   if (o.kind == "spectrum") return Spectrum(c, sweep_id, o.robot, o.joint, false, out);
   if (o.kind == "spectrum3d") return Spectrum(c, sweep_id, o.robot, o.joint, true, out);
   if (o.kind == "fractional-table") return Table(c, sweep_id, "fractional", out);
   if (o.kind == "dclaw-table") return Table(c, sweep_id, "dc_law", out);
   return absl::InvalidArgumentError(
       absl::StrCat("unknown plot kind '", o.kind,
-                   "' (expected phase, dims, bode, spectrum, spectrum3d, fractional-table or "
-                   "dclaw-table)"));
+                   "' (expected phase, dims, lyapunov, bode, spectrum, spectrum3d, "
+                   "fractional-table or dclaw-table)"));
 }
 
 std::optional<PresetRefinement> RefinementOf(const std::string& preset) {
@@ -193,6 +207,7 @@ absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& pr
   if (!robots.ok()) return robots.status();
   if (preset == "fig3") return both("fig3-phase-planes", {"phase", 0});
   if (preset == "fig4") return both("fig4-dimensions", {"dims"});
+  if (preset == "fig4-lyapunov") return both("fig4-lyapunov", {"lyapunov"});
   if (preset == "doublet" || preset == "noise") {
     for (const auto& [index, joints] : *robots) {
       PlotOptions options{"bode"};

@@ -17,7 +17,8 @@ namespace clpsweep::client {
 // and SVG pictures, Markdown and CSV tables) and appends their paths to
 // `written`: fig3 phase planes, fig4 dimensions against r, doublet/noise
 // Bode magnitudes per robot with Tables I-IV, spectra heat maps and 3-D
-// surfaces per robot, dclaw Table V.
+// surfaces per robot, dclaw Table V, fig4-lyapunov the largest Lyapunov
+// exponent against r.
 absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& preset,
                           const std::string& out_dir, std::vector<std::string>* written);
 
@@ -31,7 +32,8 @@ struct PresetRefinement {
 std::optional<PresetRefinement> RefinementOf(const std::string& preset);
 
 struct PlotOptions {
-  std::string kind;   // phase, dims, bode, spectrum, spectrum3d, fractional-table, dclaw-table
+  std::string kind;   // phase, dims, lyapunov, bode, spectrum, spectrum3d, fractional-table,
+                      // dclaw-table
   int64_t index = 0;  // phase: the point
   int robot = 0;      // bode, spectrum: the robot's index in the sweep
   int joint = 1;      // dims, spectrum: the joint

@@ -1,6 +1,7 @@
 #include "client/result_json.h"
 
 #include <string>
+#include <vector>
 
 #include "engine/version.h"
 
@@ -35,6 +36,32 @@ json FitToJson(const engine::JointResponse& response) {
 }
 
 }  // namespace
+
+json LyapunovToJson(const engine::PointSpec& spec, const engine::LyapunovResult& lyapunov,
+                    bool full) {
+  const engine::LyapunovSpectrum& s = lyapunov.spectrum;
+  std::vector<double> std_per_second;
+  for (double v : s.block_std) std_per_second.push_back(lyapunov.PerSecond(v));
+  json out = {{"per_step", s.exponents},
+              {"per_second", lyapunov.ExponentsPerSecond()},
+              {"per_cycle", lyapunov.ExponentsPerCycle()},
+              {"block_std_per_second", std_per_second},
+              {"kaplan_yorke", s.kaplan_yorke},
+              {"reorthonormalize_every", spec.analyses.lyapunov_options.reorthonormalize_every},
+              {"blocks", spec.analyses.lyapunov_options.blocks}};
+  if (full) {
+    // Row t: the running estimates, per second, after steps[t] steps.
+    const size_t k = s.exponents.size();
+    json rows = json::array();
+    for (size_t t = 0; k > 0 && t < s.convergence_steps.size(); ++t) {
+      std::vector<double> row;
+      for (size_t j = 0; j < k; ++j) row.push_back(lyapunov.PerSecond(s.convergence[t * k + j]));
+      rows.push_back(row);
+    }
+    out["convergence"] = {{"steps", s.convergence_steps}, {"per_second", rows}};
+  }
+  return out;
+}
 
 json PointResultToJson(const engine::PointSpec& spec, const engine::PointResult& result,
                        bool full) {
@@ -98,6 +125,7 @@ json PointResultToJson(const engine::PointSpec& spec, const engine::PointResult&
   out["box_counts"] = box_counts;
   out["drift"] = drift;
   out["dc"] = dc;
+  if (result.lyapunov) out["lyapunov"] = LyapunovToJson(spec, *result.lyapunov, full);
   if (!fits.empty()) {
     out["response"] = {
         {"excitation", std::string(engine::ExcitationKindName(spec.experiment.excitation.kind))},

@@ -16,6 +16,12 @@ namespace clpsweep::client {
 nlohmann::json PointResultToJson(const engine::PointSpec& spec, const engine::PointResult& result,
                                  bool full);
 
+// LYAPUNOV: the exponents per step, per second and per cycle, the block
+// spread per second, Kaplan-Yorke, m and the blocks; with `full`, the
+// convergence curve per second. Inside PointResultToJson as "lyapunov".
+nlohmann::json LyapunovToJson(const engine::PointSpec& spec,
+                              const engine::LyapunovResult& lyapunov, bool full);
+
 // dim_c, r2 and the (j, eps, count) list.
 nlohmann::json BoxDimensionToJson(const engine::BoxDimension& dim);
 

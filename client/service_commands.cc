@@ -3,6 +3,7 @@
 // process.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -137,6 +138,18 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
                              "regime", "settled", "transient_cycles", "settle_step", "error"}) {
     header.push_back(metric);
   }
+  // LYAPUNOV's columns, last and only when a point has it, so that other
+  // exports keep their columns: the exponents per second, their spreads per
+  // second, the Kaplan-Yorke dimension.
+  const bool lyapunov = std::any_of(points.begin(), points.end(), [](const ExportedPoint& p) {
+    return p.second.has_lyapunov();
+  });
+  if (lyapunov) {
+    for (const char* metric : {"lyap", "lyap_std"}) {
+      for (int j = 1; j <= joints; ++j) header.push_back(absl::StrCat(metric, "_", j));
+    }
+    header.push_back("kaplan_yorke");
+  }
   std::string csv = absl::StrJoin(header, ",") + "\n";
   for (const ExportedPoint& p : points) {
     const v1::PointResult& r = p.second;
@@ -182,6 +195,16 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
       if (ch == ',' || ch == '\n' || ch == '"') ch = ' ';
     }
     row.push_back(error);
+    if (lyapunov) {
+      const v1::LyapunovSpectrum& l = r.lyapunov();
+      const bool has = ok && r.has_lyapunov() && l.step_seconds() > 0;
+      for (const auto* values : {&l.exponents(), &l.block_std()}) {
+        for (int j = 0; j < joints; ++j) {
+          row.push_back(has && j < values->size() ? Number((*values)[j] / l.step_seconds()) : "");
+        }
+      }
+      row.push_back(has ? Number(l.kaplan_yorke()) : "");
+    }
     csv += absl::StrJoin(row, ",") + "\n";
   }
   return csv;
@@ -891,7 +914,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   AddSweepId(plot_command, f.get());
   plot_command
       ->add_option("--kind", f->plot.kind,
-                   "phase (Fig. 3), dims (Fig. 4), bode (Figs. 5-8), spectrum or spectrum3d "
+                   "phase (Fig. 3), dims (Fig. 4), lyapunov (lambda_1 against r), bode "
+                   "(Figs. 5-8), spectrum or spectrum3d "
                    "(Figs. 9-10), fractional-table (Tables I-IV), dclaw-table (Table V)")
       ->required();
   plot_command->add_option("--out", f->out_file, "Output: .png or .svg (tables: .md or .csv)")

@@ -94,6 +94,39 @@ TEST(CliTest, SimulateWritesCsvFiles) {
   EXPECT_NE(run.out.find("alpha"), std::string::npos);
 }
 
+// LYAPUNOV from the command line: the spectrum in the JSON (per step, per
+// second = per step / dt, per cycle), the table in the summary, the
+// convergence curve in a CSV file whose last row is the result.
+TEST(CliTest, SimulateLyapunov) {
+  const Outcome run = Clpsweep(
+      "simulate --robot 3 --r 1.2 --rho 0.1 --cycles 3 --transient 2 --lyapunov "
+      "--lyapunov-points 10 --json --full");
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json j = nlohmann::json::parse(run.out)["lyapunov"];
+  ASSERT_EQ(j["per_step"].size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(j["per_second"][i].get<double>(), j["per_step"][i].get<double>() / 0.001);
+  }
+  EXPECT_LT(j["per_step"][2].get<double>(), -3);  // a task-space direction
+  EXPECT_EQ(j["convergence"]["steps"].size(), 10u);
+  EXPECT_EQ(j["convergence"]["per_second"].back(), j["per_second"]);
+  EXPECT_EQ(j["reorthonormalize_every"], 1);
+
+  const std::string csv = std::filesystem::temp_directory_path() / "clpsweep_lyapunov.csv";
+  const Outcome human = Clpsweep(
+      "simulate --robot 3 --r 1.2 --rho 0.1 --cycles 3 --transient 2 --lyapunov-points 10 "
+      "--lyapunov-csv " + csv);
+  ASSERT_EQ(human.code, 0) << human.err;
+  EXPECT_NE(human.out.find("Kaplan-Yorke"), std::string::npos) << human.out;
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "step,t,lambda_1,lambda_2,lambda_3");
+  int rows = 0;
+  while (std::getline(in, line)) ++rows;
+  EXPECT_EQ(rows, 10);
+}
+
 TEST(CliTest, BadSimulateInputGetsOneLineAndNonZeroExit) {
   for (const char* args : {
            "simulate --robot 3 --r 2.95 --rho 0.1",  // unreachable
@@ -104,6 +137,9 @@ TEST(CliTest, BadSimulateInputGetsOneLineAndNonZeroExit) {
            "simulate --robot 3 --r abc --rho 0.1",  // not a number
            "simulate --robot 3 --rho 0.1",          // missing --r
            "simulate --robot 3 --r 1 --rho 0.1 --cycles 0",
+           "simulate --robot 3 --r 1 --rho 0.1 --lyapunov --lyapunov-every 0",  // m <= 0
+           // 1 cycle, 2094 steps: too short for 10 blocks of m = 300
+           "simulate --robot 3 --r 1 --rho 0.1 --cycles 1 --lyapunov --lyapunov-every 300",
        }) {
     const Outcome run = Clpsweep(args);
     EXPECT_NE(run.code, 0) << args;

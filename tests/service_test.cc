@@ -570,6 +570,13 @@ TEST_F(ServiceTest, BadSpecsAreRefusedWithTheirReasonAndLeaveNothing) {
       {R"({"robots": [3], "r": [2.0], "rho": [0.1], "analyses": ["NOISE"],
            "options": {"w_min": 200}})",
        "w_min"},
+      // LYAPUNOV: m <= 0, and a window too short for its re-orthonormalisations.
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "analyses": ["LYAPUNOV"],
+           "options": {"lyapunov_every": 0}})",
+       "the steps between re-orthonormalisations must be >= 1, got 0"},
+      {R"({"robots": [3], "r": [1.0], "rho": [0.1], "cycles": 1, "analyses": ["LYAPUNOV"],
+           "options": {"lyapunov_every": 300}})",
+       "too short for one re-orthonormalisation every 300 steps in each of 10 blocks"},
   };
   for (size_t i = 0; i < cases.size(); ++i) {
     const std::string path = (dir_ / absl::StrCat("bad", i, ".json")).string();
@@ -614,6 +621,16 @@ TEST_F(ServiceTest, TheCoordinatorRefusesBadTransientsAndProtocolsOnTheWire) {
   bad = good;
   bad.mutable_options()->set_dc_scale(static_cast<v1::DcScale>(5));
   cases.push_back({bad, "options.dc_scale: unknown value 5"});
+  bad = good;
+  bad.add_analyses(v1::ANALYSIS_LYAPUNOV);
+  bad.mutable_options()->set_lyapunov_every(-3);
+  cases.push_back({bad, "the steps between re-orthonormalisations must be >= 1, got -3"});
+  bad = good;
+  bad.add_analyses(v1::ANALYSIS_LYAPUNOV);
+  bad.set_cycles(1);
+  bad.mutable_options()->set_lyapunov_blocks(100);
+  bad.mutable_options()->set_lyapunov_every(21);
+  cases.push_back({bad, "is too short for one re-orthonormalisation every 21 steps"});
   for (const auto& [spec, reason] : cases) {
     grpc::ClientContext context;
     context.AddMetadata("authorization", absl::StrCat("Bearer ", kClientToken));
@@ -1143,6 +1160,7 @@ const std::map<std::string, std::vector<std::string>>& PresetOutputs() {
   static const auto* outputs = new std::map<std::string, std::vector<std::string>>{
       {"fig3", {"fig3-phase-planes"}},
       {"fig4", {"fig4-dimensions"}},
+      {"fig4-lyapunov", {"fig4-lyapunov"}},
       {"doublet", {"doublet-bode-3R", "doublet-bode-4R"}},
       {"noise", {"noise-bode-3R", "noise-bode-4R"}},
       {"spectra", {"spectra-3R", "spectra-3R-3d", "spectra-4R", "spectra-4R-3d"}},

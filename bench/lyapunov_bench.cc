@@ -1,0 +1,72 @@
+// The cost of LYAPUNOV against the simulation alone, in the same process:
+// the window simulated with q recorded (what the analysis needs), then
+// Benettin's method on the recorded window's tangent maps (m = 1, the
+// default). The goal is at most k + 1 times the simulation: k tangent
+// vectors, each carried by the map's derivative at O(k) a step for CLP,
+// against the step's own O(k). docs/BENCHMARKS.md reports the ratio.
+#include <benchmark/benchmark.h>
+
+#include "engine/lyapunov.h"
+#include "engine/posture.h"
+#include "engine/settle.h"
+#include "engine/simulate.h"
+#include "engine/tangent.h"
+
+namespace clpsweep::engine {
+namespace {
+
+constexpr int kCycles = 20;  // 41,888 steps at the default w0 and dt
+
+SimulationRequest WindowRequest(int k) {
+  SimulationRequest request;
+  request.arm = EqualArm(k);
+  request.reference = {1.0, 0.1, 3.0};
+  request.q0 = *ArcPosture(request.arm, request.reference.At(0));
+  request.window_start = 0;
+  request.window_samples = SamplesForCycles(kCycles, 3.0, 0.001);
+  request.record_q = true;
+  return request;
+}
+
+void SetStepCounter(benchmark::State& state, int64_t steps) {
+  state.SetItemsProcessed(state.iterations() * steps);
+  state.counters["ns_per_step"] = benchmark::Counter(
+      static_cast<double>(steps),
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+
+// The baseline: the window, simulated and recorded.
+void BM_LyapunovBaselineSimulation(benchmark::State& state) {
+  const SimulationRequest request = WindowRequest(static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    auto result = Simulate(request);
+    benchmark::DoNotOptimize(result);
+  }
+  SetStepCounter(state, request.window_samples);
+}
+BENCHMARK(BM_LyapunovBaselineSimulation)->Arg(3)->Arg(16)->Unit(benchmark::kMillisecond);
+
+// LYAPUNOV alone on that window: the tangent maps every step and the QR
+// every m steps (args: k, m).
+void BM_LyapunovSpectrum(benchmark::State& state) {
+  const SimulationRequest request = WindowRequest(static_cast<int>(state.range(0)));
+  const SimulationResult window = *Simulate(request);
+  LyapunovOptions options;
+  options.reorthonormalize_every = static_cast<int>(state.range(1));
+  for (auto _ : state) {
+    WindowTangents tangents(request.arm, request.resolver, request.reference, request.dt, window,
+                            request.window_start);
+    auto spectrum = Benettin(tangents, options);
+    benchmark::DoNotOptimize(spectrum);
+  }
+  SetStepCounter(state, request.window_samples);
+}
+BENCHMARK(BM_LyapunovSpectrum)
+    ->Args({3, 1})
+    ->Args({16, 1})
+    ->Args({16, 2})
+    ->Args({16, 4})
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace clpsweep::engine
