@@ -442,4 +442,21 @@ absl::Status CheckGnuplot() {
       "pictures");
 }
 
+const v1::Series* TwinSeries(const v1::Surface& surface, const v1::Series& of) {
+  const std::string label = SeriesLabel(of);
+  for (const v1::Series& series : surface.series()) {
+    if (SeriesLabel(series) == label && series.x_size() == of.x_size() &&
+        std::equal(series.x().begin(), series.x().end(), of.x().begin())) {
+      return &series;
+    }
+  }
+  return nullptr;
+}
+
+int RegimePointType(const v1::Series* regime, int i) {
+  if (regime == nullptr || !regime->done(i)) return 7;
+  const double v = regime->values(i);
+  return v == 0 ? 7 : v == 2 ? 5 : 6;
+}
+
 }  // namespace clpsweep::client::gnuplot

@@ -132,6 +132,15 @@ absl::Status Render(const Figure& figure, Format format, const std::string& out_
 std::string CurveData(const std::vector<double>& x, const std::vector<double>& y,
                       const std::vector<bool>& ok, int* valid);
 
+// The series of `surface` with the label (SeriesLabel) and x of `of`: the
+// uncertainty or regime that belongs to a curve; null when there is none.
+const v1::Series* TwinSeries(const v1::Surface& surface, const v1::Series& of);
+
+// The marker of a regime value (0 PERIODIC: filled circle 7, 1 UNSETTLED:
+// open circle 6, 2 CHAOTIC: filled square 5) at cell i, or the filled
+// circle without a regime.
+int RegimePointType(const v1::Series* regime, int i);
+
 // INVALID_ARGUMENT, naming `what` and the series, unless the series has one
 // value and one done flag a cell.
 absl::Status CheckSeries(const v1::Series& series, int index, absl::string_view what);

@@ -20,24 +20,6 @@ using gnuplot::LegendEntry;
 using gnuplot::Quote;
 using gnuplot::SeriesLabel;
 
-// The series of `surface` with the label and x of `of`, or null.
-const v1::Series* TwinOf(const v1::Surface& surface, const v1::Series& of) {
-  const std::string label = SeriesLabel(of);
-  for (const v1::Series& series : surface.series()) {
-    if (SeriesLabel(series) == label && series.x_size() == of.x_size() &&
-        std::equal(series.x().begin(), series.x().end(), of.x().begin())) {
-      return &series;
-    }
-  }
-  return nullptr;
-}
-
-int Marker(const v1::Series* regime, int i) {
-  if (regime == nullptr || !regime->done(i)) return 7;
-  const double v = regime->values(i);
-  return v == 0 ? 7 : v == 2 ? 5 : 6;
-}
-
 }  // namespace
 
 absl::Status LargestLyapunovExponent(const v1::Surface& lyap_max, const v1::Surface& lyap_max_std,
@@ -63,8 +45,8 @@ absl::Status LargestLyapunovExponent(const v1::Surface& lyap_max, const v1::Surf
   double x_min = std::numeric_limits<double>::infinity(), x_max = -x_min;
   for (int k = 0; k < lyap_max.series_size(); ++k) {
     const v1::Series& series = lyap_max.series(k);
-    const v1::Series* spread = TwinOf(lyap_max_std, series);
-    const v1::Series* regimes = TwinOf(regime, series);
+    const v1::Series* spread = gnuplot::TwinSeries(lyap_max_std, series);
+    const v1::Series* regimes = gnuplot::TwinSeries(regime, series);
     const std::string color = Color(k);
     // "x y lo hi marker" lines; a blank line at each hole breaks the curve.
     std::string data;
@@ -79,7 +61,7 @@ absl::Status LargestLyapunovExponent(const v1::Surface& lyap_max, const v1::Surf
       }
       const double e = spread != nullptr && spread->done(i) ? spread->values(i) : 0.0;
       absl::StrAppend(&data, Full(x), " ", Full(y), " ", Full(y - e), " ", Full(y + e), " ",
-                      Marker(regimes, i), "\n");
+                      gnuplot::RegimePointType(regimes, i), "\n");
       broken = false;
       ++valid;
       x_min = std::min(x_min, x);

@@ -68,6 +68,7 @@ using gnuplot::MetricLabel;
 using gnuplot::Pad;
 using gnuplot::PageTitle;
 using gnuplot::Quote;
+using gnuplot::RegimePointType;
 using gnuplot::Render;
 using gnuplot::ResolverLabel;
 using gnuplot::RobotName;
@@ -75,6 +76,7 @@ using gnuplot::SeriesLabel;
 using gnuplot::Short;
 using gnuplot::Start3dPanel;
 using gnuplot::StartPanel;
+using gnuplot::TwinSeries;
 
 // ---------------------------------------------------------------- Fig. 3
 
@@ -152,25 +154,6 @@ absl::Status PhasePlanes(const v1::PointCoordinates& at, const v1::PointResult& 
 namespace {
 
 // The series of `surface` with this label and these x, or null.
-const v1::Series* Twin(const v1::Surface& surface, const v1::Series& of) {
-  const std::string label = SeriesLabel(of);
-  for (const v1::Series& series : surface.series()) {
-    if (SeriesLabel(series) == label && series.x_size() == of.x_size() &&
-        std::equal(series.x().begin(), series.x().end(), of.x().begin())) {
-      return &series;
-    }
-  }
-  return nullptr;
-}
-
-// The marker of a regime value (0 PERIODIC, 1 UNSETTLED, 2 CHAOTIC), or the
-// plain dot without a regime.
-int RegimePointType(const v1::Series* regime, int i) {
-  if (regime == nullptr || !regime->done(i)) return 7;
-  const double v = regime->values(i);
-  return v == 0 ? 7 : v == 2 ? 5 : 6;
-}
-
 // "x y lo hi pt" lines of a curve with error bars and the marker of each
 // point's regime; a cell without its bounds gets bars of zero length. Holes
 // break the curve.
@@ -305,9 +288,9 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
       }
     }
     for (const v1::Series& series : surface.series()) {
-      const v1::Series* lo = Twin(s == 0 ? extras.dim_c_stderr : extras.dim_l_min, series);
-      const v1::Series* hi = s == 0 ? nullptr : Twin(extras.dim_l_max, series);
-      const v1::Series* regime = Twin(extras.regime, series);
+      const v1::Series* lo = TwinSeries(s == 0 ? extras.dim_c_stderr : extras.dim_l_min, series);
+      const v1::Series* hi = s == 0 ? nullptr : TwinSeries(extras.dim_l_max, series);
+      const v1::Series* regime = TwinSeries(extras.regime, series);
       const std::string color = Color(color_of[SeriesLabel(series)]);
       int valid = 0;
       if (regime != nullptr || (lo != nullptr && (s == 0 || hi != nullptr))) {

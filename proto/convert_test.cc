@@ -54,7 +54,8 @@ TEST(ConvertTest, RefusesMalformedResults) {
   joint->add_spectrum_ratio(0);
   EXPECT_FALSE(PointResultFromProto(bad).ok());  // ratio without magnitude
   bad.clear_joints();
-  ASSERT_TRUE(PointResultFromProto(bad).ok());
+  bad.set_regime(v1::REGIME_UNSETTLED);
+  ASSERT_TRUE(PointResultFromProto(bad).ok()) << PointResultFromProto(bad).status();
   v1::LyapunovSpectrum* l = bad.mutable_lyapunov();
   EXPECT_FALSE(PointResultFromProto(bad).ok());  // no exponents
   l->add_exponents(0.1);

@@ -224,6 +224,23 @@ TEST(BuildSurfaceTest, PerPointMetrics) {
   }
 }
 
+// Each metric of `want` over r, one series, cell i holding values[i] or a
+// hole where it is empty.
+void ExpectMetricsAlongR(const std::vector<StoredPoint>& points,
+                         const std::map<std::string, std::vector<std::optional<double>>>& want) {
+  for (const auto& [metric, values] : want) {
+    const absl::StatusOr<v1::Surface> surface = BuildSurface(points, Request(metric, "r"));
+    ASSERT_TRUE(surface.ok()) << metric << ": " << surface.status();
+    ASSERT_EQ(surface->series_size(), 1);
+    for (size_t i = 0; i < values.size(); ++i) {
+      EXPECT_EQ(surface->series(0).done(i), values[i].has_value()) << metric << " " << i;
+      if (values[i]) {
+        EXPECT_EQ(surface->series(0).values(i), *values[i]) << metric << " " << i;
+      }
+    }
+  }
+}
+
 // The transient's and the uncertainties' metrics: the regime as 0
 // (PERIODIC), 1 (UNSETTLED), 2 (CHAOTIC); an absent standard error or dim_L
 // spread is a hole.
@@ -252,17 +269,7 @@ TEST(BuildSurfaceTest, TransientAndUncertaintyMetrics) {
       {"dim_l_max", {2.0, 3.0, std::nullopt}},
       {"dim_l_std", {0.5, 1.0, std::nullopt}},
   };
-  for (const auto& [metric, values] : want) {
-    const absl::StatusOr<v1::Surface> surface = BuildSurface(points, Request(metric, "r"));
-    ASSERT_TRUE(surface.ok()) << metric << ": " << surface.status();
-    ASSERT_EQ(surface->series_size(), 1);
-    for (int i = 0; i < 3; ++i) {
-      EXPECT_EQ(surface->series(0).done(i), values[i].has_value()) << metric << " " << i;
-      if (values[i]) {
-        EXPECT_EQ(surface->series(0).values(i), *values[i]) << metric << " " << i;
-      }
-    }
-  }
+  ExpectMetricsAlongR(points, want);
   const absl::StatusOr<v1::Surface> stderr_dim =
       BuildSurface(points, Request("dim_c_stderr", "r", "", {}, 2));
   ASSERT_TRUE(stderr_dim.ok());
@@ -297,17 +304,7 @@ TEST(BuildSurfaceTest, LyapunovMetrics) {
       {"lyap_sum", {-8.5, -8.25, std::nullopt}},
       {"kaplan_yorke", {1.5, 0.5, std::nullopt}},
   };
-  for (const auto& [metric, values] : want) {
-    const absl::StatusOr<v1::Surface> surface = BuildSurface(points, Request(metric, "r"));
-    ASSERT_TRUE(surface.ok()) << metric << ": " << surface.status();
-    ASSERT_EQ(surface->series_size(), 1);
-    for (int i = 0; i < 3; ++i) {
-      EXPECT_EQ(surface->series(0).done(i), values[i].has_value()) << metric << " " << i;
-      if (values[i]) {
-        EXPECT_EQ(surface->series(0).values(i), *values[i]) << metric << " " << i;
-      }
-    }
-  }
+  ExpectMetricsAlongR(points, want);
 }
 
 TEST(BuildSurfaceTest, TwoAxesRByRho) {
