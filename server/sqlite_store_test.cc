@@ -1182,7 +1182,9 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
   const std::string key = (*jobs)[0].points[0].key;
   ASSERT_TRUE(
-      store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, {{key, FullResult(3)}}, kT0 + 3)
+      store
+          ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
+                        {{key, FullResult(3)}}, kT0 + 3)
           .ok());
   absl::StatusOr<StoredPoint> fresh = store->GetPoint(2, 0);
   ASSERT_TRUE(fresh.ok() && fresh->result);
