@@ -555,7 +555,7 @@ TEST(SweepFileTest, MalformedAnalysesAndChannel) {
       ErrorOf(WithBase(R"("analyses": "SPECTRUM")")),
       R"(analyses: expected an array of analyses (e.g. ["DIMENSIONS"]), got string "SPECTRUM")");
   EXPECT_HAS(ErrorOf(WithBase(R"("analyses": ["FOURIER"])")),
-             "one of DIMENSIONS, SPECTRUM, PHASE_PLANE, DOUBLET, NOISE)");
+             "one of DIMENSIONS, SPECTRUM, PHASE_PLANE, DOUBLET, NOISE, LYAPUNOV)");
   EXPECT_HAS(ErrorOf(WithBase(R"("options": {"channel": "z"})")),
              R"(options.channel: unknown channel "z" (did you mean "x"? one of x, y))");
 }
