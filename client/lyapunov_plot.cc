@@ -43,6 +43,11 @@ absl::Status LargestLyapunovExponent(const v1::Surface& lyap_max, const v1::Surf
   std::vector<LegendEntry> legend;
   std::vector<std::string> curves;
   double x_min = std::numeric_limits<double>::infinity(), x_max = -x_min;
+  // The task-space exponents (thousands a second) would flatten the
+  // self-motion ones (thousandths) onto the zero line: a second panel shows
+  // the values below kNearZero in magnitude, at their own scale.
+  constexpr double kNearZero = 1.0;  // 1/s
+  double near_zero = 0;
   for (int k = 0; k < lyap_max.series_size(); ++k) {
     const v1::Series& series = lyap_max.series(k);
     const v1::Series* spread = gnuplot::TwinSeries(lyap_max_std, series);
@@ -64,6 +69,7 @@ absl::Status LargestLyapunovExponent(const v1::Surface& lyap_max, const v1::Surf
                       gnuplot::RegimePointType(regimes, i), "\n");
       broken = false;
       ++valid;
+      if (std::abs(y) < kNearZero) near_zero = std::max(near_zero, std::abs(y) + std::abs(e));
       x_min = std::min(x_min, x);
       x_max = std::max(x_max, x);
     }
@@ -89,23 +95,34 @@ absl::Status LargestLyapunovExponent(const v1::Surface& lyap_max, const v1::Surf
   const double title_px = 45;
   const double legend_px = legend.empty() ? 0 : gnuplot::LegendWidth(legend);
   figure.width = static_cast<int>(std::max(1000.0, 900 + legend_px));
-  figure.height = 560;
+  const bool zoom = near_zero > 0;
+  figure.height = zoom ? 900 : 560;
   const std::string x_axis = lyap_max.x_axis().empty() ? "r" : lyap_max.x_axis();
   figure.script = gnuplot::PageTitle(absl::StrCat(
       "The largest Lyapunov exponent of the control loop against ", gnuplot::Escape(x_axis)));
   const gnuplot::Box area = {0, figure.width - legend_px, 0, figure.height - title_px};
-  absl::StrAppend(&figure.script,
-                  gnuplot::StartPanel(figure, gnuplot::GridCell(area, 1, 1, 0, gnuplot::Pad())));
-  const std::string title =
-      "{/Symbol l}_1 of the resolver's map (bars: +- the spread over blocks of the window)";
-  if (curves.empty()) {
-    absl::StrAppend(&figure.script, gnuplot::EmptyPanel(title, "no point has LYAPUNOV"));
-  } else {
+  const int panels = zoom ? 2 : 1;
+  for (int panel = 0; panel < panels; ++panel) {
+    absl::StrAppend(&figure.script, gnuplot::StartPanel(figure, gnuplot::GridCell(
+                                                                    area, panels, 1, panel,
+                                                                    gnuplot::Pad())));
+    const std::string title =
+        panel == 0
+            ? "{/Symbol l}_1 of the resolver's map (bars: +- the spread over blocks of the window)"
+            : "the same, near zero: the self-motion exponents";
+    if (curves.empty()) {
+      absl::StrAppend(&figure.script, gnuplot::EmptyPanel(title, "no point has LYAPUNOV"));
+      continue;
+    }
     const double margin = x_min < x_max ? 0.03 * (x_max - x_min) : 0.5;
+    const std::string y_range =
+        panel == 0 ? "set offsets 0, 0, graph 0.08, graph 0.08\n"
+                   : absl::StrCat("set yrange [", Full(-1.1 * near_zero), ":",
+                                  Full(1.1 * near_zero), "]\n");
     absl::StrAppend(&figure.script, "set title ", Quote(title), "\nset xlabel ",
                     Quote(gnuplot::AxisLabel(x_axis)), "\nset ylabel ",
                     Quote("{/Symbol l}_1 (1/s)"), "\nset xrange [", Full(x_min - margin), ":",
-                    Full(x_max + margin), "]\nset offsets 0, 0, graph 0.08, graph 0.08\n",
+                    Full(x_max + margin), "]\n", y_range,
                     "set arrow from graph 0, first 0 to graph 1, first 0 nohead dt 2 lw 1 "
                     "lc rgb '#555555'\nplot ",
                     absl::StrJoin(curves, ", \\\n  "), "\n");
