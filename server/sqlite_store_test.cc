@@ -1173,7 +1173,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
                                -1, &stmt, nullptr),
             SQLITE_OK);
   ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
-  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 2);
+  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 3);  // migrated through 2 to the current version
   sqlite3_finalize(stmt);
   sqlite3_close(raw);
 
