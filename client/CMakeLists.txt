@@ -33,6 +33,7 @@ add_library(clpsweep_cli
   fit_tables.cc
   formats.cc
   gnuplot.cc
+  lyapunov_plot.cc
   output.cc
   plot.cc
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc

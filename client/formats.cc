@@ -63,6 +63,18 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
                              "regime", "settled", "transient_cycles", "settle_step", "error"}) {
     header.push_back(metric);
   }
+  // LYAPUNOV's columns, last and only when a point has it, so that other
+  // exports keep their columns: the exponents per second, their spreads per
+  // second, the Kaplan-Yorke dimension.
+  const bool lyapunov = std::any_of(points.begin(), points.end(), [](const ExportedPoint& p) {
+    return p.second.has_lyapunov();
+  });
+  if (lyapunov) {
+    for (const char* metric : {"lyap", "lyap_std"}) {
+      for (int j = 1; j <= joints; ++j) header.push_back(absl::StrCat(metric, "_", j));
+    }
+    header.push_back("kaplan_yorke");
+  }
   std::string csv = CsvRow(header);
   for (const ExportedPoint& p : points) {
     const v1::PointResult& r = p.second;
@@ -104,6 +116,16 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
     row.push_back(ok ? absl::StrCat(r.transient_cycles()) : std::string());
     row.push_back(optional(r.has_settle_step(), r.settle_step()));
     row.push_back(r.error());
+    if (lyapunov) {
+      const v1::LyapunovSpectrum& l = r.lyapunov();
+      const bool has = ok && r.has_lyapunov() && l.step_seconds() > 0;
+      for (const auto* values : {&l.exponents(), &l.block_std()}) {
+        for (int j = 0; j < joints; ++j) {
+          row.push_back(has && j < values->size() ? Number((*values)[j] / l.step_seconds()) : "");
+        }
+      }
+      row.push_back(has ? Number(l.kaplan_yorke()) : "");
+    }
     csv += CsvRow(row);
   }
   return csv;

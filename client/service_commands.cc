@@ -456,7 +456,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   AddSweepId(plot_command, f.get());
   plot_command
       ->add_option("--kind", f->plot.kind,
-                   "phase (Fig. 3), dims (Fig. 4), bode (Figs. 5-8), spectrum or spectrum3d "
+                   "phase (Fig. 3), dims (Fig. 4), lyapunov (lambda_1 against r), bode "
+                   "(Figs. 5-8), spectrum or spectrum3d "
                    "(Figs. 9-10), fractional-table (Tables I-IV), dclaw-table (Table V)")
       ->required();
   plot_command->add_option("--out", f->out_file, "Output: .png or .svg (tables: .md or .csv)")
