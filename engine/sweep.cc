@@ -6,6 +6,8 @@
 #include <cmath>
 #include <map>
 #include <set>
+#include <string>
+#include <tuple>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -390,6 +392,84 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
   return ExpandGrid(sweep, robots, r, rho, w0, /*first_index=*/0, limits);
 }
 
+namespace {
+
+// The robots an extension names (every one when none is named), each
+// checked against the sweep; reasons for the bad ones.
+std::vector<int> ChosenRobots(const SweepSpec& sweep, const std::vector<int>& robots,
+                              Reasons* reasons) {
+  std::vector<int> chosen = robots;
+  if (chosen.empty()) {
+    for (size_t i = 0; i < sweep.robots.size(); ++i) chosen.push_back(static_cast<int>(i));
+  }
+  std::set<int> seen;
+  for (int robot : chosen) {
+    if (robot < 0 || robot >= static_cast<int>(sweep.robots.size())) {
+      reasons->Add(
+          absl::StrCat("robot ", robot, " is not in the sweep (it has ", sweep.robots.size(), ")"));
+    } else if (!seen.insert(robot).second) {
+      reasons->Add(absl::StrCat("robot ", robot, " is given twice"));
+    }
+  }
+  return chosen;
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAt(const SweepSpec& sweep,
+                                                      const std::vector<int>& robots,
+                                                      const std::vector<GridPlace>& at,
+                                                      int64_t first_index,
+                                                      const SweepLimits& limits) {
+  std::vector<double> r, rho, w0;
+  Reasons reasons(limits.max_reasons);
+  CheckSweep(sweep, limits, &r, &rho, &w0, &reasons);
+  const std::vector<int> chosen = ChosenRobots(sweep, robots, &reasons);
+  if (at.empty()) reasons.Add("at: no place given");
+  if (at.size() > static_cast<size_t>(limits.max_points)) {
+    reasons.Add(absl::StrCat("at: ", at.size(), " places, more than the limit of ",
+                             limits.max_points, " points"));
+  }
+  std::set<std::tuple<std::optional<double>, std::optional<double>, std::optional<double>>> seen;
+  for (size_t i = 0; i < at.size() && reasons.empty(); ++i) {
+    const GridPlace& place = at[i];
+    for (const std::optional<double>& v : {place.r, place.rho, place.w0}) {
+      if (v && !std::isfinite(*v)) reasons.Add(absl::StrCat("at[", i, "]: a value is not finite"));
+    }
+    // -0.0 and 0.0 are one place, as they are one axis value.
+    auto norm = [](std::optional<double> v) { return v ? std::optional(*v + 0.0) : v; };
+    if (!seen.insert({norm(place.r), norm(place.rho), norm(place.w0)}).second) {
+      reasons.Add(absl::StrCat("at[", i, "]: the same place as an earlier one"));
+    }
+  }
+  if (!reasons.empty()) return reasons.ToStatus();
+  std::vector<SweepPoint> points;
+  std::set<std::string> keys;
+  int64_t next = first_index;
+  for (size_t i = 0; i < at.size(); ++i) {
+    const GridPlace& place = at[i];
+    absl::StatusOr<std::vector<SweepPoint>> some =
+        ExpandGrid(sweep, chosen, place.r ? std::vector<double>{*place.r} : r,
+                   place.rho ? std::vector<double>{*place.rho} : rho,
+                   place.w0 ? std::vector<double>{*place.w0} : w0, next, limits);
+    if (!some.ok()) return some.status();
+    if (static_cast<int64_t>(points.size() + some->size()) > limits.max_points) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "invalid extension: more than the limit of ", limits.max_points, " points"));
+    }
+    next += static_cast<int64_t>(some->size());
+    for (SweepPoint& p : *some) {
+      if (!keys.insert(p.key).second) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "invalid extension: at[%d] has the point r=%g rho=%g w0=%g of an earlier place", i,
+            p.r, p.rho, p.w0));
+      }
+      points.push_back(std::move(p));
+    }
+  }
+  return points;
+}
+
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
                                                        const std::vector<int>& robots,
                                                        const std::vector<double>& r,
@@ -398,19 +478,7 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
   std::vector<double> rho, w0;
   Reasons reasons(limits.max_reasons);
   CheckSweep(sweep, limits, /*r=*/nullptr, &rho, &w0, &reasons);
-  std::vector<int> chosen = robots;
-  if (chosen.empty()) {
-    for (size_t i = 0; i < sweep.robots.size(); ++i) chosen.push_back(static_cast<int>(i));
-  }
-  std::set<int> seen;
-  for (int robot : chosen) {
-    if (robot < 0 || robot >= static_cast<int>(sweep.robots.size())) {
-      reasons.Add(
-          absl::StrCat("robot ", robot, " is not in the sweep (it has ", sweep.robots.size(), ")"));
-    } else if (!seen.insert(robot).second) {
-      reasons.Add(absl::StrCat("robot ", robot, " is given twice"));
-    }
-  }
+  const std::vector<int> chosen = ChosenRobots(sweep, robots, &reasons);
   AxisSpec new_r;
   new_r.values = r;
   absl::StatusOr<std::vector<double>> r_values = ExpandAxis(new_r, "r", limits.max_points);

@@ -85,6 +85,23 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
                                                        int64_t first_index,
                                                        const SweepLimits& limits);
 
+// A place to add points at (ExtendSweep's `at`): the axes set take these
+// values, the others each value of the sweep's own axis.
+struct GridPlace {
+  std::optional<double> r, rho, w0;  // m, m, rad/s
+};
+
+// The points a sweep gains at the places given (a regime map's points): for
+// each place in order, each robot of `robots` (as ExpandSweepAtR), every
+// resolver and the place's values (the sweep's values on the axes it leaves
+// unset), numbered from first_index on. Validated as ExpandSweepAtR
+// validates, a place given twice (the same values set) refused too.
+absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAt(const SweepSpec& sweep,
+                                                      const std::vector<int>& robots,
+                                                      const std::vector<GridPlace>& at,
+                                                      int64_t first_index,
+                                                      const SweepLimits& limits);
+
 // The canonical key of a point: the hex SHA-256 of an encoding of every input
 // that changes its result (the engine version, links, resolver and its
 // parameter, r, rho, w0, dt, the transient options, Nc, q0, analysis and experiment options),

@@ -208,6 +208,48 @@ TEST(SweepTest, ExpandsNewRValuesAsASubmissionWould) {
   EXPECT_NE(refused({}, {2.95}).find("unreachable"), std::string::npos);
 }
 
+// A regime map's points: places off the grid along r and rho at once, each
+// the point a submission with those values would have.
+TEST(SweepTest, ExpandsPlacesAsASubmissionWould) {
+  SweepSpec sweep = Small();
+  sweep.w0.values = {2.0, 3.0};
+  const std::vector<GridPlace> at = {{1.125, 0.2, std::nullopt}, {0.875, 0.3, 3.0}};
+  absl::StatusOr<std::vector<SweepPoint>> added = ExpandSweepAt(sweep, {1}, at, 7, {});
+  ASSERT_TRUE(added.ok()) << added.status();
+  ASSERT_EQ(added->size(), 3u);  // the first place at both w0, the second at its own
+  SweepSpec submitted = sweep;
+  submitted.robots = {EqualArm(4)};
+  submitted.r = AxisSpec{};
+  submitted.r.values = {1.125};
+  submitted.rho.values = {0.2};
+  const std::vector<SweepPoint> first = *ExpandSweep(submitted, {});
+  ASSERT_EQ(first.size(), 2u);
+  EXPECT_EQ((*added)[0].key, first[0].key);
+  EXPECT_EQ((*added)[1].key, first[1].key);
+  submitted.r.values = {0.875};
+  submitted.rho.values = {0.3};
+  submitted.w0.values = {3.0};
+  EXPECT_EQ((*added)[2].key, ExpandSweep(submitted, {})->at(0).key);
+  EXPECT_EQ((*added)[2].robot, 1);
+  for (size_t i = 0; i < added->size(); ++i) {
+    EXPECT_EQ((*added)[i].index, 7 + static_cast<int64_t>(i));
+  }
+
+  auto refused = [&](std::vector<int> robots, std::vector<GridPlace> places) {
+    absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweepAt(sweep, robots, places, 0, {});
+    EXPECT_EQ(points.status().code(), absl::StatusCode::kInvalidArgument);
+    return std::string(points.status().message());
+  };
+  EXPECT_NE(refused({}, {}).find("no place"), std::string::npos);
+  EXPECT_NE(refused({}, {{1.0, 0.2, {}}, {1.0, 0.2, {}}}).find("the same place"),
+            std::string::npos);
+  EXPECT_NE(refused({}, {{1.0, {}, 3.0}, {1.0, 0.1, 3.0}}).find("of an earlier place"),
+            std::string::npos);
+  EXPECT_NE(refused({}, {{NAN, 0.2, {}}}).find("not finite"), std::string::npos);
+  EXPECT_NE(refused({5}, {{1.0, 0.2, {}}}).find("robot 5"), std::string::npos);
+  EXPECT_NE(refused({}, {{2.95, 0.2, {}}}).find("unreachable"), std::string::npos);
+}
+
 // A hostile spec is refused at the sweep's level, before its lists are
 // copied into every point or compared pair by pair, with a bounded message.
 TEST(SweepTest, RefusesHugeListsUpFrontWithABoundedMessage) {

@@ -103,8 +103,21 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& requ
   // The same expansion and checks as a submission, at the new r values.
   const std::vector<int> robots(request.robot_indexes().begin(), request.robot_indexes().end());
   const std::vector<double> r(request.r().begin(), request.r().end());
-  absl::StatusOr<std::vector<engine::SweepPoint>> points =
-      engine::ExpandSweepAtR(*sweep, robots, r, next_index, options_.limits);
+  if (!r.empty() && request.at_size() > 0) {
+    return absl::InvalidArgumentError("give new r values or places (at), not both");
+  }
+  absl::StatusOr<std::vector<engine::SweepPoint>> points;
+  if (request.at_size() > 0) {
+    std::vector<engine::GridPlace> at;
+    for (const v1::GridPlace& place : request.at()) {
+      at.push_back({place.has_r() ? std::optional(place.r()) : std::nullopt,
+                    place.has_rho() ? std::optional(place.rho()) : std::nullopt,
+                    place.has_w0() ? std::optional(place.w0()) : std::nullopt});
+    }
+    points = engine::ExpandSweepAt(*sweep, robots, at, next_index, options_.limits);
+  } else {
+    points = engine::ExpandSweepAtR(*sweep, robots, r, next_index, options_.limits);
+  }
   if (!points.ok()) return points.status();
   if (static_cast<int64_t>(existing->size() + points->size()) > options_.limits.max_points) {
     return absl::InvalidArgumentError(

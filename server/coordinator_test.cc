@@ -93,6 +93,58 @@ TEST_F(CoordinatorTest, ExtendRefusesAnRGivenTwiceAndAddsNothing) {
   EXPECT_EQ(extended->points_total, 8);
 }
 
+// A regime map's points: places along r and rho at once, for one robot;
+// a place added again (a resumed map) adds nothing, and a refused request
+// stores nothing.
+TEST_F(CoordinatorTest, ExtendAtPlacesAddsEachPointOnce) {
+  const SweepInfo info = Submit(SmallSpec());
+  auto place = [](double r, double rho) {
+    v1::GridPlace p;
+    p.set_r(r);
+    p.set_rho(rho);
+    return p;
+  };
+  v1::ExtendSweepRequest request;
+  request.set_sweep_id(info.id);
+  request.add_robot_indexes(1);
+  *request.add_at() = place(0.75, 0.15);
+  *request.add_at() = place(0.5, 0.1);  // the sweep's own point: skipped
+  int64_t added = -1;
+  absl::StatusOr<SweepInfo> extended = coordinator_->Extend(request, &added);
+  ASSERT_TRUE(extended.ok()) << extended.status();
+  EXPECT_EQ(added, 1);
+  absl::StatusOr<std::vector<StoredPoint>> points = coordinator_->Points(info.id, false);
+  ASSERT_TRUE(points.ok());
+  ASSERT_EQ(points->size(), 5u);
+  EXPECT_EQ(points->back().ref.joints, 4);
+  EXPECT_EQ(points->back().ref.r, 0.75);
+  EXPECT_EQ(points->back().ref.rho, 0.15);
+  // Again (a resumed map): nothing added.
+  ASSERT_TRUE(coordinator_->Extend(request, &added).ok());
+  EXPECT_EQ(added, 0);
+  EXPECT_EQ(coordinator_->Get(info.id)->points_total, 5);
+
+  v1::ExtendSweepRequest both = request;
+  both.add_r(1.5);
+  EXPECT_EQ(coordinator_->Extend(both, &added).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  v1::ExtendSweepRequest twice;
+  twice.set_sweep_id(info.id);
+  *twice.add_at() = place(0.8, 0.2);
+  *twice.add_at() = place(0.8, 0.2);
+  absl::StatusOr<SweepInfo> refused = coordinator_->Extend(twice, &added);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("the same place"), absl::string_view::npos)
+      << refused.status();
+  v1::ExtendSweepRequest unreachable;
+  unreachable.set_sweep_id(info.id);
+  *unreachable.add_at() = place(0.9, 0.2);
+  *unreachable.add_at() = place(2.95, 0.2);
+  EXPECT_EQ(coordinator_->Extend(unreachable, &added).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(coordinator_->Get(info.id)->points_total, 5);  // nothing of either stored
+}
+
 TEST_F(CoordinatorTest, SubmitRefusesRepeatedValuesAndResolvers) {
   v1::SweepSpec spec = SmallSpec();
   spec.mutable_r()->add_values(0.5);

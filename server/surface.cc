@@ -385,12 +385,14 @@ absl::Status FillScalarSeries(const std::vector<const StoredPoint*>& points,
   series->mutable_y()->Assign(ys.begin(), ys.end());
   series->mutable_values()->Resize(static_cast<int>(cells), kNaN);
   series->mutable_done()->Resize(static_cast<int>(cells), false);
+  series->mutable_present()->Resize(static_cast<int>(cells), false);
   for (const StoredPoint* p : points) {
     const int ix = IndexOf(xs, AxisValue(p->ref, *axes.grid_x));
     const int iy = axes.grid_y ? IndexOf(ys, AxisValue(p->ref, *axes.grid_y)) : 0;
     const size_t cell = static_cast<size_t>(iy) * nx + ix;
     if (occupant[cell] != nullptr) return CellCollision(*occupant[cell], *p, labeler);
     occupant[cell] = p;
+    series->set_present(static_cast<int>(cell), true);
     if (std::optional<double> value = ScalarValue(metric, *p, joint0)) {
       series->set_values(static_cast<int>(cell), *value);
       series->set_done(static_cast<int>(cell), true);

@@ -59,7 +59,10 @@ namespace clpsweep::server {
 // status OK in which the metric exists and is finite (dim_l is absent when
 // undefined, dim_c and spectrum when their analysis was off); every other
 // cell is a hole: done false and value NaN, never 0 (a pending point,
-// FAILED, SINGULAR or DIVERGED, a metric absent).
+// FAILED, SINGULAR or DIVERGED, a metric absent). For scalar metrics, present
+// marks the cells that have a point (done or not), so that a hole where the
+// sweep has a point tells from a combination of x and y it has none at (a
+// regime map's points are scattered over the plane); empty for the spectrum.
 //
 // Spectrum: one of x_axis and y_axis must be w_over_w0 (and no other metric
 // may use that axis); the other is a grid axis or, with x_axis w_over_w0 and
