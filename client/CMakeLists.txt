@@ -23,6 +23,12 @@ target_link_libraries(clpsweep_client_files
   PRIVATE absl::strings)
 clpsweep_target_defaults(clpsweep_client_files)
 
+# The map learner (client/map.h): pure, no RPC, so its tests need nothing else.
+add_library(clpsweep_map map.cc)
+target_include_directories(clpsweep_map PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_map PUBLIC absl::status absl::statusor PRIVATE absl::strings)
+clpsweep_target_defaults(clpsweep_map)
+
 add_library(clpsweep_cli
   boundaries.cc
   cli.cc
@@ -31,6 +37,8 @@ add_library(clpsweep_cli
   figures.cc
   fit_tables.cc
   gnuplot.cc
+  map_commands.cc
+  map_sweep.cc
   output.cc
   plot.cc
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc
@@ -42,7 +50,7 @@ add_library(clpsweep_cli
 )
 target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_cli
-  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files CLI11::CLI11
+  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files clpsweep_map CLI11::CLI11
   nlohmann_json::nlohmann_json absl::status absl::statusor
   PRIVATE clpsweep_server clpsweep_worker clpsweep_common absl::strings
   absl::str_format)
@@ -59,5 +67,9 @@ if(CLPSWEEP_BUILD_TESTS)
   target_compile_definitions(client_test PRIVATE CLPSWEEP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   clpsweep_target_defaults(client_test)
   gtest_discover_tests(client_test)
+  add_executable(map_test map_test.cc)
+  target_link_libraries(map_test PRIVATE clpsweep_map GTest::gtest_main)
+  clpsweep_target_defaults(map_test)
+  gtest_discover_tests(map_test)
 endif()
 add_subdirectory(python)

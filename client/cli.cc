@@ -38,6 +38,7 @@ int RunCli(int argc, const char* const* argv, std::ostream& out, std::ostream& e
   Action action;
   AddEngineCommands(app, &action, out);
   AddServiceCommands(app, &action, out);
+  AddMapCommands(app, &action, out);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp&) {

@@ -10,6 +10,7 @@
 
 #include "CLI/CLI.hpp"
 #include "absl/status/status.h"
+#include "client/connection.h"
 
 namespace clpsweep::client {
 
@@ -23,6 +24,16 @@ void AddEngineCommands(CLI::App& app, Action* action, std::ostream& out);
 // coordinator given by --server or $CLPSWEEP_SERVER) and run (one started in
 // process).
 void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out);
+
+// `map`: a regime map over two axes of a coordinator's sweep (client/map_sweep.h).
+void AddMapCommands(CLI::App& app, Action* action, std::ostream& out);
+
+// The flags that choose a coordinator (--server, --token-file, --tls-ca,
+// --tls-server-name), on `sub`.
+void AddConnectionFlags(CLI::App* sub, ConnectionOptions* connection);
+
+// A validator of an int64 option's text, refusing values below `min`.
+CLI::Validator Int64Text(int64_t min);
 
 // Parses argv, runs the chosen command and returns the process exit code:
 // 0 on success, 2 for a usage error, 1 for any other failure (its message on

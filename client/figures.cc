@@ -1,12 +1,14 @@
 #include "client/figures.h"
 
 #include <filesystem>
+#include <limits>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "client/boundaries.h"
 #include "client/csv.h"
 #include "client/fit_tables.h"
+#include "client/map_sweep.h"
 #include "client/plot.h"
 #include "client/queries.h"
 #include "proto/convert.h"
@@ -151,10 +153,23 @@ absl::Status RenderPlot(Connection& c, int64_t sweep_id, const PlotOptions& o,
   if (o.kind == "spectrum3d") return Spectrum(c, sweep_id, o.robot, o.joint, true, out);
   if (o.kind == "fractional-table") return Table(c, sweep_id, "fractional", out);
   if (o.kind == "dclaw-table") return Table(c, sweep_id, "dc_law", out);
+  if (o.kind == "map") {
+    SweepMapQuery query;
+    query.x_axis = o.map_x;
+    query.y_axis = o.map_y;
+    query.metric = o.map_metric;
+    query.chaotic = o.map_chaotic;
+    query.joint = o.joint;
+    query.robots = {o.robot};
+    query.budget = std::numeric_limits<int64_t>::max();  // rebuilt, not learned
+    absl::StatusOr<std::vector<RobotMap>> maps = MapSweep(c, sweep_id, query, /*learn=*/false);
+    if (!maps.ok()) return maps.status();
+    return RenderMap(maps->at(0), query, out);
+  }
   return absl::InvalidArgumentError(
       absl::StrCat("unknown plot kind '", o.kind,
-                   "' (expected phase, dims, bode, spectrum, spectrum3d, fractional-table or "
-                   "dclaw-table)"));
+                   "' (expected phase, dims, bode, spectrum, spectrum3d, fractional-table, "
+                   "dclaw-table or map)"));
 }
 
 std::optional<PresetRefinement> RefinementOf(const std::string& preset) {
@@ -218,6 +233,7 @@ absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& pr
   if (preset == "dclaw" || preset == "dclaw-transient") {
     return tables(absl::StrCat(preset, "-table"), "dclaw-table");
   }
+  if (preset == "regime-map") return absl::OkStatus();  // its maps: WriteMaps (map_sweep.h)
   return absl::InvalidArgumentError(absl::StrCat("no figures for preset '", preset, "'"));
 }
 

@@ -31,10 +31,14 @@ struct PresetRefinement {
 std::optional<PresetRefinement> RefinementOf(const std::string& preset);
 
 struct PlotOptions {
-  std::string kind;   // phase, dims, bode, spectrum, spectrum3d, fractional-table, dclaw-table
+  std::string kind;   // phase, dims, bode, spectrum, spectrum3d, fractional-table, dclaw-table, map
   int64_t index = 0;  // phase: the point
   int robot = 0;      // bode, spectrum: the robot's index in the sweep
   int joint = 1;      // dims, spectrum: the joint
+  // map: the axes and metric of the map to rebuild from the points stored
+  // (client/map_sweep.h), for the robot above.
+  std::string map_x = "r", map_y = "rho", map_metric = "regime";
+  bool map_chaotic = false;
 };
 
 // One figure or table into `out` (.png / .svg for pictures, .md / .csv for

@@ -1,5 +1,8 @@
 #include "client/queries.h"
 
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+
 namespace clpsweep::client {
 
 absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::SweepSpec* spec) {
@@ -80,6 +83,19 @@ absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id) {
       status.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE, "the watch ended before the sweep")
                   : status,
       c.server());
+}
+
+absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
+    const std::vector<std::string>& filters) {
+  std::map<std::string, std::string> where;
+  for (const std::string& w : filters) {
+    std::vector<std::string> parts = absl::StrSplit(w, absl::MaxSplits('=', 1));
+    if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("--where needs AXIS=VALUE, got '", w, "'"));
+    }
+    where[parts[0]] = parts[1];
+  }
+  return where;
 }
 
 }  // namespace clpsweep::client

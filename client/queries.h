@@ -35,6 +35,11 @@ absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t swee
 // Waits (on the WatchSweep stream) until the sweep ends; its last status.
 absl::StatusOr<v1::SweepStatus> WaitForSweep(Connection& c, int64_t sweep_id);
 
+// The --where filters AXIS=VALUE as a map; INVALID_ARGUMENT for one
+// without an axis or a value.
+absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
+    const std::vector<std::string>& filters);
+
 }  // namespace clpsweep::client
 
 #endif  // CLPSWEEP_CLIENT_QUERIES_H_

@@ -21,6 +21,7 @@
 #include "client/csv.h"
 #include "client/figures.h"
 #include "client/plot.h"
+#include "client/map_sweep.h"
 #include "client/presets.h"
 #include "client/progress.h"
 #include "client/queries.h"
@@ -552,19 +553,6 @@ absl::Status Cancel(const ServiceFlags& f, std::ostream& out) {
 }
 
 // --where AXIS=VALUE filters, as a map.
-absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
-    const std::vector<std::string>& filters) {
-  std::map<std::string, std::string> where;
-  for (const std::string& w : filters) {
-    std::vector<std::string> parts = absl::StrSplit(w, absl::MaxSplits('=', 1));
-    if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("--where needs AXIS=VALUE, got '", w, "'"));
-    }
-    where[parts[0]] = parts[1];
-  }
-  return where;
-}
-
 absl::Status Surface(const ServiceFlags& f, std::ostream& out) {
   if (absl::Status s = CheckFormat(f.format, {"table", "csv", "json"}); !s.ok()) return s;
   absl::StatusOr<std::map<std::string, std::string>> where = ParseWhere(f.where);
@@ -741,6 +729,22 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
       last = GetStatus(**c, id, nullptr);
     }
   }
+  // A preset's map adds points too (the regime-map preset).
+  std::optional<SweepMapQuery> map_query;
+  std::vector<RobotMap> maps;
+  if (last.ok() && !f.preset.empty()) map_query = PresetMap(f.preset, f.quick);
+  if (map_query) {
+    out << "mapping the " << map_query->metric << " over " << map_query->x_axis << " and "
+        << map_query->y_axis << " (to " << map_query->x_resolution << " m)\n";
+    absl::StatusOr<std::vector<RobotMap>> learned = MapSweep(**c, id, *map_query, true);
+    if (!learned.ok()) {
+      last = learned.status();
+    } else {
+      maps = *std::move(learned);
+      for (const RobotMap& m : maps) out << "  " << FormatRobotMap(m, *map_query) << "\n";
+      last = GetStatus(**c, id, nullptr);
+    }
+  }
   local.Stop();
   worker_thread.join();
   if (!last.ok()) return last.status();
@@ -753,6 +757,11 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   std::vector<std::string> pictures;
   if (!f.preset.empty() && !f.no_plots) {
     if (absl::Status s = RenderPreset(**c, id, f.preset, f.out_dir, &pictures); !s.ok()) return s;
+  }
+  if (map_query) {
+    if (absl::Status s = WriteMaps(maps, *map_query, f.out_dir, !f.no_plots, &pictures); !s.ok()) {
+      return s;
+    }
   }
   (*running)->Shutdown(1.0);
   out << absl::StrFormat("sweep %d %s: %d points done, %d failed\n  results  %s\n  database %s\n",
@@ -787,18 +796,20 @@ void AddSweepId(CLI::App* sub, ServiceFlags* f) {
   sub->add_option("id", f->sweep_id, "Sweep id")->required()->check(Int64Text(1));
 }
 
+void AddConnectionFlags(CLI::App* sub, ConnectionOptions* connection) {
+  sub->add_option("--server", connection->server,
+                  "Coordinator address host:port (default $CLPSWEEP_SERVER or 127.0.0.1:7461)");
+  sub->add_option("--token-file", connection->token_file,
+                  "File holding the client token (default $CLPSWEEP_CLIENT_TOKEN)");
+  sub->add_option("--tls-ca", connection->tls_ca_file,
+                  "PEM CA certificate: connect with TLS and verify the server");
+  sub->add_option("--tls-server-name", connection->tls_server_name,
+                  "Name to check in the server certificate");
+}
+
 void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   auto f = std::make_shared<ServiceFlags>();
-  auto connection_options = [f](CLI::App* sub) {
-    sub->add_option("--server", f->connection.server,
-                    "Coordinator address host:port (default $CLPSWEEP_SERVER or 127.0.0.1:7461)");
-    sub->add_option("--token-file", f->connection.token_file,
-                    "File holding the client token (default $CLPSWEEP_CLIENT_TOKEN)");
-    sub->add_option("--tls-ca", f->connection.tls_ca_file,
-                    "PEM CA certificate: connect with TLS and verify the server");
-    sub->add_option("--tls-server-name", f->connection.tls_server_name,
-                    "Name to check in the server certificate");
-  };
+  auto connection_options = [f](CLI::App* sub) { AddConnectionFlags(sub, &f->connection); };
   auto bind = [action, f, &out](CLI::App* sub,
                                 absl::Status (*run)(const ServiceFlags&, std::ostream&)) {
     sub->callback([action, f, run, &out] { *action = [f, run, &out] { return run(*f, out); }; });
@@ -808,7 +819,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   submit->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
   submit->add_option("--preset", f->preset,
                      "A shipped preset instead of a file: fig3, fig4, "
-                     "doublet, noise, spectra, dclaw, dclaw-transient");
+                     "doublet, noise, spectra, dclaw, dclaw-transient, regime-map");
   submit->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
   submit->add_flag("--wait", f->wait, "Follow the sweep to its end");
   submit->add_flag("--json", f->json, "Print the accepted sweep's status as JSON");
@@ -892,7 +903,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   plot_command
       ->add_option("--kind", f->plot.kind,
                    "phase (Fig. 3), dims (Fig. 4), bode (Figs. 5-8), spectrum or spectrum3d "
-                   "(Figs. 9-10), fractional-table (Tables I-IV), dclaw-table (Table V)")
+                   "(Figs. 9-10), fractional-table (Tables I-IV), dclaw-table (Table V), map "
+                   "(a regime map, rebuilt from the points stored)")
       ->required();
   plot_command->add_option("--out", f->out_file, "Output: .png or .svg (tables: .md or .csv)")
       ->required();
@@ -903,6 +915,12 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->capture_default_str();
   plot_command->add_option("--joint", f->plot.joint, "dims, spectrum: the joint (1-based)")
       ->capture_default_str();
+  plot_command->add_option("--x", f->plot.map_x, "map: the axis across")->capture_default_str();
+  plot_command->add_option("--y", f->plot.map_y, "map: the axis up")->capture_default_str();
+  plot_command->add_option("--metric", f->plot.map_metric, "map: the metric")
+      ->capture_default_str();
+  plot_command->add_flag("--chaotic", f->plot.map_chaotic,
+                         "map: CHAOTIC against PERIODIC and UNSETTLED together");
   connection_options(plot_command);
   bind(plot_command, PlotCommand);
 
@@ -934,7 +952,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   run->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
   run->add_option("--preset", f->preset,
                   "A shipped preset instead of a file: fig3, fig4, "
-                  "doublet, noise, spectra, dclaw, dclaw-transient (draws its plots)");
+                  "doublet, noise, spectra, dclaw, dclaw-transient, regime-map (draws its plots)");
   run->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
   run->add_flag("--no-plots", f->no_plots, "With --preset: skip the plots and tables");
   run->add_option("--db", f->db, "SQLite file (default OUT/clpsweep.db)");

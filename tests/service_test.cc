@@ -21,6 +21,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "client/connection.h"
 #include "client/sweep_file.h"
 #include "engine/fingerprint.h"
@@ -1148,6 +1149,7 @@ const std::map<std::string, std::vector<std::string>>& PresetOutputs() {
       {"spectra", {"spectra-3R", "spectra-3R-3d", "spectra-4R", "spectra-4R-3d"}},
       {"dclaw", {}},
       {"dclaw-transient", {}},
+      {"regime-map", {"map-3R", "map-4R"}},
   };
   return *outputs;
 }
@@ -1274,6 +1276,108 @@ TEST_F(ServiceTest, RefineAddsPointsAndBracketsTheBoundary) {
   EXPECT_GE(after.points_total(), before + 3);
   EXPECT_EQ(after.state(), v1::SWEEP_STATE_DONE);
   ExpectEveryPointOnce(1, after.points_total());
+}
+
+// The number after "3R: " in a map's summary line (its points).
+int64_t MapPoints(const std::string& out) {
+  const size_t at = out.find("3R: ");
+  return at == std::string::npos ? -1 : std::stoll(out.substr(at + 4));
+}
+
+TEST_F(ServiceTest, MapAddsPointsThroughExtendSweepOnceAndResumes) {
+  StartServer();
+  StartWorker(2);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  const std::string spec = (dir_ / "plane.json").string();
+  std::ofstream(spec) << R"({"name": "plane", "robots": [3], "r": [0.3, 0.9, 1.5],
+      "rho": [0.05, 0.25], "cycles": 40, "transient_cycles": 2, "analyses": ["DIMENSIONS"]})";
+  ASSERT_EQ(Clpsweep({"submit", spec, "--wait"}, env, dir_).code, 0);
+  ASSERT_EQ(Status(1).points_total(), 6);
+
+  // Bad input: a clear error, and nothing added.
+  const std::pair<std::vector<std::string>, std::string> bad[] = {
+      {{"--y", "q"}, "unknown map axis 'q'"},
+      {{"--metric", "nope"}, "unknown metric"},
+      {{"--budget", "5"}, "below the coarse grid's 6"},
+      {{"--resolution", "0"}, "resolution must be > 0"},
+      {{"--resolution", "-0.1"}, "resolution must be > 0"},
+      {{"--y", "w0"}, "axis w0 has 1 value"},
+      {{"--where", "r=0.3"}, "may not fix r"},
+      {{"--metric", "regime", "--level", "0.5"}, "level is for a numeric metric"},
+  };
+  for (const auto& [flags, message] : bad) {
+    std::vector<std::string> args = {"map", "1", "--metric", "drift_norm", "--out",
+                                     (dir_ / "bad").string()};
+    args.insert(args.end(), flags.begin(), flags.end());
+    const CliRun run = Clpsweep(args, env, dir_);
+    EXPECT_EQ(run.code, 1) << message;
+    EXPECT_NE(run.err.find(message), std::string::npos) << run.err;
+  }
+  EXPECT_EQ(Status(1).points_total(), 6);
+
+  // A numeric metric has a loss everywhere: the map runs to its budget.
+  const std::string out = (dir_ / "map").string();
+  const std::vector<std::string> args = {"map",     "1",    "--metric", "drift_norm",
+                                         "--resolution", "0.05", "--batch", "4",
+                                         "--out",   out};
+  auto with_budget = [&](const char* budget) {
+    std::vector<std::string> a = args;
+    a.insert(a.end(), {"--budget", budget});
+    return a;
+  };
+  CliRun run = Clpsweep(with_budget("14"), env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const int64_t first = MapPoints(run.out);
+  EXPECT_GT(first, 6) << run.out;
+  EXPECT_LE(first, 14) << run.out;
+  EXPECT_NE(run.out.find("stopped at the budget"), std::string::npos) << run.out;
+  EXPECT_EQ(Status(1).points_total(), first);  // each of the map's points is one of the sweep's
+  ExpectEveryPointOnce(1, first);
+  EXPECT_EQ(CountLines(out + "/map-3R.points.csv"), 1 + first);
+  EXPECT_GE(CountLines(out + "/map-3R.boundary.csv"), 1);
+  EXPECT_TRUE(IsPng(out + "/map-3R.png"));
+  EXPECT_TRUE(IsSvg(out + "/map-3R.svg"));
+
+  // Again with the same budget: a resumed map with nothing to add.
+  run = Clpsweep(with_budget("14"), env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(MapPoints(run.out), first);
+  EXPECT_NE(run.out.find("(0 added"), std::string::npos) << run.out;
+  EXPECT_EQ(Status(1).points_total(), first);
+
+  // A larger budget goes on from there, adding no point twice.
+  run = Clpsweep(with_budget("20"), env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const int64_t second = MapPoints(run.out);
+  EXPECT_GT(second, first);
+  EXPECT_LE(second, 20);
+  EXPECT_EQ(Status(1).points_total(), second);
+  ExpectEveryPointOnce(1, second);
+  std::ifstream csv(out + "/map-3R.points.csv");
+  std::set<std::string> places;
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "r,rho,drift_norm,added");
+  while (std::getline(csv, line)) {
+    const std::vector<std::string> cells = absl::StrSplit(line, ',');
+    ASSERT_EQ(cells.size(), 4u) << line;
+    EXPECT_TRUE(places.insert(cells[0] + "," + cells[1]).second) << "twice: " << line;
+  }
+  EXPECT_EQ(static_cast<int64_t>(places.size()), second);
+
+  // The regime, CHAOTIC against the rest, and the picture rebuilt from the
+  // points stored.
+  run = Clpsweep({"map", "1", "--metric", "regime", "--chaotic", "--resolution", "0.1",
+                  "--budget", "30", "--out", out, "--no-plot"},
+                 env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("3R: "), std::string::npos) << run.out;
+  ExpectEveryPointOnce(1, Status(1).points_total());
+  const std::string png = (dir_ / "rebuilt.png").string();
+  run = Clpsweep({"plot", "1", "--kind", "map", "--metric", "drift_norm", "--out", png}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_TRUE(IsPng(png));
 }
 
 }  // namespace

@@ -153,6 +153,9 @@ class Series:
     y: "np.ndarray | None"
     values: np.ndarray
     done: np.ndarray
+    # True where the cell has a point, done or not (scalar metrics; None for
+    # the spectrum): a regime map's points are scattered over the plane.
+    present: "np.ndarray | None" = None
 
 
 @dataclass
@@ -192,7 +195,8 @@ def _series(s):
     values = values.reshape(shape).copy()
     done = done.reshape(shape)
     values[~done] = np.nan
-    return Series(labels=dict(s.labels), x=x, y=y, values=values, done=done)
+    present = np.asarray(s.present, dtype=bool).reshape(shape) if len(s.present) == n else None
+    return Series(labels=dict(s.labels), x=x, y=y, values=values, done=done, present=present)
 
 
 def _read_token(token, token_file):
@@ -337,6 +341,30 @@ class Client:
             return final
         raise ClpsweepError(grpc.StatusCode.UNAVAILABLE,
                             f"the watch of sweep {sweep_id} ended before the sweep", self.server)
+
+    def extend(self, sweep_id, r=None, at=None, robots=None):
+        """Adds points to a sweep (ExtendSweep): at new ``r`` values (each with
+        the sweep's rho and w0), or at places ``at``, a list of dicts with any
+        of "r", "rho", "w0" (the axes left out take the sweep's values), as a
+        regime map adds them (``clpsweep map``). ``robots``: indexes into the
+        sweep's robots (default all). Points the sweep has are skipped.
+        Returns (status dict, points added).
+
+        ValueError for r and at together or a place with another key (before
+        anything is sent); ClpsweepError INVALID_ARGUMENT for what the
+        coordinator refuses (an unreachable point, a place given twice)."""
+        if (r is None) == (at is None):
+            raise ValueError("give r or at, one of them")
+        places = []
+        for place in at or []:
+            unknown = set(place) - {"r", "rho", "w0"}
+            if unknown:
+                raise ValueError(f"a place has the keys r, rho, w0; got {sorted(unknown)}")
+            places.append(pb2.GridPlace(**{k: float(v) for k, v in place.items()}))
+        request = pb2.ExtendSweepRequest(sweep_id=sweep_id, r=[float(v) for v in r or []],
+                                         robot_indexes=list(robots or []), at=places)
+        response = self._call(self._stub.ExtendSweep, request)
+        return status_dict(response.status), response.points_added
 
     def surface(self, sweep_id, metric, x, y=None, joint=1, where=None):
         """A metric over one axis (``x``) or two (``x``, ``y``) as a Surface.

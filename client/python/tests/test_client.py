@@ -164,6 +164,29 @@ def test_surface_two_axes_and_filters(client, tiny):
     assert len(one) == 1 and one.series[0].values.shape == (5,)
 
 
+def test_extend_at_places_adds_each_point_once(client, tiny):
+    # A sweep of its own (the tiny one's points, from the cache), so that the
+    # tiny sweep's counts stay as the other tests read them.
+    sweep_id = client.submit(dict(TINY, name="py-extend"))
+    final = client.wait(sweep_id, timeout=60)
+    status, added = client.extend(sweep_id, at=[{"r": 1.25, "rho": 0.1}], robots=[0])
+    assert added == 1 and status["points_total"] == final["points_total"] + 1
+    done = client.wait(sweep_id, timeout=60)
+    assert done["state"] == "DONE" and done["points_done"] == done["points_total"]
+    _, again = client.extend(sweep_id, at=[{"r": 1.25, "rho": 0.1}], robots=[0])
+    assert again == 0  # a resumed map adds nothing twice
+    (s,) = client.surface(sweep_id, "dim_c", x="r", where={"robot": 3}).series
+    assert s.present is not None and s.present.all()
+    assert 1.25 in s.x.tolist()
+    with pytest.raises(ValueError):
+        client.extend(sweep_id, r=[1.3], at=[{"r": 1.3}])
+    with pytest.raises(ValueError):
+        client.extend(sweep_id, at=[{"q": 1.0}])
+    with pytest.raises(ClpsweepError) as e:
+        client.extend(sweep_id, at=[{"r": 2.95, "rho": 0.1}])
+    assert e.value.code == grpc.StatusCode.INVALID_ARGUMENT
+
+
 def test_point_and_export(client, tiny):
     sweep_id, _, _ = tiny
     p = client.point(sweep_id, 6)  # robot 4, r = 1.0 (w0 fastest; one rho, one w0)

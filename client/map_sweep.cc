@@ -1,0 +1,518 @@
+#include "client/map_sweep.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <set>
+#include <utility>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "client/csv.h"
+#include "client/gnuplot.h"
+#include "client/queries.h"
+#include "engine/sweep.h"
+#include "proto/convert.h"
+
+namespace clpsweep::client {
+namespace {
+
+const char* const kGridAxes[] = {"r", "rho", "w0"};
+
+bool IsGridAxis(const std::string& axis) {
+  return std::find(std::begin(kGridAxes), std::end(kGridAxes), axis) != std::end(kGridAxes);
+}
+
+absl::Status CheckQuery(const SweepMapQuery& q) {
+  for (const std::string* axis : {&q.x_axis, &q.y_axis}) {
+    if (!IsGridAxis(*axis)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("unknown map axis '", *axis, "' (expected r, rho or w0)"));
+    }
+  }
+  if (q.x_axis == q.y_axis) {
+    return absl::InvalidArgumentError(absl::StrCat("the map's two axes are both ", q.x_axis));
+  }
+  if (q.metric.empty()) return absl::InvalidArgumentError("the map needs a metric");
+  if (q.batch < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("the batch must be >= 0, got ", q.batch));
+  }
+  if (q.metric == "spectrum") {
+    return absl::InvalidArgumentError("spectrum is not a map metric (one value a point is)");
+  }
+  if (q.level && q.metric == "regime") {
+    return absl::InvalidArgumentError("a level is for a numeric metric, not the regime");
+  }
+  if (q.chaotic && q.metric != "regime") {
+    return absl::InvalidArgumentError("chaotic splits the regime; the metric is " + q.metric);
+  }
+  for (const auto& [axis, value] : q.where) {
+    if (axis == q.x_axis || axis == q.y_axis || axis == "robot") {
+      return absl::InvalidArgumentError(
+          absl::StrCat("the map's filters may not fix ", axis,
+                       axis == "robot" ? " (choose robots by index)" : " (a map axis)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// The sweep's submitted values of a grid axis (the coarse grid).
+absl::StatusOr<std::vector<double>> AxisOf(const engine::SweepSpec& sweep, const std::string& axis) {
+  const engine::AxisSpec& spec = axis == "r" ? sweep.r : axis == "rho" ? sweep.rho : sweep.w0;
+  return engine::ExpandAxis(spec, axis, engine::SweepLimits{}.max_points);
+}
+
+std::map<std::string, std::string> PlaneFilter(const SweepMapQuery& q, int robot) {
+  std::map<std::string, std::string> where = q.where;
+  where["robot"] = absl::StrCat("#", robot);
+  return where;
+}
+
+// The plane's points as the surface gives them: every present cell, with
+// its value (a hole when not done).
+absl::StatusOr<std::vector<MapPoint>> ReadPlane(Connection& c, int64_t sweep_id, int robot,
+                                                const SweepMapQuery& q) {
+  absl::StatusOr<v1::Surface> surface =
+      GetSurface(c, sweep_id, {q.metric, q.x_axis, q.y_axis, q.joint, PlaneFilter(q, robot)});
+  if (!surface.ok()) return surface.status();
+  if (surface->series_size() != 1) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the map's plane splits into ", surface->series_size(),
+        " for this robot; fix the other axes with --where (e.g. --where w0=3)"));
+  }
+  const v1::Series& s = surface->series(0);
+  const int nx = s.x_size(), ny = s.y_size();
+  if (s.present_size() != nx * ny || s.done_size() != nx * ny || s.values_size() != nx * ny) {
+    return absl::FailedPreconditionError(
+        "the coordinator's surface has no present cells (a coordinator older than maps)");
+  }
+  std::vector<MapPoint> points;
+  for (int iy = 0; iy < ny; ++iy) {
+    for (int ix = 0; ix < nx; ++ix) {
+      const int cell = iy * nx + ix;
+      if (!s.present(cell)) continue;
+      std::optional<double> value;
+      if (s.done(cell)) {
+        value = s.values(cell);
+        if (q.chaotic) value = *value == 2 ? 1.0 : 0.0;
+      }
+      points.push_back({s.x(ix), s.y(iy), value});
+    }
+  }
+  return points;
+}
+
+bool Near(double a, double b) { return std::abs(a - b) <= 1e-9 * std::max(std::abs(a), 1e-300); }
+
+absl::StatusOr<int> DefaultBatch(Connection& c) {
+  v1::GetStatsResponse stats;
+  grpc::Status status = c.stub().GetStats(c.Context().get(), v1::GetStatsRequest(), &stats);
+  if (!status.ok()) return CallError(status, c.server());
+  return static_cast<int>(std::max<int64_t>(8, 4 * stats.workers_active()));
+}
+
+struct Plane {
+  int robot = 0, joints = 0;
+  MapOptions options;
+};
+
+absl::StatusOr<MapResult> LearnPlane(Connection& c, int64_t sweep_id, const SweepMapQuery& q,
+                                     const Plane& plane, const std::optional<double>& other) {
+  absl::StatusOr<std::vector<MapPoint>> known = ReadPlane(c, sweep_id, plane.robot, q);
+  if (!known.ok()) return known.status();
+  const std::string third = [&] {
+    for (const char* axis : kGridAxes) {
+      if (q.x_axis != axis && q.y_axis != axis) return std::string(axis);
+    }
+    return std::string();
+  }();
+  MapEvaluator evaluate = [&](const std::vector<MapPoint>& at)
+      -> absl::StatusOr<std::vector<std::optional<double>>> {
+    v1::ExtendSweepRequest request;
+    request.set_sweep_id(sweep_id);
+    request.add_robot_indexes(plane.robot);
+    for (const MapPoint& p : at) {
+      v1::GridPlace* place = request.add_at();
+      auto set = [&](const std::string& axis, double v) {
+        if (axis == "r") place->set_r(v);
+        if (axis == "rho") place->set_rho(v);
+        if (axis == "w0") place->set_w0(v);
+      };
+      set(q.x_axis, p.x);
+      set(q.y_axis, p.y);
+      if (other) set(third, *other);
+    }
+    v1::ExtendSweepResponse response;
+    grpc::Status extended = c.stub().ExtendSweep(c.Context().get(), request, &response);
+    if (!extended.ok()) return CallError(extended, c.server());
+    absl::StatusOr<v1::SweepStatus> done = WaitForSweep(c, sweep_id);
+    if (!done.ok()) return done.status();
+    absl::StatusOr<std::vector<MapPoint>> now = ReadPlane(c, sweep_id, plane.robot, q);
+    if (!now.ok()) return now.status();
+    std::map<std::pair<double, double>, std::optional<double>> by_place;
+    for (const MapPoint& p : *now) by_place[{p.x, p.y}] = p.value;
+    std::vector<std::optional<double>> values;
+    for (const MapPoint& p : at) {
+      auto it = by_place.find({p.x, p.y});
+      if (it == by_place.end()) {
+        // The coordinator keeps the doubles sent; a tolerance only for safety.
+        for (auto scan = by_place.begin(); scan != by_place.end(); ++scan) {
+          if (Near(scan->first.first, p.x) && Near(scan->first.second, p.y)) it = scan;
+        }
+      }
+      if (it == by_place.end()) {
+        return absl::InternalError(absl::StrFormat(
+            "the point %s = %g, %s = %g is not in the sweep after ExtendSweep", q.x_axis, p.x,
+            q.y_axis, p.y));
+      }
+      values.push_back(it->second);
+    }
+    return values;
+  };
+  return LearnMap(plane.options, *known, evaluate);
+}
+
+std::string ClassName(const SweepMapQuery& q, double v) {
+  if (std::isnan(v)) return "hole";
+  if (q.metric == "regime") {
+    if (q.chaotic) return v == 1 ? "CHAOTIC" : "not CHAOTIC";
+    if (v == 0) return "PERIODIC";
+    if (v == 1) return "UNSETTLED";
+    if (v == 2) return "CHAOTIC";
+  }
+  if (q.level) return v == 1 ? "at or above the level" : "below the level";
+  return absl::StrCat(v);
+}
+
+// map-3R.png, or map-3R-1.png (the robot's index) when two robots of the
+// maps have 3 joints.
+std::string RobotFile(const RobotMap& m, bool by_index, const std::string& out_dir,
+                      const std::string& suffix) {
+  return (std::filesystem::path(out_dir) /
+          absl::StrCat("map-", m.joints, "R", by_index ? absl::StrCat("-", m.robot) : "", suffix))
+      .string();
+}
+
+std::string Num(double v) { return gnuplot::Full(v); }
+
+}  // namespace
+
+absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
+                                               const SweepMapQuery& q, bool learn) {
+  if (absl::Status s = CheckQuery(q); !s.ok()) return s;
+  v1::SweepSpec wire_spec;
+  absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &wire_spec);
+  if (!status.ok()) return status.status();
+  absl::StatusOr<engine::SweepSpec> spec = wire::SweepFromProto(wire_spec);
+  if (!spec.ok()) return spec.status();
+  absl::StatusOr<std::vector<double>> xs = AxisOf(*spec, q.x_axis);
+  if (!xs.ok()) return xs.status();
+  absl::StatusOr<std::vector<double>> ys = AxisOf(*spec, q.y_axis);
+  if (!ys.ok()) return ys.status();
+  std::optional<double> other;
+  for (const char* axis : kGridAxes) {
+    auto it = q.where.find(axis);
+    if (it == q.where.end()) continue;
+    double v = 0;
+    if (!absl::SimpleAtod(it->second, &v) || !std::isfinite(v)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("the filter ", axis, "=", it->second, " is not a number"));
+    }
+    other = v;
+  }
+
+  MapOptions options;
+  options.x = {q.x_axis, *xs, q.x_resolution};
+  options.y = {q.y_axis, *ys, q.y_resolution};
+  options.metric = q.metric == "regime" ? MapMetric::kRegime : MapMetric::kNumeric;
+  options.level = q.level;
+  options.budget = q.budget;
+  options.batch = std::max(1, q.batch);
+  options.max_batches = q.max_batches;
+  if (absl::Status s = ValidateMapOptions(options); !s.ok()) return s;
+
+  std::vector<Plane> planes;
+  std::set<int> seen;
+  std::vector<int> robots = q.robots;
+  if (robots.empty()) {
+    for (int i = 0; i < wire_spec.robots_size(); ++i) robots.push_back(i);
+  }
+  for (int robot : robots) {
+    if (robot < 0 || robot >= wire_spec.robots_size()) {
+      return absl::InvalidArgumentError(absl::StrCat("robot ", robot, " is not in the sweep (it has ",
+                                                     wire_spec.robots_size(), ")"));
+    }
+    if (!seen.insert(robot).second) {
+      return absl::InvalidArgumentError(absl::StrCat("robot ", robot, " is given twice"));
+    }
+    const v1::Robot& r = wire_spec.robots(robot);
+    // Asks for the plane once before anything is added: an unknown metric,
+    // a bad filter or a plane that splits fails here, with nothing stored.
+    absl::StatusOr<std::vector<MapPoint>> probe = ReadPlane(c, sweep_id, robot, q);
+    if (!probe.ok()) return probe.status();
+    planes.push_back({robot, r.links_size() > 0 ? r.links_size() : r.joints(), options});
+  }
+  if (learn && q.batch == 0) {
+    absl::StatusOr<int> batch = DefaultBatch(c);
+    if (!batch.ok()) return batch.status();
+    for (Plane& p : planes) p.options.batch = *batch;
+  }
+  if (learn) {
+    absl::StatusOr<v1::SweepStatus> ended = WaitForSweep(c, sweep_id);
+    if (!ended.ok()) return ended.status();
+    if (ended->state() == v1::SWEEP_STATE_CANCELLED) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("sweep ", sweep_id, " is cancelled: a map adds no points to it"));
+    }
+  }
+
+  std::vector<RobotMap> out;
+  for (const Plane& plane : planes) {
+    absl::StatusOr<MapResult> map;
+    if (learn) {
+      map = LearnPlane(c, sweep_id, q, plane, other);
+    } else {
+      absl::StatusOr<std::vector<MapPoint>> known = ReadPlane(c, sweep_id, plane.robot, q);
+      if (!known.ok()) return known.status();
+      map = RebuildMap(plane.options, *known);
+    }
+    if (!map.ok()) {
+      return absl::Status(map.status().code(),
+                          absl::StrCat(plane.joints, "R: ", map.status().message()));
+    }
+    out.push_back({plane.robot, plane.joints, plane.options, *std::move(map)});
+  }
+  return out;
+}
+
+std::string FormatRobotMap(const RobotMap& m, const SweepMapQuery& q) {
+  size_t vertices = 0;
+  double dx = 0, dy = 0;
+  for (const BoundaryLine& line : m.map.boundary) {
+    vertices += line.vertices.size();
+    dx = std::max(dx, line.max_dx);
+    dy = std::max(dy, line.max_dy);
+  }
+  std::string text = absl::StrFormat("%dR: %d points (%d added in %d batches), stopped at the %s",
+                                     m.joints, m.map.points.size(), m.map.evaluated,
+                                     m.map.batches, MapStopName(m.map.stop));
+  if (m.map.off_lattice > 0) {
+    absl::StrAppend(&text, absl::StrFormat(" (%d points of the sweep off the map's lattice left out)",
+                                           m.map.off_lattice));
+  }
+  absl::StrAppend(&text, absl::StrFormat(
+                             "; boundary: %d lines, %d vertices, uncertainty <= %.4g in %s, "
+                             "%.4g in %s",
+                             m.map.boundary.size(), vertices, dx, q.x_axis, dy, q.y_axis));
+  return text;
+}
+
+std::string MapPointsCsv(const RobotMap& m, const SweepMapQuery& q) {
+  std::string out = absl::StrCat(q.x_axis, ",", q.y_axis, ",", q.metric, ",added\n");
+  for (size_t i = 0; i < m.map.points.size(); ++i) {
+    const MapPoint& p = m.map.points[i];
+    absl::StrAppend(&out, Num(p.x), ",", Num(p.y), ",", p.value ? Num(*p.value) : "", ",",
+                    m.map.added[i] ? 1 : 0, "\n");
+  }
+  return out;
+}
+
+std::string MapBoundaryCsv(const RobotMap& m, const SweepMapQuery& q) {
+  std::string out = absl::StrCat("line,class_a,class_b,closed,vertex,", q.x_axis, ",", q.y_axis,
+                                 ",d", q.x_axis, ",d", q.y_axis, "\n");
+  for (size_t l = 0; l < m.map.boundary.size(); ++l) {
+    const BoundaryLine& line = m.map.boundary[l];
+    for (size_t k = 0; k < line.vertices.size(); ++k) {
+      const BoundaryVertex& v = line.vertices[k];
+      absl::StrAppend(&out, l, ",", ClassName(q, line.a), ",", ClassName(q, line.b), ",",
+                      line.closed ? 1 : 0, ",", k, ",", Num(v.x), ",", Num(v.y), ",", Num(v.dx), ",",
+                      Num(v.dy), "\n");
+    }
+  }
+  return out;
+}
+
+nlohmann::json MapJson(const RobotMap& m, const SweepMapQuery& q) {
+  nlohmann::json points = nlohmann::json::array();
+  for (size_t i = 0; i < m.map.points.size(); ++i) {
+    const MapPoint& p = m.map.points[i];
+    points.push_back({{"x", p.x},
+                      {"y", p.y},
+                      {"value", p.value ? nlohmann::json(*p.value) : nlohmann::json()},
+                      {"added", static_cast<bool>(m.map.added[i])}});
+  }
+  nlohmann::json lines = nlohmann::json::array();
+  for (const BoundaryLine& line : m.map.boundary) {
+    nlohmann::json vertices = nlohmann::json::array();
+    for (const BoundaryVertex& v : line.vertices) {
+      vertices.push_back({{"x", v.x}, {"y", v.y}, {"dx", v.dx}, {"dy", v.dy}});
+    }
+    lines.push_back({{"a", ClassName(q, line.a)},
+                     {"b", ClassName(q, line.b)},
+                     {"closed", line.closed},
+                     {"max_dx", line.max_dx},
+                     {"max_dy", line.max_dy},
+                     {"vertices", vertices}});
+  }
+  return {{"robot_index", m.robot},
+          {"joints", m.joints},
+          {"x_axis", q.x_axis},
+          {"y_axis", q.y_axis},
+          {"metric", q.metric},
+          {"chaotic", q.chaotic},
+          {"level", q.level ? nlohmann::json(*q.level) : nlohmann::json()},
+          {"x_resolution", m.options.x.resolution},
+          {"y_resolution", m.options.y.resolution},
+          {"budget", m.options.budget},
+          {"stop", MapStopName(m.map.stop)},
+          {"batches", m.map.batches},
+          {"evaluated", m.map.evaluated},
+          {"off_lattice", m.map.off_lattice},
+          {"points", points},
+          {"triangles", m.map.triangles},
+          {"boundary", lines}};
+}
+
+absl::Status RenderMap(const RobotMap& m, const SweepMapQuery& q, const std::string& out_path) {
+  using namespace gnuplot;
+  absl::StatusOr<Format> format = FormatOf(out_path);
+  if (!format.ok()) return format.status();
+  Figure figure;
+  figure.width = 1100;
+  figure.height = 760;
+  const std::string what =
+      q.chaotic ? "CHAOTIC or not" : MetricLabel(q.metric, q.metric);
+  std::string title = absl::StrCat(RobotName(m.joints), ": ", what, " over ",
+                                   AxisLabel(q.x_axis), " and ", AxisLabel(q.y_axis), " (",
+                                   m.map.points.size(), " points, ", m.map.evaluated,
+                                   " added; stopped at the ", MapStopName(m.map.stop), ")");
+  figure.script = StartPanel(figure, {85, figure.width - 240.0, 62, figure.height - 50.0});
+  absl::StrAppend(&figure.script, "set title ", Quote(title), "\nset xlabel ",
+                  Quote(AxisLabel(q.x_axis)), "\nset ylabel ", Quote(AxisLabel(q.y_axis)), "\n",
+                  absl::StrFormat("set xrange [%s:%s]\nset yrange [%s:%s]\n",
+                                  Full(m.options.x.values.front()), Full(m.options.x.values.back()),
+                                  Full(m.options.y.values.front()), Full(m.options.y.values.back())),
+                  "set key outside right top\n");
+  std::vector<std::string> plots;
+  std::string mesh;
+  for (const auto& t : m.map.triangles) {
+    for (int k : {t[0], t[1], t[2], t[0]}) {
+      absl::StrAppend(&mesh, Full(m.map.points[k].x), " ", Full(m.map.points[k].y), "\n");
+    }
+    mesh += "\n";
+  }
+  if (!mesh.empty()) {
+    plots.push_back(absl::StrCat(figure.AddFile(mesh),
+                                 " using 1:2 with lines lw 0.5 lc rgb '#c8c8c8' title 'triangulation'"));
+  }
+  const bool classes = q.metric == "regime" || q.level;
+  if (classes) {
+    std::map<double, std::string> by_class;  // NaN sorts apart: kept as a key of its own
+    std::string holes;
+    for (const MapPoint& p : m.map.points) {
+      const std::string line = absl::StrCat(Full(p.x), " ", Full(p.y), "\n");
+      if (!p.value) {
+        holes += line;
+      } else {
+        const double cls = q.level ? (*p.value >= *q.level ? 1.0 : 0.0) : *p.value;
+        by_class[cls] += line;
+      }
+    }
+    size_t colour = 0;
+    for (const auto& [cls, data] : by_class) {
+      plots.push_back(absl::StrCat(figure.AddFile(data), " using 1:2 with points pt 7 ps 0.7 lc rgb '",
+                                   Color(colour++), "' title ", Quote(Escape(ClassName(q, cls)))));
+    }
+    if (!holes.empty()) {
+      plots.push_back(absl::StrCat(figure.AddFile(holes),
+                                   " using 1:2 with points pt 6 ps 0.7 lc rgb '#7f7f7f' title "
+                                   "'hole (not OK)'"));
+    }
+  } else {
+    std::string data, holes;
+    for (const MapPoint& p : m.map.points) {
+      if (p.value && std::isfinite(*p.value)) {
+        absl::StrAppend(&data, Full(p.x), " ", Full(p.y), " ", Full(*p.value), "\n");
+      } else {
+        absl::StrAppend(&holes, Full(p.x), " ", Full(p.y), "\n");
+      }
+    }
+    absl::StrAppend(&figure.script, "set cblabel ", Quote(MetricLabel(q.metric, q.metric)),
+                    "\nset palette rgb 33,13,10\n");
+    if (!data.empty()) {
+      plots.push_back(absl::StrCat(figure.AddFile(data),
+                                   " using 1:2:3 with points pt 7 ps 0.7 lc palette title ",
+                                   Quote(MetricLabel(q.metric, q.metric))));
+    }
+    if (!holes.empty()) {
+      plots.push_back(absl::StrCat(figure.AddFile(holes),
+                                   " using 1:2 with points pt 6 ps 0.7 lc rgb '#7f7f7f' title "
+                                   "'hole (not OK)'"));
+    }
+  }
+  std::string boundary;
+  for (const BoundaryLine& line : m.map.boundary) {
+    for (const BoundaryVertex& v : line.vertices) {
+      absl::StrAppend(&boundary, Full(v.x), " ", Full(v.y), "\n");
+    }
+    if (line.closed && !line.vertices.empty()) {
+      absl::StrAppend(&boundary, Full(line.vertices[0].x), " ", Full(line.vertices[0].y), "\n");
+    }
+    boundary += "\n";
+  }
+  if (!boundary.empty()) {
+    plots.push_back(absl::StrCat(figure.AddFile(boundary),
+                                 " using 1:2 with lines lw 2.5 lc rgb 'black' title 'boundary'"));
+  }
+  absl::StrAppend(&figure.script, "plot ", absl::StrJoin(plots, ", \\\n     "), "\n");
+  return Render(figure, *format, out_path);
+}
+
+absl::Status WriteMaps(const std::vector<RobotMap>& maps, const SweepMapQuery& q,
+                       const std::string& out_dir, bool picture,
+                       std::vector<std::string>* written) {
+  std::error_code error;
+  std::filesystem::create_directories(out_dir, error);
+  if (error) {
+    return absl::PermissionDeniedError(
+        absl::StrCat("cannot create ", out_dir, ": ", error.message()));
+  }
+  std::map<int, int> joints;
+  for (const RobotMap& m : maps) ++joints[m.joints];
+  for (const RobotMap& m : maps) {
+    const bool by_index = joints[m.joints] > 1;
+    const std::pair<std::string, std::string> files[] = {
+        {RobotFile(m, by_index, out_dir, ".points.csv"), MapPointsCsv(m, q)},
+        {RobotFile(m, by_index, out_dir, ".boundary.csv"), MapBoundaryCsv(m, q)},
+        {RobotFile(m, by_index, out_dir, ".json"), MapJson(m, q).dump(1) + "\n"},
+    };
+    for (const auto& [path, text] : files) {
+      if (absl::Status s = WriteFileAtomically(path, text); !s.ok()) return s;
+      written->push_back(path);
+    }
+    if (picture) {
+      for (const char* ext : {".png", ".svg"}) {
+        const std::string path = RobotFile(m, by_index, out_dir, ext);
+        if (absl::Status s = RenderMap(m, q, path); !s.ok()) return s;
+        written->push_back(path);
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
+std::optional<SweepMapQuery> PresetMap(const std::string& preset, bool quick) {
+  if (preset != "regime-map") return std::nullopt;
+  SweepMapQuery q;
+  q.metric = "regime";
+  q.chaotic = true;
+  // The full preset locates r_s to 0.02 m; the quick one to 0.1 m on its
+  // coarser grid.
+  q.x_resolution = q.y_resolution = quick ? 0.1 : 0.02;
+  q.budget = quick ? 150 : 1500;
+  return q;
+}
+
+}  // namespace clpsweep::client
