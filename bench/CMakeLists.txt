@@ -37,3 +37,10 @@ add_executable(clpsweep_settle_rule settle_rule.cc)
 target_link_libraries(clpsweep_settle_rule PRIVATE clpsweep::engine absl::str_format
   absl::strings OpenMP::OpenMP_CXX)
 clpsweep_target_defaults(clpsweep_settle_rule)
+
+# The points a regime map (client/map.h) spends to locate a boundary against
+# the uniform grid that locates it as well (docs/BENCHMARKS.md).
+add_executable(clpsweep_map_points map_points.cc)
+target_link_libraries(clpsweep_map_points PRIVATE clpsweep_map clpsweep::engine absl::str_format
+  absl::strings)
+clpsweep_target_defaults(clpsweep_map_points)
