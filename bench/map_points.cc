@@ -6,9 +6,9 @@
 // triangle its boundary crosses is within the resolution along each axis
 // (its edges' half extents <= resolution / 2), and a uniform grid of step
 // h locates a crossing to h / 2. So the uniform grid that locates it as well
-// has the step of the resolution: over r in [0.5, 2.5] and rho in
-// [0.05, 0.5] m at 0.02 m, 101 x 24 = 2,424 points (the last rho row at
-// 0.5 rounds up 22.5 steps).
+// has the step of the resolution: over r in [0.5, 2.45] and rho in
+// [0.05, 0.5] m at 0.02 m, 99 x 24 = 2,376 points (the last step of each
+// axis shorter).
 //
 // Parts:
 //   synthetic  known boundaries shaped like the arms' (a line, a curve r_s(rho),
@@ -24,7 +24,8 @@
 //
 // Usage: clpsweep_map_points [--part synthetic|engine|all] [--resolution 0.02]
 //                            [--robot 3] [--max-transient 400] [--stall 150]
-//                            [--budget 3000] [--uniform] [--quick]
+//                            [--budget 3000] [--rho-step 0.15] [--ring 4]
+//                            [--uniform] [--quick]
 //   --quick  the engine part on a 0.1 m resolution with a 150-cycle transient
 #include <algorithm>
 #include <chrono>
@@ -273,6 +274,7 @@ double Number(const char* flag, const char* text) {
 
 int main(int argc, char** argv) {
   using namespace clpsweep;
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // each line as it comes, into a log too
   std::string part = "all";
   double resolution = 0.02;
   int64_t budget = 3000;

@@ -1307,8 +1307,8 @@ TEST_F(ServiceTest, MapAddsPointsThroughExtendSweepOnceAndResumes) {
       {{"--metric", "regime", "--level", "0.5"}, "level is for a numeric metric"},
   };
   for (const auto& [flags, message] : bad) {
-    std::vector<std::string> args = {"map", "1", "--metric", "drift_norm", "--out",
-                                     (dir_ / "bad").string()};
+    std::vector<std::string> args = {"map", "1", "--out", (dir_ / "bad").string()};
+    if (flags[0] != "--metric") args.insert(args.end(), {"--metric", "drift_norm"});
     args.insert(args.end(), flags.begin(), flags.end());
     const CliRun run = Clpsweep(args, env, dir_);
     EXPECT_EQ(run.code, 1) << message;
