@@ -508,10 +508,10 @@ std::optional<SweepMapQuery> PresetMap(const std::string& preset, bool quick) {
   SweepMapQuery q;
   q.metric = "regime";
   q.chaotic = true;
-  // The full preset locates r_s to 0.02 m; the quick one to 0.1 m on its
-  // coarser grid.
+  // The full preset locates r_s to 0.02 m; the quick one to 0.1 m, with
+  // few enough points for the tests.
   q.x_resolution = q.y_resolution = quick ? 0.1 : 0.02;
-  q.budget = quick ? 150 : 1500;
+  q.budget = quick ? 110 : 1500;
   return q;
 }
 
