@@ -48,3 +48,10 @@ target_link_libraries(clpsweep_lockstep_bench PRIVATE clpsweep::engine absl::str
   benchmark::benchmark_main)
 clpsweep_target_defaults(clpsweep_lockstep_bench)
 set_source_files_properties(naive_loop.cc PROPERTIES COMPILE_OPTIONS -O3)
+
+# The points a regime map (client/map.h) spends to locate a boundary against
+# the uniform grid that locates it as well (docs/BENCHMARKS.md).
+add_executable(clpsweep_map_points map_points.cc)
+target_link_libraries(clpsweep_map_points PRIVATE clpsweep_map clpsweep::engine absl::str_format
+  absl::strings)
+clpsweep_target_defaults(clpsweep_map_points)

@@ -39,6 +39,7 @@ int RunCli(int argc, const char* const* argv, std::ostream& out, std::ostream& e
   AddEngineCommands(app, &action, out);
   AddServiceCommands(app, &action, out);
   AddRunCommand(app, &action, out);
+  AddMapCommands(app, &action, out);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp&) {

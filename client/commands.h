@@ -11,6 +11,7 @@
 
 #include "CLI/CLI.hpp"
 #include "absl/status/status.h"
+#include "client/connection.h"
 
 namespace clpsweep::client {
 
@@ -34,6 +35,15 @@ void AddRunCommand(CLI::App& app, Action* action, std::ostream& out);
 // help of --preset.
 void AddSweepSpecOptions(CLI::App* sub, std::string* spec_file, std::string* preset, bool* quick,
                          const std::string& preset_note);
+// `map`: a regime map over two axes of a coordinator's sweep (client/map_sweep.h).
+void AddMapCommands(CLI::App& app, Action* action, std::ostream& out);
+
+// The flags that choose a coordinator (--server, --token-file, --tls-ca,
+// --tls-server-name), on `sub`.
+void AddConnectionFlags(CLI::App* sub, ConnectionOptions* connection);
+
+// A validator of an int64 option's text, refusing values below `min`.
+CLI::Validator Int64Text(int64_t min);
 
 // Parses argv, runs the chosen command and returns the process exit code:
 // 0 on success, 2 for a usage error, 1 for any other failure (its message on

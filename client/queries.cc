@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <chrono>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "client/formats.h"
 #include "client/progress.h"
 
@@ -120,6 +122,19 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
   });
   if (tty) out << "\n";
   return ended;
+}
+
+absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
+    const std::vector<std::string>& filters) {
+  std::map<std::string, std::string> where;
+  for (const std::string& w : filters) {
+    std::vector<std::string> parts = absl::StrSplit(w, absl::MaxSplits('=', 1));
+    if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("--where needs AXIS=VALUE, got '", w, "'"));
+    }
+    where[parts[0]] = parts[1];
+  }
+  return where;
 }
 
 }  // namespace clpsweep::client

@@ -45,6 +45,11 @@ absl::StatusOr<v1::SweepStatus> WaitForSweep(
 // a terminal (`tty`), printing a line per change otherwise; its last status.
 absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& out, bool tty);
 
+// The --where filters AXIS=VALUE as a map; INVALID_ARGUMENT for one
+// without an axis or a value.
+absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
+    const std::vector<std::string>& filters);
+
 }  // namespace clpsweep::client
 
 #endif  // CLPSWEEP_CLIENT_QUERIES_H_

@@ -15,6 +15,7 @@
 #include "client/connection.h"
 #include "client/figures.h"
 #include "client/formats.h"
+#include "client/map_sweep.h"
 #include "client/presets.h"
 #include "client/queries.h"
 #include "common/file.h"
@@ -108,6 +109,22 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
       last = GetStatus(**c, id, nullptr);
     }
   }
+  // A preset's map adds points too (the regime-map preset).
+  std::optional<SweepMapQuery> map_query;
+  std::vector<RobotMap> maps;
+  if (last.ok() && !f.preset.empty()) map_query = PresetMap(f.preset, f.quick);
+  if (map_query) {
+    out << "mapping the " << map_query->metric << " over " << map_query->x_axis << " and "
+        << map_query->y_axis << " (to " << map_query->x_resolution << " m)\n";
+    absl::StatusOr<std::vector<RobotMap>> learned = MapSweep(**c, id, *map_query, true);
+    if (!learned.ok()) {
+      last = learned.status();
+    } else {
+      maps = *std::move(learned);
+      for (const RobotMap& m : maps) out << "  " << FormatRobotMap(m, *map_query) << "\n";
+      last = GetStatus(**c, id, nullptr);
+    }
+  }
   local.Stop();
   worker_thread.join();
   if (!last.ok()) return last.status();
@@ -120,6 +137,11 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
   std::vector<std::string> pictures;
   if (!f.preset.empty() && !f.no_plots) {
     if (absl::Status s = RenderPreset(**c, id, f.preset, f.out_dir, &pictures); !s.ok()) return s;
+  }
+  if (map_query) {
+    if (absl::Status s = WriteMaps(maps, *map_query, f.out_dir, !f.no_plots, &pictures); !s.ok()) {
+      return s;
+    }
   }
   (*running)->Shutdown(1.0);
   out << absl::StrFormat("sweep %d %s: %d points done, %d failed\n  results  %s\n  database %s\n",

@@ -10,7 +10,6 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
-#include "absl/strings/str_split.h"
 #include "client/boundaries.h"
 #include "client/commands.h"
 #include "client/connection.h"
@@ -215,20 +214,6 @@ absl::Status Cancel(const ServiceFlags& f, std::ostream& out) {
   return absl::OkStatus();
 }
 
-// --where AXIS=VALUE filters, as a map.
-absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
-    const std::vector<std::string>& filters) {
-  std::map<std::string, std::string> where;
-  for (const std::string& w : filters) {
-    std::vector<std::string> parts = absl::StrSplit(w, absl::MaxSplits('=', 1));
-    if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("--where needs AXIS=VALUE, got '", w, "'"));
-    }
-    where[parts[0]] = parts[1];
-  }
-  return where;
-}
-
 absl::Status Surface(const ServiceFlags& f, std::ostream& out) {
   if (absl::Status s = CheckFormat(f.format, {"table", "csv", "json"}); !s.ok()) return s;
   absl::StatusOr<std::map<std::string, std::string>> where = ParseWhere(f.where);
@@ -347,6 +332,17 @@ void AddSweepId(CLI::App* sub, ServiceFlags* f) {
   sub->add_option("id", f->sweep_id, "Sweep id")->required()->check(Int64Text(1));
 }
 
+void AddConnectionFlags(CLI::App* sub, ConnectionOptions* connection) {
+  sub->add_option("--server", connection->server,
+                  "Coordinator address host:port (default $CLPSWEEP_SERVER or 127.0.0.1:7461)");
+  sub->add_option("--token-file", connection->token_file,
+                  "File holding the client token (default $CLPSWEEP_CLIENT_TOKEN)");
+  sub->add_option("--tls-ca", connection->tls_ca_file,
+                  "PEM CA certificate: connect with TLS and verify the server");
+  sub->add_option("--tls-server-name", connection->tls_server_name,
+                  "Name to check in the server certificate");
+}
+
 void AddSweepSpecOptions(CLI::App* sub, std::string* spec_file, std::string* preset, bool* quick,
                          const std::string& preset_note) {
   sub->add_option("spec", *spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
@@ -358,16 +354,7 @@ void AddSweepSpecOptions(CLI::App* sub, std::string* spec_file, std::string* pre
 
 void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   auto f = std::make_shared<ServiceFlags>();
-  auto connection_options = [f](CLI::App* sub) {
-    sub->add_option("--server", f->connection.server,
-                    "Coordinator address host:port (default $CLPSWEEP_SERVER or 127.0.0.1:7461)");
-    sub->add_option("--token-file", f->connection.token_file,
-                    "File holding the client token (default $CLPSWEEP_CLIENT_TOKEN)");
-    sub->add_option("--tls-ca", f->connection.tls_ca_file,
-                    "PEM CA certificate: connect with TLS and verify the server");
-    sub->add_option("--tls-server-name", f->connection.tls_server_name,
-                    "Name to check in the server certificate");
-  };
+  auto connection_options = [f](CLI::App* sub) { AddConnectionFlags(sub, &f->connection); };
   auto bind = [action, f, &out](CLI::App* sub,
                                 absl::Status (*run)(const ServiceFlags&, std::ostream&)) {
     sub->callback([action, f, run, &out] { *action = [f, run, &out] { return run(*f, out); }; });
@@ -458,7 +445,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->add_option("--kind", f->plot.kind,
                    "phase (Fig. 3), dims (Fig. 4), lyapunov (lambda_1 against r), bode "
                    "(Figs. 5-8), spectrum or spectrum3d "
-                   "(Figs. 9-10), fractional-table (Tables I-IV), dclaw-table (Table V)")
+                   "(Figs. 9-10), fractional-table (Tables I-IV), dclaw-table (Table V), map "
+                   "(a regime map, rebuilt from the points stored)")
       ->required();
   plot_command->add_option("--out", f->out_file, "Output: .png or .svg (tables: .md or .csv)")
       ->required();
@@ -469,6 +457,12 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->capture_default_str();
   plot_command->add_option("--joint", f->plot.joint, "dims, spectrum: the joint (1-based)")
       ->capture_default_str();
+  plot_command->add_option("--x", f->plot.map_x, "map: the axis across")->capture_default_str();
+  plot_command->add_option("--y", f->plot.map_y, "map: the axis up")->capture_default_str();
+  plot_command->add_option("--metric", f->plot.map_metric, "map: the metric")
+      ->capture_default_str();
+  plot_command->add_flag("--chaotic", f->plot.map_chaotic,
+                         "map: CHAOTIC against PERIODIC and UNSETTLED together");
   connection_options(plot_command);
   bind(plot_command, PlotCommand);
 
