@@ -13,8 +13,10 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "engine/sweep.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
+#include "proto/convert.h"
 
 namespace clpsweep::client {
 namespace {
@@ -317,6 +319,14 @@ TEST(SweepFileTest, SharedCases) {
       ASSERT_TRUE(got.ok()) << name << ": " << got.status();
       EXPECT_TRUE(MessageDifferencer::Equals(*got, TextProto(c["message"])))
           << name << ": got " << got->ShortDebugString();
+      if (c.contains("r_values")) {
+        // The values the r axis denotes, as the coordinator expands them.
+        const absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*got);
+        ASSERT_TRUE(sweep.ok()) << name << ": " << sweep.status();
+        const absl::StatusOr<std::vector<double>> r = engine::ExpandAxis(sweep->r, "r", 1000);
+        ASSERT_TRUE(r.ok()) << name << ": " << r.status();
+        EXPECT_EQ(*r, c["r_values"].get<std::vector<double>>()) << name;
+      }
       // And it writes back to a file that reads as the same message.
       const absl::StatusOr<v1::SweepSpec> again = ParseSweepJson(SweepSpecToJson(*got).dump());
       ASSERT_TRUE(again.ok()) << name << ": " << again.status();

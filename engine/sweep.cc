@@ -3,7 +3,9 @@
 #include <openssl/evp.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <set>
 #include <utility>
@@ -20,6 +22,54 @@ namespace {
 // 0.0 for -0.0: the same distance, angle or gain, so the same point, key
 // and bits.
 double Canonical(double v) { return v == 0 ? 0.0 : v; }
+
+// The digits after the decimal point of v's shortest round-trip form
+// (std::to_chars): 2 for 0.05, 0 for 3, 7 for 1e-07, 6 for 1.5e-05; -1 when
+// v is no decimal a person writes: nan, inf, more than 17 places (1e-30), or
+// more than 15 significant digits (1.0 / 3, 0.30000000000000004).
+int DecimalPlaces(double v) {
+  char buffer[32];
+  const std::to_chars_result result = std::to_chars(buffer, buffer + sizeof(buffer), v);
+  if (result.ec != std::errc()) return -1;
+  const std::string text(buffer, result.ptr);
+  if (text.find_first_of("ni") != std::string::npos) return -1;  // nan, inf
+  const size_t e = text.find('e');
+  const std::string mantissa = text.substr(0, e);
+  const size_t first = mantissa.find_first_not_of("-0.");
+  if (first != std::string::npos) {
+    const std::string significant = mantissa.substr(first);
+    const auto digits = significant.size() - (significant.find('.') != std::string::npos);
+    if (digits > 15) return -1;
+  }
+  const size_t dot = mantissa.find('.');
+  int places = dot == std::string::npos ? 0 : static_cast<int>(mantissa.size() - dot - 1);
+  if (e != std::string::npos) places -= std::atoi(text.c_str() + e + 1);
+  places = std::max(places, 0);
+  return places <= 17 ? places : -1;
+}
+
+// The i-th value of the range start, start + step, ...: the decimal
+// start + i step rounded to the places of start and step, as the nearest
+// double (0.1 by 0.05 gives exactly 0.3 at i = 4, where the sum in doubles
+// gives 0.30000000000000004), so a value typed by hand is the same point and
+// meets the cache. Where the scaled integers do not fit 2^53 it falls back
+// to the sum in doubles.
+double RangeValue(double start, double step, int64_t i) {
+  const int start_places = DecimalPlaces(start), step_places = DecimalPlaces(step);
+  if (start_places >= 0 && step_places >= 0) {
+    const int places = std::max(start_places, step_places);
+    const double scale = std::pow(10.0, places);  // exact up to 1e22
+    const double a = std::round(start * scale), b = std::round(step * scale);
+    const double limit = 9007199254740992.0;  // 2^53: integers exact below it
+    const double n = static_cast<double>(i);
+    if (std::fabs(a) < limit && b < limit && n * b < limit && std::fabs(a + n * b) < limit) {
+      // Both integers are exact and so is 10^places: one correctly rounded
+      // division gives the double nearest the decimal.
+      return (a + n * b) / scale;
+    }
+  }
+  return start + static_cast<double>(i) * step;
+}
 
 // InvalidArgument naming the first value that repeats an earlier one
 // (after Canonical, so 0.0 repeats -0.0).
@@ -88,7 +138,7 @@ absl::StatusOr<std::vector<double>> AxisValues(const AxisSpec& axis, absl::strin
           name, ": ", std::floor(span) + 1, " values, more than the limit of ", max_values));
     }
     const int64_t n = static_cast<int64_t>(std::floor(span + 1e-9)) + 1;
-    for (int64_t i = 0; i < n; ++i) values.push_back(start + static_cast<double>(i) * step);
+    for (int64_t i = 0; i < n; ++i) values.push_back(RangeValue(start, step, i));
   } else {
     const int64_t n = *axis.count;
     if (n < 1) return absl::InvalidArgumentError(absl::StrCat(name, ": count must be >= 1"));

@@ -1,8 +1,10 @@
 #include "engine/sweep.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <set>
 
+#include "absl/strings/str_format.h"
 #include "gtest/gtest.h"
 
 namespace clpsweep::engine {
@@ -49,6 +51,42 @@ TEST(SweepTest, ExpandsAxes) {
   down.stop = 0;
   down.step = 0.1;
   EXPECT_FALSE(ExpandAxis(down, "r", 1000).ok());
+}
+
+TEST(SweepTest, RangesAreTheDecimalGridTheyDenote) {
+  // 0.1 + 4 * 0.05 in doubles is 0.30000000000000004; the grid the range
+  // denotes has 0.3 there, the double a hand-written 0.3 reads as. Every
+  // value must equal the double nearest its decimal, which strtod gives.
+  AxisSpec a;
+  a.start = 0.1;
+  a.stop = 2.85;
+  a.step = 0.05;
+  const std::vector<double> values = *ExpandAxis(a, "r", 100);
+  ASSERT_EQ(values.size(), 56u);
+  ASSERT_NE(0.1 + 4 * 0.05, 0.3);  // what the sum in doubles gives, for contrast
+  EXPECT_EQ(values[4], 0.3);
+  for (size_t i = 0; i < values.size(); ++i) {
+    const std::string decimal = absl::StrFormat("%d.%02d", (10 + 5 * i) / 100, (10 + 5 * i) % 100);
+    EXPECT_EQ(values[i], std::strtod(decimal.c_str(), nullptr)) << decimal;
+  }
+  // Places of the step beyond the start's, and small steps in exponent form.
+  AxisSpec fine;
+  fine.start = 1;
+  fine.stop = 1.0003;
+  fine.step = 1e-4;
+  EXPECT_EQ(*ExpandAxis(fine, "rho", 100), (std::vector<double>{1, 1.0001, 1.0002, 1.0003}));
+  AxisSpec negative;
+  negative.start = -0.3;
+  negative.stop = 0.3;
+  negative.step = 0.1;
+  EXPECT_EQ(*ExpandAxis(negative, "r", 100),
+            (std::vector<double>{-0.3, -0.2, -0.1, 0, 0.1, 0.2, 0.3}));
+  // A start with more digits than a double's shortest form keeps: the sum.
+  AxisSpec odd;
+  odd.start = 1.0 / 3;
+  odd.stop = 1;
+  odd.step = 1.0 / 3;
+  EXPECT_EQ(*ExpandAxis(odd, "r", 100), (std::vector<double>{1.0 / 3, 2.0 / 3, 1.0}));
 }
 
 TEST(SweepTest, ExpandsTheGridInOrderWithDistinctKeys) {

@@ -602,3 +602,61 @@ def to_spec(spec):
         return load_spec(spec)
     raise TypeError("a sweep is a dict in the JSON sweep format, the path of such a file, or a "
                     f"clpsweep.v1.SweepSpec; got {type(spec).__name__}")
+
+
+def _decimal_places(v):
+    """The digits after the point of v's shortest round-trip form (repr):
+    2 for 0.05, 7 for 1e-07; None where v is no decimal a person writes (nan,
+    inf, more than 17 places, more than 15 significant digits)."""
+    if not math.isfinite(v):
+        return None
+    text = repr(float(v))
+    mantissa, _, exponent = text.partition("e")
+    significant = mantissa.lstrip("-0.")
+    if len(significant.replace(".", "")) > 15:
+        return None
+    _, _, fraction = mantissa.partition(".")
+    places = len(fraction) - (int(exponent) if exponent else 0)
+    if mantissa.endswith(".0") and not exponent:
+        places = 0  # repr writes 3.0 for 3
+    places = max(places, 0)
+    return places if places <= 17 else None
+
+
+def _range_value(start, step, i):
+    """The i-th value of a range as the coordinator makes it: the decimal
+    start + i step rounded to the places of start and step, as the nearest
+    double (so 0.1 by 0.05 gives exactly 0.3 at i = 4); the sum in doubles
+    where the scaled integers do not fit 2^53."""
+    a_places, b_places = _decimal_places(start), _decimal_places(step)
+    if a_places is not None and b_places is not None:
+        scale = 10.0**max(a_places, b_places)
+        a, b = round(start * scale), round(step * scale)
+        if abs(a) < _MAX_EXACT and b < _MAX_EXACT and i * b < _MAX_EXACT and \
+                abs(a + i * b) < _MAX_EXACT:
+            return (a + i * b) / scale
+    return start + float(i) * step
+
+
+def axis_values(axis):
+    """The values an axis (a clpsweep.v1.Axis) denotes, in order, as the
+    coordinator expands it (engine/sweep.cc, ExpandAxis): the list as given,
+    or the range's decimal grid. The range must be valid (the coordinator's
+    checks: start <= stop, step > 0, count >= 1); ValueError otherwise."""
+    if axis.values:
+        values = list(axis.values)
+    elif axis.HasField("step"):
+        if not (math.isfinite(axis.step) and axis.step > 0) or axis.stop < axis.start:
+            raise ValueError("a range needs step > 0 and stop >= start")
+        n = math.floor((axis.stop - axis.start) / axis.step + 1e-9) + 1
+        values = [_range_value(axis.start, axis.step, i) for i in range(n)]
+    elif axis.HasField("count"):
+        n = axis.count
+        if n < 1 or axis.stop < axis.start or (n == 1 and axis.start != axis.stop):
+            raise ValueError("a range needs count >= 1, stop >= start (equal for count 1)")
+        values = [axis.stop if i == n - 1 else
+                  axis.start + (axis.stop - axis.start) * float(i) / float(n - 1)
+                  for i in range(n)] if n > 1 else [axis.start]
+    else:
+        raise ValueError("the axis has no values")
+    return [0.0 if v == 0 else v for v in values]

@@ -20,6 +20,9 @@ def test_shared_case(case):
     if "message" in case:
         got = spec.spec_from_dict(spec.parse_text(case["text"]))
         assert got == text_format.Parse(case["message"], pb2.SweepSpec())
+        if "r_values" in case:
+            # Exactly: each value the double nearest its decimal.
+            assert spec.axis_values(got.r) == case["r_values"]
     else:
         with pytest.raises(ValueError) as e:
             spec.spec_from_dict(spec.parse_text(case["text"]))
