@@ -1320,7 +1320,8 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
     STORE_ASSIGN_OR_RETURN(
         Statement s,
         Prepare("SELECT count(*), count(r.point_key), coalesce(sum(r.status = 'FAILED'), 0),"
-                " coalesce(sum(sp.cached), 0)"
+                " coalesce(sum(sp.cached), 0), coalesce(sum(r.status = 'SINGULAR'), 0),"
+                " coalesce(sum(r.status = 'DIVERGED'), 0)"
                 " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
                 " WHERE sp.sweep_id = ?1"));
     STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
@@ -1328,6 +1329,8 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
     with_result = s.Int(1);
     failed = s.Int(2);
     info.points_cached = s.Int(3);
+    info.points_singular = s.Int(4);
+    info.points_diverged = s.Int(5);
   }
   int64_t failed_unsettled = 0;
   {

@@ -708,20 +708,26 @@ TEST_F(SqliteStoreTest, FailedResultsAreRetriedByALaterSweep) {
   EXPECT_EQ(GetStats().results, 2);
 }
 
+// FAILED, SINGULAR and DIVERGED points are done, and each is counted apart.
 TEST_F(SqliteStoreTest, WorkerFailedPointsAreData) {
-  const SweepInfo info = Create(MakeSweep("mixed", Keys(0, 2), 2));
+  const SweepInfo info = Create(MakeSweep("mixed", Keys(0, 4), 4));
   const std::vector<LeasedJob> jobs = Lease(1, kT0);
   ASSERT_EQ(jobs.size(), 1u);
   std::vector<KeyedResult> results = ResultsFor(jobs[0]);
+  ASSERT_EQ(results.size(), 4u);
   results[1].result.status = engine::PointStatus::kFailed;
   results[1].result.error = "invalid spec";
+  results[2].result.status = engine::PointStatus::kSingular;
+  results[3].result.status = engine::PointStatus::kDiverged;
   ASSERT_TRUE(
       store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1)
           .ok());
   const SweepInfo done = Get(info.id);
   EXPECT_EQ(done.state, SweepState::kDone);
-  EXPECT_EQ(done.points_done, 2);
+  EXPECT_EQ(done.points_done, 4);
   EXPECT_EQ(done.points_failed, 1);
+  EXPECT_EQ(done.points_singular, 1);
+  EXPECT_EQ(done.points_diverged, 1);
 }
 
 TEST_F(SqliteStoreTest, ResultsRoundTripBitForBit) {

@@ -41,6 +41,8 @@ struct SweepInfo {
   int64_t points_total = 0;
   int64_t points_done = 0;    // with a stored result (cached included)
   int64_t points_failed = 0;  // FAILED among the done
+  int64_t points_singular = 0;  // SINGULAR among the done
+  int64_t points_diverged = 0;  // DIVERGED among the done
   int64_t points_cached = 0;  // already stored when the sweep was created
   int64_t jobs_total = 0;
   int64_t jobs_done = 0;       // finished or failed
