@@ -4,7 +4,12 @@ import math
 import os
 from dataclasses import dataclass, field
 
-import numpy as np
+try:
+    import numpy as np
+except ImportError as e:
+    raise ImportError("clpsweep needs NumPy: apt-get install python3-numpy (with Debian's "
+                      "/usr/bin/python3, or a virtual environment made with "
+                      "--system-site-packages)") from e
 
 from . import _proto
 from .errors import ClpsweepError
@@ -45,6 +50,10 @@ def status_dict(s):
         "points_total": s.points_total,
         "points_done": s.points_done,
         "points_failed": s.points_failed,
+        "points_ok": max(0, s.points_done - s.points_failed - s.points_singular
+                         - s.points_diverged),
+        "points_singular": s.points_singular,
+        "points_diverged": s.points_diverged,
         "points_cached": s.points_cached,
         "jobs_total": s.jobs_total,
         "jobs_done": s.jobs_done,
@@ -168,6 +177,26 @@ class Surface:
     def __len__(self):
         return len(self.series)
 
+    def to_dataframe(self):
+        """The surface as a pandas DataFrame, one row a cell: a column per
+        label of the series (robot, rho, ...), the x axis, the y axis if
+        any, the metric (NaN in the holes) and ``done``."""
+        pd = _pandas()
+        rows = []
+        for s in self.series:
+            ys = s.y if s.y is not None else [None]
+            for iy, y in enumerate(ys):
+                for ix, x in enumerate(s.x):
+                    row = dict(s.labels)
+                    row[self.x_axis] = x
+                    if s.y is not None:
+                        row[self.y_axis] = y
+                    cell = (iy, ix) if s.y is not None else ix
+                    row[self.metric] = s.values[cell]
+                    row["done"] = bool(s.done[cell])
+                    rows.append(row)
+        return pd.DataFrame(rows)
+
     def find(self, **labels):
         """The one series whose labels include these (``find(robot="3")``)."""
         want = {k: str(v) for k, v in labels.items()}
@@ -176,6 +205,40 @@ class Surface:
             raise KeyError(f"{len(hits)} series have labels {want}; the series: "
                            f"{[s.labels for s in self.series]}")
         return hits[0]
+
+
+def _pandas():
+    try:
+        import pandas
+    except ImportError as e:
+        raise ImportError("clpsweep: a DataFrame needs pandas: apt-get install python3-pandas "
+                          "(the NumPy arrays need nothing more)") from e
+    return pandas
+
+
+# The scalar fields of a point, the columns of export_dataframe.
+_SCALARS = ("tracking_error_max", "mu_min", "mu_mean", "mu_max", "drift_norm", "lambda1",
+            "lambda2", "dim_l", "dim_l_min", "dim_l_max", "dim_l_std", "transient_cycles",
+            "settled", "regime", "settle_step")
+
+
+def points_dataframe(points):
+    """Points as point() and export() give them, as a pandas DataFrame: one
+    row a point (index, robot, robot_index, resolver, r, rho, w0, status,
+    error, the scalar metrics, and dim_c_J, dim_c_stderr_J, dc_J, drift_J for
+    each joint J from 1), NaN or None where a point has no value."""
+    pd = _pandas()
+    rows = []
+    for p in points:
+        row = {k: p.get(k) for k in ("index", "robot", "robot_index", "resolver", "r", "rho",
+                                     "w0", "status", "error")}
+        for k in _SCALARS:
+            row[k] = p.get(k)
+        for j, joint in enumerate(p.get("joints", []), start=1):
+            for k in ("dim_c", "dim_c_stderr", "dc", "drift"):
+                row[f"{k}_{j}"] = joint.get(k)
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def _series(s):
@@ -212,10 +275,15 @@ def _read_token(token, token_file):
     return token
 
 
-def _where_value(v):
+def _where_value(v, axis=""):
     if isinstance(v, float):
         return repr(v)
-    return str(v)
+    text = str(v)
+    # Robots are named as in the C++ client: "3R" is the arms of 3 joints,
+    # "#1" the second robot of the sweep (docs/SWEEP-FORMAT.md).
+    if axis == "robot" and not text.startswith("#"):
+        text = text.rstrip("rR") or text
+    return text
 
 
 class Client:
@@ -289,8 +357,8 @@ class Client:
 
     def status(self, sweep_id):
         """The sweep's status: a dict with state ("PENDING", "RUNNING", "DONE",
-        "CANCELLED", "FAILED"), points_total, points_done, points_failed,
-        points_cached, jobs_total, jobs_done, jobs_cancelled, name, created_at, updated_at."""
+        "CANCELLED", "FAILED"), points_total, points_done, points_ok, points_singular,
+        points_diverged, points_failed, points_cached, jobs_total, jobs_done, jobs_cancelled, name, created_at, updated_at."""
         response = self._call(self._stub.GetSweep, pb2.GetSweepRequest(sweep_id=sweep_id))
         return status_dict(response.status)
 
@@ -343,13 +411,14 @@ class Client:
 
         metric: dim_c, dim_c_r2, dim_l, lambda1, lambda2, drift, drift_norm,
         dc, tracking_error_max, mu_min, mu_mean, mu_max or spectrum; x, y:
-        robot, resolver, r, rho, w0 (or w_over_w0 for spectrum); joint: 1-based;
-        where: filters, e.g. {"robot": 3, "rho": 0.1}. The points are split
+        robot, resolver, r, rho, w0 (or w_over_w0 for spectrum); joint: from 1
+        at the base; where: filters, e.g. {"robot": 3, "rho": 0.1}, a robot
+        by its joints (3 or "3R") or by its place in the sweep from 0 ("#1"). The points are split
         into one Series per combination of the other axes on which they
         differ (its ``labels``)."""
         request = pb2.GetSurfaceRequest(
             sweep_id=sweep_id, metric=metric, joint=joint, x_axis=x, y_axis=y or "",
-            where={str(k): _where_value(v) for k, v in (where or {}).items()})
+            where={str(k): _where_value(v, str(k)) for k, v in (where or {}).items()})
         s = self._call(self._stub.GetSurface, request).surface
         return Surface(metric=s.metric, x_axis=s.x_axis, y_axis=s.y_axis,
                        series=[_series(series) for series in s.series])
@@ -366,6 +435,10 @@ class Client:
         response = self._call(self._stub.GetPoint,
                               pb2.GetPointRequest(sweep_id=sweep_id, index=index))
         return point_dict(response.coordinates, response.result)
+
+    def export_dataframe(self, sweep_id):
+        """Every point of the sweep as a pandas DataFrame (points_dataframe)."""
+        return points_dataframe(self.export(sweep_id))
 
     def export(self, sweep_id):
         """Every point of the sweep, in index order, as point() gives them."""

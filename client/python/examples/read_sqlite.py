@@ -21,7 +21,10 @@ import sqlite3
 import sys
 import urllib.parse
 
-import numpy as np
+try:
+    import numpy as np
+except ImportError as e:
+    sys.exit(f"read_sqlite.py: it needs NumPy: apt-get install python3-numpy ({e})")
 
 # Version 2 adds columns (the transient and the uncertainties) and removes
 # none, so this reader's queries hold for both.

@@ -193,6 +193,33 @@ def test_point_and_export(client, tiny):
         np.testing.assert_array_equal(surface.find(robot=robot).values, exported)
 
 
+def test_results_as_pandas_dataframes(client, tiny):
+    sweep_id, _, _ = tiny
+    surface = client.surface(sweep_id, "dim_c", x="r", where={"robot": "4R"})  # "4R" is 4
+    frame = surface.to_dataframe()
+    assert list(frame.columns) == ["robot", "r", "dim_c", "done"]
+    assert len(frame) == 5 and (frame["robot"] == "4").all() and frame["done"].all()
+    np.testing.assert_array_equal(frame["dim_c"].to_numpy(), surface.series[0].values)
+    points = client.export_dataframe(sweep_id)
+    assert len(points) == 10 and list(points["index"]) == list(range(10))
+    assert (points["status"] == "OK").all()
+    # One column a joint, from 1; the 3R arm has no fourth joint.
+    assert {"dim_c_1", "dim_c_4", "drift_3", "dc_2", "dim_l", "regime"} <= set(points.columns)
+    assert points.loc[points["robot"] == 3, "dim_c_4"].isna().all()
+    np.testing.assert_array_equal(points.loc[points["robot"] == 4, "dim_c_1"].to_numpy(),
+                                  client.surface(sweep_id, "dim_c", x="r",
+                                                 where={"robot": 4}).series[0].values)
+    sheet = client.surface(sweep_id, "dim_c", x="r", y="robot").to_dataframe()
+    assert list(sheet.columns) == ["r", "robot", "dim_c", "done"] and len(sheet) == 10
+
+
+def test_status_counts_every_point_status(client, tiny):
+    sweep_id, _, _ = tiny
+    s = client.status(sweep_id)
+    assert (s["points_ok"], s["points_singular"], s["points_diverged"], s["points_failed"]) == \
+        (10, 0, 0, 0)
+
+
 def test_a_second_submission_is_served_from_the_cache(client, tiny):
     sweep_id = client.submit(dict(TINY, name="py-tiny-again"))
     final = client.wait(sweep_id, timeout=30)
