@@ -1,27 +1,39 @@
 #!/usr/bin/env bash
-# Installs every Debian 12 package clpsweep needs to build, test and run.
-# Idempotent; needs root (or sudo) and the Debian package mirrors.
-#   scripts/setup-debian.sh          what the build and every test need
-#   scripts/setup-debian.sh --fuzz   and clang with libFuzzer (scripts/fuzz.sh)
+# Installs the Debian 12 packages clpsweep needs. Idempotent; needs root (or
+# sudo) and the Debian package mirrors.
+#   scripts/setup-debian.sh             what the build and every test need
+#   scripts/setup-debian.sh --main-job  only what the build and the main job
+#                                       need (no Slurm, munge, podman...)
+#   scripts/setup-debian.sh --fuzz      everything, and clang with libFuzzer
+#                                       (scripts/fuzz.sh)
 set -euo pipefail
 
+# The build (its configure step finds GoogleTest, Google Benchmark and KDL
+# too) and the man page; gnuplot draws the pictures.
 packages=(
   build-essential cmake ninja-build pkg-config git ca-certificates
   libeigen3-dev libfftw3-dev libabsl-dev nlohmann-json3-dev libcli11-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libsqlite3-dev libssl-dev openssl libcpp-httplib-dev gnuplot-nox
-  python3 python3-grpcio python3-protobuf python3-numpy python3-pytest
-  libgtest-dev libgmock-dev libbenchmark-dev liborocos-kdl-dev
-  # The deploy tests: a real Slurm cluster, network namespaces, the
-  # manifests' checks, the container image built and run with podman (runc
-  # as its runtime, a Debian base image made with debootstrap).
+  libgtest-dev libgmock-dev libbenchmark-dev liborocos-kdl-dev help2man
+)
+# The tests: the Python client's, and the deploy tests (a real Slurm
+# cluster, network namespaces, the manifests' checks, the container image
+# built and run with podman, runc as its runtime, a Debian base image made
+# with debootstrap).
+test_packages=(
+  python3 python3-grpcio python3-protobuf python3-numpy python3-pytest python3-pandas
   slurmctld slurmd slurm-client munge iproute2 python3-yaml docker-compose
   podman runc debootstrap
 )
-
 # scripts/fuzz.sh only: clang and its libFuzzer and sanitizer runtimes.
 fuzz_packages=(clang libclang-rt-14-dev)
-if [[ ${1:-} == --fuzz ]]; then packages+=("${fuzz_packages[@]}"); fi
+case ${1:-} in
+  --main-job) ;;
+  --fuzz) packages+=("${test_packages[@]}" "${fuzz_packages[@]}") ;;
+  "") packages+=("${test_packages[@]}") ;;
+  *) echo "setup-debian.sh: unknown option $1 (--main-job or --fuzz)" >&2; exit 2 ;;
+esac
 
 missing=()
 for p in "${packages[@]}"; do
