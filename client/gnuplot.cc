@@ -343,6 +343,12 @@ std::string PageTitle(absl::string_view markup) {
   return absl::StrCat("set multiplot title ", Quote(markup), " font ',14'\n");
 }
 
+std::string CaptionLabel(const Figure& figure, absl::string_view markup) {
+  if (markup.empty()) return "";
+  return absl::StrFormat("set label 99 %s at screen %.6f, screen %.6f left font ',10' front\n",
+                         Quote(markup), 10.0 / figure.width, 10.0 / figure.height);
+}
+
 absl::Status Render(const Figure& figure, Format format, const std::string& out_path) {
   fs::path dir = fs::path(out_path).parent_path();
   if (dir.empty()) dir = ".";

@@ -119,6 +119,15 @@ std::string LegendPanel(const Figure& figure, const Box& box,
 // The page's title over a multiplot.
 std::string PageTitle(absl::string_view markup);
 
+// Room kept at the bottom of a page for its caption, px.
+inline constexpr double kCaptionPx = 28;
+
+// The caption of a page (`markup`: what the picture is of, e.g. the robot,
+// joint, rho, w0, cycles, transient and engine version) as a label on the
+// strip of kCaptionPx at the page's bottom; given inside the first panel
+// (after its StartPanel), whose plot draws it. Empty for empty markup.
+std::string CaptionLabel(const Figure& figure, absl::string_view markup);
+
 // Renders `figure` into out_path in `format`, with the contract of
 // client/plot.h: data and script in a fresh private directory, gnuplot under
 // a time limit, the picture checked non-empty and only then moved over

@@ -79,7 +79,7 @@ using gnuplot::StartPanel;
 // ---------------------------------------------------------------- Fig. 3
 
 absl::Status PhasePlanes(const v1::PointCoordinates& at, const v1::PointResult& point,
-                         const std::string& out_path) {
+                         const std::string& out_path, const std::string& caption) {
   absl::StatusOr<Format> format = FormatOf(out_path);
   if (!format.ok()) return format.status();
   const int joints = point.joints_size();
@@ -103,8 +103,9 @@ absl::Status PhasePlanes(const v1::PointCoordinates& at, const v1::PointResult& 
   const int cols = joints <= 3 ? joints : (joints == 4 ? 2 : 3);
   const int rows = (joints + cols - 1) / cols;
   const double title_px = 50;
+  const double caption_px = caption.empty() ? 0 : gnuplot::kCaptionPx;
   figure.width = std::max(1000, cols * 430 + 30);
-  figure.height = static_cast<int>(rows * 400 + title_px);
+  figure.height = static_cast<int>(rows * 400 + title_px + caption_px);
 
   std::string title =
       absl::StrCat("Phase planes: ", RobotName(at.robot() > 0 ? at.robot() : joints));
@@ -122,11 +123,12 @@ absl::Status PhasePlanes(const v1::PointCoordinates& at, const v1::PointResult& 
   }
   figure.script = PageTitle(title);
 
-  const Box area = {0, static_cast<double>(figure.width), 0, figure.height - title_px};
+  const Box area = {0, static_cast<double>(figure.width), caption_px, figure.height - title_px};
   for (int j = 0; j < joints; ++j) {
     const v1::JointResult& joint = point.joints(j);
     const int i = j + 1;
-    absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, rows, cols, j, Pad())));
+    absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, rows, cols, j, Pad())),
+                    j == 0 ? gnuplot::CaptionLabel(figure, caption) : "");
     const std::string panel_title =
         absl::StrCat("joint ", i, ": dim_C = ", joint.has_dim_c() ? Short(joint.dim_c()) : "n/a");
     const std::vector<double> q(joint.phase_q().begin(), joint.phase_q().end());
@@ -203,16 +205,52 @@ std::string ErrorBarData(const v1::Series& series, const v1::Series* lo, const v
 
 absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
                         const std::string& out_path, const DimensionsExtras& extras) {
+  DimensionsByJointInput input;
+  input.dim_c = {dim_c};
+  input.dim_c_stderr = {extras.dim_c_stderr};
+  input.joints = {0};  // one panel, titled as before: no joint named
+  input.dim_l = dim_l;
+  input.extras = extras;
+  return DimensionsByJoint(input, out_path);
+}
+
+namespace {
+
+// A panel of Fig. 4: some series of one surface, with their bars.
+struct DimensionPanel {
+  const v1::Surface* surface;
+  std::vector<const v1::Series*> series;
+  const v1::Surface* lo;  // dim_C: the standard error; dim_L: the block minimum
+  const v1::Surface* hi;  // dim_L: the block maximum; null for dim_C
+  std::string title, uncertainty, fallback_metric;
+};
+
+bool IsReference(const std::vector<std::string>& reference, const v1::Series& series) {
+  return std::find(reference.begin(), reference.end(), SeriesLabel(series)) != reference.end();
+}
+
+}  // namespace
+
+absl::Status DimensionsByJoint(const DimensionsByJointInput& input, const std::string& out_path) {
   absl::StatusOr<Format> format = FormatOf(out_path);
   if (!format.ok()) return format.status();
-  const v1::Surface* surfaces[] = {&dim_c, &dim_l};
-  const char* names[] = {"dim_C", "dim_L"};
-  const std::pair<const v1::Surface*, const char*> checked[] = {
-      {&dim_c, "dim_C"},
-      {&dim_l, "dim_L"},
-      {&extras.dim_c_stderr, "dim_C's standard error"},
-      {&extras.dim_l_min, "dim_L's block minimum"},
-      {&extras.dim_l_max, "dim_L's block maximum"}};
+  const DimensionsExtras& extras = input.extras;
+  if (input.dim_c.empty() || input.joints.size() != input.dim_c.size() ||
+      (!input.dim_c_stderr.empty() && input.dim_c_stderr.size() != input.dim_c.size())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("dim_C needs one surface a joint: ", input.dim_c.size(), " surfaces, ",
+                     input.joints.size(), " joints, ", input.dim_c_stderr.size(), " error surfaces"));
+  }
+  std::vector<std::pair<const v1::Surface*, std::string>> checked;
+  for (size_t j = 0; j < input.dim_c.size(); ++j) {
+    checked.emplace_back(&input.dim_c[j], "dim_C");
+    if (!input.dim_c_stderr.empty()) {
+      checked.emplace_back(&input.dim_c_stderr[j], "dim_C's standard error");
+    }
+  }
+  checked.emplace_back(&input.dim_l, "dim_L");
+  checked.emplace_back(&extras.dim_l_min, "dim_L's block minimum");
+  checked.emplace_back(&extras.dim_l_max, "dim_L's block maximum");
   for (const auto& [surface, name] : checked) {
     for (int k = 0; k < surface->series_size(); ++k) {
       const v1::Series& series = surface->series(k);
@@ -225,22 +263,57 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
     }
   }
 
-  // One colour and legend entry per distinct series label, in both panels.
+  // The panels: dim_C a joint, then dim_L, and the reference's dim_L apart.
+  std::vector<DimensionPanel> panels;
+  static const v1::Surface kNone;
+  for (size_t j = 0; j < input.dim_c.size(); ++j) {
+    DimensionPanel panel{&input.dim_c[j],
+                         {},
+                         input.dim_c_stderr.empty() ? &kNone : &input.dim_c_stderr[j],
+                         nullptr,
+                         input.joints[j] > 0
+                             ? absl::StrCat("Box-counting dimension (20) of joint ",
+                                            input.joints[j], "'s phase plane")
+                             : std::string("Box-counting dimension (20) of the phase planes"),
+                         "bars: +- the slope's standard error",
+                         input.joints[j] > 0 ? absl::StrCat("dim_{C,", input.joints[j], "}")
+                                             : std::string("dim_C")};
+    for (const v1::Series& series : input.dim_c[j].series()) panel.series.push_back(&series);
+    panels.push_back(std::move(panel));
+  }
+  DimensionPanel main{&input.dim_l, {}, &extras.dim_l_min, &extras.dim_l_max,
+                      "Lyapunov dimension (19)", "bars: the spread over blocks of the window",
+                      "dim_L"};
+  DimensionPanel reference = main;
+  reference.title = "Lyapunov dimension (19) of the reference, on its own scale";
+  for (const v1::Series& series : input.dim_l.series()) {
+    (IsReference(input.reference, series) ? reference : main).series.push_back(&series);
+  }
+  // Without other series the reference needs no panel of its own.
+  if (main.series.empty()) std::swap(main.series, reference.series);
+  panels.push_back(std::move(main));
+  if (!reference.series.empty()) panels.push_back(std::move(reference));
+
+  // One colour and legend entry per distinct series label, in every panel.
   std::map<std::string, size_t> color_of;
   std::vector<LegendEntry> legend;
   double x_min = std::numeric_limits<double>::infinity(), x_max = -x_min;
-  for (const v1::Surface* surface : surfaces) {
-    for (const v1::Series& series : surface->series()) {
-      const std::string label = SeriesLabel(series);
+  for (const DimensionPanel& panel : panels) {
+    for (const v1::Series* series : panel.series) {
+      const std::string label = SeriesLabel(*series);
+      const bool is_reference = IsReference(input.reference, *series);
       if (color_of.emplace(label, color_of.size()).second) {
-        legend.push_back({label.empty() ? "all points" : label,
-                          absl::StrCat("with linespoints pt 7 ps 0.7 lw 1.5 lc rgb '",
+        legend.push_back({label.empty()  ? std::string("all points")
+                          : is_reference ? absl::StrCat(label, " (reference, not in the paper)")
+                                         : label,
+                          absl::StrCat("with linespoints pt 7 ps 0.7 lw 1.5 ",
+                                       is_reference ? "dt 4 " : "", "lc rgb '",
                                        Color(color_of[label]), "'")});
       }
-      for (int i = 0; i < series.x_size(); ++i) {
-        if (series.done(i) && std::isfinite(series.values(i))) {
-          x_min = std::min(x_min, series.x(i));
-          x_max = std::max(x_max, series.x(i));
+      for (int i = 0; i < series->x_size(); ++i) {
+        if (series->done(i) && std::isfinite(series->values(i))) {
+          x_min = std::min(x_min, series->x(i));
+          x_max = std::max(x_max, series->x(i));
         }
       }
     }
@@ -256,26 +329,27 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
   const bool show_legend =
       !legend.empty() && !(legend.size() == 1 && legend[0].title == "all points");
 
+  const int n = static_cast<int>(panels.size());
+  const int cols = n <= 2 ? 1 : 2;
+  const int rows = (n + cols - 1) / cols;
   Figure figure;
   const double title_px = 45;
+  const double caption_px = input.caption.empty() ? 0 : gnuplot::kCaptionPx;
   const double legend_px = show_legend ? LegendWidth(legend) : 0;
-  figure.width = static_cast<int>(std::max(1000.0, 900 + legend_px));
-  figure.height = 760;
+  figure.width = static_cast<int>(std::max(1000.0, cols * 800 + 100 + legend_px));
+  figure.height = static_cast<int>(rows * 360 + 40 + title_px + caption_px);
+  const v1::Surface& first = input.dim_c.front();
   figure.script =
       PageTitle(absl::StrCat("Box-counting (dim_C) and Lyapunov (dim_L) dimensions against ",
-                             dim_c.x_axis().empty() ? "r" : Escape(dim_c.x_axis())));
-  const Box area = {0, figure.width - legend_px, 0, figure.height - title_px};
-  const std::string x_label = AxisLabel(dim_c.x_axis().empty() ? "r" : dim_c.x_axis());
-  // One x range for both panels, with room for the end markers.
+                             first.x_axis().empty() ? "r" : Escape(first.x_axis())));
+  const Box area = {0, figure.width - legend_px, caption_px, figure.height - title_px};
+  const std::string x_label = AxisLabel(first.x_axis().empty() ? "r" : first.x_axis());
+  // One x range for every panel, with room for the end markers.
   const double x_margin = x_min < x_max ? 0.03 * (x_max - x_min) : 0.5;
   const std::string ranges = x_min <= x_max ? absl::StrCat("set xrange [", Full(x_min - x_margin),
                                                            ":", Full(x_max + x_margin), "]\n")
                                             : std::string();
-  const char* titles[] = {"Box-counting dimension (20) of the phase planes",
-                          "Lyapunov dimension (19)"};
-  const char* uncertainties[] = {"bars: +- the slope's standard error",
-                                 "bars: the spread over blocks of the window"};
-  // r_s: a dashed line over its bracket, in both panels.
+  // r_s: a dashed line over its bracket, in every panel.
   std::string marks;
   for (const RegimeMark& mark : extras.boundaries) {
     auto it = color_of.find(mark.label);
@@ -287,38 +361,42 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
                     Quote(absl::StrFormat("r_s %s", Escape(mark.label))), " at ", Full(mark.r_s),
                     ", graph 0.95 offset 0.4, 0 left font ',9' tc rgb '", color, "'\n");
   }
-  for (int s = 0; s < 2; ++s) {
-    const v1::Surface& surface = *surfaces[s];
-    absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, 2, 1, s, Pad())), marks);
-    const std::string metric = MetricLabel(surface.metric(), names[s]);
+  for (int s = 0; s < n; ++s) {
+    const DimensionPanel& panel = panels[s];
+    const bool is_dim_c = panel.hi == nullptr;
+    absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, rows, cols, s, Pad())),
+                    s == 0 ? gnuplot::CaptionLabel(figure, input.caption) : "", marks);
+    const std::string metric = MetricLabel(panel.surface->metric(), panel.fallback_metric);
     std::vector<std::string> curves;
     bool bars = false;
     // The scale follows the curves, not their bars: dim_L of a block whose
     // mean lambda2 is near 1 m^2 is very large, and would squash the rest.
     double y_min = std::numeric_limits<double>::infinity(), y_max = -y_min;
-    for (const v1::Series& series : surface.series()) {
-      for (int i = 0; i < series.values_size(); ++i) {
-        if (series.done(i) && std::isfinite(series.values(i))) {
-          y_min = std::min(y_min, series.values(i));
-          y_max = std::max(y_max, series.values(i));
+    for (const v1::Series* series : panel.series) {
+      for (int i = 0; i < series->values_size(); ++i) {
+        if (series->done(i) && std::isfinite(series->values(i))) {
+          y_min = std::min(y_min, series->values(i));
+          y_max = std::max(y_max, series->values(i));
         }
       }
     }
-    for (const v1::Series& series : surface.series()) {
-      const v1::Series* lo = Twin(s == 0 ? extras.dim_c_stderr : extras.dim_l_min, series);
-      const v1::Series* hi = s == 0 ? nullptr : Twin(extras.dim_l_max, series);
+    for (const v1::Series* series_ptr : panel.series) {
+      const v1::Series& series = *series_ptr;
+      const v1::Series* lo = Twin(*panel.lo, series);
+      const v1::Series* hi = is_dim_c ? nullptr : Twin(*panel.hi, series);
       const v1::Series* regime = Twin(extras.regime, series);
       const std::string color = Color(color_of[SeriesLabel(series)]);
+      const std::string dash = IsReference(input.reference, series) ? " dt 4" : "";
       int valid = 0;
-      if (regime != nullptr || (lo != nullptr && (s == 0 || hi != nullptr))) {
-        const bool with_bars = lo != nullptr && (s == 0 || hi != nullptr);
+      if (regime != nullptr || (lo != nullptr && (is_dim_c || hi != nullptr))) {
+        const bool with_bars = lo != nullptr && (is_dim_c || hi != nullptr);
         std::string data = ErrorBarData(series, with_bars ? lo : nullptr, hi,
-                                        /*plus_minus=*/s == 0, regime, &valid);
+                                        /*plus_minus=*/is_dim_c, regime, &valid);
         if (valid == 0) continue;
         bars |= with_bars;
         const std::string file = figure.AddFile(std::move(data));
-        absl::StrAppend(&curves.emplace_back(), file, " using 1:2 with lines lw 1.5 lc rgb '",
-                        color, "' notitle");
+        absl::StrAppend(&curves.emplace_back(), file, " using 1:2 with lines lw 1.5", dash,
+                        " lc rgb '", color, "' notitle");
         if (with_bars) {
           absl::StrAppend(&curves.emplace_back(), file,
                           " using 1:2:3:4 with yerrorbars pt -1 lw 1 lc rgb '", color, "' notitle");
@@ -333,11 +411,11 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
       std::string data = CurveData(x, v, done, &valid);
       if (valid == 0) continue;
       curves.push_back(absl::StrCat(figure.AddFile(std::move(data)),
-                                    " using 1:2 with linespoints pt 7 ps 0.7 lw 1.5 lc rgb '",
-                                    color, "' notitle"));
+                                    " using 1:2 with linespoints pt 7 ps 0.7 lw 1.5", dash,
+                                    " lc rgb '", color, "' notitle"));
     }
     const std::string panel_title = absl::StrCat(
-        titles[s], ", ", metric, bars ? absl::StrCat(" (", uncertainties[s], ")") : "");
+        panel.title, ", ", metric, bars ? absl::StrCat(" (", panel.uncertainty, ")") : "");
     if (curves.empty()) {
       absl::StrAppend(&figure.script, EmptyPanel(panel_title, "no data"));
       continue;
@@ -365,7 +443,8 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
 // ---------------------------------------------------------------- Figs. 5-8
 
 absl::Status Bode(const std::vector<std::pair<v1::PointCoordinates, v1::PointResult>>& points,
-                  int joints, const std::string& title, const std::string& out_path) {
+                  int joints, const std::string& title, const std::string& out_path,
+                  const std::string& caption) {
   absl::StatusOr<Format> format = FormatOf(out_path);
   if (!format.ok()) return format.status();
   if (joints < 1) return absl::InvalidArgumentError(absl::StrCat("joints is ", joints));
@@ -487,13 +566,14 @@ absl::Status Bode(const std::vector<std::pair<v1::PointCoordinates, v1::PointRes
   const double title_px = 50;
   const bool free_cell = rows * cols > joints;
   const double legend_px = free_cell ? 0 : LegendWidth(legend);
+  const double caption_px = caption.empty() ? 0 : gnuplot::kCaptionPx;
   figure.width = static_cast<int>(cols * 540 + legend_px);
-  figure.height = static_cast<int>(rows * 370 + title_px);
+  figure.height = static_cast<int>(rows * 370 + title_px + caption_px);
   figure.script = PageTitle(title.empty() ? std::string("Frequency response") : Escape(title));
-  const Box area = {0, figure.width - legend_px, 0, figure.height - title_px};
+  const Box area = {0, figure.width - legend_px, caption_px, figure.height - title_px};
   for (int j = 0; j < joints; ++j) {
     absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, rows, cols, j, Pad())),
-                    panels[j]);
+                    j == 0 ? gnuplot::CaptionLabel(figure, caption) : "", panels[j]);
   }
   const Box legend_box = free_cell ? GridCell(area, rows, cols, joints, Pad())
                                    : Box{area.right + 10, figure.width - 5.0, 50, area.top - 30};
@@ -578,7 +658,8 @@ Sheet MakeSheet(const v1::Series& series, double low, bool transpose) {
 
 }  // namespace
 
-absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std::string& out_path) {
+absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std::string& out_path,
+                         const std::string& title, const std::string& caption) {
   absl::StatusOr<Format> format = FormatOf(out_path);
   if (!format.ok()) return format.status();
   if (spectrum.series_size() == 0) return absl::InvalidArgumentError("the surface has no series");
@@ -616,12 +697,16 @@ absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std:
   const int rows = (n + cols - 1) / cols;
   Figure figure;
   const double title_px = 50;
+  const double caption_px = caption.empty() ? 0 : gnuplot::kCaptionPx;
   figure.width = n == 1 ? 1000 : cols * 680;
-  figure.height = static_cast<int>((n == 1 ? 650 : rows * 540) + title_px);
-  figure.script = PageTitle(spectrum.metric().empty() || spectrum.metric() == "spectrum"
+  figure.height = static_cast<int>((n == 1 ? 650 : rows * 540) + title_px + caption_px);
+  figure.script = PageTitle(!title.empty() ? title
+                            : spectrum.metric().empty() || spectrum.metric() == "spectrum"
                                 ? std::string("Spectrum |X| of the joint velocity")
                                 : Escape(spectrum.metric()));
-  const Box area = {0, static_cast<double>(figure.width), 0, figure.height - title_px};
+  const Box area = {0, static_cast<double>(figure.width), caption_px, figure.height - title_px};
+  // The caption rides on the first panel's plot.
+  const std::string caption_label = gnuplot::CaptionLabel(figure, caption);
   Pad heat_pad;
   heat_pad.right = 135;  // the colour box and its labels
   heat_pad.bottom = 68;  // outward tics
@@ -635,7 +720,8 @@ absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std:
     const std::string panel_title = SeriesLabel(series);
     if (series.y_size() == 0) {
       // One axis: |X| against w/w0 as a curve, holes and zeros as gaps.
-      absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, rows, cols, k, Pad())));
+      absl::StrAppend(&figure.script, StartPanel(figure, GridCell(area, rows, cols, k, Pad())),
+                      k == 0 ? caption_label : "");
       std::vector<bool> ok(series.x_size());
       std::vector<double> v(series.values().begin(), series.values().end());
       for (int i = 0; i < series.x_size(); ++i) {
@@ -660,7 +746,8 @@ absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std:
     const Sheet sheet = MakeSheet(series, low, transpose);
     const Box cell = GridCell(area, rows, cols, k, surface3d ? Pad{0, 0, 0, 0} : heat_pad);
     absl::StrAppend(&figure.script,
-                    surface3d ? Start3dPanel(figure, cell) : StartPanel(figure, cell));
+                    surface3d ? Start3dPanel(figure, cell) : StartPanel(figure, cell),
+                    k == 0 ? caption_label : "");
     // A heat map keeps its cells at least 2 px wide; a surface keeps few
     // enough facets to be read.
     const int x_limit = surface3d ? 100 : static_cast<int>((cell.right - cell.left) / 2);

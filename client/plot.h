@@ -42,8 +42,10 @@ using gnuplot::CheckGnuplot;
 // (rad/s). The page title gives the robot, resolver, r, rho, w0 and dim_L;
 // each panel's title gives its joint and dim_C. FAILED_PRECONDITION when no
 // joint of `point` has phase-plane samples.
+// `caption` (markup, may be empty) goes on the page's bottom line, as it
+// does for every figure here.
 absl::Status PhasePlanes(const v1::PointCoordinates& at, const v1::PointResult& point,
-                         const std::string& out_path);
+                         const std::string& out_path, const std::string& caption = "");
 
 // What Fig. 4 draws besides its curves. The uncertainty surfaces are over
 // the same series and x as the curves they belong to (a series without its
@@ -69,9 +71,28 @@ struct DimensionsExtras {
 // top, dim_L below, one curve per series (per robot), named from the series
 // labels ("3R"), with one shared legend beside the panels; a series keeps its
 // colour in both panels. Both surfaces must be one-axis surfaces (no y), and
-// so must the extras'.
+// so must the extras'. The one-joint form of DimensionsByJoint.
 absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
                         const std::string& out_path, const DimensionsExtras& extras = {});
+
+// Fig. 4 with every joint: a dim_C panel for each entry of `dim_c` (with
+// its standard errors from the same entry of `dim_c_stderr`, when given),
+// titled by `joints` (the joint numbers, 1-based, one per entry), then the
+// dim_L panel. Series whose label is in `reference` (the 2R arm, which the
+// paper does not plot: two joints follow a planar circle without
+// redundancy) are drawn dashed and named "(reference)" in every panel, and
+// their dim_L, far larger near r_s, gets a panel and a scale of its own so
+// that it does not squash the others'. Panels are laid out two a row when
+// there are more than two. `caption` (markup) is the page's bottom line.
+struct DimensionsByJointInput {
+  std::vector<v1::Surface> dim_c, dim_c_stderr;
+  std::vector<int> joints;
+  v1::Surface dim_l;
+  DimensionsExtras extras;  // its dim_c_stderr is unused here
+  std::vector<std::string> reference;
+  std::string caption;
+};
+absl::Status DimensionsByJoint(const DimensionsByJointInput& input, const std::string& out_path);
 
 // Figs. 5-8, one robot: one panel per joint 1..`joints`, 20 log10 |G_i| (dB)
 // against w (rad/s, log axis). The measured bands of each point are drawn as
@@ -82,7 +103,8 @@ absl::Status Dimensions(const v1::Surface& dim_c, const v1::Surface& dim_l,
 // page. INVALID_ARGUMENT for joints < 1 or no points; FAILED_PRECONDITION
 // when no point has a response for any of the joints.
 absl::Status Bode(const std::vector<std::pair<v1::PointCoordinates, v1::PointResult>>& points,
-                  int joints, const std::string& title, const std::string& out_path);
+                  int joints, const std::string& title, const std::string& out_path,
+                  const std::string& caption = "");
 
 // Figs. 9-10: the spectrum magnitude |X| (rad/s) over the surface's two axes
 // (normally r and w/w0, either way round), on a logarithmic scale shared by
@@ -101,7 +123,9 @@ absl::Status Bode(const std::vector<std::pair<v1::PointCoordinates, v1::PointRes
 // facets along w/w0 and 100 along the other axis), so that narrow harmonic
 // peaks stay visible. A one-axis spectrum is drawn, in either mode, as a
 // curve of |X| (log y) against w/w0.
-absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std::string& out_path);
+// `title` (markup; empty: "Spectrum magnitude") heads the page.
+absl::Status SpectrumMap(const v1::Surface& spectrum, bool surface3d, const std::string& out_path,
+                         const std::string& title = "", const std::string& caption = "");
 
 }  // namespace clpsweep::client::plot
 
