@@ -23,5 +23,47 @@ TEST(PaceTest, AnEndedSweepShowsItsRateAndDuration) {
   EXPECT_EQ(Pace(21, 21, 21, 0.01, true), "in 0.0s");
 }
 
+TEST(ProgressTest, CountsEveryStatusApart) {
+  // fig4's ending: 168 done, one of them the SINGULAR 2R point at r = 0.1.
+  v1::SweepStatus s;
+  s.set_points_total(168);
+  s.set_points_done(168);
+  s.set_points_singular(1);
+  s.set_points_cached(4);
+  const PointCounts c = CountsOf(s);
+  EXPECT_EQ(c.ok, 167);
+  EXPECT_EQ(CountsText(c), "167 OK, 1 SINGULAR, 0 DIVERGED, 0 FAILED");
+  EXPECT_EQ(ProgressLine(7, c, "in 3.0s", "DONE"),
+            "sweep 7: DONE 168/168 points (167 OK, 1 SINGULAR, 0 DIVERGED, 0 FAILED; 4 cached) "
+            "in 3.0s");
+  s.set_points_diverged(2);
+  s.set_points_failed(3);
+  EXPECT_EQ(CountsText(CountsOf(s)), "162 OK, 1 SINGULAR, 2 DIVERGED, 3 FAILED");
+}
+
+TEST(ProgressTest, TheBarRedrawsOneLineThatFitsTheTerminal) {
+  PointCounts c;
+  c.total = 168;
+  c.done = 84;
+  c.ok = 83;
+  c.singular = 1;
+  const std::string bar = ProgressBar(c, "3.2/s ETA 27s", "RUNNING", 120);
+  EXPECT_EQ(bar,
+            "\r[###############...............] 84/168 OK 83 SINGULAR 1  3.2/s ETA 27s  RUNNING"
+            "\033[K");
+  // No newline: the next one overwrites it.
+  EXPECT_EQ(bar.find('\n'), std::string::npos);
+  // A narrower terminal gets a shorter bar, and the line stays within it
+  // ("\r" and "\033[K" print nothing); the bar keeps 10 cells at least.
+  const std::string narrow = ProgressBar(c, "3.2/s ETA 27s", "RUNNING", 70);
+  EXPECT_LE(narrow.size() - 1 - 3, 69u);
+  EXPECT_EQ(narrow.substr(0, 22), "\r[#########..........]");
+  EXPECT_EQ(ProgressBar(c, "3.2/s ETA 27s", "RUNNING", 20).substr(0, 13), "\r[#####.....]");
+  // Statuses with no point stay out of the bar.
+  c.singular = 0;
+  c.ok = 84;
+  EXPECT_EQ(ProgressBar(c, "-/s ETA ?", "RUNNING", 200).find("SINGULAR"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace clpsweep::client
