@@ -16,7 +16,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CLPSWEEP_PRESET
 
 # The file formats the client reads and writes (sweep files, two-column
 # CSV), on their own so that the fuzz targets need nothing else.
-add_library(clpsweep_client_files csv.cc sweep_file.cc)
+add_library(clpsweep_client_files closest.cc csv.cc sweep_file.cc)
 target_include_directories(clpsweep_client_files PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_client_files
   PUBLIC clpsweep_wire nlohmann_json::nlohmann_json absl::status absl::statusor
@@ -31,8 +31,10 @@ add_library(clpsweep_cli
   figures.cc
   fit_tables.cc
   gnuplot.cc
+  interrupt.cc
   output.cc
   plot.cc
+  point_text.cc
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc
   progress.cc
   queries.cc
@@ -47,10 +49,34 @@ target_link_libraries(clpsweep_cli
   PRIVATE clpsweep_server clpsweep_worker clpsweep_common absl::strings
   absl::str_format)
 clpsweep_target_defaults(clpsweep_cli)
+# What `clpsweep --version` prints beside the engine's version.
+set_property(SOURCE cli.cc APPEND PROPERTY COMPILE_DEFINITIONS
+  CLPSWEEP_VERSION="${PROJECT_VERSION}")
 
 add_executable(clpsweep main.cc)
 target_link_libraries(clpsweep PRIVATE clpsweep_cli)
 clpsweep_target_defaults(clpsweep)
+
+# Installed with the program: bash completion, and a man page made from
+# --help by help2man (Debian: help2man).
+include(GNUInstallDirs)
+install(FILES clpsweep.bash-completion
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/bash-completion/completions RENAME clpsweep)
+find_program(CLPSWEEP_HELP2MAN help2man DOC "help2man, for the man page (Debian: help2man)")
+if(CLPSWEEP_HELP2MAN)
+  add_custom_command(
+    OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/clpsweep.1
+    COMMAND ${CLPSWEEP_HELP2MAN} --no-info --section 1
+      --name "chaos in the pseudoinverse control of redundant planar arms"
+      --output ${CMAKE_CURRENT_BINARY_DIR}/clpsweep.1 $<TARGET_FILE:clpsweep>
+    DEPENDS clpsweep
+    COMMENT "Writing the man page clpsweep.1 from clpsweep --help"
+    VERBATIM)
+  add_custom_target(clpsweep_man ALL DEPENDS ${CMAKE_CURRENT_BINARY_DIR}/clpsweep.1)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/clpsweep.1 DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
+else()
+  message(WARNING "help2man not found: no man page (apt-get install help2man)")
+endif()
 
 if(CLPSWEEP_BUILD_TESTS)
   add_executable(client_test csv_test.cc fit_tables_test.cc plot_test.cc progress_test.cc refine_test.cc

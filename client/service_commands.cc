@@ -1,6 +1,7 @@
 // The commands that talk to a coordinator: submit, list, stats, status, watch,
 // cancel, surface, table, point, export; and run, which starts one in
 // process.
+#include <sys/ioctl.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -10,6 +11,7 @@
 #include <set>
 #include <thread>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -20,7 +22,9 @@
 #include "client/connection.h"
 #include "client/csv.h"
 #include "client/figures.h"
+#include "client/interrupt.h"
 #include "client/plot.h"
+#include "client/point_text.h"
 #include "client/presets.h"
 #include "client/progress.h"
 #include "client/queries.h"
@@ -30,6 +34,7 @@
 #include "common/log.h"
 #include "common/number.h"
 #include "common/secrets.h"
+#include "engine/sweep.h"
 #include "proto/convert.h"
 #include "server/coordinator.h"
 #include "server/service.h"
@@ -53,9 +58,18 @@ nlohmann::json StatusJson(const v1::SweepStatus& s) {
   return {{"sweep_id", s.sweep_id()},           {"name", s.name()},
           {"state", StateName(s.state())},      {"points_total", s.points_total()},
           {"points_done", s.points_done()},     {"points_failed", s.points_failed()},
+          {"points_ok", CountsOf(s).ok},        {"points_singular", s.points_singular()},
+          {"points_diverged", s.points_diverged()},
           {"points_cached", s.points_cached()}, {"jobs_total", s.jobs_total()},
           {"jobs_done", s.jobs_done()},         {"jobs_cancelled", s.jobs_cancelled()},
           {"created_at", s.created_at()},       {"updated_at", s.updated_at()}};
+}
+
+// The width of the terminal on stdout, 80 where it does not say.
+int TerminalColumns() {
+  winsize size{};
+  if (ioctl(STDOUT_FILENO, TIOCGWINSZ, &size) == 0 && size.ws_col > 0) return size.ws_col;
+  return 80;
 }
 
 std::string Number(double v) { return std::isfinite(v) ? RoundTrip(v) : std::string(); }
@@ -78,28 +92,23 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
     if (first_done < 0) first_done = last.points_done();
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    const int64_t total = std::max<int64_t>(1, last.points_total());
-    const double fraction = static_cast<double>(last.points_done()) / total;
     const std::string pace =
         Pace(first_done, last.points_done(), last.points_total(), elapsed, Final(last.state()));
+    NoteProgress(last.points_done(), last.points_total());
     if (tty) {
-      const int width = 30;
-      const int filled = static_cast<int>(fraction * width);
-      out << absl::StrFormat("\r[%s%s] %d/%d points  %s  %s   ", std::string(filled, '#'),
-                             std::string(width - filled, '.'), last.points_done(),
-                             last.points_total(), pace, StateName(last.state()))
+      out << ProgressBar(CountsOf(last), pace, StateName(last.state()), TerminalColumns())
           << std::flush;
+      NoteBarShown(true);
     } else if (last.points_done() != printed_done || last.state() != printed_state) {
       printed_done = last.points_done();
       printed_state = last.state();
-      out << absl::StrFormat("sweep %d: %s %d/%d points (%d failed, %d cached) %s\n", id,
-                             StateName(last.state()), last.points_done(), last.points_total(),
-                             last.points_failed(), last.points_cached(), pace)
+      out << ProgressLine(id, CountsOf(last), pace, StateName(last.state())) << "\n"
           << std::flush;
     }
     if (Final(last.state())) break;
   }
   if (tty) out << "\n";
+  NoteBarShown(false);
   if (!Final(last.state())) {
     context->TryCancel();
     grpc::Status status = reader->Finish();
@@ -270,16 +279,18 @@ std::string FormatSurface(const v1::Surface& surface, const std::string& format)
     if (s.y_size() == 0) {
       absl::StrAppend(&out, absl::StrFormat("  %12s  %14s\n", surface.x_axis(), surface.metric()));
       for (int ix = 0; ix < nx; ++ix) {
-        absl::StrAppend(&out, absl::StrFormat("  %12.6g  %14s\n", s.x(ix),
+        // Axis values whole (the shortest form that reads back): a value
+        // typed back into --where must name the same point.
+        absl::StrAppend(&out, absl::StrFormat("  %12s  %14s\n", Number(s.x(ix)),
                                               s.done(ix) ? absl::StrFormat("%.6g", s.values(ix))
                                                          : std::string("-")));
       }
     } else {
       absl::StrAppend(&out, absl::StrFormat("  %10s\\%-10s", surface.y_axis(), surface.x_axis()));
-      for (int ix = 0; ix < nx; ++ix) absl::StrAppend(&out, absl::StrFormat(" %10.4g", s.x(ix)));
+      for (int ix = 0; ix < nx; ++ix) absl::StrAppend(&out, absl::StrFormat(" %10s", Number(s.x(ix))));
       out += "\n";
       for (int iy = 0; iy < s.y_size(); ++iy) {
-        absl::StrAppend(&out, absl::StrFormat("  %21.6g", s.y(iy)));
+        absl::StrAppend(&out, absl::StrFormat("  %21s", Number(s.y(iy))));
         for (int ix = 0; ix < nx; ++ix) {
           const int cell = iy * nx + ix;
           absl::StrAppend(
@@ -352,6 +363,22 @@ absl::Status CheckFormat(const std::string& format, std::initializer_list<const 
   }
   return absl::InvalidArgumentError(
       absl::StrCat("unknown format '", format, "' (expected ", absl::StrJoin(allowed, ", "), ")"));
+}
+
+// export's format: --format when given, else the suffix of --out (.csv or
+// .json, any case).
+absl::StatusOr<std::string> ExportFormat(const std::string& format, const std::string& out_file) {
+  if (format != "table") {  // given
+    if (absl::Status s = CheckFormat(format, {"csv", "json"}); !s.ok()) return s;
+    return format;
+  }
+  const std::string suffix = absl::AsciiStrToLower(std::filesystem::path(out_file).extension().string());
+  if (suffix == ".csv" || suffix == ".json") return suffix.substr(1);
+  return absl::InvalidArgumentError(
+      out_file.empty() ? "export needs --format csv or json (or --out FILE.csv / FILE.json)"
+                       : absl::StrCat("--out ", out_file,
+                                      ": cannot tell the format from the suffix; give --format "
+                                      "csv or json"));
 }
 
 absl::Status Emit(std::ostream& out, const std::string& text, const std::string& path) {
@@ -441,11 +468,13 @@ absl::Status List(const ServiceFlags& f, std::ostream& out) {
     out << all.dump() << "\n";
     return absl::OkStatus();
   }
-  out << absl::StrFormat("%6s  %-10s  %9s  %9s  %7s  %7s  %s\n", "id", "state", "points", "done",
-                         "failed", "cached", "name");
+  out << absl::StrFormat("%6s  %-10s  %9s  %9s  %9s  %8s  %8s  %7s  %7s  %s\n", "id", "state",
+                         "points", "done", "ok", "singular", "diverged", "failed", "cached",
+                         "name");
   for (const v1::SweepStatus& s : response.sweeps()) {
-    out << absl::StrFormat("%6d  %-10s  %9d  %9d  %7d  %7d  %s\n", s.sweep_id(),
+    out << absl::StrFormat("%6d  %-10s  %9d  %9d  %9d  %8d  %8d  %7d  %7d  %s\n", s.sweep_id(),
                            StateName(s.state()), s.points_total(), s.points_done(),
+                           CountsOf(s).ok, s.points_singular(), s.points_diverged(),
                            s.points_failed(), s.points_cached(), s.name());
   }
   return absl::OkStatus();
@@ -516,11 +545,23 @@ absl::Status Status(const ServiceFlags& f, std::ostream& out) {
     out << StatusJson(*s).dump() << "\n";
   } else {
     out << absl::StrFormat(
-        "sweep %d '%s': %s\n  points %d total, %d done (%d failed, %d cached)\n  jobs %d total, "
+        "sweep %d '%s': %s\n  points %d total, %d done (%s; %d cached)\n  jobs %d total, "
         "%d done, %d cancelled\n",
         s->sweep_id(), s->name(), StateName(s->state()), s->points_total(), s->points_done(),
-        s->points_failed(), s->points_cached(), s->jobs_total(), s->jobs_done(),
+        CountsText(CountsOf(*s)), s->points_cached(), s->jobs_total(), s->jobs_done(),
         s->jobs_cancelled());
+    if (!Final(s->state())) {
+      // A sweep waits without a word when no worker runs: say so.
+      v1::GetStatsResponse stats;
+      grpc::Status called =
+          (*c)->stub().GetStats((*c)->Context().get(), v1::GetStatsRequest(), &stats);
+      if (called.ok() && stats.workers_active() == 0) {
+        out << absl::StrFormat(
+            "  no worker has asked for work in the last %.0f s: start one with\n"
+            "    clpsweep-worker --coordinator %s --token-file worker.token\n",
+            stats.window_s(), (*c)->server());
+      }
+    }
   }
   return absl::OkStatus();
 }
@@ -560,7 +601,8 @@ absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
     if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
       return absl::InvalidArgumentError(absl::StrCat("--where needs AXIS=VALUE, got '", w, "'"));
     }
-    where[parts[0]] = parts[1];
+    // Robots are named as everywhere else: "3R" is the arms of 3 joints.
+    where[parts[0]] = parts[0] == "robot" ? RobotFilter(parts[1]) : parts[1];
   }
   return where;
 }
@@ -610,15 +652,16 @@ absl::Status Point(const ServiceFlags& f, std::ostream& out) {
   }
   absl::StatusOr<engine::PointResult> result = wire::PointResultFromProto(response.result());
   if (!result.ok()) return result.status();
-  nlohmann::json j = PointResultToJson(*point, *result, f.full || !f.json);
+  nlohmann::json j = PointResultToJson(*point, *result, /*full=*/f.json);
   j["index"] = f.index;
   j["key"] = response.result().key();
-  out << (f.json ? j.dump() : j.dump(2)) << "\n";
+  out << (f.json ? j.dump() + "\n" : PointText(j));
   return absl::OkStatus();
 }
 
 absl::Status Export(const ServiceFlags& f, std::ostream& out) {
-  if (absl::Status s = CheckFormat(f.format, {"csv", "json"}); !s.ok()) return s;
+  absl::StatusOr<std::string> format = ExportFormat(f.format, f.out_file);
+  if (!format.ok()) return format.status();
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
   v1::SweepSpec spec;
@@ -626,7 +669,7 @@ absl::Status Export(const ServiceFlags& f, std::ostream& out) {
   if (!s.ok()) return s.status();
   absl::StatusOr<std::vector<ExportedPoint>> points = ExportAll(**c, f.sweep_id);
   if (!points.ok()) return points.status();
-  if (f.format == "csv") return Emit(out, ExportCsv(*points), f.out_file);
+  if (*format == "csv") return Emit(out, ExportCsv(*points), f.out_file);
   absl::StatusOr<std::string> json = ExportJson(spec, *points);
   if (!json.ok()) return json.status();
   return Emit(out, *json, f.out_file);
@@ -634,9 +677,13 @@ absl::Status Export(const ServiceFlags& f, std::ostream& out) {
 
 absl::Status PlotCommand(const ServiceFlags& f, std::ostream& out) {
   if (f.out_file.empty()) return absl::InvalidArgumentError("plot needs --out FILE");
+  absl::StatusOr<std::map<std::string, std::string>> where = ParseWhere(f.where);
+  if (!where.ok()) return where.status();
+  PlotOptions options = f.plot;
+  options.where = *std::move(where);
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
-  if (absl::Status s = RenderPlot(**c, f.sweep_id, f.plot, f.out_file); !s.ok()) return s;
+  if (absl::Status s = RenderPlot(**c, f.sweep_id, options, f.out_file); !s.ok()) return s;
   out << f.out_file << "\n";
   return absl::OkStatus();
 }
@@ -668,6 +715,15 @@ absl::Status Refine(const ServiceFlags& f, std::ostream& out) {
 absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   absl::StatusOr<v1::SweepSpec> spec = LoadSpec(f);
   if (!spec.ok()) return spec.status();
+  // What the coordinator would refuse is refused before the folder and the
+  // database are made, so that a refused sweep leaves nothing behind.
+  if (absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec); !sweep.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("invalid sweep: ", sweep.status().message()));
+  } else if (absl::Status expanded =
+                 engine::ExpandSweep(*sweep, server::CoordinatorOptions().limits).status();
+             !expanded.ok()) {
+    return expanded;
+  }
   std::error_code error;
   std::filesystem::create_directories(f.out_dir, error);
   if (error) {
@@ -677,6 +733,7 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   const std::string db =
       f.db.empty() ? (std::filesystem::path(f.out_dir) / "clpsweep.db").string() : f.db;
   SetLogOptions("clpsweep run", /*verbose=*/false);
+  ExitOnInterrupt(db);
   absl::StatusOr<std::unique_ptr<server::Store>> store = server::OpenSqliteStore(db, {});
   if (!store.ok()) return store.status();
   server::SystemClock clock;
@@ -750,15 +807,18 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   if (!points.ok()) return points.status();
   const std::string csv = (std::filesystem::path(f.out_dir) / "results.csv").string();
   if (absl::Status s = WriteFileAtomically(csv, ExportCsv(*points)); !s.ok()) return s;
-  std::vector<std::string> pictures;
+  std::vector<std::string> pictures, skipped;
   if (!f.preset.empty() && !f.no_plots) {
     if (absl::Status s = RenderPreset(**c, id, f.preset, f.out_dir, &pictures); !s.ok()) return s;
+  } else if (!f.no_plots) {
+    RenderSweep(**c, id, *spec, f.out_dir, &pictures, &skipped);
   }
   (*running)->Shutdown(1.0);
-  out << absl::StrFormat("sweep %d %s: %d points done, %d failed\n  results  %s\n  database %s\n",
-                         id, StateName(last->state()), last->points_done(), last->points_failed(),
-                         csv, db);
+  out << absl::StrFormat("sweep %d %s: %d points done (%s)\n  results  %s\n  database %s\n", id,
+                         StateName(last->state()), last->points_done(),
+                         CountsText(CountsOf(*last)), csv, db);
   for (const std::string& picture : pictures) out << "  output   " << picture << "\n";
+  for (const std::string& reason : skipped) out << "  skipped  " << reason << "\n";
   return absl::OkStatus();
 }
 
@@ -793,7 +853,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
     sub->add_option("--server", f->connection.server,
                     "Coordinator address host:port (default $CLPSWEEP_SERVER or 127.0.0.1:7461)");
     sub->add_option("--token-file", f->connection.token_file,
-                    "File holding the client token (default $CLPSWEEP_CLIENT_TOKEN)");
+                    "File holding the client token (default: $CLPSWEEP_CLIENT_TOKEN, which holds "
+                    "the token itself; make one with `openssl rand -hex 32 > client.token`)");
     sub->add_option("--tls-ca", f->connection.tls_ca_file,
                     "PEM CA certificate: connect with TLS and verify the server");
     sub->add_option("--tls-server-name", f->connection.tls_server_name,
@@ -803,6 +864,10 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
                                 absl::Status (*run)(const ServiceFlags&, std::ostream&)) {
     sub->callback([action, f, run, &out] { *action = [f, run, &out] { return run(*f, out); }; });
   };
+
+  // The connection may also be given before the command, for every command
+  // that talks to a coordinator: `clpsweep --server HOST:7461 list`.
+  connection_options(&app);
 
   CLI::App* submit = app.add_subcommand("submit", "Submit a sweep spec (JSON) to a coordinator");
   submit->add_option("spec", f->spec_file, "Sweep spec file (docs/SWEEP-FORMAT.md)");
@@ -830,7 +895,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   CLI::App* status = app.add_subcommand("status", "Show a sweep's state and counts");
   AddSweepId(status, f.get());
   status->add_flag("--json", f->json,
-                   "Print JSON: state, points_total, points_done, points_failed, points_cached");
+                   "Print JSON: state, points_total, points_done, points_ok, points_singular, "
+                   "points_diverged, points_failed, points_cached");
   connection_options(status);
   bind(status, Status);
 
@@ -856,7 +922,9 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   surface->add_option("--x", f->x_axis, "Axis across: robot, resolver, r, rho, w0 (w_over_w0)")
       ->required();
   surface->add_option("--y", f->y_axis, "Second axis (w_over_w0 for spectrum)");
-  surface->add_option("--where", f->where, "Fix an axis: AXIS=VALUE (repeatable)");
+  surface->add_option("--where", f->where,
+                      "Fix an axis: AXIS=VALUE (repeatable); robot=3 (or 3R) is the arms of 3 "
+                      "joints, robot=#1 the second robot of the sweep file (from 0)");
   surface->add_option("--format", f->format, "table, csv or json")->capture_default_str();
   surface->add_option("--out", f->out_file, "Write to this file instead of stdout");
   connection_options(surface);
@@ -874,14 +942,15 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       app.add_subcommand("point", "One point of a sweep, with spectrum and phase plane");
   AddSweepId(point, f.get());
   point->add_option("index", f->index, "Point index in the sweep")->required()->check(Int64Text(0));
-  point->add_flag("--json", f->json, "One line of JSON (scalar metrics unless --full)");
-  point->add_flag("--full", f->full, "With --json: spectra, phase planes and responses too");
+  point->add_flag("--json", f->json,
+                  "Everything as one line of JSON: spectra, phase planes and responses too "
+                  "(default: a readable summary)");
   connection_options(point);
   bind(point, Point);
 
   CLI::App* exp = app.add_subcommand("export", "Every point of a sweep as CSV or JSON");
   AddSweepId(exp, f.get());
-  exp->add_option("--format", f->format, "csv or json")->required();
+  exp->add_option("--format", f->format, "csv or json (default: from the --out suffix)");
   exp->add_option("--out", f->out_file, "Write to this file instead of stdout");
   connection_options(exp);
   bind(exp, Export);
@@ -896,13 +965,19 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->required();
   plot_command->add_option("--out", f->out_file, "Output: .png or .svg (tables: .md or .csv)")
       ->required();
-  plot_command->add_option("--index", f->plot.index, "phase: the point's index")
+  plot_command->add_option("--index", f->plot.index, "phase: the point's index (from 0)")
       ->capture_default_str();
+  plot_command->add_option("--robot", f->plot.robot,
+                           "dims: the robots drawn (default every one); bode, spectrum: the "
+                           "robot (default the first). By joints (3 or 3R) or by place in the "
+                           "sweep's robots from 0 (#1)");
   plot_command
-      ->add_option("--robot", f->plot.robot, "bode, spectrum: the robot's index in the sweep")
-      ->capture_default_str();
-  plot_command->add_option("--joint", f->plot.joint, "dims, spectrum: the joint (1-based)")
-      ->capture_default_str();
+      ->add_option("--joint", f->plot.joint,
+                   "dims: one joint (default every joint); spectrum: the joint (default 1). "
+                   "Joints count from 1, at the base")
+      ->check(CLI::Range(0, 4096));
+  plot_command->add_option("--where", f->where,
+                           "dims, spectrum: fix an axis, AXIS=VALUE (repeatable), e.g. rho=0.1");
   connection_options(plot_command);
   bind(plot_command, PlotCommand);
 
@@ -936,7 +1011,9 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
                   "A shipped preset instead of a file: fig3, fig4, "
                   "doublet, noise, spectra, dclaw, dclaw-transient (draws its plots)");
   run->add_flag("--quick", f->quick, "The preset's quick variant (fewer cycles and points)");
-  run->add_flag("--no-plots", f->no_plots, "With --preset: skip the plots and tables");
+  run->add_flag("--no-plots", f->no_plots,
+                "Skip the pictures and tables (a preset's, or those that fit the sweep's axes "
+                "and analyses)");
   run->add_option("--db", f->db, "SQLite file (default OUT/clpsweep.db)");
   run->add_option("--out", f->out_dir, "Output folder")->capture_default_str();
   run->add_option("--threads", f->threads, "Worker threads (0: every core)")

@@ -19,6 +19,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_replace.h"
 #include "absl/types/span.h"
+#include "client/closest.h"
 #include "proto/convert.h"
 
 namespace clpsweep::client {
@@ -141,50 +142,6 @@ std::string Describe(const Json& v) {
   }
 }
 
-// Optimal string alignment distance (edits, with adjacent transpositions
-// counting one: "cylces" is one from "cycles"), ignoring ASCII case.
-int EditDistance(absl::string_view a_in, absl::string_view b_in) {
-  const std::string a = absl::AsciiStrToLower(a_in), b = absl::AsciiStrToLower(b_in);
-  std::vector<std::vector<int>> d(a.size() + 1, std::vector<int>(b.size() + 1));
-  for (size_t i = 0; i <= a.size(); ++i) d[i][0] = static_cast<int>(i);
-  for (size_t j = 0; j <= b.size(); ++j) d[0][j] = static_cast<int>(j);
-  for (size_t i = 1; i <= a.size(); ++i) {
-    for (size_t j = 1; j <= b.size(); ++j) {
-      const int cost = a[i - 1] == b[j - 1] ? 0 : 1;
-      d[i][j] = std::min({d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + cost});
-      if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1]) {
-        d[i][j] = std::min(d[i][j], d[i - 2][j - 2] + 1);
-      }
-    }
-  }
-  return d[a.size()][b.size()];
-}
-
-// The candidate a typo most likely meant, or "" when none is near: the
-// closest within one edit (two for words of four letters or more), else the
-// only candidate that contains the word ("lambda" -> "dls_lambda").
-std::string Closest(absl::string_view word, absl::Span<const absl::string_view> candidates) {
-  if (word.empty()) return "";
-  const int limit = word.size() >= 4 ? 2 : 1;
-  int best = limit + 1;
-  std::string best_name;
-  for (absl::string_view c : candidates) {
-    const int d = EditDistance(word, c);
-    if (d < best) {
-      best = d;
-      best_name = std::string(c);
-    }
-  }
-  if (!best_name.empty() || word.size() < 4) return best_name;
-  std::string only;
-  for (absl::string_view c : candidates) {
-    if (absl::StrContains(absl::AsciiStrToLower(c), absl::AsciiStrToLower(word))) {
-      if (!only.empty()) return "";
-      only = std::string(c);
-    }
-  }
-  return only;
-}
 
 std::string QuotedList(absl::Span<const absl::string_view> names) {
   return absl::StrJoin(names, ", ", [](std::string* out, absl::string_view n) {

@@ -8,6 +8,15 @@ clpsweep_target_defaults(cli_test)
 add_dependencies(cli_test clpsweep)
 gtest_discover_tests(cli_test)
 
+# `clpsweep run` on a pseudo-terminal: the progress bar and Ctrl-C.
+add_test(NAME terminal COMMAND ${CLPSWEEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/terminal_test.py
+  $<TARGET_FILE:clpsweep>)
+set_tests_properties(terminal PROPERTIES TIMEOUT 300)
+
+# The bash completion file, driven as bash drives it.
+add_test(NAME completion COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/completion_test.sh
+  ${PROJECT_SOURCE_DIR}/client/clpsweep.bash-completion $<TARGET_FILE:clpsweep>)
+
 add_executable(service_test service_test.cc)
 target_link_libraries(service_test PRIVATE clpsweep_cli clpsweep_wire SQLite::SQLite3
   GTest::gtest_main)

@@ -197,6 +197,25 @@ TEST(CliTest, HelpAndVersion) {
   run = Clpsweep("--version");
   EXPECT_EQ(run.code, 0);
   EXPECT_NE(run.out.find("clpsweep-engine/"), std::string::npos);
+  // The project's version, then the engine's (which keys the cache).
+  EXPECT_EQ(run.out.rfind("clpsweep 0.", 0), 0u) << run.out;
+  EXPECT_NE(run.out.find("\nengine clpsweep-engine/"), std::string::npos) << run.out;
+}
+
+TEST(CliTest, AnUnknownCommandGetsTheClosestOne) {
+  Outcome run = Clpsweep("simulat --robot 3");
+  EXPECT_EQ(run.code, 2);
+  EXPECT_EQ(run.err, "clpsweep: error: unknown command 'simulat'; did you mean 'simulate'? (see --help)\n");
+  EXPECT_EQ(run.out, "");
+  // After the options that may come first, too.
+  run = Clpsweep("--server 127.0.0.1:1 cancle 1");
+  EXPECT_EQ(run.code, 2);
+  EXPECT_NE(run.err.find("did you mean 'cancel'?"), std::string::npos) << run.err;
+  // Nothing near: the list.
+  run = Clpsweep("frobnicate");
+  EXPECT_EQ(run.code, 2);
+  EXPECT_NE(run.err.find("the commands are simulate, analyze, submit,"), std::string::npos)
+      << run.err;
 }
 
 }  // namespace

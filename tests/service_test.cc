@@ -21,6 +21,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "client/connection.h"
 #include "client/sweep_file.h"
 #include "engine/fingerprint.h"
@@ -1274,6 +1275,215 @@ TEST_F(ServiceTest, RefineAddsPointsAndBracketsTheBoundary) {
   EXPECT_GE(after.points_total(), before + 3);
   EXPECT_EQ(after.state(), v1::SWEEP_STATE_DONE);
   ExpectEveryPointOnce(1, after.points_total());
+}
+
+
+// A newcomer's day, as the issue of that name tells it: the points that are
+// not OK counted apart, the CLI's conventions, and Fig. 4 with every joint.
+
+// The 2R arm at r = 0.1 m, rho = 0.1 m: the circle passes through the base,
+// where the 2R Jacobian loses rank, so the point is SINGULAR (as fig4's is);
+// the 3R arm at r = 1 m is OK.
+constexpr char kMixedSweep[] = R"({"name": "mixed", "robots": [2, 3], "r": [0.1, 1],
+    "rho": 0.1, "cycles": 10, "transient_cycles": 2})";
+
+TEST_F(ServiceTest, SingularPointsAreCountedApartFromOk) {
+  const std::string spec = (dir_ / "mixed.json").string();
+  std::ofstream(spec) << kMixedSweep;
+  // The run summary.
+  CliRun run = Clpsweep({"run", spec, "--out", (dir_ / "out").string()}, {}, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("4 points done (3 OK, 1 SINGULAR, 0 DIVERGED, 0 FAILED)"),
+            std::string::npos)
+      << run.out;
+  // The pictures that fit the sweep's axes and analyses, without a preset.
+  for (const char* picture : {"dimensions", "spectrum-2R-0", "spectrum-3R-1"}) {
+    EXPECT_TRUE(IsPng((dir_ / "out" / absl::StrCat(picture, ".png")).string())) << picture;
+    EXPECT_TRUE(IsSvg((dir_ / "out" / absl::StrCat(picture, ".svg")).string())) << picture;
+    EXPECT_NE(run.out.find(absl::StrCat(picture, ".png")), std::string::npos) << run.out;
+  }
+  // Through a coordinator: the progress lines, status, its JSON and list.
+  StartServer();
+  StartWorker(2);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  run = Clpsweep({"submit", spec, "--wait"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("DONE 4/4 points (3 OK, 1 SINGULAR, 0 DIVERGED, 0 FAILED; 0 cached)"),
+            std::string::npos)
+      << run.out;
+  run = Clpsweep({"status", "1"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("4 done (3 OK, 1 SINGULAR, 0 DIVERGED, 0 FAILED; 0 cached)"),
+            std::string::npos)
+      << run.out;
+  run = Clpsweep({"status", "1", "--json"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json status = nlohmann::json::parse(run.out);
+  EXPECT_EQ(status["points_ok"], 3);
+  EXPECT_EQ(status["points_singular"], 1);
+  EXPECT_EQ(status["points_diverged"], 0);
+  EXPECT_EQ(status["points_failed"], 0);
+  run = Clpsweep({"list"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  std::istringstream lines(run.out);
+  std::string header, row;
+  std::getline(lines, header);
+  std::getline(lines, row);
+  EXPECT_NE(header.find("ok  singular  diverged   failed"), std::string::npos) << header;
+  std::vector<std::string> cells = absl::StrSplit(row, ' ', absl::SkipEmpty());
+  ASSERT_GE(cells.size(), 9u) << row;
+  EXPECT_EQ(cells[4], "3") << row;  // ok
+  EXPECT_EQ(cells[5], "1") << row;  // singular
+}
+
+TEST_F(ServiceTest, TheCliConventionsANewcomerExpects) {
+  StartServer();
+  StartWorker(2);
+  const std::string token = (dir_ / "client.token").string();
+  std::ofstream(token) << kClientToken;
+  const std::string server = absl::StrCat("127.0.0.1:", port_);
+  const std::string spec = (dir_ / "mixed.json").string();
+  std::ofstream(spec) << kMixedSweep;
+  // The connection before the command, no environment.
+  CliRun run = Clpsweep({"--server", server, "--token-file", token, "submit", spec, "--wait"}, {},
+                        dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  run = Clpsweep({"--server", server, "--token-file", token, "status", "1"}, {}, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  // Without it, the default address, which is not this one.
+  run = Clpsweep({"--token-file", token, "--server", "127.0.0.1:1", "status", "1"}, {}, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("127.0.0.1:1"), std::string::npos) << run.err;
+
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = server;
+  // export's format from the suffix of --out, and a clear refusal without one.
+  const std::string csv = (dir_ / "sweep1.csv").string();
+  run = Clpsweep({"export", "1", "--out", csv}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  std::ifstream in(csv);
+  std::string first;
+  std::getline(in, first);
+  EXPECT_EQ(first.rfind("index,robot,resolver,r,rho,w0,status", 0), 0u) << first;
+  const std::string json = (dir_ / "sweep1.JSON").string();
+  ASSERT_EQ(Clpsweep({"export", "1", "--out", json}, env, dir_).code, 0);
+  std::ifstream json_in(json);
+  EXPECT_EQ(nlohmann::json::parse(json_in).size(), 4u);
+  run = Clpsweep({"export", "1", "--out", (dir_ / "sweep1.txt").string()}, env, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("cannot tell the format from the suffix"), std::string::npos) << run.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "sweep1.txt"));
+  // point: a summary a person reads, and everything with --json. Point 3
+  // is the 3R arm at r = 1 m.
+  run = Clpsweep({"point", "1", "3"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(run.out.rfind("point 3: 3R CLP, r = 1 m, rho = 0.1 m, w0 = 3 rad/s, 10 cycles\n"
+                          "status OK, regime ",
+                          0),
+            0u)
+      << run.out;
+  EXPECT_NE(run.out.find("joint     dim_C  +-stderr     drift        DC\n    1 "),
+            std::string::npos)
+      << run.out;
+  EXPECT_EQ(std::count(run.out.begin(), run.out.end(), '\n'), 8) << run.out;  // 5 + 3 joints
+  run = Clpsweep({"point", "1", "0"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("status SINGULAR"), std::string::npos) << run.out;
+  run = Clpsweep({"point", "1", "3", "--json"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json point = nlohmann::json::parse(run.out);
+  ASSERT_TRUE(point["joints"].is_array()) << run.out.substr(0, 300);
+  EXPECT_TRUE(point["joints"][0]["spectrum"]["magnitude"].is_array());
+}
+
+// The SVG's text, with the markup of gnuplot's enhanced text as it writes
+// it: enough to find the words of a title or caption.
+std::string ReadFile(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+TEST_F(ServiceTest, FigureFourDrawsEveryJointWithItsCaption) {
+  StartServer();
+  StartWorker(2);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  const std::string spec = (dir_ / "arms.json").string();
+  std::ofstream(spec) << R"({"name": "arms", "robots": [2, 3, 4], "r": [0.6, 1.2],
+      "rho": [0.1, 0.2], "cycles": 10, "transient_cycles": 2, "analyses": ["DIMENSIONS"]})";
+  ASSERT_EQ(Clpsweep({"submit", spec, "--wait"}, env, dir_).code, 0);
+  const std::string svg = (dir_ / "dims.svg").string();
+  // Several rho: a curve each, unless --where fixes one.
+  CliRun run = Clpsweep({"plot", "1", "--kind", "dims", "--out", svg}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(ReadFile(svg).find("ρ = 0.2 m, 3R"), std::string::npos);  // a curve a rho
+  EXPECT_NE(ReadFile(svg).find("ρ = 0.1, 0.2 m"), std::string::npos);
+  run = Clpsweep({"plot", "1", "--kind", "dims", "--where", "rho=0.1", "--out", svg}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  std::string text = ReadFile(svg);
+  for (int joint = 1; joint <= 4; ++joint) {
+    EXPECT_NE(text.find(absl::StrCat("of joint ", joint, "'s phase plane")), std::string::npos)
+        << joint;
+  }
+  EXPECT_NE(text.find("of the reference, on its own scale"), std::string::npos);
+  EXPECT_NE(text.find("(reference, not in the paper)"), std::string::npos);
+  // The caption: robots, joints, rho, w0, cycles, transient, engine.
+  for (const std::string& part :
+       {std::string("2R (reference), 3R, 4R, joints 1-4"), std::string("0.1 m"),
+        std::string("3 rad/s"), std::string("10 cycles after a fixed transient of 2 cycles"),
+        absl::StrCat("engine ", engine::EngineVersion())}) {
+    EXPECT_NE(text.find(part), std::string::npos) << part;
+  }
+  // One joint of the 4R arm alone, the robot by its joints; joint 3 of a
+  // sweep with a 2R arm in it is no error.
+  run = Clpsweep({"plot", "1", "--kind", "dims", "--where", "rho=0.2", "--robot", "4R", "--joint",
+                  "3", "--out", svg},
+                 env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  text = ReadFile(svg);
+  EXPECT_NE(text.find("of joint 3's phase plane"), std::string::npos);
+  EXPECT_EQ(text.find("of joint 1's phase plane"), std::string::npos);
+  EXPECT_NE(text.find("4R, joint 3"), std::string::npos);
+  EXPECT_EQ(text.find("3R"), std::string::npos);
+  // The same robot by its place in the sweep, from 0.
+  run = Clpsweep({"plot", "1", "--kind", "dims", "--where", "rho=0.2", "--robot", "#2", "--joint",
+                  "3", "--out", svg},
+                 env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(ReadFile(svg).find("4R, joint 3"), std::string::npos);
+  // Names that fit no robot say which robots there are.
+  run = Clpsweep({"plot", "1", "--kind", "dims", "--robot", "5", "--out", svg}, env, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("#0 2R, #1 3R, #2 4R"), std::string::npos) << run.err;
+  run = Clpsweep({"plot", "1", "--kind", "dims", "--robot", "2", "--joint", "3", "--out", svg},
+                 env, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("at most 2 joints"), std::string::npos) << run.err;
+  // surface takes the same names.
+  run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--where", "robot=3R",
+                  "--where", "rho=0.1", "--format", "csv"},
+                 env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(std::count(run.out.begin(), run.out.end(), '\n'), 3) << run.out;  // header + 2 r
+}
+
+TEST_F(ServiceTest, StatusSaysWhenNoWorkerAsksForWork) {
+  StartServer();
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  const std::string spec = (dir_ / "mixed.json").string();
+  std::ofstream(spec) << kMixedSweep;
+  ASSERT_EQ(Clpsweep({"submit", spec}, env, dir_).code, 0);
+  CliRun run = Clpsweep({"status", "1"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("no worker has asked for work in the last"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("clpsweep-worker --coordinator 127.0.0.1:"), std::string::npos) << run.out;
+  StartWorker(2);
+  WaitDone(1);
+  run = Clpsweep({"status", "1"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(run.out.find("no worker"), std::string::npos) << run.out;
 }
 
 }  // namespace
