@@ -195,11 +195,16 @@ def test_point_and_export(client, tiny):
 
 def test_results_as_pandas_dataframes(client, tiny):
     sweep_id, _, _ = tiny
-    surface = client.surface(sweep_id, "dim_c", x="r", where={"robot": "4R"})  # "4R" is 4
+    # One robot ("4R" is the arm of 4 joints): no axis left to label it by.
+    surface = client.surface(sweep_id, "dim_c", x="r", where={"robot": "4R"})
     frame = surface.to_dataframe()
-    assert list(frame.columns) == ["robot", "r", "dim_c", "done"]
-    assert len(frame) == 5 and (frame["robot"] == "4").all() and frame["done"].all()
+    assert list(frame.columns) == ["r", "dim_c", "done"]
+    assert len(frame) == 5 and frame["done"].all()
     np.testing.assert_array_equal(frame["dim_c"].to_numpy(), surface.series[0].values)
+    both = client.surface(sweep_id, "dim_c", x="r").to_dataframe()
+    assert list(both.columns) == ["robot", "r", "dim_c", "done"]
+    np.testing.assert_array_equal(both.loc[both["robot"] == "4", "dim_c"].to_numpy(),
+                                  surface.series[0].values)
     points = client.export_dataframe(sweep_id)
     assert len(points) == 10 and list(points["index"]) == list(range(10))
     assert (points["status"] == "OK").all()
