@@ -55,8 +55,10 @@ if(CLPSWEEP_BUILD_TESTS)
   add_test(NAME python_client
     COMMAND ${CLPSWEEP_PYTHON} -m pytest -q client/python/tests
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  # test_install.py makes a virtual environment and pip-installs into it,
+  # which takes half a minute or more on a loaded machine.
   set_tests_properties(python_client PROPERTIES
-    TIMEOUT 120
+    TIMEOUT 300
     LABELS python
     ENVIRONMENT
       "CLPSWEEP_PYTHON_GEN=${CLPSWEEP_PYTHON_GEN};CLPSWEEP_SERVER_BIN=$<TARGET_FILE:clpsweep-server>;CLPSWEEP_WORKER_BIN=$<TARGET_FILE:clpsweep-worker>;CLPSWEEP_CLIENT_BIN=$<TARGET_FILE:clpsweep>;PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR};PYTHONDONTWRITEBYTECODE=1")
