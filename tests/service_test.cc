@@ -1218,7 +1218,7 @@ TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
   }
   const std::string bode = (dir_ / "bode.png").string();
   EXPECT_EQ(
-      Clpsweep({"plot", "2", "--kind", "bode", "--robot", "1", "--out", bode}, env, dir_).code, 0);
+      Clpsweep({"plot", "2", "--kind", "bode", "--robot", "#1", "--out", bode}, env, dir_).code, 0);
   EXPECT_TRUE(IsPng(bode));
   const std::string map = (dir_ / "map.svg").string();
   EXPECT_EQ(Clpsweep({"plot", "3", "--kind", "spectrum", "--out", map}, env, dir_).code, 0);
@@ -1229,7 +1229,7 @@ TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
   // Sweep 6 is noise: its Bode magnitudes and Tables III-IV.
   const std::string noise = (dir_ / "noise.svg").string();
   EXPECT_EQ(
-      Clpsweep({"plot", "6", "--kind", "bode", "--robot", "0", "--out", noise}, env, dir_).code, 0);
+      Clpsweep({"plot", "6", "--kind", "bode", "--robot", "#0", "--out", noise}, env, dir_).code, 0);
   EXPECT_TRUE(IsSvg(noise));
   const std::string tables34 = (dir_ / "tables34.csv").string();
   EXPECT_EQ(
@@ -1237,7 +1237,7 @@ TEST_F(ServiceTest, QuickPresetsThroughACoordinatorAndShapeClaims) {
   EXPECT_EQ(CountLines(tables34), 1 + 3 * 7);
   const std::string surface3d = (dir_ / "surface3d.png").string();
   EXPECT_EQ(
-      Clpsweep({"plot", "3", "--kind", "spectrum3d", "--robot", "1", "--out", surface3d}, env, dir_)
+      Clpsweep({"plot", "3", "--kind", "spectrum3d", "--robot", "#1", "--out", surface3d}, env, dir_)
           .code,
       0);
   EXPECT_TRUE(IsPng(surface3d));
