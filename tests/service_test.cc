@@ -1302,6 +1302,11 @@ TEST_F(ServiceTest, SingularPointsAreCountedApartFromOk) {
     EXPECT_TRUE(IsSvg((dir_ / "out" / absl::StrCat(picture, ".svg")).string())) << picture;
     EXPECT_NE(run.out.find(absl::StrCat(picture, ".png")), std::string::npos) << run.out;
   }
+  // A spectrum names its robot and joint, in its title and its caption.
+  std::ifstream svg(dir_ / "out" / "spectrum-3R-1.svg");
+  const std::string text((std::istreambuf_iterator<char>(svg)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("'s velocity, 3R (robot #1), joint 1"), std::string::npos);
+  EXPECT_NE(text.find(": 3R (robot #1), joint 1; "), std::string::npos);
   // Through a coordinator: the progress lines, status, its JSON and list.
   StartServer();
   StartWorker(2);
