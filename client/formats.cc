@@ -9,6 +9,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "client/csv.h"
+#include "client/progress.h"
 #include "client/result_json.h"
 #include "common/number.h"
 #include "proto/convert.h"
@@ -44,6 +45,8 @@ nlohmann::json StatusJson(const v1::SweepStatus& s) {
   return {{"sweep_id", s.sweep_id()},           {"name", s.name()},
           {"state", StateName(s.state())},      {"points_total", s.points_total()},
           {"points_done", s.points_done()},     {"points_failed", s.points_failed()},
+          {"points_ok", CountsOf(s).ok},        {"points_singular", s.points_singular()},
+          {"points_diverged", s.points_diverged()},
           {"points_cached", s.points_cached()}, {"jobs_total", s.jobs_total()},
           {"jobs_done", s.jobs_done()},         {"jobs_cancelled", s.jobs_cancelled()},
           {"created_at", s.created_at()},       {"updated_at", s.updated_at()}};
@@ -214,16 +217,18 @@ std::string FormatSurface(const v1::Surface& surface, const std::string& format)
     if (s.y_size() == 0) {
       absl::StrAppend(&out, absl::StrFormat("  %12s  %14s\n", surface.x_axis(), surface.metric()));
       for (int ix = 0; ix < nx; ++ix) {
-        absl::StrAppend(&out, absl::StrFormat("  %12.6g  %14s\n", s.x(ix),
+        // Axis values whole (the shortest form that reads back): a value
+        // typed back into --where must name the same point.
+        absl::StrAppend(&out, absl::StrFormat("  %12s  %14s\n", Number(s.x(ix)),
                                               s.done(ix) ? absl::StrFormat("%.6g", s.values(ix))
                                                          : std::string("-")));
       }
     } else {
       absl::StrAppend(&out, absl::StrFormat("  %10s\\%-10s", surface.y_axis(), surface.x_axis()));
-      for (int ix = 0; ix < nx; ++ix) absl::StrAppend(&out, absl::StrFormat(" %10.4g", s.x(ix)));
+      for (int ix = 0; ix < nx; ++ix) absl::StrAppend(&out, absl::StrFormat(" %10s", Number(s.x(ix))));
       out += "\n";
       for (int iy = 0; iy < s.y_size(); ++iy) {
-        absl::StrAppend(&out, absl::StrFormat("  %21.6g", s.y(iy)));
+        absl::StrAppend(&out, absl::StrFormat("  %21s", Number(s.y(iy))));
         for (int ix = 0; ix < nx; ++ix) {
           const int cell = iy * nx + ix;
           absl::StrAppend(

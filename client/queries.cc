@@ -1,12 +1,17 @@
 #include "client/queries.h"
 
+#include <sys/ioctl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "client/figures.h"
 #include "client/formats.h"
+#include "client/interrupt.h"
 #include "client/progress.h"
 
 namespace clpsweep::client {
@@ -91,6 +96,17 @@ absl::StatusOr<v1::SweepStatus> WaitForSweep(
       c.server());
 }
 
+namespace {
+
+// The width of the terminal on stdout, 80 where it does not say.
+int TerminalColumns() {
+  winsize size{};
+  if (ioctl(STDOUT_FILENO, TIOCGWINSZ, &size) == 0 && size.ws_col > 0) return size.ws_col;
+  return 80;
+}
+
+}  // namespace
+
 absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& out, bool tty) {
   const auto start = std::chrono::steady_clock::now();
   int64_t first_done = -1;
@@ -100,27 +116,22 @@ absl::StatusOr<v1::SweepStatus> Watch(Connection& c, int64_t id, std::ostream& o
     if (first_done < 0) first_done = last.points_done();
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    const int64_t total = std::max<int64_t>(1, last.points_total());
-    const double fraction = static_cast<double>(last.points_done()) / total;
     const std::string pace =
         Pace(first_done, last.points_done(), last.points_total(), elapsed, Final(last.state()));
+    NoteProgress(last.points_done(), last.points_total());
     if (tty) {
-      const int width = 30;
-      const int filled = static_cast<int>(fraction * width);
-      out << absl::StrFormat("\r[%s%s] %d/%d points  %s  %s   ", std::string(filled, '#'),
-                             std::string(width - filled, '.'), last.points_done(),
-                             last.points_total(), pace, StateName(last.state()))
+      out << ProgressBar(CountsOf(last), pace, StateName(last.state()), TerminalColumns())
           << std::flush;
+      NoteBarShown(true);
     } else if (last.points_done() != printed_done || last.state() != printed_state) {
       printed_done = last.points_done();
       printed_state = last.state();
-      out << absl::StrFormat("sweep %d: %s %d/%d points (%d failed, %d cached) %s\n", id,
-                             StateName(last.state()), last.points_done(), last.points_total(),
-                             last.points_failed(), last.points_cached(), pace)
+      out << ProgressLine(id, CountsOf(last), pace, StateName(last.state())) << "\n"
           << std::flush;
     }
   });
   if (tty) out << "\n";
+  NoteBarShown(false);
   return ended;
 }
 
@@ -132,7 +143,8 @@ absl::StatusOr<std::map<std::string, std::string>> ParseWhere(
     if (parts.size() != 2 || parts[0].empty() || parts[1].empty()) {
       return absl::InvalidArgumentError(absl::StrCat("--where needs AXIS=VALUE, got '", w, "'"));
     }
-    where[parts[0]] = parts[1];
+    // Robots are named as everywhere else: "3R" is the arms of 3 joints.
+    where[parts[0]] = parts[0] == "robot" ? RobotFilter(parts[1]) : parts[1];
   }
   return where;
 }

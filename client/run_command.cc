@@ -15,12 +15,16 @@
 #include "client/connection.h"
 #include "client/figures.h"
 #include "client/formats.h"
+#include "client/interrupt.h"
 #include "client/map_sweep.h"
 #include "client/presets.h"
+#include "client/progress.h"
 #include "client/queries.h"
 #include "common/file.h"
 #include "common/log.h"
 #include "common/secrets.h"
+#include "engine/sweep.h"
+#include "proto/convert.h"
 #include "server/embedded.h"
 #include "worker/worker.h"
 
@@ -40,6 +44,15 @@ struct RunFlags {
 absl::Status Run(const RunFlags& f, std::ostream& out) {
   absl::StatusOr<v1::SweepSpec> spec = LoadSweepSpec(f.spec_file, f.preset, f.quick);
   if (!spec.ok()) return spec.status();
+  // What the coordinator would refuse is refused before the folder and the
+  // database are made, so that a refused sweep leaves nothing behind.
+  if (absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec); !sweep.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("invalid sweep: ", sweep.status().message()));
+  } else if (absl::Status expanded =
+                 engine::ExpandSweep(*sweep, server::CoordinatorOptions().limits).status();
+             !expanded.ok()) {
+    return expanded;
+  }
   std::error_code error;
   std::filesystem::create_directories(f.out_dir, error);
   if (error) {
@@ -49,6 +62,7 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
   const std::string db =
       f.db.empty() ? (std::filesystem::path(f.out_dir) / "clpsweep.db").string() : f.db;
   SetLogOptions("clpsweep run", /*verbose=*/false);
+  ExitOnInterrupt(db);
   server::EmbeddedOptions options;
   options.db = db;
   options.coordinator.lease_ttl_s = 60;
@@ -134,9 +148,11 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
   if (!points.ok()) return points.status();
   const std::string csv = (std::filesystem::path(f.out_dir) / "results.csv").string();
   if (absl::Status s = WriteFileAtomically(csv, ExportCsv(*points)); !s.ok()) return s;
-  std::vector<std::string> pictures;
+  std::vector<std::string> pictures, skipped;
   if (!f.preset.empty() && !f.no_plots) {
     if (absl::Status s = RenderPreset(**c, id, f.preset, f.out_dir, &pictures); !s.ok()) return s;
+  } else if (!f.no_plots) {
+    RenderSweep(**c, id, *spec, f.out_dir, &pictures, &skipped);
   }
   if (map_query) {
     if (absl::Status s = WriteMaps(maps, *map_query, f.out_dir, !f.no_plots, &pictures); !s.ok()) {
@@ -144,10 +160,11 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
     }
   }
   (*running)->Shutdown(1.0);
-  out << absl::StrFormat("sweep %d %s: %d points done, %d failed\n  results  %s\n  database %s\n",
-                         id, StateName(last->state()), last->points_done(), last->points_failed(),
-                         csv, db);
+  out << absl::StrFormat("sweep %d %s: %d points done (%s)\n  results  %s\n  database %s\n", id,
+                         StateName(last->state()), last->points_done(),
+                         CountsText(CountsOf(*last)), csv, db);
   for (const std::string& picture : pictures) out << "  output   " << picture << "\n";
+  for (const std::string& reason : skipped) out << "  skipped  " << reason << "\n";
   return absl::OkStatus();
 }
 
@@ -158,7 +175,9 @@ void AddRunCommand(CLI::App& app, Action* action, std::ostream& out) {
   CLI::App* run = app.add_subcommand(
       "run", "Run a whole sweep on this machine (embedded coordinator, local worker)");
   AddSweepSpecOptions(run, &f->spec_file, &f->preset, &f->quick, " (draws its plots)");
-  run->add_flag("--no-plots", f->no_plots, "With --preset: skip the plots and tables");
+  run->add_flag("--no-plots", f->no_plots,
+                "Skip the pictures and tables (a preset's, or those that fit the sweep's axes "
+                "and analyses)");
   run->add_option("--db", f->db, "SQLite file (default OUT/clpsweep.db)");
   run->add_option("--out", f->out_dir, "Output folder")->capture_default_str();
   run->add_option("--threads", f->threads, "Worker threads (0: every core)")

@@ -3,9 +3,11 @@
 // in process, is in run_command.cc).
 #include <unistd.h>
 
+#include <filesystem>
 #include <limits>
 #include <map>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -16,7 +18,9 @@
 #include "client/figures.h"
 #include "client/formats.h"
 #include "client/plot.h"
+#include "client/point_text.h"
 #include "client/presets.h"
+#include "client/progress.h"
 #include "client/queries.h"
 #include "client/refine.h"
 #include "client/result_json.h"
@@ -104,11 +108,13 @@ absl::Status List(const ServiceFlags& f, std::ostream& out) {
     out << all.dump() << "\n";
     return absl::OkStatus();
   }
-  out << absl::StrFormat("%6s  %-10s  %9s  %9s  %7s  %7s  %s\n", "id", "state", "points", "done",
-                         "failed", "cached", "name");
+  out << absl::StrFormat("%6s  %-10s  %9s  %9s  %9s  %8s  %8s  %7s  %7s  %s\n", "id", "state",
+                         "points", "done", "ok", "singular", "diverged", "failed", "cached",
+                         "name");
   for (const v1::SweepStatus& s : response.sweeps()) {
-    out << absl::StrFormat("%6d  %-10s  %9d  %9d  %7d  %7d  %s\n", s.sweep_id(),
+    out << absl::StrFormat("%6d  %-10s  %9d  %9d  %9d  %8d  %8d  %7d  %7d  %s\n", s.sweep_id(),
                            StateName(s.state()), s.points_total(), s.points_done(),
+                           CountsOf(s).ok, s.points_singular(), s.points_diverged(),
                            s.points_failed(), s.points_cached(), s.name());
   }
   return absl::OkStatus();
@@ -179,11 +185,23 @@ absl::Status Status(const ServiceFlags& f, std::ostream& out) {
     out << StatusJson(*s).dump() << "\n";
   } else {
     out << absl::StrFormat(
-        "sweep %d '%s': %s\n  points %d total, %d done (%d failed, %d cached)\n  jobs %d total, "
+        "sweep %d '%s': %s\n  points %d total, %d done (%s; %d cached)\n  jobs %d total, "
         "%d done, %d cancelled\n",
         s->sweep_id(), s->name(), StateName(s->state()), s->points_total(), s->points_done(),
-        s->points_failed(), s->points_cached(), s->jobs_total(), s->jobs_done(),
+        CountsText(CountsOf(*s)), s->points_cached(), s->jobs_total(), s->jobs_done(),
         s->jobs_cancelled());
+    if (!Final(s->state())) {
+      // A sweep waits without a word when no worker runs: say so.
+      v1::GetStatsResponse stats;
+      grpc::Status called =
+          (*c)->stub().GetStats((*c)->Context().get(), v1::GetStatsRequest(), &stats);
+      if (called.ok() && stats.workers_active() == 0) {
+        out << absl::StrFormat(
+            "  no worker has asked for work in the last %.0f s: start one with\n"
+            "    clpsweep-worker --coordinator %s --token-file worker.token\n",
+            stats.window_s(), (*c)->server());
+      }
+    }
   }
   return absl::OkStatus();
 }
@@ -255,15 +273,32 @@ absl::Status Point(const ServiceFlags& f, std::ostream& out) {
   }
   absl::StatusOr<engine::PointResult> result = wire::PointResultFromProto(response.result());
   if (!result.ok()) return result.status();
-  nlohmann::json j = PointResultToJson(*point, *result, f.full || !f.json);
+  nlohmann::json j = PointResultToJson(*point, *result, /*full=*/f.json);
   j["index"] = f.index;
   j["key"] = response.result().key();
-  out << (f.json ? j.dump() : j.dump(2)) << "\n";
+  out << (f.json ? j.dump() + "\n" : PointText(j));
   return absl::OkStatus();
 }
 
+// export's format: --format when given, else the suffix of --out (.csv or
+// .json, any case).
+absl::StatusOr<std::string> ExportFormat(const std::string& format, const std::string& out_file) {
+  if (format != "table") {  // given
+    if (absl::Status s = CheckFormat(format, {"csv", "json"}); !s.ok()) return s;
+    return format;
+  }
+  const std::string suffix = absl::AsciiStrToLower(std::filesystem::path(out_file).extension().string());
+  if (suffix == ".csv" || suffix == ".json") return suffix.substr(1);
+  return absl::InvalidArgumentError(
+      out_file.empty() ? "export needs --format csv or json (or --out FILE.csv / FILE.json)"
+                       : absl::StrCat("--out ", out_file,
+                                      ": cannot tell the format from the suffix; give --format "
+                                      "csv or json"));
+}
+
 absl::Status Export(const ServiceFlags& f, std::ostream& out) {
-  if (absl::Status s = CheckFormat(f.format, {"csv", "json"}); !s.ok()) return s;
+  absl::StatusOr<std::string> format = ExportFormat(f.format, f.out_file);
+  if (!format.ok()) return format.status();
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
   v1::SweepSpec spec;
@@ -271,7 +306,7 @@ absl::Status Export(const ServiceFlags& f, std::ostream& out) {
   if (!s.ok()) return s.status();
   absl::StatusOr<std::vector<ExportedPoint>> points = ExportAll(**c, f.sweep_id);
   if (!points.ok()) return points.status();
-  if (f.format == "csv") return Emit(out, ExportCsv(*points), f.out_file);
+  if (*format == "csv") return Emit(out, ExportCsv(*points), f.out_file);
   absl::StatusOr<std::string> json = ExportJson(spec, *points);
   if (!json.ok()) return json.status();
   return Emit(out, *json, f.out_file);
@@ -279,9 +314,13 @@ absl::Status Export(const ServiceFlags& f, std::ostream& out) {
 
 absl::Status PlotCommand(const ServiceFlags& f, std::ostream& out) {
   if (f.out_file.empty()) return absl::InvalidArgumentError("plot needs --out FILE");
+  absl::StatusOr<std::map<std::string, std::string>> where = ParseWhere(f.where);
+  if (!where.ok()) return where.status();
+  PlotOptions options = f.plot;
+  options.where = *std::move(where);
   absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
   if (!c.ok()) return c.status();
-  if (absl::Status s = RenderPlot(**c, f.sweep_id, f.plot, f.out_file); !s.ok()) return s;
+  if (absl::Status s = RenderPlot(**c, f.sweep_id, options, f.out_file); !s.ok()) return s;
   out << f.out_file << "\n";
   return absl::OkStatus();
 }
@@ -336,7 +375,8 @@ void AddConnectionFlags(CLI::App* sub, ConnectionOptions* connection) {
   sub->add_option("--server", connection->server,
                   "Coordinator address host:port (default $CLPSWEEP_SERVER or 127.0.0.1:7461)");
   sub->add_option("--token-file", connection->token_file,
-                  "File holding the client token (default $CLPSWEEP_CLIENT_TOKEN)");
+                  "File holding the client token (default: $CLPSWEEP_CLIENT_TOKEN, which holds "
+                  "the token itself; make one with `openssl rand -hex 32 > client.token`)");
   sub->add_option("--tls-ca", connection->tls_ca_file,
                   "PEM CA certificate: connect with TLS and verify the server");
   sub->add_option("--tls-server-name", connection->tls_server_name,
@@ -360,6 +400,10 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
     sub->callback([action, f, run, &out] { *action = [f, run, &out] { return run(*f, out); }; });
   };
 
+  // The connection may also be given before the command, for every command
+  // that talks to a coordinator: `clpsweep --server HOST:7461 list`.
+  connection_options(&app);
+
   CLI::App* submit = app.add_subcommand("submit", "Submit a sweep spec (JSON) to a coordinator");
   AddSweepSpecOptions(submit, &f->spec_file, &f->preset, &f->quick, "");
   submit->add_flag("--wait", f->wait, "Follow the sweep to its end");
@@ -382,7 +426,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   CLI::App* status = app.add_subcommand("status", "Show a sweep's state and counts");
   AddSweepId(status, f.get());
   status->add_flag("--json", f->json,
-                   "Print JSON: state, points_total, points_done, points_failed, points_cached");
+                   "Print JSON: state, points_total, points_done, points_ok, points_singular, "
+                   "points_diverged, points_failed, points_cached");
   connection_options(status);
   bind(status, Status);
 
@@ -408,7 +453,9 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   surface->add_option("--x", f->x_axis, "Axis across: robot, resolver, r, rho, w0 (w_over_w0)")
       ->required();
   surface->add_option("--y", f->y_axis, "Second axis (w_over_w0 for spectrum)");
-  surface->add_option("--where", f->where, "Fix an axis: AXIS=VALUE (repeatable)");
+  surface->add_option("--where", f->where,
+                      "Fix an axis: AXIS=VALUE (repeatable); robot=3 (or 3R) is the arms of 3 "
+                      "joints, robot=#1 the second robot of the sweep file (from 0)");
   surface->add_option("--format", f->format, "table, csv or json")->capture_default_str();
   surface->add_option("--out", f->out_file, "Write to this file instead of stdout");
   connection_options(surface);
@@ -426,14 +473,15 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       app.add_subcommand("point", "One point of a sweep, with spectrum and phase plane");
   AddSweepId(point, f.get());
   point->add_option("index", f->index, "Point index in the sweep")->required()->check(Int64Text(0));
-  point->add_flag("--json", f->json, "One line of JSON (scalar metrics unless --full)");
-  point->add_flag("--full", f->full, "With --json: spectra, phase planes and responses too");
+  point->add_flag("--json", f->json,
+                  "Everything as one line of JSON: spectra, phase planes and responses too "
+                  "(default: a readable summary)");
   connection_options(point);
   bind(point, Point);
 
   CLI::App* exp = app.add_subcommand("export", "Every point of a sweep as CSV or JSON");
   AddSweepId(exp, f.get());
-  exp->add_option("--format", f->format, "csv or json")->required();
+  exp->add_option("--format", f->format, "csv or json (default: from the --out suffix)");
   exp->add_option("--out", f->out_file, "Write to this file instead of stdout");
   connection_options(exp);
   bind(exp, Export);
@@ -450,13 +498,19 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->required();
   plot_command->add_option("--out", f->out_file, "Output: .png or .svg (tables: .md or .csv)")
       ->required();
-  plot_command->add_option("--index", f->plot.index, "phase: the point's index")
+  plot_command->add_option("--index", f->plot.index, "phase: the point's index (from 0)")
       ->capture_default_str();
+  plot_command->add_option("--robot", f->plot.robot,
+                           "dims: the robots drawn (default every one); bode, spectrum, map: the "
+                           "robot (default the first). By joints (3 or 3R) or by place in the "
+                           "sweep's robots from 0 (#1)");
   plot_command
-      ->add_option("--robot", f->plot.robot, "bode, spectrum: the robot's index in the sweep")
-      ->capture_default_str();
-  plot_command->add_option("--joint", f->plot.joint, "dims, spectrum: the joint (1-based)")
-      ->capture_default_str();
+      ->add_option("--joint", f->plot.joint,
+                   "dims: one joint (default every joint); spectrum, map: the joint (default "
+                   "1). Joints count from 1, at the base")
+      ->check(CLI::Range(0, 4096));
+  plot_command->add_option("--where", f->where,
+                           "dims, spectrum: fix an axis, AXIS=VALUE (repeatable), e.g. rho=0.1");
   plot_command->add_option("--x", f->plot.map_x, "map: the axis across")->capture_default_str();
   plot_command->add_option("--y", f->plot.map_y, "map: the axis up")->capture_default_str();
   plot_command->add_option("--metric", f->plot.map_metric, "map: the metric")
