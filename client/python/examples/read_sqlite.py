@@ -24,8 +24,9 @@ import urllib.parse
 import numpy as np
 
 # Version 2 adds columns (the transient and the uncertainties) and removes
-# none, so this reader's queries hold for both.
-SCHEMA_VERSIONS = (1, 2)
+# none, and version 3 adds a table (result_lyapunov), so this reader's
+# queries hold for all three.
+SCHEMA_VERSIONS = (1, 2, 3)
 
 
 def connect(path):
