@@ -27,8 +27,9 @@ except ImportError as e:
     sys.exit(f"read_sqlite.py: it needs NumPy: apt-get install python3-numpy ({e})")
 
 # Version 2 adds columns (the transient and the uncertainties) and removes
-# none, so this reader's queries hold for both.
-SCHEMA_VERSIONS = (1, 2)
+# none, and version 3 adds a table (result_lyapunov), so this reader's
+# queries hold for all three.
+SCHEMA_VERSIONS = (1, 2, 3)
 
 
 def connect(path):
