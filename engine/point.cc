@@ -415,8 +415,8 @@ absl::StatusOr<MetricsRun> SimulateMetrics(const PointSpec& spec, const std::vec
     return metrics;
   }
   metrics.StartWindow(spec, run->sample());
-  const SimulationResult sim = RecordWindow(*run, metrics.window_samples, /*record_q=*/true,
-                                            absl::MakeSpan(metrics.blocks));
+  SimulationResult sim = RecordWindow(*run, metrics.window_samples, /*record_q=*/true,
+                                      absl::MakeSpan(metrics.blocks));
   if (sim.status != RunStatus::kOk) {
     metrics.Stop(sim.status, sim.stop_time, "simulation");
     return metrics;
