@@ -29,8 +29,8 @@
 // The worker is a pipeline, so that its threads never wait for the
 // coordinator:
 // - the lease loop (Run()'s thread) keeps a queue of leased points and leases
-//   the next round while fewer points wait than the compute threads have
-//   lanes, so a lane whose point is done always finds another;
+//   the next round while fewer points wait than there are threads, so a
+//   thread whose points are done always finds more;
 // - an OpenMP team of `threads` compute threads takes points from the
 //   queue, in lease order, each thread running them in lockstep
 //   (engine/lockstep.h): several points of one robot advanced together, a
@@ -311,11 +311,14 @@ class Worker::Impl {
     bool away = false;
     while (true) {
       {
-        // Lease while fewer points wait than the threads have lanes: the
-        // next round comes back before a lane finds the queue empty.
+        // Lease while fewer points wait than there are threads: the next
+        // round comes back before a thread finds the queue empty. Not one
+        // round per lane: a worker that leased until its lanes were full
+        // would take a small sweep's every job and leave other workers
+        // none; a round of jobs of several points fills the lanes anyway.
         std::unique_lock<std::mutex> lock(pool_->mutex);
         pool_->changed.wait(lock, [this] {
-          return stopping_ || pool_->queue.size() < static_cast<size_t>(threads_ * lanes_);
+          return stopping_ || pool_->queue.size() < static_cast<size_t>(threads_);
         });
         if (stopping_) return absl::OkStatus();
       }
