@@ -18,10 +18,11 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/types/span.h"
 #include "clpsweep/v1/clpsweep.grpc.pb.h"
 #include "common/channel.h"
 #include "common/log.h"
-#include "engine/lockstep.h"
+#include "engine/batch.h"
 #include "engine/sweep.h"
 #include "engine/version.h"
 #include "proto/convert.h"
@@ -30,14 +31,11 @@
 // coordinator:
 // - the lease loop (Run()'s thread) keeps a queue of leased points and leases
 //   the next round while fewer points wait than there are threads, so a
-//   thread whose points are done always finds more;
-// - an OpenMP team of `threads` compute threads takes points from the
-//   queue, in lease order, each thread running them in lockstep
-//   (engine/lockstep.h): several points of one robot advanced together, a
-//   lane that finishes taking the next queued point of the same robot, and
-//   each point analysed on its thread as soon as it has run (a point's
-//   result depends on nothing else, so its bits are the same beside any
-//   other points, on any thread);
+//   thread that finishes a point always finds another;
+// - an OpenMP team of `threads` compute threads takes points one at a time
+//   from the queue, in lease order, each thread running its point with the
+//   engine's batch on one thread (a point's result depends on nothing else,
+//   so its bits are the same in any batch, on any thread);
 // - an upload thread sends each job's results as soon as its last point is
 //   done, while the compute threads go on with the next jobs;
 // - the heartbeat thread renews the leases in hand.
@@ -90,101 +88,39 @@ struct HeldJob {
 };
 
 // What the compute threads share with the rest of the worker. It is shared,
-// not owned: a thread still inside its points when the grace period ends
-// is left to finish them, and may outlive the worker.
+// not owned: a thread still inside a point when the grace period ends is
+// left to finish it, and may outlive the worker.
 struct Pool {
   std::mutex mutex;
   std::condition_variable work;     // to the compute threads: a point to run, or exit
   std::condition_variable changed;  // from them: a point taken or a job finished
-  // Points not started, in lease order, with their lockstep groups, and
-  // jobs whose every point has run, waiting for their upload.
-  struct Queued {
-    std::shared_ptr<HeldJob> job;
-    size_t index;
-    int group;
-  };
-  std::deque<Queued> queue;
+  // Points not started, in lease order, and jobs whose every point has run,
+  // waiting for their upload.
+  std::deque<std::pair<std::shared_ptr<HeldJob>, size_t>> queue;
   std::deque<std::shared_ptr<HeldJob>> finished;
-  int running = 0;    // points taken, not yet done
+  int running = 0;    // points being run
   bool exit = false;  // take no more points
-  // Mirrors of queue.size() and exit, read without the mutex between the
-  // compute threads' steps.
-  std::atomic<size_t> queued{0};
-  std::atomic<bool> exiting{false};
-};
-
-// A point counted as run; under the mutex. Past the grace period the job
-// went back unfinished: nothing to upload.
-void CountDown(Pool& pool, std::shared_ptr<HeldJob> job) {
-  if (--job->left == 0 && !pool.exit) pool.finished.push_back(std::move(job));
-}
-
-// The queue as one compute thread's lockstep runner sees it.
-class PoolQueue final : public engine::PointQueue {
- public:
-  explicit PoolQueue(Pool& pool) : pool_(pool) {}
-
-  bool Take(int group, const engine::PointSpec** spec, int64_t* token) override {
-    if (pool_.queued.load(std::memory_order_relaxed) == 0) return false;
-    std::lock_guard<std::mutex> lock(pool_.mutex);
-    if (pool_.exit) return false;
-    bool counted = false;
-    for (auto it = pool_.queue.begin(); it != pool_.queue.end();) {
-      if (it->job->revoked.load()) {
-        // Its result would be dropped: not run.
-        CountDown(pool_, it->job);
-        counted = true;
-        it = pool_.queue.erase(it);
-        continue;
-      }
-      if (group >= 0 && it->group != group) {
-        ++it;
-        continue;
-      }
-      *spec = &it->job->specs[it->index];
-      *token = next_token_++;
-      taken_[*token] = {it->job, it->index};
-      pool_.queue.erase(it);
-      pool_.queued.store(pool_.queue.size(), std::memory_order_relaxed);
-      ++pool_.running;
-      pool_.changed.notify_all();  // the lease loop keeps the queue filled
-      return true;
-    }
-    pool_.queued.store(pool_.queue.size(), std::memory_order_relaxed);
-    if (counted) pool_.changed.notify_all();
-    return false;
-  }
-
-  void Done(int64_t token, engine::PointResult result) override {
-    auto it = taken_.find(token);
-    auto [job, index] = std::move(it->second);
-    taken_.erase(it);
-    job->results[index] = std::move(result);
-    std::lock_guard<std::mutex> lock(pool_.mutex);
-    --pool_.running;
-    CountDown(pool_, std::move(job));
-    pool_.changed.notify_all();
-  }
-
-  bool Stopping() override { return pool_.exiting.load(std::memory_order_relaxed); }
-
- private:
-  Pool& pool_;
-  int64_t next_token_ = 0;
-  // The points in this thread's lanes; only this thread touches the map.
-  std::map<int64_t, std::pair<std::shared_ptr<HeldJob>, size_t>> taken_;
 };
 
 void ComputeLoop(const std::shared_ptr<Pool>& pool) {
-  PoolQueue queue(*pool);
+  std::unique_lock<std::mutex> lock(pool->mutex);
   while (true) {
-    {
-      std::unique_lock<std::mutex> lock(pool->mutex);
-      pool->work.wait(lock, [&] { return pool->exit || !pool->queue.empty(); });
-      if (pool->exit) return;
+    pool->work.wait(lock, [&] { return pool->exit || !pool->queue.empty(); });
+    if (pool->exit) return;
+    auto [job, i] = std::move(pool->queue.front());
+    pool->queue.pop_front();
+    ++pool->running;
+    pool->changed.notify_all();  // the lease loop keeps the queue filled
+    lock.unlock();
+    if (!job->revoked.load()) {
+      engine::RunBatch(absl::MakeConstSpan(&job->specs[i], 1), absl::MakeSpan(&job->results[i], 1),
+                       1);
     }
-    // Until the queue is empty and this thread's lanes are too.
-    engine::RunPointsInLockstep(queue);
+    lock.lock();
+    --pool->running;
+    // Past the grace period the job went back unfinished: nothing to upload.
+    if (--job->left == 0 && !pool->exit) pool->finished.push_back(std::move(job));
+    pool->changed.notify_all();
   }
 }
 
@@ -205,12 +141,10 @@ class Worker::Impl {
     threads_ = options_.threads > 0
                    ? options_.threads
                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    lanes_ = engine::LockstepLanes({});
   }
 
   absl::Status Run() {
-    LogInfo("worker ", options_.worker_id, " with ", threads_, " threads of ", lanes_, " ",
-            engine::VectorIsaName(engine::BestVectorIsa()), " lanes, coordinator ",
+    LogInfo("worker ", options_.worker_id, " with ", threads_, " threads, coordinator ",
             options_.coordinator, ", engine ", engine::EngineVersion());
     // The team runs under a thread of its own, so that a stop past the grace
     // period can leave it behind.
@@ -227,7 +161,6 @@ class Worker::Impl {
     {
       std::lock_guard<std::mutex> lock(pool_->mutex);
       pool_->exit = true;
-      pool_->exiting.store(true);
       uploads_exit_ = true;
       heartbeat_exit_ = true;
       detach = pool_->running > 0;
@@ -313,10 +246,7 @@ class Worker::Impl {
     while (true) {
       {
         // Lease while fewer points wait than there are threads: the next
-        // round comes back before a thread finds the queue empty. Not one
-        // round per lane: a worker that leased until its lanes were full
-        // would take a small sweep's every job and leave other workers
-        // none; a round of jobs of several points fills the lanes anyway.
+        // round comes back before a thread finds the queue empty.
         std::unique_lock<std::mutex> lock(pool_->mutex);
         pool_->changed.wait(lock, [this] {
           return stopping_ || pool_->queue.size() < static_cast<size_t>(threads_);
@@ -395,11 +325,8 @@ class Worker::Impl {
         job->renewed = now;
         in_hand_[job->job.job_id()] = job;
         if (job->left == 0) pool_->finished.push_back(job);
-        for (size_t i = 0; i < job->specs.size(); ++i) {
-          pool_->queue.push_back({job, i, engine::LockstepGroup(job->specs[i])});
-        }
+        for (size_t i = 0; i < job->specs.size(); ++i) pool_->queue.emplace_back(job, i);
       }
-      pool_->queued.store(pool_->queue.size(), std::memory_order_relaxed);
     }
     pool_->work.notify_all();
     pool_->changed.notify_all();
@@ -417,7 +344,6 @@ class Worker::Impl {
       }
       if (in_hand_.empty()) return;
       pool_->exit = true;  // no more points: what is left goes back
-      pool_->exiting.store(true);
       for (auto it = in_hand_.begin(); it != in_hand_.end();) {
         if (it->second->left > 0) {
           unfinished.push_back(it->second->job);
@@ -427,7 +353,6 @@ class Worker::Impl {
         }
       }
       pool_->queue.clear();
-      pool_->queued.store(0);
     }
     pool_->work.notify_all();
     if (unfinished.empty()) return;
@@ -559,7 +484,6 @@ class Worker::Impl {
   WorkerOptions options_;
   WorkerStats* stats_;
   int threads_ = 1;
-  int lanes_ = 1;  // of each compute thread's lockstep batch
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::WorkerService::Stub> stub_;
   std::atomic<double> lease_ttl_s_{30.0};
