@@ -15,7 +15,7 @@ engine::PointSpec Spec(int k, double r, int cycles) {
   spec.r = r;
   spec.rho = 0.1;
   spec.cycles = cycles;
-  spec.transient_cycles = 1;
+  spec.transient = engine::FixedTransient(1);
   return spec;
 }
 
