@@ -1100,7 +1100,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
     absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
     ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
     ASSERT_TRUE(store
-                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token,
+                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
                                   {{Key(0), FullResult(3)}, {Key(1), FullResult(3)}}, kT0 + 1)
                     .ok());
   }
@@ -1150,7 +1150,8 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
   const std::string key = (*jobs)[0].points[0].key;
   ASSERT_TRUE(
-      store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, {{key, FullResult(3)}}, kT0 + 3)
+      store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", {{key, FullResult(3)}},
+                         kT0 + 3)
           .ok());
   absl::StatusOr<StoredPoint> fresh = store->GetPoint(2, 0);
   ASSERT_TRUE(fresh.ok() && fresh->result);
