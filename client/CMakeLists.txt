@@ -23,6 +23,13 @@ target_link_libraries(clpsweep_client_files
   PRIVATE absl::strings)
 clpsweep_target_defaults(clpsweep_client_files)
 
+# The r_s finder's arithmetic, on its own: the dashboard (server/http_api.h)
+# locates boundaries with it too.
+add_library(clpsweep_refine refine.cc)
+target_include_directories(clpsweep_refine PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_refine PUBLIC absl::status absl::statusor PRIVATE absl::strings)
+clpsweep_target_defaults(clpsweep_refine)
+
 add_library(clpsweep_cli
   boundaries.cc
   cli.cc
@@ -36,15 +43,15 @@ add_library(clpsweep_cli
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc
   progress.cc
   queries.cc
-  refine.cc
   result_json.cc
+  run_ui.cc
   service_commands.cc
 )
 target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_cli
-  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files CLI11::CLI11
+  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files clpsweep_refine CLI11::CLI11
   nlohmann_json::nlohmann_json absl::status absl::statusor
-  PRIVATE clpsweep_server clpsweep_worker clpsweep_common absl::strings
+  PRIVATE clpsweep_server clpsweep_dashboard clpsweep_worker clpsweep_common absl::strings
   absl::str_format)
 clpsweep_target_defaults(clpsweep_cli)
 

@@ -26,6 +26,7 @@
 #include "client/queries.h"
 #include "client/refine.h"
 #include "client/result_json.h"
+#include "client/run_ui.h"
 #include "client/sweep_file.h"
 #include "common/log.h"
 #include "common/number.h"
@@ -377,6 +378,8 @@ struct ServiceFlags {
   int threads = 0;
   std::string preset;
   bool quick = false, no_plots = false;
+  bool ui = false;  // run --ui: the dashboard on loopback (client/run_ui.h)
+  int ui_port = 0;
   // refine
   double tolerance = 0.05;
   int max_rounds = 12;
@@ -691,6 +694,13 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   server::ServerOptions server_options;
   server_options.listen = "127.0.0.1:0";
   server_options.client_token = RandomToken();
+  std::unique_ptr<RunDashboard> ui;  // before any thread starts (it takes the signals)
+  if (f.ui) {
+    absl::StatusOr<std::unique_ptr<RunDashboard>> started =
+        RunDashboard::Start(&coordinator, &clock, server_options.client_token, f.ui_port, out);
+    if (!started.ok()) return started.status();
+    ui = *std::move(started);
+  }
   server_options.worker_token = RandomToken();
   absl::StatusOr<std::unique_ptr<server::RunningServer>> running =
       server::StartServer(&coordinator, server_options);
@@ -754,6 +764,7 @@ absl::Status Run(const ServiceFlags& f, std::ostream& out) {
   if (!f.preset.empty() && !f.no_plots) {
     if (absl::Status s = RenderPreset(**c, id, f.preset, f.out_dir, &pictures); !s.ok()) return s;
   }
+  if (ui) ui->ServeUntilInterrupted(out);
   (*running)->Shutdown(1.0);
   out << absl::StrFormat("sweep %d %s: %d points done, %d failed\n  results  %s\n  database %s\n",
                          id, StateName(last->state()), last->points_done(), last->points_failed(),
@@ -942,6 +953,12 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   run->add_option("--threads", f->threads, "Worker threads (0: every core)")
       ->capture_default_str()
       ->check(CLI::Range(0, 4096));
+  run->add_flag("--ui", f->ui,
+                "Serve the web dashboard on loopback while the sweep runs, and after it until "
+                "Ctrl-C; prints an address that opens it signed in");
+  run->add_option("--ui-port", f->ui_port, "With --ui: the dashboard's port (0: a free one)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 65535));
   bind(run, Run);
 }
 

@@ -3,6 +3,7 @@ add_library(clpsweep_server
   coordinator.cc
   metrics.cc
   metrics_http.cc
+  reads.cc
   result_check.cc
   service.cc
   sqlite_store.cc
@@ -14,15 +15,24 @@ target_link_libraries(clpsweep_server
   PRIVATE SQLite::SQLite3 PkgConfig::HTTPLIB gRPC::grpc++_reflection absl::strings absl::str_format absl::span)
 clpsweep_target_defaults(clpsweep_server)
 
+# The dashboard and its JSON API (server/http_api.h), on the HTTP listener.
+add_library(clpsweep_dashboard http_api.cc)
+target_include_directories(clpsweep_dashboard PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_dashboard
+  PUBLIC clpsweep_server absl::status absl::statusor
+  PRIVATE clpsweep_web clpsweep_refine clpsweep_common nlohmann_json::nlohmann_json
+  protobuf::libprotobuf absl::strings absl::str_format)
+clpsweep_target_defaults(clpsweep_dashboard)
+
 add_executable(clpsweep-server main.cc)
-target_link_libraries(clpsweep-server PRIVATE clpsweep_server CLI11::CLI11)
+target_link_libraries(clpsweep-server PRIVATE clpsweep_server clpsweep_dashboard CLI11::CLI11)
 clpsweep_target_defaults(clpsweep-server)
 
 if(CLPSWEEP_BUILD_TESTS)
   add_executable(server_test coordinator_test.cc metrics_test.cc result_check_test.cc
-    sqlite_store_test.cc surface_test.cc)
-  target_link_libraries(server_test PRIVATE clpsweep_server SQLite::SQLite3 PkgConfig::HTTPLIB
-    GTest::gtest_main)
+    sqlite_store_test.cc surface_test.cc http_api_test.cc)
+  target_link_libraries(server_test PRIVATE clpsweep_server clpsweep_dashboard SQLite::SQLite3
+    PkgConfig::HTTPLIB nlohmann_json::nlohmann_json GTest::gtest_main)
   clpsweep_target_defaults(server_test)
   gtest_discover_tests(server_test)
 endif()

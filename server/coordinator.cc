@@ -132,6 +132,7 @@ absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequ
                         clock_->Now(), options_.lease_ttl_s);
   if (!jobs.ok()) return jobs.status();
   activity_.JobsLeased(static_cast<int64_t>(jobs->size()));
+  activity_.WorkerWork(request.worker_id(), static_cast<int64_t>(jobs->size()), 0);
   v1::LeaseJobsResponse response;
   response.set_lease_ttl_s(options_.lease_ttl_s);
   for (const LeasedJob& leased : *jobs) {
@@ -209,6 +210,7 @@ absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
   }
   if (status.ok()) {
     activity_.ResultsIngested(request.results_size());
+    activity_.WorkerWork(request.worker_id(), 0, request.results_size());
     NotifyAll();
   } else if (status.code() == absl::StatusCode::kFailedPrecondition ||
              status.code() == absl::StatusCode::kInvalidArgument) {
@@ -298,6 +300,8 @@ absl::StatusOr<std::vector<StoredPoint>> Coordinator::PointsPage(int64_t sweep_i
 absl::StatusOr<StoredPoint> Coordinator::Point(int64_t sweep_id, int64_t index) {
   return store_->GetPoint(sweep_id, index);
 }
+
+std::vector<WorkerActivity> Coordinator::Workers() { return activity_.Workers(); }
 
 absl::StatusOr<CoordinatorStats> Coordinator::Stats() {
   CoordinatorStats stats;

@@ -62,6 +62,8 @@ class Coordinator {
   absl::StatusOr<StoredPoint> Point(int64_t sweep_id, int64_t index);
   // The store's counts and the activity since this coordinator started.
   absl::StatusOr<CoordinatorStats> Stats();
+  // The workers seen in the last day, most recent call first.
+  std::vector<WorkerActivity> Workers();
 
   // Calls `listener` (from some RPC's thread, never under a store call)
   // after anything that may have changed a sweep's status; returns a handle

@@ -7,6 +7,7 @@
 #include "common/log.h"
 #include "common/secrets.h"
 #include "server/coordinator.h"
+#include "server/http_api.h"
 #include "server/metrics.h"
 #include "server/metrics_http.h"
 #include "server/service.h"
@@ -20,6 +21,8 @@ struct Flags {
   std::string client_token_file, worker_token_file;
   std::string tls_cert, tls_key;
   std::string metrics_listen;
+  std::string dashboard = "auto";
+  bool http_tls = false;
   double lease_ttl = 30;
   int max_attempts = 3;
   int64_t max_points = 100000;
@@ -64,6 +67,14 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--metrics-listen", f.metrics_listen,
                  "Serve Prometheus metrics over HTTP at host:port/metrics (default: off)");
+  app.add_option("--dashboard", f.dashboard,
+                 "The web dashboard and JSON API (docs/DASHBOARD.md) on the --metrics-listen "
+                 "listener: on, off, or auto (on for a loopback address or with --http-tls; "
+                 "off otherwise, where the token would cross the network in clear)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "on", "off"}));
+  app.add_flag("--http-tls", f.http_tls,
+               "Serve the --metrics-listen listener over HTTPS with --tls-cert and --tls-key");
   app.add_flag("--full-check", f.full_check,
                "At start, check the database with SQLite's integrity_check (every index too; "
                "minutes for a large file) instead of its quick_check");
@@ -121,19 +132,55 @@ int main(int argc, char** argv) {
   if (!server.ok()) return Fail(server.status());
   clpsweep::LogInfo("listening on port ", (*server)->port(), " (", f.listen, "), database ", f.db,
                     options.tls_cert_pem.empty() ? ", plaintext" : ", TLS");
+  std::unique_ptr<clpsweep::server::Dashboard> dashboard;
   std::unique_ptr<clpsweep::server::MetricsHttpServer> metrics;
   if (!f.metrics_listen.empty()) {
+    if (f.http_tls && (f.tls_cert.empty() || f.tls_key.empty())) {
+      return Fail(absl::InvalidArgumentError("--http-tls needs --tls-cert and --tls-key"));
+    }
+    clpsweep::server::HttpListenOptions http;
+    http.listen = f.metrics_listen;
+    http.render_metrics = [&coordinator]() -> absl::StatusOr<std::string> {
+      absl::StatusOr<clpsweep::server::CoordinatorStats> stats = coordinator.Stats();
+      if (!stats.ok()) return stats.status();
+      return clpsweep::server::RenderPrometheus(*stats);
+    };
+    if (f.http_tls) {
+      http.tls_cert_file = f.tls_cert;
+      http.tls_key_file = f.tls_key;
+    }
+    const bool loopback = clpsweep::server::IsLoopbackAddress(f.metrics_listen);
+    const bool serve = f.dashboard == "on" || (f.dashboard == "auto" && (loopback || f.http_tls));
+    if (serve) {
+      clpsweep::server::DashboardOptions dashboard_options;
+      dashboard_options.client_token = options.client_token;
+      dashboard_options.worker_token = options.worker_token;
+      dashboard_options.secure_cookie = f.http_tls;
+      if (absl::Status s = clpsweep::server::CheckDashboardOptions(dashboard_options); !s.ok()) {
+        return Fail(s);
+      }
+      dashboard = std::make_unique<clpsweep::server::Dashboard>(&coordinator, &clock,
+                                                                dashboard_options);
+      http.handler = [d = dashboard.get()](const clpsweep::server::HttpRequest& request) {
+        return d->Handle(request);
+      };
+      if (!loopback && !f.http_tls) {
+        clpsweep::LogWarning("the dashboard on ", f.metrics_listen,
+                             " is plain HTTP: its token and cookie cross the network in clear "
+                             "(--http-tls serves it over HTTPS)");
+      }
+    } else if (f.dashboard == "auto") {
+      clpsweep::LogInfo("dashboard off: ", f.metrics_listen,
+                        " is not loopback and --http-tls is not set (--dashboard on forces it)");
+    }
     absl::StatusOr<std::unique_ptr<clpsweep::server::MetricsHttpServer>> started =
-        clpsweep::server::StartMetricsHttp(
-            f.metrics_listen, [&coordinator]() -> absl::StatusOr<std::string> {
-              absl::StatusOr<clpsweep::server::CoordinatorStats> stats = coordinator.Stats();
-              if (!stats.ok()) return stats.status();
-              return clpsweep::server::RenderPrometheus(*stats);
-            });
+        clpsweep::server::StartHttp(http);
     if (!started.ok()) return Fail(started.status());
     metrics = *std::move(started);
-    clpsweep::LogInfo("metrics on http://", f.metrics_listen.substr(0, f.metrics_listen.rfind(':')),
-                      ":", metrics->port(), "/metrics");
+    const std::string scheme = f.http_tls ? "https://" : "http://";
+    const std::string host = f.metrics_listen.substr(0, f.metrics_listen.rfind(':'));
+    clpsweep::LogInfo("metrics on ", scheme, host, ":", metrics->port(), "/metrics");
+    if (dashboard) clpsweep::LogInfo("dashboard on ", scheme, host, ":", metrics->port(), "/");
   }
   // Tests and scripts read the bound ports (useful with port 0) from here.
   if (metrics) std::cout << "metrics " << metrics->port() << "\n";
@@ -142,7 +189,8 @@ int main(int argc, char** argv) {
   int signal = 0;
   sigwait(&signals, &signal);
   clpsweep::LogInfo("signal ", signal, ": shutting down, grace ", f.shutdown_grace, " s");
-  metrics.reset();
+  metrics.reset();  // before the dashboard it calls
+  dashboard.reset();
   (*server)->Shutdown(f.shutdown_grace);
   (*server)->Wait();
   clpsweep::LogInfo("stopped");

@@ -37,6 +37,7 @@ void Activity::WorkerCall(const std::string& worker_id) {
   // are forgotten, and count again if they come back.
   if (inserted && last_call_.size() % 1024 == 0) {
     std::erase_if(last_call_, [&](const auto& entry) { return entry.second < now - 86400; });
+    std::erase_if(work_, [&](const auto& entry) { return !last_call_.contains(entry.first); });
   }
 }
 
@@ -58,6 +59,50 @@ void Activity::ResultsIngested(int64_t results) { Count(results, 0); }
 void Activity::ResultsRefused(int64_t results) {
   std::lock_guard<std::mutex> lock(mutex_);
   results_refused_ += results;
+}
+
+void Activity::WorkerWork(const std::string& worker_id, int64_t jobs_leased, int64_t results) {
+  const double now = clock_->Now();
+  const auto second = static_cast<int64_t>(std::floor(now));
+  std::lock_guard<std::mutex> lock(mutex_);
+  Work& work = work_[worker_id];
+  work.jobs += jobs_leased;
+  work.results += results;
+  if (results == 0) return;
+  if (work.seconds.empty() || work.seconds.back().first < second) {
+    work.seconds.push_back({second, 0});
+  }
+  work.seconds.back().second += results;
+  while (!work.seconds.empty() &&
+         static_cast<double>(work.seconds.front().first) + 1 <= now - window_s_) {
+    work.seconds.pop_front();
+  }
+}
+
+std::vector<WorkerActivity> Activity::Workers() {
+  const double now = clock_->Now();
+  std::lock_guard<std::mutex> lock(mutex_);
+  const double span = std::clamp(now - started_at_, 1.0, window_s_);
+  std::vector<WorkerActivity> out;
+  for (const auto& [id, last] : last_call_) {
+    if (last < now - 86400) continue;
+    WorkerActivity w{.worker_id = id, .last_call_at = last};
+    if (auto it = work_.find(id); it != work_.end()) {
+      w.jobs_leased = it->second.jobs;
+      w.results = it->second.results;
+      int64_t recent = 0;
+      for (const auto& [at, n] : it->second.seconds) {
+        if (static_cast<double>(at) + 1 > now - window_s_) recent += n;
+      }
+      w.results_per_s = static_cast<double>(recent) / span;
+    }
+    out.push_back(std::move(w));
+  }
+  std::sort(out.begin(), out.end(), [](const WorkerActivity& a, const WorkerActivity& b) {
+    return a.last_call_at != b.last_call_at ? a.last_call_at > b.last_call_at
+                                            : a.worker_id < b.worker_id;
+  });
+  return out;
 }
 
 ActivitySnapshot Activity::Snapshot() {

@@ -13,6 +13,8 @@
 #include <map>
 #include <mutex>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "server/clock.h"
 #include "server/store.h"
@@ -35,6 +37,17 @@ struct ActivitySnapshot {
                                  // a day counts again when it comes back)
 };
 
+// One worker as the coordinator has seen it (for the dashboard's workers
+// page): the time of its last call of any kind, and what it leased and
+// delivered since the coordinator started.
+struct WorkerActivity {
+  std::string worker_id;
+  double last_call_at = 0;    // Unix seconds
+  int64_t jobs_leased = 0;    // since the coordinator started
+  int64_t results = 0;        // results accepted from it since then
+  double results_per_s = 0;   // accepted over the window (or the uptime, if shorter)
+};
+
 class Activity {
  public:
   // REQUIRES: clock outlives this object; window_s > 0.
@@ -44,8 +57,13 @@ class Activity {
   void JobsLeased(int64_t jobs);
   void ResultsIngested(int64_t results);
   void ResultsRefused(int64_t results);
+  // Credits one worker with jobs leased or results accepted (beside the
+  // totals above, which JobsLeased and ResultsIngested keep).
+  void WorkerWork(const std::string& worker_id, int64_t jobs_leased, int64_t results);
 
   ActivitySnapshot Snapshot();
+  // Every worker with a call in the last day, most recent call first.
+  std::vector<WorkerActivity> Workers();
 
  private:
   // Counts per whole second of the clock, oldest first, inside the window.
@@ -64,6 +82,11 @@ class Activity {
   std::mutex mutex_;
   std::deque<Second> seconds_;
   std::map<std::string, double> last_call_;  // worker id -> time of its last call
+  struct Work {
+    int64_t jobs = 0, results = 0;
+    std::deque<std::pair<int64_t, int64_t>> seconds;  // (second, results) inside the window
+  };
+  std::map<std::string, Work> work_;  // pruned with last_call_
   int64_t results_ingested_ = 0, results_refused_ = 0, jobs_leased_ = 0, workers_seen_ = 0;
 };
 

@@ -68,6 +68,36 @@ TEST(ActivityTest, WorkersActiveWithinTheWindowAndSeenSinceStart) {
   EXPECT_EQ(activity.Snapshot().workers_active, 0);
 }
 
+TEST(ActivityTest, WorkersListEachWithItsLastCallWorkAndRate) {
+  FakeClock clock;
+  Activity activity(&clock, 30);
+  activity.WorkerCall("a");
+  activity.WorkerWork("a", 2, 0);
+  clock.Advance(5);
+  activity.WorkerCall("b");
+  activity.WorkerWork("b", 1, 0);
+  activity.WorkerCall("a");
+  activity.WorkerWork("a", 0, 12);
+  clock.Advance(10);
+  activity.WorkerCall("b");
+  activity.WorkerWork("b", 0, 3);
+  std::vector<WorkerActivity> workers = activity.Workers();
+  ASSERT_EQ(workers.size(), 2u);
+  EXPECT_EQ(workers[0].worker_id, "b");  // the most recent call first
+  EXPECT_DOUBLE_EQ(workers[0].last_call_at, clock.Now());
+  EXPECT_EQ(workers[0].jobs_leased, 1);
+  EXPECT_EQ(workers[0].results, 3);
+  EXPECT_EQ(workers[1].worker_id, "a");
+  EXPECT_EQ(workers[1].jobs_leased, 2);
+  EXPECT_EQ(workers[1].results, 12);
+  // 15 s of uptime, shorter than the window: 12 results over 15 s.
+  EXPECT_DOUBLE_EQ(workers[1].results_per_s, 12.0 / 15.0);
+  clock.Advance(40);  // a's results are now outside the 30 s window
+  workers = activity.Workers();
+  EXPECT_DOUBLE_EQ(workers[1].results_per_s, 0.0);
+  EXPECT_EQ(workers[1].results, 12);
+}
+
 // Parses the text exposition format: sample name -> value, checking that
 // every sample belongs to a family announced by # HELP and # TYPE first.
 std::map<std::string, double> ParseExposition(const std::string& text) {

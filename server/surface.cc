@@ -303,9 +303,9 @@ const Metric* FindMetric(absl::string_view name) {
 }
 
 std::string KnownMetrics() {
-  std::vector<absl::string_view> names;
-  for (const Metric& m : kMetrics) names.push_back(m.name);
-  return absl::StrJoin(names, ", ");
+  return absl::StrJoin(SurfaceMetrics(), ", ", [](std::string* out, const SurfaceMetric& m) {
+    out->append(m.name);
+  });
 }
 
 const engine::PointResult* OkResult(const StoredPoint& p) {
@@ -374,7 +374,8 @@ struct SurfaceAxes {
 // One series of a scalar metric over grid_x (and grid_y).
 absl::Status FillScalarSeries(const std::vector<const StoredPoint*>& points,
                               const SurfaceAxes& axes, const Metric& metric, int joint0,
-                              const AxisLabeler& labeler, v1::Series* series) {
+                              const AxisLabeler& labeler, v1::Series* series,
+                              std::vector<int64_t>* cell_points) {
   const std::vector<double> xs = AxisValues(points, *axes.grid_x);
   std::vector<double> ys;
   if (axes.grid_y) ys = AxisValues(points, *axes.grid_y);
@@ -396,6 +397,12 @@ absl::Status FillScalarSeries(const std::vector<const StoredPoint*>& points,
       series->set_done(static_cast<int>(cell), true);
     }
   }
+  if (cell_points != nullptr) {
+    cell_points->assign(cells, -1);
+    for (size_t c = 0; c < cells; ++c) {
+      if (occupant[c] != nullptr) (*cell_points)[c] = occupant[c]->ref.index;
+    }
+  }
   return absl::OkStatus();
 }
 
@@ -410,7 +417,7 @@ bool SameGrid(const std::vector<double>& a, const std::vector<double>& b) {
 // One series of the spectrum: w/w0 against the grid axis (or alone).
 absl::Status FillSpectrumSeries(const std::vector<const StoredPoint*>& points,
                                 const SurfaceAxes& axes, int joint0, const AxisLabeler& labeler,
-                                v1::Series* series) {
+                                v1::Series* series, std::vector<int64_t>* cell_points) {
   const std::optional<Axis> grid = axes.frequency_x ? axes.grid_y : axes.grid_x;
   const std::vector<double> grid_values =
       grid ? AxisValues(points, *grid) : std::vector<double>{0.0};
@@ -464,6 +471,13 @@ absl::Status FillSpectrumSeries(const std::vector<const StoredPoint*>& points,
       series->set_done(static_cast<int>(cell(ig, k)), true);
     }
   }
+  if (cell_points != nullptr) {
+    cell_points->assign(cells, -1);
+    for (size_t ig = 0; ig < ng; ++ig) {
+      if (occupant[ig] == nullptr) continue;
+      for (size_t k = 0; k < nf; ++k) (*cell_points)[cell(ig, k)] = occupant[ig]->ref.index;
+    }
+  }
   return absl::OkStatus();
 }
 
@@ -512,6 +526,13 @@ absl::StatusOr<SurfaceAxes> ParseAxes(const v1::GetSurfaceRequest& request, cons
 
 absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
                                          const v1::GetSurfaceRequest& request) {
+  return BuildSurface(points, request, nullptr);
+}
+
+absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
+                                         const v1::GetSurfaceRequest& request,
+                                         std::vector<std::vector<int64_t>>* cell_points) {
+  if (cell_points != nullptr) cell_points->clear();
   // Names are matched against short lists and echoed in errors: anything
   // longer than any of them is refused unread.
   constexpr size_t kMaxName = 64;
@@ -612,9 +633,12 @@ absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
             std::string(engine::ResolverName(p->ref.resolver_kind));
       }
     }
+    std::vector<int64_t>* indexes = nullptr;
+    if (cell_points != nullptr) indexes = &cell_points->emplace_back();
     const absl::Status status =
-        metric->spectrum ? FillSpectrumSeries(group, *axes, joint - 1, labeler, series)
-                         : FillScalarSeries(group, *axes, *metric, joint - 1, labeler, series);
+        metric->spectrum
+            ? FillSpectrumSeries(group, *axes, joint - 1, labeler, series, indexes)
+            : FillScalarSeries(group, *axes, *metric, joint - 1, labeler, series, indexes);
     if (!status.ok()) return status;
   }
   return surface;
@@ -749,6 +773,14 @@ absl::StatusOr<std::vector<v1::FitRow>> BuildFitTable(const std::vector<StoredPo
   }
   for (const auto& [key, group] : groups) AddDcRows(group, options, &rows);
   return rows;
+}
+
+std::vector<SurfaceMetric> SurfaceMetrics() {
+  std::vector<SurfaceMetric> out;
+  for (const Metric& m : kMetrics) {
+    out.push_back({std::string(m.name), m.joint != nullptr || m.spectrum, m.spectrum});
+  }
+  return out;
 }
 
 }  // namespace clpsweep::server

@@ -34,6 +34,8 @@
 #ifndef CLPSWEEP_SERVER_SURFACE_H_
 #define CLPSWEEP_SERVER_SURFACE_H_
 
+#include <cstdint>
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -88,6 +90,21 @@ namespace clpsweep::server {
 // No points at all give a surface without series.
 absl::StatusOr<clpsweep::v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
                                                    const clpsweep::v1::GetSurfaceRequest& request);
+// The same, and for each series (in order) and each of its cells the index
+// in the sweep of the point in that cell, -1 for a cell no point is on (for
+// the spectrum, every w/w0 cell of a point gets its index). The dashboard
+// links each plotted value to its point with these.
+absl::StatusOr<clpsweep::v1::Surface> BuildSurface(
+    const std::vector<StoredPoint>& points, const clpsweep::v1::GetSurfaceRequest& request,
+    std::vector<std::vector<int64_t>>* cell_points);
+
+// The metrics BuildSurface knows, in the order its error message lists them.
+struct SurfaceMetric {
+  std::string name;
+  bool per_joint = false;  // takes request.joint()
+  bool spectrum = false;   // over w_over_w0
+};
+std::vector<SurfaceMetric> SurfaceMetrics();
 
 // The table of fits (SPEC sections 5 and 6, Tables I-V), from the points with
 // a result of status OK; points without one are skipped. FitRow.robot is the
