@@ -37,3 +37,9 @@ add_executable(clpsweep_settle_rule settle_rule.cc)
 target_link_libraries(clpsweep_settle_rule PRIVATE clpsweep::engine absl::str_format
   absl::strings OpenMP::OpenMP_CXX)
 clpsweep_target_defaults(clpsweep_settle_rule)
+
+# A finished sweep of synthetic results for the dashboard's figures
+# (bench/dashboard_bench.py).
+add_executable(clpsweep_dashboard_fill dashboard_fill.cc)
+target_link_libraries(clpsweep_dashboard_fill PRIVATE clpsweep_server CLI11::CLI11)
+clpsweep_target_defaults(clpsweep_dashboard_fill)

@@ -17,6 +17,8 @@ packages=(
   # as its runtime, a Debian base image made with debootstrap).
   slurmctld slurmd slurm-client munge iproute2 python3-yaml docker-compose
   podman runc debootstrap
+  # The dashboard's tests in a real headless browser (tests/web/).
+  chromium
 )
 
 # scripts/fuzz.sh only: clang and its libFuzzer and sanitizer runtimes.

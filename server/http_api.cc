@@ -406,14 +406,26 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
 
   // --- the API
   auto fail = [&](const absl::Status& status) { return finish(ErrorResponse(status), false); };
-  auto reply = [&](const json& body) {
-    HttpResponse out = JsonResponse(200, body);
-    if (static_cast<int64_t>(out.body.size()) > options_.max_response_bytes) {
-      return fail(absl::ResourceExhaustedError(absl::StrCat(
-          "the reply would be ", out.body.size(), " bytes, over the limit of ",
-          options_.max_response_bytes, "; filter the axes, or ask a point without arrays")));
+  // A reply's text, refused when past the bound.
+  auto text_of = [&](const json& body) -> absl::StatusOr<std::string> {
+    std::string text = body.dump();
+    if (static_cast<int64_t>(text.size()) > options_.max_response_bytes) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "the reply would be ", text.size(), " bytes, over the limit of ",
+          options_.max_response_bytes, "; filter the axes, or ask a point without arrays"));
     }
-    return finish(out, false);
+    return text;
+  };
+  auto json_reply = [&](std::string text) {
+    HttpResponse out;
+    out.content_type = std::string(kJson);
+    out.body = std::move(text);
+    return finish(std::move(out), false);
+  };
+  auto reply = [&](const json& body) {
+    absl::StatusOr<std::string> text = text_of(body);
+    if (!text.ok()) return fail(text.status());
+    return json_reply(*std::move(text));
   };
 
   if (path == "/api/v1/login" || path == "/api/v1/logout") {
@@ -489,33 +501,28 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       auto it = state_->cache.find(full_key);
       if (it != state_->cache.end() && it->second.version == version) {
         state_->uses.splice(state_->uses.end(), state_->uses, it->second.use);
-        HttpResponse out;
-        out.content_type = std::string(kJson);
-        out.body = it->second.body;
-        return finish(out, false);
+        return json_reply(it->second.body);
       }
     }
     absl::StatusOr<json> body = compute();
     if (!body.ok()) return fail(body.status());
-    HttpResponse out = reply(*body);
-    if (out.status == 200 || out.status == 304) {
-      HttpResponse plain = JsonResponse(200, *body);
-      if (options_.cached_replies > 0) {
-        std::lock_guard<std::mutex> lock(state_->cache_mutex);
-        auto it = state_->cache.find(full_key);
-        if (it != state_->cache.end()) {
-          state_->uses.erase(it->second.use);
-          state_->cache.erase(it);
-        }
-        while (static_cast<int>(state_->cache.size()) >= options_.cached_replies) {
-          state_->cache.erase(state_->uses.front());
-          state_->uses.pop_front();
-        }
-        state_->uses.push_back(full_key);
-        state_->cache[full_key] = {version, std::move(plain.body), std::prev(state_->uses.end())};
+    absl::StatusOr<std::string> text = text_of(*body);
+    if (!text.ok()) return fail(text.status());
+    if (options_.cached_replies > 0) {
+      std::lock_guard<std::mutex> lock(state_->cache_mutex);
+      auto it = state_->cache.find(full_key);
+      if (it != state_->cache.end()) {
+        state_->uses.erase(it->second.use);
+        state_->cache.erase(it);
       }
+      while (static_cast<int>(state_->cache.size()) >= options_.cached_replies) {
+        state_->cache.erase(state_->uses.front());
+        state_->uses.pop_front();
+      }
+      state_->uses.push_back(full_key);
+      state_->cache[full_key] = {version, *text, std::prev(state_->uses.end())};
     }
-    return out;
+    return json_reply(*std::move(text));
   };
 
   absl::string_view route = path;

@@ -34,3 +34,12 @@ clpsweep_target_defaults(clpsweep_load)
 add_dependencies(clpsweep_load clpsweep-server clpsweep-worker)
 add_test(NAME load COMMAND clpsweep_load --clients 8 --watchers 4 --workers 2 --points 200)
 set_tests_properties(load PROPERTIES TIMEOUT 300 LABELS deploy RUN_SERIAL TRUE)
+
+# The dashboard in a real headless Chromium (Debian's chromium; skipped, 77,
+# without one), against a real coordinator, worker and `clpsweep run --ui`.
+# Screenshots of every page go to build/tests/web_screenshots/.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_test(NAME dashboard_browser
+  COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/web/dashboard_test.py
+    --bin ${PROJECT_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/web_screenshots)
+set_tests_properties(dashboard_browser PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)

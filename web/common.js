@@ -132,9 +132,12 @@ const clp = (() => {
   // Colours of a perceptual ramp (viridis, 9 stops), t in [0, 1].
   const ramp = ["#440154", "#472d7b", "#3b528b", "#2c728e", "#21918c", "#28ae80", "#5ec962",
                 "#addc30", "#fde725"];
+  const rampRgb = ramp.map((c) => [1, 3, 5].map((i) => parseInt(c.slice(i, i + 2), 16)));
+  // [r, g, b], interpolated between the stops.
   function colour(t) {
-    const i = Math.max(0, Math.min(ramp.length - 1, Math.round(t * (ramp.length - 1))));
-    return ramp[i];
+    const x = Math.max(0, Math.min(1, t)) * (ramp.length - 1);
+    const i = Math.min(ramp.length - 2, Math.floor(x)), f = x - i;
+    return rampRgb[i].map((c, k) => Math.round(c + f * (rampRgb[i + 1][k] - c)));
   }
   const palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
                    "#17becf", "#7f7f7f", "#bcbd22"];

@@ -51,9 +51,7 @@ function drawHeatmap(container, series, options) {
         continue;
       }
       done++;
-      const c = clp.colour(hi > lo ? (t - lo) / (hi - lo) : 0.5);
-      pixels.data.set([parseInt(c.slice(1, 3), 16), parseInt(c.slice(3, 5), 16),
-                       parseInt(c.slice(5, 7), 16), 255], p);
+      pixels.data.set([...clp.colour(hi > lo ? (t - lo) / (hi - lo) : 0.5), 255], p);
     }
   }
   ictx.putImageData(pixels, 0, 0);

@@ -13,7 +13,7 @@ let detail = null;        // /api/v1/sweeps/ID
 let lastVersion = null;   // counts and state last drawn
 let curvePlot = null;
 let curveData = null;     // what the curve shows, for the CSV and the tests
-let lastFits = 0;
+let lastFits = 0, lastSpectrum = 0;
 
 function option(select, value, label) {
   select.appendChild(clp.el("option", {value}, label));
@@ -61,7 +61,10 @@ function buildControls() {
     const previous = sessionFilters[axis];
     if (previous !== undefined) select.value = previous;
     else if (axis !== "robot" && values.length > 1) select.value = values[0].value;
-    select.addEventListener("change", () => { sessionFilters[axis] = select.value; redraw(); });
+    select.addEventListener("change", () => {
+      sessionFilters[axis] = select.value;
+      redraw(true).catch((e) => clp.showError(e.message));
+    });
     filters.appendChild(clp.el("label", {class: "filter", dataset: {axis}},
                                axis + (units[axis] ? ` (${units[axis]})` : "") + " ", select));
   }
@@ -198,6 +201,8 @@ async function drawCurve() {
   curvePlot = new uPlot(opts, data, container);
   curvePlot.over.addEventListener("click", () => openNearest(curvePlot, curveData));
   container.dataset.drawn = String(Date.now());
+  // For docs/BENCHMARKS.md: ms from the navigation's start to the first plot.
+  if (window.clpsweepFirstPlotMs === undefined) window.clpsweepFirstPlotMs = performance.now();
 }
 
 // Error bars (lo..hi at each x) and r_s as dashed vertical lines.
@@ -351,15 +356,20 @@ document.getElementById("csv").addEventListener("click", () => {
                "text/csv");
 });
 
-async function redraw() {
+// The spectrum reads every point's arrays: while the sweep runs it is
+// redrawn at most every 10 s (and at once when asked for, or at the end).
+async function redraw(all) {
   showFilters();
   await drawCurve();
   await drawMaps();
-  await drawSpectrum();
+  if (all || Date.now() - lastSpectrum > 10000) {
+    lastSpectrum = Date.now();
+    await drawSpectrum();
+  }
 }
 
 for (const id of ["metric", "x-axis", "joint", "map-x", "map-y"]) {
-  document.getElementById(id).addEventListener("change", () => redraw().catch(
+  document.getElementById(id).addEventListener("change", () => redraw(true).catch(
       (e) => clp.showError(e.message)));
 }
 
@@ -383,8 +393,9 @@ clp.every(2000, async () => {
     detail = (await clp.api(base)).body;
     buildControls();
   }
-  await redraw();
   const final = !["SWEEP_STATE_RUNNING", "SWEEP_STATE_PENDING"].includes(status.state);
+  await redraw(final);
+  window.clpsweepDrawnMs = performance.now();
   if (final || Date.now() - lastFits > 10000) {
     lastFits = Date.now();
     await drawFits();

@@ -1,0 +1,312 @@
+"""The dashboard in a real headless Chromium (tests/web/cdp.py), against a
+real coordinator and worker on loopback.
+
+    python3 tests/web/dashboard_test.py --bin BUILD_DIR --out OUT_DIR
+
+It loads a running sweep's page, waits for the plot, and checks in the page
+(the plot's data and the DOM) that the curve has as many points as the
+store (the SQLite file, read directly) has results, that it grows as more
+land, that a point not computed is a gap (null, never 0), that a hostile
+sweep name is shown as text, and that a wrong token gets the login page;
+and that `clpsweep run --ui` prints an address that opens the dashboard
+signed in, once, and serves until SIGINT after the sweep. Screenshots of
+every page go to OUT_DIR. Exits 77 (skipped) without a Chromium.
+"""
+
+import argparse
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+import urllib.request
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import cdp  # noqa: E402
+
+CLIENT_TOKEN = "client-token-0123456789abcdef"
+WORKER_TOKEN = "worker-token-0123456789abcdef"
+HOSTILE = '<script>window.pwned=1</script><img src=x onerror="window.pwned=2">'
+ARGS = None
+
+
+def sweep_spec(name, r_step=0.1, cycles=20):
+    return {
+        "name": name, "robots": [{"joints": 3}, {"joints": 4}], "resolver": "CLP",
+        "r": {"start": 0.5, "stop": 2.5, "step": r_step}, "rho": {"values": [0.1]},
+        "w0": {"values": [3.0]}, "dt": 0.001, "cycles": cycles, "transient_cycles": 2,
+        "analyses": ["DIMENSIONS", "SPECTRUM", "PHASE_PLANE"], "points_per_job": 1,
+    }
+
+
+def env():
+    e = dict(os.environ)
+    e["CLPSWEEP_CLIENT_TOKEN"] = CLIENT_TOKEN
+    e["CLPSWEEP_WORKER_TOKEN"] = WORKER_TOKEN
+    return e
+
+
+def read_line(process, prefix, timeout=30):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = process.stdout.readline()
+        if not line:
+            raise AssertionError(f"the process ended before printing '{prefix}'")
+        if line.startswith(prefix):
+            return line.strip()
+    raise AssertionError(f"no '{prefix}' line in {timeout} s")
+
+
+def stored_dim_c(db, sweep_id):
+    """Points of the sweep whose stored result is OK with dim_C of joint 1."""
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=10) as c:
+        return c.execute(
+            "SELECT count(*) FROM sweep_points p JOIN results r ON r.point_key = p.point_key "
+            "JOIN result_joints j ON j.point_key = p.point_key AND j.joint = 0 "
+            "WHERE p.sweep_id = ? AND r.status = 'OK' AND j.dim_c IS NOT NULL",
+            (sweep_id,)).fetchone()[0]
+
+
+def api(port, path, token=CLIENT_TOKEN):
+    request = urllib.request.Request(f"http://127.0.0.1:{port}{path}",
+                                     headers={"Authorization": f"Bearer {token}"})
+    with urllib.request.urlopen(request, timeout=10) as response:
+        return json.loads(response.read())
+
+
+class DashboardTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.dir = tempfile.mkdtemp(prefix="clpsweep-dashboard-")
+        cls.db = os.path.join(cls.dir, "sweeps.db")
+        cls.server = subprocess.Popen(
+            [os.path.join(ARGS.bin, "server", "clpsweep-server"), "--listen", "127.0.0.1:0",
+             "--db", cls.db, "--metrics-listen", "127.0.0.1:0", "--quiet"],
+            env=env(), stdout=subprocess.PIPE, text=True,
+            stderr=subprocess.DEVNULL)
+        cls.http = int(read_line(cls.server, "metrics ").split()[1])
+        cls.grpc = int(read_line(cls.server, "listening ").split()[1])
+        spec = os.path.join(cls.dir, "spec.json")
+        with open(spec, "w") as f:
+            json.dump(sweep_spec(HOSTILE), f)
+        submitted = subprocess.run(
+            [os.path.join(ARGS.bin, "client", "clpsweep"), "submit", spec, "--server",
+             f"127.0.0.1:{cls.grpc}"], env=env(), capture_output=True, text=True, timeout=30)
+        assert submitted.returncode == 0, submitted.stderr
+        cls.sweep = api(cls.http, "/api/v1/sweeps")["sweeps"][0]
+        cls.sweep_id = int(cls.sweep["sweep_id"])
+        cls.total = int(cls.sweep["points_total"])
+        cls.worker = None
+        cls.browser = cdp.Browser().__enter__()
+        cls.base = f"http://127.0.0.1:{cls.http}"
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.browser.__exit__(None, None, None)
+        if cls.worker:
+            cls.worker.send_signal(signal.SIGCONT)
+            cls.worker.kill()
+            cls.worker.wait()
+        cls.server.terminate()
+        cls.server.wait(timeout=30)
+        cls.server.stdout.close()
+
+    def shot(self, page, name):
+        page.screenshot(os.path.join(ARGS.out, name), full_page=True)
+
+    def sign_in(self, page, token):
+        page.navigate(self.base + "/login")
+        page.wait_for("document.getElementById('token')")
+        page.evaluate(f"document.getElementById('token').value = {json.dumps(token)}")
+        page.evaluate("document.querySelector('#login button').click()")
+
+    # -------------------------------------------------------------- tests
+
+    def test_1_a_wrong_token_gets_the_login_page(self):
+        page = self.browser.new_page()
+        for path in ("/", f"/sweep?id={self.sweep_id}", "/workers"):
+            page.navigate(self.base + path)
+            page.wait_for("document.getElementById('login-page')")
+            self.assertIsNone(page.evaluate("document.getElementById('sweeps')"))
+        self.sign_in(page, "not-the-token-0123456789abcdef")
+        page.wait_for("document.getElementById('message').textContent.length > 0")
+        self.assertEqual(page.evaluate("document.getElementById('message').textContent"),
+                         "invalid token")
+        self.assertTrue(page.evaluate("location.pathname === '/login'"))
+        self.shot(page, "login_wrong_token.png")
+        # The API agrees: no data without the token.
+        with self.assertRaises(urllib.error.HTTPError) as e:
+            api(self.http, "/api/v1/sweeps", token="not-the-token-0123456789abcdef")
+        self.assertEqual(e.exception.code, 401)
+
+    def test_2_sweeps_page_shows_a_hostile_name_as_text(self):
+        page = self.browser.new_page()
+        self.sign_in(page, CLIENT_TOKEN)
+        page.wait_for("document.querySelectorAll('#sweeps tbody tr').length === 1")
+        self.assertEqual(page.evaluate("document.querySelector('#sweeps td.name').textContent"),
+                         HOSTILE)
+        self.assertEqual(page.evaluate("document.querySelectorAll('#sweeps img').length"), 0)
+        self.assertEqual(page.evaluate("document.querySelectorAll('main script').length"), 0)
+        self.assertIsNone(page.evaluate("window.pwned === undefined ? null : window.pwned"))
+        self.assertEqual(page.console_errors(), [])
+        self.shot(page, "sweeps.png")
+
+    def test_3_the_curve_counts_what_the_store_holds_and_grows(self):
+        page = self.browser.new_page()
+        self.sign_in(page, CLIENT_TOKEN)
+        page.wait_for("location.pathname === '/'")
+        page.navigate(f"{self.base}/sweep?id={self.sweep_id}")
+        # Nothing computed yet: the plot draws, every cell a hole.
+        page.wait_for("document.querySelector('#curve canvas') && "
+                      "document.getElementById('curve').dataset.points === '0'", timeout=30)
+        self.assertEqual(page.evaluate("document.getElementById('title').textContent"),
+                         f"Sweep {self.sweep_id}: {HOSTILE}")
+        self.assertEqual(page.evaluate("document.querySelectorAll('h1 img, h1 script').length"), 0)
+        self.assertIsNone(page.evaluate("window.pwned === undefined ? null : window.pwned"))
+        self.assertEqual(int(page.evaluate("document.getElementById('curve').dataset.holes")),
+                         self.total)
+
+        type(self).worker = subprocess.Popen(
+            [os.path.join(ARGS.bin, "worker", "clpsweep-worker"), "--coordinator",
+             f"127.0.0.1:{self.grpc}", "--threads", "1", "--jobs-per-thread", "1",
+             "--worker-id", "browser-test", "--quiet"],
+            env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        shown = []
+        for _ in range(2):
+            # Let some results land, hold the worker, and compare the page
+            # with the store once the page has caught up.
+            deadline = time.monotonic() + 60
+            while stored_dim_c(self.db, self.sweep_id) < (shown[-1] if shown else 0) + 5:
+                self.assertLess(time.monotonic(), deadline, "results do not land")
+                time.sleep(0.2)
+            self.worker.send_signal(signal.SIGSTOP)
+            time.sleep(1.0)  # an upload under way lands or not
+            stored = stored_dim_c(self.db, self.sweep_id)
+            self.assertLess(stored, self.total, "the sweep ended too soon to see it grow")
+            page.wait_for(f"document.getElementById('curve').dataset.points === '{stored}'",
+                          timeout=20)
+            # In the plot's own data: one value per stored result, null for
+            # the others (a gap), never 0.
+            data = page.evaluate("curvePlot.data.slice(1).map((s) => s.map((v) => v))")
+            values = [v for s in data for v in s if v is not None]
+            nulls = sum(1 for s in data for v in s if v is None)
+            self.assertEqual(len(values), stored)
+            self.assertNotIn(0, values)
+            self.assertEqual(len(data), 2)  # one curve per robot
+            self.assertEqual(nulls, self.total - stored)
+            self.assertEqual(page.evaluate("curvePlot.series[1].spanGaps"), False)
+            # A hole between two values (a pending point) is a break in the
+            # curve: uPlot draws a gap there.
+            self.shot(page, f"sweep_running_{len(shown)}.png")
+            shown.append(stored)
+            self.worker.send_signal(signal.SIGCONT)
+        self.assertGreater(shown[1], shown[0], "the curve did not grow")
+
+        # To the end: every point in, holes only where no dim_C exists.
+        deadline = time.monotonic() + 240
+        while api(self.http, f"/api/v1/sweeps/{self.sweep_id}/status")["state"] != \
+                "SWEEP_STATE_DONE":
+            self.assertLess(time.monotonic(), deadline, "the sweep did not finish")
+            time.sleep(0.5)
+        stored = stored_dim_c(self.db, self.sweep_id)
+        page.wait_for(f"document.getElementById('curve').dataset.points === '{stored}'",
+                      timeout=20)
+        # The fit tables, as many rows as the API's (this sweep has one rho,
+        # so no DC law, and no response, so no fractional fit: none).
+        fits = len(api(self.http, f"/api/v1/sweeps/{self.sweep_id}/fits")["rows"])
+        page.wait_for(f"document.getElementById('fits-note').textContent === '{fits} rows'",
+                      timeout=20)
+        self.assertEqual(page.evaluate("document.querySelectorAll('#fits tbody tr').length"), fits)
+        page.wait_for("document.querySelectorAll('#map canvas').length > 0 && "
+                      "document.querySelectorAll('#spectrum canvas').length > 0", timeout=20)
+        mask = page.evaluate("document.querySelector('#map canvas').dataset.cells")
+        self.assertEqual(int(mask), 21)  # one robot a map, 21 r x 1 rho
+        self.assertEqual(page.console_errors(), [])
+        self.shot(page, "sweep_done.png")
+
+        # dim_L has error bars (the range over blocks) in the plot's data.
+        page.evaluate("(() => { const m = document.getElementById('metric'); m.value = 'dim_l';"
+                      " m.dispatchEvent(new Event('change')); })()")
+        page.wait_for("window.clpsweepCurve.metric === 'dim_l' && "
+                      "window.clpsweepCurve.series[0].lo !== null")
+        self.shot(page, "sweep_dim_l.png")
+
+        # The map links to the point: a click on its first cell opens it.
+        page.evaluate("(() => { const c = document.querySelector('#map canvas');"
+                      " const r = c.getBoundingClientRect();"
+                      " c.dispatchEvent(new MouseEvent('click', {clientX: r.left + 3,"
+                      " clientY: r.top + r.height / 2, bubbles: true})); })()")
+        page.wait_for("location.pathname === '/point'")
+        page.wait_for("document.querySelectorAll('#phase canvas').length === 3 && "
+                      "document.querySelector('#spectrum canvas')", timeout=20)
+        self.assertEqual(page.evaluate("new URLSearchParams(location.search).get('index')"), "0")
+        self.assertIn(HOSTILE, page.evaluate("document.getElementById('title').textContent"))
+        self.assertEqual(page.console_errors(), [])
+        self.shot(page, "point.png")
+
+        page.navigate(self.base + "/workers")
+        page.wait_for("document.querySelectorAll('#workers tbody tr').length === 1")
+        self.assertEqual(page.evaluate("document.querySelector('#workers td.name').textContent"),
+                         "browser-test")
+        self.shot(page, "workers.png")
+
+    def test_4_run_ui_opens_signed_in_once_and_serves_until_sigint(self):
+        spec = os.path.join(self.dir, "run.json")
+        with open(spec, "w") as f:
+            json.dump(sweep_spec("run --ui", r_step=0.5, cycles=10), f)
+        run = subprocess.Popen(
+            [os.path.join(ARGS.bin, "client", "clpsweep"), "run", spec, "--ui", "--threads", "1",
+             "--out", os.path.join(self.dir, "run")],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            url = read_line(run, "dashboard ").split()[1]
+            self.assertRegex(url, r"^http://127\.0\.0\.1:\d+/login\?once=[0-9a-f]{64}$")
+            page = self.browser.new_page()
+            page.navigate(url)
+            page.wait_for("location.pathname === '/' && "
+                          "document.querySelectorAll('#sweeps tbody tr').length === 1")
+            self.assertEqual(page.evaluate("document.querySelector('#sweeps td.name').textContent"),
+                             "run --ui")
+            read_line(run, "the sweep has ended", timeout=120)
+            page.navigate(page.evaluate("location.origin") + "/sweep?id=1")
+            page.wait_for("document.getElementById('curve').dataset.points === '10'", timeout=20)
+            self.shot(page, "run_ui.png")
+            # The address signs in once: a second browser gets the login page.
+            other = cdp.Browser().__enter__()
+            try:
+                second = other.new_page()
+                second.navigate(url)
+                second.wait_for("document.getElementById('login-page')")
+            finally:
+                other.__exit__(None, None, None)
+            self.assertIsNone(run.poll(), "run --ui must serve until interrupted")
+            run.send_signal(signal.SIGINT)
+            self.assertEqual(run.wait(timeout=20), 0)
+        finally:
+            if run.poll() is None:
+                run.kill()
+                run.wait()
+            run.stdout.close()
+            run.stderr.close()
+
+
+def main():
+    global ARGS
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--bin", required=True, help="the build directory")
+    parser.add_argument("--out", required=True, help="where the screenshots go")
+    ARGS, rest = parser.parse_known_args()
+    if not cdp.find_chromium():
+        print("no chromium: skipped")
+        return 77
+    os.makedirs(ARGS.out, exist_ok=True)
+    program = unittest.main(argv=[sys.argv[0]] + rest, exit=False, verbosity=2)
+    return 0 if program.result.wasSuccessful() else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
