@@ -113,7 +113,7 @@ def cpu_with_dashboards(args, work):
     worker = None
     try:
         spec = {"name": "cpu bench", "robots": [{"joints": 3}, {"joints": 4}], "resolver": "CLP",
-                "r": {"start": 0.5, "stop": 2.5, "step": 0.0025}, "rho": {"values": [0.1]},
+                "r": {"start": 0.5, "stop": 2.5, "step": 0.0005}, "rho": {"values": [0.1]},
                 "w0": {"values": [3.0]}, "dt": 0.001, "cycles": 20, "transient_cycles": 2,
                 "analyses": ["DIMENSIONS", "SPECTRUM"], "points_per_job": 1}
         path = os.path.join(work, "spec.json")

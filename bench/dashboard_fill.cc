@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
   spec.mutable_r()->set_stop(2.5);
   spec.mutable_r()->set_count(nr);
   spec.mutable_rho()->set_start(0.01);
-  spec.mutable_rho()->set_stop(0.5);
+  spec.mutable_rho()->set_stop(0.45);
   spec.mutable_rho()->set_count(nrho);
   spec.set_cycles(20);
   spec.set_transient_cycles(2);
@@ -76,6 +76,8 @@ int main(int argc, char** argv) {
         // curves have an edge to show.
         const double edge = std::tanh((p.r - 1.2 - p.rho) / 0.08);
         r.regime = edge > 0 ? engine::Regime::kChaotic : engine::Regime::kPeriodic;
+        r.settled = r.regime == engine::Regime::kPeriodic;
+        r.transient_cycles = 2;
         r.dim_l = 1.3 + 0.4 * edge;
         r.dim_l_blocks = engine::BlockSpread{{}, *r.dim_l - 0.05, *r.dim_l + 0.05, 0.03};
         r.lambda1 = p.r;

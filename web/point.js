@@ -114,6 +114,9 @@ clp.every(3000, async () => {
   });
   new uPlot({width: Math.min(1100, container.clientWidth || 900), height: 320,
              scales: {x: {time: false}, y: {distr: 3}}, series,
-             axes: [{label: "w/w0"}, {label: "|X|"}]}, data, container);
+             axes: [{label: "w/w0"},
+                    {label: "|X|", size: 60,
+                     values: (u, splits) => splits.map((v) => (v ? v.toExponential(0) : ""))}]},
+            data, container);
   container.dataset.points = String(ratio.length);
 });

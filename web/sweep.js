@@ -135,15 +135,6 @@ async function drawCurve() {
   const x = document.getElementById("x-axis").value;
   const joint = document.getElementById("joint").value;
   const series = await curveSurfaces(metric, x, joint, filters([x]));
-  let boundaries = [];
-  if (x === "r") {
-    const f = filters(["r", "robot"]);
-    try {
-      boundaries = (await clp.api(base + "/boundaries?" + query(f))).body.boundaries;
-    } catch (e) {
-      boundaries = [];
-    }
-  }
   // One x array for all curves; a curve's cell missing at an x is null.
   const xs = [...new Set(series.flatMap((s) => s.x))].sort((a, b) => a - b);
   const at = new Map(xs.map((v, i) => [v, i]));
@@ -165,7 +156,7 @@ async function drawCurve() {
     bands.push({lo: s.lo ? lo : null, hi: s.hi ? hi : null, index, label: s.label});
   }
   curveData = {metric, x, xs, series: bands.map((b, i) => ({...b, values: data[i + 1]})),
-               boundaries};
+               boundaries: []};
   window.clpsweepCurve = curveData;
   const container = document.getElementById("curve");
   container.dataset.points = String(points);
@@ -175,14 +166,6 @@ async function drawCurve() {
       `${points} values, ${holes} holes (gaps: not computed yet, or not OK)` +
       (series.some((s) => s.lo) ? "; bars: " + (metric === "dim_c" ? "± standard error"
                                                                    : "range over the blocks") : "");
-
-  const list = clp.clear(document.getElementById("boundaries"));
-  for (const b of boundaries) {
-    list.appendChild(clp.el("li", {}, b.r_s !== undefined
-        ? `${b.joints}R (#${b.robot_index}): r_s = ${clp.fmt(b.r_s, 5)} m, bracket ` +
-          `[${clp.fmt(b.lo, 5)}, ${clp.fmt(b.hi, 5)}] m, significance ${clp.fmt(b.significance, 3)}`
-        : `${b.joints}R (#${b.robot_index}): no r_s (${b.reason})`));
-  }
 
   const width = Math.min(1100, container.clientWidth || 900);
   const opts = {
@@ -203,6 +186,30 @@ async function drawCurve() {
   container.dataset.drawn = String(Date.now());
   // For docs/BENCHMARKS.md: ms from the navigation's start to the first plot.
   if (window.clpsweepFirstPlotMs === undefined) window.clpsweepFirstPlotMs = performance.now();
+  await drawBoundaries(x);
+}
+
+// r_s, once the curve is up: listed under it and marked on it when the
+// axis is r.
+async function drawBoundaries(x) {
+  let boundaries = [];
+  if (x === "r") {
+    try {
+      boundaries = (await clp.api(base + "/boundaries?" + query(filters(["r", "robot"])))).body
+          .boundaries;
+    } catch (e) {
+      boundaries = [];
+    }
+  }
+  curveData.boundaries = boundaries;
+  const list = clp.clear(document.getElementById("boundaries"));
+  for (const b of boundaries) {
+    list.appendChild(clp.el("li", {}, b.r_s !== undefined
+        ? `${b.joints}R (#${b.robot_index}): r_s = ${clp.fmt(b.r_s, 5)} m, bracket ` +
+          `[${clp.fmt(b.lo, 5)}, ${clp.fmt(b.hi, 5)}] m, significance ${clp.fmt(b.significance, 3)}`
+        : `${b.joints}R (#${b.robot_index}): no r_s (${b.reason})`));
+  }
+  if (curvePlot) curvePlot.redraw(false, false);
 }
 
 // Error bars (lo..hi at each x) and r_s as dashed vertical lines.
