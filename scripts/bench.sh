@@ -30,3 +30,5 @@ build/bench/clpsweep_service_bench
 build/bench/clpsweep_service_bench --part settle --repeat 3
 build/bench/clpsweep_settle_rule
 build/tests/clpsweep_load --clients 16 --watchers 8 --workers 2 --points 800
+# The dashboard's figures, in a headless Chromium (when there is one).
+if command -v chromium >/dev/null; then python3 bench/dashboard_bench.py --bin build; fi

@@ -232,7 +232,9 @@ class DashboardTest(unittest.TestCase):
         page.evaluate("(() => { const m = document.getElementById('metric'); m.value = 'dim_l';"
                       " m.dispatchEvent(new Event('change')); })()")
         page.wait_for("window.clpsweepCurve.metric === 'dim_l' && "
-                      "window.clpsweepCurve.series[0].lo !== null")
+                      "window.clpsweepCurve.series[0].lo !== null && "
+                      "document.querySelector('#map figcaption') && "
+                      "document.querySelector('#map figcaption').textContent.startsWith('dim_l')")
         self.shot(page, "sweep_dim_l.png")
 
         # The map links to the point: a click on its first cell opens it.
