@@ -194,6 +194,61 @@ TEST(MetricsHttpTest, ServesTheRenderedTextAndA503OnError) {
   EXPECT_EQ(got->status, 404);
 }
 
+// With a handler: /metrics stays the exposition, everything else is the
+// handler's (method, path, decoded query, lower-case headers, body), and a
+// body past the bound is refused before the handler sees it.
+TEST(MetricsHttpTest, HandsEverythingButMetricsToTheHandler) {
+  HttpListenOptions options;
+  options.listen = "127.0.0.1:0";
+  options.render_metrics = []() -> absl::StatusOr<std::string> { return std::string("m 1\n"); };
+  options.max_request_bytes = 1000;
+  options.handler = [](const HttpRequest& request) {
+    HttpResponse response;
+    response.status = 201;
+    response.content_type = "application/json";
+    auto q = request.query.find("x");
+    response.body = request.method + " " + request.path + " " +
+                    (q == request.query.end() ? "" : q->second) + " " +
+                    (request.headers.count("x-thing") ? request.headers.at("x-thing") : "") +
+                    " " + request.body;
+    response.headers.emplace_back("X-Seen", "yes");
+    return response;
+  };
+  absl::StatusOr<std::unique_ptr<MetricsHttpServer>> server = StartHttp(options);
+  ASSERT_TRUE(server.ok()) << server.status();
+  httplib::Client client("127.0.0.1", (*server)->port());
+  httplib::Result got = client.Get("/metrics");
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->body, "m 1\n");
+  got = client.Get("/api/v1/a%20b?x=%23%201", {{"X-Thing", "T"}});
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->status, 201);
+  EXPECT_EQ(got->body, "GET /api/v1/a b # 1 T ");
+  EXPECT_EQ(got->get_header_value("X-Seen"), "yes");
+  got = client.Post("/login", "hello", "text/plain");
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->body, "POST /login   hello");
+  got = client.Post("/login", std::string(2000, 'a'), "text/plain");
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->status, 413);
+  options.tls_cert_file = "/nonexistent.pem";
+  EXPECT_EQ(StartHttp(options).status().code(), absl::StatusCode::kInvalidArgument);
+  options.tls_key_file = "/nonexistent.key";
+  EXPECT_EQ(StartHttp(options).status().code(), absl::StatusCode::kUnavailable);
+}
+
+// Where the dashboard is on by default.
+TEST(MetricsHttpTest, LoopbackAddresses) {
+  for (const char* yes : {"127.0.0.1:9461", "127.1.2.3:80", "[::1]:9461", "localhost:1",
+                          "LOCALHOST:1"}) {
+    EXPECT_TRUE(IsLoopbackAddress(yes)) << yes;
+  }
+  for (const char* no : {"0.0.0.0:9461", "10.0.0.1:80", "[::]:9461", "example.org:80",
+                         "128.0.0.1:1", "localhost.evil.example:1", ":9461"}) {
+    EXPECT_FALSE(IsLoopbackAddress(no)) << no;
+  }
+}
+
 TEST(MetricsHttpTest, RefusesBadAndTakenAddresses) {
   auto render = []() -> absl::StatusOr<std::string> { return std::string(); };
   for (const char* bad : {"9461", ":9461", "localhost:", "localhost:x", "localhost:70000"}) {
