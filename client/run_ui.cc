@@ -33,11 +33,15 @@ class RunDashboardImpl : public RunDashboard {
   }
 
   ~RunDashboardImpl() override {
+    bool wake = false;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       closing_ = true;
+      wake = !signalled_;
     }
-    if (!signalled_) pthread_kill(watcher_.native_handle(), SIGTERM);
+    // The watcher still waits in sigwait: a signal of its own ends it (the
+    // thread exists until joined, so this cannot reach another).
+    if (wake) pthread_kill(watcher_.native_handle(), SIGTERM);
     watcher_.join();
     http_.reset();
     pthread_sigmask(SIG_SETMASK, &previous_, nullptr);
