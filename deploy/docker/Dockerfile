@@ -58,6 +58,7 @@ COPY cmake/ cmake/
 COPY engine/ engine/
 COPY common/ common/
 COPY proto/ proto/
+COPY web/ web/
 COPY server/ server/
 COPY worker/ worker/
 COPY client/ client/
