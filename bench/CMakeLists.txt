@@ -55,3 +55,9 @@ add_executable(clpsweep_map_points map_points.cc)
 target_link_libraries(clpsweep_map_points PRIVATE clpsweep_map clpsweep::engine absl::str_format
   absl::strings)
 clpsweep_target_defaults(clpsweep_map_points)
+
+# A finished sweep of synthetic results for the dashboard's figures
+# (bench/dashboard_bench.py).
+add_executable(clpsweep_dashboard_fill dashboard_fill.cc)
+target_link_libraries(clpsweep_dashboard_fill PRIVATE clpsweep_server CLI11::CLI11)
+clpsweep_target_defaults(clpsweep_dashboard_fill)

@@ -23,14 +23,21 @@ target_link_libraries(clpsweep_client_files
   PRIVATE clpsweep_file absl::strings)
 clpsweep_target_defaults(clpsweep_client_files)
 
-# The commands that run the engine or query a coordinator, and what they
-# print, plot and refine with: no server, no SQLite, no HTTP server.
+# The r_s finder's arithmetic, on its own: the dashboard (server/http_api.h)
+# locates boundaries with it too.
+add_library(clpsweep_refine refine.cc)
+target_include_directories(clpsweep_refine PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_refine PUBLIC absl::status absl::statusor PRIVATE absl::strings)
+clpsweep_target_defaults(clpsweep_refine)
+
 # The map learner (client/map.h): pure, no RPC, so its tests need nothing else.
 add_library(clpsweep_map map.cc)
 target_include_directories(clpsweep_map PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_map PUBLIC absl::status absl::statusor PRIVATE absl::strings)
 clpsweep_target_defaults(clpsweep_map)
 
+# The commands that run the engine or query a coordinator, and what they
+# print, plot and refine with: no server, no SQLite, no HTTP server.
 add_library(clpsweep_cli
   boundaries.cc
   connection.cc
@@ -49,14 +56,13 @@ add_library(clpsweep_cli
   ${CMAKE_CURRENT_BINARY_DIR}/presets.cc
   progress.cc
   queries.cc
-  refine.cc
   result_json.cc
   service_commands.cc
 )
 target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_cli
-  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files clpsweep_map CLI11::CLI11
-  nlohmann_json::nlohmann_json absl::status absl::statusor
+  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files clpsweep_map clpsweep_refine
+  CLI11::CLI11 nlohmann_json::nlohmann_json absl::status absl::statusor
   PRIVATE clpsweep_common absl::strings absl::str_format)
 clpsweep_target_defaults(clpsweep_cli)
 # What `clpsweep --version` prints beside the engine's version.
@@ -65,10 +71,11 @@ set_property(SOURCE cli.cc APPEND PROPERTY COMPILE_DEFINITIONS
 
 # `clpsweep run`: a coordinator and a worker in process, the one command
 # that needs them.
-add_library(clpsweep_run run_command.cc)
+add_library(clpsweep_run run_command.cc run_ui.cc)
 target_link_libraries(clpsweep_run
   PUBLIC clpsweep_cli
-  PRIVATE clpsweep_server clpsweep_worker clpsweep_common absl::strings absl::str_format)
+  PRIVATE clpsweep_server clpsweep_dashboard clpsweep_worker clpsweep_common absl::strings
+  absl::str_format)
 clpsweep_target_defaults(clpsweep_run)
 
 # RunCli: every command group on one command line.

@@ -1,6 +1,7 @@
 // `clpsweep run`: a whole sweep on this machine. The one command that links
 // the coordinator (and with it SQLite and the HTTP server) and the worker;
 // every other command only talks to a coordinator.
+#include <signal.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -20,6 +21,7 @@
 #include "client/presets.h"
 #include "client/progress.h"
 #include "client/queries.h"
+#include "client/run_ui.h"
 #include "common/file.h"
 #include "common/log.h"
 #include "common/secrets.h"
@@ -36,6 +38,8 @@ struct RunFlags {
   bool quick = false, no_plots = false;
   std::string db, out_dir = "clpsweep-out";
   int threads = 0;
+  bool ui = false;  // run --ui: the dashboard on loopback (client/run_ui.h)
+  int ui_port = 0;
 };
 
 // A whole sweep on this machine: an embedded coordinator on a loopback port
@@ -62,7 +66,18 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
   const std::string db =
       f.db.empty() ? (std::filesystem::path(f.out_dir) / "clpsweep.db").string() : f.db;
   SetLogOptions("clpsweep run", /*verbose=*/false);
-  ExitOnInterrupt(db);
+  if (f.ui) {
+    // The dashboard takes SIGINT and SIGTERM (client/run_ui.h): blocked
+    // before the coordinator's threads start, so that every thread inherits
+    // the mask and the dashboard's watcher is the one that sees them.
+    sigset_t signals;
+    sigemptyset(&signals);
+    sigaddset(&signals, SIGINT);
+    sigaddset(&signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  } else {
+    ExitOnInterrupt(db);
+  }
   server::EmbeddedOptions options;
   options.db = db;
   options.coordinator.lease_ttl_s = 60;
@@ -78,6 +93,14 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
       server::EmbeddedCoordinator::Start(options);
   if (!running.ok()) return running.status();
   const std::string address = (*running)->loopback_address();
+  std::unique_ptr<RunDashboard> ui;
+  if (f.ui) {
+    absl::StatusOr<std::unique_ptr<RunDashboard>> started =
+        RunDashboard::Start(&(*running)->coordinator(), &(*running)->clock(),
+                            options.server.client_token, f.ui_port, out);
+    if (!started.ok()) return started.status();
+    ui = *std::move(started);
+  }
 
   ConnectionOptions connection;
   connection.server = address;
@@ -159,6 +182,7 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
       return s;
     }
   }
+  if (ui) ui->ServeUntilInterrupted(out);
   (*running)->Shutdown(1.0);
   out << absl::StrFormat("sweep %d %s: %d points done (%s)\n  results  %s\n  database %s\n", id,
                          StateName(last->state()), last->points_done(),
@@ -183,6 +207,12 @@ void AddRunCommand(CLI::App& app, Action* action, std::ostream& out) {
   run->add_option("--threads", f->threads, "Worker threads (0: every core)")
       ->capture_default_str()
       ->check(CLI::Range(0, 4096));
+  run->add_flag("--ui", f->ui,
+                "Serve the web dashboard on loopback while the sweep runs, and after it until "
+                "Ctrl-C; prints an address that opens it signed in");
+  run->add_option("--ui-port", f->ui_port, "With --ui: the dashboard's port (0: a free one)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 65535));
   run->callback([action, f, &out] { *action = [f, &out] { return Run(*f, out); }; });
 }
 

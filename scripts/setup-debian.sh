@@ -25,6 +25,8 @@ test_packages=(
   python3 python3-grpcio python3-protobuf python3-numpy python3-pytest python3-pandas
   slurmctld slurmd slurm-client munge iproute2 python3-yaml docker-compose
   podman runc debootstrap
+  # The dashboard's tests in a real headless browser (tests/web/).
+  chromium
 )
 # scripts/fuzz.sh only: clang and its libFuzzer and sanitizer runtimes.
 fuzz_packages=(clang libclang-rt-14-dev)

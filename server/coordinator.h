@@ -63,6 +63,8 @@ class Coordinator {
   absl::StatusOr<StoredPoint> Point(int64_t sweep_id, int64_t index);
   // The store's counts and the activity since this coordinator started.
   absl::StatusOr<CoordinatorStats> Stats();
+  // The workers seen in the last day, most recent call first.
+  std::vector<WorkerActivity> Workers();
 
   // The listener contract. Subscribe registers `listener` for one sweep;
   // the coordinator then calls it with the sweep's status after anything
