@@ -13,6 +13,7 @@
 #include "client/csv.h"
 #include "client/gnuplot.h"
 #include "client/queries.h"
+#include "common/file.h"
 #include "engine/sweep.h"
 #include "proto/convert.h"
 
