@@ -18,6 +18,9 @@ if ((quick)); then
   build/bench/clpsweep_peers_bench --benchmark_min_time=0.01 >/dev/null
   build/bench/clpsweep_service_bench --quick
   build/bench/clpsweep_settle_rule --quick >/dev/null
+  build/bench/clpsweep_lockstep_bench --benchmark_filter=BM_Steps --benchmark_min_time=0.01 \
+    >/dev/null
+  build/bench/clpsweep_map_points --part synthetic >/dev/null
   echo "benchmarks: smoke run OK"
   exit 0
 fi
@@ -29,6 +32,10 @@ build/bench/clpsweep_bench --benchmark_filter=BM_Batch --benchmark_min_time=0.1 
 build/bench/clpsweep_service_bench
 build/bench/clpsweep_service_bench --part settle --repeat 3
 build/bench/clpsweep_settle_rule
+"${pin[@]}" build/bench/clpsweep_lockstep_bench --benchmark_filter=BM_Steps \
+  --benchmark_repetitions=3 --benchmark_min_time=0.3
+"${pin[@]}" build/bench/clpsweep_lockstep_bench --benchmark_filter='BM_SettledPoints|BM_DefaultPoint3R'
+build/bench/clpsweep_map_points --part synthetic
 build/tests/clpsweep_load --clients 16 --watchers 8 --workers 2 --points 800
 # The dashboard's figures, in a headless Chromium (when there is one).
 if command -v chromium >/dev/null; then python3 bench/dashboard_bench.py --bin build; fi
