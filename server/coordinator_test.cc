@@ -18,6 +18,7 @@
 #include "gtest/gtest.h"
 #include "proto/convert.h"
 #include "server/clock.h"
+#include "server/honest_completion_test_util.h"
 #include "server/store.h"
 
 namespace clpsweep::server {
@@ -209,25 +210,6 @@ TEST_F(CoordinatorTest, SubmitRefusesANameOverItsBound) {
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_LT(refused.status().message().size(), 200u);
   EXPECT_TRUE(coordinator_->List(10)->empty());
-}
-
-// What an honest worker sends for a leased job: the engine's results.
-v1::CompleteJobRequest HonestCompletion(const v1::Job& job, const std::string& worker_id) {
-  v1::CompleteJobRequest request;
-  request.set_worker_id(worker_id);
-  request.set_job_id(job.job_id());
-  request.set_lease_token(job.lease_token());
-  request.set_engine_version(std::string(engine::EngineVersion()));
-  for (const v1::PointJob& point : job.points()) {
-    absl::StatusOr<engine::PointSpec> spec =
-        wire::PointSpecFromProto(job.spec(), point.coordinates());
-    EXPECT_TRUE(spec.ok()) << spec.status();
-    v1::PointResult* result = request.add_results();
-    wire::PointResultToProto(engine::RunPoint(*spec), result);
-    result->set_key(point.key());
-    result->set_engine_version(std::string(engine::EngineVersion()));
-  }
-  return request;
 }
 
 // A completion must be the job's: from the worker holding the lease, for

@@ -22,6 +22,7 @@
 #include "nlohmann/json.hpp"
 #include "proto/convert.h"
 #include "server/clock.h"
+#include "server/honest_completion_test_util.h"
 #include "server/service.h"
 #include "server/store.h"
 
@@ -104,21 +105,7 @@ class HttpApiTest : public ::testing::Test {
     absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(lease);
     ASSERT_TRUE(leased.ok()) << leased.status();
     for (const v1::Job& job : leased->jobs()) {
-      v1::CompleteJobRequest request;
-      request.set_worker_id("w1");
-      request.set_job_id(job.job_id());
-      request.set_lease_token(job.lease_token());
-      request.set_engine_version(std::string(engine::EngineVersion()));
-      for (const v1::PointJob& point : job.points()) {
-        absl::StatusOr<engine::PointSpec> spec =
-            wire::PointSpecFromProto(job.spec(), point.coordinates());
-        ASSERT_TRUE(spec.ok()) << spec.status();
-        v1::PointResult* result = request.add_results();
-        wire::PointResultToProto(engine::RunPoint(*spec), result);
-        result->set_key(point.key());
-        result->set_engine_version(std::string(engine::EngineVersion()));
-      }
-      ASSERT_TRUE(coordinator_->Complete(request).ok());
+      ASSERT_TRUE(coordinator_->Complete(HonestCompletion(job, "w1")).ok());
     }
     clock_.Advance(1);
   }
