@@ -29,7 +29,6 @@ why, without them. Exits 0 on success, 1 on a failed check; the work
 directory is kept on failure (CLPSWEEP_KEEP_WORKDIR=1 keeps it always).
 """
 
-import atexit
 import errno
 import json
 import os
@@ -42,10 +41,9 @@ import struct
 import subprocess
 import sys
 import time
-import traceback
 
 import harness
-from netns import Network, Skip, Timeline, namespaces, remove_stale_namespaces
+from netns import Skip, Timeline, run_test
 
 PORT = 7461
 LEASE_TTL = 2.0    # s; workers heartbeat every TTL/4
@@ -71,10 +69,6 @@ FAULTS = ("kill-coordinator", "kill-worker", "fill-disk", "cut-link")
 def check(condition, message):
     if not condition:
         raise AssertionError(message)
-
-
-def on_signal(signum, _frame):
-    raise SystemExit(128 + signum)
 
 
 class Run:
@@ -330,14 +324,6 @@ def scenario(run, work, tl, rng):
         check(counts[key] >= 1, f"no {kind} happened")
 
 
-def tails(work, lines=30):
-    for name in sorted(os.listdir(work.path)):
-        if name.endswith(".log"):
-            text = open(work.file(name), errors="replace").read().splitlines()
-            print(f"--- {name} (last {min(lines, len(text))} of {len(text)} lines)")
-            print("\n".join(text[-lines:]), flush=True)
-
-
 def main():
     if os.geteuid() != 0:
         harness.skip("network namespaces and a tmpfs need root")
@@ -345,20 +331,11 @@ def main():
         harness.skip("no `ip` command (iproute2)")
     seed = int(os.environ.get("CLPSWEEP_CHAOS_SEED") or time.time_ns() % 1000000)
     rng = random.Random(seed)
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGHUP, on_signal)
     run = Run()
-    atexit.register(run.cleanup)
     tl = Timeline()
     tl(f"seed {seed} (CLPSWEEP_CHAOS_SEED={seed} repeats this schedule)")
-    work = None
-    skipped = None
-    outcome = 1
-    try:
-        remove_stale_namespaces(NS_PREFIX, "chaos_test")
-        run.net = Network(NS_PREFIX, os.getpid(), SUBNET, PORT)
-        run.net.build()
-        work = harness.Workdir("clpsweep-chaos-")
+
+    def body(work):
         disk = work.file("disk")
         os.mkdir(disk)
         mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={DISK_MB}m", "tmpfs", disk],
@@ -369,37 +346,9 @@ def main():
         tl(f"namespaces {run.net.coord}, {run.net.workers[1]}, {run.net.workers[2]};"
            f" the database on a {DISK_MB} MiB tmpfs")
         scenario(run, work, tl, rng)
-        outcome = 0
-    except Skip as e:
-        skipped = str(e)
-    except AssertionError as e:
-        print(f"FAILED: {e}", flush=True)
-    except KeyboardInterrupt:
-        print("INTERRUPTED by SIGINT", flush=True)
-        outcome = 128 + signal.SIGINT
-    except SystemExit as e:  # from on_signal
-        print(f"INTERRUPTED by signal {e.code - 128}", flush=True)
-        outcome = e.code
-    except Exception:
-        traceback.print_exc()
-    finally:
-        run.cleanup()
-    if skipped:
-        harness.skip(skipped)
-    if outcome != 0 and work:
-        tails(work)
-    tl.dump(work)
-    left = [ns for ns in namespaces() if ns.startswith(f"{NS_PREFIX}{os.getpid()}-")]
-    if left:
-        print(f"FAILED: namespaces left behind: {left}", flush=True)
-        outcome = outcome or 1
-    if outcome == 0:
-        print(f"PASSED in {tl.now():.0f} s (seed {seed})", flush=True)
-    if outcome == 0 and not os.environ.get("CLPSWEEP_KEEP_WORKDIR"):
-        shutil.rmtree(work.path, ignore_errors=True)
-    elif work:
-        print(f"logs and databases in {work.path}", flush=True)
-    return outcome
+
+    return run_test(run, tl, "chaos_test", NS_PREFIX, SUBNET, PORT, "clpsweep-chaos-", body,
+                    "logs and databases", passed=f" (seed {seed})")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ runs do not collide, and a run that was killed outright has its namespaces
 removed by the next (remove_stale_namespaces). Needs root and `ip netns`.
 """
 
+import atexit
 import datetime
 import os
 import re
@@ -18,6 +19,7 @@ import signal
 import subprocess
 import sys
 import time
+import traceback
 
 import harness
 
@@ -177,3 +179,68 @@ class Network:
         for ns in reversed(self.made):
             remove_namespace(ns)
         self.made.clear()
+
+
+def on_signal(signum, _frame):
+    raise SystemExit(128 + signum)
+
+
+def tails(work, lines=30):
+    for name in sorted(os.listdir(work.path)):
+        if name.endswith(".log"):
+            text = open(work.file(name), errors="replace").read().splitlines()
+            print(f"--- {name} (last {min(lines, len(text))} of {len(text)} lines)")
+            print("\n".join(text[-lines:]), flush=True)
+
+
+def run_test(run, tl, script, ns_prefix, subnet, port, workdir_prefix, scenario, kept,
+             passed=""):
+    """What every namespace test does around its scenario: the namespaces
+    built (run.net) and a work folder made, scenario(work) run, then
+    everything torn down, a failure told with the programs' log tails and
+    the timeline, no namespace left behind, the folder kept on failure (or
+    with CLPSWEEP_KEEP_WORKDIR). `run.cleanup()` undoes what the scenario
+    set up. Returns the exit status; a Skip raised inside skips the test."""
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGHUP, on_signal)
+    atexit.register(run.cleanup)
+    work = None
+    skipped = None
+    outcome = 1
+    try:
+        remove_stale_namespaces(ns_prefix, script)
+        run.net = Network(ns_prefix, os.getpid(), subnet, port)
+        run.net.build()
+        work = harness.Workdir(workdir_prefix)
+        scenario(work)
+        outcome = 0
+    except Skip as e:
+        skipped = str(e)
+    except AssertionError as e:
+        print(f"FAILED: {e}", flush=True)
+    except KeyboardInterrupt:
+        print("INTERRUPTED by SIGINT", flush=True)
+        outcome = 128 + signal.SIGINT
+    except SystemExit as e:  # from on_signal
+        print(f"INTERRUPTED by signal {e.code - 128}", flush=True)
+        outcome = e.code
+    except Exception:
+        traceback.print_exc()
+    finally:
+        run.cleanup()
+    if skipped:
+        harness.skip(skipped)
+    if outcome != 0 and work:
+        tails(work)
+    tl.dump(work)
+    left = [ns for ns in namespaces() if ns.startswith(f"{ns_prefix}{os.getpid()}-")]
+    if left:
+        print(f"FAILED: namespaces left behind: {left}", flush=True)
+        outcome = outcome or 1
+    if outcome == 0:
+        print(f"PASSED in {tl.now():.0f} s{passed}", flush=True)
+    if outcome == 0 and not os.environ.get("CLPSWEEP_KEEP_WORKDIR"):
+        shutil.rmtree(work.path, ignore_errors=True)
+    elif work:
+        print(f"{kept} in {work.path}", flush=True)
+    return outcome

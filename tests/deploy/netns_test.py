@@ -37,17 +37,15 @@ and the namespaces of a run that was killed outright are removed by the next
 run.
 """
 
-import atexit
 import os
 import re
 import shutil
 import signal
 import sys
 import time
-import traceback
 
 import harness
-from netns import Network, Skip, Timeline, namespaces, remove_stale_namespaces
+from netns import Skip, Timeline, run_test
 
 PORT = 7461        # private to the coordinator's namespace: no collision possible
 LEASE_TTL = 3.0    # s; workers heartbeat every TTL/4
@@ -88,10 +86,6 @@ class Run:
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK,
                                    {signal.SIGINT, signal.SIGTERM, signal.SIGHUP})
-
-
-def on_signal(signum, _frame):
-    raise SystemExit(128 + signum)
 
 
 # --- the database, read directly (server/SCHEMA.md) -------------------------
@@ -388,65 +382,20 @@ def scenario(run, work, tl):
     tl("workers and coordinator stopped on SIGTERM, exit status 0")
 
 
-def tails(work, lines=30):
-    for name in sorted(os.listdir(work.path)):
-        if name.endswith(".log"):
-            text = open(work.file(name), errors="replace").read().splitlines()
-            print(f"--- {name} (last {min(lines, len(text))} of {len(text)} lines)")
-            print("\n".join(text[-lines:]), flush=True)
-
-
 def main():
     if os.geteuid() != 0:
         harness.skip("network namespaces need root")
     if shutil.which("ip") is None:
         harness.skip("no `ip` command (iproute2)")
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGHUP, on_signal)
     run = Run()
-    atexit.register(run.cleanup)
     tl = Timeline()
-    work = None
-    skipped = None
-    outcome = 1
-    try:
-        remove_stale_namespaces(NS_PREFIX, "netns_test")
-        run.net = Network(NS_PREFIX, os.getpid(), SUBNET, PORT)
-        run.net.build()
+
+    def body(work):
         tl(f"namespaces {run.net.coord}, {run.net.workers[1]}, {run.net.workers[2]}")
-        work = harness.Workdir("clpsweep-netns-")
         scenario(run, work, tl)
-        outcome = 0
-    except Skip as e:
-        skipped = str(e)
-    except AssertionError as e:
-        print(f"FAILED: {e}", flush=True)
-    except KeyboardInterrupt:
-        print("INTERRUPTED by SIGINT", flush=True)
-        outcome = 128 + signal.SIGINT
-    except SystemExit as e:  # from on_signal
-        print(f"INTERRUPTED by signal {e.code - 128}", flush=True)
-        outcome = e.code
-    except Exception:
-        traceback.print_exc()
-    finally:
-        run.cleanup()
-    if skipped:
-        harness.skip(skipped)
-    if outcome != 0 and work:
-        tails(work)
-    tl.dump(work)
-    left = [ns for ns in namespaces() if ns.startswith(f"{NS_PREFIX}{os.getpid()}-")]
-    if left:
-        print(f"FAILED: namespaces left behind: {left}", flush=True)
-        outcome = outcome or 1
-    if outcome == 0:
-        print(f"PASSED in {tl.now():.0f} s", flush=True)
-    if outcome == 0 and not os.environ.get("CLPSWEEP_KEEP_WORKDIR"):
-        shutil.rmtree(work.path, ignore_errors=True)
-    elif work:
-        print(f"logs and database in {work.path}", flush=True)
-    return outcome
+
+    return run_test(run, tl, "netns_test", NS_PREFIX, SUBNET, PORT, "clpsweep-netns-", body,
+                    "logs and database")
 
 
 if __name__ == "__main__":
