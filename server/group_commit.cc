@@ -1,0 +1,125 @@
+#include "server/group_commit.h"
+
+#include <algorithm>
+#include <cstddef>
+#include <utility>
+#include <vector>
+
+namespace clpsweep::server {
+
+GroupCommit::GroupCommit(TransactionalConnection* connection, absl::Mutex* connection_mu,
+                         size_t max_calls)
+    : connection_(connection),
+      connection_mu_(connection_mu),
+      max_calls_(std::max<size_t>(max_calls, 1)) {}
+
+absl::Status GroupCommit::Run(absl::FunctionRef<absl::Status()> call) {
+  Pending write(call);
+  queue_mu_.Lock();
+  queue_.push_back(&write);
+  while (!write.done) {
+    if (leading_) {
+      queue_cv_.Wait(&queue_mu_);
+      continue;
+    }
+    // Lead a group: ours and every call queued before it commits.
+    leading_ = true;
+    queue_mu_.Unlock();
+    std::vector<Pending*> group;
+    {
+      absl::MutexLock connection_lock(connection_mu_);
+      group = CommitGroup();
+    }
+    queue_mu_.Lock();
+    for (Pending* w : group) w->done = true;
+    leading_ = false;
+    queue_cv_.SignalAll();
+  }
+  queue_mu_.Unlock();
+  return write.status;
+}
+
+size_t GroupCommit::Queued() {
+  absl::MutexLock lock(&queue_mu_);
+  return queue_.size();
+}
+
+std::vector<GroupCommit::Pending*> GroupCommit::TakeQueued(size_t max) {
+  absl::MutexLock lock(&queue_mu_);
+  const size_t n = std::min(max, queue_.size());
+  std::vector<Pending*> taken(queue_.begin(), queue_.begin() + static_cast<ptrdiff_t>(n));
+  queue_.erase(queue_.begin(), queue_.begin() + static_cast<ptrdiff_t>(n));
+  return taken;
+}
+
+std::vector<GroupCommit::Pending*> GroupCommit::CommitGroup() {
+  std::vector<Pending*> group = TakeQueued(max_calls_);
+  std::vector<Pending*> to_run = group;  // in this transaction, in order
+  while (true) {
+    if (absl::Status begin = connection_->Exec("BEGIN IMMEDIATE"); !begin.ok()) {
+      for (Pending* w : to_run) w->status = begin;
+      return group;
+    }
+    std::vector<Pending*> applied;  // released into the transaction
+    size_t next = 0;
+    bool abandoned = false;
+    // Ends the transaction after a failure that leaves it unusable (SQLite
+    // rolls a transaction back by itself on some errors, SQLITE_FULL for
+    // one): `w` gets `status`, and what the transaction held is undone.
+    auto abandon = [&](Pending* w, absl::Status status) {
+      w->status = status.ok() ? absl::UnavailableError("the database rolled the transaction back")
+                              : std::move(status);
+      if (connection_->InTransaction()) connection_->Exec("ROLLBACK").IgnoreError();
+      abandoned = true;
+    };
+    while (!abandoned) {
+      if (next == to_run.size()) {
+        // Calls that arrived while these ran join the same commit.
+        std::vector<Pending*> more = TakeQueued(max_calls_ - group.size());
+        if (more.empty()) break;
+        group.insert(group.end(), more.begin(), more.end());
+        to_run.insert(to_run.end(), more.begin(), more.end());
+      }
+      Pending* w = to_run[next++];
+      if (absl::Status savepoint = connection_->Exec("SAVEPOINT store_call"); !savepoint.ok()) {
+        abandon(w, savepoint);
+        break;
+      }
+      absl::Status status = w->body();
+      if (!connection_->InTransaction()) {
+        abandon(w, status);
+      } else if (status.ok()) {
+        if (absl::Status release = connection_->Exec("RELEASE store_call"); !release.ok()) {
+          abandon(w, release);
+        } else {
+          applied.push_back(w);
+        }
+      } else {
+        // The call failed: undo its writes and keep the others'.
+        absl::Status undo = connection_->Exec("ROLLBACK TO store_call");
+        if (undo.ok()) undo = connection_->Exec("RELEASE store_call");
+        if (undo.ok()) {
+          w->status = status;
+        } else {
+          abandon(w, status);
+        }
+      }
+    }
+    if (abandoned) {
+      // What the transaction held is undone: its calls run again in a new
+      // one, then those not run yet. Each pass settles at least one call
+      // (the one that failed), so this ends.
+      std::vector<Pending*> again = std::move(applied);
+      again.insert(again.end(), to_run.begin() + static_cast<ptrdiff_t>(next), to_run.end());
+      to_run = std::move(again);
+      if (to_run.empty()) return group;
+      continue;
+    }
+    absl::Status commit = connection_->Exec("COMMIT");
+    if (!commit.ok() && connection_->InTransaction()) connection_->Exec("ROLLBACK").IgnoreError();
+    for (Pending* w : applied) w->status = commit;
+    return group;
+  }
+}
+
+}  // namespace clpsweep::server

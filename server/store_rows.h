@@ -1,0 +1,76 @@
+// How the store's rows hold its values: arrays as little-endian BLOBs, a
+// result checked before it is written, and the columns of a point and its
+// result read back. Part of the store (sqlite_store.cc); the SQL that reads
+// and writes whole rows stays there.
+#ifndef CLPSWEEP_SERVER_STORE_ROWS_H_
+#define CLPSWEEP_SERVER_STORE_ROWS_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/types/span.h"
+#include "engine/point.h"
+#include "server/sqlite_db.h"
+#include "server/store.h"
+
+namespace clpsweep::server {
+
+// Arrays as BLOBs of little-endian float64 ("f64[]") or int64 ("i64[]"),
+// written and read byte by byte whatever the host's byte order, so every
+// double comes back with its bits. A BLOB whose length is not a multiple of
+// 8 is DATA_LOSS naming `column`.
+std::string EncodeF64(absl::Span<const double> values);
+std::string EncodeI64(absl::Span<const int64_t> values);
+absl::StatusOr<std::vector<double>> DecodeF64(absl::string_view bytes, absl::string_view column);
+absl::StatusOr<std::vector<int64_t>> DecodeI64(absl::string_view bytes, absl::string_view column);
+
+// results.status as stored; DATA_LOSS for a name the store never writes.
+absl::StatusOr<engine::PointStatus> ParsePointStatus(absl::string_view name);
+
+// INVALID_ARGUMENT for a result the schema cannot hold exactly: an unknown
+// status, a NaN where a scalar goes (SQLite stores NaN as NULL), or paired
+// arrays of different lengths.
+absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r);
+
+// Queries whose rows are a point and its result (a LEFT JOIN: the result's
+// columns are NULL for a point without one), ?1 the sweep, and for the page
+// ?2 the index after which it starts and ?3 its most rows; for the point ?2
+// its index.
+extern const char kSelectSweepPoints[];
+extern const char kSelectSweepPointsPage[];
+extern const char kSelectSweepPoint[];
+// A result's result_joints rows, ?1 the point key, in joint order: with the
+// arrays, or their scalars alone.
+extern const char kSelectJointsWithArrays[];
+extern const char kSelectJointsScalars[];
+
+// The point of the current row of a kSelectSweepPoint* statement.
+absl::StatusOr<PointRef> ReadPointRef(const Statement& s);
+// Whether that row has a result.
+inline bool RowHasResult(const Statement& s) {
+  constexpr int kResultColumn = 9;  // r.status
+  return !s.IsNull(kResultColumn);
+}
+// The result of such a row, all but its joints and LYAPUNOV (rows of other
+// tables), and how many joints it has; the settle steps only when
+// with_arrays. REQUIRES: RowHasResult(s).
+struct ResultRow {
+  engine::PointResult result;
+  int64_t joints = 0;
+};
+absl::StatusOr<ResultRow> ReadResultRow(const Statement& s, bool with_arrays);
+// One result_joints row read by kSelectJoints*; the arrays only when
+// with_arrays (the optionals stay present either way, with their scalars,
+// so a caller still sees which analyses ran).
+absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arrays);
+
+// The bytes of a result's arrays, as the export pages count them.
+int64_t ArrayBytes(const engine::PointResult& r);
+
+}  // namespace clpsweep::server
+
+#endif  // CLPSWEEP_SERVER_STORE_ROWS_H_
