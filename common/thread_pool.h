@@ -8,14 +8,14 @@
 #ifndef CLPSWEEP_COMMON_THREAD_POOL_H_
 #define CLPSWEEP_COMMON_THREAD_POOL_H_
 
-#include <condition_variable>
 #include <deque>
-#include <mutex>
 #include <thread>
 #include <utility>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/functional/any_invocable.h"
+#include "absl/synchronization/mutex.h"
 
 namespace clpsweep {
 
@@ -33,10 +33,10 @@ class ThreadPool {
   // Runs every task already posted, then joins the threads.
   ~ThreadPool() {
     {
-      std::lock_guard<std::mutex> lock(mutex_);
+      absl::MutexLock lock(&mutex_);
       exit_ = true;
     }
-    cv_.notify_all();
+    cv_.SignalAll();
     for (std::thread& t : threads_) t.join();
   }
 
@@ -44,32 +44,32 @@ class ThreadPool {
   // with more than one thread they may finish in any order.
   void Post(absl::AnyInvocable<void() &&> task) {
     {
-      std::lock_guard<std::mutex> lock(mutex_);
+      absl::MutexLock lock(&mutex_);
       tasks_.push_back(std::move(task));
     }
-    cv_.notify_one();
+    cv_.Signal();
   }
 
   int size() const { return static_cast<int>(threads_.size()); }
 
  private:
   void Loop() {
-    std::unique_lock<std::mutex> lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     while (true) {
-      cv_.wait(lock, [this] { return exit_ || !tasks_.empty(); });
+      while (!exit_ && tasks_.empty()) cv_.Wait(&mutex_);
       if (tasks_.empty()) return;  // exit_ with nothing left to run
       absl::AnyInvocable<void()&&> task = std::move(tasks_.front());
       tasks_.pop_front();
-      lock.unlock();
+      mutex_.Unlock();
       std::move(task)();
-      lock.lock();
+      mutex_.Lock();
     }
   }
 
-  std::mutex mutex_;
-  std::condition_variable cv_;
-  std::deque<absl::AnyInvocable<void() &&>> tasks_;  // guarded by mutex_
-  bool exit_ = false;                                // guarded by mutex_
+  absl::Mutex mutex_;
+  absl::CondVar cv_;
+  std::deque<absl::AnyInvocable<void() &&>> tasks_ ABSL_GUARDED_BY(mutex_);
+  bool exit_ ABSL_GUARDED_BY(mutex_) = false;
   std::vector<std::thread> threads_;
 };
 
