@@ -12,6 +12,7 @@
 #include "client/progress.h"
 #include "client/result_json.h"
 #include "common/number.h"
+#include "engine/simulate.h"
 #include "proto/convert.h"
 
 namespace clpsweep::client {
@@ -23,10 +24,11 @@ std::string PointStatusName(v1::PointStatus status) {
   return v1::PointStatus_Name(status).substr(std::string("POINT_STATUS_").size());
 }
 
-std::string ResolverName(v1::Resolver r) {
-  std::string name = v1::Resolver_Name(r).substr(std::string("RESOLVER_").size());
-  for (char& ch : name) ch = static_cast<char>(std::tolower(ch));
-  return name;
+// The engine's name of a point's resolver ("clp"); empty for a value this
+// build does not know.
+std::string ResolverField(v1::Resolver r) {
+  absl::StatusOr<engine::ResolverKind> kind = wire::ResolverFromProto(r);
+  return kind.ok() ? std::string(engine::ResolverName(*kind)) : std::string();
 }
 
 }  // namespace
@@ -84,7 +86,7 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
     const bool ok = r.status() == v1::POINT_STATUS_OK;
     std::vector<std::string> row = {absl::StrCat(p.first.index()),
                                     absl::StrCat(p.first.robot()),
-                                    ResolverName(p.first.resolver()),
+                                    ResolverField(p.first.resolver()),
                                     Number(p.first.r()),
                                     Number(p.first.rho()),
                                     Number(p.first.w0()),

@@ -2,6 +2,7 @@
 #include "client/formats.h"
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_split.h"
@@ -93,6 +94,27 @@ TEST(FormatsTest, ExportCsvKeepsAnErrorWholeInOneField) {
   EXPECT_EQ(row[3], "1.25");
   EXPECT_EQ(row[6], "FAILED");
   EXPECT_EQ(row.back(), result.error());
+}
+
+// The resolver column is the engine's name of the kind; a value this build
+// does not know leaves the field empty.
+TEST(FormatsTest, ExportCsvNamesTheResolverAsTheEngineDoes) {
+  v1::PointCoordinates at;
+  at.set_robot(3);
+  v1::PointResult pending;
+  pending.set_status(v1::POINT_STATUS_PENDING);
+  for (const auto& [wire, name] : std::vector<std::pair<v1::Resolver, std::string>>{
+           {v1::RESOLVER_CLP, "clp"},
+           {v1::RESOLVER_OLP, "olp"},
+           {v1::RESOLVER_DLS, "dls"},
+           {v1::RESOLVER_GP, "gp"},
+           {v1::RESOLVER_UNSPECIFIED, ""},
+           {static_cast<v1::Resolver>(99), ""}}) {
+    at.set_resolver(wire);
+    const std::vector<std::string> lines = Lines(ExportCsv({{at, pending}}));
+    ASSERT_EQ(lines.size(), 2u);
+    EXPECT_EQ(ReadCsvLine(lines[1])[2], name) << static_cast<int>(wire);
+  }
 }
 
 // `surface --format csv`: a label holding a comma is one field.

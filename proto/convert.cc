@@ -59,6 +59,8 @@ absl::StatusOr<engine::TransientOptions> TransientFromProto(const v1::SweepSpec&
   return out;
 }
 
+}  // namespace
+
 absl::StatusOr<engine::ResolverKind> ResolverFromProto(v1::Resolver kind) {
   switch (kind) {
     case v1::RESOLVER_CLP:
@@ -74,8 +76,6 @@ absl::StatusOr<engine::ResolverKind> ResolverFromProto(v1::Resolver kind) {
           absl::StrCat("resolver: unspecified or unknown value ", static_cast<int>(kind)));
   }
 }
-
-}  // namespace
 
 absl::Status CheckLength(absl::string_view field, absl::string_view value, size_t max) {
   if (value.size() <= max) return absl::OkStatus();

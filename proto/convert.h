@@ -52,6 +52,8 @@ absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
                                                      const v1::PointCoordinates& at);
 
 v1::Resolver ResolverToProto(engine::ResolverKind kind);
+// InvalidArgument for UNSPECIFIED or a value this build does not know.
+absl::StatusOr<engine::ResolverKind> ResolverFromProto(v1::Resolver kind);
 v1::PointStatus PointStatusToProto(engine::PointStatus status);
 v1::Regime RegimeToProto(engine::Regime regime);
 absl::StatusOr<engine::Regime> RegimeFromProto(v1::Regime regime);  // refuses UNSPECIFIED
