@@ -138,9 +138,11 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
 
 absl::StatusOr<std::string> ExportJson(const v1::SweepSpec& spec,
                                        const std::vector<ExportedPoint>& points) {
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
+  if (!sweep.ok()) return sweep.status();
   nlohmann::json all = nlohmann::json::array();
   for (const ExportedPoint& p : points) {
-    absl::StatusOr<engine::PointSpec> point = wire::PointSpecFromProto(spec, p.first);
+    absl::StatusOr<engine::PointSpec> point = wire::PointSpecAt(*sweep, p.first);
     if (!point.ok()) return point.status();
     nlohmann::json j;
     if (p.second.status() == v1::POINT_STATUS_PENDING) {

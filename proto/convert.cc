@@ -244,16 +244,21 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   return out;
 }
 
+absl::StatusOr<engine::PointSpec> PointSpecAt(const engine::SweepSpec& sweep,
+                                              const v1::PointCoordinates& at) {
+  if (at.robot_index() < 0 || at.robot_index() >= static_cast<int>(sweep.robots.size()) ||
+      at.resolver_index() < 0 || at.resolver_index() >= static_cast<int>(sweep.resolvers.size())) {
+    return absl::InvalidArgumentError("point coordinates outside the sweep's robots or resolvers");
+  }
+  return engine::SweepPointSpec(sweep, at.robot_index(), at.resolver_index(), at.r(), at.rho(),
+                                at.w0());
+}
+
 absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
                                                      const v1::PointCoordinates& at) {
   absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
   if (!sweep.ok()) return sweep.status();
-  if (at.robot_index() < 0 || at.robot_index() >= static_cast<int>(sweep->robots.size()) ||
-      at.resolver_index() < 0 || at.resolver_index() >= static_cast<int>(sweep->resolvers.size())) {
-    return absl::InvalidArgumentError("point coordinates outside the sweep's robots or resolvers");
-  }
-  return engine::SweepPointSpec(*sweep, at.robot_index(), at.resolver_index(), at.r(), at.rho(),
-                                at.w0());
+  return PointSpecAt(*sweep, at);
 }
 
 v1::Resolver ResolverToProto(engine::ResolverKind kind) {

@@ -46,8 +46,12 @@ struct FieldProblem {
 // ignore. SweepFromProto refuses a sweep with any of these.
 std::vector<FieldProblem> ResolverSpecProblems(const v1::ResolverSpec& resolver);
 
-// The spec of one point of a wire sweep: the sweep's options at the point's
-// coordinates (robot_index, resolver_index, r, rho, w0).
+// The spec of one point of a sweep: the sweep's options at the point's
+// coordinates (robot_index, resolver_index, r, rho, w0). InvalidArgument for
+// coordinates outside its robots or resolvers. For many points of one wire
+// sweep, convert it once (SweepFromProto) and call PointSpecAt for each.
+absl::StatusOr<engine::PointSpec> PointSpecAt(const engine::SweepSpec& sweep,
+                                              const v1::PointCoordinates& at);
 absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
                                                      const v1::PointCoordinates& at);
 

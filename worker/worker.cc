@@ -292,10 +292,11 @@ class Worker::Impl {
     for (const v1::Job& job : response.jobs()) {
       auto leased = std::make_shared<HeldJob>();
       leased->job = job;
-      absl::Status problem;
+      absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(job.spec());
+      absl::Status problem = sweep.status();
       for (const v1::PointJob& point : job.points()) {
-        absl::StatusOr<engine::PointSpec> spec =
-            wire::PointSpecFromProto(job.spec(), point.coordinates());
+        if (!problem.ok()) break;  // the spec itself
+        absl::StatusOr<engine::PointSpec> spec = wire::PointSpecAt(*sweep, point.coordinates());
         if (!spec.ok()) {
           problem = spec.status();
           break;
