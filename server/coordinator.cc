@@ -89,35 +89,25 @@ absl::StatusOr<SweepInfo> Coordinator::Cancel(int64_t sweep_id) {
   return info;
 }
 
-absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& request,
-                                              int64_t* added) {
-  absl::StatusOr<v1::SweepSpec> spec = GetSpec(request.sweep_id());
+absl::StatusOr<SweepInfo> Coordinator::Extend(const Extension& extension, int64_t* added) {
+  absl::StatusOr<v1::SweepSpec> spec = GetSpec(extension.sweep_id);
   if (!spec.ok()) return spec.status();
   absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
   if (!sweep.ok()) return sweep.status();
   absl::StatusOr<std::vector<StoredPoint>> existing =
-      store_->GetSweepPoints(request.sweep_id(), false);
+      store_->GetSweepPoints(extension.sweep_id, false);
   if (!existing.ok()) return existing.status();
   int64_t next_index = 0;
   for (const StoredPoint& p : *existing) next_index = std::max(next_index, p.ref.index + 1);
   // The same expansion and checks as a submission, at the new r values.
-  const std::vector<int> robots(request.robot_indexes().begin(), request.robot_indexes().end());
-  const std::vector<double> r(request.r().begin(), request.r().end());
-  if (!r.empty() && request.at_size() > 0) {
+  if (!extension.r.empty() && !extension.at.empty()) {
     return absl::InvalidArgumentError("give new r values or places (at), not both");
   }
-  absl::StatusOr<std::vector<engine::SweepPoint>> points;
-  if (request.at_size() > 0) {
-    std::vector<engine::GridPlace> at;
-    for (const v1::GridPlace& place : request.at()) {
-      at.push_back({place.has_r() ? std::optional(place.r()) : std::nullopt,
-                    place.has_rho() ? std::optional(place.rho()) : std::nullopt,
-                    place.has_w0() ? std::optional(place.w0()) : std::nullopt});
-    }
-    points = engine::ExpandSweepAt(*sweep, robots, at, next_index, options_.limits);
-  } else {
-    points = engine::ExpandSweepAtR(*sweep, robots, r, next_index, options_.limits);
-  }
+  absl::StatusOr<std::vector<engine::SweepPoint>> points =
+      extension.at.empty() ? engine::ExpandSweepAtR(*sweep, extension.robots, extension.r,
+                                                    next_index, options_.limits)
+                           : engine::ExpandSweepAt(*sweep, extension.robots, extension.at,
+                                                   next_index, options_.limits);
   if (!points.ok()) return points.status();
   if (static_cast<int64_t>(existing->size() + points->size()) > options_.limits.max_points) {
     return absl::InvalidArgumentError(
@@ -125,85 +115,51 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& requ
                      " points, more than the limit of ", options_.limits.max_points));
   }
   const int64_t before = static_cast<int64_t>(existing->size());
-  absl::StatusOr<SweepInfo> info = store_->AddPoints(request.sweep_id(), *points, clock_->Now());
+  absl::StatusOr<SweepInfo> info = store_->AddPoints(extension.sweep_id, *points, clock_->Now());
   if (!info.ok()) return info.status();
   *added = info->points_total - before;
-  Publish(request.sweep_id());
+  Publish(extension.sweep_id);
   return info;
 }
 
-absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequest& request) {
-  if (absl::Status s = CheckEngineVersion(request.engine_version(), "the worker runs"); !s.ok()) {
+absl::StatusOr<Leases> Coordinator::Lease(const LeaseRequest& request) {
+  if (absl::Status s = CheckEngineVersion(request.engine_version, "the worker runs"); !s.ok()) {
     return s;
   }
-  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
-  activity_.WorkerCall(request.worker_id());
-  const int max_jobs = std::max(
-      1, std::min(request.max_jobs() > 0 ? request.max_jobs() : 1, options_.max_jobs_per_lease));
+  if (absl::Status s = CheckWorkerId(request.worker_id); !s.ok()) return s;
+  activity_.WorkerCall(request.worker_id);
+  const int max_jobs =
+      std::max(1, std::min(request.max_jobs > 0 ? request.max_jobs : 1, options_.max_jobs_per_lease));
   absl::StatusOr<std::vector<LeasedJob>> jobs =
-      store_->LeaseJobs(request.worker_id(), max_jobs, std::max(0, request.max_points()),
+      store_->LeaseJobs(request.worker_id, max_jobs, std::max(0, request.max_points),
                         clock_->Now(), options_.lease_ttl_s);
   if (!jobs.ok()) return jobs.status();
   activity_.JobsLeased(static_cast<int64_t>(jobs->size()));
-  activity_.WorkerWork(request.worker_id(), static_cast<int64_t>(jobs->size()), 0);
-  v1::LeaseJobsResponse response;
-  response.set_lease_ttl_s(options_.lease_ttl_s);
-  for (const LeasedJob& leased : *jobs) {
-    v1::Job* job = response.add_jobs();
-    job->set_job_id(leased.job_id);
-    job->set_lease_token(leased.lease_token);
-    job->set_sweep_id(leased.sweep_id);
-    if (!job->mutable_spec()->ParseFromString(leased.spec)) {
-      return absl::DataLossError(absl::StrCat("sweep ", leased.sweep_id, ": stored spec corrupt"));
-    }
-    for (const PointRef& ref : leased.points) {
-      v1::PointJob* point = job->add_points();
-      point->set_key(ref.key);
-      v1::PointCoordinates* at = point->mutable_coordinates();
-      at->set_index(ref.index);
-      at->set_robot(ref.joints);
-      at->set_resolver(wire::ResolverToProto(ref.resolver_kind));
-      at->set_r(ref.r);
-      at->set_rho(ref.rho);
-      at->set_w0(ref.w0);
-      at->set_robot_index(ref.robot);
-      at->set_resolver_index(ref.resolver);
-    }
-  }
+  activity_.WorkerWork(request.worker_id, static_cast<int64_t>(jobs->size()), 0);
   // Leasing may have requeued expired jobs, or stored their points FAILED,
   // which every sweep holding them sees.
   PublishAll();
-  return response;
+  return Leases{options_.lease_ttl_s, *std::move(jobs)};
 }
 
-absl::StatusOr<v1::HeartbeatResponse> Coordinator::Heartbeat(const v1::HeartbeatRequest& request) {
-  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
-  if (request.leases_size() > kMaxLeasesPerHeartbeat) {
+absl::StatusOr<std::vector<JobLease>> Coordinator::Heartbeat(const HeartbeatRequest& request) {
+  if (absl::Status s = CheckWorkerId(request.worker_id); !s.ok()) return s;
+  if (request.leases.size() > static_cast<size_t>(kMaxLeasesPerHeartbeat)) {
     return absl::InvalidArgumentError(absl::StrCat("a heartbeat renews at most ",
                                                    kMaxLeasesPerHeartbeat, " leases, not ",
-                                                   request.leases_size()));
+                                                   request.leases.size()));
   }
-  activity_.WorkerCall(request.worker_id());
-  std::vector<JobLease> leases;
-  for (const v1::JobLease& lease : request.leases()) {
-    leases.push_back({lease.job_id(), lease.lease_token()});
-  }
-  absl::StatusOr<std::vector<JobLease>> revoked =
-      store_->Heartbeat(request.worker_id(), leases, clock_->Now(), options_.lease_ttl_s);
-  if (!revoked.ok()) return revoked.status();
-  v1::HeartbeatResponse response;
-  for (const JobLease& lease : *revoked) {
-    v1::JobLease* out = response.add_revoked();
-    out->set_job_id(lease.job_id);
-    out->set_lease_token(lease.lease_token);
-  }
-  return response;
+  activity_.WorkerCall(request.worker_id);
+  return store_->Heartbeat(request.worker_id, request.leases, clock_->Now(), options_.lease_ttl_s);
 }
 
-absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
-  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
-  activity_.WorkerCall(request.worker_id());
-  absl::Status status = CompleteJob(request);
+absl::Status Coordinator::Complete(Completion completion) {
+  if (absl::Status s = CheckWorkerId(completion.worker_id); !s.ok()) return s;
+  activity_.WorkerCall(completion.worker_id);
+  const std::string worker_id = completion.worker_id;
+  const int64_t job_id = completion.job_id, lease_token = completion.lease_token;
+  const int64_t results = static_cast<int64_t>(completion.results.size());
+  absl::Status status = CompleteJob(std::move(completion));
   if (status.code() == absl::StatusCode::kDataLoss ||
       status.code() == absl::StatusCode::kInternal) {
     // The store itself cannot take these results (a corrupt page, a broken
@@ -214,35 +170,39 @@ absl::Status Coordinator::Complete(const v1::CompleteJobRequest& request) {
     const std::string reason =
         absl::StrCat("the coordinator could not store the results: ", status.message());
     absl::Status failed =
-        store_->FailJob(request.job_id(), request.lease_token(), request.worker_id(), reason,
-                        /*release=*/false, clock_->Now());
+        store_->FailJob(job_id, lease_token, worker_id, reason, /*release=*/false, clock_->Now());
     if (failed.ok()) {
       PublishAll();
-      status = absl::FailedPreconditionError(
-          absl::StrCat("job ", request.job_id(), " failed: ", reason));
+      status = absl::FailedPreconditionError(absl::StrCat("job ", job_id, " failed: ", reason));
     }
   }
   if (status.ok()) {
-    activity_.ResultsIngested(request.results_size());
-    activity_.WorkerWork(request.worker_id(), 0, request.results_size());
+    activity_.ResultsIngested(results);
+    activity_.WorkerWork(worker_id, 0, results);
     // Results are stored by point: every sweep holding one of these points
     // may have moved, not only the job's.
     PublishAll();
   } else if (status.code() == absl::StatusCode::kFailedPrecondition ||
              status.code() == absl::StatusCode::kInvalidArgument) {
-    activity_.ResultsRefused(request.results_size());
+    activity_.ResultsRefused(results);
   }
   return status;
 }
 
-absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
-  if (absl::Status s = CheckEngineVersion(request.engine_version(), "results from"); !s.ok()) {
+void Coordinator::CompletionRefused(const std::string& worker_id, int64_t results) {
+  if (!CheckWorkerId(worker_id).ok()) return;
+  activity_.WorkerCall(worker_id);
+  activity_.ResultsRefused(results);
+}
+
+absl::Status Coordinator::CompleteJob(Completion completion) {
+  if (absl::Status s = CheckEngineVersion(completion.engine_version, "results from"); !s.ok()) {
     return s;
   }
   // The job's points, to hold each result against (the store checks the
   // lease and the keys again, atomically with the write; a job's points
   // never change, so what is read here stays true).
-  absl::StatusOr<LeasedJob> job = store_->GetJob(request.job_id());
+  absl::StatusOr<LeasedJob> job = store_->GetJob(completion.job_id);
   if (!job.ok()) return job.status();
   v1::SweepSpec spec;
   if (!spec.ParseFromString(job->spec)) {
@@ -254,24 +214,19 @@ absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
   for (const PointRef& ref : job->points) points.emplace(ref.key, &ref);
 
   std::vector<KeyedResult> results;
-  results.reserve(request.results_size());
-  for (const v1::PointResult& result : request.results()) {
+  results.reserve(completion.results.size());
+  for (ComputedResult& result : completion.results) {
     // Keys are hex SHA-256s; anything longer is not one, and is not echoed.
-    if (absl::Status s = wire::CheckLength("a result's key", result.key(), 64); !s.ok()) return s;
-    if (absl::Status s = CheckEngineVersion(result.engine_version(),
-                                            absl::StrCat("point ", result.key(), " computed by"));
+    if (absl::Status s = wire::CheckLength("a result's key", result.key, 64); !s.ok()) return s;
+    if (absl::Status s = CheckEngineVersion(result.engine_version,
+                                            absl::StrCat("point ", result.key, " computed by"));
         !s.ok()) {
       return s;
     }
-    auto point = points.find(result.key());
+    auto point = points.find(result.key);
     if (point == points.end()) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "job ", request.job_id(), ": result for point ", result.key(), ", not one of the job's"));
-    }
-    absl::StatusOr<engine::PointResult> domain = wire::PointResultFromProto(result);
-    if (!domain.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("point ", result.key(), ": ", domain.status().message()));
+          "job ", completion.job_id, ": result for point ", result.key, ", not one of the job's"));
     }
     const PointRef& ref = *point->second;
     if (ref.robot < 0 || ref.robot >= static_cast<int>(sweep->robots.size()) || ref.resolver < 0 ||
@@ -280,30 +235,28 @@ absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
     }
     const engine::PointSpec point_spec =
         engine::SweepPointSpec(*sweep, ref.robot, ref.resolver, ref.r, ref.rho, ref.w0);
-    if (absl::Status s = CheckResultFitsPoint(point_spec, *domain); !s.ok()) {
+    if (absl::Status s = CheckResultFitsPoint(point_spec, result.result); !s.ok()) {
       return absl::InvalidArgumentError(absl::StrCat("point ", ref.key, ": ", s.message()));
     }
-    results.push_back({result.key(), *std::move(domain)});
+    results.push_back({std::move(result.key), std::move(result.result)});
   }
-  return store_->CompleteJob(request.job_id(), request.lease_token(), request.worker_id(), results,
-                             clock_->Now());
+  return store_->CompleteJob(completion.job_id, completion.lease_token, completion.worker_id,
+                             results, clock_->Now());
 }
 
-absl::Status Coordinator::Fail(const v1::FailJobRequest& request) {
-  if (absl::Status s = CheckWorkerId(request.worker_id()); !s.ok()) return s;
-  if (absl::Status s = wire::CheckLength("error", request.error(), wire::kMaxErrorBytes); !s.ok()) {
+absl::Status Coordinator::Fail(const JobFailure& failure) {
+  if (absl::Status s = CheckWorkerId(failure.worker_id); !s.ok()) return s;
+  if (absl::Status s = wire::CheckLength("error", failure.error, wire::kMaxErrorBytes); !s.ok()) {
     return s;
   }
-  activity_.WorkerCall(request.worker_id());
-  absl::Status status =
-      store_->FailJob(request.job_id(), request.lease_token(), request.worker_id(), request.error(),
-                      request.release(), clock_->Now());
+  activity_.WorkerCall(failure.worker_id);
+  absl::Status status = store_->FailJob(failure.job_id, failure.lease_token, failure.worker_id,
+                                        failure.error, failure.release, clock_->Now());
   // At its last attempt the job's points are stored FAILED, which every
   // sweep holding them sees.
   if (status.ok()) PublishAll();
   return status;
 }
-
 absl::StatusOr<std::vector<StoredPoint>> Coordinator::Points(int64_t sweep_id, bool with_arrays) {
   return store_->GetSweepPoints(sweep_id, with_arrays);
 }

@@ -19,6 +19,7 @@
 #include "clpsweep/v1/clpsweep.pb.h"
 #include "engine/sweep.h"
 #include "server/clock.h"
+#include "server/jobs.h"
 #include "server/metrics.h"
 #include "server/store.h"
 
@@ -44,17 +45,21 @@ class Coordinator {
   absl::StatusOr<v1::SweepSpec> GetSpec(int64_t sweep_id);
   absl::StatusOr<std::vector<SweepInfo>> List(int limit);
   absl::StatusOr<SweepInfo> Cancel(int64_t sweep_id);
-  // Adds the sweep's points at new r values (for the robots given, or all);
-  // writes how many were added.
-  absl::StatusOr<SweepInfo> Extend(const v1::ExtendSweepRequest& request, int64_t* added);
+  // Adds the sweep's points at new r values or places (the same expansion
+  // and checks as a submission); writes how many were added.
+  absl::StatusOr<SweepInfo> Extend(const Extension& extension, int64_t* added);
 
   // FAILED_PRECONDITION when the worker's engine version is not ours.
-  absl::StatusOr<v1::LeaseJobsResponse> Lease(const v1::LeaseJobsRequest& request);
-  absl::StatusOr<v1::HeartbeatResponse> Heartbeat(const v1::HeartbeatRequest& request);
+  absl::StatusOr<Leases> Lease(const LeaseRequest& request);
+  // Renews the leases still current; returns the others (Store::Heartbeat).
+  absl::StatusOr<std::vector<JobLease>> Heartbeat(const HeartbeatRequest& request);
   // FAILED_PRECONDITION for a stale lease or another engine version,
-  // INVALID_ARGUMENT for a malformed result.
-  absl::Status Complete(const v1::CompleteJobRequest& request);
-  absl::Status Fail(const v1::FailJobRequest& request);
+  // INVALID_ARGUMENT for a result that does not fit its point.
+  absl::Status Complete(Completion completion);
+  // What the RPC edge refuses before Complete (a result it cannot decode)
+  // counts among the results refused.
+  void CompletionRefused(const std::string& worker_id, int64_t results);
+  absl::Status Fail(const JobFailure& failure);
 
   absl::StatusOr<std::vector<StoredPoint>> Points(int64_t sweep_id, bool with_arrays);
   // A page of the sweep's points with their arrays (Store::GetSweepPointsPage).
@@ -99,7 +104,7 @@ class Coordinator {
   // several sweeps: a result stored for one job's sweep moves the others.
   void PublishAll();
   // Complete without the bookkeeping: checks and stores.
-  absl::Status CompleteJob(const v1::CompleteJobRequest& request);
+  absl::Status CompleteJob(Completion completion);
 
   Store* store_;
   Clock* clock_;

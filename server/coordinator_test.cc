@@ -8,7 +8,9 @@
 #include <atomic>
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -55,10 +57,10 @@ class CoordinatorTest : public ::testing::Test {
   }
 
   absl::StatusOr<SweepInfo> Extend(int64_t sweep_id, std::vector<double> r, int64_t* added) {
-    v1::ExtendSweepRequest request;
-    request.set_sweep_id(sweep_id);
-    for (double v : r) request.add_r(v);
-    return coordinator_->Extend(request, added);
+    Extension extension;
+    extension.sweep_id = sweep_id;
+    extension.r = std::move(r);
+    return coordinator_->Extend(extension, added);
   }
 
   std::vector<std::string> Keys(int64_t sweep_id) {
@@ -100,17 +102,12 @@ TEST_F(CoordinatorTest, ExtendRefusesAnRGivenTwiceAndAddsNothing) {
 // stores nothing.
 TEST_F(CoordinatorTest, ExtendAtPlacesAddsEachPointOnce) {
   const SweepInfo info = Submit(SmallSpec());
-  auto place = [](double r, double rho) {
-    v1::GridPlace p;
-    p.set_r(r);
-    p.set_rho(rho);
-    return p;
-  };
-  v1::ExtendSweepRequest request;
-  request.set_sweep_id(info.id);
-  request.add_robot_indexes(1);
-  *request.add_at() = place(0.75, 0.15);
-  *request.add_at() = place(0.5, 0.1);  // the sweep's own point: skipped
+  auto place = [](double r, double rho) { return engine::GridPlace{r, rho, std::nullopt}; };
+  Extension request;
+  request.sweep_id = info.id;
+  request.robots = {1};
+  request.at.push_back(place(0.75, 0.15));
+  request.at.push_back(place(0.5, 0.1));  // the sweep's own point: skipped
   int64_t added = -1;
   absl::StatusOr<SweepInfo> extended = coordinator_->Extend(request, &added);
   ASSERT_TRUE(extended.ok()) << extended.status();
@@ -126,22 +123,20 @@ TEST_F(CoordinatorTest, ExtendAtPlacesAddsEachPointOnce) {
   EXPECT_EQ(added, 0);
   EXPECT_EQ(coordinator_->Get(info.id)->points_total, 5);
 
-  v1::ExtendSweepRequest both = request;
-  both.add_r(1.5);
+  Extension both = request;
+  both.r.push_back(1.5);
   EXPECT_EQ(coordinator_->Extend(both, &added).status().code(),
             absl::StatusCode::kInvalidArgument);
-  v1::ExtendSweepRequest twice;
-  twice.set_sweep_id(info.id);
-  *twice.add_at() = place(0.8, 0.2);
-  *twice.add_at() = place(0.8, 0.2);
+  Extension twice;
+  twice.sweep_id = info.id;
+  twice.at = {place(0.8, 0.2), place(0.8, 0.2)};
   absl::StatusOr<SweepInfo> refused = coordinator_->Extend(twice, &added);
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(refused.status().message().find("the same place"), absl::string_view::npos)
       << refused.status();
-  v1::ExtendSweepRequest unreachable;
-  unreachable.set_sweep_id(info.id);
-  *unreachable.add_at() = place(0.9, 0.2);
-  *unreachable.add_at() = place(2.95, 0.2);
+  Extension unreachable;
+  unreachable.sweep_id = info.id;
+  unreachable.at = {place(0.9, 0.2), place(2.95, 0.2)};
   EXPECT_EQ(coordinator_->Extend(unreachable, &added).status().code(),
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(coordinator_->Get(info.id)->points_total, 5);  // nothing of either stored
@@ -178,28 +173,20 @@ TEST_F(CoordinatorTest, MinusZeroAndZeroAreOnePoint) {
 TEST_F(CoordinatorTest, RefusesWorkerTextOverItsBound) {
   Submit(SmallSpec());
   const std::string huge(1 << 20, 'w');
-  v1::LeaseJobsRequest lease;
-  lease.set_worker_id(huge);
-  lease.set_engine_version(std::string(engine::EngineVersion()));
-  lease.set_max_jobs(1);
+  LeaseRequest lease{huge, std::string(engine::EngineVersion()), 1};
   EXPECT_EQ(coordinator_->Lease(lease).status().code(), absl::StatusCode::kInvalidArgument);
-  v1::HeartbeatRequest beat;
-  beat.set_worker_id(huge);
-  EXPECT_EQ(coordinator_->Heartbeat(beat).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(coordinator_->Heartbeat({huge, {}}).status().code(),
+            absl::StatusCode::kInvalidArgument);
 
-  lease.set_worker_id("w1");
-  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(lease);
+  lease.worker_id = "w1";
+  absl::StatusOr<Leases> leased = coordinator_->Lease(lease);
   ASSERT_TRUE(leased.ok()) << leased.status();
-  ASSERT_EQ(leased->jobs_size(), 1);
-  v1::FailJobRequest fail;
-  fail.set_worker_id("w1");
-  fail.set_job_id(leased->jobs(0).job_id());
-  fail.set_lease_token(leased->jobs(0).lease_token());
-  fail.set_error(huge);
+  ASSERT_EQ(leased->jobs.size(), 1u);
+  JobFailure fail{"w1", leased->jobs[0].job_id, leased->jobs[0].lease_token, huge};
   absl::Status failed = coordinator_->Fail(fail);
   EXPECT_EQ(failed.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_LT(failed.message().size(), 200u);
-  fail.set_error("out of memory");
+  fail.error = "out of memory";
   EXPECT_TRUE(coordinator_->Fail(fail).ok());
 }
 
@@ -217,49 +204,248 @@ TEST_F(CoordinatorTest, SubmitRefusesANameOverItsBound) {
 // of this engine version. Anything else is refused and stores nothing.
 TEST_F(CoordinatorTest, CompletionsMustMatchTheirJob) {
   const SweepInfo info = Submit(SmallSpec());
-  v1::LeaseJobsRequest lease;
-  lease.set_worker_id("w1");
-  lease.set_engine_version(std::string(engine::EngineVersion()));
-  lease.set_max_jobs(2);
-  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(lease);
+  absl::StatusOr<Leases> leased =
+      coordinator_->Lease({"w1", std::string(engine::EngineVersion()), 2});
   ASSERT_TRUE(leased.ok()) << leased.status();
-  ASSERT_EQ(leased->jobs_size(), 2);
-  const v1::Job& job = leased->jobs(0);
-  const v1::CompleteJobRequest honest = HonestCompletion(job, "w1");
+  ASSERT_EQ(leased->jobs.size(), 2u);
+  const LeasedJob& job = leased->jobs[0];
+  const Completion honest = HonestCompletion(job, "w1");
 
-  v1::CompleteJobRequest bad = honest;
-  bad.mutable_results(0)->clear_joints();  // an OK 3R result with 0 joints
+  Completion bad = honest;
+  bad.results[0].result.joints.clear();  // an OK 3R result with 0 joints
   absl::Status s = coordinator_->Complete(bad);
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
   EXPECT_NE(s.message().find("0 joints"), absl::string_view::npos) << s;
 
   bad = honest;
-  bad.mutable_results(1)->mutable_joints(0)->clear_spectrum_ratio();
-  bad.mutable_results(1)->mutable_joints(0)->clear_spectrum_magnitude();
+  ASSERT_TRUE(bad.results[1].result.joints[0].spectrum.has_value());
+  bad.results[1].result.joints[0].spectrum->ratio.clear();
+  bad.results[1].result.joints[0].spectrum->magnitude.clear();
   EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
 
   bad = honest;
-  bad.set_worker_id("w2");
+  bad.worker_id = "w2";
   s = coordinator_->Complete(bad);
   EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
 
   bad = honest;
-  bad.mutable_results(0)->set_engine_version("engine-0");
+  bad.results[0].engine_version = "engine-0";
   s = coordinator_->Complete(bad);
   EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
   EXPECT_NE(s.message().find("engine-0"), absl::string_view::npos) << s;
 
   bad = honest;
-  *bad.add_results() = HonestCompletion(leased->jobs(1), "w1").results(0);  // another job's
+  bad.results.push_back(HonestCompletion(leased->jobs[1], "w1").results[0]);  // another job's
   EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
 
   bad = honest;
-  bad.mutable_results()->RemoveLast();
+  bad.results.pop_back();
   EXPECT_EQ(coordinator_->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
 
   EXPECT_EQ(coordinator_->Get(info.id)->points_done, 0);
   ASSERT_TRUE(coordinator_->Complete(honest).ok());
   EXPECT_EQ(coordinator_->Get(info.id)->points_done, 2);
+}
+
+// The worker calls in domain types, over the fake clock (lease TTL 30 s).
+class CoordinatorJobsTest : public CoordinatorTest {
+ protected:
+  absl::StatusOr<Leases> Lease(const std::string& worker_id, int max_jobs) {
+    return coordinator_->Lease({worker_id, std::string(engine::EngineVersion()), max_jobs});
+  }
+  CoordinatorStats Stats() {
+    absl::StatusOr<CoordinatorStats> stats = coordinator_->Stats();
+    EXPECT_TRUE(stats.ok()) << stats.status();
+    return stats.ok() ? *stats : CoordinatorStats{};
+  }
+};
+
+TEST_F(CoordinatorJobsTest, ALeaseCarriesItsJobsPointsAndTtl) {
+  const SweepInfo info = Submit(SmallSpec());
+  absl::StatusOr<Leases> leased = Lease("w1", 0);  // 0 asks for one
+  ASSERT_TRUE(leased.ok()) << leased.status();
+  EXPECT_EQ(leased->lease_ttl_s, 30);
+  ASSERT_EQ(leased->jobs.size(), 1u);
+  const LeasedJob& job = leased->jobs[0];
+  EXPECT_EQ(job.sweep_id, info.id);
+  EXPECT_EQ(job.worker_id, "w1");
+  EXPECT_EQ(job.attempt, 1);
+  EXPECT_GT(job.lease_token, 0);
+  // Two points a job (the default), in index order: the 3R arm at both r.
+  ASSERT_EQ(job.points.size(), 2u);
+  EXPECT_EQ(job.points[0].index, 0);
+  EXPECT_EQ(job.points[1].index, 1);
+  EXPECT_EQ(job.points[0].joints, 3);
+  EXPECT_EQ(job.points[0].r, 0.5);
+  EXPECT_EQ(job.points[1].r, 1.0);
+  EXPECT_EQ(Keys(info.id)[0], job.points[0].key);
+  v1::SweepSpec spec;
+  ASSERT_TRUE(spec.ParseFromString(job.spec));
+  EXPECT_EQ(spec.name(), "small");
+
+  // Another engine's worker gets nothing.
+  absl::StatusOr<Leases> other = coordinator_->Lease({"w2", "engine-0", 4});
+  EXPECT_EQ(other.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(other.status().message().find("engine-0"), absl::string_view::npos);
+  leased = Lease("w2", 4);
+  ASSERT_TRUE(leased.ok());
+  EXPECT_EQ(leased->jobs.size(), 1u);  // the sweep's other job, and no more
+}
+
+// A lease not renewed within the TTL expires: the job goes to the next
+// worker under a new token, and the first worker's heartbeat and upload,
+// carrying the old one, are refused and store nothing.
+TEST_F(CoordinatorJobsTest, AnExpiredLeaseGoesElsewhereAndItsHolderIsRefused) {
+  const SweepInfo info = Submit(SmallSpec());
+  absl::StatusOr<Leases> first = Lease("w1", 1);
+  ASSERT_TRUE(first.ok() && first->jobs.size() == 1) << first.status();
+  const LeasedJob held = first->jobs[0];
+  const Completion late = HonestCompletion(held, "w1");
+
+  clock_.Advance(29);  // inside the TTL: not leased again
+  absl::StatusOr<Leases> second = Lease("w2", 2);
+  ASSERT_TRUE(second.ok());
+  ASSERT_EQ(second->jobs.size(), 1u);
+  EXPECT_NE(second->jobs[0].job_id, held.job_id);
+  clock_.Advance(2);  // 31 s since the lease: expired
+  second = Lease("w2", 2);
+  ASSERT_TRUE(second.ok());
+  ASSERT_EQ(second->jobs.size(), 1u);
+  const LeasedJob& again = second->jobs[0];
+  EXPECT_EQ(again.job_id, held.job_id);
+  EXPECT_GT(again.lease_token, held.lease_token);
+  EXPECT_EQ(again.attempt, 2);
+  EXPECT_EQ(Stats().store.leases_expired, 1);
+
+  absl::StatusOr<std::vector<JobLease>> revoked =
+      coordinator_->Heartbeat({"w1", {{held.job_id, held.lease_token}}});
+  ASSERT_TRUE(revoked.ok()) << revoked.status();
+  ASSERT_EQ(revoked->size(), 1u);
+  EXPECT_EQ((*revoked)[0].job_id, held.job_id);
+  EXPECT_EQ((*revoked)[0].lease_token, held.lease_token);
+
+  const absl::Status stale = coordinator_->Complete(late);
+  EXPECT_EQ(stale.code(), absl::StatusCode::kFailedPrecondition) << stale;
+  EXPECT_EQ(coordinator_->Get(info.id)->points_done, 0);
+  EXPECT_EQ(Stats().activity.results_refused, 2);
+  // Nor may the old holder give the job back.
+  EXPECT_EQ(coordinator_->Fail({"w1", held.job_id, held.lease_token, "gave up"}).code(),
+            absl::StatusCode::kFailedPrecondition);
+
+  ASSERT_TRUE(coordinator_->Complete(HonestCompletion(again, "w2")).ok());
+  EXPECT_EQ(coordinator_->Get(info.id)->points_done, 2);
+}
+
+// A heartbeat within the TTL extends the lease from now: the job stays the
+// worker's past its first TTL, and another worker's heartbeat for it is
+// revoked without touching the holder's lease.
+TEST_F(CoordinatorJobsTest, AHeartbeatKeepsTheLease) {
+  const SweepInfo info = Submit(SmallSpec());
+  absl::StatusOr<Leases> leased = Lease("w1", 2);
+  ASSERT_TRUE(leased.ok() && leased->jobs.size() == 2) << leased.status();
+  std::vector<JobLease> mine;
+  for (const LeasedJob& job : leased->jobs) mine.push_back({job.job_id, job.lease_token});
+  for (int beat = 0; beat < 4; ++beat) {
+    clock_.Advance(20);  // 80 s in all, each renewal 20 s after the last
+    absl::StatusOr<std::vector<JobLease>> revoked = coordinator_->Heartbeat({"w1", mine});
+    ASSERT_TRUE(revoked.ok()) << revoked.status();
+    EXPECT_TRUE(revoked->empty()) << "beat " << beat;
+    absl::StatusOr<Leases> other = Lease("w2", 4);
+    ASSERT_TRUE(other.ok());
+    EXPECT_TRUE(other->jobs.empty()) << "beat " << beat;
+  }
+  absl::StatusOr<std::vector<JobLease>> theirs = coordinator_->Heartbeat({"w2", {mine[0]}});
+  ASSERT_TRUE(theirs.ok());
+  EXPECT_EQ(theirs->size(), 1u);
+  EXPECT_EQ(Stats().store.leases_expired, 0);
+  for (const LeasedJob& job : leased->jobs) {
+    ASSERT_TRUE(coordinator_->Complete(HonestCompletion(job, "w1")).ok());
+  }
+  EXPECT_EQ(coordinator_->Get(info.id)->state, SweepState::kDone);
+
+  std::vector<JobLease> too_many(16385, mine[0]);
+  EXPECT_EQ(coordinator_->Heartbeat({"w1", too_many}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+// A worker retries an upload whose reply it never saw: the repeat is
+// accepted and changes nothing, so each result lands once.
+TEST_F(CoordinatorJobsTest, ARepeatedCompletionLandsOnce) {
+  const SweepInfo info = Submit(SmallSpec());
+  absl::StatusOr<Leases> leased = Lease("w1", 1);
+  ASSERT_TRUE(leased.ok() && leased->jobs.size() == 1) << leased.status();
+  const Completion completion = HonestCompletion(leased->jobs[0], "w1");
+  ASSERT_TRUE(coordinator_->Complete(completion).ok());
+  const StoreStats once = Stats().store;
+  EXPECT_EQ(once.results, 2);
+  EXPECT_EQ(once.jobs_done, 1);
+  ASSERT_TRUE(coordinator_->Complete(completion).ok());
+  const StoreStats twice = Stats().store;
+  EXPECT_EQ(twice.results, 2);
+  EXPECT_EQ(twice.jobs_done, 1);
+  absl::StatusOr<SweepInfo> after = coordinator_->Get(info.id);
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->points_done, 2);
+  EXPECT_EQ(after->jobs_done, 1);
+  // The results stored are the first upload's, bit for bit.
+  absl::StatusOr<StoredPoint> point = coordinator_->Point(info.id, 0);
+  ASSERT_TRUE(point.ok() && point->result.has_value());
+  EXPECT_EQ(point->result->status, completion.results[0].result.status);
+  EXPECT_EQ(point->result->mu_mean, completion.results[0].result.mu_mean);
+  // A job done is not leased again, whatever the clock.
+  clock_.Advance(100);
+  absl::StatusOr<Leases> rest = Lease("w2", 4);
+  ASSERT_TRUE(rest.ok());
+  ASSERT_EQ(rest->jobs.size(), 1u);
+  EXPECT_NE(rest->jobs[0].job_id, leased->jobs[0].job_id);
+}
+
+// A failure uses one of the job's three attempts; the third stores its
+// points FAILED with the worker's error. A release (the worker stopping)
+// uses none and puts the job back at once.
+TEST_F(CoordinatorJobsTest, FailuresUseAttemptsAndAReleaseUsesNone) {
+  const SweepInfo info = Submit(SmallSpec());
+  absl::StatusOr<Leases> leased = Lease("w1", 1);
+  ASSERT_TRUE(leased.ok() && leased->jobs.size() == 1) << leased.status();
+  const int64_t job_id = leased->jobs[0].job_id;
+  ASSERT_TRUE(coordinator_->Fail({"w1", job_id, leased->jobs[0].lease_token, "stopping",
+                                  /*release=*/true})
+                  .ok());
+  for (int attempt = 1; attempt <= 3; ++attempt) {
+    leased = Lease("w1", 1);
+    ASSERT_TRUE(leased.ok() && leased->jobs.size() == 1) << leased.status();
+    ASSERT_EQ(leased->jobs[0].job_id, job_id);
+    EXPECT_EQ(leased->jobs[0].attempt, attempt);
+    ASSERT_TRUE(
+        coordinator_->Fail({"w1", job_id, leased->jobs[0].lease_token, "out of memory"}).ok());
+    EXPECT_EQ(coordinator_->Get(info.id)->points_failed, attempt < 3 ? 0 : 2);
+  }
+  absl::StatusOr<StoredPoint> point = coordinator_->Point(info.id, 0);
+  ASSERT_TRUE(point.ok() && point->result.has_value());
+  EXPECT_EQ(point->result->status, engine::PointStatus::kFailed);
+  EXPECT_NE(point->result->error.find("out of memory"), std::string::npos) << point->result->error;
+  leased = Lease("w1", 4);
+  ASSERT_TRUE(leased.ok());
+  ASSERT_EQ(leased->jobs.size(), 1u);  // only the other job is left
+  EXPECT_NE(leased->jobs[0].job_id, job_id);
+}
+
+// What the RPC edge cannot decode never reaches Complete, but counts among
+// the results refused, as a result refused here does.
+TEST_F(CoordinatorJobsTest, RefusedResultsAreCounted) {
+  Submit(SmallSpec());
+  absl::StatusOr<Leases> leased = Lease("w1", 1);
+  ASSERT_TRUE(leased.ok() && leased->jobs.size() == 1) << leased.status();
+  Completion bad = HonestCompletion(leased->jobs[0], "w1");
+  bad.results[0].key = std::string(65, 'f');  // no SHA-256
+  const absl::Status refused = coordinator_->Complete(bad);
+  EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(refused.message().find("fffff"), absl::string_view::npos) << refused;
+  EXPECT_EQ(Stats().activity.results_refused, 2);
+  coordinator_->CompletionRefused("w1", 3);
+  coordinator_->CompletionRefused("", 5);  // no worker: not one to count
+  EXPECT_EQ(Stats().activity.results_refused, 5);
+  EXPECT_EQ(Stats().activity.results_ingested, 0);
 }
 
 // A store that counts the sweep-status reads it answers, and those asked
@@ -372,23 +558,19 @@ TEST(CoordinatorListenerTest, OneStatusReadPerWatchedSweepOutsideTheListeners) {
         other_seen.push_back(status.ok() ? status->points_done : -1);
       }));
 
-  v1::LeaseJobsRequest lease;
-  lease.set_worker_id("w1");
-  lease.set_engine_version(std::string(engine::EngineVersion()));
-  lease.set_max_jobs(6);
   int before = store.status_reads();
-  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator.Lease(lease);
+  absl::StatusOr<Leases> leased = coordinator.Lease({"w1", std::string(engine::EngineVersion()), 6});
   ASSERT_TRUE(leased.ok()) << leased.status();
   EXPECT_EQ(store.status_reads(), before + 2);  // leasing may requeue: both watched sweeps
   // Oldest sweep first, two jobs of two points each.
-  ASSERT_EQ(leased->jobs_size(), 6);
-  ASSERT_EQ(leased->jobs(2).sweep_id(), twin->id);
+  ASSERT_EQ(leased->jobs.size(), 6u);
+  ASSERT_EQ(leased->jobs[2].sweep_id, twin->id);
   for (auto& s : seen) s.clear();
   other_seen.clear();
 
   // The twin's first job holds the watched sweep's first two points.
   before = store.status_reads();
-  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(2), "w1")).ok());
+  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs[2], "w1")).ok());
   EXPECT_EQ(store.status_reads(), before + 2);  // one each for 5 + 1 listeners
   for (int w = 0; w < kWatchers; ++w) {
     EXPECT_EQ(seen[w], std::vector<int64_t>({2})) << "watcher " << w;
@@ -409,13 +591,13 @@ TEST(CoordinatorListenerTest, OneStatusReadPerWatchedSweepOutsideTheListeners) {
   // An unsubscribed listener hears nothing more; with none left, nothing
   // is read.
   for (int w = 1; w < kWatchers; ++w) coordinator.Unsubscribe(handles[w]);
-  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(1), "w1")).ok());
+  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs[1], "w1")).ok());
   EXPECT_EQ(seen[0].back(), 4);
   EXPECT_EQ(seen[1].size(), 2u);
   coordinator.Unsubscribe(handles[0]);
   coordinator.Unsubscribe(handles[kWatchers]);
   before = store.status_reads();
-  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(0), "w1")).ok());
+  ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs[0], "w1")).ok());
   coordinator.Publish(watched->id);
   EXPECT_EQ(store.status_reads(), before);
 }
@@ -438,13 +620,10 @@ TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
   absl::StatusOr<SweepInfo> info = coordinator.Submit(SmallSpec());
   ASSERT_TRUE(info.ok()) << info.status();
 
-  v1::LeaseJobsRequest lease;
-  lease.set_worker_id("w1");
-  lease.set_engine_version(std::string(engine::EngineVersion()));
-  lease.set_max_jobs(2);
-  absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator.Lease(lease);
-  ASSERT_TRUE(leased.ok() && leased->jobs_size() == 2) << leased.status();
-  const std::string broken_key = leased->jobs(0).points(0).key();
+  const LeaseRequest lease{"w1", std::string(engine::EngineVersion()), 2};
+  absl::StatusOr<Leases> leased = coordinator.Lease(lease);
+  ASSERT_TRUE(leased.ok() && leased->jobs.size() == 2) << leased.status();
+  const std::string broken_key = leased->jobs[0].points[0].key;
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
   ASSERT_EQ(sqlite3_exec(
@@ -458,14 +637,14 @@ TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
   sqlite3_close(db);
 
   for (int attempt = 1; attempt <= 2; ++attempt) {
-    const absl::Status refused = coordinator.Complete(HonestCompletion(leased->jobs(0), "w1"));
+    const absl::Status refused = coordinator.Complete(HonestCompletion(leased->jobs[0], "w1"));
     // Not a code a worker retries: the job is no longer its to complete.
     EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
     EXPECT_NE(refused.message().find("injected store fault"), absl::string_view::npos) << refused;
     if (attempt == 1) {
-      ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs(1), "w1")).ok());
+      ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs[1], "w1")).ok());
       leased = coordinator.Lease(lease);
-      ASSERT_TRUE(leased.ok() && leased->jobs_size() == 1) << leased.status();
+      ASSERT_TRUE(leased.ok() && leased->jobs.size() == 1) << leased.status();
     }
   }
   absl::StatusOr<SweepInfo> done = coordinator.Get(info->id);
@@ -479,7 +658,7 @@ TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
       << point->result->error;
   leased = coordinator.Lease(lease);
   ASSERT_TRUE(leased.ok());
-  EXPECT_EQ(leased->jobs_size(), 0);
+  EXPECT_TRUE(leased->jobs.empty());
   store->reset();
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
 }

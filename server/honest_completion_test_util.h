@@ -6,31 +6,32 @@
 
 #include "clpsweep/v1/clpsweep.pb.h"
 #include "engine/point.h"
+#include "engine/sweep.h"
 #include "engine/version.h"
 #include "gtest/gtest.h"
 #include "proto/convert.h"
+#include "server/jobs.h"
+#include "server/store.h"
 
 namespace clpsweep::server {
 
 // The completion of `job` by `worker_id` with the engine's results of its
 // points, each under its key and this engine's version.
-inline v1::CompleteJobRequest HonestCompletion(const v1::Job& job, const std::string& worker_id) {
-  v1::CompleteJobRequest request;
-  request.set_worker_id(worker_id);
-  request.set_job_id(job.job_id());
-  request.set_lease_token(job.lease_token());
-  request.set_engine_version(std::string(engine::EngineVersion()));
-  for (const v1::PointJob& point : job.points()) {
-    absl::StatusOr<engine::PointSpec> spec =
-        wire::PointSpecFromProto(job.spec(), point.coordinates());
-    EXPECT_TRUE(spec.ok()) << spec.status();
-    if (!spec.ok()) continue;
-    v1::PointResult* result = request.add_results();
-    wire::PointResultToProto(engine::RunPoint(*spec), result);
-    result->set_key(point.key());
-    result->set_engine_version(std::string(engine::EngineVersion()));
+inline Completion HonestCompletion(const LeasedJob& job, const std::string& worker_id) {
+  Completion completion{worker_id, job.job_id, job.lease_token,
+                        std::string(engine::EngineVersion()), {}};
+  v1::SweepSpec wire_spec;
+  EXPECT_TRUE(wire_spec.ParseFromString(job.spec));
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(wire_spec);
+  EXPECT_TRUE(sweep.ok()) << sweep.status();
+  if (!sweep.ok()) return completion;
+  for (const PointRef& ref : job.points) {
+    const engine::PointSpec spec =
+        engine::SweepPointSpec(*sweep, ref.robot, ref.resolver, ref.r, ref.rho, ref.w0);
+    completion.results.push_back(
+        {ref.key, std::string(engine::EngineVersion()), engine::RunPoint(spec)});
   }
-  return request;
+  return completion;
 }
 
 }  // namespace clpsweep::server

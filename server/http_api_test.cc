@@ -98,13 +98,10 @@ class HttpApiTest : public ::testing::Test {
   // Leases `jobs` jobs for worker w1 and completes them with the engine's
   // results (index order: the 3R points first).
   void Compute(int jobs) {
-    v1::LeaseJobsRequest lease;
-    lease.set_worker_id("w1");
-    lease.set_engine_version(std::string(engine::EngineVersion()));
-    lease.set_max_jobs(jobs);
-    absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(lease);
+    absl::StatusOr<Leases> leased =
+        coordinator_->Lease({"w1", std::string(engine::EngineVersion()), jobs});
     ASSERT_TRUE(leased.ok()) << leased.status();
-    for (const v1::Job& job : leased->jobs()) {
+    for (const LeasedJob& job : leased->jobs) {
       ASSERT_TRUE(coordinator_->Complete(HonestCompletion(job, "w1")).ok());
     }
     clock_.Advance(1);

@@ -66,15 +66,19 @@ bool IsFinal(SweepState state) {
          state == SweepState::kFailed;
 }
 
+void CoordinatesToProto(const PointRef& ref, v1::PointCoordinates* at) {
+  at->set_index(ref.index);
+  at->set_robot(ref.joints);
+  at->set_resolver(wire::ResolverToProto(ref.resolver_kind));
+  at->set_r(ref.r);
+  at->set_rho(ref.rho);
+  at->set_w0(ref.w0);
+  at->set_robot_index(ref.robot);
+  at->set_resolver_index(ref.resolver);
+}
+
 void PointToProto(const StoredPoint& point, v1::PointCoordinates* at, v1::PointResult* result) {
-  at->set_index(point.ref.index);
-  at->set_robot(point.ref.joints);
-  at->set_resolver(wire::ResolverToProto(point.ref.resolver_kind));
-  at->set_r(point.ref.r);
-  at->set_rho(point.ref.rho);
-  at->set_w0(point.ref.w0);
-  at->set_robot_index(point.ref.robot);
-  at->set_resolver_index(point.ref.resolver);
+  CoordinatesToProto(point.ref, at);
   result->set_key(point.ref.key);
   if (point.result) {
     wire::PointResultToProto(*point.result, result);

@@ -14,6 +14,9 @@ v1::SweepState StateToProto(SweepState state);
 void InfoToProto(const SweepInfo& info, v1::SweepStatus* out);
 // DONE, CANCELLED or FAILED: nothing more will change.
 bool IsFinal(SweepState state);
+// A point's place in its sweep's grid, as leased to workers and read by
+// clients.
+void CoordinatesToProto(const PointRef& ref, v1::PointCoordinates* at);
 // A point's place and its result (status PENDING when it has none yet).
 void PointToProto(const StoredPoint& point, v1::PointCoordinates* at, v1::PointResult* result);
 void StatsToProto(const CoordinatorStats& stats, v1::GetStatsResponse* out);

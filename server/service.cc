@@ -6,6 +6,8 @@
 #include <atomic>
 #include <chrono>
 #include <mutex>
+#include <optional>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
@@ -82,6 +84,77 @@ class Calls {
  private:
   const ServerOptions& options_;
 };
+
+// The worker calls' and ExtendSweep's messages, to and from the
+// coordinator's types (server/jobs.h).
+LeaseRequest LeaseRequestFromProto(const v1::LeaseJobsRequest& request) {
+  return {request.worker_id(), request.engine_version(), request.max_jobs(), request.max_points()};
+}
+
+absl::Status LeasesToProto(const Leases& leases, v1::LeaseJobsResponse* out) {
+  out->set_lease_ttl_s(leases.lease_ttl_s);
+  for (const LeasedJob& leased : leases.jobs) {
+    v1::Job* job = out->add_jobs();
+    job->set_job_id(leased.job_id);
+    job->set_lease_token(leased.lease_token);
+    job->set_sweep_id(leased.sweep_id);
+    if (!job->mutable_spec()->ParseFromString(leased.spec)) {
+      return absl::DataLossError(absl::StrCat("sweep ", leased.sweep_id, ": stored spec corrupt"));
+    }
+    for (const PointRef& ref : leased.points) {
+      v1::PointJob* point = job->add_points();
+      point->set_key(ref.key);
+      CoordinatesToProto(ref, point->mutable_coordinates());
+    }
+  }
+  return absl::OkStatus();
+}
+
+HeartbeatRequest HeartbeatFromProto(const v1::HeartbeatRequest& request) {
+  HeartbeatRequest out{request.worker_id(), {}};
+  out.leases.reserve(request.leases_size());
+  for (const v1::JobLease& lease : request.leases()) {
+    out.leases.push_back({lease.job_id(), lease.lease_token()});
+  }
+  return out;
+}
+
+// INVALID_ARGUMENT for a result that no engine computes
+// (wire::PointResultFromProto), or a key too long to be one.
+absl::StatusOr<Completion> CompletionFromProto(const v1::CompleteJobRequest& request) {
+  Completion out{request.worker_id(), request.job_id(), request.lease_token(),
+                 request.engine_version(), {}};
+  out.results.reserve(request.results_size());
+  for (const v1::PointResult& result : request.results()) {
+    // Keys are hex SHA-256s; anything longer is not one, and is not echoed.
+    if (absl::Status s = wire::CheckLength("a result's key", result.key(), 64); !s.ok()) return s;
+    absl::StatusOr<engine::PointResult> domain = wire::PointResultFromProto(result);
+    if (!domain.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("point ", result.key(), ": ", domain.status().message()));
+    }
+    out.results.push_back({result.key(), result.engine_version(), *std::move(domain)});
+  }
+  return out;
+}
+
+JobFailure JobFailureFromProto(const v1::FailJobRequest& request) {
+  return {request.worker_id(), request.job_id(), request.lease_token(), request.error(),
+          request.release()};
+}
+
+Extension ExtensionFromProto(const v1::ExtendSweepRequest& request) {
+  Extension out;
+  out.sweep_id = request.sweep_id();
+  out.robots.assign(request.robot_indexes().begin(), request.robot_indexes().end());
+  out.r.assign(request.r().begin(), request.r().end());
+  for (const v1::GridPlace& place : request.at()) {
+    out.at.push_back({place.has_r() ? std::optional(place.r()) : std::nullopt,
+                      place.has_rho() ? std::optional(place.rho()) : std::nullopt,
+                      place.has_w0() ? std::optional(place.w0()) : std::nullopt});
+  }
+  return out;
+}
 
 // WatchSweep: one message at once, then one per change of the counts (at
 // most ten a second), until the sweep ends or the client goes away. Woken
@@ -339,7 +412,7 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
                                   v1::ExtendSweepResponse* response) override {
     return calls_.Run(context, Role::kClient, writes_, [=, this]() -> absl::Status {
       int64_t added = 0;
-      absl::StatusOr<SweepInfo> info = coordinator_->Extend(*request, &added);
+      absl::StatusOr<SweepInfo> info = coordinator_->Extend(ExtensionFromProto(*request), &added);
       if (!info.ok()) return info.status();
       LogInfo("sweep ", info->id, " extended by ", added, " points");
       response->set_points_added(added);
@@ -435,19 +508,23 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
   ServerUnaryReactor* LeaseJobs(CallbackServerContext* context, const v1::LeaseJobsRequest* request,
                                 v1::LeaseJobsResponse* response) override {
     return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
-      absl::StatusOr<v1::LeaseJobsResponse> leased = coordinator_->Lease(*request);
+      absl::StatusOr<Leases> leased = coordinator_->Lease(LeaseRequestFromProto(*request));
       if (!leased.ok()) return leased.status();
-      *response = *std::move(leased);
-      return absl::OkStatus();
+      return LeasesToProto(*leased, response);
     });
   }
 
   ServerUnaryReactor* Heartbeat(CallbackServerContext* context, const v1::HeartbeatRequest* request,
                                 v1::HeartbeatResponse* response) override {
     return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
-      absl::StatusOr<v1::HeartbeatResponse> beat = coordinator_->Heartbeat(*request);
-      if (!beat.ok()) return beat.status();
-      *response = *std::move(beat);
+      absl::StatusOr<std::vector<JobLease>> revoked =
+          coordinator_->Heartbeat(HeartbeatFromProto(*request));
+      if (!revoked.ok()) return revoked.status();
+      for (const JobLease& lease : *revoked) {
+        v1::JobLease* out = response->add_revoked();
+        out->set_job_id(lease.job_id);
+        out->set_lease_token(lease.lease_token);
+      }
       return absl::OkStatus();
     });
   }
@@ -456,7 +533,12 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
                                   const v1::CompleteJobRequest* request,
                                   v1::CompleteJobResponse*) override {
     return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
-      absl::Status status = coordinator_->Complete(*request);
+      absl::StatusOr<Completion> completion = CompletionFromProto(*request);
+      if (!completion.ok()) {
+        coordinator_->CompletionRefused(request->worker_id(), request->results_size());
+      }
+      absl::Status status =
+          completion.ok() ? coordinator_->Complete(*std::move(completion)) : completion.status();
       if (!status.ok()) {
         LogWarning("job ", request->job_id(), " from ", request->worker_id(),
                    ": result refused: ", status.message());
@@ -472,7 +554,7 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
         LogWarning("job ", request->job_id(), " failed on ", request->worker_id(), ": ",
                    request->error());
       }
-      return coordinator_->Fail(*request);
+      return coordinator_->Fail(JobFailureFromProto(*request));
     });
   }
 
