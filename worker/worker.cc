@@ -1,6 +1,5 @@
 #include "worker/worker.h"
 
-#include <grpcpp/grpcpp.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -19,13 +18,13 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/types/span.h"
-#include "clpsweep/v1/clpsweep.grpc.pb.h"
-#include "common/channel.h"
+#include "clpsweep/v1/clpsweep.pb.h"
 #include "common/log.h"
 #include "engine/batch.h"
 #include "engine/sweep.h"
 #include "engine/version.h"
 #include "proto/convert.h"
+#include "worker/connection.h"
 
 // The worker is a pipeline, so that its threads never wait for the
 // coordinator:
@@ -128,15 +127,12 @@ void ComputeLoop(const std::shared_ptr<Pool>& pool) {
 
 class Worker::Impl {
  public:
-  Impl(const WorkerOptions& options, WorkerStats* stats)
-      : options_(options), stats_(stats), pool_(std::make_shared<Pool>()) {
-    ChannelOptions channel;
-    channel.tls_ca_pem = options_.tls_ca_pem;
-    channel.tls_server_name = options_.tls_server_name;
-    // Reconnect quickly after the coordinator comes back.
-    channel.max_reconnect_backoff_s = options_.max_backoff_s;
-    channel_ = MakeChannel(options_.coordinator, channel);
-    stub_ = v1::WorkerService::NewStub(channel_);
+  Impl(const WorkerOptions& options, std::unique_ptr<CoordinatorConnection> connection,
+       WorkerStats* stats)
+      : options_(options),
+        stats_(stats),
+        coordinator_(std::move(connection)),
+        pool_(std::make_shared<Pool>()) {
     if (options_.worker_id.empty()) options_.worker_id = DefaultWorkerId();
     threads_ = options_.threads > 0
                    ? options_.threads
@@ -188,13 +184,6 @@ class Worker::Impl {
   }
 
  private:
-  std::unique_ptr<grpc::ClientContext> Context() {
-    auto context = std::make_unique<grpc::ClientContext>();
-    context->AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
-    context->set_deadline(std::chrono::system_clock::now() + Millis(options_.rpc_timeout_s));
-    return context;
-  }
-
   // Waits up to `seconds`; true when a stop was asked for.
   bool WaitOrStop(double seconds) {
     std::unique_lock<std::mutex> lock(pool_->mutex);
@@ -208,7 +197,7 @@ class Worker::Impl {
   // is connected already (the coordinator itself answered UNAVAILABLE) gets
   // the whole backoff. When `stoppable`, a stop ends the wait too.
   void WaitToRetry(double seconds, bool stoppable) {
-    if (channel_->GetState(false) == GRPC_CHANNEL_READY) {
+    if (coordinator_->Connected()) {
       if (stoppable) {
         WaitOrStop(seconds);
       } else {
@@ -219,7 +208,7 @@ class Worker::Impl {
     const auto until = Clock::now() + Millis(seconds);
     for (auto now = Clock::now(); now < until && !(stoppable && Stopping()); now = Clock::now()) {
       const auto slice = std::min<Clock::duration>(until - now, std::chrono::milliseconds(100));
-      if (channel_->WaitForConnected(std::chrono::system_clock::now() + slice)) return;
+      if (coordinator_->WaitForConnected(std::chrono::system_clock::now() + slice)) return;
     }
   }
 
@@ -258,8 +247,7 @@ class Worker::Impl {
       request.set_engine_version(std::string(engine::EngineVersion()));
       request.set_max_jobs(threads_ * options_.jobs_per_thread);
       v1::LeaseJobsResponse response;
-      const absl::Status status =
-          wire::FromGrpcStatus(stub_->LeaseJobs(Context().get(), request, &response));
+      const absl::Status status = coordinator_->LeaseJobs(request, &response);
       if (!status.ok()) {
         if (Permanent(status.code())) {
           LogError("the coordinator refuses this worker: ", status.message());
@@ -402,9 +390,7 @@ class Worker::Impl {
     }
     double backoff = 0.1;
     while (true) {
-      v1::CompleteJobResponse response;
-      const absl::Status status =
-          wire::FromGrpcStatus(stub_->CompleteJob(Context().get(), request, &response));
+      const absl::Status status = coordinator_->CompleteJob(request);
       if (status.ok()) {
         ++stats_->jobs_done;
         stats_->points_done += job.specs.size();
@@ -431,9 +417,7 @@ class Worker::Impl {
     request.set_lease_token(job.lease_token());
     request.set_error(error);
     request.set_release(release);
-    v1::FailJobResponse response;
-    const absl::Status status =
-        wire::FromGrpcStatus(stub_->FailJob(Context().get(), request, &response));
+    const absl::Status status = coordinator_->FailJob(request);
     if (release) ++stats_->jobs_released;
     if (!status.ok()) {
       LogWarning("job ", job.job_id(), ": could not hand back: ", status.message(),
@@ -471,8 +455,7 @@ class Worker::Impl {
       }
       lock.unlock();
       v1::HeartbeatResponse response;
-      const absl::Status status =
-          wire::FromGrpcStatus(stub_->Heartbeat(Context().get(), request, &response));
+      const absl::Status status = coordinator_->Heartbeat(request, &response);
       lock.lock();
       if (!status.ok()) continue;  // the lease loop reports outages
       for (const v1::JobLease& lease : response.revoked()) {
@@ -485,8 +468,7 @@ class Worker::Impl {
   WorkerOptions options_;
   WorkerStats* stats_;
   int threads_ = 1;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<v1::WorkerService::Stub> stub_;
+  std::unique_ptr<CoordinatorConnection> coordinator_;
   std::atomic<double> lease_ttl_s_{30.0};
   std::optional<bool> reachable_;  // as last reported; only Run()'s thread
 
@@ -500,8 +482,13 @@ class Worker::Impl {
   std::map<int64_t, std::shared_ptr<HeldJob>> in_hand_;  // by job id: leased, not yet uploaded
 };
 
-Worker::Worker(WorkerOptions options)
-    : options_(std::move(options)), impl_(std::make_unique<Impl>(options_, &stats_)) {}
+Worker::Worker(WorkerOptions options) : options_(std::move(options)) {
+  impl_ = std::make_unique<Impl>(options_, ConnectGrpc(options_), &stats_);
+}
+
+Worker::Worker(WorkerOptions options, std::unique_ptr<CoordinatorConnection> connection)
+    : options_(std::move(options)),
+      impl_(std::make_unique<Impl>(options_, std::move(connection), &stats_)) {}
 
 Worker::~Worker() = default;
 

@@ -50,9 +50,15 @@ struct WorkerStats {
   std::atomic<int64_t> points_done{0};
 };
 
+class CoordinatorConnection;  // worker/connection.h
+
 class Worker {
  public:
+  // Over gRPC to options.coordinator.
   explicit Worker(WorkerOptions options);
+  // Over `connection` (a test's fake); options' coordinator, token and TLS
+  // fields are not used.
+  Worker(WorkerOptions options, std::unique_ptr<CoordinatorConnection> connection);
   ~Worker();
 
   // Works until Stop(). Returns OK after a clean stop, FAILED_PRECONDITION
