@@ -103,13 +103,13 @@ TEST(FormatsTest, ExportCsvNamesTheResolverAsTheEngineDoes) {
   at.set_robot(3);
   v1::PointResult pending;
   pending.set_status(v1::POINT_STATUS_PENDING);
-  for (const auto& [wire, name] : std::vector<std::pair<v1::Resolver, std::string>>{
-           {v1::RESOLVER_CLP, "clp"},
-           {v1::RESOLVER_OLP, "olp"},
-           {v1::RESOLVER_DLS, "dls"},
-           {v1::RESOLVER_GP, "gp"},
-           {v1::RESOLVER_UNSPECIFIED, ""},
-           {static_cast<v1::Resolver>(99), ""}}) {
+  for (const auto& [wire, name] :
+       std::vector<std::pair<v1::Resolver, std::string>>{{v1::RESOLVER_CLP, "clp"},
+                                                         {v1::RESOLVER_OLP, "olp"},
+                                                         {v1::RESOLVER_DLS, "dls"},
+                                                         {v1::RESOLVER_GP, "gp"},
+                                                         {v1::RESOLVER_UNSPECIFIED, ""},
+                                                         {static_cast<v1::Resolver>(99), ""}}) {
     at.set_resolver(wire);
     const std::vector<std::string> lines = Lines(ExportCsv({{at, pending}}));
     ASSERT_EQ(lines.size(), 2u);

@@ -128,11 +128,11 @@ absl::StatusOr<Leases> Coordinator::Lease(const LeaseRequest& request) {
   }
   if (absl::Status s = CheckWorkerId(request.worker_id); !s.ok()) return s;
   activity_.WorkerCall(request.worker_id);
-  const int max_jobs =
-      std::max(1, std::min(request.max_jobs > 0 ? request.max_jobs : 1, options_.max_jobs_per_lease));
+  const int max_jobs = std::max(
+      1, std::min(request.max_jobs > 0 ? request.max_jobs : 1, options_.max_jobs_per_lease));
   absl::StatusOr<std::vector<LeasedJob>> jobs =
-      store_->LeaseJobs(request.worker_id, max_jobs, std::max(0, request.max_points),
-                        clock_->Now(), options_.lease_ttl_s);
+      store_->LeaseJobs(request.worker_id, max_jobs, std::max(0, request.max_points), clock_->Now(),
+                        options_.lease_ttl_s);
   if (!jobs.ok()) return jobs.status();
   activity_.JobsLeased(static_cast<int64_t>(jobs->size()));
   activity_.WorkerWork(request.worker_id, static_cast<int64_t>(jobs->size()), 0);

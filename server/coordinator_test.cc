@@ -408,8 +408,9 @@ TEST_F(CoordinatorJobsTest, FailuresUseAttemptsAndAReleaseUsesNone) {
   absl::StatusOr<Leases> leased = Lease("w1", 1);
   ASSERT_TRUE(leased.ok() && leased->jobs.size() == 1) << leased.status();
   const int64_t job_id = leased->jobs[0].job_id;
-  ASSERT_TRUE(coordinator_->Fail({"w1", job_id, leased->jobs[0].lease_token, "stopping",
-                                  /*release=*/true})
+  ASSERT_TRUE(coordinator_
+                  ->Fail({"w1", job_id, leased->jobs[0].lease_token, "stopping",
+                          /*release=*/true})
                   .ok());
   for (int attempt = 1; attempt <= 3; ++attempt) {
     leased = Lease("w1", 1);
@@ -559,7 +560,8 @@ TEST(CoordinatorListenerTest, OneStatusReadPerWatchedSweepOutsideTheListeners) {
       }));
 
   int before = store.status_reads();
-  absl::StatusOr<Leases> leased = coordinator.Lease({"w1", std::string(engine::EngineVersion()), 6});
+  absl::StatusOr<Leases> leased =
+      coordinator.Lease({"w1", std::string(engine::EngineVersion()), 6});
   ASSERT_TRUE(leased.ok()) << leased.status();
   EXPECT_EQ(store.status_reads(), before + 2);  // leasing may requeue: both watched sweeps
   // Oldest sweep first, two jobs of two points each.

@@ -18,8 +18,8 @@ namespace clpsweep::server {
 // The completion of `job` by `worker_id` with the engine's results of its
 // points, each under its key and this engine's version.
 inline Completion HonestCompletion(const LeasedJob& job, const std::string& worker_id) {
-  Completion completion{worker_id, job.job_id, job.lease_token,
-                        std::string(engine::EngineVersion()), {}};
+  Completion completion{
+      worker_id, job.job_id, job.lease_token, std::string(engine::EngineVersion()), {}};
   v1::SweepSpec wire_spec;
   EXPECT_TRUE(wire_spec.ParseFromString(job.spec));
   absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(wire_spec);

@@ -122,8 +122,8 @@ HeartbeatRequest HeartbeatFromProto(const v1::HeartbeatRequest& request) {
 // INVALID_ARGUMENT for a result that no engine computes
 // (wire::PointResultFromProto), or a key too long to be one.
 absl::StatusOr<Completion> CompletionFromProto(const v1::CompleteJobRequest& request) {
-  Completion out{request.worker_id(), request.job_id(), request.lease_token(),
-                 request.engine_version(), {}};
+  Completion out{
+      request.worker_id(), request.job_id(), request.lease_token(), request.engine_version(), {}};
   out.results.reserve(request.results_size());
   for (const v1::PointResult& result : request.results()) {
     // Keys are hex SHA-256s; anything longer is not one, and is not echoed.

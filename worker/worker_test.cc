@@ -351,8 +351,8 @@ TEST(WorkerTest, ReportsFailedPointsAndFailsJobsItCannotBuild) {
   fake.Offer({mixed, wrong_key, no_robot});
   RunningWorker running(TestOptions(), &fake);
   running.Start();
-  ASSERT_TRUE(fake.WaitFor(
-      [](const Calls& c) { return !c.completed.empty() && c.fails.size() == 2; }));
+  ASSERT_TRUE(
+      fake.WaitFor([](const Calls& c) { return !c.completed.empty() && c.fails.size() == 2; }));
   EXPECT_TRUE(running.StopAndJoin().ok());
 
   const Calls calls = fake.calls();
