@@ -482,9 +482,7 @@ class Worker::Impl {
   std::map<int64_t, std::shared_ptr<HeldJob>> in_hand_;  // by job id: leased, not yet uploaded
 };
 
-Worker::Worker(WorkerOptions options) : options_(std::move(options)) {
-  impl_ = std::make_unique<Impl>(options_, ConnectGrpc(options_), &stats_);
-}
+Worker::Worker(WorkerOptions options) : Worker(options, ConnectGrpc(options)) {}
 
 Worker::Worker(WorkerOptions options, std::unique_ptr<CoordinatorConnection> connection)
     : options_(std::move(options)),
