@@ -296,8 +296,14 @@ TEST(WorkerTest, HeartbeatsKeepTheLeaseWhileAnUploadIsRetried) {
     }
     return n;
   };
+  // The first upload is refused, and every retry until three more renewals
+  // have come (the point itself may take several heartbeats to run).
+  int renewals_at_first_upload = -1;
   fake.set_upload_answer([&](const Calls& c) {
-    return renewals(c) < 3 ? absl::UnavailableError("coordinator restarting") : absl::OkStatus();
+    if (c.uploads.empty()) renewals_at_first_upload = renewals(c);
+    return renewals(c) < renewals_at_first_upload + 3
+               ? absl::UnavailableError("coordinator restarting")
+               : absl::OkStatus();
   });
   RunningWorker running(TestOptions(), &fake);
   running.Start();
@@ -305,7 +311,7 @@ TEST(WorkerTest, HeartbeatsKeepTheLeaseWhileAnUploadIsRetried) {
   EXPECT_TRUE(running.StopAndJoin().ok());
 
   const Calls calls = fake.calls();
-  EXPECT_GE(renewals(calls), 3);
+  EXPECT_GE(renewals(calls), renewals_at_first_upload + 3);
   for (const v1::HeartbeatRequest& beat : calls.heartbeats) {
     EXPECT_EQ(beat.worker_id(), "w-test");
     for (const v1::JobLease& lease : beat.leases()) EXPECT_EQ(lease.lease_token(), 103);
