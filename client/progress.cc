@@ -15,14 +15,17 @@ PointCounts CountsOf(const v1::SweepStatus& status) {
   c.singular = status.points_singular();
   c.diverged = status.points_diverged();
   c.failed = status.points_failed();
+  c.unreachable = status.points_unreachable();
   c.cached = status.points_cached();
-  c.ok = std::max<int64_t>(0, c.done - c.singular - c.diverged - c.failed);
+  c.ok = std::max<int64_t>(0, c.done - c.singular - c.diverged - c.failed - c.unreachable);
   return c;
 }
 
 std::string CountsText(const PointCounts& c) {
-  return absl::StrFormat("%d OK, %d SINGULAR, %d DIVERGED, %d FAILED", c.ok, c.singular,
-                         c.diverged, c.failed);
+  std::string text = absl::StrFormat("%d OK, %d SINGULAR, %d DIVERGED, %d FAILED", c.ok,
+                                     c.singular, c.diverged, c.failed);
+  if (c.unreachable > 0) absl::StrAppend(&text, ", ", c.unreachable, " UNREACHABLE");
+  return text;
 }
 
 std::string Pace(int64_t done_at_start, int64_t done, int64_t total, double elapsed, bool ended) {
@@ -44,6 +47,7 @@ std::string ProgressBar(const PointCounts& c, const std::string& pace, const std
   if (c.singular > 0) absl::StrAppend(&counts, " SINGULAR ", c.singular);
   if (c.diverged > 0) absl::StrAppend(&counts, " DIVERGED ", c.diverged);
   if (c.failed > 0) absl::StrAppend(&counts, " FAILED ", c.failed);
+  if (c.unreachable > 0) absl::StrAppend(&counts, " UNREACHABLE ", c.unreachable);
   const std::string tail = absl::StrCat(" ", counts, "  ", pace, "  ", state);
   // Two for the brackets, one spare so that the cursor never wraps.
   const int room = columns - static_cast<int>(tail.size()) - 3;

@@ -12,8 +12,9 @@ namespace clpsweep::client {
 
 // A sweep's points by what became of them. A point with a result is done
 // whatever its status: OK, SINGULAR (the Jacobian lost rank), DIVERGED (a
-// non-finite value) or FAILED (an error, or the retry limit); the statuses
-// are counted apart because only OK points carry metrics.
+// non-finite value), FAILED (an error, or the retry limit) or UNREACHABLE
+// (a hole of a sweep that skips the circles its arm cannot reach, never
+// run); the statuses are counted apart because only OK points carry metrics.
 struct PointCounts {
   int64_t total = 0;
   int64_t done = 0;
@@ -21,12 +22,14 @@ struct PointCounts {
   int64_t singular = 0;
   int64_t diverged = 0;
   int64_t failed = 0;
+  int64_t unreachable = 0;
   int64_t cached = 0;  // done before the sweep was submitted
 };
 PointCounts CountsOf(const v1::SweepStatus& status);
 
 // "167 OK, 1 SINGULAR, 0 DIVERGED, 0 FAILED": every status, zeros included,
-// so that a reader sees what was looked for.
+// so that a reader sees what was looked for; then ", 4 UNREACHABLE" when a
+// sweep that skips unreachable points has any.
 std::string CountsText(const PointCounts& counts);
 
 // "12.5/s ETA 8s" while a sweep runs, "12.5/s in 9.6s" once it has ended.

@@ -39,6 +39,15 @@ TEST(ProgressTest, CountsEveryStatusApart) {
   s.set_points_diverged(2);
   s.set_points_failed(3);
   EXPECT_EQ(CountsText(CountsOf(s)), "162 OK, 1 SINGULAR, 2 DIVERGED, 3 FAILED");
+  // The holes of a sweep that skips unreachable points are done, not OK,
+  // and said once there are any.
+  s.set_points_unreachable(10);
+  const PointCounts holes = CountsOf(s);
+  EXPECT_EQ(holes.ok, 152);
+  EXPECT_EQ(holes.unreachable, 10);
+  EXPECT_EQ(CountsText(holes), "152 OK, 1 SINGULAR, 2 DIVERGED, 3 FAILED, 10 UNREACHABLE");
+  EXPECT_NE(ProgressBar(holes, "in 1.0s", "DONE", 200).find(" UNREACHABLE 10 "),
+            std::string::npos);
 }
 
 TEST(ProgressTest, TheBarRedrawsOneLineThatFitsTheTerminal) {

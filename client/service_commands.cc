@@ -108,14 +108,14 @@ absl::Status List(const ServiceFlags& f, std::ostream& out) {
     out << all.dump() << "\n";
     return absl::OkStatus();
   }
-  out << absl::StrFormat("%6s  %-10s  %9s  %9s  %9s  %8s  %8s  %7s  %7s  %s\n", "id", "state",
-                         "points", "done", "ok", "singular", "diverged", "failed", "cached",
-                         "name");
+  out << absl::StrFormat("%6s  %-10s  %9s  %9s  %9s  %8s  %8s  %7s  %11s  %7s  %s\n", "id",
+                         "state", "points", "done", "ok", "singular", "diverged", "failed",
+                         "unreachable", "cached", "name");
   for (const v1::SweepStatus& s : response.sweeps()) {
-    out << absl::StrFormat("%6d  %-10s  %9d  %9d  %9d  %8d  %8d  %7d  %7d  %s\n", s.sweep_id(),
-                           StateName(s.state()), s.points_total(), s.points_done(),
+    out << absl::StrFormat("%6d  %-10s  %9d  %9d  %9d  %8d  %8d  %7d  %11d  %7d  %s\n",
+                           s.sweep_id(), StateName(s.state()), s.points_total(), s.points_done(),
                            CountsOf(s).ok, s.points_singular(), s.points_diverged(),
-                           s.points_failed(), s.points_cached(), s.name());
+                           s.points_failed(), s.points_unreachable(), s.points_cached(), s.name());
   }
   return absl::OkStatus();
 }

@@ -57,7 +57,8 @@ constexpr absl::string_view kTopKeys[] = {"name",
                                           "analyses",
                                           "options",
                                           "q0",
-                                          "points_per_job"};
+                                          "points_per_job",
+                                          "unreachable"};
 constexpr absl::string_view kOptionKeys[] = {
     "j_min",          "j_max",     "f_max",     "decimation", "phase_plane_points",
     "channel",        "amplitude", "sigma",     "seed",       "bands",
@@ -90,6 +91,8 @@ constexpr EnumName kAnalysisNames[] = {{"DIMENSIONS", v1::ANALYSIS_DIMENSIONS},
 constexpr EnumName kChannelNames[] = {{"x", v1::CHANNEL_X}, {"y", v1::CHANNEL_Y}};
 constexpr EnumName kTransientNames[] = {{"settle", v1::TRANSIENT_MODE_SETTLE},
                                         {"fixed", v1::TRANSIENT_MODE_FIXED}};
+constexpr EnumName kUnreachableNames[] = {{"refuse", v1::UNREACHABLE_POINTS_REFUSE},
+                                          {"skip", v1::UNREACHABLE_POINTS_SKIP}};
 constexpr EnumName kEstimatorNames[] = {{"H1", v1::RESPONSE_ESTIMATOR_H1},
                                         {"POWER_RATIO", v1::RESPONSE_ESTIMATOR_POWER_RATIO}};
 constexpr EnumName kDcScaleNames[] = {{"MEAN", v1::DC_SCALE_MEAN},
@@ -396,6 +399,11 @@ class SweepParser {
         Doubles(v, path, /*allow_empty=*/true, spec.mutable_q0());
       } else if (key == "points_per_job") {
         if (auto n = Int32(v, path)) spec.set_points_per_job(*n);
+      } else if (key == "unreachable") {
+        if (auto m = Enum(v, path, "policy", "UNREACHABLE_POINTS_",
+                          kUnreachableNames)) {
+          spec.set_unreachable(static_cast<v1::UnreachablePoints>(*m));
+        }
       } else {
         UnknownTopKey(key, path);
       }
@@ -961,6 +969,10 @@ nlohmann::ordered_json SweepSpecToJson(const v1::SweepSpec& spec) {
   }
   if (spec.q0_size() > 0) out["q0"] = spec.q0();
   if (spec.has_points_per_job()) out["points_per_job"] = spec.points_per_job();
+  if (spec.unreachable() != v1::UNREACHABLE_POINTS_UNSPECIFIED) {
+    out["unreachable"] = EnumToName(spec.unreachable(), kUnreachableNames,
+                                    v1::UnreachablePoints_Name(spec.unreachable()));
+  }
   return out;
 }
 

@@ -56,7 +56,7 @@ double InnerRadius(const Arm& arm) {
   return std::max(0.0, l_max - (TotalLength(arm) - l_max));
 }
 
-absl::Status CheckReachable(const Arm& arm, double r, double rho) {
+absl::Status CheckCircle(double r, double rho) {
   if (!std::isfinite(r) || !std::isfinite(rho)) {
     return absl::InvalidArgumentError(
         absl::StrCat("r and rho must be finite, got r = ", r, ", rho = ", rho));
@@ -68,6 +68,11 @@ absl::Status CheckReachable(const Arm& arm, double r, double rho) {
   if (rho <= 0) {
     return absl::InvalidArgumentError(absl::StrCat("rho must be > 0 m, got ", rho));
   }
+  return absl::OkStatus();
+}
+
+absl::Status CheckReachable(const Arm& arm, double r, double rho) {
+  if (absl::Status s = CheckCircle(r, rho); !s.ok()) return s;
   const double outer = TotalLength(arm) * (1 - 1e-6);
   // Only an arm that skipped ValidateArm can get here with an overflowed sum.
   if (!std::isfinite(outer)) {

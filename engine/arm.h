@@ -43,6 +43,10 @@ double TotalLength(const Arm& arm);
 // can be reached, m.
 double InnerRadius(const Arm& arm);
 
+// OK when r and rho name a circle at all: both finite, r >= 0 and rho > 0 (m);
+// InvalidArgument naming the violated bound otherwise.
+absl::Status CheckCircle(double r, double rho);
+
 // OK when the circle of radius rho centred at (r, 0) lies in the workspace:
 // r >= 0, rho > 0, |r - rho| >= r_in and r + rho <= l_T (1 - 1e-6); InvalidArgument
 // with the violated bound otherwise (also for non-finite r or rho).

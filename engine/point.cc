@@ -22,6 +22,8 @@ absl::string_view PointStatusName(PointStatus status) {
       return "DIVERGED";
     case PointStatus::kFailed:
       return "FAILED";
+    case PointStatus::kUnreachable:
+      return "UNREACHABLE";
   }
   return "UNKNOWN";
 }
@@ -51,9 +53,8 @@ absl::Status CheckPhysicalCaps(const PointSpec& spec) {
   return absl::OkStatus();
 }
 
-}  // namespace
-
-absl::Status ValidatePointSpec(const PointSpec& spec) {
+// ValidatePointSpec, with the workspace check only when `reach`.
+absl::Status ValidatePoint(const PointSpec& spec, bool reach) {
   if (absl::Status s = ValidateArm(spec.arm); !s.ok()) return s;
   if (absl::Status s = ValidateResolver(spec.resolver); !s.ok()) return s;
   if (absl::Status s = CheckPhysicalCaps(spec); !s.ok()) return s;
@@ -64,7 +65,11 @@ absl::Status ValidatePointSpec(const PointSpec& spec) {
   if (!(std::isfinite(spec.dt) && spec.dt > 0)) {
     return absl::InvalidArgumentError(absl::StrCat("dt must be finite and > 0 s, got ", spec.dt));
   }
-  if (absl::Status s = CheckReachable(spec.arm, spec.r, spec.rho); !s.ok()) return s;
+  if (absl::Status s =
+          reach ? CheckReachable(spec.arm, spec.r, spec.rho) : CheckCircle(spec.r, spec.rho);
+      !s.ok()) {
+    return s;
+  }
   if (absl::Status s = ValidateTransientOptions(spec.transient); !s.ok()) return s;
   if (spec.cycles < 1 || spec.cycles > kMaxCycles) {
     return absl::InvalidArgumentError(
@@ -131,6 +136,14 @@ absl::Status ValidatePointSpec(const PointSpec& spec) {
     }
   }
   return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ValidatePointSpec(const PointSpec& spec) { return ValidatePoint(spec, true); }
+
+absl::Status ValidatePointSpecBesidesReach(const PointSpec& spec) {
+  return ValidatePoint(spec, false);
 }
 
 std::vector<double> PoincareDrift(const SimulationResult& sim, int64_t window_start, double dt,

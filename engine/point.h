@@ -92,7 +92,14 @@ inline constexpr double kMaxDt = 1.0;
 // for a value past one) otherwise.
 absl::Status ValidatePointSpec(const PointSpec& spec);
 
-enum class PointStatus { kOk, kSingular, kDiverged, kFailed };
+// What ValidatePointSpec checks, but whether the arm reaches the circle
+// (CheckCircle instead of CheckReachable). A spec that passes this and fails
+// ValidatePointSpec is valid but unreachable, and that error says why.
+absl::Status ValidatePointSpecBesidesReach(const PointSpec& spec);
+
+// kUnreachable: the arm cannot reach the point's circle, so it was never run
+// (a sweep that skips such points stores them so, error the reason).
+enum class PointStatus { kOk, kSingular, kDiverged, kFailed, kUnreachable };
 absl::string_view PointStatusName(PointStatus status);  // "OK", "SINGULAR", ...
 
 struct PhasePlane {

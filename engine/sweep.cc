@@ -398,7 +398,13 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
             point.r = spec.r;
             point.rho = spec.rho;
             point.w0 = spec.w0;
-            if (absl::Status s = ValidatePointSpec(spec); !s.ok()) {
+            absl::Status s = ValidatePointSpec(spec);
+            if (!s.ok() && sweep.unreachable == UnreachablePoints::kSkip &&
+                ValidatePointSpecBesidesReach(spec).ok()) {
+              point.unreachable = std::string(s.message());
+              s = absl::OkStatus();
+            }
+            if (!s.ok()) {
               ++invalid;
               if (static_cast<int>(reasons.size()) < limits.max_reasons) {
                 reasons.push_back(

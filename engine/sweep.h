@@ -29,6 +29,12 @@ struct AxisSpec {
 absl::StatusOr<std::vector<double>> ExpandAxis(const AxisSpec& axis, absl::string_view name,
                                                int64_t max_values);
 
+// What a point whose circle its arm cannot reach does to a sweep.
+enum class UnreachablePoints {
+  kRefuse,  // the sweep is refused, the point named among the reasons
+  kSkip,    // the point is kept as a hole (SweepPoint::unreachable), the rest run
+};
+
 struct SweepSpec {
   std::string name;
   std::vector<Arm> robots;  // k values or link lists
@@ -42,6 +48,7 @@ struct SweepSpec {
   ResponseExperiment experiment;      // shared by every point
   int points_per_job = 0;             // 0: chosen by the coordinator
   DcScale dc_scale = DcScale::kMean;  // the DC law's variable; not a point input
+  UnreachablePoints unreachable = UnreachablePoints::kRefuse;
 };
 
 struct SweepLimits {
@@ -58,6 +65,10 @@ struct SweepPoint {
   double r = 0, rho = 0, w0 = 0;
   PointSpec spec;
   std::string key;  // PointKey(spec)
+  // Empty for a point to run. Otherwise why the arm cannot reach its circle
+  // (the error of ValidatePointSpec): a point of a sweep that skips
+  // unreachable points, kept as a hole and never run.
+  std::string unreachable;
 };
 
 // The spec of the sweep's point at these coordinates: the sweep's shared
@@ -69,7 +80,9 @@ PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double
 // Expands and validates the whole sweep. InvalidArgument when anything is
 // wrong, with every reason found (one per line: the bad axis or option, or
 // each invalid point with its coordinates), so a user fixes a spec in one
-// go; nothing is returned for a sweep that is partly valid.
+// go; nothing is returned for a sweep that is partly valid. A point whose
+// only fault is that its arm cannot reach the circle is such a reason under
+// UnreachablePoints::kRefuse; under kSkip it is returned, marked unreachable.
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
                                                     const SweepLimits& limits);
 

@@ -153,6 +153,81 @@ TEST(SweepTest, RefusesWholeWithEveryReason) {
   EXPECT_NE(m.find("w0"), std::string::npos) << m;
 }
 
+// With unreachable = kSkip the same sweep expands whole: the points the
+// arms cannot reach are kept in their places, each with the reason
+// ValidatePointSpec gives for it, and every other point is as it would be.
+TEST(SweepTest, SkipKeepsUnreachablePointsAsHolesWithTheirReasons) {
+  SweepSpec sweep = Small();
+  sweep.r.stop = 3.5;  // r = 3.0 and 3.5 unreachable for both robots (l_T < 3.1 m)
+  sweep.unreachable = UnreachablePoints::kSkip;
+  absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweep(sweep, {});
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 14u);
+  int holes = 0;
+  for (size_t i = 0; i < points->size(); ++i) {
+    const SweepPoint& p = (*points)[i];
+    EXPECT_EQ(p.index, static_cast<int64_t>(i));  // grid order, holes included
+    EXPECT_EQ(p.key, PointKey(p.spec));
+    const absl::Status full = ValidatePointSpec(p.spec);
+    if (p.r >= 3.0) {
+      ++holes;
+      ASSERT_FALSE(full.ok());
+      EXPECT_EQ(p.unreachable, full.message());
+      EXPECT_NE(p.unreachable.find("unreachable: r + rho = "), std::string::npos) << p.unreachable;
+    } else {
+      EXPECT_TRUE(full.ok()) << full;
+      EXPECT_EQ(p.unreachable, "");
+    }
+  }
+  EXPECT_EQ(holes, 4);
+  // The reachable points are those of the sweep that stops at 2.5, key for key.
+  SweepSpec reachable = Small();
+  const std::vector<SweepPoint> expected = *ExpandSweep(reachable, {});
+  std::vector<std::string> keys, expected_keys;
+  for (const SweepPoint& p : *points) {
+    if (p.unreachable.empty()) keys.push_back(p.key);
+  }
+  for (const SweepPoint& p : expected) expected_keys.push_back(p.key);
+  EXPECT_EQ(keys, expected_keys);
+
+  // The inner radius too: a 2R arm of links 1 and 0.5 reaches nothing
+  // closer than 0.5 m.
+  SweepSpec inner = Small();
+  inner.robots = {Arm{{1.0, 0.5}, {}}};
+  inner.r = AxisSpec{};
+  inner.r.values = {0.3, 1.0};
+  inner.unreachable = UnreachablePoints::kSkip;
+  points = ExpandSweep(inner, {});
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 2u);
+  EXPECT_NE((*points)[0].unreachable.find("inside the inner radius 0.5 m"), std::string::npos)
+      << (*points)[0].unreachable;
+  EXPECT_EQ((*points)[1].unreachable, "");
+}
+
+// kSkip excuses only the reach: a point wrong for another reason refuses
+// the sweep as before, unreachable or not, and so does a bad axis.
+TEST(SweepTest, SkipStillRefusesPointsWrongForAnotherReason) {
+  SweepSpec sweep = Small();
+  sweep.unreachable = UnreachablePoints::kSkip;
+  sweep.r.stop = 3.5;
+  sweep.w0.values = {3.0, 3000.0};  // 2 pi / (3000 * 0.001) < 4 samples a cycle
+  absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweep(sweep, {});
+  ASSERT_FALSE(points.ok());
+  const std::string message(points.status().message());
+  // Every w0 = 3000 point, the 4 unreachable ones among them.
+  EXPECT_NE(message.find("14 of 28 points are invalid"), std::string::npos) << message;
+  EXPECT_NE(message.find("samples a cycle"), std::string::npos) << message;
+
+  SweepSpec bad_rho = Small();
+  bad_rho.unreachable = UnreachablePoints::kSkip;
+  bad_rho.rho.values = {-0.1};
+  points = ExpandSweep(bad_rho, {});
+  ASSERT_FALSE(points.ok());
+  EXPECT_NE(points.status().message().find("rho must be > 0 m"), std::string::npos)
+      << points.status();
+}
+
 SweepSpec OneRobotAt(std::vector<double> r) {
   SweepSpec sweep = Small();
   sweep.robots = {EqualArm(3)};

@@ -150,6 +150,18 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   out.transient = *transient;
   out.q0.assign(spec.q0().begin(), spec.q0().end());
   if (spec.has_points_per_job()) out.points_per_job = spec.points_per_job();
+  switch (spec.unreachable()) {
+    case v1::UNREACHABLE_POINTS_UNSPECIFIED:
+    case v1::UNREACHABLE_POINTS_REFUSE:
+      out.unreachable = engine::UnreachablePoints::kRefuse;
+      break;
+    case v1::UNREACHABLE_POINTS_SKIP:
+      out.unreachable = engine::UnreachablePoints::kSkip;
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("unreachable: unknown value ", spec.unreachable(), " (REFUSE or SKIP)"));
+  }
 
   engine::AnalysisOptions& analyses = out.analyses;
   analyses.dimensions = analyses.spectrum = analyses.phase_plane = false;
@@ -305,6 +317,8 @@ v1::PointStatus PointStatusToProto(engine::PointStatus status) {
       return v1::POINT_STATUS_DIVERGED;
     case engine::PointStatus::kFailed:
       return v1::POINT_STATUS_FAILED;
+    case engine::PointStatus::kUnreachable:
+      return v1::POINT_STATUS_UNREACHABLE;
   }
   return v1::POINT_STATUS_UNSPECIFIED;
 }
@@ -449,8 +463,12 @@ absl::StatusOr<engine::PointResult> PointResultFromProto(const v1::PointResult& 
     case v1::POINT_STATUS_FAILED:
       out.status = engine::PointStatus::kFailed;
       break;
+    case v1::POINT_STATUS_UNREACHABLE:
+      out.status = engine::PointStatus::kUnreachable;
+      break;
     default:
-      return absl::InvalidArgumentError("a result needs status OK, SINGULAR, DIVERGED or FAILED");
+      return absl::InvalidArgumentError(
+          "a result needs status OK, SINGULAR, DIVERGED, FAILED or UNREACHABLE");
   }
   if (absl::Status s = CheckLength("error", in.error(), kMaxErrorBytes); !s.ok()) return s;
   if (absl::Status s = CheckLength("dim_l_reason", in.dim_l_reason(), kMaxErrorBytes); !s.ok()) {

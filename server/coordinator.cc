@@ -273,6 +273,11 @@ absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
       return absl::InvalidArgumentError(
           absl::StrCat("point ", result.key(), ": ", domain.status().message()));
     }
+    if (domain->status == engine::PointStatus::kUnreachable) {
+      // Only the coordinator marks a point so, when the sweep is created.
+      return absl::InvalidArgumentError(absl::StrCat(
+          "point ", result.key(), ": a worker's result cannot be UNREACHABLE (a job's points are reachable)"));
+    }
     const PointRef& ref = *point->second;
     if (ref.robot < 0 || ref.robot >= static_cast<int>(sweep->robots.size()) || ref.resolver < 0 ||
         ref.resolver >= static_cast<int>(sweep->resolvers.size())) {

@@ -53,6 +53,7 @@ void InfoToProto(const SweepInfo& info, v1::SweepStatus* out) {
   out->set_points_failed(info.points_failed);
   out->set_points_singular(info.points_singular);
   out->set_points_diverged(info.points_diverged);
+  out->set_points_unreachable(info.points_unreachable);
   out->set_points_cached(info.points_cached);
   out->set_jobs_total(info.jobs_total);
   out->set_jobs_done(info.jobs_done);

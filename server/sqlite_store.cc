@@ -107,7 +107,7 @@ absl::string_view SweepStateName(SweepState state) {
 
 namespace {
 
-constexpr int64_t kSchemaVersion = 3;
+constexpr int64_t kSchemaVersion = 4;
 constexpr int kBusyTimeoutMs = 5000;
 // The most calls one group commit holds, so the first of them waits at most
 // for this many others.
@@ -292,6 +292,13 @@ CREATE TABLE result_lyapunov (
   convergence       BLOB NOT NULL    -- f64[]: per step, k for each of convergence_steps
 ) WITHOUT ROWID;
 UPDATE schema_meta SET value = 3 WHERE key = 'schema_version';
+)sql",
+    // Version 4: a point of a sweep that skips unreachable points is kept
+    // as a hole: the reason its arm cannot reach the circle, '' for a point
+    // that runs. Such a point never has a job nor a results row.
+    R"sql(
+ALTER TABLE sweep_points ADD COLUMN unreachable TEXT NOT NULL DEFAULT '';
+UPDATE schema_meta SET value = 4 WHERE key = 'schema_version';
 )sql",
 };
 static_assert(std::size(kMigrations) == kSchemaVersion - 1);
@@ -584,6 +591,8 @@ bool IsKnownStatus(engine::PointStatus s) {
     case engine::PointStatus::kDiverged:
     case engine::PointStatus::kFailed:
       return true;
+    case engine::PointStatus::kUnreachable:  // a hole: in sweep_points, never a results row
+      return false;
   }
   return false;
 }
@@ -653,8 +662,9 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
   "sp.point_key, r.status, r.error, r.stop_time, r.tracking_error_max, r.mu_min, r.mu_mean, " \
   "r.mu_max, r.drift_norm, r.drift_cycles, r.lambda1, r.lambda2, r.dim_l, r.dim_l_reason, "   \
   "r.joints, r.q0, r.transient_cycles, r.settled, r.regime, r.settle_step, r.dim_l_min, "     \
-  "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps"
-constexpr int kResultColumn = 9;  // r.status
+  "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps, sp.unreachable"
+constexpr int kResultColumn = 9;        // r.status
+constexpr int kUnreachableColumn = 33;  // sp.unreachable
 #define STORE_JOINT_SCALARS                                                               \
   "joint, drift, dc, dim_c, dim_c_r2, has_spectrum, spectrum_dc, has_phase_plane, "       \
   "has_response, fit_k, fit_a, fit_b, fit_alpha, fit_rms_db, fit_error, box_j, box_eps, " \
@@ -1342,7 +1352,7 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
         Statement s,
         Prepare("SELECT count(*), count(r.point_key), coalesce(sum(r.status = 'FAILED'), 0),"
                 " coalesce(sum(sp.cached), 0), coalesce(sum(r.status = 'SINGULAR'), 0),"
-                " coalesce(sum(r.status = 'DIVERGED'), 0)"
+                " coalesce(sum(r.status = 'DIVERGED'), 0), coalesce(sum(sp.unreachable <> ''), 0)"
                 " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
                 " WHERE sp.sweep_id = ?1"));
     STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
@@ -1352,6 +1362,7 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
     info.points_cached = s.Int(3);
     info.points_singular = s.Int(4);
     info.points_diverged = s.Int(5);
+    info.points_unreachable = s.Int(6);
   }
   int64_t failed_unsettled = 0;
   {
@@ -1381,7 +1392,9 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
     STORE_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     failed_without_result = s.Int(0);
   }
-  info.points_done = with_result - failed_unsettled + failed_without_result;
+  // An unreachable point has no results row: it is done from the start.
+  info.points_done =
+      with_result - failed_unsettled + failed_without_result + info.points_unreachable;
   info.points_failed = failed - failed_unsettled + failed_without_result;
   bool any_leased = false;
   {
@@ -1760,6 +1773,13 @@ absl::StatusOr<StoredPoint> SqliteStore::ReadStoredPoint(const Statement& s, boo
   StoredPoint point;
   STORE_ASSIGN_OR_RETURN(point.ref, ReadPointRef(s));
   const int c = kResultColumn;
+  if (!s.Text(kUnreachableColumn).empty()) {  // a hole: no job, no results row
+    engine::PointResult hole;
+    hole.status = engine::PointStatus::kUnreachable;
+    hole.error = s.Text(kUnreachableColumn);
+    point.result = std::move(hole);
+    return point;
+  }
   if (s.IsNull(c)) return point;
   engine::PointResult r;
   STORE_ASSIGN_OR_RETURN(r.status, ParsePointStatus(s.Text(c)));
@@ -1810,7 +1830,7 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
   std::vector<int64_t> to_run;  // indexes, ascending
   for (const engine::SweepPoint* p : points) {
     bool cached = false;
-    {
+    if (p->unreachable.empty()) {
       STORE_ASSIGN_OR_RETURN(
           Statement s,
           Prepare("SELECT 1 FROM results WHERE point_key = ?1 AND status <> 'FAILED'"));
@@ -1818,8 +1838,8 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
     }
     STORE_ASSIGN_OR_RETURN(
         Statement s, Prepare("INSERT INTO sweep_points (sweep_id, idx, robot, resolver, joints,"
-                             " resolver_kind, r, rho, w0, point_key, cached)"
-                             " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"));
+                             " resolver_kind, r, rho, w0, point_key, cached, unreachable)"
+                             " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"));
     s.BindInt(1, sweep_id)
         .BindInt(2, p->index)
         .BindInt(3, p->robot)
@@ -1830,9 +1850,10 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
         .BindReal(8, p->rho)
         .BindReal(9, p->w0)
         .BindText(10, p->key)
-        .BindInt(11, cached);
+        .BindInt(11, cached)
+        .BindText(12, p->unreachable);
     STORE_RETURN_IF_ERROR(s.Run());
-    if (!cached) to_run.push_back(p->index);
+    if (!cached && p->unreachable.empty()) to_run.push_back(p->index);
   }
   for (size_t first = 0; first < to_run.size(); first += points_per_job) {
     int64_t job_id = 0;

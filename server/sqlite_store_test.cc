@@ -9,6 +9,7 @@
 #include <limits>
 #include <memory>
 #include <random>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -741,6 +742,80 @@ TEST_F(SqliteStoreTest, WorkerFailedPointsAreData) {
   EXPECT_EQ(done.points_diverged, 1);
 }
 
+// Unreachable points (a sweep that skips them) are stored at creation as
+// terminal rows: in no job, so never leased, counted done and UNREACHABLE,
+// read back with their reason; the sweep ends when the others do.
+TEST_F(SqliteStoreTest, UnreachablePointsAreStoredDoneAndNeverLeased) {
+  NewSweep sweep = MakeSweep("holes", Keys(0, 5), 2);
+  sweep.points[1].unreachable = "unreachable: r + rho = 3.2 m exceeds the workspace radius 3 m";
+  sweep.points[3].unreachable = "unreachable: r + rho = 3.4 m exceeds the workspace radius 3 m";
+  const SweepInfo info = Create(sweep);
+  EXPECT_EQ(info.points_total, 5);
+  EXPECT_EQ(info.points_done, 2);
+  EXPECT_EQ(info.points_unreachable, 2);
+  EXPECT_EQ(info.points_failed, 0);
+  EXPECT_EQ(info.jobs_total, 2);  // the 3 others in jobs of 2
+  EXPECT_EQ(info.state, SweepState::kRunning);
+
+  const std::vector<LeasedJob> jobs = Lease(10, kT0);
+  ASSERT_EQ(jobs.size(), 2u);
+  std::set<std::string> leased;
+  for (const LeasedJob& job : jobs) {
+    for (const PointRef& p : job.points) leased.insert(p.key);
+  }
+  EXPECT_EQ(leased, (std::set<std::string>{Key(0), Key(2), Key(4)}));
+
+  absl::StatusOr<std::vector<StoredPoint>> points = store_->GetSweepPoints(info.id, true);
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 5u);
+  for (int i : {1, 3}) {
+    const StoredPoint& p = (*points)[i];
+    ASSERT_TRUE(p.result) << i;
+    EXPECT_EQ(p.result->status, engine::PointStatus::kUnreachable);
+    EXPECT_EQ(p.result->error, sweep.points[i].unreachable);
+    EXPECT_EQ(p.ref.key, Key(i));
+    EXPECT_EQ(p.ref.r, sweep.points[i].r);
+  }
+  EXPECT_FALSE((*points)[0].result);
+  absl::StatusOr<StoredPoint> one = store_->GetPoint(info.id, 3);
+  ASSERT_TRUE(one.ok() && one->result);
+  EXPECT_EQ(one->result->status, engine::PointStatus::kUnreachable);
+  absl::StatusOr<std::vector<StoredPoint>> page = store_->GetSweepPointsPage(info.id, 0, 10, 1 << 20);
+  ASSERT_TRUE(page.ok() && page->size() == 4u);
+  EXPECT_EQ((*page)[0].result->status, engine::PointStatus::kUnreachable);
+
+  for (const LeasedJob& job : jobs) {
+    ASSERT_TRUE(store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job),
+                                    kT0 + 1)
+                    .ok());
+  }
+  const SweepInfo done = Get(info.id);
+  EXPECT_EQ(done.state, SweepState::kDone);
+  EXPECT_EQ(done.points_done, 5);
+  EXPECT_EQ(done.points_unreachable, 2);
+  EXPECT_EQ(store_->Stats()->results, 3);  // no results row for a hole
+
+  // Points added later follow the same rule.
+  std::vector<engine::SweepPoint> more = {MakePoint(5, Key(5)), MakePoint(6, Key(6))};
+  more[0].unreachable = "unreachable: |r - rho| = 0.2 m is inside the inner radius 0.5 m";
+  absl::StatusOr<SweepInfo> grown = store_->AddPoints(info.id, more, kT0 + 2);
+  ASSERT_TRUE(grown.ok()) << grown.status();
+  EXPECT_EQ(grown->points_total, 7);
+  EXPECT_EQ(grown->points_unreachable, 3);
+  const std::vector<LeasedJob> again = Lease(10, kT0 + 2);
+  ASSERT_EQ(again.size(), 1u);
+  ASSERT_EQ(again[0].points.size(), 1u);
+  EXPECT_EQ(again[0].points[0].key, Key(6));
+
+  // A sweep of holes only is done at once, and not FAILED.
+  NewSweep all = MakeSweep("all holes", Keys(10, 2), 2);
+  for (engine::SweepPoint& p : all.points) p.unreachable = "unreachable: far";
+  const SweepInfo empty = Create(all);
+  EXPECT_EQ(empty.state, SweepState::kDone);
+  EXPECT_EQ(empty.jobs_total, 0);
+  EXPECT_EQ(empty.points_done, 2);
+}
+
 TEST_F(SqliteStoreTest, ResultsRoundTripBitForBit) {
   const SweepInfo info = Create(MakeSweep("exact", Keys(0, 3), 3));
   const std::vector<LeasedJob> jobs = Lease(1, kT0);
@@ -1049,7 +1124,7 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   });
   query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
-        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 3); });
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 4); });
   // LYAPUNOV's row of schema 3 (FullResult's): scalars REAL, arrays packed.
   query(
       "SELECT typeof(kaplan_yorke), steps_per_cycle, length(exponents), length(block_std),"
@@ -1117,10 +1192,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
 TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
   TempDb db("version");
   { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
-  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 4 WHERE key = 'schema_version'");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 5 WHERE key = 'schema_version'");
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 4; this build reads versions 1 to 3"),
+  EXPECT_NE(store.status().message().find("schema version 5; this build reads versions 1 to 4"),
             std::string::npos)
       << store.status();
 }
@@ -1146,6 +1221,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   }
   ExecOnFile(db.path(), "ALTER TABLE result_joints DROP COLUMN dim_c_stderr");
   ExecOnFile(db.path(), "DROP TABLE result_lyapunov");  // schema 3's
+  ExecOnFile(db.path(), "ALTER TABLE sweep_points DROP COLUMN unreachable");  // schema 4's
   ExecOnFile(db.path(), "UPDATE schema_meta SET value = 1 WHERE key = 'schema_version'");
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
@@ -1179,7 +1255,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
                                -1, &stmt, nullptr),
             SQLITE_OK);
   ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
-  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 3);  // migrated through 2 to the current version
+  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 4);  // migrated through 2 and 3 to the current version
   sqlite3_finalize(stmt);
   sqlite3_close(raw);
 

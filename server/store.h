@@ -43,6 +43,7 @@ struct SweepInfo {
   int64_t points_failed = 0;  // FAILED among the done
   int64_t points_singular = 0;  // SINGULAR among the done
   int64_t points_diverged = 0;  // DIVERGED among the done
+  int64_t points_unreachable = 0;  // UNREACHABLE among the done (holes, never run)
   int64_t points_cached = 0;  // already stored when the sweep was created
   int64_t jobs_total = 0;
   int64_t jobs_done = 0;       // finished or failed

@@ -1462,6 +1462,98 @@ TEST_F(ServiceTest, SingularPointsAreCountedApartFromOk) {
   EXPECT_EQ(cells[5], "1") << row;  // singular
 }
 
+// r = 2.95 and 3.5 are out of the 3R arm's reach (l_T = 3 m) at rho = 0.1.
+constexpr char kOutOfReach[] = R"({"name": "holes", "robots": [3], "r": [1, 2, 2.95, 3.5],
+    "rho": 0.1, "cycles": 10, "transient": "fixed", "transient_cycles": 2)";
+
+// A sweep with a radius out of reach: refused whole, leaving nothing, by
+// default; with "unreachable": "skip" it runs the rest and keeps the two
+// points as UNREACHABLE holes, with their reasons, in every view.
+TEST_F(ServiceTest, UnreachablePointsAreHolesWhenTheSweepSkipsThem) {
+  const std::string refused = (dir_ / "refused.json").string();
+  std::ofstream(refused) << kOutOfReach << "}";
+  CliRun run = Clpsweep({"run", refused, "--out", (dir_ / "refused").string()}, {}, dir_);
+  EXPECT_NE(run.code, 0);
+  EXPECT_NE(run.err.find("2 of 4 points are invalid"), std::string::npos) << run.err;
+  EXPECT_NE(run.err.find("unreachable: r + rho = 3.05 m exceeds the workspace radius"),
+            std::string::npos)
+      << run.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "refused"));  // no folder, no database
+
+  const std::string spec = (dir_ / "holes.json").string();
+  std::ofstream(spec) << kOutOfReach << R"(, "unreachable": "skip"})";
+  const std::filesystem::path out = dir_ / "out";
+  run = Clpsweep({"run", spec, "--out", out.string()}, {}, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("DONE: 4 points done (2 OK, 0 SINGULAR, 0 DIVERGED, 0 FAILED, "
+                         "2 UNREACHABLE)"),
+            std::string::npos)
+      << run.out;
+  // The run's export: every point, the holes with their status and reason.
+  std::ifstream csv(out / "results.csv");
+  std::string header;
+  std::getline(csv, header);
+  const std::vector<std::string> columns = absl::StrSplit(header, ',');
+  const auto status_at = std::find(columns.begin(), columns.end(), "status") - columns.begin();
+  const auto error_at = std::find(columns.begin(), columns.end(), "error") - columns.begin();
+  ASSERT_LT(error_at, static_cast<std::ptrdiff_t>(columns.size())) << header;
+  std::vector<std::string> statuses, errors;
+  for (std::string line; std::getline(csv, line);) {
+    const std::vector<std::string> cells = absl::StrSplit(line, ',');
+    ASSERT_EQ(cells.size(), columns.size()) << line;
+    statuses.push_back(cells[status_at]);
+    errors.push_back(cells[error_at]);
+  }
+  EXPECT_EQ(statuses, (std::vector<std::string>{"OK", "OK", "UNREACHABLE", "UNREACHABLE"}));
+  EXPECT_EQ(errors[0], "");
+  EXPECT_NE(errors[2].find("unreachable: r + rho = 3.05 m exceeds"), std::string::npos)
+      << errors[2];
+  EXPECT_NE(errors[3].find("unreachable: r + rho = 3.6 m exceeds"), std::string::npos)
+      << errors[3];
+
+  // Through a coordinator: status, list, surface (holes, not zeros), export.
+  StartServer();
+  StartWorker(1);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  run = Clpsweep({"submit", spec, "--wait"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("DONE 4/4 points (2 OK, 0 SINGULAR, 0 DIVERGED, 0 FAILED, "
+                         "2 UNREACHABLE; 0 cached)"),
+            std::string::npos)
+      << run.out;
+  run = Clpsweep({"status", "1", "--json"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json status = nlohmann::json::parse(run.out);
+  EXPECT_EQ(status["state"], "DONE");
+  EXPECT_EQ(status["points_ok"], 2);
+  EXPECT_EQ(status["points_unreachable"], 2);
+  EXPECT_EQ(status["points_failed"], 0);
+  EXPECT_EQ(status["jobs_total"], 1);  // the two reachable points only: 4 a job by default
+  run = Clpsweep({"list"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("failed  unreachable"), std::string::npos) << run.out;
+  run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--format", "csv"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  // Holes: the unreachable r values have no value (not a zero).
+  EXPECT_EQ(run.out.rfind("r,dim_c\n1,1.", 0), 0u) << run.out;  // dim_C of a curve: 1.x
+  EXPECT_NE(run.out.find("\n2,1."), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("\n2.95,\n3.5,\n"), std::string::npos) << run.out;
+  EXPECT_EQ(std::count(run.out.begin(), run.out.end(), '\n'), 5) << run.out;  // header + 4 r
+  run = Clpsweep({"export", "1", "--format", "json"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json points = nlohmann::json::parse(run.out);
+  ASSERT_EQ(points.size(), 4u);
+  EXPECT_EQ(points[1]["status"], "OK");
+  EXPECT_EQ(points[2]["status"], "UNREACHABLE");
+  EXPECT_NE(points[2]["error"].get<std::string>().find("exceeds the workspace radius"),
+            std::string::npos)
+      << points[2];
+  run = Clpsweep({"point", "1", "3"}, env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_NE(run.out.find("UNREACHABLE"), std::string::npos) << run.out;
+}
+
 TEST_F(ServiceTest, TheCliConventionsANewcomerExpects) {
   StartServer();
   StartWorker(2);

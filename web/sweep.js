@@ -389,13 +389,17 @@ clp.every(2000, async () => {
   document.getElementById("status").textContent =
       `${clp.shortState(status.state)}: ${clp.fmt(status.points_done)} of ` +
       `${clp.fmt(status.points_total)} points done (` +
-      // OK, SINGULAR, DIVERGED and FAILED apart, as the CLI counts them; the
-      // JSON leaves out a count of 0.
+      // OK, SINGULAR, DIVERGED and FAILED apart, as the CLI counts them, and
+      // UNREACHABLE when a sweep that skips them has any; the JSON leaves out
+      // a count of 0.
       `${clp.fmt(clp.num(status.points_done) - clp.num(status.points_singular || 0) -
-                 clp.num(status.points_diverged || 0) - clp.num(status.points_failed || 0))} OK, ` +
+                 clp.num(status.points_diverged || 0) - clp.num(status.points_failed || 0) -
+                 clp.num(status.points_unreachable || 0))} OK, ` +
       `${clp.fmt(status.points_singular || 0)} SINGULAR, ` +
       `${clp.fmt(status.points_diverged || 0)} DIVERGED, ` +
-      `${clp.fmt(status.points_failed || 0)} FAILED; ${clp.fmt(status.points_cached || 0)} cached)` +
+      `${clp.fmt(status.points_failed || 0)} FAILED` +
+      (status.points_unreachable ? `, ${clp.fmt(status.points_unreachable)} UNREACHABLE` : "") +
+      `; ${clp.fmt(status.points_cached || 0)} cached)` +
       (status.rate_per_s !== null ? `, ${clp.fmt(status.rate_per_s, 3)} points/s` : "") +
       (status.eta_s !== null && status.eta_s > 0 ? `, ETA ${clp.duration(status.eta_s)}` : "");
   const version = [status.points_total, status.points_done, status.state].join("/");

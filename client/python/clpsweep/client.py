@@ -51,9 +51,10 @@ def status_dict(s):
         "points_done": s.points_done,
         "points_failed": s.points_failed,
         "points_ok": max(0, s.points_done - s.points_failed - s.points_singular
-                         - s.points_diverged),
+                         - s.points_diverged - s.points_unreachable),
         "points_singular": s.points_singular,
         "points_diverged": s.points_diverged,
+        "points_unreachable": s.points_unreachable,
         "points_cached": s.points_cached,
         "jobs_total": s.jobs_total,
         "jobs_done": s.jobs_done,
@@ -140,6 +141,8 @@ def point_dict(coordinates, result):
     if r.status in (pb2.POINT_STATUS_UNSPECIFIED, pb2.POINT_STATUS_PENDING):
         out["status"] = "PENDING"
         return out
+    if r.status == pb2.POINT_STATUS_UNREACHABLE:
+        return out  # a hole: never run, "error" says why
     out.update({
         "engine_version": r.engine_version,
         "stop_time": r.stop_time,
@@ -383,7 +386,8 @@ class Client:
     def status(self, sweep_id):
         """The sweep's status: a dict with state ("PENDING", "RUNNING", "DONE",
         "CANCELLED", "FAILED"), points_total, points_done, points_ok, points_singular,
-        points_diverged, points_failed, points_cached, jobs_total, jobs_done, jobs_cancelled, name, created_at, updated_at."""
+        points_diverged, points_unreachable, points_failed, points_cached, jobs_total, jobs_done,
+        jobs_cancelled, name, created_at, updated_at."""
         response = self._call(self._stub.GetSweep, pb2.GetSweepRequest(sweep_id=sweep_id))
         return status_dict(response.status)
 

@@ -20,7 +20,7 @@ from . import _proto
 TOP_KEYS = ("name", "robots", "resolver", "resolvers", "r", "rho", "w0", "dt", "cycles",
             "transient", "transient_cycles", "settle_tol", "settle_cycles",
             "max_transient_cycles", "stall_cycles", "analyses", "options", "q0",
-            "points_per_job")
+            "points_per_job", "unreachable")
 OPTION_KEYS = ("j_min", "j_max", "f_max", "decimation", "phase_plane_points", "channel",
                "amplitude", "sigma", "seed", "bands", "w_max", "w_min", "estimator",
                "dc_scale", "dim_l_blocks", "response_cycles", "lyapunov_every",
@@ -34,6 +34,7 @@ RESOLVERS = ("CLP", "OLP", "DLS", "GP")
 ANALYSES = ("DIMENSIONS", "SPECTRUM", "PHASE_PLANE", "DOUBLET", "NOISE", "LYAPUNOV")
 CHANNELS = ("x", "y")
 TRANSIENTS = ("settle", "fixed")
+UNREACHABLE = ("refuse", "skip")
 ESTIMATORS = ("H1", "POWER_RATIO")
 DC_SCALES = ("MEAN", "INTEGRAL")
 
@@ -276,6 +277,12 @@ class _Parser:
                 m = self.enum(v, path, "transient mode", "TRANSIENT_MODE_", TRANSIENTS)
                 if m:
                     spec.transient = self.pb2.TransientMode.Value("TRANSIENT_MODE_" + m.upper())
+            elif key == "unreachable":
+                m = self.enum(v, path, "policy", "UNREACHABLE_POINTS_",
+                              UNREACHABLE)
+                if m:
+                    spec.unreachable = self.pb2.UnreachablePoints.Value(
+                        "UNREACHABLE_POINTS_" + m.upper())
             elif key == "analyses":
                 self.analyses(v, path, spec)
             elif key == "options":

@@ -270,6 +270,19 @@ def test_status_counts_every_point_status(client, tiny):
         (10, 0, 0, 0)
 
 
+def test_unreachable_points_are_counted_and_exported_as_holes(client):
+    # r = 2.95 is out of a 3R arm's reach at rho = 0.1 (l_T = 3 m).
+    sweep_id = client.submit({"name": "py-holes", "robots": [3], "r": [1.0, 2.95], "rho": 0.1,
+                              "cycles": 10, "transient": "fixed", "transient_cycles": 2,
+                              "unreachable": "skip"})
+    s = client.wait(sweep_id, timeout=60)
+    assert s["state"] == "DONE"
+    assert (s["points_ok"], s["points_unreachable"], s["points_failed"]) == (1, 1, 0)
+    points = client.export(sweep_id)
+    assert [p["status"] for p in points] == ["OK", "UNREACHABLE"]
+    assert "exceeds the workspace radius" in points[1]["error"]
+
+
 def test_a_second_submission_is_served_from_the_cache(client, tiny):
     sweep_id = client.submit(dict(TINY, name="py-tiny-again"))
     final = client.wait(sweep_id, timeout=30)
