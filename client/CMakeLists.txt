@@ -36,8 +36,10 @@ target_include_directories(clpsweep_map PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_map PUBLIC absl::status absl::statusor PRIVATE absl::strings)
 clpsweep_target_defaults(clpsweep_map)
 
-# The commands that run the engine or query a coordinator, and what they
-# print, plot and refine with: no server, no SQLite, no HTTP server.
+# The commands that run the engine or query a coordinator (or, with --db, a
+# database file through the store's own reads, clpsweep_results), and what
+# they print, plot and refine with: no coordinator, RPC service or HTTP
+# server.
 add_library(clpsweep_cli
   boundaries.cc
   connection.cc
@@ -47,6 +49,7 @@ add_library(clpsweep_cli
   formats.cc
   gnuplot.cc
   interrupt.cc
+  local_results.cc
   lyapunov_plot.cc
   map_commands.cc
   map_sweep.cc
@@ -63,7 +66,7 @@ target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_cli
   PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files clpsweep_map clpsweep_refine
   CLI11::CLI11 nlohmann_json::nlohmann_json absl::status absl::statusor
-  PRIVATE clpsweep_common absl::strings absl::str_format)
+  PRIVATE clpsweep_results clpsweep_common absl::strings absl::str_format)
 clpsweep_target_defaults(clpsweep_cli)
 # What `clpsweep --version` prints beside the engine's version.
 set_property(SOURCE cli.cc APPEND PROPERTY COMPILE_DEFINITIONS

@@ -9,7 +9,7 @@
 
 namespace clpsweep::client {
 
-absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, int64_t sweep_id, int robot,
+absl::StatusOr<std::vector<Sample>> SamplesAlongR(ResultsSource& c, int64_t sweep_id, int robot,
                                                   const BoundaryQuery& query) {
   SurfaceQuery surface_query{query.metric, "r", "", query.joint, query.where};
   surface_query.where["robot"] = absl::StrCat("#", robot);
@@ -33,7 +33,7 @@ absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, int64_t sweep_i
   return samples;
 }
 
-absl::StatusOr<std::vector<RobotBoundary>> LocateBoundaries(Connection& c, int64_t sweep_id,
+absl::StatusOr<std::vector<RobotBoundary>> LocateBoundaries(ResultsSource& c, int64_t sweep_id,
                                                             const BoundaryQuery& query) {
   absl::StatusOr<std::vector<std::pair<int, int>>> robots = SweepRobots(c, sweep_id);
   if (!robots.ok()) return robots.status();

@@ -40,11 +40,11 @@ struct RobotBoundary {
 // The metric along r for one robot, as samples (holes for points not
 // computed or not OK). FAILED_PRECONDITION when the other axes leave more
 // than one curve.
-absl::StatusOr<std::vector<Sample>> SamplesAlongR(Connection& c, int64_t sweep_id, int robot,
+absl::StatusOr<std::vector<Sample>> SamplesAlongR(ResultsSource& c, int64_t sweep_id, int robot,
                                                   const BoundaryQuery& query);
 
 // Each robot's boundary in the points the sweep has now (no point added).
-absl::StatusOr<std::vector<RobotBoundary>> LocateBoundaries(Connection& c, int64_t sweep_id,
+absl::StatusOr<std::vector<RobotBoundary>> LocateBoundaries(ResultsSource& c, int64_t sweep_id,
                                                             const BoundaryQuery& query);
 
 // Each robot's boundary, refined to `tolerance` (m) with at most

@@ -46,6 +46,51 @@ std::unique_ptr<grpc::ClientContext> Connection::Context(bool streaming) const {
   return context;
 }
 
+absl::Status Connection::GetSweep(const v1::GetSweepRequest& request,
+                                  v1::GetSweepResponse* response) {
+  return CallError(stub_->GetSweep(Context().get(), request, response), server());
+}
+
+absl::Status Connection::ListSweeps(const v1::ListSweepsRequest& request,
+                                    v1::ListSweepsResponse* response) {
+  return CallError(stub_->ListSweeps(Context().get(), request, response), server());
+}
+
+absl::Status Connection::GetSurface(const v1::GetSurfaceRequest& request,
+                                    v1::GetSurfaceResponse* response) {
+  return CallError(stub_->GetSurface(Context().get(), request, response), server());
+}
+
+absl::Status Connection::GetFitTable(const v1::GetFitTableRequest& request,
+                                     v1::GetFitTableResponse* response) {
+  return CallError(stub_->GetFitTable(Context().get(), request, response), server());
+}
+
+absl::Status Connection::GetPoint(const v1::GetPointRequest& request,
+                                  v1::GetPointResponse* response) {
+  return CallError(stub_->GetPoint(Context().get(), request, response), server());
+}
+
+absl::Status Connection::ExportSweep(
+    const v1::ExportSweepRequest& request,
+    const std::function<absl::Status(const v1::ExportSweepResponse&)>& each) {
+  auto context = Context(/*streaming=*/true);
+  auto reader = stub_->ExportSweep(context.get(), request);
+  v1::ExportSweepResponse response;
+  while (reader->Read(&response)) {
+    if (absl::Status s = each(response); !s.ok()) {
+      context->TryCancel();
+      reader->Finish();
+      return s;
+    }
+  }
+  return CallError(reader->Finish(), server());
+}
+
+absl::Status Connection::GetStats(v1::GetStatsResponse* response) {
+  return CallError(stub_->GetStats(Context().get(), v1::GetStatsRequest(), response), server());
+}
+
 absl::Status CallError(const grpc::Status& status, const std::string& server) {
   absl::Status s = wire::FromGrpcStatus(status);
   if (wire::FromCoordinator(status)) {

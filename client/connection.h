@@ -10,6 +10,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "client/results_source.h"
 #include "clpsweep/v1/clpsweep.grpc.pb.h"
 
 namespace clpsweep::client {
@@ -24,10 +25,28 @@ struct ConnectionOptions {
   double timeout_s = 60;  // per unary call
 };
 
-class Connection {
+// A coordinator's results are one ResultsSource: each read call is its RPC,
+// its errors as CallError says them.
+class Connection : public ResultsSource {
  public:
   // Resolves the defaults above; NOT_FOUND when no token can be had.
   static absl::StatusOr<std::unique_ptr<Connection>> Open(ConnectionOptions options);
+
+  absl::Status GetSweep(const v1::GetSweepRequest& request,
+                        v1::GetSweepResponse* response) override;
+  absl::Status ListSweeps(const v1::ListSweepsRequest& request,
+                          v1::ListSweepsResponse* response) override;
+  absl::Status GetSurface(const v1::GetSurfaceRequest& request,
+                          v1::GetSurfaceResponse* response) override;
+  absl::Status GetFitTable(const v1::GetFitTableRequest& request,
+                           v1::GetFitTableResponse* response) override;
+  absl::Status GetPoint(const v1::GetPointRequest& request,
+                        v1::GetPointResponse* response) override;
+  absl::Status ExportSweep(
+      const v1::ExportSweepRequest& request,
+      const std::function<absl::Status(const v1::ExportSweepResponse&)>& each) override;
+  absl::Status GetStats(v1::GetStatsResponse* response) override;
+  bool HasCoordinator() const override { return true; }
 
   v1::SweepService::Stub& stub() { return *stub_; }
   // A context carrying the token, with the unary deadline (none when

@@ -50,7 +50,7 @@ std::string ValuesText(const std::vector<double>& values, const std::string& uni
 // drawn), then rho, w0, the cycles, the transient and the engine that
 // computed the results. `at` fixes rho and w0 to one point's; `where` (the
 // --where filters) to the values it names.
-absl::StatusOr<std::string> Caption(Connection& c, int64_t sweep_id, const std::string& what,
+absl::StatusOr<std::string> Caption(ResultsSource& c, int64_t sweep_id, const std::string& what,
                                     const v1::PointCoordinates* at,
                                     const std::map<std::string, std::string>& where = {}) {
   v1::SweepSpec spec;
@@ -59,8 +59,7 @@ absl::StatusOr<std::string> Caption(Connection& c, int64_t sweep_id, const std::
   absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
   if (!sweep.ok()) return sweep.status();
   v1::GetStatsResponse stats;
-  grpc::Status called = c.stub().GetStats(c.Context().get(), v1::GetStatsRequest(), &stats);
-  if (!called.ok()) return CallError(called, c.server());
+  if (absl::Status s = c.GetStats(&stats); !s.ok()) return s;
   auto axis = [&](const engine::AxisSpec& a, const char* name, const char* unit) {
     if (auto it = where.find(name); it != where.end()) {
       return absl::StrCat(Escape(it->second), " ", unit);
@@ -93,13 +92,12 @@ int SeriesJoints(const v1::Series& series) {
   return absl::SimpleAtoi(value, &joints) ? joints : 0;
 }
 
-absl::Status Phase(Connection& c, int64_t sweep_id, int64_t index, const std::string& out) {
+absl::Status Phase(ResultsSource& c, int64_t sweep_id, int64_t index, const std::string& out) {
   v1::GetPointRequest request;
   request.set_sweep_id(sweep_id);
   request.set_index(index);
   v1::GetPointResponse response;
-  grpc::Status status = c.stub().GetPoint(c.Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, c.server());
+  if (absl::Status s = c.GetPoint(request, &response); !s.ok()) return s;
   if (response.result().status() != v1::POINT_STATUS_OK) {
     return absl::FailedPreconditionError(
         absl::StrCat("point ", index, " has no phase plane (status ",
@@ -119,7 +117,7 @@ absl::Status Phase(Connection& c, int64_t sweep_id, int64_t index, const std::st
 // `o.robot` names, and each robot's r_s where the regimes stored show one
 // (from the points the sweep has: `refine --metric regime` adds points to
 // narrow it).
-absl::Status Dims(Connection& c, int64_t sweep_id, const PlotOptions& o, const std::string& out) {
+absl::Status Dims(ResultsSource& c, int64_t sweep_id, const PlotOptions& o, const std::string& out) {
   absl::StatusOr<std::vector<std::pair<int, int>>> robots = SelectRobots(c, sweep_id, o.robot);
   if (!robots.ok()) return robots.status();
   std::map<std::string, std::string> where = o.where;
@@ -227,7 +225,7 @@ absl::Status Dims(Connection& c, int64_t sweep_id, const PlotOptions& o, const s
 
 // The Fig. 4 companion: lambda_1 against r per robot, with its spread and
 // each point's regime.
-absl::Status Lyapunov(Connection& c, int64_t sweep_id, const std::string& out) {
+absl::Status Lyapunov(ResultsSource& c, int64_t sweep_id, const std::string& out) {
   std::vector<v1::Surface> surfaces;
   for (const char* metric : {"lyap_max", "lyap_max_std", "regime"}) {
     absl::StatusOr<v1::Surface> surface = GetSurface(c, sweep_id, {metric, "r", "", 1, {}});
@@ -239,7 +237,7 @@ absl::Status Lyapunov(Connection& c, int64_t sweep_id, const std::string& out) {
 
 // The one robot `text` names, for the pictures of one robot; the sweep's
 // first robot when `text` is empty.
-absl::StatusOr<std::pair<int, int>> OneRobot(Connection& c, int64_t sweep_id,
+absl::StatusOr<std::pair<int, int>> OneRobot(ResultsSource& c, int64_t sweep_id,
                                              const std::string& text) {
   absl::StatusOr<std::vector<std::pair<int, int>>> robots = SelectRobots(c, sweep_id, text);
   if (!robots.ok()) return robots.status();
@@ -253,7 +251,7 @@ absl::StatusOr<std::pair<int, int>> OneRobot(Connection& c, int64_t sweep_id,
   return robots->front();
 }
 
-absl::Status Bode(Connection& c, int64_t sweep_id, const PlotOptions& o, const std::string& out) {
+absl::Status Bode(ResultsSource& c, int64_t sweep_id, const PlotOptions& o, const std::string& out) {
   absl::StatusOr<std::pair<int, int>> robot = OneRobot(c, sweep_id, o.robot);
   if (!robot.ok()) return robot.status();
   absl::StatusOr<std::vector<ExportedPoint>> points = ExportAll(c, sweep_id);
@@ -283,7 +281,7 @@ absl::Status Bode(Connection& c, int64_t sweep_id, const PlotOptions& o, const s
   return plot::Bode(mine, joints, title, out, *caption);
 }
 
-absl::Status Spectrum(Connection& c, int64_t sweep_id, const PlotOptions& o, bool surface3d,
+absl::Status Spectrum(ResultsSource& c, int64_t sweep_id, const PlotOptions& o, bool surface3d,
                       const std::string& out) {
   absl::StatusOr<std::pair<int, int>> robot = OneRobot(c, sweep_id, o.robot);
   if (!robot.ok()) return robot.status();
@@ -327,7 +325,7 @@ std::string Protocol(const engine::SweepSpec& sweep, const std::string& kind) {
                       r.w_max, " rad/s, over a record of ", record, " cycles from t = 0.");
 }
 
-absl::Status Table(Connection& c, int64_t sweep_id, const std::string& kind,
+absl::Status Table(ResultsSource& c, int64_t sweep_id, const std::string& kind,
                    const std::string& out) {
   absl::StatusOr<std::vector<v1::FitRow>> rows = GetFitTable(c, sweep_id);
   if (!rows.ok()) return rows.status();
@@ -349,7 +347,7 @@ std::string RobotFilter(const std::string& text) {
   return r == std::string::npos ? text : text.substr(0, r + 1);
 }
 
-absl::StatusOr<std::vector<std::pair<int, int>>> SelectRobots(Connection& c, int64_t sweep_id,
+absl::StatusOr<std::vector<std::pair<int, int>>> SelectRobots(ResultsSource& c, int64_t sweep_id,
                                                               const std::string& text) {
   absl::StatusOr<std::vector<std::pair<int, int>>> robots = SweepRobots(c, sweep_id);
   if (!robots.ok()) return robots.status();
@@ -381,7 +379,7 @@ absl::StatusOr<std::vector<std::pair<int, int>>> SelectRobots(Connection& c, int
   return chosen;
 }
 
-absl::Status RenderPlot(Connection& c, int64_t sweep_id, const PlotOptions& o,
+absl::Status RenderPlot(ResultsSource& c, int64_t sweep_id, const PlotOptions& o,
                         const std::string& out) {
   const bool table = absl::EndsWith(out, ".md") || absl::EndsWith(out, ".csv");
   const bool picture = absl::EndsWith(out, ".png") || absl::EndsWith(out, ".svg");
@@ -414,7 +412,7 @@ absl::Status RenderPlot(Connection& c, int64_t sweep_id, const PlotOptions& o,
     if (!robot.ok()) return robot.status();
     query.robots = {robot->first};
     query.budget = std::numeric_limits<int64_t>::max();  // rebuilt, not learned
-    absl::StatusOr<std::vector<RobotMap>> maps = MapSweep(c, sweep_id, query, /*learn=*/false);
+    absl::StatusOr<std::vector<RobotMap>> maps = RebuildMaps(c, sweep_id, query);
     if (!maps.ok()) return maps.status();
     return RenderMap(maps->at(0), query, out);
   }
@@ -434,7 +432,7 @@ std::optional<PresetRefinement> RefinementOf(const std::string& preset) {
   return std::nullopt;
 }
 
-void RenderSweep(Connection& c, int64_t sweep_id, const v1::SweepSpec& spec,
+void RenderSweep(ResultsSource& c, int64_t sweep_id, const v1::SweepSpec& spec,
                  const std::string& out_dir, std::vector<std::string>* written,
                  std::vector<std::string>* skipped) {
   std::set<int> analyses(spec.analyses().begin(), spec.analyses().end());
@@ -485,7 +483,7 @@ void RenderSweep(Connection& c, int64_t sweep_id, const v1::SweepSpec& spec,
   }
 }
 
-absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& preset,
+absl::Status RenderPreset(ResultsSource& c, int64_t sweep_id, const std::string& preset,
                           const std::string& out_dir, std::vector<std::string>* written) {
   auto path = [&](const std::string& name) {
     return (std::filesystem::path(out_dir) / name).string();

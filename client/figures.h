@@ -12,7 +12,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "client/boundaries.h"
-#include "client/connection.h"
+#include "client/results_source.h"
 
 namespace clpsweep::client {
 
@@ -22,7 +22,7 @@ namespace clpsweep::client {
 // Bode magnitudes per robot with Tables I-IV, spectra heat maps and 3-D
 // surfaces per robot, dclaw Table V, fig4-lyapunov the largest Lyapunov
 // exponent against r.
-absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& preset,
+absl::Status RenderPreset(ResultsSource& c, int64_t sweep_id, const std::string& preset,
                           const std::string& out_dir, std::vector<std::string>* written);
 
 // The pictures that fit a sweep of one's own (`run` without --preset), into
@@ -33,7 +33,7 @@ absl::Status RenderPreset(Connection& c, int64_t sweep_id, const std::string& pr
 // fractional table with DOUBLET or NOISE. A picture that cannot be drawn
 // (gnuplot missing, no point OK) is said in `skipped`, with the reason, and
 // the rest are drawn: the run's results stand without them.
-void RenderSweep(Connection& c, int64_t sweep_id, const v1::SweepSpec& spec,
+void RenderSweep(ResultsSource& c, int64_t sweep_id, const v1::SweepSpec& spec,
                  const std::string& out_dir, std::vector<std::string>* written,
                  std::vector<std::string>* skipped);
 
@@ -56,7 +56,7 @@ std::optional<PresetRefinement> RefinementOf(const std::string& preset);
 // joints): every robot for an empty text. INVALID_ARGUMENT for a text that
 // is neither form, NOT_FOUND for one no robot matches (both messages list
 // the sweep's robots).
-absl::StatusOr<std::vector<std::pair<int, int>>> SelectRobots(Connection& c, int64_t sweep_id,
+absl::StatusOr<std::vector<std::pair<int, int>>> SelectRobots(ResultsSource& c, int64_t sweep_id,
                                                               const std::string& text);
 // The surface filter (robot=VALUE) for a robot's name: "3R" is "3".
 std::string RobotFilter(const std::string& text);
@@ -78,7 +78,7 @@ struct PlotOptions {
 
 // One figure or table into `out` (.png / .svg for pictures, .md / .csv for
 // tables).
-absl::Status RenderPlot(Connection& c, int64_t sweep_id, const PlotOptions& options,
+absl::Status RenderPlot(ResultsSource& c, int64_t sweep_id, const PlotOptions& options,
                         const std::string& out);
 
 }  // namespace clpsweep::client

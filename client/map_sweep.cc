@@ -73,7 +73,7 @@ std::map<std::string, std::string> PlaneFilter(const SweepMapQuery& q, int robot
 
 // The plane's points as the surface gives them: every present cell, with
 // its value (a hole when not done).
-absl::StatusOr<std::vector<MapPoint>> ReadPlane(Connection& c, int64_t sweep_id, int robot,
+absl::StatusOr<std::vector<MapPoint>> ReadPlane(ResultsSource& c, int64_t sweep_id, int robot,
                                                 const SweepMapQuery& q) {
   absl::StatusOr<v1::Surface> surface =
       GetSurface(c, sweep_id, {q.metric, q.x_axis, q.y_axis, q.joint, PlaneFilter(q, robot)});
@@ -200,8 +200,13 @@ std::string Num(double v) { return gnuplot::Full(v); }
 
 }  // namespace
 
-absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
-                                               const SweepMapQuery& q, bool learn) {
+namespace {
+
+// MapSweep, learning through `learner` (the coordinator `c` is) when it is
+// set, else rebuilding from the points `c` has.
+absl::StatusOr<std::vector<RobotMap>> MapSweepOn(ResultsSource& c, Connection* learner,
+                                                 int64_t sweep_id, const SweepMapQuery& q) {
+  const bool learn = learner != nullptr;
   if (absl::Status s = CheckQuery(q); !s.ok()) return s;
   v1::SweepSpec wire_spec;
   absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &wire_spec);
@@ -256,12 +261,12 @@ absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
     planes.push_back({robot, r.links_size() > 0 ? r.links_size() : r.joints(), options});
   }
   if (learn && q.batch == 0) {
-    absl::StatusOr<int> batch = DefaultBatch(c);
+    absl::StatusOr<int> batch = DefaultBatch(*learner);
     if (!batch.ok()) return batch.status();
     for (Plane& p : planes) p.options.batch = *batch;
   }
   if (learn) {
-    absl::StatusOr<v1::SweepStatus> ended = WaitForSweep(c, sweep_id);
+    absl::StatusOr<v1::SweepStatus> ended = WaitForSweep(*learner, sweep_id);
     if (!ended.ok()) return ended.status();
     if (ended->state() == v1::SWEEP_STATE_CANCELLED) {
       return absl::FailedPreconditionError(
@@ -273,7 +278,7 @@ absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
   for (const Plane& plane : planes) {
     absl::StatusOr<MapResult> map;
     if (learn) {
-      map = LearnPlane(c, sweep_id, q, plane, other);
+      map = LearnPlane(*learner, sweep_id, q, plane, other);
     } else {
       absl::StatusOr<std::vector<MapPoint>> known = ReadPlane(c, sweep_id, plane.robot, q);
       if (!known.ok()) return known.status();
@@ -286,6 +291,18 @@ absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
     out.push_back({plane.robot, plane.joints, plane.options, *std::move(map)});
   }
   return out;
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
+                                               const SweepMapQuery& q, bool learn) {
+  return MapSweepOn(c, learn ? &c : nullptr, sweep_id, q);
+}
+
+absl::StatusOr<std::vector<RobotMap>> RebuildMaps(ResultsSource& c, int64_t sweep_id,
+                                                  const SweepMapQuery& q) {
+  return MapSweepOn(c, nullptr, sweep_id, q);
 }
 
 std::string FormatRobotMap(const RobotMap& m, const SweepMapQuery& q) {

@@ -56,6 +56,9 @@ struct RobotMap {
 // one plane (fix them with where).
 absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
                                                const SweepMapQuery& query, bool learn);
+// MapSweep without `learn`, from any source of results (a file too).
+absl::StatusOr<std::vector<RobotMap>> RebuildMaps(ResultsSource& c, int64_t sweep_id,
+                                                  const SweepMapQuery& query);
 
 // "3R: 412 points (358 added in 23 batches), stopped at the resolution;
 // boundary: 2 lines, 85 vertices, uncertainty <= 0.01 m in r, 0.01 m in rho".

@@ -16,17 +16,17 @@
 
 namespace clpsweep::client {
 
-absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::SweepSpec* spec) {
+absl::StatusOr<v1::SweepStatus> GetStatus(ResultsSource& c, int64_t sweep_id,
+                                          v1::SweepSpec* spec) {
   v1::GetSweepRequest request;
   request.set_sweep_id(sweep_id);
   v1::GetSweepResponse response;
-  grpc::Status status = c.stub().GetSweep(c.Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, c.server());
+  if (absl::Status s = c.GetSweep(request, &response); !s.ok()) return s;
   if (spec != nullptr) *spec = response.spec();
   return response.status();
 }
 
-absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(Connection& c, int64_t sweep_id) {
+absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(ResultsSource& c, int64_t sweep_id) {
   v1::SweepSpec spec;
   absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &spec);
   if (!status.ok()) return status.status();
@@ -38,7 +38,8 @@ absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(Connection& c, int6
   return robots;
 }
 
-absl::StatusOr<v1::Surface> GetSurface(Connection& c, int64_t sweep_id, const SurfaceQuery& query) {
+absl::StatusOr<v1::Surface> GetSurface(ResultsSource& c, int64_t sweep_id,
+                                       const SurfaceQuery& query) {
   v1::GetSurfaceRequest request;
   request.set_sweep_id(sweep_id);
   request.set_metric(query.metric);
@@ -47,30 +48,27 @@ absl::StatusOr<v1::Surface> GetSurface(Connection& c, int64_t sweep_id, const Su
   request.set_y_axis(query.y_axis);
   for (const auto& [axis, value] : query.where) (*request.mutable_where())[axis] = value;
   v1::GetSurfaceResponse response;
-  grpc::Status status = c.stub().GetSurface(c.Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, c.server());
+  if (absl::Status s = c.GetSurface(request, &response); !s.ok()) return s;
   return response.surface();
 }
 
-absl::StatusOr<std::vector<v1::FitRow>> GetFitTable(Connection& c, int64_t sweep_id) {
+absl::StatusOr<std::vector<v1::FitRow>> GetFitTable(ResultsSource& c, int64_t sweep_id) {
   v1::GetFitTableRequest request;
   request.set_sweep_id(sweep_id);
   v1::GetFitTableResponse response;
-  grpc::Status status = c.stub().GetFitTable(c.Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, c.server());
+  if (absl::Status s = c.GetFitTable(request, &response); !s.ok()) return s;
   return std::vector<v1::FitRow>(response.rows().begin(), response.rows().end());
 }
 
-absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t sweep_id) {
+absl::StatusOr<std::vector<ExportedPoint>> ExportAll(ResultsSource& c, int64_t sweep_id) {
   v1::ExportSweepRequest request;
   request.set_sweep_id(sweep_id);
-  auto context = c.Context(/*streaming=*/true);
-  auto reader = c.stub().ExportSweep(context.get(), request);
   std::vector<ExportedPoint> points;
-  v1::ExportSweepResponse response;
-  while (reader->Read(&response)) points.emplace_back(response.coordinates(), response.result());
-  grpc::Status status = reader->Finish();
-  if (!status.ok()) return CallError(status, c.server());
+  absl::Status s = c.ExportSweep(request, [&](const v1::ExportSweepResponse& response) {
+    points.emplace_back(response.coordinates(), response.result());
+    return absl::OkStatus();
+  });
+  if (!s.ok()) return s;
   return points;
 }
 

@@ -1,5 +1,6 @@
-// The coordinator's read RPCs as plain functions, for the commands that
-// print, export and plot.
+// The read calls as plain functions, for the commands that print, export
+// and plot: on a ResultsSource (a coordinator, or a file with --db), except
+// the watches, which follow a coordinator.
 #ifndef CLPSWEEP_CLIENT_QUERIES_H_
 #define CLPSWEEP_CLIENT_QUERIES_H_
 
@@ -12,27 +13,30 @@
 
 #include "absl/status/statusor.h"
 #include "client/connection.h"
+#include "client/results_source.h"
 
 namespace clpsweep::client {
 
 // The sweep's status; its spec too when `spec` is set.
-absl::StatusOr<v1::SweepStatus> GetStatus(Connection& c, int64_t sweep_id, v1::SweepSpec* spec);
+absl::StatusOr<v1::SweepStatus> GetStatus(ResultsSource& c, int64_t sweep_id,
+                                          v1::SweepSpec* spec);
 
 // The sweep's robots, as (index into its spec's robots, joints).
-absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(Connection& c, int64_t sweep_id);
+absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(ResultsSource& c, int64_t sweep_id);
 
 struct SurfaceQuery {
   std::string metric, x_axis, y_axis;
   int joint = 1;
   std::map<std::string, std::string> where;
 };
-absl::StatusOr<v1::Surface> GetSurface(Connection& c, int64_t sweep_id, const SurfaceQuery& query);
+absl::StatusOr<v1::Surface> GetSurface(ResultsSource& c, int64_t sweep_id,
+                                       const SurfaceQuery& query);
 
-absl::StatusOr<std::vector<v1::FitRow>> GetFitTable(Connection& c, int64_t sweep_id);
+absl::StatusOr<std::vector<v1::FitRow>> GetFitTable(ResultsSource& c, int64_t sweep_id);
 
 using ExportedPoint = std::pair<v1::PointCoordinates, v1::PointResult>;
 // Every point in index order, with its arrays.
-absl::StatusOr<std::vector<ExportedPoint>> ExportAll(Connection& c, int64_t sweep_id);
+absl::StatusOr<std::vector<ExportedPoint>> ExportAll(ResultsSource& c, int64_t sweep_id);
 
 // Waits (on the WatchSweep stream) until the sweep ends; its last status.
 // `on_status`, when set, is called with every status the stream sends, the

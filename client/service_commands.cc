@@ -1,6 +1,8 @@
 // The commands that talk to a coordinator: submit, list, stats, status, watch,
 // cancel, surface, table, point, export, plot, refine (run, which starts one
-// in process, is in run_command.cc).
+// in process, is in run_command.cc). The ones that only read results (list,
+// status, surface, table, point, export, plot) read a database file instead
+// with --db FILE.
 #include <unistd.h>
 
 #include <filesystem>
@@ -17,6 +19,7 @@
 #include "client/connection.h"
 #include "client/figures.h"
 #include "client/formats.h"
+#include "client/local_results.h"
 #include "client/plot.h"
 #include "client/point_text.h"
 #include "client/presets.h"
@@ -48,6 +51,7 @@ absl::Status Emit(std::ostream& out, const std::string& text, const std::string&
 
 struct ServiceFlags {
   ConnectionOptions connection;
+  std::string db;  // --db: read this file instead of a coordinator
   int64_t sweep_id = 0;
   int64_t index = 0;
   std::string spec_file;
@@ -69,6 +73,32 @@ struct ServiceFlags {
 
 absl::StatusOr<std::unique_ptr<Connection>> Connect(const ServiceFlags& f) {
   return Connection::Open(f.connection);
+}
+
+// Where a query command reads: the --db file, in process, or else the
+// coordinator (then `coordinator` is it too).
+struct Results {
+  std::unique_ptr<ResultsSource> source;
+  Connection* coordinator = nullptr;
+};
+
+absl::StatusOr<Results> OpenResults(const ServiceFlags& f) {
+  Results results;
+  if (!f.db.empty()) {
+    if (!f.connection.server.empty()) {
+      return absl::InvalidArgumentError(
+          "--db reads a file without a coordinator: give --db or --server, not both");
+    }
+    absl::StatusOr<std::unique_ptr<ResultsSource>> file = OpenDatabase(f.db);
+    if (!file.ok()) return file.status();
+    results.source = *std::move(file);
+    return results;
+  }
+  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  if (!c.ok()) return c.status();
+  results.coordinator = c->get();
+  results.source = *std::move(c);
+  return results;
 }
 
 absl::Status Submit(const ServiceFlags& f, std::ostream& out) {
@@ -95,13 +125,12 @@ absl::Status Submit(const ServiceFlags& f, std::ostream& out) {
 }
 
 absl::Status List(const ServiceFlags& f, std::ostream& out) {
-  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  absl::StatusOr<Results> c = OpenResults(f);
   if (!c.ok()) return c.status();
   v1::ListSweepsRequest request;
   request.set_limit(f.limit);
   v1::ListSweepsResponse response;
-  grpc::Status status = (*c)->stub().ListSweeps((*c)->Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, (*c)->server());
+  if (absl::Status s = c->source->ListSweeps(request, &response); !s.ok()) return s;
   if (f.json) {
     nlohmann::json all = nlohmann::json::array();
     for (const v1::SweepStatus& s : response.sweeps()) all.push_back(StatusJson(s));
@@ -177,9 +206,9 @@ absl::Status Stats(const ServiceFlags& f, std::ostream& out) {
 }
 
 absl::Status Status(const ServiceFlags& f, std::ostream& out) {
-  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  absl::StatusOr<Results> c = OpenResults(f);
   if (!c.ok()) return c.status();
-  absl::StatusOr<v1::SweepStatus> s = GetStatus(**c, f.sweep_id, nullptr);
+  absl::StatusOr<v1::SweepStatus> s = GetStatus(*c->source, f.sweep_id, nullptr);
   if (!s.ok()) return s.status();
   if (f.json) {
     out << StatusJson(*s).dump() << "\n";
@@ -190,16 +219,14 @@ absl::Status Status(const ServiceFlags& f, std::ostream& out) {
         s->sweep_id(), s->name(), StateName(s->state()), s->points_total(), s->points_done(),
         CountsText(CountsOf(*s)), s->points_cached(), s->jobs_total(), s->jobs_done(),
         s->jobs_cancelled());
-    if (!Final(s->state())) {
+    if (!Final(s->state()) && c->coordinator != nullptr) {
       // A sweep waits without a word when no worker runs: say so.
       v1::GetStatsResponse stats;
-      grpc::Status called =
-          (*c)->stub().GetStats((*c)->Context().get(), v1::GetStatsRequest(), &stats);
-      if (called.ok() && stats.workers_active() == 0) {
+      if (c->coordinator->GetStats(&stats).ok() && stats.workers_active() == 0) {
         out << absl::StrFormat(
             "  no worker has asked for work in the last %.0f s: start one with\n"
             "    clpsweep-worker --coordinator %s --token-file worker.token\n",
-            stats.window_s(), (*c)->server());
+            stats.window_s(), c->coordinator->server());
       }
     }
   }
@@ -236,35 +263,34 @@ absl::Status Surface(const ServiceFlags& f, std::ostream& out) {
   if (absl::Status s = CheckFormat(f.format, {"table", "csv", "json"}); !s.ok()) return s;
   absl::StatusOr<std::map<std::string, std::string>> where = ParseWhere(f.where);
   if (!where.ok()) return where.status();
-  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  absl::StatusOr<Results> c = OpenResults(f);
   if (!c.ok()) return c.status();
-  absl::StatusOr<v1::Surface> surface =
-      GetSurface(**c, f.sweep_id, {f.metric, f.x_axis, f.y_axis, f.joint, *std::move(where)});
+  absl::StatusOr<v1::Surface> surface = GetSurface(
+      *c->source, f.sweep_id, {f.metric, f.x_axis, f.y_axis, f.joint, *std::move(where)});
   if (!surface.ok()) return surface.status();
   return Emit(out, FormatSurface(*surface, f.format), f.out_file);
 }
 
 absl::Status Table(const ServiceFlags& f, std::ostream& out) {
   if (absl::Status s = CheckFormat(f.format, {"table", "csv", "json"}); !s.ok()) return s;
-  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  absl::StatusOr<Results> c = OpenResults(f);
   if (!c.ok()) return c.status();
-  absl::StatusOr<std::vector<v1::FitRow>> rows = GetFitTable(**c, f.sweep_id);
+  absl::StatusOr<std::vector<v1::FitRow>> rows = GetFitTable(*c->source, f.sweep_id);
   if (!rows.ok()) return rows.status();
   return Emit(out, FormatFitTable(*rows, f.format), f.out_file);
 }
 
 absl::Status Point(const ServiceFlags& f, std::ostream& out) {
-  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  absl::StatusOr<Results> c = OpenResults(f);
   if (!c.ok()) return c.status();
   v1::SweepSpec spec;
-  absl::StatusOr<v1::SweepStatus> s = GetStatus(**c, f.sweep_id, &spec);
+  absl::StatusOr<v1::SweepStatus> s = GetStatus(*c->source, f.sweep_id, &spec);
   if (!s.ok()) return s.status();
   v1::GetPointRequest request;
   request.set_sweep_id(f.sweep_id);
   request.set_index(f.index);
   v1::GetPointResponse response;
-  grpc::Status status = (*c)->stub().GetPoint((*c)->Context().get(), request, &response);
-  if (!status.ok()) return CallError(status, (*c)->server());
+  if (absl::Status got = c->source->GetPoint(request, &response); !got.ok()) return got;
   absl::StatusOr<engine::PointSpec> point = wire::PointSpecFromProto(spec, response.coordinates());
   if (!point.ok()) return point.status();
   if (response.result().status() == v1::POINT_STATUS_PENDING) {
@@ -299,12 +325,12 @@ absl::StatusOr<std::string> ExportFormat(const std::string& format, const std::s
 absl::Status Export(const ServiceFlags& f, std::ostream& out) {
   absl::StatusOr<std::string> format = ExportFormat(f.format, f.out_file);
   if (!format.ok()) return format.status();
-  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  absl::StatusOr<Results> c = OpenResults(f);
   if (!c.ok()) return c.status();
   v1::SweepSpec spec;
-  absl::StatusOr<v1::SweepStatus> s = GetStatus(**c, f.sweep_id, &spec);
+  absl::StatusOr<v1::SweepStatus> s = GetStatus(*c->source, f.sweep_id, &spec);
   if (!s.ok()) return s.status();
-  absl::StatusOr<std::vector<ExportedPoint>> points = ExportAll(**c, f.sweep_id);
+  absl::StatusOr<std::vector<ExportedPoint>> points = ExportAll(*c->source, f.sweep_id);
   if (!points.ok()) return points.status();
   if (*format == "csv") return Emit(out, ExportCsv(*points), f.out_file);
   absl::StatusOr<std::string> json = ExportJson(spec, *points);
@@ -318,9 +344,9 @@ absl::Status PlotCommand(const ServiceFlags& f, std::ostream& out) {
   if (!where.ok()) return where.status();
   PlotOptions options = f.plot;
   options.where = *std::move(where);
-  absl::StatusOr<std::unique_ptr<Connection>> c = Connect(f);
+  absl::StatusOr<Results> c = OpenResults(f);
   if (!c.ok()) return c.status();
-  if (absl::Status s = RenderPlot(**c, f.sweep_id, options, f.out_file); !s.ok()) return s;
+  if (absl::Status s = RenderPlot(*c->source, f.sweep_id, options, f.out_file); !s.ok()) return s;
   out << f.out_file << "\n";
   return absl::OkStatus();
 }
@@ -395,6 +421,13 @@ void AddSweepSpecOptions(CLI::App* sub, std::string* spec_file, std::string* pre
 void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   auto f = std::make_shared<ServiceFlags>();
   auto connection_options = [f](CLI::App* sub) { AddConnectionFlags(sub, &f->connection); };
+  // The commands that only read results: a coordinator's, or a file's.
+  auto results_options = [f, connection_options](CLI::App* sub) {
+    sub->add_option("--db", f->db,
+                    "Read this database file instead of a coordinator (a `clpsweep run` "
+                    "folder's clpsweep.db): read-only and in process, no server or token");
+    connection_options(sub);
+  };
   auto bind = [action, f, &out](CLI::App* sub,
                                 absl::Status (*run)(const ServiceFlags&, std::ostream&)) {
     sub->callback([action, f, run, &out] { *action = [f, run, &out] { return run(*f, out); }; });
@@ -414,7 +447,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   CLI::App* list = app.add_subcommand("list", "List sweeps, newest first");
   list->add_option("--limit", f->limit, "At most this many")->capture_default_str();
   list->add_flag("--json", f->json, "Print JSON");
-  connection_options(list);
+  results_options(list);
   bind(list, List);
 
   CLI::App* stats =
@@ -427,8 +460,8 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   AddSweepId(status, f.get());
   status->add_flag("--json", f->json,
                    "Print JSON: state, points_total, points_done, points_ok, points_singular, "
-                   "points_diverged, points_failed, points_cached");
-  connection_options(status);
+                   "points_diverged, points_failed, points_unreachable, points_cached");
+  results_options(status);
   bind(status, Status);
 
   CLI::App* watch = app.add_subcommand("watch", "Follow a sweep until it ends");
@@ -458,7 +491,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
                       "joints, robot=#1 the second robot of the sweep file (from 0)");
   surface->add_option("--format", f->format, "table, csv or json")->capture_default_str();
   surface->add_option("--out", f->out_file, "Write to this file instead of stdout");
-  connection_options(surface);
+  results_options(surface);
   bind(surface, Surface);
 
   CLI::App* table =
@@ -466,7 +499,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   AddSweepId(table, f.get());
   table->add_option("--format", f->format, "table, csv or json")->capture_default_str();
   table->add_option("--out", f->out_file, "Write to this file instead of stdout");
-  connection_options(table);
+  results_options(table);
   bind(table, Table);
 
   CLI::App* point =
@@ -476,14 +509,14 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
   point->add_flag("--json", f->json,
                   "Everything as one line of JSON: spectra, phase planes and responses too "
                   "(default: a readable summary)");
-  connection_options(point);
+  results_options(point);
   bind(point, Point);
 
   CLI::App* exp = app.add_subcommand("export", "Every point of a sweep as CSV or JSON");
   AddSweepId(exp, f.get());
   exp->add_option("--format", f->format, "csv or json (default: from the --out suffix)");
   exp->add_option("--out", f->out_file, "Write to this file instead of stdout");
-  connection_options(exp);
+  results_options(exp);
   bind(exp, Export);
 
   CLI::App* plot_command =
@@ -517,7 +550,7 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->capture_default_str();
   plot_command->add_flag("--chaotic", f->plot.map_chaotic,
                          "map: CHAOTIC against PERIODIC and UNSETTLED together");
-  connection_options(plot_command);
+  results_options(plot_command);
   bind(plot_command, PlotCommand);
 
   CLI::App* refine = app.add_subcommand(

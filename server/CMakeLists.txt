@@ -1,20 +1,31 @@
-# The coordinator: a library (store, logic, RPC edge) and a thin main.
-add_library(clpsweep_server
-  coordinator.cc
-  embedded.cc
+# The store and the replies read from it (server/reads.h): no RPC, so that
+# the client's query commands read a database file with it (--db) without
+# the coordinator's service.
+add_library(clpsweep_results
   metrics.cc
-  metrics_http.cc
   reads.cc
-  result_check.cc
-  service.cc
   sqlite_store.cc
   surface.cc
 )
+target_include_directories(clpsweep_results PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_results
+  PUBLIC clpsweep_wire clpsweep::engine absl::status absl::statusor
+  PRIVATE clpsweep_common SQLite::SQLite3 absl::strings absl::str_format absl::span)
+clpsweep_target_defaults(clpsweep_results)
+
+# The coordinator: a library (logic, RPC edge) and a thin main.
+add_library(clpsweep_server
+  coordinator.cc
+  embedded.cc
+  metrics_http.cc
+  result_check.cc
+  service.cc
+)
 target_include_directories(clpsweep_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_server
-  PUBLIC clpsweep_wire clpsweep::engine clpsweep_common absl::status absl::statusor
-  absl::synchronization
-  PRIVATE SQLite::SQLite3 PkgConfig::HTTPLIB gRPC::grpc++_reflection absl::strings absl::str_format absl::span)
+  PUBLIC clpsweep_results clpsweep_wire clpsweep::engine clpsweep_common absl::status
+  absl::statusor absl::synchronization
+  PRIVATE PkgConfig::HTTPLIB gRPC::grpc++_reflection absl::strings absl::str_format absl::span)
 clpsweep_target_defaults(clpsweep_server)
 
 # The dashboard and its JSON API (server/http_api.h), on the HTTP listener.

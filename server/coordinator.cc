@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "engine/version.h"
 #include "proto/convert.h"
+#include "server/reads.h"
 #include "server/result_check.h"
 
 namespace clpsweep::server {
@@ -16,7 +17,6 @@ namespace {
 
 // The most sweeps one ListSweeps returns, and leases one heartbeat renews:
 // enough for any real caller, and a bound on one call's work.
-constexpr int kMaxListLimit = 1000;
 constexpr int kMaxLeasesPerHeartbeat = 16384;
 // Engine versions are short names; a longer one is not repeated back.
 constexpr size_t kMaxEngineVersionBytes = 64;
@@ -70,17 +70,11 @@ absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
 absl::StatusOr<SweepInfo> Coordinator::Get(int64_t sweep_id) { return store_->GetSweep(sweep_id); }
 
 absl::StatusOr<v1::SweepSpec> Coordinator::GetSpec(int64_t sweep_id) {
-  absl::StatusOr<std::string> bytes = store_->GetSweepSpec(sweep_id);
-  if (!bytes.ok()) return bytes.status();
-  v1::SweepSpec spec;
-  if (!spec.ParseFromString(*bytes)) {
-    return absl::DataLossError(absl::StrCat("sweep ", sweep_id, ": its stored spec is corrupt"));
-  }
-  return spec;
+  return ReadSweepSpec(*store_, sweep_id);
 }
 
 absl::StatusOr<std::vector<SweepInfo>> Coordinator::List(int limit) {
-  return store_->ListSweeps(limit > 0 ? std::min(limit, kMaxListLimit) : 100);
+  return store_->ListSweeps(ListLimit(limit));
 }
 
 absl::StatusOr<SweepInfo> Coordinator::Cancel(int64_t sweep_id) {

@@ -85,6 +85,9 @@ class Coordinator {
   void Publish(int64_t sweep_id);
 
   double lease_ttl_s() const { return options_.lease_ttl_s; }
+  // The store it reads and writes: the read replies (server/reads.h) are
+  // built from it alone.
+  Store& store() const { return *store_; }
 
  private:
   // The listeners of one sweep, and the sequence number of the status

@@ -1,9 +1,14 @@
 #include "server/reads.h"
 
+#include <algorithm>
 #include <string>
+#include <utility>
+#include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "engine/version.h"
 #include "proto/convert.h"
+#include "server/surface.h"
 
 namespace clpsweep::server {
 
@@ -82,6 +87,91 @@ void PointToProto(const StoredPoint& point, v1::PointCoordinates* at, v1::PointR
     result->set_engine_version(std::string(engine::EngineVersion()));
   } else {
     result->set_status(v1::POINT_STATUS_PENDING);
+  }
+}
+
+absl::StatusOr<v1::SweepSpec> ReadSweepSpec(Store& store, int64_t sweep_id) {
+  absl::StatusOr<std::string> bytes = store.GetSweepSpec(sweep_id);
+  if (!bytes.ok()) return bytes.status();
+  v1::SweepSpec spec;
+  if (!spec.ParseFromString(*bytes)) {
+    return absl::DataLossError(absl::StrCat("sweep ", sweep_id, ": its stored spec is corrupt"));
+  }
+  return spec;
+}
+
+int ListLimit(int requested) { return requested > 0 ? std::min(requested, 1000) : 100; }
+
+absl::Status ReadSweep(Store& store, const v1::GetSweepRequest& request,
+                       v1::GetSweepResponse* response) {
+  absl::StatusOr<SweepInfo> info = store.GetSweep(request.sweep_id());
+  if (!info.ok()) return info.status();
+  absl::StatusOr<v1::SweepSpec> spec = ReadSweepSpec(store, request.sweep_id());
+  if (!spec.ok()) return spec.status();
+  InfoToProto(*info, response->mutable_status());
+  *response->mutable_spec() = *std::move(spec);
+  return absl::OkStatus();
+}
+
+absl::Status ReadSweeps(Store& store, const v1::ListSweepsRequest& request,
+                        v1::ListSweepsResponse* response) {
+  absl::StatusOr<std::vector<SweepInfo>> sweeps = store.ListSweeps(ListLimit(request.limit()));
+  if (!sweeps.ok()) return sweeps.status();
+  for (const SweepInfo& info : *sweeps) InfoToProto(info, response->add_sweeps());
+  return absl::OkStatus();
+}
+
+absl::Status ReadSurface(Store& store, const v1::GetSurfaceRequest& request,
+                         v1::GetSurfaceResponse* response) {
+  const bool arrays = request.metric() == "spectrum";
+  absl::StatusOr<std::vector<StoredPoint>> points =
+      store.GetSweepPoints(request.sweep_id(), arrays);
+  if (!points.ok()) return points.status();
+  absl::StatusOr<v1::Surface> surface = BuildSurface(*points, request);
+  if (!surface.ok()) return surface.status();
+  *response->mutable_surface() = *std::move(surface);
+  return absl::OkStatus();
+}
+
+absl::Status ReadFitTable(Store& store, const v1::GetFitTableRequest& request,
+                          v1::GetFitTableResponse* response) {
+  absl::StatusOr<v1::SweepSpec> spec = ReadSweepSpec(store, request.sweep_id());
+  if (!spec.ok()) return spec.status();
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
+  if (!sweep.ok()) return sweep.status();
+  absl::StatusOr<std::vector<StoredPoint>> points =
+      store.GetSweepPoints(request.sweep_id(), /*with_arrays=*/true);
+  if (!points.ok()) return points.status();
+  absl::StatusOr<std::vector<v1::FitRow>> rows =
+      BuildFitTable(*points, {sweep->dc_scale, sweep->cycles, sweep->dt});
+  if (!rows.ok()) return rows.status();
+  for (v1::FitRow& row : *rows) *response->add_rows() = std::move(row);
+  return absl::OkStatus();
+}
+
+absl::Status ReadPoint(Store& store, const v1::GetPointRequest& request,
+                       v1::GetPointResponse* response) {
+  absl::StatusOr<StoredPoint> point = store.GetPoint(request.sweep_id(), request.index());
+  if (!point.ok()) return point.status();
+  PointToProto(*point, response->mutable_coordinates(), response->mutable_result());
+  return absl::OkStatus();
+}
+
+absl::Status ReadExport(Store& store, const v1::ExportSweepRequest& request,
+                        const std::function<absl::Status(const v1::ExportSweepResponse&)>& each) {
+  int64_t after = -1;
+  v1::ExportSweepResponse message;
+  while (true) {
+    absl::StatusOr<std::vector<StoredPoint>> page = store.GetSweepPointsPage(
+        request.sweep_id(), after, kExportPagePoints, kExportPageBytes);
+    if (!page.ok()) return page.status();
+    if (page->empty()) return absl::OkStatus();
+    for (const StoredPoint& point : *page) {
+      message.Clear();
+      PointToProto(point, message.mutable_coordinates(), message.mutable_result());
+      if (absl::Status s = each(message); !s.ok()) return s;
+      after = point.ref.index;
+    }
   }
 }
 

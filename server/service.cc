@@ -16,7 +16,6 @@
 #include "common/thread_pool.h"
 #include "proto/convert.h"
 #include "server/reads.h"
-#include "server/surface.h"
 
 namespace clpsweep::server {
 namespace {
@@ -194,10 +193,6 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
 // more. Everything is released in OnDone.
 class ExportReactor : public grpc::ServerWriteReactor<v1::ExportSweepResponse> {
  public:
-  // A page: this many points, or fewer once they hold kPageBytes of arrays.
-  static constexpr int kPagePoints = 16;
-  static constexpr int64_t kPageBytes = 4 << 20;
-
   ExportReactor(Coordinator* coordinator, int64_t sweep_id, ThreadPool* pool)
       : coordinator_(coordinator), sweep_id_(sweep_id), pool_(pool) {
     ReadPageLater();
@@ -227,7 +222,7 @@ class ExportReactor : public grpc::ServerWriteReactor<v1::ExportSweepResponse> {
       return;
     }
     absl::StatusOr<std::vector<StoredPoint>> page =
-        coordinator_->PointsPage(sweep_id_, after_index_, kPagePoints, kPageBytes);
+        coordinator_->PointsPage(sweep_id_, after_index_, kExportPagePoints, kExportPageBytes);
     if (!page.ok()) {
       Finish(wire::ToGrpcStatus(page.status()));
       return;
@@ -300,25 +295,16 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
 
   ServerUnaryReactor* GetSweep(CallbackServerContext* context, const v1::GetSweepRequest* request,
                                v1::GetSweepResponse* response) override {
-    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
-      absl::StatusOr<SweepInfo> info = coordinator_->Get(request->sweep_id());
-      if (!info.ok()) return info.status();
-      absl::StatusOr<v1::SweepSpec> spec = coordinator_->GetSpec(request->sweep_id());
-      if (!spec.ok()) return spec.status();
-      InfoToProto(*info, response->mutable_status());
-      *response->mutable_spec() = *std::move(spec);
-      return absl::OkStatus();
+    return calls_.Run(context, Role::kClient, reads_, [=, this] {
+      return ReadSweep(coordinator_->store(), *request, response);
     });
   }
 
   ServerUnaryReactor* ListSweeps(CallbackServerContext* context,
                                  const v1::ListSweepsRequest* request,
                                  v1::ListSweepsResponse* response) override {
-    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
-      absl::StatusOr<std::vector<SweepInfo>> sweeps = coordinator_->List(request->limit());
-      if (!sweeps.ok()) return sweeps.status();
-      for (const SweepInfo& info : *sweeps) InfoToProto(info, response->add_sweeps());
-      return absl::OkStatus();
+    return calls_.Run(context, Role::kClient, reads_, [=, this] {
+      return ReadSweeps(coordinator_->store(), *request, response);
     });
   }
 
@@ -359,45 +345,23 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   ServerUnaryReactor* GetSurface(CallbackServerContext* context,
                                  const v1::GetSurfaceRequest* request,
                                  v1::GetSurfaceResponse* response) override {
-    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
-      const bool arrays = request->metric() == "spectrum";
-      absl::StatusOr<std::vector<StoredPoint>> points =
-          coordinator_->Points(request->sweep_id(), arrays);
-      if (!points.ok()) return points.status();
-      absl::StatusOr<v1::Surface> surface = BuildSurface(*points, *request);
-      if (!surface.ok()) return surface.status();
-      *response->mutable_surface() = *std::move(surface);
-      return absl::OkStatus();
+    return calls_.Run(context, Role::kClient, reads_, [=, this] {
+      return ReadSurface(coordinator_->store(), *request, response);
     });
   }
 
   ServerUnaryReactor* GetFitTable(CallbackServerContext* context,
                                   const v1::GetFitTableRequest* request,
                                   v1::GetFitTableResponse* response) override {
-    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
-      absl::StatusOr<v1::SweepSpec> spec = coordinator_->GetSpec(request->sweep_id());
-      if (!spec.ok()) return spec.status();
-      absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
-      if (!sweep.ok()) return sweep.status();
-      absl::StatusOr<std::vector<StoredPoint>> points =
-          coordinator_->Points(request->sweep_id(), /*with_arrays=*/true);
-      if (!points.ok()) return points.status();
-      absl::StatusOr<std::vector<v1::FitRow>> rows =
-          BuildFitTable(*points, {sweep->dc_scale, sweep->cycles, sweep->dt});
-      if (!rows.ok()) return rows.status();
-      for (v1::FitRow& row : *rows) *response->add_rows() = std::move(row);
-      return absl::OkStatus();
+    return calls_.Run(context, Role::kClient, reads_, [=, this] {
+      return ReadFitTable(coordinator_->store(), *request, response);
     });
   }
 
   ServerUnaryReactor* GetPoint(CallbackServerContext* context, const v1::GetPointRequest* request,
                                v1::GetPointResponse* response) override {
-    return calls_.Run(context, Role::kClient, reads_, [=, this]() -> absl::Status {
-      absl::StatusOr<StoredPoint> point =
-          coordinator_->Point(request->sweep_id(), request->index());
-      if (!point.ok()) return point.status();
-      PointToProto(*point, response->mutable_coordinates(), response->mutable_result());
-      return absl::OkStatus();
+    return calls_.Run(context, Role::kClient, reads_, [=, this] {
+      return ReadPoint(coordinator_->store(), *request, response);
     });
   }
 

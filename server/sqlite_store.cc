@@ -39,6 +39,7 @@
 #include <fcntl.h>
 #include <sqlite3.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -61,6 +62,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -855,6 +857,9 @@ class SqliteStore : public Store {
 
   // Sets the connection up and creates or checks the schema.
   absl::Status Init(bool in_memory);
+  // Sets a read-only connection up (OpenSqliteStoreReadOnly) and checks
+  // the file's schema without changing anything.
+  absl::Status InitReadOnly();
 
   absl::StatusOr<SweepInfo> CreateSweep(const NewSweep& sweep, double now) override;
   absl::StatusOr<SweepInfo> AddPoints(int64_t sweep_id,
@@ -1234,6 +1239,46 @@ absl::Status SqliteStore::Init(bool in_memory) {
   bool created = false;
   STORE_RETURN_IF_ERROR(Transact(true, [&] { return EnsureSchema(&created); }));
   if (created) return absl::OkStatus();
+  return CheckFile();
+}
+
+absl::Status SqliteStore::InitReadOnly() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    // The first read of the file is where SQLite finds it is not a database.
+    if (!QueryText(db_, "SELECT count(*) FROM sqlite_master").ok()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("not a SQLite database (", sqlite3_errmsg(db_), ")"));
+    }
+  }
+  STORE_RETURN_IF_ERROR(InitReader());
+  std::lock_guard<std::mutex> lock(mu_);
+  STORE_ASSIGN_OR_RETURN(
+      const auto meta,
+      QueryText(db_, "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = ?1",
+                "schema_meta"));
+  if (meta.empty() || meta[0].empty() || meta[0][0] != "1") {
+    return absl::FailedPreconditionError(
+        "a SQLite database but not a clpsweep one (it has no schema_meta table)");
+  }
+  STORE_ASSIGN_OR_RETURN(
+      const auto version,
+      QueryText(db_, "SELECT value FROM schema_meta WHERE key = 'schema_version'"));
+  int64_t found = 0;
+  if (version.empty() || version[0].empty() || !absl::SimpleAtoi(version[0][0], &found)) {
+    return absl::FailedPreconditionError("schema_meta has no schema_version");
+  }
+  if (found < kSchemaVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "schema version ", found, ", older than this build's ", kSchemaVersion,
+        "; it is read without changing it, so migrate it first by opening it once with "
+        "`clpsweep run` (the same --db) or clpsweep-server"));
+  }
+  if (found > kSchemaVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "schema version ", found, ", newer than this build's ", kSchemaVersion,
+        ": read it with a newer clpsweep"));
+  }
   return CheckFile();
 }
 
@@ -2377,6 +2422,48 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
     return s;
   }
   if (!in_memory) STORE_RETURN_IF_ERROR(store->OpenReaders(path));
+  return store;
+}
+
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStoreReadOnly(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    if (errno == ENOENT) {
+      return absl::NotFoundError(absl::StrCat(
+          "database ", path, ": no such file (`clpsweep run` makes one in its --out folder)"));
+    }
+    return absl::ErrnoToStatus(errno, absl::StrCat("database ", path));
+  }
+  if (!S_ISREG(st.st_mode)) {
+    return absl::FailedPreconditionError(absl::StrCat("database ", path, ": not a regular file"));
+  }
+  // A coordinator keeps the file's -wal while it has it open. Without one
+  // nothing writes the file, and it is opened immutable, so that SQLite
+  // makes no -wal or -shm beside it either; with one, it reads beside that
+  // coordinator through its WAL, read-only.
+  const bool served = ::access((path + "-wal").c_str(), F_OK) == 0;
+  std::string uri = "file:";
+  for (const char c : path) {
+    // The URI's own characters, and any byte that is not plain, escaped.
+    if (c == '%' || c == '?' || c == '#' || static_cast<unsigned char>(c) < 0x21 ||
+        static_cast<unsigned char>(c) > 0x7e) {
+      absl::StrAppend(&uri, absl::StrFormat("%%%02X", static_cast<unsigned char>(c)));
+    } else {
+      uri.push_back(c);
+    }
+  }
+  absl::StrAppend(&uri, served ? "?mode=ro" : "?mode=ro&immutable=1");
+  sqlite3* db = nullptr;
+  const int rc = sqlite3_open_v2(uri.c_str(), &db,
+                                 SQLITE_OPEN_READONLY | SQLITE_OPEN_URI | SQLITE_OPEN_NOMUTEX,
+                                 nullptr);
+  StoreOptions options;
+  options.read_connections = 0;  // every call on this one read-only connection
+  auto store = std::make_unique<SqliteStore>(db, /*lock_fd=*/-1, options);
+  if (rc != SQLITE_OK) return SqliteStatus(rc, db, absl::StrCat("open ", path, " to read"));
+  if (absl::Status s = store->InitReadOnly(); !s.ok()) {
+    return absl::Status(s.code(), absl::StrCat("database ", path, ": ", s.message()));
+  }
   return store;
 }
 

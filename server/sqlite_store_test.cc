@@ -6,6 +6,8 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <fstream>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <random>
@@ -1270,6 +1272,84 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   absl::StatusOr<StoredPoint> fresh = store->GetPoint(2, 0);
   ASSERT_TRUE(fresh.ok() && fresh->result);
   EXPECT_EQ(engine::Fingerprint(*fresh->result), engine::Fingerprint(FullResult(3)));
+}
+
+std::string FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+bool Exists(const std::string& path) { return ::access(path.c_str(), F_OK) == 0; }
+
+// A file opened read-only reads as the coordinator's store does, refuses
+// every write, and is left byte for byte as it was, with no -wal or -shm.
+TEST(SqliteStoreFileTest, ReadOnlyReadsAndNeverWrites) {
+  TempDb db("readonly");
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_TRUE(store->CreateSweep(MakeSweep("kept", Keys(0, 3), 3), kT0).ok());
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
+    ASSERT_TRUE(store
+                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+                                  ResultsFor((*jobs)[0]), kT0 + 1)
+                    .ok());
+  }
+  ASSERT_FALSE(Exists(db.path() + "-wal"));
+  const std::string bytes = FileBytes(db.path());
+  {
+    absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStoreReadOnly(db.path());
+    ASSERT_TRUE(store.ok()) << store.status();
+    absl::StatusOr<SweepInfo> info = (*store)->GetSweep(1);
+    ASSERT_TRUE(info.ok()) << info.status();
+    EXPECT_EQ(info->state, SweepState::kDone);
+    absl::StatusOr<std::vector<StoredPoint>> points = (*store)->GetSweepPoints(1, true);
+    ASSERT_TRUE(points.ok() && points->size() == 3u);
+    // ResultsFor stored SimpleResult(1 + index), bit for bit.
+    EXPECT_EQ(engine::Fingerprint(*(*points)[2].result), engine::Fingerprint(SimpleResult(3.0)));
+    EXPECT_FALSE((*store)->CreateSweep(MakeSweep("new", Keys(5, 1), 1), kT0 + 2).ok());
+    EXPECT_FALSE((*store)->CancelSweep(1, kT0 + 2).ok());
+    absl::StatusOr<std::vector<LeasedJob>> leased = (*store)->LeaseJobs("w", 1, 0, kT0 + 2, kTtl);
+    EXPECT_TRUE(!leased.ok() || leased->empty());
+    EXPECT_FALSE(Exists(db.path() + "-wal"));
+    EXPECT_FALSE(Exists(db.path() + "-shm"));
+  }
+  EXPECT_EQ(FileBytes(db.path()), bytes);
+}
+
+TEST(SqliteStoreFileTest, ReadOnlyRefusesWhatItCannotReadAndCreatesNothing) {
+  TempDb missing("readonly_missing");
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStoreReadOnly(missing.path());
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kNotFound) << store.status();
+  EXPECT_NE(store.status().message().find("no such file"), std::string::npos) << store.status();
+  EXPECT_FALSE(Exists(missing.path()));
+
+  TempDb junk("readonly_junk");
+  { std::ofstream(junk.path()) << std::string(4096, 'j'); }
+  store = OpenSqliteStoreReadOnly(junk.path());
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+  EXPECT_NE(store.status().message().find("not a SQLite database"), std::string::npos)
+      << store.status();
+  EXPECT_EQ(FileBytes(junk.path()), std::string(4096, 'j'));
+
+  TempDb other("readonly_other");
+  ExecOnFile(other.path(), "CREATE TABLE notes (text TEXT)");
+  store = OpenSqliteStoreReadOnly(other.path());
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+  EXPECT_NE(store.status().message().find("not a clpsweep one"), std::string::npos)
+      << store.status();
+
+  // An older schema is not migrated: the reader says how to.
+  TempDb old("readonly_old");
+  { ASSERT_NE(OpenOrDie(old.path()), nullptr); }
+  ExecOnFile(old.path(), "UPDATE schema_meta SET value = 2 WHERE key = 'schema_version'");
+  const std::string bytes = FileBytes(old.path());
+  store = OpenSqliteStoreReadOnly(old.path());
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 4"),
+            std::string::npos)
+      << store.status();
+  EXPECT_EQ(FileBytes(old.path()), bytes);
 }
 
 TEST(SqliteStoreFileTest, RefusesADatabaseOfSomethingElse) {

@@ -196,6 +196,15 @@ class Store {
 absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
                                                        const StoreOptions& options);
 
+// Opens an existing database file to read it without a coordinator
+// (`clpsweep --db FILE`): SQLITE_OPEN_READONLY, so nothing is ever written
+// to it, not even a migration, and no lock is taken. NOT_FOUND for a
+// missing file (none is created); FAILED_PRECONDITION for a file that is not
+// a clpsweep database, or of another schema version (an older one says to
+// open it once with `clpsweep run` or clpsweep-server, which migrate it);
+// DATA_LOSS for a schema or pages not the store's. The write methods fail.
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStoreReadOnly(const std::string& path);
+
 }  // namespace clpsweep::server
 
 #endif  // CLPSWEEP_SERVER_STORE_H_

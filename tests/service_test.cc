@@ -21,6 +21,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/connection.h"
 #include "client/sweep_file.h"
@@ -1552,6 +1553,113 @@ TEST_F(ServiceTest, UnreachablePointsAreHolesWhenTheSweepSkipsThem) {
   run = Clpsweep({"point", "1", "3"}, env, dir_);
   ASSERT_EQ(run.code, 0) << run.err;
   EXPECT_NE(run.out.find("UNREACHABLE"), std::string::npos) << run.out;
+}
+
+std::string FileBytes(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// The query commands read a `clpsweep run` folder's database with --db:
+// no server, no token, the same output as a coordinator serving the same
+// file gives, and the file's bytes untouched (no -wal or -shm made beside
+// it either). A missing file, a file that is not SQLite and one of an
+// older schema are refused with their reasons, and none is changed.
+TEST_F(ServiceTest, QueryCommandsReadADatabaseFileWithoutAServer) {
+  const std::string spec = (dir_ / "small.json").string();
+  std::ofstream(spec) << SmallSweep(10);
+  CliRun run = Clpsweep({"run", spec, "--out", (dir_ / "out").string()}, {}, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const std::filesystem::path file = dir_ / "out" / "clpsweep.db";
+  ASSERT_FALSE(std::filesystem::exists(file.string() + "-wal"));
+  const std::string bytes = FileBytes(file);
+  ASSERT_GT(bytes.size(), 4096u);
+
+  const std::vector<std::vector<std::string>> queries = {
+      {"status", "1"},
+      {"status", "1", "--json"},
+      {"list", "--json"},
+      {"surface", "1", "--metric", "dim_c", "--x", "r", "--format", "csv"},
+      {"surface", "1", "--metric", "spectrum", "--x", "r", "--y", "w_over_w0", "--where",
+       "robot=3", "--format", "json"},
+      {"export", "1", "--format", "csv"},
+      {"export", "1", "--format", "json"},
+      {"point", "1", "3", "--json"},
+      {"point", "1", "3"},
+      {"plot", "1", "--kind", "dims", "--out", "PLOT.svg"},
+  };
+  std::vector<std::string> from_file;
+  for (std::vector<std::string> args : queries) {
+    if (args[0] == "plot") args.back() = (dir_ / "file.svg").string();
+    args.push_back("--db");
+    args.push_back(file.string());
+    run = Clpsweep(args, {}, dir_);  // no token, no server
+    ASSERT_EQ(run.code, 0) << args[0] << ": " << run.err;
+    from_file.push_back(run.out);
+  }
+  EXPECT_NE(from_file[0].find("DONE"), std::string::npos) << from_file[0];
+  EXPECT_EQ(nlohmann::json::parse(from_file[1])["points_done"], 10);
+  EXPECT_EQ(std::count(from_file[3].begin(), from_file[3].end(), '\n'), 11);  // header + 10
+  EXPECT_EQ(FileBytes(file), bytes);
+  EXPECT_FALSE(std::filesystem::exists(file.string() + "-wal"));
+  EXPECT_FALSE(std::filesystem::exists(file.string() + "-shm"));
+
+  // The same file served by a coordinator (a copy: a coordinator writes its own).
+  std::filesystem::copy_file(file, db_);
+  StartServer();
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  for (size_t i = 0; i < queries.size(); ++i) {
+    std::vector<std::string> args = queries[i];
+    if (args[0] == "plot") args.back() = (dir_ / "served.svg").string();
+    run = Clpsweep(args, env, dir_);
+    ASSERT_EQ(run.code, 0) << args[0] << ": " << run.err;
+    if (args[0] == "plot") {
+      EXPECT_EQ(FileBytes(dir_ / "served.svg"), FileBytes(dir_ / "file.svg"));
+    } else {
+      EXPECT_EQ(run.out, from_file[i]) << absl::StrJoin(args, " ");
+    }
+  }
+
+  // Refusals, each with its reason, exit code 1, nothing made or changed.
+  const std::filesystem::path missing = dir_ / "missing.db";
+  run = Clpsweep({"status", "1", "--db", missing.string()}, {}, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find(absl::StrCat("database ", missing.string(), ": no such file")),
+            std::string::npos)
+      << run.err;
+  EXPECT_FALSE(std::filesystem::exists(missing));
+  const std::filesystem::path junk = dir_ / "notes.db";
+  std::ofstream(junk) << std::string(8192, 'x');
+  run = Clpsweep({"export", "1", "--format", "csv", "--db", junk.string()}, {}, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("not a SQLite database"), std::string::npos) << run.err;
+  EXPECT_EQ(FileBytes(junk), std::string(8192, 'x'));
+  // A file of schema 3, as an older build left it.
+  const std::filesystem::path old = dir_ / "old.db";
+  std::filesystem::copy_file(file, old);
+  {
+    sqlite3* raw = nullptr;
+    ASSERT_EQ(sqlite3_open(old.c_str(), &raw), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(raw,
+                           "PRAGMA journal_mode = DELETE;"
+                           "UPDATE schema_meta SET value = 3 WHERE key = 'schema_version'",
+                           nullptr, nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(raw);
+  }
+  const std::string old_bytes = FileBytes(old);
+  run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--db", old.string()}, {},
+                 dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("schema version 3, older than this build's 4"), std::string::npos)
+      << run.err;
+  EXPECT_NE(run.err.find("opening it once with `clpsweep run`"), std::string::npos) << run.err;
+  EXPECT_EQ(FileBytes(old), old_bytes);
+  // --db and --server name two sources.
+  run = Clpsweep({"list", "--db", file.string(), "--server", "127.0.0.1:1"}, {}, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("give --db or --server, not both"), std::string::npos) << run.err;
 }
 
 TEST_F(ServiceTest, TheCliConventionsANewcomerExpects) {
