@@ -25,22 +25,33 @@ target_link_libraries(clpsweep_store
   PRIVATE SQLite::SQLite3 clpsweep_file absl::strings absl::str_format absl::span)
 clpsweep_target_defaults(clpsweep_store)
 
+# The replies read from the store (server/reads.h): no RPC service, so that
+# the client's query commands read a database file with them (--db) without
+# the coordinator.
+add_library(clpsweep_results
+  metrics.cc
+  reads.cc
+  surface.cc
+)
+target_include_directories(clpsweep_results PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_results
+  PUBLIC clpsweep_store clpsweep_wire clpsweep::engine absl::status absl::statusor
+  PRIVATE clpsweep_common absl::strings absl::str_format absl::span)
+clpsweep_target_defaults(clpsweep_results)
+
 # The coordinator: a library (logic, RPC edge) and a thin main.
 add_library(clpsweep_server
   coordinator.cc
   embedded.cc
-  metrics.cc
   metrics_http.cc
-  reads.cc
   result_check.cc
   service.cc
-  surface.cc
 )
 target_include_directories(clpsweep_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_server
-  PUBLIC clpsweep_store clpsweep_wire clpsweep::engine clpsweep_common absl::status absl::statusor
-  absl::synchronization
-  PRIVATE SQLite::SQLite3 PkgConfig::HTTPLIB gRPC::grpc++_reflection absl::strings absl::str_format absl::span)
+  PUBLIC clpsweep_results clpsweep_store clpsweep_wire clpsweep::engine clpsweep_common
+  absl::status absl::statusor absl::synchronization
+  PRIVATE PkgConfig::HTTPLIB gRPC::grpc++_reflection absl::strings absl::str_format absl::span)
 clpsweep_target_defaults(clpsweep_server)
 
 # The dashboard and its JSON API (server/http_api.h), on the HTTP listener.

@@ -36,6 +36,7 @@
 #include <fcntl.h>
 #include <sqlite3.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -55,6 +56,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -160,6 +162,9 @@ class SqliteStore : public Store {
 
   // Sets the connection up and creates or checks the schema.
   absl::Status Init(bool in_memory);
+  // Sets a read-only connection up (OpenSqliteStoreReadOnly) and checks
+  // the file's schema without changing anything.
+  absl::Status InitReadOnly();
 
   absl::StatusOr<SweepInfo> CreateSweep(const NewSweep& sweep, double now) override;
   absl::StatusOr<SweepInfo> AddPoints(int64_t sweep_id,
@@ -381,6 +386,47 @@ absl::Status SqliteStore::Init(bool in_memory) {
   return CheckFile();
 }
 
+absl::Status SqliteStore::InitReadOnly() {
+  {
+    absl::MutexLock lock(&mu_);
+    // The first read of the file is where SQLite finds it is not a database.
+    if (!QueryText(conn_.db(), "SELECT count(*) FROM sqlite_master").ok()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("not a SQLite database (", sqlite3_errmsg(conn_.db()), ")"));
+    }
+  }
+  CLPSWEEP_RETURN_IF_ERROR(InitReader());
+  absl::MutexLock lock(&mu_);
+  CLPSWEEP_ASSIGN_OR_RETURN(
+      const auto meta,
+      QueryText(conn_.db(), "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = ?1",
+                "schema_meta"));
+  if (meta.empty() || meta[0].empty() || meta[0][0] != "1") {
+    return absl::FailedPreconditionError(
+        "a SQLite database but not a clpsweep one (it has no schema_meta table)");
+  }
+  CLPSWEEP_ASSIGN_OR_RETURN(
+      const auto version,
+      QueryText(conn_.db(), "SELECT value FROM schema_meta WHERE key = 'schema_version'"));
+  int64_t found = 0;
+  if (version.empty() || version[0].empty() || !absl::SimpleAtoi(version[0][0], &found)) {
+    return absl::FailedPreconditionError("schema_meta has no schema_version");
+  }
+  const int64_t latest = SchemaVersion();
+  if (found < latest) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "schema version ", found, ", older than this build's ", latest,
+        "; it is read without changing it, so migrate it first by opening it once with "
+        "`clpsweep run` (the same --db) or clpsweep-server"));
+  }
+  if (found > latest) {
+    return absl::FailedPreconditionError(absl::StrCat("schema version ", found,
+                                                      ", newer than this build's ", latest,
+                                                      ": read it with a newer clpsweep"));
+  }
+  return CheckFile();
+}
+
 absl::Status SqliteStore::CheckFile() {
   CLPSWEEP_ASSIGN_OR_RETURN(const SchemaShape want, ExpectedSchemaShape());
   CLPSWEEP_ASSIGN_OR_RETURN(const SchemaShape have, ReadSchemaShape(conn_.db()));
@@ -482,7 +528,7 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
         Statement s,
         Prepare("SELECT count(*), count(r.point_key), coalesce(sum(r.status = 'FAILED'), 0),"
                 " coalesce(sum(sp.cached), 0), coalesce(sum(r.status = 'SINGULAR'), 0),"
-                " coalesce(sum(r.status = 'DIVERGED'), 0)"
+                " coalesce(sum(r.status = 'DIVERGED'), 0), coalesce(sum(sp.unreachable <> ''), 0)"
                 " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
                 " WHERE sp.sweep_id = ?1"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
@@ -492,6 +538,7 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
     info.points_cached = s.Int(3);
     info.points_singular = s.Int(4);
     info.points_diverged = s.Int(5);
+    info.points_unreachable = s.Int(6);
   }
   int64_t failed_unsettled = 0;
   {
@@ -521,7 +568,9 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     failed_without_result = s.Int(0);
   }
-  info.points_done = with_result - failed_unsettled + failed_without_result;
+  // An unreachable point has no results row: it is done from the start.
+  info.points_done =
+      with_result - failed_unsettled + failed_without_result + info.points_unreachable;
   info.points_failed = failed - failed_unsettled + failed_without_result;
   bool any_leased = false;
   {
@@ -898,6 +947,13 @@ absl::StatusOr<std::vector<engine::JointMetrics>> SqliteStore::LoadJoints(const 
 absl::StatusOr<StoredPoint> SqliteStore::ReadStoredPoint(const Statement& s, bool with_arrays) {
   StoredPoint point;
   CLPSWEEP_ASSIGN_OR_RETURN(point.ref, ReadPointRef(s));
+  if (std::string unreachable = RowUnreachable(s); !unreachable.empty()) {
+    engine::PointResult hole;  // no job, no results row
+    hole.status = engine::PointStatus::kUnreachable;
+    hole.error = std::move(unreachable);
+    point.result = std::move(hole);
+    return point;
+  }
   if (!RowHasResult(s)) return point;
   CLPSWEEP_ASSIGN_OR_RETURN(ResultRow row, ReadResultRow(s, with_arrays));
   engine::PointResult& r = row.result;
@@ -916,7 +972,7 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
   std::vector<int64_t> to_run;  // indexes, ascending
   for (const engine::SweepPoint* p : points) {
     bool cached = false;
-    {
+    if (p->unreachable.empty()) {
       CLPSWEEP_ASSIGN_OR_RETURN(
           Statement s,
           Prepare("SELECT 1 FROM results WHERE point_key = ?1 AND status <> 'FAILED'"));
@@ -924,8 +980,8 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
     }
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s, Prepare("INSERT INTO sweep_points (sweep_id, idx, robot, resolver, joints,"
-                             " resolver_kind, r, rho, w0, point_key, cached)"
-                             " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"));
+                             " resolver_kind, r, rho, w0, point_key, cached, unreachable)"
+                             " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"));
     s.BindInt(1, sweep_id)
         .BindInt(2, p->index)
         .BindInt(3, p->robot)
@@ -936,9 +992,10 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
         .BindReal(8, p->rho)
         .BindReal(9, p->w0)
         .BindText(10, p->key)
-        .BindInt(11, cached);
+        .BindInt(11, cached)
+        .BindText(12, p->unreachable);
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
-    if (!cached) to_run.push_back(p->index);
+    if (!cached && p->unreachable.empty()) to_run.push_back(p->index);
   }
   for (size_t first = 0; first < to_run.size(); first += points_per_job) {
     int64_t job_id = 0;
@@ -1462,6 +1519,48 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
     return s;
   }
   if (!in_memory) CLPSWEEP_RETURN_IF_ERROR(store->OpenReaders(path));
+  return store;
+}
+
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStoreReadOnly(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    if (errno == ENOENT) {
+      return absl::NotFoundError(absl::StrCat(
+          "database ", path, ": no such file (`clpsweep run` makes one in its --out folder)"));
+    }
+    return ErrnoError(errno, absl::StrCat("database ", path));
+  }
+  if (!S_ISREG(st.st_mode)) {
+    return absl::FailedPreconditionError(absl::StrCat("database ", path, ": not a regular file"));
+  }
+  // A coordinator keeps the file's -wal while it has it open. Without one
+  // nothing writes the file, and it is opened immutable, so that SQLite
+  // makes no -wal or -shm beside it either; with one, it reads beside that
+  // coordinator through its WAL, read-only.
+  const bool served = ::access((path + "-wal").c_str(), F_OK) == 0;
+  std::string uri = "file:";
+  for (const char c : path) {
+    // The URI's own characters, and any byte that is not plain, escaped.
+    if (c == '%' || c == '?' || c == '#' || static_cast<unsigned char>(c) < 0x21 ||
+        static_cast<unsigned char>(c) > 0x7e) {
+      absl::StrAppend(&uri, absl::StrFormat("%%%02X", static_cast<unsigned char>(c)));
+    } else {
+      uri.push_back(c);
+    }
+  }
+  absl::StrAppend(&uri, served ? "?mode=ro" : "?mode=ro&immutable=1");
+  sqlite3* db = nullptr;
+  const int rc = sqlite3_open_v2(uri.c_str(), &db,
+                                 SQLITE_OPEN_READONLY | SQLITE_OPEN_URI | SQLITE_OPEN_NOMUTEX,
+                                 nullptr);
+  StoreOptions options;
+  options.read_connections = 0;  // every call on this one read-only connection
+  auto store = std::make_unique<SqliteStore>(db, /*lock_fd=*/-1, options);
+  if (rc != SQLITE_OK) return SqliteStatus(rc, db, absl::StrCat("open ", path, " to read"));
+  if (absl::Status s = store->InitReadOnly(); !s.ok()) {
+    return absl::Status(s.code(), absl::StrCat("database ", path, ": ", s.message()));
+  }
   return store;
 }
 

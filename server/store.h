@@ -43,6 +43,7 @@ struct SweepInfo {
   int64_t points_failed = 0;  // FAILED among the done
   int64_t points_singular = 0;  // SINGULAR among the done
   int64_t points_diverged = 0;  // DIVERGED among the done
+  int64_t points_unreachable = 0;  // UNREACHABLE among the done (holes, never run)
   int64_t points_cached = 0;  // already stored when the sweep was created
   int64_t jobs_total = 0;
   int64_t jobs_done = 0;       // finished or failed
@@ -194,6 +195,15 @@ class Store {
 // for a database of another schema version.
 absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
                                                        const StoreOptions& options);
+
+// Opens an existing database file to read it without a coordinator
+// (`clpsweep --db FILE`): SQLITE_OPEN_READONLY, so nothing is ever written
+// to it, not even a migration, and no lock is taken. NOT_FOUND for a
+// missing file (none is created); FAILED_PRECONDITION for a file that is not
+// a clpsweep database, or of another schema version (an older one says to
+// open it once with `clpsweep run` or clpsweep-server, which migrate it);
+// DATA_LOSS for a schema or pages not the store's. The write methods fail.
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStoreReadOnly(const std::string& path);
 
 }  // namespace clpsweep::server
 

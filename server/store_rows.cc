@@ -73,6 +73,8 @@ bool IsKnownStatus(engine::PointStatus s) {
     case engine::PointStatus::kDiverged:
     case engine::PointStatus::kFailed:
       return true;
+    case engine::PointStatus::kUnreachable:  // a hole: in sweep_points, never a results row
+      return false;
   }
   return false;
 }
@@ -139,7 +141,7 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
   "sp.point_key, r.status, r.error, r.stop_time, r.tracking_error_max, r.mu_min, r.mu_mean, " \
   "r.mu_max, r.drift_norm, r.drift_cycles, r.lambda1, r.lambda2, r.dim_l, r.dim_l_reason, "   \
   "r.joints, r.q0, r.transient_cycles, r.settled, r.regime, r.settle_step, r.dim_l_min, "     \
-  "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps"
+  "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps, sp.unreachable"
 #define CLPSWEEP_JOINT_SCALARS                                                            \
   "joint, drift, dc, dim_c, dim_c_r2, has_spectrum, spectrum_dc, has_phase_plane, "       \
   "has_response, fit_k, fit_a, fit_b, fit_alpha, fit_rms_db, fit_error, box_j, box_eps, " \

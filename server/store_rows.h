@@ -55,6 +55,12 @@ inline bool RowHasResult(const Statement& s) {
   constexpr int kResultColumn = 9;  // r.status
   return !s.IsNull(kResultColumn);
 }
+// Why the row's point is a hole (a sweep that skips unreachable points
+// keeps them so: no job, no results row); empty for a point that runs.
+inline std::string RowUnreachable(const Statement& s) {
+  constexpr int kUnreachableColumn = 33;  // sp.unreachable
+  return s.Text(kUnreachableColumn);
+}
 // The result of such a row, all but its joints and LYAPUNOV (rows of other
 // tables), and how many joints it has; the settle steps only when
 // with_arrays. REQUIRES: RowHasResult(s).
