@@ -63,6 +63,7 @@ void BM_LyapunovSpectrum(benchmark::State& state) {
 }
 BENCHMARK(BM_LyapunovSpectrum)
     ->Args({3, 1})
+    ->Args({3, 2})
     ->Args({16, 1})
     ->Args({16, 2})
     ->Args({16, 4})

@@ -36,8 +36,14 @@ clpsweep_target_defaults(clpsweep_engine)
 # the math functions as free of side effects: sqrtsd and libm's sqrt give
 # the same bits, and without __FAST_MATH__ glibc declares no vector variants
 # of sin and cos that the compiler could switch to.
-set_source_files_properties(simulate.cc tangent.cc lockstep.cc lockstep_baseline.cc PROPERTIES
+set_source_files_properties(simulate.cc lockstep.cc lockstep_baseline.cc PROPERTIES
   COMPILE_OPTIONS -fno-math-errno)
+# Benettin's inner loops (engine/lyapunov.cc, engine/tangent.cc) are written
+# as independent chains that -O3's vectoriser puts side by side in vector
+# registers; that changes no bit (each lane does the scalar code's
+# operations in its order; no -ffast-math, no -mfma).
+set_source_files_properties(lyapunov.cc tangent.cc PROPERTIES
+  COMPILE_OPTIONS "-fno-math-errno;-O3")
 # The lockstep kernel for wider vector units, chosen at run time
 # (engine/lockstep.h): each file is built for its instruction set and no
 # other, without -mfma, so that no fused multiply-add can change a bit.

@@ -3,10 +3,83 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <numbers>
 
 #include "absl/strings/str_cat.h"
 
 namespace clpsweep::engine {
+namespace {
+
+// a . b over n entries in four interleaved partial sums, added in a fixed
+// order (the same bits every time; four chains instead of one).
+inline double Dot(const double* __restrict a, const double* __restrict b, int n) {
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  int r = 0;
+  for (; r + 4 <= n; r += 4) {
+    s0 += a[r] * b[r];
+    s1 += a[r + 1] * b[r + 1];
+    s2 += a[r + 2] * b[r + 2];
+    s3 += a[r + 3] * b[r + 3];
+  }
+  for (; r < n; ++r) s0 += a[r] * b[r];
+  return (s0 + s1) + (s2 + s3);
+}
+
+// h_i = x_i . y, x_i = x + i n, i < count: four of them at a time, each a
+// chain over r (independent chains, no dependence on the grouping).
+void Projections(const double* __restrict x, int count, const double* __restrict y, int n,
+                 double* __restrict h) {
+  int i = 0;
+  for (; i + 4 <= count; i += 4) {
+    const double* x0 = x + static_cast<size_t>(i) * n;
+    const double *x1 = x0 + n, *x2 = x1 + n, *x3 = x2 + n;
+    double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    for (int r = 0; r < n; ++r) {
+      s0 += x0[r] * y[r];
+      s1 += x1[r] * y[r];
+      s2 += x2[r] * y[r];
+      s3 += x3[r] * y[r];
+    }
+    h[i] = s0;
+    h[i + 1] = s1;
+    h[i + 2] = s2;
+    h[i + 3] = s3;
+  }
+  for (; i < count; ++i) {
+    const double* xi = x + static_cast<size_t>(i) * n;
+    double s = 0;
+    for (int r = 0; r < n; ++r) s += xi[r] * y[r];
+    h[i] = s;
+  }
+}
+
+// y -= sum_i h_i x_i over n entries (x_i as above, apart from y): each entry
+// summed in order of i in a register, four entries at a time.
+void SubtractProjections(const double* __restrict h, const double* __restrict x, int count,
+                         double* __restrict y, int n) {
+  int r = 0;
+  for (; r + 4 <= n; r += 4) {
+    double a0 = y[r], a1 = y[r + 1], a2 = y[r + 2], a3 = y[r + 3];
+    for (int i = 0; i < count; ++i) {
+      const double* xi = x + static_cast<size_t>(i) * n + r;
+      a0 -= h[i] * xi[0];
+      a1 -= h[i] * xi[1];
+      a2 -= h[i] * xi[2];
+      a3 -= h[i] * xi[3];
+    }
+    y[r] = a0;
+    y[r + 1] = a1;
+    y[r + 2] = a2;
+    y[r + 3] = a3;
+  }
+  for (; r < n; ++r) {
+    double acc = y[r];
+    for (int i = 0; i < count; ++i) acc -= h[i] * x[static_cast<size_t>(i) * n + r];
+    y[r] = acc;
+  }
+}
+
+}  // namespace
 
 absl::Status ValidateLyapunovOptions(const LyapunovOptions& o, int64_t steps) {
   if (o.reorthonormalize_every < 1) {
@@ -55,38 +128,81 @@ absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOp
   LyapunovSpectrum out;
   int64_t since = 0;  // steps since the last re-orthonormalisation
   int next_point = 0;
+  int block = 0;  // the block of the last step taken
 
-  // Modified Gram-Schmidt, twice for each column (the second pass restores
-  // the orthogonality the first loses when the columns' norms differ by many
-  // decades); adds ln R_jj.
+  // The R_jj since the last flush, multiplied up instead of a logarithm
+  // each: product_j = mantissa_j 2^exponent_j exp(logs_j), the mantissa
+  // kept within 2^+-600 by frexp (exact), a factor beyond 2^+-400 taken as
+  // its logarithm. Flushed, as logarithms, into the block's and the total's
+  // sums when the block ends, at each convergence point and at the end: the
+  // same sums to rounding (a product of N factors is within N eps of exact).
+  std::vector<double> mantissa(k, 1.0), logs(k, 0.0);
+  std::vector<int64_t> exponent(k, 0);
+  auto flush = [&] {
+    for (int j = 0; j < k; ++j) {
+      const double sum = std::log(mantissa[j]) +
+                         static_cast<double>(exponent[j]) * std::numbers::ln2 + logs[j];
+      total[j] += sum;
+      block_log[static_cast<size_t>(block) * k + j] += sum;
+      mantissa[j] = 1;
+      exponent[j] = 0;
+      logs[j] = 0;
+    }
+  };
+
+  // Classical Gram-Schmidt, the projections of a column onto the columns
+  // before it all at once (independent dot products, not a chain of them),
+  // and again while the pass took more than half the column's squared norm:
+  // one more pass restores the orthogonality the first loses when the
+  // columns' norms differ by many decades ("twice is enough"); a column that
+  // kept most of its norm (the self-motion directions) is orthogonal to
+  // rounding after one. Multiplies R_jj in.
+  std::vector<double> h(k);
   auto reorthonormalize = [&](int64_t done) -> absl::Status {
-    const int block = static_cast<int>(std::min<int64_t>(
-        o.blocks - 1, (done - 1) * o.blocks / steps));  // the block of the last step taken
+    // The block of the last step taken, min(B - 1, floor((done - 1) B / N)).
+    if (block + 1 < o.blocks && (done - 1) * o.blocks >= static_cast<int64_t>(block + 1) * steps) {
+      flush();
+      while (block + 1 < o.blocks &&
+             (done - 1) * o.blocks >= static_cast<int64_t>(block + 1) * steps) {
+        ++block;
+      }
+    }
     for (int j = 0; j < k; ++j) {
       double* col = y.data() + static_cast<size_t>(j) * k;
-      for (int pass = 0; pass < 2; ++pass) {
-        for (int i = 0; i < j; ++i) {
-          const double* qi = y.data() + static_cast<size_t>(i) * k;
-          double dot = 0;
-          for (int r = 0; r < k; ++r) dot += qi[r] * col[r];
-          for (int r = 0; r < k; ++r) col[r] -= dot * qi[r];
-        }
+      double squared = Dot(col, col, k);  // |col|^2, kept up to date
+      for (int pass = 0; pass < 2 && j > 0; ++pass) {
+        Projections(y.data(), j, col, k, h.data());
+        SubtractProjections(h.data(), y.data(), j, col, k);
+        const double after = Dot(col, col, k);
+        const bool kept_most = after > 0.5 * squared;
+        squared = after;
+        if (kept_most) break;
       }
-      double norm = 0;
-      for (int r = 0; r < k; ++r) norm += col[r] * col[r];
-      norm = std::sqrt(norm);
+      const double norm = std::sqrt(squared);
       if (!(norm > 0) || !std::isfinite(norm)) {
         return absl::FailedPreconditionError(absl::StrCat(
             "tangent vector ", j + 1, " collapsed (|R_jj| = ", norm, ") after ", done, " steps"));
       }
-      const double log_norm = std::log(norm);
-      total[j] += log_norm;
-      block_log[static_cast<size_t>(block) * k + j] += log_norm;
-      for (int r = 0; r < k; ++r) col[r] /= norm;
+      if (norm > 0x1p-400 && norm < 0x1p400) {
+        mantissa[j] *= norm;
+        if (!(mantissa[j] > 0x1p-600 && mantissa[j] < 0x1p600)) {
+          int e = 0;
+          mantissa[j] = std::frexp(mantissa[j], &e);
+          exponent[j] += e;
+        }
+      } else {
+        logs[j] += std::log(norm);
+      }
+      const double inverse = 1 / norm;
+      for (int r = 0; r < k; ++r) col[r] *= inverse;
     }
     block_steps[block] += since;
     since = 0;
     // The running estimates, at evenly spaced times.
+    if (next_point < o.convergence_points &&
+        done * o.convergence_points >= static_cast<int64_t>(next_point + 1) * steps) {
+      flush();
+    }
     while (next_point < o.convergence_points &&
            done * o.convergence_points >= static_cast<int64_t>(next_point + 1) * steps) {
       for (int j = 0; j < k; ++j) out.convergence.push_back(total[j] / static_cast<double>(done));
@@ -111,6 +227,7 @@ absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOp
       if (absl::Status s = reorthonormalize(n + 1); !s.ok()) return s;
     }
   }
+  flush();
   out.exponents.resize(k);
   out.block_std.resize(k);
   for (int j = 0; j < k; ++j) {

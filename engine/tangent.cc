@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "engine/kinematics.h"
+
 namespace clpsweep::engine {
 namespace {
 
@@ -24,6 +26,9 @@ StepTangent::StepTangent(const Arm& arm, const ResolverOptions& resolver)
       j0_(k_),
       j1_(k_),
       g_(k_),
+      w_b_(k_),
+      g0_(k_),
+      g1_(k_),
       d0_(k_),
       d1_(k_),
       p0_(k_),
@@ -32,17 +37,23 @@ StepTangent::StepTangent(const Arm& arm, const ResolverOptions& resolver)
 
 bool StepTangent::At(absl::Span<const double> q, const Eigen::Vector2d& x_now,
                      const Eigen::Vector2d& x_next) {
-  std::copy(q.begin(), q.end(), q_.begin());
-  // Suffix sums of the link vectors: J[0][i] = -sum_(j>=i) l_j sin th_j,
-  // J[1][i] = sum_(j>=i) l_j cos th_j.
   std::vector<double>& s = p0_;  // scratch: sin, cos of the absolute angles
   std::vector<double>& c = p1_;
   double th = 0;
   for (int j = 0; j < k_; ++j) {
-    th += q_[j];
+    th += q[j];
     s[j] = std::sin(th);
     c[j] = std::cos(th);
   }
+  return At(q, c, s, x_now, x_next);
+}
+
+bool StepTangent::At(absl::Span<const double> q, absl::Span<const double> c,
+                     absl::Span<const double> s, const Eigen::Vector2d& x_now,
+                     const Eigen::Vector2d& x_next) {
+  std::copy(q.begin(), q.end(), q_.begin());
+  // Suffix sums of the link vectors: J[0][i] = -sum_(j>=i) l_j sin th_j,
+  // J[1][i] = sum_(j>=i) l_j cos th_j.
   double sx = 0, sy = 0;
   for (int i = k_ - 1; i >= 0; --i) {
     sx += l_[i] * c[i];
@@ -93,6 +104,8 @@ bool StepTangent::At(absl::Span<const double> q, const Eigen::Vector2d& x_now,
       jg1 += j1_[i] * g_[i];
     }
     w_ = Eigen::Vector2d(ia0_ * jg0 + ib0_ * jg1, ib0_ * jg0 + ic0_ * jg1);
+  } else {
+    FormMatrixFree();
   }
   return std::isfinite(u_[0]) && std::isfinite(u_[1]);
 }
@@ -103,6 +116,42 @@ void StepTangent::Step(absl::Span<double> out) const {
     if (kind_ == ResolverKind::kGp) {
       out[i] += gain_ * (g_[i] - (j0_[i] * w_[0] + j1_[i] * w_[1]));
     }
+  }
+}
+
+void StepTangent::FormMatrixFree() {
+  // (dM u)_0 = a . d0 + b . d1 with a = 2 u0 J[0] + u1 J[1], b = u1 J[0], and
+  // (dM u)_1 = a' . d0 + b' . d1 with a' = u0 J[1], b' = u0 J[0] + 2 u1 J[1]
+  // (d0, d1: dJ's rows along v). With d0_s = -(J[1][s] V_s + T1_s) and
+  // d1_s = J[0][s] V_s + T0_s, a . d0 + b . d1 = sum_m v_m phi_m, where
+  //   phi_m = sum_(s >= m) (b_s J[0][s] - a_s J[1][s])
+  //           + J[0][m] sum_(s < m) b_s - J[1][m] sum_(s < m) a_s.
+  const double u0 = u_[0], u1 = u_[1];
+  for (int m = 0; m < k_; ++m) w_b_[m] = u1 * j0_[m] - u0 * j1_[m];
+  // Suffix sums first (into g0_, g1_), then the prefix sums on the way up.
+  double c0 = 0, c1 = 0;
+  for (int m = k_ - 1; m >= 0; --m) {
+    const double a = 2 * u0 * j0_[m] + u1 * j1_[m], b = u1 * j0_[m];
+    const double a1 = u0 * j1_[m], b1 = u0 * j0_[m] + 2 * u1 * j1_[m];
+    c0 += b * j0_[m] - a * j1_[m];
+    c1 += b1 * j0_[m] - a1 * j1_[m];
+    g0_[m] = c0;
+    g1_[m] = c1;
+  }
+  const bool closed = kind_ != ResolverKind::kOlp;
+  double pa = 0, pb = 0, pa1 = 0, pb1 = 0;  // sums over s < m
+  for (int m = 0; m < k_; ++m) {
+    const double phi0 = g0_[m] + j0_[m] * pb - j1_[m] * pa;
+    const double phi1 = g1_[m] + j0_[m] * pb1 - j1_[m] * pa1;
+    // r = de - dM u, de = -J v when the loop is closed; G = M^-1 r.
+    const double r0 = (closed ? -j0_[m] : 0.0) - phi0;
+    const double r1 = (closed ? -j1_[m] : 0.0) - phi1;
+    g0_[m] = ia_ * r0 + ib_ * r1;
+    g1_[m] = ib_ * r0 + ic_ * r1;
+    pa += 2 * u0 * j0_[m] + u1 * j1_[m];
+    pb += u1 * j0_[m];
+    pa1 += u0 * j1_[m];
+    pb1 += u0 * j0_[m] + 2 * u1 * j1_[m];
   }
 }
 
@@ -127,6 +176,22 @@ void StepTangent::DirectionalJacobian(absl::Span<const double> v) {
 }
 
 void StepTangent::Apply(absl::Span<const double> v, absl::Span<double> out) {
+  if (kind_ != ResolverKind::kGp) {
+    // DF v = v + B v + J^T (G v): B v = w_s V_s + sum_(m > s) w_m v_m.
+    double tail = 0, z0 = 0, z1 = 0;
+    for (int s = k_ - 1; s >= 0; --s) {
+      out[s] = tail;
+      tail += w_b_[s] * v[s];
+      z0 += g0_[s] * v[s];
+      z1 += g1_[s] * v[s];
+    }
+    double prefix = 0;
+    for (int s = 0; s < k_; ++s) {
+      prefix += v[s];
+      out[s] += v[s] + w_b_[s] * prefix + j0_[s] * z0 + j1_[s] * z1;
+    }
+    return;
+  }
   DirectionalJacobian(v);
   double da = 0, db = 0, dc = 0, jv0 = 0, jv1 = 0;
   for (int i = 0; i < k_; ++i) {
@@ -196,12 +261,68 @@ WindowTangents::WindowTangents(const Arm& arm, const ResolverOptions& resolver,
       dt_(dt),
       window_(window),
       start_(start),
-      q_(arm.joints()) {}
+      q_(arm.joints()),
+      previous_q_(arm.joints()),
+      cos_(arm.joints()),
+      sin_(arm.joints()) {
+  const double turn = circle_.w0 * dt_;
+  if (std::abs(turn) <= kMaxSeriesTurn) {
+    TurnSeries(turn, &ref_cos_minus_1_, &ref_sin_);
+  } else {
+    ref_cos_minus_1_ = std::cos(turn) - 1;
+    ref_sin_ = std::sin(turn);
+  }
+}
 
 bool WindowTangents::Prepare(int64_t n) {
-  for (int j = 0; j < static_cast<int>(q_.size()); ++j) q_[j] = window_.joint(j)[n];
-  const double t = static_cast<double>(start_ + n) * dt_;
-  return tangent_.At(q_, circle_.At(t), circle_.At(static_cast<double>(start_ + n + 1) * dt_));
+  const int k = static_cast<int>(q_.size());
+  for (int j = 0; j < k; ++j) q_[j] = window_.joint(j)[n];
+  // The sines and cosines are carried from step to step as the simulation
+  // carries its own (engine/kinematics.h): the absolute angles' turned by
+  // the recorded increments, the reference's by w0 dt, and computed afresh
+  // every kTrigAnchor samples of the run and after a turn too large for the
+  // series, so that they stay within about 1e-14 of the library's.
+  const bool in_order = n == prepared_ + 1 && prepared_ >= 0;
+  bool fresh = !in_order || (start_ + n) % kTrigAnchor == 0;
+  if (!fresh) {
+    double turn = 0;
+    for (int j = 0; j < k; ++j) {
+      turn += q_[j] - previous_q_[j];
+      if (!(std::abs(turn) <= kMaxSeriesTurn)) {  // also for NaN
+        fresh = true;
+        break;
+      }
+      double cm, sd;
+      TurnSeries(turn, &cm, &sd);
+      Turn(cm, sd, &cos_[j], &sin_[j]);
+    }
+  }
+  if (fresh) {
+    double th = 0;
+    for (int j = 0; j < k; ++j) {
+      th += q_[j];
+      cos_[j] = std::cos(th);
+      sin_[j] = std::sin(th);
+    }
+  }
+  std::copy(q_.begin(), q_.end(), previous_q_.begin());
+  // x_ref at t_(start + n) is the last step's x_next.
+  if (!in_order) {
+    const double phase = circle_.w0 * (static_cast<double>(start_ + n) * dt_);
+    ref_c_ = std::cos(phase);
+    ref_s_ = std::sin(phase);
+  }
+  const Eigen::Vector2d x_now(circle_.r + circle_.rho * ref_c_, circle_.rho * ref_s_);
+  if ((start_ + n + 1) % kTrigAnchor == 0) {
+    const double phase = circle_.w0 * (static_cast<double>(start_ + n + 1) * dt_);
+    ref_c_ = std::cos(phase);
+    ref_s_ = std::sin(phase);
+  } else {
+    Turn(ref_cos_minus_1_, ref_sin_, &ref_c_, &ref_s_);
+  }
+  const Eigen::Vector2d x_next(circle_.r + circle_.rho * ref_c_, circle_.rho * ref_s_);
+  prepared_ = n;
+  return tangent_.At(q_, cos_, sin_, x_now, x_next);
 }
 
 }  // namespace clpsweep::engine

@@ -12,6 +12,13 @@
 // and T_s = sum_(m > s) v_m J[.][m], column i of dJ is (-(J[1][i] V_i + T1_i),
 // J[0][i] V_i + T0_i): O(k) for each direction, O(k^2) for k of them.
 //
+// Summed over the directions, DF = I + B + J^T G for CLP, DLS and OLP:
+// dJ^T u = B v with B_sm = w_max(s,m), w = u1 J[0] - u0 J[1], and the 2 x k
+// G = M^-1 (-J (closed loop) - D), D v = dM u, whose rows are prefix and
+// suffix sums of J weighted by u. At() forms w and G in O(k), so that
+// Apply() costs O(k) a direction with no dJ in between: a prefix sum for B,
+// two dot products for G.
+//
 // GP adds k0 (g - J^T M0^-1 J g), g = grad mu, M0 = J J^T; its derivative
 // needs the Hessian of mu along v, which takes the second derivatives of J
 // (column i of d2J/dq_m dq_n is (-J[0][s], -J[1][s]), s = max(i, m, n)):
@@ -43,6 +50,10 @@ class StepTangent {
   // apply, when the step itself is undefined there (det M not > 0, or a
   // value not finite).
   bool At(absl::Span<const double> q, const Eigen::Vector2d& x_now, const Eigen::Vector2d& x_next);
+  // The same, given cos and sin of the absolute angles q_0 + ... + q_j (k
+  // each), as a caller that carries them has them.
+  bool At(absl::Span<const double> q, absl::Span<const double> c, absl::Span<const double> s,
+          const Eigen::Vector2d& x_now, const Eigen::Vector2d& x_next);
 
   // out = DF v. REQUIRES: At() returned true; v and out of size k, apart.
   void Apply(absl::Span<const double> v, absl::Span<double> out);
@@ -56,6 +67,8 @@ class StepTangent {
   int joints() const { return k_; }
 
  private:
+  // w_b_, g0_, g1_ at the point (CLP, DLS, OLP).
+  void FormMatrixFree();
   // dJ along v into d0_, d1_ (and the running sums into p0_, p1_).
   void DirectionalJacobian(absl::Span<const double> v);
 
@@ -73,6 +86,8 @@ class StepTangent {
   double ia0_ = 0, ib0_ = 0, ic0_ = 0, mu_ = 0;
   std::vector<double> g_;
   Eigen::Vector2d w_;
+  // CLP, DLS, OLP: DF = I + B + J^T G (above): B's w and G's rows.
+  std::vector<double> w_b_, g0_, g1_;
   // Scratch for one direction.
   std::vector<double> d0_, d1_, p0_, p1_, dg_;
 };
@@ -100,7 +115,13 @@ class WindowTangents : public TangentSequence {
   const double dt_;
   const SimulationResult& window_;
   const int64_t start_;
-  std::vector<double> q_;
+  // q of the step prepared and the one before, cos and sin of its absolute
+  // angles, carried (Prepare).
+  std::vector<double> q_, previous_q_, cos_, sin_;
+  int64_t prepared_ = -1;  // the last step prepared
+  // cos and sin of w0 t at the last step's t_(start + n + 1), and of w0 dt
+  // (as cos - 1 and sin).
+  double ref_c_ = 1, ref_s_ = 0, ref_cos_minus_1_ = 0, ref_sin_ = 0;
 };
 
 }  // namespace clpsweep::engine
