@@ -217,10 +217,7 @@ absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOp
       return absl::FailedPreconditionError(
           absl::StrCat("the tangent map is undefined at step ", n));
     }
-    for (int j = 0; j < k; ++j) {
-      map.Apply(absl::MakeConstSpan(y.data() + static_cast<size_t>(j) * k, k),
-                absl::MakeSpan(next.data() + static_cast<size_t>(j) * k, k));
-    }
+    map.ApplyColumns(y, absl::MakeSpan(next));
     y.swap(next);
     ++since;
     if (since == o.reorthonormalize_every || n + 1 == steps) {

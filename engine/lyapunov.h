@@ -39,6 +39,12 @@ class TangentSequence {
   virtual bool Prepare(int64_t n) = 0;
   // out = DF_n v for the step Prepare last moved to. v and out apart.
   virtual void Apply(absl::Span<const double> v, absl::Span<double> out) = 0;
+  // Apply to each of the dimension()-vectors y holds end to end (column-major),
+  // into out alike: one call a step instead of one a vector. y and out apart.
+  virtual void ApplyColumns(absl::Span<const double> y, absl::Span<double> out) {
+    const size_t k = static_cast<size_t>(dimension());
+    for (size_t at = 0; at < y.size(); at += k) Apply(y.subspan(at, k), out.subspan(at, k));
+  }
 };
 
 struct LyapunovOptions {

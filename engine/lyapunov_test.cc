@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <utility>
 #include <vector>
 
 #include "Eigen/Dense"
@@ -248,23 +249,41 @@ TEST(ArmLyapunovTest, TwoLinkArmHasNoPositiveExponent) {
   EXPECT_EQ(s->kaplan_yorke, 0);
 }
 
-// m = 1 and m = 2 give the same spectrum: the contracting directions shrink
-// by about 1e-4 a step, which two steps of double precision still hold.
+// m = 2 gives the spectrum of m = 1 (a QR every step, the default) for 3R
+// and 16R: in exact arithmetic the R diagonals' products do not depend on m
+// at all, so any difference is rounding. Between two QRs the most
+// contracted direction shrinks by e^(m lambda_k) (lambda_k about -9.5 a
+// step here), while the vector carrying it keeps the rounding of the unit
+// vectors it was orthogonalised against (eps = 1.1e-16): its ln R_kk is off
+// by up to eps e^(m |lambda_k|), 2e-8 at m = 2, and the mean over the window
+// by no more. Hence 1e-8 |lambda_j| (plus 1e-15 for exponents near 0; the
+// self-motion exponents are untouched, measured 1e-19). The same bound is
+// 3e-4 at m = 3 and above 1 at m = 4, which loses the task-space exponents'
+// digits: m = 4 must miss the tolerance, or the check would have no teeth.
 TEST(ArmLyapunovTest, SpectrumDoesNotDependOnTheReorthonormalisationInterval) {
-  const ArmWindow w = RecordWindow(3, 1.5, ResolverKind::kClp, 10, 5);
-  std::vector<double> first;
-  for (int m : {1, 2}) {
-    WindowTangents tangents(w.spec.arm, w.spec.resolver, {1.5, 0.1, 3.0}, 0.001, w.sim, w.start);
-    LyapunovOptions options;
-    options.reorthonormalize_every = m;
-    absl::StatusOr<LyapunovSpectrum> s = Benettin(tangents, options);
-    ASSERT_TRUE(s.ok()) << s.status();
-    if (first.empty()) {
-      first = s->exponents;
-      continue;
-    }
-    for (int j = 0; j < 3; ++j) {
-      EXPECT_NEAR(s->exponents[j], first[j], 1e-9 * std::abs(first[j]) + 1e-12) << j;
+  for (const auto& [k, r] : {std::pair{3, 1.5}, std::pair{16, 1.0}}) {
+    const ArmWindow w = RecordWindow(k, r, ResolverKind::kClp, 10, 5);
+    std::vector<double> every_step;
+    for (int m : {1, 2, 4}) {
+      WindowTangents tangents(w.spec.arm, w.spec.resolver, {r, 0.1, 3.0}, 0.001, w.sim, w.start);
+      LyapunovOptions options;
+      options.reorthonormalize_every = m;
+      absl::StatusOr<LyapunovSpectrum> s = Benettin(tangents, options);
+      ASSERT_TRUE(s.ok()) << s.status() << " k " << k << " m " << m;
+      if (m == 1) {
+        every_step = s->exponents;
+        continue;
+      }
+      double worst = 0;  // the largest difference over its tolerance
+      for (int j = 0; j < k; ++j) {
+        const double tolerance = 1e-8 * std::abs(every_step[j]) + 1e-15;
+        worst = std::max(worst, std::abs(s->exponents[j] - every_step[j]) / tolerance);
+      }
+      if (m == 2) {
+        EXPECT_LT(worst, 1) << "k " << k;
+      } else {
+        EXPECT_GT(worst, 1) << "k " << k;
+      }
     }
   }
 }

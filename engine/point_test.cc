@@ -448,7 +448,7 @@ TEST(PointTest, SamePointTwiceGivesTheSameBits) {
 // FFTW transforms, and 11 cycles, whose 23,038 = 2 * 11519 samples go
 // through the chirp-z transform (engine/dft.h); and a settling transient.
 TEST(PointTest, EngineVersionPinsTheNumbers) {
-  EXPECT_EQ(EngineVersion(), "clpsweep-engine/4");
+  EXPECT_EQ(EngineVersion(), "clpsweep-engine/5");
   PointSpec spec = Spec(3, 1.0, 0.1, 3);
   spec.transient = FixedTransient(1);
   spec.experiment.excitation.kind = ExcitationKind::kDoublet;
@@ -464,12 +464,14 @@ TEST(PointTest, EngineVersionPinsTheNumbers) {
   const uint64_t settling = Fingerprint(settled);
   EXPECT_EQ(settling, 0x41068163f292c9c2ull) << std::hex << "fingerprint 0x" << settling;
   // LYAPUNOV, new in engine 4 and off by default (the pins above are those
-  // of engine 4 before it).
+  // of engine 4 before it, unchanged in engine 5, which changed LYAPUNOV's
+  // rounding alone: its tangent map matrix-free, its trigonometry carried,
+  // its QR by classical Gram-Schmidt).
   spec = Spec(3, 1.0, 0.1, 3);
   spec.transient = FixedTransient(1);
   spec.analyses.lyapunov = true;
   const uint64_t lyapunov = Fingerprint(RunPoint(spec));
-  EXPECT_EQ(lyapunov, 0x1eb8f66a3dbab20cull) << std::hex << "fingerprint 0x" << lyapunov;
+  EXPECT_EQ(lyapunov, 0xc6c359ce690f505aull) << std::hex << "fingerprint 0x" << lyapunov;
 }
 
 }  // namespace

@@ -72,9 +72,10 @@ bool StepTangent::At(absl::Span<const double> q, absl::Span<const double> c,
   c_ = c0 + damping_;
   const double det = a_ * c_ - b_ * b_;
   if (!(det > 0) || !std::isfinite(det)) return false;
-  ia_ = c_ / det;
-  ib_ = -b_ / det;
-  ic_ = a_ / det;
+  const double inverse_det = 1 / det;
+  ia_ = c_ * inverse_det;
+  ib_ = -b_ * inverse_det;
+  ic_ = a_ * inverse_det;
   const Eigen::Vector2d tip(sx, sy);
   e_ =
       kind_ == ResolverKind::kOlp ? Eigen::Vector2d(x_next - x_now) : Eigen::Vector2d(x_next - tip);
@@ -152,6 +153,12 @@ void StepTangent::FormMatrixFree() {
     pb += u1 * j0_[m];
     pa1 += u0 * j1_[m];
     pb1 += u0 * j0_[m] + 2 * u1 * j1_[m];
+  }
+}
+
+void StepTangent::ApplyColumns(absl::Span<const double> y, absl::Span<double> out) {
+  for (size_t at = 0; at < y.size(); at += k_) {
+    Apply(y.subspan(at, k_), out.subspan(at, k_));
   }
 }
 

@@ -57,6 +57,8 @@ class StepTangent {
 
   // out = DF v. REQUIRES: At() returned true; v and out of size k, apart.
   void Apply(absl::Span<const double> v, absl::Span<double> out);
+  // Apply to each of the k-vectors y holds end to end, into out alike.
+  void ApplyColumns(absl::Span<const double> y, absl::Span<double> out);
 
   // The step itself, F(q), with the library's sines and cosines (the
   // simulation carries them between steps instead: the two agree to about
@@ -107,6 +109,9 @@ class WindowTangents : public TangentSequence {
   bool Prepare(int64_t n) override;
   void Apply(absl::Span<const double> v, absl::Span<double> out) override {
     tangent_.Apply(v, out);
+  }
+  void ApplyColumns(absl::Span<const double> y, absl::Span<double> out) override {
+    tangent_.ApplyColumns(y, out);
   }
 
  private:
