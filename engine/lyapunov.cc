@@ -157,7 +157,7 @@ absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOp
   // columns' norms differ by many decades ("twice is enough"); a column that
   // kept most of its norm (the self-motion directions) is orthogonal to
   // rounding after one. Multiplies R_jj in.
-  std::vector<double> h(k);
+  std::vector<double> h(k), squares(k), inverse_squares(k);
   auto reorthonormalize = [&](int64_t done) -> absl::Status {
     // The block of the last step taken, min(B - 1, floor((done - 1) B / N)).
     if (block + 1 < o.blocks && (done - 1) * o.blocks >= static_cast<int64_t>(block + 1) * steps) {
@@ -167,22 +167,33 @@ absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOp
         ++block;
       }
     }
+    // The columns are orthogonalised unnormalised (a projection divides by
+    // the squared norm of the column it projects onto) and scaled to unit
+    // norm after: the square roots and the scaling, independent of each
+    // other, stay off the chain from one column to the next.
     for (int j = 0; j < k; ++j) {
       double* col = y.data() + static_cast<size_t>(j) * k;
       double squared = Dot(col, col, k);  // |col|^2, kept up to date
       for (int pass = 0; pass < 2 && j > 0; ++pass) {
         Projections(y.data(), j, col, k, h.data());
+        for (int i = 0; i < j; ++i) h[i] *= inverse_squares[i];
         SubtractProjections(h.data(), y.data(), j, col, k);
         const double after = Dot(col, col, k);
         const bool kept_most = after > 0.5 * squared;
         squared = after;
         if (kept_most) break;
       }
-      const double norm = std::sqrt(squared);
-      if (!(norm > 0) || !std::isfinite(norm)) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            "tangent vector ", j + 1, " collapsed (|R_jj| = ", norm, ") after ", done, " steps"));
+      if (!(squared > 0) || !std::isfinite(squared)) {
+        return absl::FailedPreconditionError(absl::StrCat("tangent vector ", j + 1,
+                                                          " collapsed (|R_jj| = ",
+                                                          std::sqrt(squared), ") after ", done,
+                                                          " steps"));
       }
+      squares[j] = squared;
+      inverse_squares[j] = 1 / squared;
+    }
+    for (int j = 0; j < k; ++j) {
+      const double norm = std::sqrt(squares[j]);
       if (norm > 0x1p-400 && norm < 0x1p400) {
         mantissa[j] *= norm;
         if (!(mantissa[j] > 0x1p-600 && mantissa[j] < 0x1p600)) {
@@ -194,6 +205,7 @@ absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOp
         logs[j] += std::log(norm);
       }
       const double inverse = 1 / norm;
+      double* col = y.data() + static_cast<size_t>(j) * k;
       for (int r = 0; r < k; ++r) col[r] *= inverse;
     }
     block_steps[block] += since;

@@ -471,7 +471,7 @@ TEST(PointTest, EngineVersionPinsTheNumbers) {
   spec.transient = FixedTransient(1);
   spec.analyses.lyapunov = true;
   const uint64_t lyapunov = Fingerprint(RunPoint(spec));
-  EXPECT_EQ(lyapunov, 0xc6c359ce690f505aull) << std::hex << "fingerprint 0x" << lyapunov;
+  EXPECT_EQ(lyapunov, 0xe911211f0313fc42ull) << std::hex << "fingerprint 0x" << lyapunov;
 }
 
 }  // namespace
