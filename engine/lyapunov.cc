@@ -140,8 +140,8 @@ absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOp
   std::vector<int64_t> exponent(k, 0);
   auto flush = [&] {
     for (int j = 0; j < k; ++j) {
-      const double sum = std::log(mantissa[j]) +
-                         static_cast<double>(exponent[j]) * std::numbers::ln2 + logs[j];
+      const double sum =
+          std::log(mantissa[j]) + static_cast<double>(exponent[j]) * std::numbers::ln2 + logs[j];
       total[j] += sum;
       block_log[static_cast<size_t>(block) * k + j] += sum;
       mantissa[j] = 1;
@@ -184,10 +184,9 @@ absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOp
         if (kept_most) break;
       }
       if (!(squared > 0) || !std::isfinite(squared)) {
-        return absl::FailedPreconditionError(absl::StrCat("tangent vector ", j + 1,
-                                                          " collapsed (|R_jj| = ",
-                                                          std::sqrt(squared), ") after ", done,
-                                                          " steps"));
+        return absl::FailedPreconditionError(
+            absl::StrCat("tangent vector ", j + 1, " collapsed (|R_jj| = ", std::sqrt(squared),
+                         ") after ", done, " steps"));
       }
       squares[j] = squared;
       inverse_squares[j] = 1 / squared;
