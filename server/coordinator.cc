@@ -222,10 +222,11 @@ absl::Status Coordinator::CompleteJob(Completion completion) {
       return absl::InvalidArgumentError(absl::StrCat(
           "job ", completion.job_id, ": result for point ", result.key, ", not one of the job's"));
     }
-    if (domain->status == engine::PointStatus::kUnreachable) {
+    if (result.result.status == engine::PointStatus::kUnreachable) {
       // Only the coordinator marks a point so, when the sweep is created.
-      return absl::InvalidArgumentError(absl::StrCat(
-          "point ", result.key(), ": a worker's result cannot be UNREACHABLE (a job's points are reachable)"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("point ", result.key,
+                       ": a worker's result cannot be UNREACHABLE (a job's points are reachable)"));
     }
     const PointRef& ref = *point->second;
     if (ref.robot < 0 || ref.robot >= static_cast<int>(sweep->robots.size()) || ref.resolver < 0 ||
