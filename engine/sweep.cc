@@ -391,7 +391,7 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
           for (double w0 : w0_values) {
             SweepPoint point;
             point.index = first_index + static_cast<int64_t>(points.size()) + invalid;
-            point.robot = robot;
+            point.robot_index = robot;
             point.resolver = resolver;
             point.spec = SweepPointSpec(sweep, robot, resolver, r, rho, w0);
             const PointSpec& spec = point.spec;

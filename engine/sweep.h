@@ -60,7 +60,7 @@ struct SweepLimits {
 // the order robots, resolvers, r, rho, w0 (w0 varying fastest).
 struct SweepPoint {
   int64_t index = 0;
-  int robot = 0;     // index into SweepSpec::robots
+  int robot_index = 0;  // into SweepSpec::robots (a robot's joints: spec.arm)
   int resolver = 0;  // index into SweepSpec::resolvers
   double r = 0, rho = 0, w0 = 0;
   PointSpec spec;

@@ -302,7 +302,7 @@ TEST(SweepTest, ExpandsNewRValuesAsASubmissionWould) {
   for (size_t i = 0; i < added->size(); ++i) {
     EXPECT_EQ((*added)[i].index, 10 + static_cast<int64_t>(i));
     EXPECT_EQ((*added)[i].key, whole[i].key);
-    EXPECT_EQ((*added)[i].robot, whole[i].robot);
+    EXPECT_EQ((*added)[i].robot_index, whole[i].robot_index);
   }
   added = ExpandSweepAtR(sweep, {1}, {1.25}, 0, {});
   ASSERT_TRUE(added.ok()) << added.status();
@@ -343,7 +343,7 @@ TEST(SweepTest, ExpandsPlacesAsASubmissionWould) {
   submitted.rho.values = {0.3};
   submitted.w0.values = {3.0};
   EXPECT_EQ((*added)[2].key, ExpandSweep(submitted, {})->at(0).key);
-  EXPECT_EQ((*added)[2].robot, 1);
+  EXPECT_EQ((*added)[2].robot_index, 1);
   for (size_t i = 0; i < added->size(); ++i) {
     EXPECT_EQ((*added)[i].index, 7 + static_cast<int64_t>(i));
   }

@@ -20,7 +20,7 @@ scripts/setup-debian.sh --main-job
 if [[ -x build/client/clpsweep ]]; then
   say "2/3 bringing build/client/clpsweep up to date (seconds when nothing changed)"
 else
-  say "2/3 building build/client/clpsweep alone: 61 build steps, most of the job's time on a fresh clone (several minutes on 2 cores)"
+  say "2/3 building build/client/clpsweep alone (no tests, no benchmarks): about 90 build steps, most of the job's time on a fresh clone (about 8 minutes on 2 cores)"
 fi
 scripts/build.sh --target clpsweep
 

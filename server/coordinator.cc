@@ -229,12 +229,12 @@ absl::Status Coordinator::CompleteJob(Completion completion) {
                        ": a worker's result cannot be UNREACHABLE (a job's points are reachable)"));
     }
     const PointRef& ref = *point->second;
-    if (ref.robot < 0 || ref.robot >= static_cast<int>(sweep->robots.size()) || ref.resolver < 0 ||
+    if (ref.robot_index < 0 || ref.robot_index >= static_cast<int>(sweep->robots.size()) || ref.resolver < 0 ||
         ref.resolver >= static_cast<int>(sweep->resolvers.size())) {
       return absl::DataLossError(absl::StrCat("point ", ref.key, ": outside its sweep's grid"));
     }
     const engine::PointSpec point_spec =
-        engine::SweepPointSpec(*sweep, ref.robot, ref.resolver, ref.r, ref.rho, ref.w0);
+        engine::SweepPointSpec(*sweep, ref.robot_index, ref.resolver, ref.r, ref.rho, ref.w0);
     if (absl::Status s = CheckResultFitsPoint(point_spec, result.result); !s.ok()) {
       return absl::InvalidArgumentError(absl::StrCat("point ", ref.key, ": ", s.message()));
     }

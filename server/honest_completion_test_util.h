@@ -27,7 +27,7 @@ inline Completion HonestCompletion(const LeasedJob& job, const std::string& work
   if (!sweep.ok()) return completion;
   for (const PointRef& ref : job.points) {
     const engine::PointSpec spec =
-        engine::SweepPointSpec(*sweep, ref.robot, ref.resolver, ref.r, ref.rho, ref.w0);
+        engine::SweepPointSpec(*sweep, ref.robot_index, ref.resolver, ref.r, ref.rho, ref.w0);
     completion.results.push_back(
         {ref.key, std::string(engine::EngineVersion()), engine::RunPoint(spec)});
   }

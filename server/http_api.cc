@@ -608,7 +608,7 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       std::map<int, std::string> resolvers;        // index -> name
       std::set<double> r, rho, w0;
       for (const StoredPoint& p : *points) {
-        robots[p.ref.robot] = p.ref.joints;
+        robots[p.ref.robot_index] = p.ref.joints;
         resolvers[p.ref.resolver] = std::string(engine::ResolverName(p.ref.resolver_kind));
         r.insert(p.ref.r);
         rho.insert(p.ref.rho);
@@ -781,7 +781,7 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
           coordinator_->Points(*sweep_id, /*with_arrays=*/false);
       if (!points.ok()) return points.status();
       std::map<int, int> robots;
-      for (const StoredPoint& p : *points) robots[p.ref.robot] = p.ref.joints;
+      for (const StoredPoint& p : *points) robots[p.ref.robot_index] = p.ref.joints;
       json out = json::array();
       // As `clpsweep refine` and the figures locate them
       // (client/boundaries.h): the metric along r, robot by robot.

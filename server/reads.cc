@@ -79,7 +79,7 @@ void CoordinatesToProto(const PointRef& ref, v1::PointCoordinates* at) {
   at->set_r(ref.r);
   at->set_rho(ref.rho);
   at->set_w0(ref.w0);
-  at->set_robot_index(ref.robot);
+  at->set_robot_index(ref.robot_index);
   at->set_resolver_index(ref.resolver);
 }
 

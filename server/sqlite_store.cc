@@ -984,7 +984,7 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
                              " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)"));
     s.BindInt(1, sweep_id)
         .BindInt(2, p->index)
-        .BindInt(3, p->robot)
+        .BindInt(3, p->robot_index)
         .BindInt(4, p->resolver)
         .BindInt(5, p->spec.arm.joints())
         .BindText(6, engine::ResolverName(p->spec.resolver.kind))

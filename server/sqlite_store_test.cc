@@ -36,7 +36,7 @@ std::string Key(int n) { return absl::StrCat("key-", n); }
 engine::SweepPoint MakePoint(int64_t index, const std::string& key) {
   engine::SweepPoint p;
   p.index = index;
-  p.robot = static_cast<int>(index % 2);
+  p.robot_index = static_cast<int>(index % 2);
   p.resolver = 1;
   p.r = 1.0 + 0.125 * index;
   p.rho = 0.1;
@@ -330,7 +330,7 @@ TEST_F(SqliteStoreTest, CreatesGetsAndListsSweeps) {
   ASSERT_EQ(points->size(), 5u);
   const PointRef& ref = (*points)[3].ref;
   EXPECT_EQ(ref.index, 3);
-  EXPECT_EQ(ref.robot, 1);
+  EXPECT_EQ(ref.robot_index, 1);
   EXPECT_EQ(ref.resolver, 1);
   EXPECT_EQ(ref.joints, 3);
   EXPECT_EQ(ref.resolver_kind, engine::ResolverKind::kDls);

@@ -65,7 +65,7 @@ struct NewSweep {
 // A point as stored in a sweep: its place in the grid and its key.
 struct PointRef {
   int64_t index = 0;
-  int robot = 0;     // index into the sweep's robots
+  int robot_index = 0;  // into the sweep's robots (its joints: `joints`)
   int resolver = 0;  // index into the sweep's resolvers
   int joints = 0;
   engine::ResolverKind resolver_kind = engine::ResolverKind::kClp;

@@ -171,7 +171,7 @@ const char kSelectJointsScalars[] =
 absl::StatusOr<PointRef> ReadPointRef(const Statement& s) {
   PointRef ref;
   ref.index = s.Int(0);
-  ref.robot = static_cast<int>(s.Int(1));
+  ref.robot_index = static_cast<int>(s.Int(1));
   ref.resolver = static_cast<int>(s.Int(2));
   ref.joints = static_cast<int>(s.Int(3));
   absl::StatusOr<engine::ResolverKind> kind = engine::ParseResolver(s.Text(4));

@@ -71,7 +71,7 @@ std::string KnownAxes(bool with_frequency) {
 double AxisIdentity(const PointRef& ref, Axis axis) {
   switch (axis) {
     case kRobot:
-      return ref.robot;
+      return ref.robot_index;
     case kResolver:
       return ref.resolver;
     case kR:
@@ -96,7 +96,7 @@ class AxisLabeler {
  public:
   explicit AxisLabeler(const std::vector<StoredPoint>& points) {
     for (const StoredPoint& p : points) {
-      robots_by_joints_[p.ref.joints].insert(p.ref.robot);
+      robots_by_joints_[p.ref.joints].insert(p.ref.robot_index);
       resolvers_by_kind_[static_cast<int>(p.ref.resolver_kind)].insert(p.ref.resolver);
     }
   }
@@ -105,7 +105,7 @@ class AxisLabeler {
     switch (axis) {
       case kRobot: {
         std::string label = absl::StrCat(ref.joints);
-        if (robots_by_joints_.at(ref.joints).size() > 1) absl::StrAppend(&label, "#", ref.robot);
+        if (robots_by_joints_.at(ref.joints).size() > 1) absl::StrAppend(&label, "#", ref.robot_index);
         return label;
       }
       case kResolver: {
@@ -399,7 +399,7 @@ absl::Status CellCollision(const StoredPoint& a, const StoredPoint& b, const Axi
     if (AxisIdentity(a.ref, static_cast<Axis>(axis)) !=
         AxisIdentity(b.ref, static_cast<Axis>(axis))) {
       hint = absl::StrCat("filter on ", kAxisNames[axis]);
-      if (axis == kRobot) absl::StrAppend(&hint, " by index (robot=#", b.ref.robot, ")");
+      if (axis == kRobot) absl::StrAppend(&hint, " by index (robot=#", b.ref.robot_index, ")");
       break;
     }
   }
@@ -640,7 +640,7 @@ absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
         return absl::InvalidArgumentError(
             absl::StrCat("joint ", joint, " exceeds the ", p->ref.joints, " joints of robot ",
                          labeler.Label(p->ref, kRobot), "; filter the robot axis (e.g. robot=#",
-                         p->ref.robot, " for another robot)"));
+                         p->ref.robot_index, " for another robot)"));
       }
     }
   }
@@ -694,7 +694,7 @@ namespace {
 
 void SetContext(const PointRef& ref, v1::FitRow* row) {
   auto& params = *row->mutable_params();
-  params["robot_index"] = ref.robot;
+  params["robot_index"] = ref.robot_index;
   params["resolver_index"] = ref.resolver;
   params["w0"] = ref.w0;
 }
@@ -813,7 +813,7 @@ absl::StatusOr<std::vector<v1::FitRow>> BuildFitTable(const std::vector<StoredPo
 
   std::map<std::tuple<int, int, double>, DcGroup> groups;
   for (const StoredPoint& p : points) {
-    groups[{p.ref.robot, p.ref.resolver, p.ref.w0}].points.push_back(&p);
+    groups[{p.ref.robot_index, p.ref.resolver, p.ref.w0}].points.push_back(&p);
   }
   for (const auto& [key, group] : groups) AddDcRows(group, options, &rows);
   return rows;

@@ -62,7 +62,7 @@ StoredPoint MakePoint(int64_t index, int robot, int joints, double r, double rho
                       engine::ResolverKind kind = engine::ResolverKind::kClp, double w0 = 3) {
   StoredPoint p;
   p.ref.index = index;
-  p.ref.robot = robot;
+  p.ref.robot_index = robot;
   p.ref.resolver = resolver;
   p.ref.joints = joints;
   p.ref.resolver_kind = kind;
