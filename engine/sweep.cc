@@ -3,6 +3,7 @@
 #include <openssl/evp.h>
 
 #include <algorithm>
+#include <array>
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
@@ -242,14 +243,27 @@ std::string PointKey(const PointSpec& spec) {
   return Sha256Hex(e);
 }
 
-PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double r, double rho,
-                         double w0) {
+bool AxisGiven(const AxisSpec& axis) {
+  return !axis.values.empty() || axis.start || axis.stop || axis.step || axis.count;
+}
+
+PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, const PointPlace& at) {
   PointSpec spec;
   spec.arm = sweep.robots[robot];
+  // Scale 1 leaves every link as it is, bit for bit, so the key too.
+  if (at.link_scale != 1) {
+    for (double& l : spec.arm.links) l *= at.link_scale;
+  }
   spec.resolver = sweep.resolvers[resolver];
-  spec.r = Canonical(r);
-  spec.rho = Canonical(rho);
-  spec.w0 = Canonical(w0);
+  if (spec.resolver.kind == ResolverKind::kDls && at.dls_lambda) {
+    spec.resolver.dls_lambda = Canonical(*at.dls_lambda);
+  }
+  if (spec.resolver.kind == ResolverKind::kGp && at.gp_gain) {
+    spec.resolver.gp_gain = Canonical(*at.gp_gain);
+  }
+  spec.r = Canonical(at.r);
+  spec.rho = Canonical(at.rho);
+  spec.w0 = Canonical(at.w0);
   spec.dt = sweep.dt;
   spec.transient = sweep.transient;
   spec.cycles = sweep.cycles;
@@ -258,6 +272,11 @@ PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double
   spec.analyses = sweep.analyses;
   spec.experiment = sweep.experiment;
   return spec;
+}
+
+PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double r, double rho,
+                         double w0) {
+  return SweepPointSpec(sweep, robot, resolver, PointPlace{.r = r, .rho = rho, .w0 = w0});
 }
 
 namespace {
@@ -295,31 +314,118 @@ class Reasons {
   int64_t more_ = 0;
 };
 
+// The axes of a grid. parameters[i] lists the values resolver i takes on its
+// parameter axis (nullopt: its own parameter), one each; empty: the
+// resolver has no point in this grid (a place at a dls_lambda says nothing
+// of a CLP resolver).
+struct Grid {
+  std::vector<double> link_scale = {1.0};
+  std::vector<std::vector<std::optional<double>>> parameters;
+  std::vector<double> r, rho, w0;
+};
+
+// How many resolvers of the sweep are of `kind`.
+int CountKind(const SweepSpec& sweep, ResolverKind kind) {
+  return static_cast<int>(
+      std::count_if(sweep.resolvers.begin(), sweep.resolvers.end(),
+                    [kind](const ResolverOptions& o) { return o.kind == kind; }));
+}
+
+// The reason a value of link_scale, dls_lambda or gp_gain (`name`, in
+// `where`) cannot be one, or "" when it can: each must be finite and > 0.
+std::string PositiveProblem(absl::string_view where, absl::string_view name, double v) {
+  if (std::isfinite(v) && v > 0) return "";
+  return absl::StrCat(where, name, " must be finite and > 0, got ", v);
+}
+
+// The values of an optional axis of a resolver parameter (dls_lambda over
+// DLS, gp_gain over GP) into *values; reasons when the sweep has no resolver
+// of that kind, or more than one (the axis sets the parameter, so two would
+// make the same points), or a value is not > 0.
+void CheckParameterAxis(const SweepSpec& sweep, const AxisSpec& axis, absl::string_view name,
+                        ResolverKind kind, const SweepLimits& limits, std::vector<double>* values,
+                        Reasons* reasons) {
+  if (!AxisGiven(axis)) return;
+  const int n = CountKind(sweep, kind);
+  if (n == 0) {
+    reasons->Add(absl::StrCat(name, ": an axis over a parameter of ", ResolverName(kind),
+                              ", but no resolver of the sweep is ", ResolverName(kind)));
+  } else if (n > 1) {
+    reasons->Add(absl::StrCat(name, ": the sweep has ", n, " ", ResolverName(kind),
+                              " resolvers; give one with a ", name,
+                              " axis (the axis sets its parameter)"));
+  }
+  absl::StatusOr<std::vector<double>> expanded = ExpandAxis(axis, name, limits.max_points);
+  if (!expanded.ok()) {
+    reasons->Add(std::string(expanded.status().message()));
+    return;
+  }
+  for (double v : *expanded) {
+    if (std::string problem = PositiveProblem(absl::StrCat(name, ": "), "a value", v);
+        !problem.empty()) {
+      reasons->Add(std::move(problem));
+      return;
+    }
+  }
+  *values = *std::move(expanded);
+}
+
 // What is wrong with the sweep's own lists, before any point: the robots,
 // the resolvers (each once: a repeat would repeat every point of it), q0,
-// points_per_job and the rho and w0 axes (and r unless `r` is null). The
-// axes' values go to rho, w0 and *r. Lists are checked by size before they
-// are read, and for repeats in n log n.
-void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, std::vector<double>* r,
-                std::vector<double>* rho, std::vector<double>* w0, Reasons* reasons) {
+// points_per_job, the optional axes and the rho and w0 axes (and r unless
+// `with_r` is false). The axes' values go to *grid, each resolver's
+// parameter values included. Lists are checked by size before they are
+// read, and for repeats in n log n.
+void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, bool with_r, Grid* grid,
+                Reasons* reasons) {
   const auto too_many = [&](absl::string_view what, size_t n) {
     reasons->Add(
         absl::StrCat(what, ": ", n, ", more than the limit of ", limits.max_points, " points"));
   };
+  if (AxisGiven(sweep.link_scale)) {
+    absl::StatusOr<std::vector<double>> scales =
+        ExpandAxis(sweep.link_scale, "link_scale", limits.max_points);
+    if (!scales.ok()) {
+      reasons->Add(std::string(scales.status().message()));
+    } else {
+      for (double v : *scales) {
+        if (std::string problem = PositiveProblem("link_scale: ", "a value", v); !problem.empty()) {
+          reasons->Add(std::move(problem));
+          break;
+        }
+      }
+      grid->link_scale = *std::move(scales);
+    }
+  }
   if (sweep.robots.empty()) reasons->Add("robots: none given");
-  if (sweep.robots.size() > static_cast<size_t>(limits.max_points)) {
-    too_many("robots", sweep.robots.size());
+  if (static_cast<double>(sweep.robots.size()) * static_cast<double>(grid->link_scale.size()) >
+      static_cast<double>(limits.max_points)) {
+    too_many("robots", sweep.robots.size() * grid->link_scale.size());
   } else {
-    std::map<std::vector<double>, size_t> arms;  // links -> first robot with them
+    // Scaled links -> the first robot and scale with them: two robots that
+    // one scale makes alike would be the same points.
+    std::map<std::vector<double>, std::pair<size_t, double>> arms;
     for (size_t i = 0; i < sweep.robots.size(); ++i) {
       if (absl::Status s = ValidateArm(sweep.robots[i]); !s.ok()) {
         reasons->Add(absl::StrCat("robots[", i, "]: ", s.message()));
         continue;
       }
-      auto [first, inserted] = arms.try_emplace(sweep.robots[i].links, i);
-      if (!inserted) {
-        reasons->Add(absl::StrCat("robots[", i, "]: the same arm as robots[", first->second,
-                                  "] (the same links; masses change no result)"));
+      for (double scale : grid->link_scale) {
+        std::vector<double> links = sweep.robots[i].links;
+        if (scale != 1) {
+          for (double& l : links) l *= scale;
+        }
+        auto [first, inserted] = arms.try_emplace(links, i, scale);
+        if (inserted) continue;
+        if (first->second.first == i) continue;  // a scale given twice: ExpandAxis says so
+        if (grid->link_scale.size() == 1) {
+          reasons->Add(absl::StrCat("robots[", i, "]: the same arm as robots[", first->second.first,
+                                    "] (the same links; masses change no result)"));
+        } else {
+          reasons->Add(absl::StrCat("robots[", i, "] at link_scale ", scale,
+                                    ": the same arm as robots[", first->second.first,
+                                    "] at link_scale ", first->second.second));
+        }
       }
     }
   }
@@ -341,6 +447,19 @@ void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, std::vector<d
                                   first->second, "]"));
       }
     }
+    std::vector<double> lambdas, gains;
+    CheckParameterAxis(sweep, sweep.dls_lambda, "dls_lambda", ResolverKind::kDls, limits, &lambdas,
+                       reasons);
+    CheckParameterAxis(sweep, sweep.gp_gain, "gp_gain", ResolverKind::kGp, limits, &gains, reasons);
+    grid->parameters.assign(sweep.resolvers.size(), {std::nullopt});
+    for (size_t i = 0; i < sweep.resolvers.size(); ++i) {
+      const ResolverKind kind = sweep.resolvers[i].kind;
+      const std::vector<double>* values = kind == ResolverKind::kDls  ? &lambdas
+                                          : kind == ResolverKind::kGp ? &gains
+                                                                      : nullptr;
+      if (values == nullptr || values->empty()) continue;
+      grid->parameters[i].assign(values->begin(), values->end());
+    }
   }
   if (sweep.q0.size() > static_cast<size_t>(kMaxJoints)) {
     reasons->Add(absl::StrCat("q0: ", sweep.q0.size(), " angles; an arm has at most ", kMaxJoints,
@@ -350,7 +469,7 @@ void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, std::vector<d
     reasons->Add(absl::StrCat("points_per_job must be >= 0, got ", sweep.points_per_job));
   }
   const std::pair<const AxisSpec*, std::vector<double>*> axes[] = {
-      {&sweep.r, r}, {&sweep.rho, rho}, {&sweep.w0, w0}};
+      {&sweep.r, with_r ? &grid->r : nullptr}, {&sweep.rho, &grid->rho}, {&sweep.w0, &grid->w0}};
   const char* names[] = {"r", "rho", "w0"};
   for (int a = 0; a < 3; ++a) {
     if (axes[a].second == nullptr) continue;
@@ -364,18 +483,18 @@ void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, std::vector<d
   }
 }
 
-// The points of robots x every resolver x r x rho x w0, numbered from
-// first_index in grid order, each validated and keyed; InvalidArgument with
-// a reason per invalid point (up to limits.max_reasons). REQUIRES: the
-// lists passed CheckSweep; robots index into sweep.robots.
+// The points of robots x link_scale x every resolver (x its parameter) x r
+// x rho x w0, numbered from first_index in grid order, each validated and
+// keyed; InvalidArgument with a reason per invalid point (up to
+// limits.max_reasons). REQUIRES: the lists passed CheckSweep; robots index
+// into sweep.robots.
 absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
-                                                   const std::vector<int>& robots,
-                                                   const std::vector<double>& r_values,
-                                                   const std::vector<double>& rho_values,
-                                                   const std::vector<double>& w0_values,
+                                                   const std::vector<int>& robots, const Grid& grid,
                                                    int64_t first_index, const SweepLimits& limits) {
-  const double total = static_cast<double>(robots.size()) * sweep.resolvers.size() *
-                       r_values.size() * rho_values.size() * w0_values.size();
+  double resolver_points = 0;
+  for (const auto& values : grid.parameters) resolver_points += static_cast<double>(values.size());
+  const double total = static_cast<double>(robots.size()) * grid.link_scale.size() *
+                       resolver_points * grid.r.size() * grid.rho.size() * grid.w0.size();
   if (total > static_cast<double>(limits.max_points)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "invalid sweep: ", total, " points, more than the limit of ", limits.max_points));
@@ -385,30 +504,48 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
   points.reserve(static_cast<size_t>(total));
   int64_t invalid = 0;
   for (int robot : robots) {
-    for (int resolver = 0; resolver < static_cast<int>(sweep.resolvers.size()); ++resolver) {
-      for (double r : r_values) {
-        for (double rho : rho_values) {
-          for (double w0 : w0_values) {
-            SweepPoint point;
-            point.index = first_index + static_cast<int64_t>(points.size()) + invalid;
-            point.robot = robot;
-            point.resolver = resolver;
-            point.spec = SweepPointSpec(sweep, robot, resolver, r, rho, w0);
-            const PointSpec& spec = point.spec;
-            point.r = spec.r;
-            point.rho = spec.rho;
-            point.w0 = spec.w0;
-            if (absl::Status s = ValidatePointSpec(spec); !s.ok()) {
-              ++invalid;
-              if (static_cast<int>(reasons.size()) < limits.max_reasons) {
-                reasons.push_back(
-                    absl::StrFormat("point %s %s r=%g rho=%g w0=%g: %s", ArmLabel(spec.arm),
-                                    ResolverName(spec.resolver.kind), r, rho, w0, s.message()));
+    for (double scale : grid.link_scale) {
+      for (int resolver = 0; resolver < static_cast<int>(sweep.resolvers.size()); ++resolver) {
+        const ResolverKind kind = sweep.resolvers[resolver].kind;
+        for (const std::optional<double>& parameter : grid.parameters[resolver]) {
+          for (double r : grid.r) {
+            for (double rho : grid.rho) {
+              for (double w0 : grid.w0) {
+                PointPlace place{.r = r, .rho = rho, .w0 = w0, .link_scale = scale};
+                if (kind == ResolverKind::kDls) place.dls_lambda = parameter;
+                if (kind == ResolverKind::kGp) place.gp_gain = parameter;
+                SweepPoint point;
+                point.index = first_index + static_cast<int64_t>(points.size()) + invalid;
+                point.robot = robot;
+                point.resolver = resolver;
+                point.spec = SweepPointSpec(sweep, robot, resolver, place);
+                const PointSpec& spec = point.spec;
+                point.r = spec.r;
+                point.rho = spec.rho;
+                point.w0 = spec.w0;
+                point.link_scale = scale;
+                if (kind == ResolverKind::kDls) point.dls_lambda = spec.resolver.dls_lambda;
+                if (kind == ResolverKind::kGp) point.gp_gain = spec.resolver.gp_gain;
+                if (absl::Status s = ValidatePointSpec(spec); !s.ok()) {
+                  ++invalid;
+                  if (static_cast<int>(reasons.size()) < limits.max_reasons) {
+                    std::string where =
+                        absl::StrFormat("point %s %s r=%g rho=%g w0=%g", ArmLabel(spec.arm),
+                                        ResolverName(spec.resolver.kind), r, rho, w0);
+                    if (scale != 1) absl::StrAppendFormat(&where, " link_scale=%g", scale);
+                    if (parameter) {
+                      absl::StrAppendFormat(&where, " %s=%g",
+                                            kind == ResolverKind::kDls ? "dls_lambda" : "gp_gain",
+                                            *parameter);
+                    }
+                    reasons.push_back(absl::StrCat(where, ": ", s.message()));
+                  }
+                  continue;
+                }
+                point.key = PointKey(spec);
+                points.push_back(std::move(point));
               }
-              continue;
             }
-            point.key = PointKey(spec);
-            points.push_back(std::move(point));
           }
         }
       }
@@ -435,17 +572,21 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
   return points;
 }
 
+std::vector<int> AllRobots(const SweepSpec& sweep) {
+  std::vector<int> robots(sweep.robots.size());
+  for (size_t i = 0; i < robots.size(); ++i) robots[i] = static_cast<int>(i);
+  return robots;
+}
+
 }  // namespace
 
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
                                                     const SweepLimits& limits) {
-  std::vector<double> r, rho, w0;
+  Grid grid;
   Reasons reasons(limits.max_reasons);
-  CheckSweep(sweep, limits, &r, &rho, &w0, &reasons);
+  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
   if (!reasons.empty()) return reasons.ToStatus();
-  std::vector<int> robots(sweep.robots.size());
-  for (size_t i = 0; i < robots.size(); ++i) robots[i] = static_cast<int>(i);
-  return ExpandGrid(sweep, robots, r, rho, w0, /*first_index=*/0, limits);
+  return ExpandGrid(sweep, AllRobots(sweep), grid, /*first_index=*/0, limits);
 }
 
 namespace {
@@ -454,10 +595,7 @@ namespace {
 // checked against the sweep; reasons for the bad ones.
 std::vector<int> ChosenRobots(const SweepSpec& sweep, const std::vector<int>& robots,
                               Reasons* reasons) {
-  std::vector<int> chosen = robots;
-  if (chosen.empty()) {
-    for (size_t i = 0; i < sweep.robots.size(); ++i) chosen.push_back(static_cast<int>(i));
-  }
+  std::vector<int> chosen = robots.empty() ? AllRobots(sweep) : robots;
   std::set<int> seen;
   for (int robot : chosen) {
     if (robot < 0 || robot >= static_cast<int>(sweep.robots.size())) {
@@ -470,6 +608,30 @@ std::vector<int> ChosenRobots(const SweepSpec& sweep, const std::vector<int>& ro
   return chosen;
 }
 
+// The grid of one place: the place's values on the axes it sets, the
+// sweep's on the others. A place that sets a resolver parameter keeps only
+// the resolvers of the kinds it sets.
+Grid PlaceGrid(const SweepSpec& sweep, const Grid& sweep_grid, const GridPlace& place) {
+  Grid grid = sweep_grid;
+  if (place.r) grid.r = {*place.r};
+  if (place.rho) grid.rho = {*place.rho};
+  if (place.w0) grid.w0 = {*place.w0};
+  if (place.link_scale) grid.link_scale = {*place.link_scale};
+  if (place.dls_lambda || place.gp_gain) {
+    for (size_t i = 0; i < sweep.resolvers.size(); ++i) {
+      const ResolverKind kind = sweep.resolvers[i].kind;
+      if (kind == ResolverKind::kDls && place.dls_lambda) {
+        grid.parameters[i] = {*place.dls_lambda};
+      } else if (kind == ResolverKind::kGp && place.gp_gain) {
+        grid.parameters[i] = {*place.gp_gain};
+      } else {
+        grid.parameters[i].clear();
+      }
+    }
+  }
+  return grid;
+}
+
 }  // namespace
 
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAt(const SweepSpec& sweep,
@@ -477,24 +639,51 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAt(const SweepSpec& sweep,
                                                       const std::vector<GridPlace>& at,
                                                       int64_t first_index,
                                                       const SweepLimits& limits) {
-  std::vector<double> r, rho, w0;
+  Grid grid;
   Reasons reasons(limits.max_reasons);
-  CheckSweep(sweep, limits, &r, &rho, &w0, &reasons);
+  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
   const std::vector<int> chosen = ChosenRobots(sweep, robots, &reasons);
   if (at.empty()) reasons.Add("at: no place given");
   if (at.size() > static_cast<size_t>(limits.max_points)) {
     reasons.Add(absl::StrCat("at: ", at.size(), " places, more than the limit of ",
                              limits.max_points, " points"));
   }
-  std::set<std::tuple<std::optional<double>, std::optional<double>, std::optional<double>>> seen;
+  using PlaceKey = std::array<std::optional<double>, 6>;
+  std::set<PlaceKey> seen;
   for (size_t i = 0; i < at.size() && reasons.empty(); ++i) {
     const GridPlace& place = at[i];
     for (const std::optional<double>& v : {place.r, place.rho, place.w0}) {
       if (v && !std::isfinite(*v)) reasons.Add(absl::StrCat("at[", i, "]: a value is not finite"));
     }
+    const std::pair<const char*, const std::optional<double>*> positive[] = {
+        {"link_scale", &place.link_scale},
+        {"dls_lambda", &place.dls_lambda},
+        {"gp_gain", &place.gp_gain}};
+    for (const auto& [name, v] : positive) {
+      if (!*v) continue;
+      if (std::string problem = PositiveProblem(absl::StrCat("at[", i, "]: "), name, **v);
+          !problem.empty()) {
+        reasons.Add(std::move(problem));
+      }
+    }
+    const std::pair<const std::optional<double>*, ResolverKind> parameters[] = {
+        {&place.dls_lambda, ResolverKind::kDls}, {&place.gp_gain, ResolverKind::kGp}};
+    for (const auto& [v, kind] : parameters) {
+      if (!*v) continue;
+      const int n = CountKind(sweep, kind);
+      if (n == 0) {
+        reasons.Add(absl::StrCat("at[", i, "]: sets a parameter of ", ResolverName(kind),
+                                 ", but no resolver of the sweep is ", ResolverName(kind)));
+      } else if (n > 1) {
+        reasons.Add(absl::StrCat("at[", i, "]: sets a parameter of ", ResolverName(kind),
+                                 ", which ", n, " resolvers of the sweep are"));
+      }
+    }
     // -0.0 and 0.0 are one place, as they are one axis value.
     auto norm = [](std::optional<double> v) { return v ? std::optional(*v + 0.0) : v; };
-    if (!seen.insert({norm(place.r), norm(place.rho), norm(place.w0)}).second) {
+    if (!seen.insert({norm(place.r), norm(place.rho), norm(place.w0), norm(place.link_scale),
+                      norm(place.dls_lambda), norm(place.gp_gain)})
+             .second) {
       reasons.Add(absl::StrCat("at[", i, "]: the same place as an earlier one"));
     }
   }
@@ -503,11 +692,8 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAt(const SweepSpec& sweep,
   std::set<std::string> keys;
   int64_t next = first_index;
   for (size_t i = 0; i < at.size(); ++i) {
-    const GridPlace& place = at[i];
     absl::StatusOr<std::vector<SweepPoint>> some =
-        ExpandGrid(sweep, chosen, place.r ? std::vector<double>{*place.r} : r,
-                   place.rho ? std::vector<double>{*place.rho} : rho,
-                   place.w0 ? std::vector<double>{*place.w0} : w0, next, limits);
+        ExpandGrid(sweep, chosen, PlaceGrid(sweep, grid, at[i]), next, limits);
     if (!some.ok()) return some.status();
     if (static_cast<int64_t>(points.size() + some->size()) > limits.max_points) {
       return absl::InvalidArgumentError(absl::StrCat(
@@ -531,16 +717,17 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
                                                        const std::vector<double>& r,
                                                        int64_t first_index,
                                                        const SweepLimits& limits) {
-  std::vector<double> rho, w0;
+  Grid grid;
   Reasons reasons(limits.max_reasons);
-  CheckSweep(sweep, limits, /*r=*/nullptr, &rho, &w0, &reasons);
+  CheckSweep(sweep, limits, /*with_r=*/false, &grid, &reasons);
   const std::vector<int> chosen = ChosenRobots(sweep, robots, &reasons);
   AxisSpec new_r;
   new_r.values = r;
   absl::StatusOr<std::vector<double>> r_values = ExpandAxis(new_r, "r", limits.max_points);
   if (!r_values.ok()) reasons.Add(std::string(r_values.status().message()));
   if (!reasons.empty()) return reasons.ToStatus();
-  return ExpandGrid(sweep, chosen, *r_values, rho, w0, first_index, limits);
+  grid.r = *std::move(r_values);
+  return ExpandGrid(sweep, chosen, grid, first_index, limits);
 }
 
 }  // namespace clpsweep::engine

@@ -1,6 +1,6 @@
-// Sweeps (docs/MODEL.md section 7): a grid of points over robots x resolvers x r x
-// rho x w0 with shared options, expanded and validated as a whole, and the
-// canonical key that identifies a point's result across sweeps.
+// Sweeps (docs/MODEL.md section 7): a grid of points over robots x link_scale x
+// resolvers (x dls_lambda or gp_gain) x r x rho x w0 with shared options, expanded and validated as
+// a whole, and the canonical key that identifies a point's result across sweeps.
 #ifndef CLPSWEEP_ENGINE_SWEEP_H_
 #define CLPSWEEP_ENGINE_SWEEP_H_
 
@@ -29,11 +29,25 @@ struct AxisSpec {
 absl::StatusOr<std::vector<double>> ExpandAxis(const AxisSpec& axis, absl::string_view name,
                                                int64_t max_values);
 
+// An axis of the optional ones (link_scale, dls_lambda, gp_gain) is absent
+// when its AxisSpec is empty (no values, no range): then link_scale is 1 and
+// each resolver keeps its own parameter.
+bool AxisGiven(const AxisSpec& axis);
+
 struct SweepSpec {
   std::string name;
   std::vector<Arm> robots;  // k values or link lists
   std::vector<ResolverOptions> resolvers;
-  AxisSpec r, rho, w0;         // m, m, rad/s
+  AxisSpec r, rho, w0;  // m, m, rad/s
+  // Axes over the resolvers' parameters and the arms' size, absent unless
+  // given (AxisGiven). A dls_lambda axis expands each DLS resolver over its
+  // values (the axis sets lambda; other kinds stay single), a gp_gain axis
+  // each GP resolver; an axis whose kind no resolver of the sweep has is
+  // refused, as is a sweep with two resolvers of that kind. link_scale
+  // multiplies every link length of every robot (docs/MODEL.md section 1).
+  AxisSpec dls_lambda;         // m, each finite and > 0
+  AxisSpec gp_gain;            // each finite and > 0
+  AxisSpec link_scale;         // dimensionless, each finite and > 0
   double dt = 0.001;           // s
   TransientOptions transient;  // SETTLE by default
   int cycles = 500;
@@ -49,20 +63,39 @@ struct SweepLimits {
   int max_reasons = 20;         // reasons listed before "and N more"
 };
 
+// Where a point is on the axes beyond robot and resolver: r, rho, w0, the
+// scale of the robot's links, and the parameter of its resolver when the
+// point sets one (unset: the resolver's own; a parameter of another kind is
+// ignored).
+struct PointPlace {
+  double r = 0, rho = 0, w0 = 0;              // m, m, rad/s
+  double link_scale = 1;                      // the robot's links times this
+  std::optional<double> dls_lambda, gp_gain;  // DLS's lambda, GP's k0
+};
+
 // One point of an expanded sweep. `index` is its position in the grid, in
-// the order robots, resolvers, r, rho, w0 (w0 varying fastest).
+// the order robots, link_scale, resolvers, the resolver's parameter
+// (dls_lambda or gp_gain), r, rho, w0 (w0 varying fastest); without the
+// optional axes, the order robots, resolvers, r, rho, w0 of old.
 struct SweepPoint {
   int64_t index = 0;
   int robot = 0;     // index into SweepSpec::robots
   int resolver = 0;  // index into SweepSpec::resolvers
   double r = 0, rho = 0, w0 = 0;
+  double link_scale = 1;
+  // The resolver's parameter at this point, set for every DLS point
+  // (dls_lambda) and GP point (gp_gain), from the axis or the resolver.
+  std::optional<double> dls_lambda, gp_gain;
   PointSpec spec;
   std::string key;  // PointKey(spec)
 };
 
 // The spec of the sweep's point at these coordinates: the sweep's shared
-// options with one robot, one resolver and one (r, rho, w0). Not validated.
+// options with one robot (its links times link_scale), one resolver (its
+// parameter from `at` when set there) and one (r, rho, w0). Not validated.
 // REQUIRES: robot and resolver index into sweep.robots and sweep.resolvers.
+PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, const PointPlace& at);
+// The same with link_scale 1 and the resolver's own parameter.
 PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double r, double rho,
                          double w0);
 
@@ -75,7 +108,8 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
 
 // The points a sweep gains at new r values (ExtendSweep): for each robot of
 // `robots` (indexes into sweep.robots, in that order; empty: every robot),
-// every resolver, each r of `r` and the sweep's rho and w0 values, in grid
+// the sweep's link scales, every resolver (over its parameter axis), each r
+// of `r` and the sweep's rho and w0 values, in grid
 // order, numbered from first_index on. Validated as ExpandSweep validates a
 // whole sweep (the same reasons; a robot index or an r value given twice is
 // refused), so a point is the same, key included, however it was added.
@@ -89,13 +123,23 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
 // values, the others each value of the sweep's own axis.
 struct GridPlace {
   std::optional<double> r, rho, w0;  // m, m, rad/s
+  // The optional axes (initialised, so that a place written {r, rho, w0}
+  // leaves them unset without a warning).
+  std::optional<double> dls_lambda = std::nullopt;  // of the DLS resolver
+  std::optional<double> gp_gain = std::nullopt;     // of the GP resolver
+  std::optional<double> link_scale = std::nullopt;
 };
 
 // The points a sweep gains at the places given (a regime map's points): for
 // each place in order, each robot of `robots` (as ExpandSweepAtR), every
 // resolver and the place's values (the sweep's values on the axes it leaves
-// unset), numbered from first_index on. Validated as ExpandSweepAtR
-// validates, a place given twice (the same values set) refused too.
+// unset), numbered from first_index on. A place that sets dls_lambda or
+// gp_gain has points only for the resolvers of the kinds it sets (a place
+// at dls_lambda 0.1 says nothing of a CLP resolver); one that sets a
+// parameter no resolver of the sweep takes is refused. Validated as
+// ExpandSweepAtR validates, a place given twice (the same values set)
+// refused too, as are a non-finite value, a link_scale, dls_lambda or
+// gp_gain that is not > 0.
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAt(const SweepSpec& sweep,
                                                       const std::vector<int>& robots,
                                                       const std::vector<GridPlace>& at,
@@ -103,10 +147,10 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAt(const SweepSpec& sweep,
                                                       const SweepLimits& limits);
 
 // The canonical key of a point: the hex SHA-256 of an encoding of every input
-// that changes its result (the engine version, links, resolver and its
-// parameter, r, rho, w0, dt, the transient options, Nc, q0, analysis and experiment options),
-// floats written as hex floats so the encoding is exact. Masses are not part
-// of it: no result depends on them.
+// that changes its result (the engine version, links (so link_scale, through
+// the links it scales), resolver and its parameter, r, rho, w0, dt, the transient options, Nc, q0,
+// analysis and experiment options), floats written as hex floats so the encoding is exact. Masses
+// are not part of it: no result depends on them.
 std::string PointKey(const PointSpec& spec);
 
 }  // namespace clpsweep::engine

@@ -10,6 +10,15 @@
 namespace clpsweep::engine {
 namespace {
 
+// The key of Small()'s first point (3R, CLP, r 0.5, rho 0.1, w0 3), and of
+// the same with a DLS resolver, as the build before the optional axes
+// computed them (main at 8671b14): a sweep without them keeps its keys, so
+// its cached results.
+constexpr char kSmallFirstKey[] =
+    "77a6a3c2b6934b39981936b7b90134dc3247d759f04e31863b26000e20e80bcc";
+constexpr char kSmallDlsFirstKey[] =
+    "6b34e39b0f943204e12aab99857badcb8ee952cc450ffad85a9fb899e73ddbc8";
+
 SweepSpec Small() {
   SweepSpec sweep;
   sweep.robots = {EqualArm(3), EqualArm(4)};
@@ -286,6 +295,203 @@ TEST(SweepTest, ExpandsPlacesAsASubmissionWould) {
   EXPECT_NE(refused({}, {{NAN, 0.2, {}}}).find("not finite"), std::string::npos);
   EXPECT_NE(refused({5}, {{1.0, 0.2, {}}}).find("robot 5"), std::string::npos);
   EXPECT_NE(refused({}, {{2.95, 0.2, {}}}).find("unreachable"), std::string::npos);
+}
+
+// The axes over a resolver's parameter and the arms' size (docs/MODEL.md
+// section 7): a dls_lambda axis expands the DLS resolver only, link_scale
+// every robot, in the order robot, link_scale, resolver, parameter, r, rho,
+// w0; each point's spec has the axis' value, so its key does.
+TEST(SweepTest, ExpandsTheOptionalAxes) {
+  SweepSpec sweep = Small();
+  sweep.robots = {EqualArm(3)};
+  sweep.r = AxisSpec{};
+  sweep.r.values = {1.0, 1.5};
+  ResolverOptions dls;
+  dls.kind = ResolverKind::kDls;
+  sweep.resolvers = {ResolverOptions{}, dls};  // CLP, DLS
+  sweep.dls_lambda.values = {0.01, 0.1, 0.5};
+  sweep.link_scale.values = {1.0, 0.9};
+  absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweep(sweep, {});
+  ASSERT_TRUE(points.ok()) << points.status();
+  // 1 robot x 2 scales x (CLP + 3 lambdas of DLS) x 2 r.
+  ASSERT_EQ(points->size(), 2u * (1 + 3) * 2);
+  std::set<std::string> keys;
+  for (size_t i = 0; i < points->size(); ++i) {
+    const SweepPoint& p = (*points)[i];
+    EXPECT_EQ(p.index, static_cast<int64_t>(i));
+    keys.insert(p.key);
+    EXPECT_EQ(p.key, PointKey(p.spec));
+    // The spec carries the point's values: links scaled, lambda set.
+    for (double l : p.spec.arm.links) EXPECT_EQ(l, 1.0 * p.link_scale);
+    if (p.resolver == 1) {
+      ASSERT_TRUE(p.dls_lambda);
+      EXPECT_EQ(p.spec.resolver.dls_lambda, *p.dls_lambda);
+    } else {
+      EXPECT_FALSE(p.dls_lambda);
+    }
+    EXPECT_FALSE(p.gp_gain);
+  }
+  EXPECT_EQ(keys.size(), points->size());
+  // Grid order: link_scale, then resolver, then lambda, then r.
+  const auto at = [&](size_t i) { return (*points)[i]; };
+  EXPECT_EQ(at(0).link_scale, 1.0);
+  EXPECT_EQ(at(0).resolver, 0);
+  EXPECT_EQ(at(1).r, 1.5);
+  EXPECT_EQ(at(2).resolver, 1);
+  EXPECT_EQ(*at(2).dls_lambda, 0.01);
+  EXPECT_EQ(*at(4).dls_lambda, 0.1);
+  EXPECT_EQ(*at(6).dls_lambda, 0.5);
+  EXPECT_EQ(at(8).link_scale, 0.9);
+  EXPECT_EQ(at(8).spec.arm.links[0], 0.9);
+
+  // A point of the axis is the point of a sweep without it that names the
+  // same value: same key, so the cache holds across the two.
+  SweepSpec plain = Small();
+  plain.robots = {EqualArm(3)};
+  plain.r = sweep.r;
+  dls.dls_lambda = 0.1;
+  plain.resolvers = {dls};
+  EXPECT_EQ(ExpandSweep(plain, {})->at(0).key, at(4).key);
+  plain.robots = {Arm{{0.9, 0.9, 0.9}, {}}};
+  plain.resolvers = {ResolverOptions{}};
+  EXPECT_EQ(ExpandSweep(plain, {})->at(0).key, at(8).key);
+
+  // gp_gain expands the GP resolver alone.
+  SweepSpec gp = Small();
+  ResolverOptions gp_resolver;
+  gp_resolver.kind = ResolverKind::kGp;
+  gp.resolvers = {ResolverOptions{}, gp_resolver};
+  gp.gp_gain.start = 0.05;
+  gp.gp_gain.stop = 0.2;
+  gp.gp_gain.step = 0.05;
+  absl::StatusOr<std::vector<SweepPoint>> gp_points = ExpandSweep(gp, {});
+  ASSERT_TRUE(gp_points.ok()) << gp_points.status();
+  EXPECT_EQ(gp_points->size(), 2u * (1 + 4) * 5);
+  EXPECT_EQ(*gp_points->at(5 + 3 * 5).gp_gain, 0.2);
+  EXPECT_EQ(gp_points->at(5 + 3 * 5).spec.resolver.gp_gain, 0.2);
+}
+
+// Without the new axes a sweep expands as it did, keys included: the key of
+// Small()'s first point, as the build before these axes computed it.
+TEST(SweepTest, KeysWithoutTheOptionalAxesAreUnchanged) {
+  absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweep(Small(), {});
+  ASSERT_TRUE(points.ok()) << points.status();
+  EXPECT_EQ((*points)[0].key, kSmallFirstKey);
+  // An axis of the default value alone is the same point too.
+  SweepSpec scaled = Small();
+  scaled.link_scale.values = {1.0};
+  EXPECT_EQ(ExpandSweep(scaled, {})->at(0).key, kSmallFirstKey);
+  SweepSpec dls = Small();
+  dls.resolvers[0].kind = ResolverKind::kDls;
+  EXPECT_EQ(ExpandSweep(dls, {})->at(0).key, kSmallDlsFirstKey);
+  // A dls_lambda axis of the resolver's default lambda alone: the same point.
+  dls.dls_lambda.values = {ResolverOptions{}.dls_lambda};
+  EXPECT_EQ(ExpandSweep(dls, {})->at(0).key, kSmallDlsFirstKey);
+}
+
+TEST(SweepTest, RefusesBadOptionalAxes) {
+  auto refused = [](const SweepSpec& sweep) {
+    absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweep(sweep, {});
+    EXPECT_EQ(points.status().code(), absl::StatusCode::kInvalidArgument);
+    return std::string(points.status().message());
+  };
+  SweepSpec sweep = Small();  // CLP only
+  sweep.dls_lambda.values = {0.1};
+  EXPECT_NE(refused(sweep).find("dls_lambda: an axis over a parameter of dls, but no resolver of "
+                                "the sweep is dls"),
+            std::string::npos);
+  sweep = Small();
+  sweep.gp_gain.values = {0.1};
+  EXPECT_NE(refused(sweep).find("gp_gain: an axis over a parameter of gp"), std::string::npos);
+
+  SweepSpec dls = Small();
+  dls.resolvers[0].kind = ResolverKind::kDls;
+  sweep = dls;
+  sweep.dls_lambda.values = {0.1, 0.0};
+  EXPECT_NE(refused(sweep).find("dls_lambda: a value must be finite and > 0, got 0"),
+            std::string::npos);
+  sweep.dls_lambda.values = {-0.5};
+  EXPECT_NE(refused(sweep).find("got -0.5"), std::string::npos);
+  sweep.dls_lambda.values = {INFINITY};
+  EXPECT_NE(refused(sweep).find("dls_lambda: non-finite value"), std::string::npos);
+  ResolverOptions second = dls.resolvers[0];
+  second.dls_lambda = 0.2;
+  sweep = dls;
+  sweep.resolvers.push_back(second);
+  sweep.dls_lambda.values = {0.1};
+  EXPECT_NE(refused(sweep).find("the sweep has 2 dls resolvers"), std::string::npos);
+
+  sweep = Small();
+  ResolverOptions gp;
+  gp.kind = ResolverKind::kGp;
+  sweep.resolvers = {gp};
+  sweep.gp_gain.values = {NAN};
+  EXPECT_NE(refused(sweep).find("gp_gain: non-finite value"), std::string::npos);
+
+  sweep = Small();
+  sweep.link_scale.values = {1.0, -1.0};
+  EXPECT_NE(refused(sweep).find("link_scale: a value must be finite and > 0, got -1"),
+            std::string::npos);
+  sweep.link_scale.values = {0.0};
+  EXPECT_NE(refused(sweep).find("got 0"), std::string::npos);
+  // Two robots that one scale makes alike would be the same points.
+  sweep = Small();
+  sweep.robots = {EqualArm(3), EqualArm(3, 6.0)};
+  sweep.link_scale.values = {1.0, 2.0};
+  EXPECT_NE(refused(sweep).find("robots[1] at link_scale 1: the same arm as robots[0] at "
+                                "link_scale 2"),
+            std::string::npos);
+}
+
+// A regime map's places on the optional axes: a place at a dls_lambda has
+// the DLS resolver's point alone, the same as the submitted axis's.
+TEST(SweepTest, ExpandsPlacesOnTheOptionalAxes) {
+  SweepSpec sweep = Small();
+  sweep.robots = {EqualArm(3)};
+  ResolverOptions dls;
+  dls.kind = ResolverKind::kDls;
+  sweep.resolvers = {ResolverOptions{}, dls};
+  sweep.dls_lambda.values = {0.01, 0.1};
+  GridPlace place;
+  place.r = 1.25;
+  place.dls_lambda = 0.05;
+  absl::StatusOr<std::vector<SweepPoint>> added = ExpandSweepAt(sweep, {}, {place}, 40, {});
+  ASSERT_TRUE(added.ok()) << added.status();
+  ASSERT_EQ(added->size(), 1u);
+  EXPECT_EQ((*added)[0].resolver, 1);
+  EXPECT_EQ(*(*added)[0].dls_lambda, 0.05);
+  EXPECT_EQ((*added)[0].index, 40);
+  SweepSpec submitted = sweep;
+  submitted.r = AxisSpec{};
+  submitted.r.values = {1.25};
+  submitted.dls_lambda.values = {0.05};
+  EXPECT_EQ((*added)[0].key, ExpandSweep(submitted, {})->at(1).key);
+  // A place without a parameter has every resolver over the axis.
+  GridPlace r_only;
+  r_only.r = 1.25;
+  EXPECT_EQ(ExpandSweepAt(sweep, {}, {r_only}, 0, {})->size(), 1u + 2u);
+  GridPlace scaled = r_only;
+  scaled.link_scale = 0.5;
+  absl::StatusOr<std::vector<SweepPoint>> small = ExpandSweepAt(sweep, {}, {scaled}, 0, {});
+  ASSERT_TRUE(small.ok()) << small.status();
+  EXPECT_EQ(small->at(0).spec.arm.links[0], 0.5);
+  EXPECT_EQ(small->at(0).link_scale, 0.5);
+
+  auto refused = [&](const GridPlace& p) {
+    absl::StatusOr<std::vector<SweepPoint>> points = ExpandSweepAt(sweep, {}, {p}, 0, {});
+    EXPECT_EQ(points.status().code(), absl::StatusCode::kInvalidArgument);
+    return std::string(points.status().message());
+  };
+  GridPlace bad = place;
+  bad.dls_lambda = -1;
+  EXPECT_NE(refused(bad).find("at[0]: dls_lambda must be finite and > 0"), std::string::npos);
+  bad = place;
+  bad.link_scale = 0;
+  EXPECT_NE(refused(bad).find("at[0]: link_scale must be finite and > 0"), std::string::npos);
+  bad = r_only;
+  bad.gp_gain = 0.1;
+  EXPECT_NE(refused(bad).find("at[0]: sets a parameter of gp, but no resolver of the sweep is gp"),
+            std::string::npos);
 }
 
 // A hostile spec is refused at the sweep's level, before its lists are
