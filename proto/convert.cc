@@ -135,6 +135,17 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
     }
     engine::ResolverOptions options;
     options.kind = *kind;
+    // The axis sets the parameter of its kind's resolver: one given on the
+    // resolver too would be ignored, so it is refused.
+    if (resolver.has_dls_lambda() && spec.has_dls_lambda()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("resolvers[", i,
+                       "].dls_lambda: the sweep's dls_lambda axis sets it; give one or the other"));
+    }
+    if (resolver.has_gp_gain() && spec.has_gp_gain()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "resolvers[", i, "].gp_gain: the sweep's gp_gain axis sets it; give one or the other"));
+    }
     if (resolver.has_dls_lambda()) options.dls_lambda = resolver.dls_lambda();
     if (resolver.has_gp_gain()) options.gp_gain = resolver.gp_gain();
     out.resolvers.push_back(options);
@@ -143,6 +154,20 @@ absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec) {
   out.r = AxisFromProto(spec.r());
   out.rho = AxisFromProto(spec.rho());
   out.w0 = spec.has_w0() ? AxisFromProto(spec.w0()) : engine::AxisSpec{{3.0}, {}, {}, {}, {}};
+  // An optional axis that is set must have values: an empty one would read
+  // as no axis at all.
+  const std::pair<const char*, engine::AxisSpec*> optional_axes[] = {
+      {"dls_lambda", &out.dls_lambda}, {"gp_gain", &out.gp_gain}, {"link_scale", &out.link_scale}};
+  const v1::Axis* wire_axes[] = {spec.has_dls_lambda() ? &spec.dls_lambda() : nullptr,
+                                 spec.has_gp_gain() ? &spec.gp_gain() : nullptr,
+                                 spec.has_link_scale() ? &spec.link_scale() : nullptr};
+  for (int a = 0; a < 3; ++a) {
+    if (wire_axes[a] == nullptr) continue;
+    *optional_axes[a].second = AxisFromProto(*wire_axes[a]);
+    if (!engine::AxisGiven(*optional_axes[a].second)) {
+      return absl::InvalidArgumentError(absl::StrCat(optional_axes[a].first, ": no values"));
+    }
+  }
   if (spec.has_dt()) out.dt = spec.dt();
   if (spec.has_cycles()) out.cycles = spec.cycles();
   absl::StatusOr<engine::TransientOptions> transient = TransientFromProto(spec);
@@ -252,8 +277,11 @@ absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
       at.resolver_index() < 0 || at.resolver_index() >= static_cast<int>(sweep->resolvers.size())) {
     return absl::InvalidArgumentError("point coordinates outside the sweep's robots or resolvers");
   }
-  return engine::SweepPointSpec(*sweep, at.robot_index(), at.resolver_index(), at.r(), at.rho(),
-                                at.w0());
+  engine::PointPlace place{.r = at.r(), .rho = at.rho(), .w0 = at.w0()};
+  if (at.has_link_scale()) place.link_scale = at.link_scale();
+  if (at.has_dls_lambda()) place.dls_lambda = at.dls_lambda();
+  if (at.has_gp_gain()) place.gp_gain = at.gp_gain();
+  return engine::SweepPointSpec(*sweep, at.robot_index(), at.resolver_index(), place);
 }
 
 v1::Resolver ResolverToProto(engine::ResolverKind kind) {

@@ -30,8 +30,9 @@ absl::Status CheckLength(absl::string_view field, absl::string_view value, size_
 // InvalidArgument for what the wire allows but a sweep cannot be: an
 // unspecified or unknown enum, a name over kMaxNameBytes, a robot with
 // neither joints nor links, a
-// resolver parameter of another kind (ResolverSpecProblems), both DOUBLET
-// and NOISE. Point-level checks are left to engine::ExpandSweep.
+// resolver parameter of another kind (ResolverSpecProblems), a resolver
+// parameter that the sweep's axis over it sets too, both DOUBLET and NOISE. Point-level checks are
+// left to engine::ExpandSweep.
 absl::StatusOr<engine::SweepSpec> SweepFromProto(const v1::SweepSpec& spec);
 
 // A field of a wire message that is wrong whatever the rest says, for the
@@ -47,7 +48,8 @@ struct FieldProblem {
 std::vector<FieldProblem> ResolverSpecProblems(const v1::ResolverSpec& resolver);
 
 // The spec of one point of a wire sweep: the sweep's options at the point's
-// coordinates (robot_index, resolver_index, r, rho, w0).
+// coordinates (robot_index, resolver_index, r, rho, w0, and link_scale,
+// dls_lambda and gp_gain where set).
 absl::StatusOr<engine::PointSpec> PointSpecFromProto(const v1::SweepSpec& spec,
                                                      const v1::PointCoordinates& at);
 

@@ -212,6 +212,53 @@ TEST(ConvertTest, RefusesAParameterTheResolverWouldIgnore) {
   EXPECT_TRUE(problems.empty());
 }
 
+// The optional axes on the wire: read into the domain sweep, a set but
+// empty axis and a resolver parameter the axis sets refused, and a point's
+// coordinates carrying its link scale and lambda to the worker's spec (the
+// key the coordinator computed).
+TEST(ConvertTest, OptionalAxesAndThePointsOnThem) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->add_values(1.0);
+  spec.mutable_rho()->add_values(0.1);
+  spec.add_resolvers()->set_kind(v1::RESOLVER_DLS);
+  spec.mutable_dls_lambda()->add_values(0.05);
+  spec.mutable_dls_lambda()->add_values(0.2);
+  spec.mutable_link_scale()->set_start(0.5);
+  spec.mutable_link_scale()->set_stop(1.0);
+  spec.mutable_link_scale()->set_count(2);
+  absl::StatusOr<engine::SweepSpec> sweep = SweepFromProto(spec);
+  ASSERT_TRUE(sweep.ok()) << sweep.status();
+  EXPECT_EQ(sweep->dls_lambda.values, (std::vector<double>{0.05, 0.2}));
+  EXPECT_EQ(sweep->link_scale.count, 2);
+  EXPECT_FALSE(engine::AxisGiven(sweep->gp_gain));
+  absl::StatusOr<std::vector<engine::SweepPoint>> points = engine::ExpandSweep(*sweep, {});
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 4u);
+  const engine::SweepPoint& p = (*points)[1];  // link_scale 0.5, lambda 0.2
+  v1::PointCoordinates at;
+  at.set_r(p.r);
+  at.set_rho(p.rho);
+  at.set_w0(p.w0);
+  at.set_link_scale(p.link_scale);
+  at.set_dls_lambda(*p.dls_lambda);
+  absl::StatusOr<engine::PointSpec> point = PointSpecFromProto(spec, at);
+  ASSERT_TRUE(point.ok()) << point.status();
+  EXPECT_EQ(point->arm.links, (std::vector<double>{0.5, 0.5, 0.5}));
+  EXPECT_EQ(point->resolver.dls_lambda, 0.2);
+  EXPECT_EQ(engine::PointKey(*point), p.key);
+
+  v1::SweepSpec empty = spec;
+  empty.mutable_gp_gain();  // set, with nothing in it
+  EXPECT_NE(SweepFromProto(empty).status().message().find("gp_gain: no values"),
+            absl::string_view::npos);
+  v1::SweepSpec both = spec;
+  both.mutable_resolvers(0)->set_dls_lambda(0.01);
+  EXPECT_NE(SweepFromProto(both).status().message().find(
+                "resolvers[0].dls_lambda: the sweep's dls_lambda axis sets it"),
+            absl::string_view::npos);
+}
+
 // Text from a peer is bounded before it is stored or logged.
 TEST(ConvertTest, RefusesTextOverItsBound) {
   v1::SweepSpec spec;
