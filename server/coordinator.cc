@@ -112,7 +112,10 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const v1::ExtendSweepRequest& requ
     for (const v1::GridPlace& place : request.at()) {
       at.push_back({place.has_r() ? std::optional(place.r()) : std::nullopt,
                     place.has_rho() ? std::optional(place.rho()) : std::nullopt,
-                    place.has_w0() ? std::optional(place.w0()) : std::nullopt});
+                    place.has_w0() ? std::optional(place.w0()) : std::nullopt,
+                    place.has_dls_lambda() ? std::optional(place.dls_lambda()) : std::nullopt,
+                    place.has_gp_gain() ? std::optional(place.gp_gain()) : std::nullopt,
+                    place.has_link_scale() ? std::optional(place.link_scale()) : std::nullopt});
     }
     points = engine::ExpandSweepAt(*sweep, robots, at, next_index, options_.limits);
   } else {
@@ -168,6 +171,9 @@ absl::StatusOr<v1::LeaseJobsResponse> Coordinator::Lease(const v1::LeaseJobsRequ
       at->set_w0(ref.w0);
       at->set_robot_index(ref.robot);
       at->set_resolver_index(ref.resolver);
+      if (ref.link_scale != 1) at->set_link_scale(ref.link_scale);
+      if (ref.dls_lambda) at->set_dls_lambda(*ref.dls_lambda);
+      if (ref.gp_gain) at->set_gp_gain(*ref.gp_gain);
     }
   }
   // Leasing may have requeued expired jobs, or stored their points FAILED,
@@ -279,7 +285,7 @@ absl::Status Coordinator::CompleteJob(const v1::CompleteJobRequest& request) {
       return absl::DataLossError(absl::StrCat("point ", ref.key, ": outside its sweep's grid"));
     }
     const engine::PointSpec point_spec =
-        engine::SweepPointSpec(*sweep, ref.robot, ref.resolver, ref.r, ref.rho, ref.w0);
+        engine::SweepPointSpec(*sweep, ref.robot, ref.resolver, ref.Place());
     if (absl::Status s = CheckResultFitsPoint(point_spec, *domain); !s.ok()) {
       return absl::InvalidArgumentError(absl::StrCat("point ", ref.key, ": ", s.message()));
     }

@@ -75,6 +75,9 @@ void PointToProto(const StoredPoint& point, v1::PointCoordinates* at, v1::PointR
   at->set_w0(point.ref.w0);
   at->set_robot_index(point.ref.robot);
   at->set_resolver_index(point.ref.resolver);
+  if (point.ref.link_scale != 1) at->set_link_scale(point.ref.link_scale);
+  if (point.ref.dls_lambda) at->set_dls_lambda(*point.ref.dls_lambda);
+  if (point.ref.gp_gain) at->set_gp_gain(*point.ref.gp_gain);
   result->set_key(point.ref.key);
   if (point.result) {
     wire::PointResultToProto(*point.result, result);

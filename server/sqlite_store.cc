@@ -588,7 +588,7 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
   CLPSWEEP_ASSIGN_OR_RETURN(
       Statement s,
       Prepare("SELECT sp.idx, sp.robot, sp.resolver, sp.joints, sp.resolver_kind, sp.r, sp.rho,"
-              " sp.w0, sp.point_key, r.status"
+              " sp.w0, sp.point_key, r.status, sp.link_scale, sp.dls_lambda, sp.gp_gain"
               " FROM job_points jp JOIN jobs j ON j.id = jp.job_id"
               " JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
               " LEFT JOIN results r ON r.point_key = sp.point_key"
@@ -599,7 +599,7 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
     CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
     if (!row) break;
     JobPoint point;
-    CLPSWEEP_ASSIGN_OR_RETURN(point.ref, ReadPointRef(s));
+    CLPSWEEP_ASSIGN_OR_RETURN(point.ref, ReadPointRef(s, /*axes_column=*/10));
     point.has_result = !s.IsNull(9);
     point.has_final_result = point.has_result && s.Text(9) != "FAILED";
     points.push_back(std::move(point));
@@ -924,8 +924,10 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
     }
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s, Prepare("INSERT INTO sweep_points (sweep_id, idx, robot, resolver, joints,"
-                             " resolver_kind, r, rho, w0, point_key, cached)"
-                             " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"));
+                             " resolver_kind, r, rho, w0, point_key, cached, link_scale,"
+                             " dls_lambda, gp_gain)"
+                             " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13,"
+                             " ?14)"));
     s.BindInt(1, sweep_id)
         .BindInt(2, p->index)
         .BindInt(3, p->robot)
@@ -936,7 +938,10 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
         .BindReal(8, p->rho)
         .BindReal(9, p->w0)
         .BindText(10, p->key)
-        .BindInt(11, cached);
+        .BindInt(11, cached)
+        .BindReal(12, p->link_scale)
+        .BindOptReal(13, p->dls_lambda)
+        .BindOptReal(14, p->gp_gain);
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
     if (!cached) to_run.push_back(p->index);
   }
@@ -972,9 +977,10 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double
     if (p.key.empty()) {
       return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " has no key"));
     }
-    if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("point ", p.index, ": r, rho or w0 not finite"));
+    if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0) || !IsFinite(p.link_scale) ||
+        !IsFinite(p.dls_lambda.value_or(0)) || !IsFinite(p.gp_gain.value_or(0))) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "point ", p.index, ": r, rho, w0, link_scale, dls_lambda or gp_gain not finite"));
     }
     points.push_back(&p);
   }
@@ -1015,9 +1021,10 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
     if (p.key.empty()) {
       return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " has no key"));
     }
-    if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("point ", p.index, ": r, rho or w0 not finite"));
+    if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0) || !IsFinite(p.link_scale) ||
+        !IsFinite(p.dls_lambda.value_or(0)) || !IsFinite(p.gp_gain.value_or(0))) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "point ", p.index, ": r, rho, w0, link_scale, dls_lambda or gp_gain not finite"));
     }
     sorted.push_back(&p);
   }

@@ -1049,7 +1049,7 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   });
   query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
-        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 3); });
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 4); });
   // LYAPUNOV's row of schema 3 (FullResult's): scalars REAL, arrays packed.
   query(
       "SELECT typeof(kaplan_yorke), steps_per_cycle, length(exponents), length(block_std),"
@@ -1117,10 +1117,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
 TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
   TempDb db("version");
   { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
-  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 4 WHERE key = 'schema_version'");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 5 WHERE key = 'schema_version'");
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 4; this build reads versions 1 to 3"),
+  EXPECT_NE(store.status().message().find("schema version 5; this build reads versions 1 to 4"),
             std::string::npos)
       << store.status();
 }
@@ -1145,7 +1145,10 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
     ExecOnFile(db.path(), absl::StrCat("ALTER TABLE results DROP COLUMN ", column));
   }
   ExecOnFile(db.path(), "ALTER TABLE result_joints DROP COLUMN dim_c_stderr");
-  ExecOnFile(db.path(), "DROP TABLE result_lyapunov");  // schema 3's
+  ExecOnFile(db.path(), "DROP TABLE result_lyapunov");                  // schema 3's
+  for (const char* column : {"link_scale", "dls_lambda", "gp_gain"}) {  // schema 4's
+    ExecOnFile(db.path(), absl::StrCat("ALTER TABLE sweep_points DROP COLUMN ", column));
+  }
   ExecOnFile(db.path(), "UPDATE schema_meta SET value = 1 WHERE key = 'schema_version'");
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
@@ -1179,7 +1182,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
                                -1, &stmt, nullptr),
             SQLITE_OK);
   ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
-  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 3);  // migrated through 2 to the current version
+  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 4);  // migrated through 2 and 3 to the current version
   sqlite3_finalize(stmt);
   sqlite3_close(raw);
 
@@ -1194,6 +1197,115 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   absl::StatusOr<StoredPoint> fresh = store->GetPoint(2, 0);
   ASSERT_TRUE(fresh.ok() && fresh->result);
   EXPECT_EQ(engine::Fingerprint(*fresh->result), engine::Fingerprint(FullResult(3)));
+}
+
+// The optional axes' columns of schema 4 (engine/sweep.h): a point's link
+// scale and resolver parameter are stored and read back bit for bit, on
+// the points of a sweep, of an extension and of a lease; a point without
+// a parameter reads back without one.
+TEST(SqliteStoreFileTest, StoresTheOptionalAxes) {
+  TempDb db("axes");
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  NewSweep sweep = MakeSweep("axes", Keys(0, 3), 3);
+  sweep.points[0].link_scale = 0.75;
+  sweep.points[0].dls_lambda = 0.1;
+  sweep.points[1].dls_lambda = std::nextafter(0.05, 1.0);  // one ulp off: kept exactly
+  sweep.points[2].spec.resolver.kind = engine::ResolverKind::kGp;
+  sweep.points[2].gp_gain = 0.2;
+  ASSERT_TRUE(store->CreateSweep(sweep, kT0).ok());
+  engine::SweepPoint more = MakePoint(3, Key(3));
+  more.link_scale = 1.5;
+  ASSERT_TRUE(store->AddPoints(1, {more}, kT0 + 1).ok());
+
+  absl::StatusOr<std::vector<StoredPoint>> points = store->GetSweepPoints(1, false);
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 4u);
+  const auto& refs = *points;
+  EXPECT_EQ(refs[0].ref.link_scale, 0.75);
+  EXPECT_EQ(refs[0].ref.dls_lambda, 0.1);
+  EXPECT_FALSE(refs[0].ref.gp_gain);
+  EXPECT_EQ(refs[1].ref.link_scale, 1.0);
+  EXPECT_EQ(refs[1].ref.dls_lambda, std::nextafter(0.05, 1.0));
+  EXPECT_EQ(refs[2].ref.gp_gain, 0.2);
+  EXPECT_FALSE(refs[2].ref.dls_lambda);
+  EXPECT_EQ(refs[3].ref.link_scale, 1.5);
+  EXPECT_FALSE(refs[3].ref.dls_lambda);
+  absl::StatusOr<StoredPoint> one = store->GetPoint(1, 0);
+  ASSERT_TRUE(one.ok()) << one.status();
+  EXPECT_EQ(one->ref.link_scale, 0.75);
+  EXPECT_EQ(one->ref.dls_lambda, 0.1);
+
+  // A worker leases the point as it was stored: its coordinates come from
+  // these columns.
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0 + 2, kTtl);
+  ASSERT_TRUE(jobs.ok()) << jobs.status();
+  ASSERT_EQ(jobs->size(), 2u);
+  EXPECT_EQ((*jobs)[0].points[0].link_scale, 0.75);
+  EXPECT_EQ((*jobs)[0].points[0].dls_lambda, 0.1);
+  EXPECT_EQ((*jobs)[0].points[2].gp_gain, 0.2);
+  EXPECT_EQ((*jobs)[1].points[0].link_scale, 1.5);
+
+  // Not finite: refused, and nothing of the sweep is stored.
+  NewSweep bad = MakeSweep("bad", Keys(10, 2), 2);
+  bad.points[1].dls_lambda = std::numeric_limits<double>::infinity();
+  absl::StatusOr<SweepInfo> refused = store->CreateSweep(bad, kT0 + 3);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument) << refused.status();
+  EXPECT_EQ(store->GetSweepPoints(2, false).status().code(), absl::StatusCode::kNotFound);
+}
+
+// A file of schema 3 (made here by taking schema 4's columns away again):
+// its points read as link scale 1 with no recorded parameter, its results
+// as stored, and it takes points of the optional axes afterwards.
+TEST(SqliteStoreFileTest, MigratesASchemaThreeFile) {
+  TempDb db("migrate3");
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_TRUE(store->CreateSweep(MakeSweep("old", Keys(0, 2), 2), kT0).ok());
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
+    ASSERT_TRUE(store
+                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
+                                  {{Key(0), FullResult(3)}, {Key(1), FullResult(4)}}, kT0 + 1)
+                    .ok());
+  }
+  for (const char* column : {"link_scale", "dls_lambda", "gp_gain"}) {
+    ExecOnFile(db.path(), absl::StrCat("ALTER TABLE sweep_points DROP COLUMN ", column));
+  }
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 3 WHERE key = 'schema_version'");
+
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<std::vector<StoredPoint>> points = store->GetSweepPoints(1, true);
+  ASSERT_TRUE(points.ok()) << points.status();
+  ASSERT_EQ(points->size(), 2u);
+  for (const StoredPoint& p : *points) {
+    EXPECT_EQ(p.ref.link_scale, 1.0);
+    EXPECT_FALSE(p.ref.dls_lambda);
+    EXPECT_FALSE(p.ref.gp_gain);
+    ASSERT_TRUE(p.result);
+  }
+  ExpectSameBits(FullResult(3), *(*points)[0].result);
+  ExpectSameBits(FullResult(4), *(*points)[1].result);
+
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(raw, "SELECT value FROM schema_meta WHERE key = 'schema_version'",
+                               -1, &stmt, nullptr),
+            SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 4);
+  sqlite3_finalize(stmt);
+  sqlite3_close(raw);
+
+  engine::SweepPoint scaled = MakePoint(2, Key(2));
+  scaled.link_scale = 2.0;
+  scaled.dls_lambda = 0.3;
+  ASSERT_TRUE(store->AddPoints(1, {scaled}, kT0 + 2).ok());
+  absl::StatusOr<StoredPoint> fresh = store->GetPoint(1, 2);
+  ASSERT_TRUE(fresh.ok()) << fresh.status();
+  EXPECT_EQ(fresh->ref.link_scale, 2.0);
+  EXPECT_EQ(fresh->ref.dls_lambda, 0.3);
 }
 
 TEST(SqliteStoreFileTest, RefusesADatabaseOfSomethingElse) {

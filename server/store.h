@@ -69,7 +69,21 @@ struct PointRef {
   int joints = 0;
   engine::ResolverKind resolver_kind = engine::ResolverKind::kClp;
   double r = 0, rho = 0, w0 = 0;
+  double link_scale = 1;  // the robot's links times this
+  // The resolver's parameter at the point: set for a DLS (GP) point stored
+  // by a build of schema 4 on; unset, the resolver's own in the spec.
+  std::optional<double> dls_lambda, gp_gain;
   std::string key;
+
+  // Where the point is, for engine::SweepPointSpec.
+  engine::PointPlace Place() const {
+    return {.r = r,
+            .rho = rho,
+            .w0 = w0,
+            .link_scale = link_scale,
+            .dls_lambda = dls_lambda,
+            .gp_gain = gp_gain};
+  }
 };
 
 struct LeasedJob {

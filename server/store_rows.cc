@@ -139,7 +139,8 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
   "sp.point_key, r.status, r.error, r.stop_time, r.tracking_error_max, r.mu_min, r.mu_mean, " \
   "r.mu_max, r.drift_norm, r.drift_cycles, r.lambda1, r.lambda2, r.dim_l, r.dim_l_reason, "   \
   "r.joints, r.q0, r.transient_cycles, r.settled, r.regime, r.settle_step, r.dim_l_min, "     \
-  "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps"
+  "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps, sp.link_scale, sp.dls_lambda, "  \
+  "sp.gp_gain"
 #define CLPSWEEP_JOINT_SCALARS                                                            \
   "joint, drift, dc, dim_c, dim_c_r2, has_spectrum, spectrum_dc, has_phase_plane, "       \
   "has_response, fit_k, fit_a, fit_b, fit_alpha, fit_rms_db, fit_error, box_j, box_eps, " \
@@ -166,7 +167,7 @@ const char kSelectJointsScalars[] =
 #undef CLPSWEEP_POINT_COLUMNS
 #undef CLPSWEEP_JOINT_SCALARS
 
-absl::StatusOr<PointRef> ReadPointRef(const Statement& s) {
+absl::StatusOr<PointRef> ReadPointRef(const Statement& s, int axes_column) {
   PointRef ref;
   ref.index = s.Int(0);
   ref.robot = static_cast<int>(s.Int(1));
@@ -180,6 +181,9 @@ absl::StatusOr<PointRef> ReadPointRef(const Statement& s) {
   ref.rho = s.Real(6);
   ref.w0 = s.Real(7);
   ref.key = s.Text(8);
+  ref.link_scale = s.Real(axes_column);
+  if (!s.IsNull(axes_column + 1)) ref.dls_lambda = s.Real(axes_column + 1);
+  if (!s.IsNull(axes_column + 2)) ref.gp_gain = s.Real(axes_column + 2);
   return ref;
 }
 

@@ -48,8 +48,11 @@ extern const char kSelectSweepPoint[];
 extern const char kSelectJointsWithArrays[];
 extern const char kSelectJointsScalars[];
 
-// The point of the current row of a kSelectSweepPoint* statement.
-absl::StatusOr<PointRef> ReadPointRef(const Statement& s);
+// The point of the current row of a kSelectSweepPoint* statement, or of a
+// statement that selects the same first nine columns and link_scale,
+// dls_lambda and gp_gain from column `axes_column` on.
+inline constexpr int kPointAxesColumn = 33;  // of kSelectSweepPoint*
+absl::StatusOr<PointRef> ReadPointRef(const Statement& s, int axes_column = kPointAxesColumn);
 // Whether that row has a result.
 inline bool RowHasResult(const Statement& s) {
   constexpr int kResultColumn = 9;  // r.status
