@@ -186,7 +186,8 @@ absl::StatusOr<int64_t> PathId(absl::string_view text, absl::string_view what, i
   return value;
 }
 
-constexpr const char* kGridAxes[] = {"robot", "resolver", "r", "rho", "w0"};
+constexpr const char* kGridAxes[] = {"robot", "resolver",   "r",          "rho",
+                                     "w0",    "link_scale", "dls_lambda", "gp_gain"};
 
 // The filters of a surface or boundary request: grid axis -> value.
 void AddFilters(const Params& params, v1::GetSurfaceRequest* request) {
@@ -645,7 +646,8 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
 
   if (parts.size() == 3 && parts[2] == "surface") {
     absl::StatusOr<Params> params =
-        Params::Parse(request, {"metric", "x", "y", "joint", "robot", "resolver", "r", "rho", "w0"});
+        Params::Parse(request, {"metric", "x", "y", "joint", "robot", "resolver", "r", "rho", "w0",
+                                "link_scale", "dls_lambda", "gp_gain"});
     if (!params.ok()) return fail(params.status());
     v1::GetSurfaceRequest surface_request;
     surface_request.set_sweep_id(*sweep_id);

@@ -49,9 +49,16 @@ std::string FormatNumber(double v) {
 
 // ---------------------------------------------------------------- axes
 
-enum Axis { kRobot = 0, kResolver, kR, kRho, kW0, kGridAxes };
-constexpr std::array<absl::string_view, kGridAxes> kAxisNames = {"robot", "resolver", "r", "rho",
-                                                                 "w0"};
+enum Axis { kRobot = 0, kResolver, kR, kRho, kW0, kLinkScale, kDlsLambda, kGpGain, kGridAxes };
+constexpr std::array<absl::string_view, kGridAxes> kAxisNames = {
+    "robot", "resolver", "r", "rho", "w0", "link_scale", "dls_lambda", "gp_gain"};
+
+// The identity of a point without the resolver parameter (a CLP point on
+// the dls_lambda axis, or one stored before schema 4): below every value.
+constexpr double kNoParameter = -std::numeric_limits<double>::infinity();
+
+// The axes of a resolver's parameter, which only some points have.
+bool ParameterAxis(Axis axis) { return axis == kDlsLambda || axis == kGpGain; }
 constexpr absl::string_view kFrequencyAxis = "w_over_w0";
 
 std::optional<Axis> FindAxis(absl::string_view name) {
@@ -78,11 +85,23 @@ double AxisIdentity(const PointRef& ref, Axis axis) {
       return ref.r;
     case kRho:
       return ref.rho;
+    case kLinkScale:
+      return ref.link_scale;
+    case kDlsLambda:
+      return ref.dls_lambda.value_or(kNoParameter);
+    case kGpGain:
+      return ref.gp_gain.value_or(kNoParameter);
     case kW0:
     case kGridAxes:
       break;
   }
   return ref.w0;
+}
+
+// Whether the point is on the axis at all: every point is on the grid axes
+// and link_scale; only DLS (GP) points are on dls_lambda (gp_gain).
+bool OnAxis(const PointRef& ref, Axis axis) {
+  return !ParameterAxis(axis) || AxisIdentity(ref, axis) != kNoParameter;
 }
 
 // What the surface's x or y carries.
@@ -116,6 +135,7 @@ class AxisLabeler {
         return label;
       }
       default:
+        if (!OnAxis(ref, axis)) return "none";
         return FormatNumber(AxisIdentity(ref, axis));
     }
   }
@@ -129,8 +149,11 @@ class AxisLabeler {
 std::string Describe(const PointRef& ref, const AxisLabeler& labeler) {
   std::string out = absl::StrCat("point #", ref.index, " (");
   for (int a = 0; a < kGridAxes; ++a) {
-    absl::StrAppend(&out, a == 0 ? "" : ", ", kAxisNames[a], "=",
-                    labeler.Label(ref, static_cast<Axis>(a)));
+    const Axis axis = static_cast<Axis>(a);
+    // The optional axes only where the point is off their default.
+    if (axis == kLinkScale && ref.link_scale == 1) continue;
+    if (!OnAxis(ref, axis)) continue;
+    absl::StrAppend(&out, a == 0 ? "" : ", ", kAxisNames[a], "=", labeler.Label(ref, axis));
   }
   absl::StrAppend(&out, ")");
   return out;
@@ -645,14 +668,43 @@ absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
     }
   }
 
+  // A surface over a resolver's parameter is over the points that have it.
+  for (const std::optional<Axis>& axis : {axes->grid_x, axes->grid_y}) {
+    if (!axis || !ParameterAxis(*axis)) continue;
+    std::vector<const StoredPoint*> kept;
+    for (const StoredPoint* p : selected) {
+      if (OnAxis(p->ref, *axis)) kept.push_back(p);
+    }
+    if (kept.empty() && !selected.empty()) {
+      return absl::NotFoundError(absl::StrCat("no point has a ", kAxisNames[*axis], " (only ",
+                                              *axis == kDlsLambda ? "DLS" : "GP",
+                                              " points stored by schema 4 on have one)"));
+    }
+    selected = std::move(kept);
+  }
+
   // Axes other than x and y on which the points still differ split them.
+  // The optional axes split only where one robot (link_scale) or one
+  // resolver (its parameter) takes several values, that is where the sweep
+  // has the axis: two resolvers of one kind apart are told by the resolver.
   std::vector<Axis> split;
   for (int a = 0; a < kGridAxes; ++a) {
     const Axis axis = static_cast<Axis>(a);
     if (axis == axes->grid_x || axis == axes->grid_y) continue;
-    std::set<double> identities;
-    for (const StoredPoint* p : selected) identities.insert(AxisIdentity(p->ref, axis));
-    if (identities.size() > 1) split.push_back(axis);
+    bool splits = false;
+    if (axis >= kLinkScale) {
+      std::map<int, std::set<double>> by_owner;
+      for (const StoredPoint* p : selected) {
+        const int owner = axis == kLinkScale ? p->ref.robot : p->ref.resolver;
+        by_owner[owner].insert(AxisIdentity(p->ref, axis));
+      }
+      for (const auto& [owner, identities] : by_owner) splits |= identities.size() > 1;
+    } else {
+      std::set<double> identities;
+      for (const StoredPoint* p : selected) identities.insert(AxisIdentity(p->ref, axis));
+      splits = identities.size() > 1;
+    }
+    if (splits) split.push_back(axis);
   }
   std::map<std::vector<double>, std::vector<const StoredPoint*>> groups;
   for (const StoredPoint* p : selected) {
@@ -697,6 +749,10 @@ void SetContext(const PointRef& ref, v1::FitRow* row) {
   params["robot_index"] = ref.robot;
   params["resolver_index"] = ref.resolver;
   params["w0"] = ref.w0;
+  // The optional axes where the point is off their default.
+  if (ref.link_scale != 1) params["link_scale"] = ref.link_scale;
+  if (ref.dls_lambda) params["dls_lambda"] = *ref.dls_lambda;
+  if (ref.gp_gain) params["gp_gain"] = *ref.gp_gain;
 }
 
 void AddFractionalRows(const StoredPoint& p, std::vector<v1::FitRow>* rows) {
@@ -811,9 +867,13 @@ absl::StatusOr<std::vector<v1::FitRow>> BuildFitTable(const std::vector<StoredPo
   std::vector<v1::FitRow> rows;
   for (const StoredPoint& p : points) AddFractionalRows(p, &rows);
 
-  std::map<std::tuple<int, int, double>, DcGroup> groups;
+  // A law is about one arm (its size too) under one resolver (its
+  // parameter too) at one w0.
+  std::map<std::tuple<int, double, int, double, double, double>, DcGroup> groups;
   for (const StoredPoint& p : points) {
-    groups[{p.ref.robot, p.ref.resolver, p.ref.w0}].points.push_back(&p);
+    groups[{p.ref.robot, p.ref.link_scale, p.ref.resolver, AxisIdentity(p.ref, kDlsLambda),
+            AxisIdentity(p.ref, kGpGain), p.ref.w0}]
+        .points.push_back(&p);
   }
   for (const auto& [key, group] : groups) AddDcRows(group, options, &rows);
   return rows;

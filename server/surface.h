@@ -16,6 +16,16 @@
 //             "resolver.0" -> "clp".
 //   r, rho, w0  identity and value: the coordinate (m, m, rad/s), labelled by
 //             its shortest round-trip decimal form ("0.1", "2.5").
+//   link_scale, dls_lambda, gp_gain  the optional axes (engine/sweep.h),
+//             likewise: the robot's link scale (1 unless the sweep has the
+//             axis), the DLS point's lambda (m), the GP point's gain. A point
+//             of another resolver (or one stored before schema 4) has no
+//             dls_lambda (gp_gain), labelled "none": a surface over that axis
+//             is over the points that have it (NOT_FOUND when none has), and
+//             no filter value matches it. These axes split a surface only
+//             where one robot (link_scale) or one resolver takes several of
+//             their values, i.e. where the sweep has the axis, so the series
+//             of a sweep without them are as they were.
 // and the spectrum has a sixth, w_over_w0 (w/w0, dimensionless), the ratio
 // array of the points' spectra.
 //
@@ -23,14 +33,16 @@
 // other in the order of the axis names:
 //   robot     "3": the robots with 3 joints; "#1": the robot of index 1.
 //   resolver  "clp" (any case): the resolvers of that kind; "#1": index 1.
-//   r, rho, w0  a decimal number, matched with a relative tolerance of 1e-9
-//             (so "0.3" matches a range's 0.30000000000000004).
+//   r, rho, w0, link_scale, dls_lambda, gp_gain  a decimal number, matched
+//             with a relative tolerance of 1e-9 (so "0.3" matches a range's
+//             0.30000000000000004).
 // A filter may name the x or y axis (it then narrows that axis). An axis
 // other than x and y on which the remaining points still take more than one
 // identity splits the surface into one Series per combination, labelled by
 // those axes (labels[axis] = the label above); the series are ordered by the
 // identities of those axes, numerically, in the order robot, resolver, r,
-// rho, w0. With no such axis there is one series with no axis labels.
+// rho, w0, link_scale, dls_lambda, gp_gain. With no such axis there is one series with no axis
+// labels.
 #ifndef CLPSWEEP_SERVER_SURFACE_H_
 #define CLPSWEEP_SERVER_SURFACE_H_
 

@@ -330,6 +330,106 @@ TEST(BuildSurfaceTest, TwoAxesRByRho) {
   }
 }
 
+// A sweep over (r, dls_lambda) with a CLP resolver beside the DLS one:
+// 3R, resolver 0 CLP and 1 DLS at lambda {0.01, 0.1}, r {1, 2}; the DLS
+// points' dim_l tells their lambda (DimL's rho slot carries it).
+std::vector<StoredPoint> LambdaGrid() {
+  std::vector<StoredPoint> points;
+  int64_t index = 0;
+  for (double r : {1.0, 2.0}) {
+    points.push_back(MakePoint(index++, 0, 3, r, 0.1, OkResult(3, r, 0.1)));
+  }
+  for (double lambda : {0.01, 0.1}) {
+    for (double r : {1.0, 2.0}) {
+      StoredPoint p =
+          MakePoint(index++, 0, 3, r, 0.1, OkResult(3, r, lambda), 1, engine::ResolverKind::kDls);
+      p.ref.dls_lambda = lambda;
+      points.push_back(std::move(p));
+    }
+  }
+  return points;
+}
+
+TEST(BuildSurfaceTest, OverDlsLambda) {
+  const absl::StatusOr<v1::Surface> surface =
+      BuildSurface(LambdaGrid(), Request("dim_l", "r", "dls_lambda"));
+  ASSERT_TRUE(surface.ok()) << surface.status();
+  // The CLP points have no lambda: the surface is over the DLS ones alone.
+  ASSERT_EQ(surface->series_size(), 1);
+  const v1::Series& s = surface->series(0);
+  EXPECT_EQ(Xs(s), (std::vector<double>{1, 2}));
+  EXPECT_EQ(Ys(s), (std::vector<double>{0.01, 0.1}));
+  for (int iy = 0; iy < 2; ++iy) {
+    for (int ix = 0; ix < 2; ++ix) {
+      EXPECT_EQ(s.values(iy * 2 + ix), DimL(3, s.x(ix), s.y(iy))) << ix << "," << iy;
+    }
+  }
+
+  // Over r alone, the DLS points split by lambda (the sweep's axis), and
+  // the CLP one is a series of its own, labelled "none".
+  const absl::StatusOr<v1::Surface> over_r = BuildSurface(LambdaGrid(), Request("dim_l", "r"));
+  ASSERT_TRUE(over_r.ok()) << over_r.status();
+  ASSERT_EQ(over_r->series_size(), 3);
+  EXPECT_EQ(Labels(over_r->series(0)),
+            (std::map<std::string, std::string>{{"resolver", "clp"}, {"dls_lambda", "none"}}));
+  EXPECT_EQ(Labels(over_r->series(2)),
+            (std::map<std::string, std::string>{{"resolver", "dls"}, {"dls_lambda", "0.1"}}));
+  EXPECT_EQ(Values(over_r->series(2)), (std::vector<double>{DimL(3, 1, 0.1), DimL(3, 2, 0.1)}));
+
+  // A filter on dls_lambda, within the filters' tolerance.
+  const absl::StatusOr<v1::Surface> filtered =
+      BuildSurface(LambdaGrid(), Request("dim_l", "r", "", {{"dls_lambda", "0.0100000000001"}}));
+  ASSERT_TRUE(filtered.ok()) << filtered.status();
+  ASSERT_EQ(filtered->series_size(), 1);
+  EXPECT_EQ(Values(filtered->series(0)), (std::vector<double>{DimL(3, 1, 0.01), DimL(3, 2, 0.01)}));
+  const absl::StatusOr<v1::Surface> missing =
+      BuildSurface(LambdaGrid(), Request("dim_l", "r", "", {{"dls_lambda", "0.5"}}));
+  EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(missing.status().message().find("dls_lambda takes none, 0.01, 0.1"), std::string::npos)
+      << missing.status();
+
+  // No point with a gain: a surface over gp_gain finds none.
+  const absl::StatusOr<v1::Surface> gains =
+      BuildSurface(LambdaGrid(), Request("dim_l", "r", "gp_gain"));
+  EXPECT_EQ(gains.status().code(), absl::StatusCode::kNotFound);
+
+  // A sweep with two DLS resolvers of their own lambdas (no axis) splits
+  // by resolver, as before, with no dls_lambda label.
+  std::vector<StoredPoint> two = LambdaGrid();
+  for (StoredPoint& p : two) {
+    if (p.ref.dls_lambda == 0.1) p.ref.resolver = 2;
+  }
+  const absl::StatusOr<v1::Surface> by_resolver = BuildSurface(two, Request("dim_l", "r"));
+  ASSERT_TRUE(by_resolver.ok()) << by_resolver.status();
+  ASSERT_EQ(by_resolver->series_size(), 3);
+  EXPECT_EQ(Labels(by_resolver->series(2)),
+            (std::map<std::string, std::string>{{"resolver", "dls#2"}}));
+}
+
+TEST(BuildSurfaceTest, OverLinkScale) {
+  std::vector<StoredPoint> points;
+  int64_t index = 0;
+  for (double scale : {0.5, 1.0}) {
+    for (double r : {0.5, 1.0}) {
+      StoredPoint p = MakePoint(index++, 0, 3, r, 0.1, OkResult(3, r, scale));
+      p.ref.link_scale = scale;
+      points.push_back(std::move(p));
+    }
+  }
+  const absl::StatusOr<v1::Surface> surface =
+      BuildSurface(points, Request("dim_l", "link_scale", "r"));
+  ASSERT_TRUE(surface.ok()) << surface.status();
+  ASSERT_EQ(surface->series_size(), 1);
+  EXPECT_EQ(Xs(surface->series(0)), (std::vector<double>{0.5, 1.0}));
+  EXPECT_EQ(Values(surface->series(0)), (std::vector<double>{DimL(3, 0.5, 0.5), DimL(3, 0.5, 1),
+                                                             DimL(3, 1, 0.5), DimL(3, 1, 1)}));
+  // Without link_scale on x or y or a filter, the two scales are two series.
+  const absl::StatusOr<v1::Surface> over_r = BuildSurface(points, Request("dim_l", "r"));
+  ASSERT_TRUE(over_r.ok()) << over_r.status();
+  ASSERT_EQ(over_r->series_size(), 2);
+  EXPECT_EQ(Labels(over_r->series(0)), (std::map<std::string, std::string>{{"link_scale", "0.5"}}));
+}
+
 TEST(BuildSurfaceTest, UnfilteredAxesSplitInOrder) {
   const absl::StatusOr<v1::Surface> surface = BuildSurface(Grid(), Request("dim_l", "r"));
   ASSERT_TRUE(surface.ok()) << surface.status();
