@@ -46,6 +46,9 @@ constexpr absl::string_view kTopKeys[] = {"name",
                                           "r",
                                           "rho",
                                           "w0",
+                                          "dls_lambda",
+                                          "gp_gain",
+                                          "link_scale",
                                           "dt",
                                           "cycles",
                                           "transient",
@@ -142,7 +145,6 @@ std::string Describe(const Json& v) {
       return v.type_name();
   }
 }
-
 
 std::string QuotedList(absl::Span<const absl::string_view> names) {
   return absl::StrJoin(names, ", ", [](std::string* out, absl::string_view n) {
@@ -365,6 +367,12 @@ class SweepParser {
         Axis(v, path, spec.mutable_rho());
       } else if (key == "w0") {
         Axis(v, path, spec.mutable_w0());
+      } else if (key == "dls_lambda") {
+        Axis(v, path, spec.mutable_dls_lambda());
+      } else if (key == "gp_gain") {
+        Axis(v, path, spec.mutable_gp_gain());
+      } else if (key == "link_scale") {
+        Axis(v, path, spec.mutable_link_scale());
       } else if (key == "dt") {
         if (auto x = Double(v, path)) spec.set_dt(*x);
       } else if (key == "cycles") {
@@ -938,6 +946,9 @@ nlohmann::ordered_json SweepSpecToJson(const v1::SweepSpec& spec) {
     Json w0 = AxisToJson(spec.w0());
     if (!w0.empty()) out["w0"] = std::move(w0);
   }
+  if (spec.has_dls_lambda()) out["dls_lambda"] = AxisToJson(spec.dls_lambda());
+  if (spec.has_gp_gain()) out["gp_gain"] = AxisToJson(spec.gp_gain());
+  if (spec.has_link_scale()) out["link_scale"] = AxisToJson(spec.link_scale());
   if (spec.has_dt()) out["dt"] = spec.dt();
   if (spec.has_cycles()) out["cycles"] = spec.cycles();
   if (spec.transient() != v1::TRANSIENT_MODE_UNSPECIFIED) {

@@ -17,7 +17,8 @@ import os
 
 from . import _proto
 
-TOP_KEYS = ("name", "robots", "resolver", "resolvers", "r", "rho", "w0", "dt", "cycles",
+TOP_KEYS = ("name", "robots", "resolver", "resolvers", "r", "rho", "w0", "dls_lambda",
+            "gp_gain", "link_scale", "dt", "cycles",
             "transient", "transient_cycles", "settle_tol", "settle_cycles",
             "max_transient_cycles", "stall_cycles", "analyses", "options", "q0",
             "points_per_job")
@@ -252,7 +253,7 @@ class _Parser:
                 else:
                     for i, x in enumerate(v):
                         self.resolver(x, f"{path}[{i}]", spec.resolvers.add())
-            elif key in ("r", "rho", "w0"):
+            elif key in ("r", "rho", "w0", "dls_lambda", "gp_gain", "link_scale"):
                 self.axis(v, path, getattr(spec, key))
             elif key == "dt":
                 x = self.double(v, path)
