@@ -78,6 +78,18 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
     }
     header.push_back("kaplan_yorke");
   }
+  // The optional axes' columns, last and each only when a point has a value
+  // on it (link_scale off 1, a DLS point's lambda, a GP point's gain).
+  bool has_axis[3] = {false, false, false};
+  for (const ExportedPoint& p : points) {
+    has_axis[0] |= p.first.has_link_scale();
+    has_axis[1] |= p.first.has_dls_lambda();
+    has_axis[2] |= p.first.has_gp_gain();
+  }
+  const char* axis_names[] = {"link_scale", "dls_lambda", "gp_gain"};
+  for (int a = 0; a < 3; ++a) {
+    if (has_axis[a]) header.push_back(axis_names[a]);
+  }
   std::string csv = CsvRow(header);
   for (const ExportedPoint& p : points) {
     const v1::PointResult& r = p.second;
@@ -129,6 +141,9 @@ std::string ExportCsv(const std::vector<ExportedPoint>& points) {
       }
       row.push_back(has ? Number(l.kaplan_yorke()) : "");
     }
+    if (has_axis[0]) row.push_back(Number(p.first.has_link_scale() ? p.first.link_scale() : 1.0));
+    if (has_axis[1]) row.push_back(p.first.has_dls_lambda() ? Number(p.first.dls_lambda()) : "");
+    if (has_axis[2]) row.push_back(p.first.has_gp_gain() ? Number(p.first.gp_gain()) : "");
     csv += CsvRow(row);
   }
   return csv;
@@ -150,6 +165,9 @@ absl::StatusOr<std::string> ExportJson(const v1::SweepSpec& spec,
     }
     j["index"] = p.first.index();
     j["key"] = p.second.key();
+    if (p.first.has_link_scale()) j["link_scale"] = p.first.link_scale();
+    if (p.first.has_dls_lambda()) j["dls_lambda"] = p.first.dls_lambda();
+    if (p.first.has_gp_gain()) j["gp_gain"] = p.first.gp_gain();
     all.push_back(j);
   }
   return all.dump() + "\n";

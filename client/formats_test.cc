@@ -95,6 +95,60 @@ TEST(FormatsTest, ExportCsvKeepsAnErrorWholeInOneField) {
   EXPECT_EQ(row.back(), result.error());
 }
 
+// `export --format csv` and `--format json` of a sweep with the optional
+// axes: link_scale, dls_lambda and gp_gain columns, last and only where a
+// point has the value; a point of another resolver has an empty cell.
+TEST(FormatsTest, ExportHasTheOptionalAxes) {
+  v1::SweepSpec spec;
+  spec.add_robots()->set_joints(3);
+  spec.add_resolvers()->set_kind(v1::RESOLVER_CLP);
+  spec.add_resolvers()->set_kind(v1::RESOLVER_DLS);
+  spec.mutable_r()->add_values(1.25);
+  spec.mutable_rho()->add_values(0.1);
+  spec.mutable_dls_lambda()->add_values(0.05);
+  spec.mutable_link_scale()->add_values(0.8);
+  v1::PointCoordinates clp;
+  clp.set_index(0);
+  clp.set_robot(3);
+  clp.set_resolver(v1::RESOLVER_CLP);
+  clp.set_r(1.25);
+  clp.set_rho(0.1);
+  clp.set_w0(3);
+  clp.set_link_scale(0.8);
+  v1::PointCoordinates dls = clp;
+  dls.set_index(1);
+  dls.set_resolver(v1::RESOLVER_DLS);
+  dls.set_resolver_index(1);
+  dls.set_dls_lambda(0.05);
+  v1::PointResult pending;
+  pending.set_status(v1::POINT_STATUS_PENDING);
+  const std::vector<std::string> lines = Lines(ExportCsv({{clp, pending}, {dls, pending}}));
+  ASSERT_EQ(lines.size(), 3u);
+  const std::vector<std::string> header = ReadCsvLine(lines[0]);
+  ASSERT_GE(header.size(), 2u);
+  EXPECT_EQ(header[header.size() - 2], "link_scale");
+  EXPECT_EQ(header.back(), "dls_lambda");  // no point has a gain: no gp_gain column
+  const std::vector<std::string> first = ReadCsvLine(lines[1]);
+  const std::vector<std::string> second = ReadCsvLine(lines[2]);
+  ASSERT_EQ(first.size(), header.size());
+  EXPECT_EQ(first[header.size() - 2], "0.8");
+  EXPECT_EQ(first.back(), "");
+  EXPECT_EQ(second.back(), "0.05");
+
+  // A sweep without them has the columns it had.
+  v1::PointCoordinates plain = clp;
+  plain.clear_link_scale();
+  EXPECT_EQ(ReadCsvLine(Lines(ExportCsv({{plain, pending}}))[0]).back(), "error");
+
+  absl::StatusOr<std::string> json = ExportJson(spec, {{clp, pending}, {dls, pending}});
+  ASSERT_TRUE(json.ok()) << json.status();
+  const nlohmann::json all = nlohmann::json::parse(*json);
+  ASSERT_EQ(all.size(), 2u);
+  EXPECT_EQ(all[0]["link_scale"], 0.8);
+  EXPECT_FALSE(all[0].contains("dls_lambda"));
+  EXPECT_EQ(all[1]["dls_lambda"], 0.05);
+}
+
 // `surface --format csv`: a label holding a comma is one field.
 TEST(FormatsTest, SurfaceCsvQuotesALabel) {
   v1::Surface surface;

@@ -121,6 +121,10 @@ def _lyapunov_dict(l):
     }
 
 
+# The axes a GridPlace (ExtendSweep's ``at``) may set.
+_PLACE_KEYS = ("r", "rho", "w0", "dls_lambda", "gp_gain", "link_scale")
+
+
 def point_dict(coordinates, result):
     """A point (its coordinates and result) as a plain dict with NumPy arrays."""
     c, r = coordinates, result
@@ -133,6 +137,11 @@ def point_dict(coordinates, result):
         "w0": c.w0,
         "robot_index": c.robot_index,
         "resolver_index": c.resolver_index,
+        # The optional axes: link_scale 1 unless set; a DLS (GP) point's
+        # lambda (gain), None for a point of another resolver.
+        "link_scale": c.link_scale if c.HasField("link_scale") else 1.0,
+        "dls_lambda": c.dls_lambda if c.HasField("dls_lambda") else None,
+        "gp_gain": c.gp_gain if c.HasField("gp_gain") else None,
         "key": r.key,
         "status": _enum_name(pb2.PointStatus, r.status, "POINT_STATUS_"),
         "error": r.error,
@@ -248,14 +257,15 @@ _SCALARS = ("tracking_error_max", "mu_min", "mu_mean", "mu_max", "drift_norm", "
 
 def points_dataframe(points):
     """Points as point() and export() give them, as a pandas DataFrame: one
-    row a point (index, robot, robot_index, resolver, r, rho, w0, status,
-    error, the scalar metrics, and dim_c_J, dim_c_stderr_J, dc_J, drift_J for
+    row a point (index, robot, robot_index, resolver, r, rho, w0,
+    link_scale, dls_lambda, gp_gain, status, error, the scalar metrics, and dim_c_J, dim_c_stderr_J, dc_J, drift_J for
     each joint J from 1), NaN or None where a point has no value."""
     pd = _pandas()
     rows = []
     for p in points:
         row = {k: p.get(k) for k in ("index", "robot", "robot_index", "resolver", "r", "rho",
-                                     "w0", "status", "error")}
+                                     "w0", "link_scale", "dls_lambda", "gp_gain", "status",
+                                     "error")}
         for k in _SCALARS:
             row[k] = p.get(k)
         for j, joint in enumerate(p.get("joints", []), start=1):
@@ -434,8 +444,10 @@ class Client:
     def extend(self, sweep_id, r=None, at=None, robots=None):
         """Adds points to a sweep (ExtendSweep): at new ``r`` values (each with
         the sweep's rho and w0), or at places ``at``, a list of dicts with any
-        of "r", "rho", "w0" (the axes left out take the sweep's values), as a
-        regime map adds them (``clpsweep map``). ``robots``: indexes into the
+        of "r", "rho", "w0", "dls_lambda", "gp_gain", "link_scale" (the axes
+        left out take the sweep's values; a place with dls_lambda or gp_gain
+        has points for the DLS or GP resolver only), as a regime map adds
+        them (``clpsweep map``). ``robots``: indexes into the
         sweep's robots (default all). Points the sweep has are skipped.
         Returns (status dict, points added).
 
@@ -446,9 +458,10 @@ class Client:
             raise ValueError("give r or at, one of them")
         places = []
         for place in at or []:
-            unknown = set(place) - {"r", "rho", "w0"}
+            unknown = set(place) - set(_PLACE_KEYS)
             if unknown:
-                raise ValueError(f"a place has the keys r, rho, w0; got {sorted(unknown)}")
+                raise ValueError(f"a place has the keys {', '.join(_PLACE_KEYS)}; "
+                                 f"got {sorted(unknown)}")
             places.append(pb2.GridPlace(**{k: float(v) for k, v in place.items()}))
         request = pb2.ExtendSweepRequest(sweep_id=sweep_id, r=[float(v) for v in r or []],
                                          robot_indexes=list(robots or []), at=places)
@@ -460,7 +473,8 @@ class Client:
 
         metric: dim_c, dim_c_r2, dim_l, lambda1, lambda2, drift, drift_norm,
         dc, tracking_error_max, mu_min, mu_mean, mu_max or spectrum; x, y:
-        robot, resolver, r, rho, w0 (or w_over_w0 for spectrum); joint: from 1
+        robot, resolver, r, rho, w0, link_scale, dls_lambda, gp_gain (or
+        w_over_w0 for spectrum); joint: from 1
         at the base; where: filters, e.g. {"robot": 3, "rho": 0.1}, a robot
         by its joints (3 or "3R") or by its place in the sweep from 0 ("#1"). The points are split
         into one Series per combination of the other axes on which they
