@@ -229,6 +229,9 @@ std::string AxisLabel(absl::string_view axis) {
   if (axis == "w_over_w0") return "ω/ω_0 (dimensionless)";
   if (axis == "robot") return "robot (joints)";
   if (axis == "resolver") return "resolver (index)";
+  if (axis == "dls_lambda") return "DLS λ (m)";
+  if (axis == "gp_gain") return "GP k_0 (dimensionless)";
+  if (axis == "link_scale") return "link scale (dimensionless)";
   return Escape(axis);
 }
 

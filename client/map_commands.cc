@@ -58,8 +58,11 @@ void AddMapCommands(CLI::App& app, Action* action, std::ostream& out) {
       "Map where a metric changes over two axes of a sweep, adding points near the boundary "
       "(the sweep's grid is the coarse grid; run again to resume)");
   map->add_option("id", f->sweep_id, "Sweep id")->required()->check(Int64Text(1));
-  map->add_option("--x", f->query.x_axis, "Axis across: r, rho or w0")->capture_default_str();
-  map->add_option("--y", f->query.y_axis, "Axis up: r, rho or w0")->capture_default_str();
+  map->add_option("--x", f->query.x_axis,
+                  "Axis across: r, rho, w0, dls_lambda, gp_gain or link_scale")
+      ->capture_default_str();
+  map->add_option("--y", f->query.y_axis, "Axis up: r, rho, w0, dls_lambda, gp_gain or link_scale")
+      ->capture_default_str();
   map->add_option("--metric", f->query.metric,
                   "regime (PERIODIC, UNSETTLED, CHAOTIC), or a surface metric (dim_c, drift, ...)")
       ->capture_default_str();

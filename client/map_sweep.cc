@@ -20,7 +20,8 @@
 namespace clpsweep::client {
 namespace {
 
-const char* const kGridAxes[] = {"r", "rho", "w0"};
+// The axes a map may be over: the grid's numbers and the optional axes.
+const char* const kGridAxes[] = {"r", "rho", "w0", "dls_lambda", "gp_gain", "link_scale"};
 
 bool IsGridAxis(const std::string& axis) {
   return std::find(std::begin(kGridAxes), std::end(kGridAxes), axis) != std::end(kGridAxes);
@@ -30,7 +31,8 @@ absl::Status CheckQuery(const SweepMapQuery& q) {
   for (const std::string* axis : {&q.x_axis, &q.y_axis}) {
     if (!IsGridAxis(*axis)) {
       return absl::InvalidArgumentError(
-          absl::StrCat("unknown map axis '", *axis, "' (expected r, rho or w0)"));
+          absl::StrCat("unknown map axis '", *axis,
+                       "' (expected r, rho, w0, dls_lambda, gp_gain or link_scale)"));
     }
   }
   if (q.x_axis == q.y_axis) {
@@ -60,9 +62,30 @@ absl::Status CheckQuery(const SweepMapQuery& q) {
 }
 
 // The sweep's submitted values of a grid axis (the coarse grid).
-absl::StatusOr<std::vector<double>> AxisOf(const engine::SweepSpec& sweep, const std::string& axis) {
-  const engine::AxisSpec& spec = axis == "r" ? sweep.r : axis == "rho" ? sweep.rho : sweep.w0;
+absl::StatusOr<std::vector<double>> AxisOf(const engine::SweepSpec& sweep,
+                                           const std::string& axis) {
+  const engine::AxisSpec& spec = axis == "r"            ? sweep.r
+                                 : axis == "rho"        ? sweep.rho
+                                 : axis == "w0"         ? sweep.w0
+                                 : axis == "dls_lambda" ? sweep.dls_lambda
+                                 : axis == "gp_gain"    ? sweep.gp_gain
+                                                        : sweep.link_scale;
+  if (!engine::AxisGiven(spec)) {
+    if (axis == "link_scale") return std::vector<double>{1.0};  // one value: refused as such
+    return absl::InvalidArgumentError(
+        absl::StrCat("the sweep has no ", axis, " axis; submit it with one to map over ", axis));
+  }
   return engine::ExpandAxis(spec, axis, engine::SweepLimits{}.max_points);
+}
+
+// A place's value on a map axis.
+void SetPlace(const std::string& axis, double v, v1::GridPlace* place) {
+  if (axis == "r") place->set_r(v);
+  if (axis == "rho") place->set_rho(v);
+  if (axis == "w0") place->set_w0(v);
+  if (axis == "dls_lambda") place->set_dls_lambda(v);
+  if (axis == "gp_gain") place->set_gp_gain(v);
+  if (axis == "link_scale") place->set_link_scale(v);
 }
 
 std::map<std::string, std::string> PlaneFilter(const SweepMapQuery& q, int robot) {
@@ -120,30 +143,20 @@ struct Plane {
 };
 
 absl::StatusOr<MapResult> LearnPlane(Connection& c, int64_t sweep_id, const SweepMapQuery& q,
-                                     const Plane& plane, const std::optional<double>& other) {
+                                     const Plane& plane,
+                                     const std::map<std::string, double>& fixed) {
   absl::StatusOr<std::vector<MapPoint>> known = ReadPlane(c, sweep_id, plane.robot, q);
   if (!known.ok()) return known.status();
-  const std::string third = [&] {
-    for (const char* axis : kGridAxes) {
-      if (q.x_axis != axis && q.y_axis != axis) return std::string(axis);
-    }
-    return std::string();
-  }();
-  MapEvaluator evaluate = [&](const std::vector<MapPoint>& at)
-      -> absl::StatusOr<std::vector<std::optional<double>>> {
+  MapEvaluator evaluate =
+      [&](const std::vector<MapPoint>& at) -> absl::StatusOr<std::vector<std::optional<double>>> {
     v1::ExtendSweepRequest request;
     request.set_sweep_id(sweep_id);
     request.add_robot_indexes(plane.robot);
     for (const MapPoint& p : at) {
       v1::GridPlace* place = request.add_at();
-      auto set = [&](const std::string& axis, double v) {
-        if (axis == "r") place->set_r(v);
-        if (axis == "rho") place->set_rho(v);
-        if (axis == "w0") place->set_w0(v);
-      };
-      set(q.x_axis, p.x);
-      set(q.y_axis, p.y);
-      if (other) set(third, *other);
+      SetPlace(q.x_axis, p.x, place);
+      SetPlace(q.y_axis, p.y, place);
+      for (const auto& [axis, v] : fixed) SetPlace(axis, v, place);
     }
     v1::ExtendSweepResponse response;
     grpc::Status extended = c.stub().ExtendSweep(c.Context().get(), request, &response);
@@ -212,7 +225,8 @@ absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
   if (!xs.ok()) return xs.status();
   absl::StatusOr<std::vector<double>> ys = AxisOf(*spec, q.y_axis);
   if (!ys.ok()) return ys.status();
-  std::optional<double> other;
+  // The other axes fixed by the filters: the new points take their values.
+  std::map<std::string, double> fixed;
   for (const char* axis : kGridAxes) {
     auto it = q.where.find(axis);
     if (it == q.where.end()) continue;
@@ -221,7 +235,7 @@ absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
       return absl::InvalidArgumentError(
           absl::StrCat("the filter ", axis, "=", it->second, " is not a number"));
     }
-    other = v;
+    fixed[axis] = v;
   }
 
   MapOptions options;
@@ -273,7 +287,7 @@ absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
   for (const Plane& plane : planes) {
     absl::StatusOr<MapResult> map;
     if (learn) {
-      map = LearnPlane(c, sweep_id, q, plane, other);
+      map = LearnPlane(c, sweep_id, q, plane, fixed);
     } else {
       absl::StatusOr<std::vector<MapPoint>> known = ReadPlane(c, sweep_id, plane.robot, q);
       if (!known.ok()) return known.status();

@@ -23,7 +23,7 @@
 namespace clpsweep::client {
 
 struct SweepMapQuery {
-  std::string x_axis = "r", y_axis = "rho";  // two of r, rho, w0
+  std::string x_axis = "r", y_axis = "rho";  // two of r, rho, w0, dls_lambda, gp_gain, link_scale
   // A surface metric: "regime" (0 PERIODIC, 1 UNSETTLED, 2 CHAOTIC, each a
   // class), or a number (dim_c, drift, ...).
   std::string metric = "regime";
@@ -48,12 +48,12 @@ struct RobotMap {
 // Each robot's map. With `learn`, waits for the sweep to end and adds
 // points until the budget or the resolution; without, rebuilds the map from
 // the points stored (for output and plots). Everything is checked before any
-// point is added: INVALID_ARGUMENT for an axis that is not r, rho or w0 (or
-// both the same), a filter on x, y or robot, a level with the regime or
-// chaotic with a number, an unknown metric (the coordinator's answer), an
-// axis of the sweep with one value, a budget below the sweep's grid, a
-// resolution <= 0; FAILED_PRECONDITION when the other axes leave more than
-// one plane (fix them with where).
+// point is added: INVALID_ARGUMENT for an axis that is not r, rho, w0,
+// dls_lambda, gp_gain or link_scale (or both the same, or not an axis of
+// the sweep: a dls_lambda or gp_gain it was not submitted with), a filter on x, y or robot, a level
+// with the regime or chaotic with a number, an unknown metric (the coordinator's answer), an axis
+// of the sweep with one value, a budget below the sweep's grid, a resolution <= 0;
+// FAILED_PRECONDITION when the other axes leave more than one plane (fix them with where).
 absl::StatusOr<std::vector<RobotMap>> MapSweep(Connection& c, int64_t sweep_id,
                                                const SweepMapQuery& query, bool learn);
 

@@ -450,7 +450,10 @@ void AddServiceCommands(CLI::App& app, Action* action, std::ostream& out) {
       ->required();
   surface->add_option("--joint", f->joint, "Joint of per-joint metrics (1-based)")
       ->capture_default_str();
-  surface->add_option("--x", f->x_axis, "Axis across: robot, resolver, r, rho, w0 (w_over_w0)")
+  surface
+      ->add_option(
+          "--x", f->x_axis,
+          "Axis across: robot, resolver, r, rho, w0, link_scale, dls_lambda, gp_gain (w_over_w0)")
       ->required();
   surface->add_option("--y", f->y_axis, "Second axis (w_over_w0 for spectrum)");
   surface->add_option("--where", f->where,
