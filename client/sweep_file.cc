@@ -39,6 +39,17 @@ constexpr double kMaxExactInteger = 9007199254740992.0;  // 2^53
 
 constexpr absl::string_view kTopLevel = "top level";
 
+// The spec's axis under a top-level key, or null when the key names none.
+v1::Axis* AxisField(absl::string_view key, v1::SweepSpec* spec) {
+  if (key == "r") return spec->mutable_r();
+  if (key == "rho") return spec->mutable_rho();
+  if (key == "w0") return spec->mutable_w0();
+  if (key == "dls_lambda") return spec->mutable_dls_lambda();
+  if (key == "gp_gain") return spec->mutable_gp_gain();
+  if (key == "link_scale") return spec->mutable_link_scale();
+  return nullptr;
+}
+
 constexpr absl::string_view kTopKeys[] = {"name",
                                           "robots",
                                           "resolver",
@@ -361,18 +372,8 @@ class SweepParser {
             Resolver(v[i], Index(path, i), spec.add_resolvers());
           }
         }
-      } else if (key == "r") {
-        Axis(v, path, spec.mutable_r());
-      } else if (key == "rho") {
-        Axis(v, path, spec.mutable_rho());
-      } else if (key == "w0") {
-        Axis(v, path, spec.mutable_w0());
-      } else if (key == "dls_lambda") {
-        Axis(v, path, spec.mutable_dls_lambda());
-      } else if (key == "gp_gain") {
-        Axis(v, path, spec.mutable_gp_gain());
-      } else if (key == "link_scale") {
-        Axis(v, path, spec.mutable_link_scale());
+      } else if (v1::Axis* axis = AxisField(key, &spec)) {
+        Axis(v, path, axis);
       } else if (key == "dt") {
         if (auto x = Double(v, path)) spec.set_dt(*x);
       } else if (key == "cycles") {
