@@ -187,6 +187,32 @@ def test_extend_at_places_adds_each_point_once(client, tiny):
     assert e.value.code == grpc.StatusCode.INVALID_ARGUMENT
 
 
+def test_a_sweep_over_dls_lambda_and_its_places(client):
+    # A DLS 3R arm over (r, dls_lambda): each point carries its lambda, a
+    # surface is over both, and a place at a new lambda adds one DLS point.
+    sweep_id = client.submit({"name": "py-dls", "robots": [3], "resolvers": ["CLP", "DLS"],
+                              "r": [0.5, 1.5], "rho": 0.1, "dls_lambda": [0.01, 0.3],
+                              "cycles": 10, "transient_cycles": 1})
+    final = client.wait(sweep_id, timeout=60)
+    assert final["state"] == "DONE" and final["points_total"] == 2 + 2 * 2
+    points = client.export(sweep_id)
+    assert [p["dls_lambda"] for p in points] == [None, None, 0.01, 0.01, 0.3, 0.3]
+    assert all(p["link_scale"] == 1.0 and p["gp_gain"] is None for p in points)
+    (s,) = client.surface(sweep_id, "dim_l", x="r", y="dls_lambda").series
+    assert s.x.tolist() == [0.5, 1.5] and s.y.tolist() == [0.01, 0.3]
+    _, added = client.extend(sweep_id, at=[{"r": 1.0, "dls_lambda": 0.1}])
+    assert added == 1  # the DLS resolver's alone
+    done = client.wait(sweep_id, timeout=60)
+    assert done["points_done"] == done["points_total"] == 7
+    assert client.export(sweep_id)[-1]["dls_lambda"] == 0.1
+    with pytest.raises(ValueError):
+        client.extend(sweep_id, at=[{"lambda": 0.1}])
+    with pytest.raises(ClpsweepError) as e:
+        client.extend(sweep_id, at=[{"r": 1.0, "gp_gain": 0.1}])
+    assert e.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert "no resolver of the sweep is gp" in e.value.message
+
+
 def test_point_and_export(client, tiny):
     sweep_id, _, _ = tiny
     p = client.point(sweep_id, 6)  # robot 4, r = 1.0 (w0 fastest; one rho, one w0)
