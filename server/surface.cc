@@ -209,6 +209,9 @@ bool Matches(const Filter& filter, const PointRef& ref) {
     return AxisIdentity(ref, filter.axis) == *filter.index;
   }
   if (filter.kind) return ref.resolver_kind == *filter.kind;
+  // A point off a parameter axis matches no value (its identity, -inf,
+  // would be "near" any number by a relative tolerance).
+  if (!OnAxis(ref, filter.axis)) return false;
   return NearlyEqual(AxisValue(ref, filter.axis), filter.value);
 }
 
