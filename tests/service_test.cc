@@ -1398,6 +1398,118 @@ TEST_F(ServiceTest, MapAddsPointsThroughExtendSweepOnceAndResumes) {
   EXPECT_TRUE(IsPng(png));
 }
 
+// The optional axes end to end: a DLS 3R arm over (r, dls_lambda) run on
+// this machine, then through a coordinator a surface over both and a map
+// over both whose new points go through ExtendSweep once each; bad axes are
+// refused with their reason and leave nothing.
+constexpr char kDlsPlane[] = R"({"name": "dls-plane", "robots": [3], "resolver": "DLS",
+    "r": [0.5, 1.5], "rho": 0.1, "dls_lambda": [0.01, 0.3], "cycles": 30,
+    "transient_cycles": 2, "analyses": ["DIMENSIONS"]})";
+
+TEST_F(ServiceTest, SweepsMapsAndSurfacesOverDlsLambda) {
+  const std::string spec = (dir_ / "dls.json").string();
+  std::ofstream(spec) << kDlsPlane;
+  const std::string local = (dir_ / "local").string();
+  CliRun run = Clpsweep({"run", spec, "--out", local}, {}, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  {
+    std::ifstream csv(local + "/results.csv");
+    std::string line;
+    std::getline(csv, line);
+    const std::vector<std::string> header = absl::StrSplit(line, ',');
+    ASSERT_EQ(header.back(), "dls_lambda") << line;
+    std::set<std::pair<std::string, std::string>> places;  // (r, dls_lambda)
+    while (std::getline(csv, line)) {
+      const std::vector<std::string> cells = absl::StrSplit(line, ',');
+      ASSERT_EQ(cells.size(), header.size()) << line;
+      EXPECT_EQ(cells[6], "OK") << line;
+      places.insert({cells[3], cells.back()});
+    }
+    EXPECT_EQ(places, (std::set<std::pair<std::string, std::string>>{
+                          {"0.5", "0.01"}, {"0.5", "0.3"}, {"1.5", "0.01"}, {"1.5", "0.3"}}));
+  }
+
+  StartServer();
+  StartWorker(2);
+  std::map<std::string, std::string> env = Env();
+  env["CLPSWEEP_SERVER"] = absl::StrCat("127.0.0.1:", port_);
+  // Bad axes: refused by the coordinator with the reason, nothing stored.
+  const std::pair<std::string, std::string> bad[] = {
+      {R"({"robots": [3], "r": 1, "rho": 0.1, "dls_lambda": [0.1]})",
+       "dls_lambda: an axis over a parameter of dls, but no resolver of the sweep is dls"},
+      {R"({"robots": [3], "resolver": "DLS", "r": 1, "rho": 0.1, "dls_lambda": [0.1, 0]})",
+       "dls_lambda: a value must be finite and > 0, got 0"},
+      {R"({"robots": [3], "r": 1, "rho": 0.1, "link_scale": [-1]})",
+       "link_scale: a value must be finite and > 0, got -1"},
+      {R"({"robots": [3], "resolver": "GP", "r": 1, "rho": 0.1, "gp_gain": [0.1, -0.1]})",
+       "gp_gain: a value must be finite and > 0, got -0.1"},
+      {R"({"robots": [3], "resolver": {"kind": "DLS", "dls_lambda": 0.1}, "r": 1, "rho": 0.1,
+           "dls_lambda": [0.2]})",
+       "the sweep's dls_lambda axis sets it"},
+  };
+  for (size_t i = 0; i < std::size(bad); ++i) {
+    const std::string path = (dir_ / absl::StrCat("bad-axis", i, ".json")).string();
+    std::ofstream(path) << bad[i].first;
+    run = Clpsweep({"submit", path}, env, dir_);
+    EXPECT_NE(run.code, 0) << bad[i].first;
+    EXPECT_NE(run.err.find(bad[i].second), std::string::npos) << bad[i].first << " -> " << run.err;
+  }
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweeps"), 0);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points"), 0);
+
+  ASSERT_EQ(Clpsweep({"submit", spec, "--wait"}, env, dir_).code, 0);
+  ASSERT_EQ(Status(1).points_total(), 4);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points WHERE dls_lambda = 0.3"), 2);
+  run = Clpsweep({"surface", "1", "--metric", "drift_norm", "--x", "r", "--y", "dls_lambda",
+                  "--format", "json"},
+                 env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const nlohmann::json surface = nlohmann::json::parse(run.out);
+  ASSERT_EQ(surface["series"].size(), 1u) << run.out;
+  EXPECT_EQ(surface["series"][0]["x"], nlohmann::json::parse("[0.5, 1.5]"));
+  EXPECT_EQ(surface["series"][0]["y"], nlohmann::json::parse("[0.01, 0.3]"));
+  for (const nlohmann::json& v : surface["series"][0]["values"]) EXPECT_TRUE(v.is_number());
+  run = Clpsweep({"surface", "1", "--metric", "drift_norm", "--x", "r", "--where", "dls_lambda=0.3",
+                  "--format", "csv"},
+                 env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(std::count(run.out.begin(), run.out.end(), '\n'), 3) << run.out;  // header + 2 r
+
+  // A map over (r, dls_lambda) with a tiny budget: each point it adds is a
+  // DLS point at its lambda, stored once.
+  const std::string out = (dir_ / "map").string();
+  run =
+      Clpsweep({"map", "1", "--x", "r", "--y", "dls_lambda", "--metric", "drift_norm",
+                "--resolution", "0.01", "--batch", "2", "--budget", "8", "--out", out, "--no-plot"},
+               env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const int64_t mapped = MapPoints(run.out);
+  EXPECT_GT(mapped, 4) << run.out;
+  EXPECT_LE(mapped, 8) << run.out;
+  EXPECT_EQ(Status(1).points_total(), mapped);
+  ExpectEveryPointOnce(1, mapped);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points WHERE dls_lambda IS NULL"), 0);
+  EXPECT_EQ(CountRows("SELECT count(DISTINCT r || ',' || dls_lambda) FROM sweep_points"), mapped);
+  std::ifstream csv(out + "/map-3R.points.csv");
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "r,dls_lambda,drift_norm,added");
+  // Resumed with the same budget, it adds nothing.
+  run =
+      Clpsweep({"map", "1", "--x", "r", "--y", "dls_lambda", "--metric", "drift_norm",
+                "--resolution", "0.01", "--batch", "2", "--budget", "8", "--out", out, "--no-plot"},
+               env, dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  EXPECT_EQ(Status(1).points_total(), mapped);
+  // A map over an axis the sweep lacks is refused before any point.
+  run = Clpsweep({"map", "1", "--x", "r", "--y", "gp_gain", "--metric", "drift_norm", "--out", out,
+                  "--no-plot"},
+                 env, dir_);
+  EXPECT_EQ(run.code, 1);
+  EXPECT_NE(run.err.find("the sweep has no gp_gain axis"), std::string::npos) << run.err;
+  EXPECT_EQ(Status(1).points_total(), mapped);
+}
+
 // A newcomer's day, as the issue of that name tells it: the points that are
 // not OK counted apart, the CLI's conventions, and Fig. 4 with every joint.
 
