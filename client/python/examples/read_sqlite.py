@@ -27,9 +27,10 @@ except ImportError as e:
     sys.exit(f"read_sqlite.py: it needs NumPy: apt-get install python3-numpy ({e})")
 
 # Version 2 adds columns (the transient and the uncertainties) and removes
-# none, and version 3 adds a table (result_lyapunov), so this reader's
-# queries hold for all three.
-SCHEMA_VERSIONS = (1, 2, 3)
+# none, version 3 adds a table (result_lyapunov) and version 4 columns of
+# sweep_points (the optional axes), so this reader's queries hold for all
+# four.
+SCHEMA_VERSIONS = (1, 2, 3, 4)
 
 
 def connect(path):
