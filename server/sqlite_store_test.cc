@@ -248,6 +248,20 @@ void ExecOnFile(const std::string& path, const std::string& sql) {
   sqlite3_close(db);
 }
 
+// The one integer the query gives on the file (-1 when it gives no row).
+int64_t QueryIntOnFile(const std::string& path, const char* sql) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+  const int64_t value = sqlite3_step(stmt) == SQLITE_ROW ? sqlite3_column_int64(stmt, 0) : -1;
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
+  return value;
+}
+
+constexpr char kSchemaVersion[] = "SELECT value FROM schema_meta WHERE key = 'schema_version'";
+
 class SqliteStoreTest : public ::testing::Test {
  protected:
   void SetUp() override { store_ = OpenOrDie(":memory:"); }
@@ -1175,16 +1189,8 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   expected.lyapunov.reset();
   ExpectSameBits(expected, old);
 
-  sqlite3* raw = nullptr;
-  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
-  sqlite3_stmt* stmt = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(raw, "SELECT value FROM schema_meta WHERE key = 'schema_version'",
-                               -1, &stmt, nullptr),
-            SQLITE_OK);
-  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
-  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 4);  // migrated through 2 and 3 to the current version
-  sqlite3_finalize(stmt);
-  sqlite3_close(raw);
+  // Migrated through 2 and 3 to the current version.
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 4);
 
   ASSERT_TRUE(store->CreateSweep(MakeSweep("new", Keys(5, 1), 1), kT0 + 2).ok());
   absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0 + 2, kTtl);
@@ -1287,16 +1293,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaThreeFile) {
   ExpectSameBits(FullResult(3), *(*points)[0].result);
   ExpectSameBits(FullResult(4), *(*points)[1].result);
 
-  sqlite3* raw = nullptr;
-  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
-  sqlite3_stmt* stmt = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(raw, "SELECT value FROM schema_meta WHERE key = 'schema_version'",
-                               -1, &stmt, nullptr),
-            SQLITE_OK);
-  ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
-  EXPECT_EQ(sqlite3_column_int64(stmt, 0), 4);
-  sqlite3_finalize(stmt);
-  sqlite3_close(raw);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 4);
 
   engine::SweepPoint scaled = MakePoint(2, Key(2));
   scaled.link_scale = 2.0;
