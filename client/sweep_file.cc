@@ -39,6 +39,17 @@ constexpr double kMaxExactInteger = 9007199254740992.0;  // 2^53
 
 constexpr absl::string_view kTopLevel = "top level";
 
+// The spec's axis under a top-level key, or null when the key names none.
+v1::Axis* AxisField(absl::string_view key, v1::SweepSpec* spec) {
+  if (key == "r") return spec->mutable_r();
+  if (key == "rho") return spec->mutable_rho();
+  if (key == "w0") return spec->mutable_w0();
+  if (key == "dls_lambda") return spec->mutable_dls_lambda();
+  if (key == "gp_gain") return spec->mutable_gp_gain();
+  if (key == "link_scale") return spec->mutable_link_scale();
+  return nullptr;
+}
+
 constexpr absl::string_view kTopKeys[] = {"name",
                                           "robots",
                                           "resolver",
@@ -46,6 +57,9 @@ constexpr absl::string_view kTopKeys[] = {"name",
                                           "r",
                                           "rho",
                                           "w0",
+                                          "dls_lambda",
+                                          "gp_gain",
+                                          "link_scale",
                                           "dt",
                                           "cycles",
                                           "transient",
@@ -145,7 +159,6 @@ std::string Describe(const Json& v) {
       return v.type_name();
   }
 }
-
 
 std::string QuotedList(absl::Span<const absl::string_view> names) {
   return absl::StrJoin(names, ", ", [](std::string* out, absl::string_view n) {
@@ -362,12 +375,8 @@ class SweepParser {
             Resolver(v[i], Index(path, i), spec.add_resolvers());
           }
         }
-      } else if (key == "r") {
-        Axis(v, path, spec.mutable_r());
-      } else if (key == "rho") {
-        Axis(v, path, spec.mutable_rho());
-      } else if (key == "w0") {
-        Axis(v, path, spec.mutable_w0());
+      } else if (v1::Axis* axis = AxisField(key, &spec)) {
+        Axis(v, path, axis);
       } else if (key == "dt") {
         if (auto x = Double(v, path)) spec.set_dt(*x);
       } else if (key == "cycles") {
@@ -946,6 +955,9 @@ nlohmann::ordered_json SweepSpecToJson(const v1::SweepSpec& spec) {
     Json w0 = AxisToJson(spec.w0());
     if (!w0.empty()) out["w0"] = std::move(w0);
   }
+  if (spec.has_dls_lambda()) out["dls_lambda"] = AxisToJson(spec.dls_lambda());
+  if (spec.has_gp_gain()) out["gp_gain"] = AxisToJson(spec.gp_gain());
+  if (spec.has_link_scale()) out["link_scale"] = AxisToJson(spec.link_scale());
   if (spec.has_dt()) out["dt"] = spec.dt();
   if (spec.has_cycles()) out["cycles"] = spec.cycles();
   if (spec.transient() != v1::TRANSIENT_MODE_UNSPECIFIED) {

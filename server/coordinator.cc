@@ -234,7 +234,7 @@ absl::Status Coordinator::CompleteJob(Completion completion) {
       return absl::DataLossError(absl::StrCat("point ", ref.key, ": outside its sweep's grid"));
     }
     const engine::PointSpec point_spec =
-        engine::SweepPointSpec(*sweep, ref.robot_index, ref.resolver, ref.r, ref.rho, ref.w0);
+        engine::SweepPointSpec(*sweep, ref.robot_index, ref.resolver, ref.Place());
     if (absl::Status s = CheckResultFitsPoint(point_spec, result.result); !s.ok()) {
       return absl::InvalidArgumentError(absl::StrCat("point ", ref.key, ": ", s.message()));
     }

@@ -81,6 +81,9 @@ void CoordinatesToProto(const PointRef& ref, v1::PointCoordinates* at) {
   at->set_w0(ref.w0);
   at->set_robot_index(ref.robot_index);
   at->set_resolver_index(ref.resolver);
+  if (ref.link_scale != 1) at->set_link_scale(ref.link_scale);
+  if (ref.dls_lambda) at->set_dls_lambda(*ref.dls_lambda);
+  if (ref.gp_gain) at->set_gp_gain(*ref.gp_gain);
 }
 
 void PointToProto(const StoredPoint& point, v1::PointCoordinates* at, v1::PointResult* result) {

@@ -148,9 +148,13 @@ Extension ExtensionFromProto(const v1::ExtendSweepRequest& request) {
   out.robots.assign(request.robot_indexes().begin(), request.robot_indexes().end());
   out.r.assign(request.r().begin(), request.r().end());
   for (const v1::GridPlace& place : request.at()) {
-    out.at.push_back({place.has_r() ? std::optional(place.r()) : std::nullopt,
-                      place.has_rho() ? std::optional(place.rho()) : std::nullopt,
-                      place.has_w0() ? std::optional(place.w0()) : std::nullopt});
+    out.at.push_back(
+        {place.has_r() ? std::optional(place.r()) : std::nullopt,
+         place.has_rho() ? std::optional(place.rho()) : std::nullopt,
+         place.has_w0() ? std::optional(place.w0()) : std::nullopt,
+         place.has_dls_lambda() ? std::optional(place.dls_lambda()) : std::nullopt,
+         place.has_gp_gain() ? std::optional(place.gp_gain()) : std::nullopt,
+         place.has_link_scale() ? std::optional(place.link_scale()) : std::nullopt});
   }
   return out;
 }

@@ -27,11 +27,12 @@ except ImportError as e:
     sys.exit(f"read_sqlite.py: it needs NumPy: apt-get install python3-numpy ({e})")
 
 # Version 2 adds columns (the transient and the uncertainties) and removes
-# none, version 3 adds a table (result_lyapunov) and version 4 a column
+# none, version 3 adds a table (result_lyapunov), version 4 a column
 # (sweep_points.unreachable: holes, which have no results row and so are
-# left out here as any point without an OK result is), so this reader's
-# queries hold for all four.
-SCHEMA_VERSIONS = (1, 2, 3, 4)
+# left out here as any point without an OK result is) and version 5 columns
+# of sweep_points (the optional axes), so this reader's queries hold for all
+# five.
+SCHEMA_VERSIONS = (1, 2, 3, 4, 5)
 
 
 def connect(path):
