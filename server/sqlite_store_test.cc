@@ -1359,6 +1359,8 @@ TEST(SqliteStoreFileTest, ReadOnlyRefusesWhatItCannotReadAndCreatesNothing) {
             std::string::npos)
       << store.status();
   EXPECT_EQ(FileBytes(old.path()), bytes);
+}
+
 // The optional axes' columns of schema 5 (engine/sweep.h): a point's link
 // scale and resolver parameter are stored and read back bit for bit, on
 // the points of a sweep, of an extension and of a lease; a point without
