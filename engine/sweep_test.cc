@@ -12,12 +12,13 @@ namespace {
 
 // The key of Small()'s first point (3R, CLP, r 0.5, rho 0.1, w0 3), and of
 // the same with a DLS resolver, as the build before the optional axes
-// computed them (main at 8671b14): a sweep without them keeps its keys, so
-// its cached results.
+// computed them (main at c72854a, engine 5; a key holds the engine version,
+// so each version has its own): a sweep without them keeps its keys, so its
+// cached results.
 constexpr char kSmallFirstKey[] =
-    "77a6a3c2b6934b39981936b7b90134dc3247d759f04e31863b26000e20e80bcc";
+    "867ff5e29f667840f53c7deead73f44b7aa78543aeb90706c40c0a543e0eb50d";
 constexpr char kSmallDlsFirstKey[] =
-    "6b34e39b0f943204e12aab99857badcb8ee952cc450ffad85a9fb899e73ddbc8";
+    "b1f25c41965431dda34f7f6a2c91f398e716b47e2fb16348b8b019cec380d87c";
 
 SweepSpec Small() {
   SweepSpec sweep;
