@@ -1216,21 +1216,28 @@ TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
       << store.status();
 }
 
+// A store at `path` with one sweep "old" of two points, Key(0) and Key(1),
+// completed with `first` and `second`; closed again, for a migration test
+// to take columns away from.
+void StoreAnOldSweep(const std::string& path, const engine::PointResult& first,
+                     const engine::PointResult& second) {
+  std::unique_ptr<Store> store = OpenOrDie(path);
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->CreateSweep(MakeSweep("old", Keys(0, 2), 2), kT0).ok());
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+  ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
+  ASSERT_TRUE(store
+                  ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
+                                {{Key(0), first}, {Key(1), second}}, kT0 + 1)
+                  .ok());
+}
+
 // A file of schema 1 (made here by taking schema 2's columns away again)
 // opens migrated, with its results kept and read with the documented
 // defaults, and takes results of the new kind.
 TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   TempDb db("migrate");
-  {
-    std::unique_ptr<Store> store = OpenOrDie(db.path());
-    ASSERT_TRUE(store->CreateSweep(MakeSweep("old", Keys(0, 2), 2), kT0).ok());
-    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
-    ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
-    ASSERT_TRUE(store
-                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
-                                  {{Key(0), FullResult(3)}, {Key(1), FullResult(3)}}, kT0 + 1)
-                    .ok());
-  }
+  StoreAnOldSweep(db.path(), FullResult(3), FullResult(3));
   for (const char* column : {"transient_cycles", "settled", "regime", "settle_step", "dim_l_min",
                              "dim_l_max", "dim_l_std", "dim_l_blocks", "settle_steps"}) {
     ExecOnFile(db.path(), absl::StrCat("ALTER TABLE results DROP COLUMN ", column));
@@ -1420,16 +1427,7 @@ TEST(SqliteStoreFileTest, StoresTheOptionalAxes) {
 // as stored, and it takes points of the optional axes afterwards.
 TEST(SqliteStoreFileTest, MigratesASchemaFourFile) {
   TempDb db("migrate4");
-  {
-    std::unique_ptr<Store> store = OpenOrDie(db.path());
-    ASSERT_TRUE(store->CreateSweep(MakeSweep("old", Keys(0, 2), 2), kT0).ok());
-    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
-    ASSERT_TRUE(jobs.ok() && jobs->size() == 1);
-    ASSERT_TRUE(store
-                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, (*jobs)[0].worker_id,
-                                  {{Key(0), FullResult(3)}, {Key(1), FullResult(4)}}, kT0 + 1)
-                    .ok());
-  }
+  StoreAnOldSweep(db.path(), FullResult(3), FullResult(4));
   for (const char* column : {"link_scale", "dls_lambda", "gp_gain"}) {
     ExecOnFile(db.path(), absl::StrCat("ALTER TABLE sweep_points DROP COLUMN ", column));
   }
