@@ -314,7 +314,7 @@ std::string EmptyPanel(absl::string_view title, absl::string_view message) {
 double LegendWidth(const std::vector<LegendEntry>& entries) {
   size_t longest = 0;
   for (const LegendEntry& entry : entries) longest = std::max(longest, entry.title.size());
-  return std::clamp(60.0 + 7.5 * static_cast<double>(longest), 150.0, 380.0);
+  return std::clamp(60.0 + 9.0 * static_cast<double>(longest), 150.0, 420.0);
 }
 
 // A panel on `box` that draws only the legend of `entries`.
