@@ -135,7 +135,7 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
 }
 
 // The columns of a point and its result, read by ReadPointRef and
-// ReadResultRow (r.status is column 9, as RowHasResult says); the joints come from kSelectJoints*.
+// ReadResultRow (the positions they rely on follow it); the joints come from kSelectJoints*.
 #define CLPSWEEP_POINT_COLUMNS                                                                \
   "sp.idx, sp.robot, sp.resolver, sp.joints, sp.resolver_kind, sp.r, sp.rho, sp.w0, "         \
   "sp.point_key, r.status, r.error, r.stop_time, r.tracking_error_max, r.mu_min, r.mu_mean, " \
@@ -143,6 +143,10 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
   "r.joints, r.q0, r.transient_cycles, r.settled, r.regime, r.settle_step, r.dim_l_min, "     \
   "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps, sp.unreachable, sp.link_scale, " \
   "sp.dls_lambda, sp.gp_gain"
+// Positions in CLPSWEEP_POINT_COLUMNS (kPointAxesColumn, in the header, is
+// the third).
+constexpr int kResultColumn = 9;        // r.status, the first of the result's
+constexpr int kUnreachableColumn = 33;  // sp.unreachable
 #define CLPSWEEP_JOINT_SCALARS                                                            \
   "joint, drift, dc, dim_c, dim_c_r2, has_spectrum, spectrum_dc, has_phase_plane, "       \
   "has_response, fit_k, fit_a, fit_b, fit_alpha, fit_rms_db, fit_error, box_j, box_eps, " \
@@ -257,8 +261,12 @@ absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arr
   return j;
 }
 
+bool RowHasResult(const Statement& s) { return !s.IsNull(kResultColumn); }
+
+std::string RowUnreachable(const Statement& s) { return s.Text(kUnreachableColumn); }
+
 absl::StatusOr<ResultRow> ReadResultRow(const Statement& s, bool with_arrays) {
-  const int c = 9;  // r.status, as RowHasResult says
+  const int c = kResultColumn;
   ResultRow row;
   engine::PointResult& r = row.result;
   CLPSWEEP_ASSIGN_OR_RETURN(r.status, ParsePointStatus(s.Text(c)));

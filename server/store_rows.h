@@ -51,19 +51,13 @@ extern const char kSelectJointsScalars[];
 // The point of the current row of a kSelectSweepPoint* statement, or of a
 // statement that selects the same first nine columns and link_scale,
 // dls_lambda and gp_gain from column `axes_column` on.
-inline constexpr int kPointAxesColumn = 34;  // of kSelectSweepPoint*
+inline constexpr int kPointAxesColumn = 34;  // of kSelectSweepPoint*: after sp.unreachable
 absl::StatusOr<PointRef> ReadPointRef(const Statement& s, int axes_column = kPointAxesColumn);
 // Whether that row has a result.
-inline bool RowHasResult(const Statement& s) {
-  constexpr int kResultColumn = 9;  // r.status
-  return !s.IsNull(kResultColumn);
-}
+bool RowHasResult(const Statement& s);
 // Why the row's point is a hole (a sweep that skips unreachable points
 // keeps them so: no job, no results row); empty for a point that runs.
-inline std::string RowUnreachable(const Statement& s) {
-  constexpr int kUnreachableColumn = 33;  // sp.unreachable
-  return s.Text(kUnreachableColumn);
-}
+std::string RowUnreachable(const Statement& s);
 // The result of such a row, all but its joints and LYAPUNOV (rows of other
 // tables), and how many joints it has; the settle steps only when
 // with_arrays. REQUIRES: RowHasResult(s).
