@@ -54,9 +54,8 @@ void BM_LyapunovSpectrum(benchmark::State& state) {
   LyapunovOptions options;
   options.reorthonormalize_every = static_cast<int>(state.range(1));
   for (auto _ : state) {
-    WindowTangents tangents(request.arm, request.resolver, request.reference, request.dt, window,
-                            request.window_start);
-    auto spectrum = Benettin(tangents, options);
+    auto spectrum = WindowSpectrum(request.arm, request.resolver, request.reference, request.dt,
+                                   window, request.window_start, options);
     benchmark::DoNotOptimize(spectrum);
   }
   SetStepCounter(state, request.window_samples);

@@ -3,83 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
-#include <numbers>
 
 #include "absl/strings/str_cat.h"
+#include "engine/benettin.h"
 
 namespace clpsweep::engine {
-namespace {
-
-// a . b over n entries in four interleaved partial sums, added in a fixed
-// order (the same bits every time; four chains instead of one).
-inline double Dot(const double* __restrict a, const double* __restrict b, int n) {
-  double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-  int r = 0;
-  for (; r + 4 <= n; r += 4) {
-    s0 += a[r] * b[r];
-    s1 += a[r + 1] * b[r + 1];
-    s2 += a[r + 2] * b[r + 2];
-    s3 += a[r + 3] * b[r + 3];
-  }
-  for (; r < n; ++r) s0 += a[r] * b[r];
-  return (s0 + s1) + (s2 + s3);
-}
-
-// h_i = x_i . y, x_i = x + i n, i < count: four of them at a time, each a
-// chain over r (independent chains, no dependence on the grouping).
-void Projections(const double* __restrict x, int count, const double* __restrict y, int n,
-                 double* __restrict h) {
-  int i = 0;
-  for (; i + 4 <= count; i += 4) {
-    const double* x0 = x + static_cast<size_t>(i) * n;
-    const double *x1 = x0 + n, *x2 = x1 + n, *x3 = x2 + n;
-    double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-    for (int r = 0; r < n; ++r) {
-      s0 += x0[r] * y[r];
-      s1 += x1[r] * y[r];
-      s2 += x2[r] * y[r];
-      s3 += x3[r] * y[r];
-    }
-    h[i] = s0;
-    h[i + 1] = s1;
-    h[i + 2] = s2;
-    h[i + 3] = s3;
-  }
-  for (; i < count; ++i) {
-    const double* xi = x + static_cast<size_t>(i) * n;
-    double s = 0;
-    for (int r = 0; r < n; ++r) s += xi[r] * y[r];
-    h[i] = s;
-  }
-}
-
-// y -= sum_i h_i x_i over n entries (x_i as above, apart from y): each entry
-// summed in order of i in a register, four entries at a time.
-void SubtractProjections(const double* __restrict h, const double* __restrict x, int count,
-                         double* __restrict y, int n) {
-  int r = 0;
-  for (; r + 4 <= n; r += 4) {
-    double a0 = y[r], a1 = y[r + 1], a2 = y[r + 2], a3 = y[r + 3];
-    for (int i = 0; i < count; ++i) {
-      const double* xi = x + static_cast<size_t>(i) * n + r;
-      a0 -= h[i] * xi[0];
-      a1 -= h[i] * xi[1];
-      a2 -= h[i] * xi[2];
-      a3 -= h[i] * xi[3];
-    }
-    y[r] = a0;
-    y[r + 1] = a1;
-    y[r + 2] = a2;
-    y[r + 3] = a3;
-  }
-  for (; r < n; ++r) {
-    double acc = y[r];
-    for (int i = 0; i < count; ++i) acc -= h[i] * x[static_cast<size_t>(i) * n + r];
-    y[r] = acc;
-  }
-}
-
-}  // namespace
 
 absl::Status ValidateLyapunovOptions(const LyapunovOptions& o, int64_t steps) {
   if (o.reorthonormalize_every < 1) {
@@ -115,146 +43,30 @@ double KaplanYorke(std::vector<double> exponents) {
   return static_cast<double>(exponents.size());
 }
 
-absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOptions& o) {
-  const int k = map.dimension();
-  const int64_t steps = map.steps();
-  if (absl::Status s = ValidateLyapunovOptions(o, steps); !s.ok()) return s;
-  // Y: the k tangent vectors, column-major; start from the identity.
-  std::vector<double> y(static_cast<size_t>(k) * k, 0.0), next(y.size());
-  for (int j = 0; j < k; ++j) y[j * k + j] = 1;
-  std::vector<double> total(k, 0.0);
-  std::vector<double> block_log(static_cast<size_t>(o.blocks) * k, 0.0);
-  std::vector<int64_t> block_steps(o.blocks, 0);
-  LyapunovSpectrum out;
-  int64_t since = 0;  // steps since the last re-orthonormalisation
-  int next_point = 0;
-  int block = 0;  // the block of the last step taken
+namespace {
 
-  // The R_jj since the last flush, multiplied up instead of a logarithm
-  // each: product_j = mantissa_j 2^exponent_j exp(logs_j), the mantissa
-  // kept within 2^+-600 by frexp (exact), a factor beyond 2^+-400 taken as
-  // its logarithm. Flushed, as logarithms, into the block's and the total's
-  // sums when the block ends, at each convergence point and at the end: the
-  // same sums to rounding (a product of N factors is within N eps of exact).
-  std::vector<double> mantissa(k, 1.0), logs(k, 0.0);
-  std::vector<int64_t> exponent(k, 0);
-  auto flush = [&] {
-    for (int j = 0; j < k; ++j) {
-      const double sum =
-          std::log(mantissa[j]) + static_cast<double>(exponent[j]) * std::numbers::ln2 + logs[j];
-      total[j] += sum;
-      block_log[static_cast<size_t>(block) * k + j] += sum;
-      mantissa[j] = 1;
-      exponent[j] = 0;
-      logs[j] = 0;
-    }
-  };
-
-  // Classical Gram-Schmidt, the projections of a column onto the columns
-  // before it all at once (independent dot products, not a chain of them),
-  // and again while the pass took more than half the column's squared norm:
-  // one more pass restores the orthogonality the first loses when the
-  // columns' norms differ by many decades ("twice is enough"); a column that
-  // kept most of its norm (the self-motion directions) is orthogonal to
-  // rounding after one. Multiplies R_jj in.
-  std::vector<double> h(k), squares(k), inverse_squares(k);
-  auto reorthonormalize = [&](int64_t done) -> absl::Status {
-    // The block of the last step taken, min(B - 1, floor((done - 1) B / N)).
-    if (block + 1 < o.blocks && (done - 1) * o.blocks >= static_cast<int64_t>(block + 1) * steps) {
-      flush();
-      while (block + 1 < o.blocks &&
-             (done - 1) * o.blocks >= static_cast<int64_t>(block + 1) * steps) {
-        ++block;
-      }
-    }
-    // The columns are orthogonalised unnormalised (a projection divides by
-    // the squared norm of the column it projects onto) and scaled to unit
-    // norm after: the square roots and the scaling, independent of each
-    // other, stay off the chain from one column to the next.
-    for (int j = 0; j < k; ++j) {
-      double* col = y.data() + static_cast<size_t>(j) * k;
-      double squared = Dot(col, col, k);  // |col|^2, kept up to date
-      for (int pass = 0; pass < 2 && j > 0; ++pass) {
-        Projections(y.data(), j, col, k, h.data());
-        for (int i = 0; i < j; ++i) h[i] *= inverse_squares[i];
-        SubtractProjections(h.data(), y.data(), j, col, k);
-        const double after = Dot(col, col, k);
-        const bool kept_most = after > 0.5 * squared;
-        squared = after;
-        if (kept_most) break;
-      }
-      if (!(squared > 0) || !std::isfinite(squared)) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("tangent vector ", j + 1, " collapsed (|R_jj| = ", std::sqrt(squared),
-                         ") after ", done, " steps"));
-      }
-      squares[j] = squared;
-      inverse_squares[j] = 1 / squared;
-    }
-    for (int j = 0; j < k; ++j) {
-      const double norm = std::sqrt(squares[j]);
-      if (norm > 0x1p-400 && norm < 0x1p400) {
-        mantissa[j] *= norm;
-        if (!(mantissa[j] > 0x1p-600 && mantissa[j] < 0x1p600)) {
-          int e = 0;
-          mantissa[j] = std::frexp(mantissa[j], &e);
-          exponent[j] += e;
-        }
-      } else {
-        logs[j] += std::log(norm);
-      }
-      const double inverse = 1 / norm;
-      double* col = y.data() + static_cast<size_t>(j) * k;
-      for (int r = 0; r < k; ++r) col[r] *= inverse;
-    }
-    block_steps[block] += since;
-    since = 0;
-    // The running estimates, at evenly spaced times.
-    if (next_point < o.convergence_points &&
-        done * o.convergence_points >= static_cast<int64_t>(next_point + 1) * steps) {
-      flush();
-    }
-    while (next_point < o.convergence_points &&
-           done * o.convergence_points >= static_cast<int64_t>(next_point + 1) * steps) {
-      for (int j = 0; j < k; ++j) out.convergence.push_back(total[j] / static_cast<double>(done));
-      out.convergence_steps.push_back(done);
-      ++next_point;
-    }
-    return absl::OkStatus();
-  };
-
-  for (int64_t n = 0; n < steps; ++n) {
-    if (!map.Prepare(n)) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("the tangent map is undefined at step ", n));
-    }
-    map.ApplyColumns(y, absl::MakeSpan(next));
-    y.swap(next);
-    ++since;
-    if (since == o.reorthonormalize_every || n + 1 == steps) {
-      if (absl::Status s = reorthonormalize(n + 1); !s.ok()) return s;
-    }
+// A TangentSequence as BenettinLoop's map.
+class SequenceMap {
+ public:
+  explicit SequenceMap(TangentSequence& map)
+      : map_(map), k_(static_cast<size_t>(map.dimension())) {}
+  int dimension() const { return map_.dimension(); }
+  int64_t steps() const { return map_.steps(); }
+  bool Prepare(int64_t n) { return map_.Prepare(n); }
+  void ApplyColumns(const double* y, double* out) {
+    map_.ApplyColumns(absl::MakeConstSpan(y, k_ * k_), absl::MakeSpan(out, k_ * k_));
   }
-  flush();
-  out.exponents.resize(k);
-  out.block_std.resize(k);
-  for (int j = 0; j < k; ++j) {
-    out.exponents[j] = total[j] / static_cast<double>(steps);
-    double mean = 0;
-    for (int b = 0; b < o.blocks; ++b) {
-      mean += block_log[static_cast<size_t>(b) * k + j] / static_cast<double>(block_steps[b]);
-    }
-    mean /= o.blocks;
-    double ss = 0;
-    for (int b = 0; b < o.blocks; ++b) {
-      const double d =
-          block_log[static_cast<size_t>(b) * k + j] / static_cast<double>(block_steps[b]) - mean;
-      ss += d * d;
-    }
-    out.block_std[j] = std::sqrt(ss / (o.blocks - 1));
-  }
-  out.kaplan_yorke = KaplanYorke(out.exponents);
-  return out;
+
+ private:
+  TangentSequence& map_;
+  const size_t k_;
+};
+
+}  // namespace
+
+absl::StatusOr<LyapunovSpectrum> Benettin(TangentSequence& map, const LyapunovOptions& options) {
+  SequenceMap adapter(map);
+  return benettin_internal::BenettinLoop<kAnyJoints>(adapter, options);
 }
 
 }  // namespace clpsweep::engine

@@ -2,10 +2,12 @@
 
 #include <cmath>
 #include <numbers>
+#include <string>
 #include <utility>
 #include <vector>
 
 #include "Eigen/Dense"
+#include "absl/strings/str_cat.h"
 #include "engine/point.h"
 #include "engine/posture.h"
 #include "engine/tangent.h"
@@ -283,6 +285,43 @@ TEST(ArmLyapunovTest, SpectrumDoesNotDependOnTheReorthonormalisationInterval) {
         EXPECT_LT(worst, 1) << "k " << k;
       } else {
         EXPECT_GT(worst, 1) << "k " << k;
+      }
+    }
+  }
+}
+
+// WindowSpectrum, the path a point takes (compiled for the joint count), is
+// Benettin on WindowTangents (the general path, k known at run time) bit for
+// bit: every exponent, spread, Kaplan-Yorke dimension and running estimate,
+// for each joint count it has a path for, one it has not (9: the general
+// path again, through the other entry point), every resolver, and m = 1, 2
+// and 3 (3 does not divide the window's blocks evenly).
+TEST(ArmLyapunovTest, CompiledPathsGiveTheGeneralPathsBits) {
+  for (int k : {2, 3, 4, 5, 6, 7, 8, 9, 16}) {
+    for (ResolverKind kind :
+         {ResolverKind::kClp, ResolverKind::kDls, ResolverKind::kOlp, ResolverKind::kGp}) {
+      const ArmWindow w = RecordWindow(k, 1.0, kind, 2, 1);
+      ASSERT_EQ(w.sim.status, RunStatus::kOk) << "k " << k;
+      for (int m : {1, 2, 3}) {
+        LyapunovOptions options;
+        options.reorthonormalize_every = m;
+        options.convergence_points = 7;
+        const CircleReference circle{1.0, 0.1, 3.0};
+        WindowTangents tangents(w.spec.arm, w.spec.resolver, circle, 0.001, w.sim, w.start);
+        const absl::StatusOr<LyapunovSpectrum> general = Benettin(tangents, options);
+        const absl::StatusOr<LyapunovSpectrum> compiled =
+            WindowSpectrum(w.spec.arm, w.spec.resolver, circle, 0.001, w.sim, w.start, options);
+        const std::string where =
+            absl::StrCat("k ", k, " ", ResolverName(kind), " m ", m);
+        ASSERT_TRUE(general.ok()) << general.status() << " " << where;
+        ASSERT_TRUE(compiled.ok()) << compiled.status() << " " << where;
+        // Vectors of doubles compare equal element by element; the NaN-free
+        // values here make == the bitwise comparison (no -0 arises from logs).
+        EXPECT_EQ(compiled->exponents, general->exponents) << where;
+        EXPECT_EQ(compiled->block_std, general->block_std) << where;
+        EXPECT_EQ(compiled->kaplan_yorke, general->kaplan_yorke) << where;
+        EXPECT_EQ(compiled->convergence, general->convergence) << where;
+        EXPECT_EQ(compiled->convergence_steps, general->convergence_steps) << where;
       }
     }
   }

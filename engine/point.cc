@@ -363,9 +363,9 @@ absl::Status AnalyzeMetrics(const PointSpec& spec, point_internal::MetricsRun& r
 
   const AnalysisOptions& analyses = spec.analyses;
   if (analyses.lyapunov) {
-    WindowTangents tangents(spec.arm, spec.resolver, {spec.r, spec.rho, spec.w0}, spec.dt, sim,
-                            start);
-    absl::StatusOr<LyapunovSpectrum> spectrum = Benettin(tangents, analyses.lyapunov_options);
+    absl::StatusOr<LyapunovSpectrum> spectrum =
+        WindowSpectrum(spec.arm, spec.resolver, {spec.r, spec.rho, spec.w0}, spec.dt, sim, start,
+                       analyses.lyapunov_options);
     if (!spectrum.ok()) {
       return absl::Status(spectrum.status().code(),
                           absl::StrCat("LYAPUNOV: ", spectrum.status().message()));
