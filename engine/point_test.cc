@@ -472,6 +472,13 @@ TEST(PointTest, EngineVersionPinsTheNumbers) {
   spec.analyses.lyapunov = true;
   const uint64_t lyapunov = Fingerprint(RunPoint(spec));
   EXPECT_EQ(lyapunov, 0xe911211f0313fc42ull) << std::hex << "fingerprint 0x" << lyapunov;
+  // And at 16 joints, whose QR takes its projections by rows (engine 5's
+  // numbers, recorded with the QR before it did).
+  spec = Spec(16, 1.0, 0.1, 3);
+  spec.transient = FixedTransient(1);
+  spec.analyses.lyapunov = true;
+  const uint64_t lyapunov16 = Fingerprint(RunPoint(spec));
+  EXPECT_EQ(lyapunov16, 0xca9b9188a80c82e0ull) << std::hex << "fingerprint 0x" << lyapunov16;
 }
 
 }  // namespace
