@@ -5,6 +5,7 @@
 // vectors, each carried by the map's derivative at O(k) a step for CLP,
 // against the step's own O(k). docs/BENCHMARKS.md reports the ratio.
 #include <benchmark/benchmark.h>
+#include <time.h>
 
 #include "engine/lyapunov.h"
 #include "engine/posture.h"
@@ -66,6 +67,42 @@ BENCHMARK(BM_LyapunovSpectrum)
     ->Args({16, 1})
     ->Args({16, 2})
     ->Args({16, 4})
+    ->Unit(benchmark::kMillisecond);
+
+// The ratio itself, robust to a machine whose load drifts: each iteration
+// simulates the window and then computes its spectrum, each timed in CPU
+// seconds of this thread, so both see the same conditions; the counter
+// `ratio` is the spectrum's total over the simulation's, `goal` k + 1
+// (args: k, m).
+double ThreadSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+void BM_LyapunovAgainstSimulation(benchmark::State& state) {
+  const int k = static_cast<int>(state.range(0));
+  const SimulationRequest request = WindowRequest(k);
+  LyapunovOptions options;
+  options.reorthonormalize_every = static_cast<int>(state.range(1));
+  double simulation = 0, spectrum = 0;
+  for (auto _ : state) {
+    const double t0 = ThreadSeconds();
+    auto window = Simulate(request);
+    const double t1 = ThreadSeconds();
+    auto s = WindowSpectrum(request.arm, request.resolver, request.reference, request.dt, *window,
+                            request.window_start, options);
+    const double t2 = ThreadSeconds();
+    benchmark::DoNotOptimize(s);
+    simulation += t1 - t0;
+    spectrum += t2 - t1;
+  }
+  state.counters["ratio"] = spectrum / simulation;
+  state.counters["goal"] = k + 1;
+}
+BENCHMARK(BM_LyapunovAgainstSimulation)
+    ->Args({3, 1})
+    ->Args({16, 1})
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace
