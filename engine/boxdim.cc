@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <utility>
 #include <vector>
 
 #if defined(__SSE2__)
@@ -133,20 +134,40 @@ inline size_t WordsAtLevel(int level) {
 // ---------------------------------------------------------------------------
 // Normalisation and traversal.
 
+// The least and greatest of the finite, non-empty v, in four lanes with no
+// branch a value. (The values are those std::minmax_element finds; only a
+// zero's sign may differ, and a zero of either sign gives the same grid.)
+std::pair<double, double> MinMax(absl::Span<const double> v) {
+  double lo[4], hi[4];
+  for (int l = 0; l < 4; ++l) lo[l] = hi[l] = v[0];
+  size_t n = 0;
+  for (; n + 4 <= v.size(); n += 4) {
+    for (int l = 0; l < 4; ++l) {
+      lo[l] = v[n + l] < lo[l] ? v[n + l] : lo[l];
+      hi[l] = v[n + l] > hi[l] ? v[n + l] : hi[l];
+    }
+  }
+  for (; n < v.size(); ++n) {
+    lo[0] = v[n] < lo[0] ? v[n] : lo[0];
+    hi[0] = v[n] > hi[0] ? v[n] : hi[0];
+  }
+  return {std::min({lo[0], lo[1], lo[2], lo[3]}), std::max({hi[0], hi[1], hi[2], hi[3]})};
+}
+
 // Maps one axis onto [0, cells], cells = 2^j_max, so that grid coordinates are
 // the normalised values times a power of two, with no further rounding.
 class AxisMap {
  public:
   AxisMap(absl::Span<const double> v, double cells) : cells_(cells) {
-    const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
-    min_ = *lo;
-    range_ = *hi - *lo;
+    const auto [lo, hi] = MinMax(v);
+    min_ = lo;
+    range_ = hi - lo;
     if (!std::isfinite(range_)) {
       // max - min overflowed: halving is exact and cannot overflow, and gives
       // the same quotient.
       halve_ = true;
-      min_ = *lo * 0.5;
-      range_ = *hi * 0.5 - *lo * 0.5;
+      min_ = lo * 0.5;
+      range_ = hi * 0.5 - lo * 0.5;
     }
     degenerate_ = !(range_ >= kMinRange);
   }
@@ -271,9 +292,22 @@ void TraceSegment(double x0, double y0, double x1, double y1, int i, int j, int 
   }
 }
 
-// Only the first non-finite value is named: one is enough to act on.
+// Only the first non-finite value is named: one is enough to act on. The
+// scan is v - v summed: 0 while every value is finite, NaN from the first
+// that is not, with no branch a value, so it runs in vector lanes; the
+// search for which one runs only then.
 absl::Status CheckFinite(absl::Span<const double> v, const char* axis) {
-  for (size_t n = 0; n < v.size(); ++n) {
+  double a0 = 0, a1 = 0, a2 = 0, a3 = 0;
+  size_t n = 0;
+  for (; n + 4 <= v.size(); n += 4) {
+    a0 += v[n] - v[n];
+    a1 += v[n + 1] - v[n + 1];
+    a2 += v[n + 2] - v[n + 2];
+    a3 += v[n + 3] - v[n + 3];
+  }
+  for (; n < v.size(); ++n) a0 += v[n] - v[n];
+  if ((a0 + a1) + (a2 + a3) == 0) return absl::OkStatus();
+  for (n = 0; n < v.size(); ++n) {
     if (!std::isfinite(v[n])) {
       return absl::InvalidArgumentError(
           absl::StrCat("box counting: ", axis, "[", n, "] = ", v[n], " is not finite"));
