@@ -1,6 +1,7 @@
 #include "engine/boxdim.h"
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
 #include <cstddef>
@@ -97,7 +98,7 @@ int OrientationSign(double x0, double y0, double x1, double y1, double cx, doubl
 // index >> 2, so the four children of a parent are four adjacent bits.
 
 // Spreads the low 16 bits of v to the even bit positions.
-inline uint32_t SpreadBits(uint32_t v) {
+constexpr uint32_t SpreadBits(uint32_t v) {
   v &= 0x0000FFFFu;
   v = (v | (v << 8)) & 0x00FF00FFu;
   v = (v | (v << 4)) & 0x0F0F0F0Fu;
@@ -106,9 +107,18 @@ inline uint32_t SpreadBits(uint32_t v) {
   return v;
 }
 
+// SpreadBits of every grid coordinate, 0 .. 2^kMaxLevel - 1 (16 KiB): one
+// load instead of five dependent shift-and-mask steps for each box marked,
+// which is most of what marking a box costs.
+constexpr std::array<uint32_t, size_t{1} << kMaxLevel> SpreadTable() {
+  std::array<uint32_t, size_t{1} << kMaxLevel> table{};
+  for (uint32_t v = 0; v < table.size(); ++v) table[v] = SpreadBits(v);
+  return table;
+}
+constexpr std::array<uint32_t, size_t{1} << kMaxLevel> kSpread = SpreadTable();
+
 inline void SetBox(uint64_t* bits, int i, int j) {
-  const uint32_t index =
-      SpreadBits(static_cast<uint32_t>(i)) | (SpreadBits(static_cast<uint32_t>(j)) << 1);
+  const uint32_t index = kSpread[static_cast<uint32_t>(i)] | (kSpread[static_cast<uint32_t>(j)] << 1);
   bits[index >> 6] |= uint64_t{1} << (index & 63);
 }
 
