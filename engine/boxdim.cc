@@ -7,7 +7,6 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
-#include <utility>
 #include <vector>
 
 #if defined(__SSE2__)
@@ -144,32 +143,57 @@ inline size_t WordsAtLevel(int level) {
 // ---------------------------------------------------------------------------
 // Normalisation and traversal.
 
-// The least and greatest of the finite, non-empty v, in four lanes with no
-// branch a value. (The values are those std::minmax_element finds; only a
-// zero's sign may differ, and a zero of either sign gives the same grid.)
-std::pair<double, double> MinMax(absl::Span<const double> v) {
-  double lo[4], hi[4];
-  for (int l = 0; l < 4; ++l) lo[l] = hi[l] = v[0];
+// The least and greatest of a non-empty v, and whether every value is
+// finite, in one pass: the arrays of a window are megabytes, so each pass
+// over them costs its memory traffic, and the finite check, the range and
+// the grid coordinates were three. v - v is summed (0 while every value is
+// finite, NaN from the first that is not); min and max run two lanes to an
+// instruction where the CPU has SSE2, with no branch a value. The values are
+// those std::minmax_element finds when all are finite (only a zero's sign
+// may differ, and a zero of either sign gives the same grid).
+struct AxisRange {
+  double lo = 0, hi = 0;
+  bool finite = false;
+};
+
+AxisRange ScanAxis(absl::Span<const double> v) {
+  AxisRange out;
   size_t n = 0;
-  for (; n + 4 <= v.size(); n += 4) {
-    for (int l = 0; l < 4; ++l) {
-      lo[l] = v[n + l] < lo[l] ? v[n + l] : lo[l];
-      hi[l] = v[n + l] > hi[l] ? v[n + l] : hi[l];
-    }
+  double lo = v[0], hi = v[0], check = 0;
+#if defined(__SSE2__)
+  __m128d lo2 = _mm_set1_pd(v[0]), hi2 = lo2, check2 = _mm_setzero_pd();
+  for (; n + 2 <= v.size(); n += 2) {
+    const __m128d value = _mm_loadu_pd(v.data() + n);
+    lo2 = _mm_min_pd(lo2, value);
+    hi2 = _mm_max_pd(hi2, value);
+    check2 = _mm_add_pd(check2, _mm_sub_pd(value, value));
   }
+  double l[2], h[2], c[2];
+  _mm_storeu_pd(l, lo2);
+  _mm_storeu_pd(h, hi2);
+  _mm_storeu_pd(c, check2);
+  lo = std::min(l[0], l[1]);
+  hi = std::max(h[0], h[1]);
+  check = c[0] + c[1];
+#endif
   for (; n < v.size(); ++n) {
-    lo[0] = v[n] < lo[0] ? v[n] : lo[0];
-    hi[0] = v[n] > hi[0] ? v[n] : hi[0];
+    lo = v[n] < lo ? v[n] : lo;
+    hi = v[n] > hi ? v[n] : hi;
+    check += v[n] - v[n];
   }
-  return {std::min({lo[0], lo[1], lo[2], lo[3]}), std::max({hi[0], hi[1], hi[2], hi[3]})};
+  out.lo = lo;
+  out.hi = hi;
+  out.finite = check == 0;
+  return out;
 }
 
 // Maps one axis onto [0, cells], cells = 2^j_max, so that grid coordinates are
 // the normalised values times a power of two, with no further rounding.
 class AxisMap {
  public:
-  AxisMap(absl::Span<const double> v, double cells) : cells_(cells) {
-    const auto [lo, hi] = MinMax(v);
+  // REQUIRES: range.finite.
+  AxisMap(const AxisRange& range, double cells) : cells_(cells) {
+    const double lo = range.lo, hi = range.hi;
     min_ = lo;
     range_ = hi - lo;
     if (!std::isfinite(range_)) {
@@ -302,22 +326,10 @@ void TraceSegment(double x0, double y0, double x1, double y1, int i, int j, int 
   }
 }
 
-// Only the first non-finite value is named: one is enough to act on. The
-// scan is v - v summed: 0 while every value is finite, NaN from the first
-// that is not, with no branch a value, so it runs in vector lanes; the
-// search for which one runs only then.
+// The first non-finite value, named: one is enough to act on. Run only
+// when ScanAxis found one.
 absl::Status CheckFinite(absl::Span<const double> v, const char* axis) {
-  double a0 = 0, a1 = 0, a2 = 0, a3 = 0;
-  size_t n = 0;
-  for (; n + 4 <= v.size(); n += 4) {
-    a0 += v[n] - v[n];
-    a1 += v[n + 1] - v[n + 1];
-    a2 += v[n + 2] - v[n + 2];
-    a3 += v[n + 3] - v[n + 3];
-  }
-  for (; n < v.size(); ++n) a0 += v[n] - v[n];
-  if ((a0 + a1) + (a2 + a3) == 0) return absl::OkStatus();
-  for (n = 0; n < v.size(); ++n) {
+  for (size_t n = 0; n < v.size(); ++n) {
     if (!std::isfinite(v[n])) {
       return absl::InvalidArgumentError(
           absl::StrCat("box counting: ", axis, "[", n, "] = ", v[n], " is not finite"));
@@ -350,8 +362,7 @@ absl::Status ValidateSamples(absl::Span<const double> x, absl::Span<const double
                      geometry == BoxGeometry::kPolyline ? "a polyline" : "a point set",
                      " needs at least ", needed));
   }
-  if (absl::Status s = CheckFinite(x, "x"); !s.ok()) return s;
-  return CheckFinite(y, "y");
+  return absl::OkStatus();
 }
 
 // Least-squares slope of ln(count) against ln(1/eps), and its R^2.
@@ -421,6 +432,12 @@ absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
                                                const BoxCountOptions& options) {
   if (absl::Status s = ValidateBoxCountOptions(options); !s.ok()) return s;
   if (absl::Status s = ValidateSamples(x, y, geometry); !s.ok()) return s;
+  const AxisRange range_x = ScanAxis(x);
+  const AxisRange range_y = ScanAxis(y);
+  if (!range_x.finite || !range_y.finite) {
+    if (absl::Status s = CheckFinite(x, "x"); !s.ok()) return s;
+    return CheckFinite(y, "y");
+  }
 
   const int finest = options.j_max;
   const int n = 1 << finest;
@@ -429,8 +446,8 @@ absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
   bits_.assign(words, 0);
   uint64_t* bits = bits_.data();
 
-  const AxisMap map_x(x, static_cast<double>(n));
-  const AxisMap map_y(y, static_cast<double>(n));
+  const AxisMap map_x(range_x, static_cast<double>(n));
+  const AxisMap map_y(range_y, static_cast<double>(n));
   // Grid coordinates are made a block at a time (AxisMap::ToGridBlock).
   constexpr size_t kBlock = 2048;
   grid_.resize(2 * kBlock);
