@@ -2,6 +2,7 @@
 
 #include <sqlite3.h>
 
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -60,6 +61,15 @@ void SqliteConnection::Close() {
 }
 
 absl::Status SqliteConnection::Exec(const char* sql) {
+  if (std::strchr(sql, ';') == nullptr) {
+    // One statement (BEGIN, SAVEPOINT, COMMIT... at every write call):
+    // prepared once, not parsed again each time.
+    CLPSWEEP_ASSIGN_OR_RETURN(Statement s, Prepare(sql));
+    while (true) {
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
+      if (!row) return absl::OkStatus();
+    }
+  }
   char* error = nullptr;
   const int rc = sqlite3_exec(db_, sql, nullptr, nullptr, &error);
   if (rc == SQLITE_OK) return absl::OkStatus();

@@ -145,7 +145,8 @@ class SqliteConnection : public TransactionalConnection {
   void Close();
 
   sqlite3* db() const { return db_; }
-  // Runs SQL that returns no rows (one or more statements).
+  // Runs SQL whose rows are not wanted: one statement (no ';'), cached like
+  // Prepare's, or a script of several.
   absl::Status Exec(const char* sql) override;
   // The cached statement for `sql`, or, when it is in use already (a nested
   // use of the same query), a fresh one finalized after its use.

@@ -241,10 +241,15 @@ class SqliteStore : public Store {
   absl::Status TouchSweep(int64_t sweep_id, double now);
   absl::Status SetJobState(int64_t job_id, absl::string_view state, absl::string_view error,
                            double now);
+  // What the store holds under a key, when the caller has read it in the
+  // same transaction (LoadJobPoints), so StoreResult need not look again.
+  enum class Held { kUnknown, kNothing, kFailed, kFinal };
   // Stores the result under key unless one is there (a FAILED one gives way
-  // to a non-FAILED one); true when it wrote.
+  // to a non-FAILED one); true when it wrote. Unless touch_sweeps is false
+  // (the caller touches them), every sweep holding the key is touched.
   absl::StatusOr<bool> StoreResult(const std::string& key, const engine::PointResult& result,
-                                   double now);
+                                   double now, Held held = Held::kUnknown,
+                                   bool touch_sweeps = true);
   // Marks the job FAILED with `error`, storing a FAILED result with it for
   // each of its points without a result.
   absl::Status FailJobForGood(int64_t job_id, int64_t sweep_id, const std::string& error,
@@ -671,16 +676,16 @@ absl::Status SqliteStore::SetJobState(int64_t job_id, absl::string_view state,
 }
 
 absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
-                                              const engine::PointResult& result, double now) {
-  std::optional<std::string> existing;
-  {
+                                              const engine::PointResult& result, double now,
+                                              Held held, bool touch_sweeps) {
+  if (held == Held::kUnknown) {
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
                               Prepare("SELECT status FROM results WHERE point_key = ?1"));
     CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindText(1, key).Step());
-    if (row) existing = s.Text(0);
+    held = !row ? Held::kNothing : s.Text(0) == "FAILED" ? Held::kFailed : Held::kFinal;
   }
-  if (existing) {
-    if (*existing != "FAILED" || result.status == engine::PointStatus::kFailed) return false;
+  if (held != Held::kNothing) {
+    if (held == Held::kFinal || result.status == engine::PointStatus::kFailed) return false;
     CLPSWEEP_ASSIGN_OR_RETURN(Statement joints,
                               Prepare("DELETE FROM result_joints WHERE point_key = ?1"));
     CLPSWEEP_RETURN_IF_ERROR(joints.BindText(1, key).Run());
@@ -796,6 +801,7 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
   }
   if (result.lyapunov) CLPSWEEP_RETURN_IF_ERROR(StoreLyapunov(key, *result.lyapunov));
+  if (!touch_sweeps) return true;
   // Every sweep holding the key has changed.
   CLPSWEEP_ASSIGN_OR_RETURN(
       Statement touch,
@@ -1322,8 +1328,14 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
     }
     CLPSWEEP_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
     CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobPoints(job_id));
-    std::set<std::string> keys;
-    for (const JobPoint& p : points) keys.insert(p.ref.key);
+    // What each key holds, as read in this transaction (a job may hold a
+    // point twice; both are one key, and one result).
+    std::map<std::string, Held> keys;
+    for (const JobPoint& p : points) {
+      keys[p.ref.key] = !p.has_result        ? Held::kNothing
+                        : p.has_final_result ? Held::kFinal
+                                             : Held::kFailed;
+    }
     std::set<std::string> covered;
     for (const KeyedResult& r : results) {
       if (keys.count(r.key) == 0) {
@@ -1336,17 +1348,46 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
             absl::StrCat("job ", job_id, ": two results for point ", r.key));
       }
     }
-    for (const std::string& key : keys) {
+    for (const auto& [key, held] : keys) {
       if (covered.count(key) == 0) {
         return absl::InvalidArgumentError(
             absl::StrCat("job ", job_id, ": no result for point ", key));
       }
     }
+    // Every sweep holding a key written has changed: touched once each,
+    // after the writes, rather than once a result.
+    std::vector<const std::string*> written;
     for (const KeyedResult& r : results) {
-      CLPSWEEP_RETURN_IF_ERROR(StoreResult(r.key, r.result, now).status());
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool wrote, StoreResult(r.key, r.result, now, keys[r.key],
+                                                              /*touch_sweeps=*/false));
+      if (wrote) written.push_back(&r.key);
     }
     CLPSWEEP_RETURN_IF_ERROR(SetJobState(job_id, "DONE", "", now));
-    return TouchSweep(job.sweep_id, now);
+    if (written.size() == keys.size()) {
+      // The common case: one statement for the sweeps of all the job's
+      // points, the job's own among them.
+      CLPSWEEP_ASSIGN_OR_RETURN(
+          Statement touch,
+          Prepare("UPDATE sweeps SET updated_at = max(updated_at, ?2) WHERE id IN"
+                  " (SELECT other.sweep_id FROM job_points jp JOIN jobs j ON j.id = jp.job_id"
+                  " JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
+                  " JOIN sweep_points other ON other.point_key = sp.point_key"
+                  " WHERE jp.job_id = ?1)"));
+      return touch.BindInt(1, job_id).BindReal(2, now).Run();
+    }
+    std::set<int64_t> sweeps = {job.sweep_id};
+    for (const std::string* key : written) {
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement holders,
+                                Prepare("SELECT sweep_id FROM sweep_points WHERE point_key = ?1"));
+      holders.BindText(1, *key);
+      while (true) {
+        CLPSWEEP_ASSIGN_OR_RETURN(const bool row, holders.Step());
+        if (!row) break;
+        sweeps.insert(holders.Int(0));
+      }
+    }
+    for (int64_t sweep_id : sweeps) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+    return absl::OkStatus();
   });
 }
 

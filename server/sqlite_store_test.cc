@@ -687,6 +687,53 @@ TEST_F(SqliteStoreTest, CompleteJobStoresExactlyOnce) {
   EXPECT_EQ(Get(b.id).state, SweepState::kDone);
 }
 
+// A completion touches every sweep holding a point it wrote, and its job's
+// own sweep, whatever it wrote; a sweep holding only points it did not
+// write (they had their results) keeps its time.
+TEST_F(SqliteStoreTest, CompletionTouchesTheSweepsOfWhatItWrote) {
+  const SweepInfo a = Create(MakeSweep("a", Keys(0, 2), 2));
+  const SweepInfo b = Create(MakeSweep("b", Keys(0, 2), 2));
+  const SweepInfo c = Create(MakeSweep("c", Keys(1, 1), 1));
+  const std::vector<LeasedJob> jobs = Lease(3, kT0);
+  ASSERT_EQ(jobs.size(), 3u);
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
+                                ResultsFor(jobs[0]), kT0 + 1)
+                  .ok());
+  EXPECT_EQ(Get(a.id).updated_at, kT0 + 1);
+  EXPECT_EQ(Get(b.id).updated_at, kT0 + 1);
+  EXPECT_EQ(Get(c.id).updated_at, kT0 + 1);  // holds key 1, written
+  // b's job writes nothing (its points have results): b alone is touched.
+  ASSERT_EQ(jobs[1].sweep_id, b.id);
+  ASSERT_TRUE(store_
+                  ->CompleteJob(jobs[1].job_id, jobs[1].lease_token, jobs[1].worker_id,
+                                ResultsFor(jobs[1], 5.0), kT0 + 2)
+                  .ok());
+  EXPECT_EQ(Get(a.id).updated_at, kT0 + 1);
+  EXPECT_EQ(Get(b.id).updated_at, kT0 + 2);
+  EXPECT_EQ(Get(c.id).updated_at, kT0 + 1);
+  ExpectSameBits(SimpleResult(1.0 + 1), *Point(c.id, 0).result);
+  EXPECT_EQ(GetStats().results, 2);
+}
+
+// A sweep may hold one point twice (the same inputs at two grid places):
+// its job takes one result for the key, stored once.
+TEST_F(SqliteStoreTest, AJobHoldingAKeyTwiceStoresItOnce) {
+  const SweepInfo a = Create(MakeSweep("a", {Key(0), Key(1), Key(0)}, 3));
+  const std::vector<LeasedJob> jobs = Lease(1, kT0);
+  ASSERT_EQ(jobs.size(), 1u);
+  ASSERT_EQ(jobs[0].points.size(), 3u);
+  const std::vector<KeyedResult> results = {{Key(0), SimpleResult(3.0)},
+                                            {Key(1), SimpleResult(4.0)}};
+  ASSERT_TRUE(
+      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1)
+          .ok());
+  EXPECT_EQ(GetStats().results, 2);
+  EXPECT_EQ(Get(a.id).points_done, 3);
+  EXPECT_EQ(Get(a.id).updated_at, kT0 + 1);
+  ExpectSameBits(SimpleResult(3.0), *Point(a.id, 2).result);
+}
+
 TEST_F(SqliteStoreTest, SkipsQueuedJobsWhosePointsAnotherSweepStored) {
   const SweepInfo a = Create(MakeSweep("a", Keys(0, 2), 2));
   const SweepInfo b = Create(MakeSweep("b", Keys(0, 2), 2));
