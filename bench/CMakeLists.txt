@@ -10,7 +10,7 @@ clpsweep_target_defaults(clpsweep_bench)
 
 # The service figures (ingest rate, `clpsweep run` overhead); --quick in CI.
 add_executable(clpsweep_service_bench service_bench.cc)
-target_link_libraries(clpsweep_service_bench PRIVATE clpsweep_app clpsweep_cli clpsweep_server clpsweep_wire
+target_link_libraries(clpsweep_service_bench PRIVATE clpsweep_app clpsweep_cli clpsweep_server clpsweep_wire SQLite::SQLite3
   clpsweep::engine)
 clpsweep_target_defaults(clpsweep_service_bench)
 

@@ -6,7 +6,7 @@
 //     same RPCs as the service) over a plain loop of the engine's batch on
 //     the same points.
 // Usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle]
-//                                [--repeat N] [--preset NAME]
+//                                [--repeat N] [--in-flight N] [--preset NAME]
 //   --quick   small sizes, one repetition (the smoke run of CI)
 //   --part    measure only one of the figures; `store` (not run by default)
 //             sends the ingest traffic straight into the store, without
@@ -15,6 +15,9 @@
 //             Ingest reports the median rate; the overhead is the median of
 //             paired ratios, the plain loop and `clpsweep run` alternating
 //             first, so a change in the machine's load hits both sides.
+//   --in-flight  completions a bench worker keeps outstanding while it
+//             leases more (default 4, the jobs of one lease; 1: each job
+//             completed before the next is sent)
 //   --preset  the overhead on a shipped preset's sweep (fig4: the paper's
 //             Fig. 4, 168 points of 500 cycles) instead of 56 points of 100
 //             cycles; plots are not drawn.
@@ -22,6 +25,7 @@
 //             transients and its r_s refinement, against the same sweep with
 //             the fixed 10-cycle transient of the engine before, as a ratio.
 #include <grpcpp/grpcpp.h>
+#include <sqlite3.h>
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -106,6 +110,12 @@ engine::PointResult CannedResult() {
   return canned;
 }
 
+// An ingest measurement: results stored per second, and CPU seconds of the
+// whole process (coordinator, and workers or callers) per result.
+struct Ingest {
+  double rate = 0, cpu_per_result = 0;
+};
+
 // A fresh SQLite file in a folder of its own, with a coordinator serving on
 // a loopback port and one sweep of `points` one-cycle points in jobs of
 // `points_per_job`: what the ingest measurements feed. The folder goes with
@@ -144,11 +154,42 @@ struct IngestSweep {
   IngestSweep(const IngestSweep&) = delete;
   IngestSweep& operator=(const IngestSweep&) = delete;
 
-  // Results per second over `elapsed`, once every point has its result.
-  double Rate(double elapsed) {
+  // Results per second over `elapsed`, once every point has its result, and
+  // the process's CPU seconds a result since `before`:
+  // the sweep's count, and the rows of the file itself, read on a
+  // connection of its own (exactly one row a point: none lost, none twice).
+  Ingest Rate(double elapsed, const Usage& before) {
+    const double cpu = ProcessUsage().cpu - before.cpu;
     const int64_t done = embedded->coordinator().Get(1)->points_done;
     if (done != points) Die(absl::StrCat("only ", done, " of ", points, " results stored"));
-    return points / elapsed;
+    const int64_t rows = CountRows("SELECT count(*) FROM results");
+    const int64_t joints = CountRows("SELECT count(*) FROM result_joints");
+    const int64_t jobs = CountRows("SELECT count(*) FROM jobs WHERE state <> 'DONE'");
+    if (rows != points || joints != 3 * int64_t{points} || jobs != 0) {
+      Die(absl::StrCat("the file holds ", rows, " result rows and ", joints, " joint rows for ",
+                       points, " points (want ", points, " and ", 3 * int64_t{points}, "), and ",
+                       jobs, " jobs not DONE"));
+    }
+    return {points / elapsed, cpu / points};
+  }
+
+  int64_t CountRows(const char* sql) {
+    sqlite3* db = nullptr;
+    const std::string path = (dir / "ingest.db").string();
+    if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
+      Die(absl::StrCat("open ", path, ": ", sqlite3_errmsg(db)));
+    }
+    sqlite3_stmt* stmt = nullptr;
+    int64_t count = -1;
+    if (sqlite3_prepare_v2(db, sql, -1, &stmt, nullptr) == SQLITE_OK &&
+        sqlite3_step(stmt) == SQLITE_ROW) {
+      count = sqlite3_column_int64(stmt, 0);
+    }
+    const std::string error = sqlite3_errmsg(db);
+    sqlite3_finalize(stmt);
+    sqlite3_close(db);
+    if (count < 0) Die(absl::StrCat(sql, ": ", error));
+    return count;
   }
 
   static void Die(const std::string& why) {
@@ -163,14 +204,25 @@ struct IngestSweep {
 };
 
 // Workers that lease and complete jobs with canned results, as fast as the
-// coordinator lets them.
-double IngestRate(int points, int workers, int points_per_job) {
+// coordinator lets them. Like a worker process (worker.cc), each uploads a
+// job's results while it leases the next ones, with at most `in_flight`
+// completions outstanding (1: lease, then complete each job in turn). A
+// completion the coordinator refuses ends the bench.
+Ingest IngestRate(int points, int workers, int points_per_job, int in_flight) {
   IngestSweep sweep("ingest", points, points_per_job);
   const std::string address = sweep.embedded->loopback_address();
   v1::PointResult canned_wire;
   wire::PointResultToProto(CannedResult(), &canned_wire);
   canned_wire.set_engine_version(std::string(engine::EngineVersion()));
+  const std::string bearer = absl::StrCat("Bearer ", IngestSweep::kWorkerToken);
 
+  // One completion on the wire, owned by its callback.
+  struct Upload {
+    grpc::ClientContext context;
+    v1::CompleteJobRequest request;
+    v1::CompleteJobResponse response;
+  };
+  const Usage before = ProcessUsage();
   const auto start = std::chrono::steady_clock::now();
   std::vector<std::thread> threads;
   for (int w = 0; w < workers; ++w) {
@@ -181,21 +233,24 @@ double IngestRate(int points, int workers, int points_per_job) {
       args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
       auto stub = v1::WorkerService::NewStub(
           grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+      absl::Mutex mu;
+      absl::CondVar settled;
+      int outstanding = 0;  // guarded by mu
+      const std::string worker_id = absl::StrCat("bench", w);
       while (true) {
         grpc::ClientContext context;
-        context.AddMetadata("authorization", absl::StrCat("Bearer ", IngestSweep::kWorkerToken));
+        context.AddMetadata("authorization", bearer);
         v1::LeaseJobsRequest lease;
-        lease.set_worker_id(absl::StrCat("bench", w));
+        lease.set_worker_id(worker_id);
         lease.set_engine_version(std::string(engine::EngineVersion()));
         lease.set_max_jobs(4);
         v1::LeaseJobsResponse jobs;
-        if (!stub->LeaseJobs(&context, lease, &jobs).ok() || jobs.jobs_size() == 0) return;
+        if (!stub->LeaseJobs(&context, lease, &jobs).ok() || jobs.jobs_size() == 0) break;
         for (const v1::Job& job : jobs.jobs()) {
-          grpc::ClientContext done_context;
-          done_context.AddMetadata("authorization",
-                                   absl::StrCat("Bearer ", IngestSweep::kWorkerToken));
-          v1::CompleteJobRequest complete;
-          complete.set_worker_id(lease.worker_id());
+          auto* upload = new Upload;
+          upload->context.AddMetadata("authorization", bearer);
+          v1::CompleteJobRequest& complete = upload->request;
+          complete.set_worker_id(worker_id);
           complete.set_job_id(job.job_id());
           complete.set_lease_token(job.lease_token());
           complete.set_engine_version(std::string(engine::EngineVersion()));
@@ -204,23 +259,41 @@ double IngestRate(int points, int workers, int points_per_job) {
             *r = canned_wire;
             r->set_key(p.key());
           }
-          v1::CompleteJobResponse ignored;
-          stub->CompleteJob(&done_context, complete, &ignored);
+          {
+            absl::MutexLock lock(&mu);
+            while (outstanding >= in_flight) settled.Wait(&mu);
+            ++outstanding;
+          }
+          auto done = [upload, &mu, &settled, &outstanding](grpc::Status status) {
+            if (!status.ok()) {
+              IngestSweep::Die(absl::StrCat("job ", upload->request.job_id(),
+                                            " refused: ", status.error_message()));
+            }
+            delete upload;
+            absl::MutexLock lock(&mu);
+            --outstanding;
+            settled.Signal();
+          };
+          stub->async()->CompleteJob(&upload->context, &upload->request, &upload->response,
+                                     std::move(done));
         }
       }
+      absl::MutexLock lock(&mu);
+      while (outstanding > 0) settled.Wait(&mu);
     });
   }
   for (std::thread& t : threads) t.join();
-  return sweep.Rate(Seconds(start));
+  return sweep.Rate(Seconds(start), before);
 }
 
 // The same traffic straight into the store, without gRPC: what the store
 // itself sustains from `callers` threads.
-double StoreRate(int points, int callers, int points_per_job) {
+Ingest StoreRate(int points, int callers, int points_per_job) {
   IngestSweep sweep("store", points, points_per_job);
   server::Store* const store = &sweep.embedded->store();
   server::Clock& clock = sweep.embedded->clock();
   const engine::PointResult canned = CannedResult();
+  const Usage before = ProcessUsage();
   const auto start = std::chrono::steady_clock::now();
   std::vector<std::thread> threads;
   for (int c = 0; c < callers; ++c) {
@@ -242,7 +315,7 @@ double StoreRate(int points, int callers, int points_per_job) {
     });
   }
   for (std::thread& t : threads) t.join();
-  return sweep.Rate(Seconds(start));
+  return sweep.Rate(Seconds(start), before);
 }
 
 // The plain loop: RunBatch over the sweep's points on every core.
@@ -301,6 +374,7 @@ int main(int argc, char** argv) {
   std::string part;  // empty: both
   std::string preset;
   int repeat = 0;
+  int in_flight = 4;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--quick") {
@@ -311,11 +385,13 @@ int main(int argc, char** argv) {
       part = argv[++i];
     } else if (arg == "--repeat" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
       repeat = std::atoi(argv[++i]);
+    } else if (arg == "--in-flight" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
+      in_flight = std::atoi(argv[++i]);
     } else if (arg == "--preset" && i + 1 < argc) {
       preset = argv[++i];
     } else {
       std::cerr << "usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle] "
-                   "[--repeat N] [--preset NAME]\n";
+                   "[--repeat N] [--in-flight N] [--preset NAME]\n";
       return 2;
     }
   }
@@ -324,21 +400,32 @@ int main(int argc, char** argv) {
   if (part.empty() || part == "ingest") {
     const int points = quick ? 500 : 20000;
     for (int workers : {1, 4, 16}) {
-      std::vector<double> rates;
-      for (int i = 0; i < repeat; ++i) rates.push_back(clpsweep::IngestRate(points, workers, 8));
+      std::vector<double> rates, cpus;
+      for (int i = 0; i < repeat; ++i) {
+        const clpsweep::Ingest ingest = clpsweep::IngestRate(points, workers, 8, in_flight);
+        rates.push_back(ingest.rate);
+        cpus.push_back(1e6 * ingest.cpu_per_result);
+      }
       std::cout << absl::StrFormat(
-          "ingest: %d results, %d workers, 8 points/job: %.0f results/s%s\n", points, workers,
-          clpsweep::Median(rates), clpsweep::Spread(rates));
+          "ingest: %d results, %d workers, 8 points/job, %d completions in flight: %.0f "
+          "results/s%s, cpu %.0f us/result\n",
+          points, workers, in_flight, clpsweep::Median(rates), clpsweep::Spread(rates),
+          clpsweep::Median(cpus));
     }
   }
   if (part == "store") {
     const int points = quick ? 500 : 20000;
-    for (int callers : {1, 4}) {
-      std::vector<double> rates;
-      for (int i = 0; i < repeat; ++i) rates.push_back(clpsweep::StoreRate(points, callers, 8));
+    for (int callers : {1, 4, 16}) {
+      std::vector<double> rates, cpus;
+      for (int i = 0; i < repeat; ++i) {
+        const clpsweep::Ingest ingest = clpsweep::StoreRate(points, callers, 8);
+        rates.push_back(ingest.rate);
+        cpus.push_back(1e6 * ingest.cpu_per_result);
+      }
       std::cout << absl::StrFormat(
-          "store: %d results, %d callers, 8 points/job: %.0f results/s%s\n", points, callers,
-          clpsweep::Median(rates), clpsweep::Spread(rates));
+          "store: %d results, %d callers, 8 points/job: %.0f results/s%s, cpu %.0f us/result\n",
+          points, callers, clpsweep::Median(rates), clpsweep::Spread(rates),
+          clpsweep::Median(cpus));
     }
   }
   if (part.empty() || part == "run") {
