@@ -215,6 +215,10 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight) {
   wire::PointResultToProto(CannedResult(), &canned_wire);
   canned_wire.set_engine_version(std::string(engine::EngineVersion()));
   const std::string bearer = absl::StrCat("Bearer ", IngestSweep::kWorkerToken);
+  // The first refusal, said once every worker has stopped (the callbacks run
+  // on gRPC's threads, which must not end the process).
+  absl::Mutex refusal_mu;
+  std::string refusal;  // guarded by refusal_mu
 
   // One completion on the wire, owned by its callback.
   struct Upload {
@@ -246,6 +250,10 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight) {
         lease.set_max_jobs(4);
         v1::LeaseJobsResponse jobs;
         if (!stub->LeaseJobs(&context, lease, &jobs).ok() || jobs.jobs_size() == 0) break;
+        {
+          absl::MutexLock lock(&refusal_mu);
+          if (!refusal.empty()) break;
+        }
         for (const v1::Job& job : jobs.jobs()) {
           auto* upload = new Upload;
           upload->context.AddMetadata("authorization", bearer);
@@ -264,10 +272,14 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight) {
             while (outstanding >= in_flight) settled.Wait(&mu);
             ++outstanding;
           }
-          auto done = [upload, &mu, &settled, &outstanding](grpc::Status status) {
+          auto done = [upload, &mu, &settled, &outstanding, &refusal_mu,
+                       &refusal](grpc::Status status) {
             if (!status.ok()) {
-              IngestSweep::Die(absl::StrCat("job ", upload->request.job_id(),
-                                            " refused: ", status.error_message()));
+              absl::MutexLock lock(&refusal_mu);
+              if (refusal.empty()) {
+                refusal = absl::StrCat("job ", upload->request.job_id(),
+                                       " refused: ", status.error_message());
+              }
             }
             delete upload;
             absl::MutexLock lock(&mu);
@@ -283,6 +295,10 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight) {
     });
   }
   for (std::thread& t : threads) t.join();
+  {
+    absl::MutexLock lock(&refusal_mu);
+    if (!refusal.empty()) IngestSweep::Die(refusal);
+  }
   return sweep.Rate(Seconds(start), before);
 }
 

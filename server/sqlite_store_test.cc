@@ -290,6 +290,10 @@ class SqliteStoreTest : public ::testing::Test {
     EXPECT_TRUE(stats.ok()) << stats.status();
     return stats.ok() ? *stats : StoreStats{};
   }
+  // Completes `job` under its own lease.
+  absl::Status Complete(const LeasedJob& job, const std::vector<KeyedResult>& results, double now) {
+    return store_->CompleteJob(job.job_id, job.lease_token, job.worker_id, results, now);
+  }
   StoredPoint Point(int64_t sweep_id, int64_t index) {
     absl::StatusOr<StoredPoint> point = store_->GetPoint(sweep_id, index);
     EXPECT_TRUE(point.ok()) << point.status();
@@ -696,19 +700,13 @@ TEST_F(SqliteStoreTest, CompletionTouchesTheSweepsOfWhatItWrote) {
   const SweepInfo c = Create(MakeSweep("c", Keys(1, 1), 1));
   const std::vector<LeasedJob> jobs = Lease(3, kT0);
   ASSERT_EQ(jobs.size(), 3u);
-  ASSERT_TRUE(store_
-                  ->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id,
-                                ResultsFor(jobs[0]), kT0 + 1)
-                  .ok());
+  ASSERT_TRUE(Complete(jobs[0], ResultsFor(jobs[0]), kT0 + 1).ok());
   EXPECT_EQ(Get(a.id).updated_at, kT0 + 1);
   EXPECT_EQ(Get(b.id).updated_at, kT0 + 1);
   EXPECT_EQ(Get(c.id).updated_at, kT0 + 1);  // holds key 1, written
   // b's job writes nothing (its points have results): b alone is touched.
   ASSERT_EQ(jobs[1].sweep_id, b.id);
-  ASSERT_TRUE(store_
-                  ->CompleteJob(jobs[1].job_id, jobs[1].lease_token, jobs[1].worker_id,
-                                ResultsFor(jobs[1], 5.0), kT0 + 2)
-                  .ok());
+  ASSERT_TRUE(Complete(jobs[1], ResultsFor(jobs[1], 5.0), kT0 + 2).ok());
   EXPECT_EQ(Get(a.id).updated_at, kT0 + 1);
   EXPECT_EQ(Get(b.id).updated_at, kT0 + 2);
   EXPECT_EQ(Get(c.id).updated_at, kT0 + 1);
@@ -725,9 +723,7 @@ TEST_F(SqliteStoreTest, AJobHoldingAKeyTwiceStoresItOnce) {
   ASSERT_EQ(jobs[0].points.size(), 3u);
   const std::vector<KeyedResult> results = {{Key(0), SimpleResult(3.0)},
                                             {Key(1), SimpleResult(4.0)}};
-  ASSERT_TRUE(
-      store_->CompleteJob(jobs[0].job_id, jobs[0].lease_token, jobs[0].worker_id, results, kT0 + 1)
-          .ok());
+  ASSERT_TRUE(Complete(jobs[0], results, kT0 + 1).ok());
   EXPECT_EQ(GetStats().results, 2);
   EXPECT_EQ(Get(a.id).points_done, 3);
   EXPECT_EQ(Get(a.id).updated_at, kT0 + 1);
