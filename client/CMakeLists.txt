@@ -36,6 +36,18 @@ target_include_directories(clpsweep_map PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_map PUBLIC absl::status absl::statusor PRIVATE absl::strings)
 clpsweep_target_defaults(clpsweep_map)
 
+# A map over a sweep's stored points (client/map_plane.h): its coarse grid,
+# its plane's surface and points, and the map as JSON, with no call to a
+# coordinator, so that the dashboard (server/http_api.h) draws the map that
+# `clpsweep map` and `plot --kind map` draw, with the same code; and the
+# surface request the commands' GetSurface sends (client/surface_request.h).
+add_library(clpsweep_map_plane map_plane.cc surface_request.cc)
+target_include_directories(clpsweep_map_plane PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(clpsweep_map_plane
+  PUBLIC clpsweep_map clpsweep_wire clpsweep::engine nlohmann_json::nlohmann_json absl::status
+  absl::statusor PRIVATE absl::strings)
+clpsweep_target_defaults(clpsweep_map_plane)
+
 # The commands that run the engine or query a coordinator (or, with --db, a
 # database file through the store's own reads, clpsweep_results), and what
 # they print, plot and refine with: no coordinator, RPC service or HTTP
@@ -64,7 +76,8 @@ add_library(clpsweep_cli
 )
 target_include_directories(clpsweep_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_cli
-  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files clpsweep_map clpsweep_refine
+  PUBLIC clpsweep::engine clpsweep_wire clpsweep_client_files clpsweep_map clpsweep_map_plane
+  clpsweep_refine
   CLI11::CLI11 nlohmann_json::nlohmann_json absl::status absl::statusor
   PRIVATE clpsweep_results clpsweep_common absl::strings absl::str_format)
 clpsweep_target_defaults(clpsweep_cli)

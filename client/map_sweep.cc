@@ -3,10 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <set>
 #include <utility>
 
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -20,64 +18,6 @@
 namespace clpsweep::client {
 namespace {
 
-// The axes a map may be over: the grid's numbers and the optional axes.
-const char* const kGridAxes[] = {"r", "rho", "w0", "dls_lambda", "gp_gain", "link_scale"};
-
-bool IsGridAxis(const std::string& axis) {
-  return std::find(std::begin(kGridAxes), std::end(kGridAxes), axis) != std::end(kGridAxes);
-}
-
-absl::Status CheckQuery(const SweepMapQuery& q) {
-  for (const std::string* axis : {&q.x_axis, &q.y_axis}) {
-    if (!IsGridAxis(*axis)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("unknown map axis '", *axis,
-                       "' (expected r, rho, w0, dls_lambda, gp_gain or link_scale)"));
-    }
-  }
-  if (q.x_axis == q.y_axis) {
-    return absl::InvalidArgumentError(absl::StrCat("the map's two axes are both ", q.x_axis));
-  }
-  if (q.metric.empty()) return absl::InvalidArgumentError("the map needs a metric");
-  if (q.batch < 0) {
-    return absl::InvalidArgumentError(absl::StrCat("the batch must be >= 0, got ", q.batch));
-  }
-  if (q.metric == "spectrum") {
-    return absl::InvalidArgumentError("spectrum is not a map metric (one value a point is)");
-  }
-  if (q.level && q.metric == "regime") {
-    return absl::InvalidArgumentError("a level is for a numeric metric, not the regime");
-  }
-  if (q.chaotic && q.metric != "regime") {
-    return absl::InvalidArgumentError("chaotic splits the regime; the metric is " + q.metric);
-  }
-  for (const auto& [axis, value] : q.where) {
-    if (axis == q.x_axis || axis == q.y_axis || axis == "robot") {
-      return absl::InvalidArgumentError(
-          absl::StrCat("the map's filters may not fix ", axis,
-                       axis == "robot" ? " (choose robots by index)" : " (a map axis)"));
-    }
-  }
-  return absl::OkStatus();
-}
-
-// The sweep's submitted values of a grid axis (the coarse grid).
-absl::StatusOr<std::vector<double>> AxisOf(const engine::SweepSpec& sweep,
-                                           const std::string& axis) {
-  const engine::AxisSpec& spec = axis == "r"            ? sweep.r
-                                 : axis == "rho"        ? sweep.rho
-                                 : axis == "w0"         ? sweep.w0
-                                 : axis == "dls_lambda" ? sweep.dls_lambda
-                                 : axis == "gp_gain"    ? sweep.gp_gain
-                                                        : sweep.link_scale;
-  if (!engine::AxisGiven(spec)) {
-    if (axis == "link_scale") return std::vector<double>{1.0};  // one value: refused as such
-    return absl::InvalidArgumentError(
-        absl::StrCat("the sweep has no ", axis, " axis; submit it with one to map over ", axis));
-  }
-  return engine::ExpandAxis(spec, axis, engine::SweepLimits{}.max_points);
-}
-
 // A place's value on a map axis.
 void SetPlace(const std::string& axis, double v, v1::GridPlace* place) {
   if (axis == "r") place->set_r(v);
@@ -88,44 +28,14 @@ void SetPlace(const std::string& axis, double v, v1::GridPlace* place) {
   if (axis == "link_scale") place->set_link_scale(v);
 }
 
-std::map<std::string, std::string> PlaneFilter(const SweepMapQuery& q, int robot) {
-  std::map<std::string, std::string> where = q.where;
-  where["robot"] = absl::StrCat("#", robot);
-  return where;
-}
-
-// The plane's points as the surface gives them: every present cell, with
-// its value (a hole when not done).
+// The plane's points as the surface gives them (client/map_plane.h).
 absl::StatusOr<std::vector<MapPoint>> ReadPlane(ResultsSource& c, int64_t sweep_id, int robot,
                                                 const SweepMapQuery& q) {
-  absl::StatusOr<v1::Surface> surface =
-      GetSurface(c, sweep_id, {q.metric, q.x_axis, q.y_axis, q.joint, PlaneFilter(q, robot)});
-  if (!surface.ok()) return surface.status();
-  if (surface->series_size() != 1) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "the map's plane splits into ", surface->series_size(),
-        " for this robot; fix the other axes with --where (e.g. --where w0=3)"));
+  v1::GetSurfaceResponse response;
+  if (absl::Status s = c.GetSurface(PlaneRequest(sweep_id, q, robot), &response); !s.ok()) {
+    return s;
   }
-  const v1::Series& s = surface->series(0);
-  const int nx = s.x_size(), ny = s.y_size();
-  if (s.present_size() != nx * ny || s.done_size() != nx * ny || s.values_size() != nx * ny) {
-    return absl::FailedPreconditionError(
-        "the coordinator's surface has no present cells (a coordinator older than maps)");
-  }
-  std::vector<MapPoint> points;
-  for (int iy = 0; iy < ny; ++iy) {
-    for (int ix = 0; ix < nx; ++ix) {
-      const int cell = iy * nx + ix;
-      if (!s.present(cell)) continue;
-      std::optional<double> value;
-      if (s.done(cell)) {
-        value = s.values(cell);
-        if (q.chaotic) value = *value == 2 ? 1.0 : 0.0;
-      }
-      points.push_back({s.x(ix), s.y(iy), value});
-    }
-  }
-  return points;
+  return PlanePoints(response.surface(), q);
 }
 
 bool Near(double a, double b) { return std::abs(a - b) <= 1e-9 * std::max(std::abs(a), 1e-300); }
@@ -188,18 +98,6 @@ absl::StatusOr<MapResult> LearnPlane(Connection& c, int64_t sweep_id, const Swee
   return LearnMap(plane.options, *known, evaluate);
 }
 
-std::string ClassName(const SweepMapQuery& q, double v) {
-  if (std::isnan(v)) return "hole";
-  if (q.metric == "regime") {
-    if (q.chaotic) return v == 1 ? "CHAOTIC" : "not CHAOTIC";
-    if (v == 0) return "PERIODIC";
-    if (v == 1) return "UNSETTLED";
-    if (v == 2) return "CHAOTIC";
-  }
-  if (q.level) return v == 1 ? "at or above the level" : "below the level";
-  return absl::StrCat(v);
-}
-
 // map-3R.png, or map-3R-1.png (the robot's index) when two robots of the
 // maps have 3 joints.
 std::string RobotFile(const RobotMap& m, bool by_index, const std::string& out_dir,
@@ -220,59 +118,27 @@ namespace {
 absl::StatusOr<std::vector<RobotMap>> MapSweepOn(ResultsSource& c, Connection* learner,
                                                  int64_t sweep_id, const SweepMapQuery& q) {
   const bool learn = learner != nullptr;
-  if (absl::Status s = CheckQuery(q); !s.ok()) return s;
+  if (absl::Status s = CheckMapQuery(q); !s.ok()) return s;
   v1::SweepSpec wire_spec;
   absl::StatusOr<v1::SweepStatus> status = GetStatus(c, sweep_id, &wire_spec);
   if (!status.ok()) return status.status();
   absl::StatusOr<engine::SweepSpec> spec = wire::SweepFromProto(wire_spec);
   if (!spec.ok()) return spec.status();
-  absl::StatusOr<std::vector<double>> xs = AxisOf(*spec, q.x_axis);
-  if (!xs.ok()) return xs.status();
-  absl::StatusOr<std::vector<double>> ys = AxisOf(*spec, q.y_axis);
-  if (!ys.ok()) return ys.status();
+  absl::StatusOr<MapOptions> options = MapOptionsFor(*spec, q);
+  if (!options.ok()) return options.status();
   // The other axes fixed by the filters: the new points take their values.
-  std::map<std::string, double> fixed;
-  for (const char* axis : kGridAxes) {
-    auto it = q.where.find(axis);
-    if (it == q.where.end()) continue;
-    double v = 0;
-    if (!absl::SimpleAtod(it->second, &v) || !std::isfinite(v)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("the filter ", axis, "=", it->second, " is not a number"));
-    }
-    fixed[axis] = v;
-  }
-
-  MapOptions options;
-  options.x = {q.x_axis, *xs, q.x_resolution};
-  options.y = {q.y_axis, *ys, q.y_resolution};
-  options.metric = q.metric == "regime" ? MapMetric::kRegime : MapMetric::kNumeric;
-  options.level = q.level;
-  options.budget = q.budget;
-  options.batch = std::max(1, q.batch);
-  options.max_batches = q.max_batches;
-  if (absl::Status s = ValidateMapOptions(options); !s.ok()) return s;
+  absl::StatusOr<std::map<std::string, double>> fixed = FixedAxes(q);
+  if (!fixed.ok()) return fixed.status();
+  absl::StatusOr<std::vector<std::pair<int, int>>> robots = MapRobots(wire_spec, q);
+  if (!robots.ok()) return robots.status();
 
   std::vector<Plane> planes;
-  std::set<int> seen;
-  std::vector<int> robots = q.robots;
-  if (robots.empty()) {
-    for (int i = 0; i < wire_spec.robots_size(); ++i) robots.push_back(i);
-  }
-  for (int robot : robots) {
-    if (robot < 0 || robot >= wire_spec.robots_size()) {
-      return absl::InvalidArgumentError(absl::StrCat("robot ", robot, " is not in the sweep (it has ",
-                                                     wire_spec.robots_size(), ")"));
-    }
-    if (!seen.insert(robot).second) {
-      return absl::InvalidArgumentError(absl::StrCat("robot ", robot, " is given twice"));
-    }
-    const v1::Robot& r = wire_spec.robots(robot);
+  for (const auto& [robot, joints] : *robots) {
     // Asks for the plane once before anything is added: an unknown metric,
     // a bad filter or a plane that splits fails here, with nothing stored.
     absl::StatusOr<std::vector<MapPoint>> probe = ReadPlane(c, sweep_id, robot, q);
     if (!probe.ok()) return probe.status();
-    planes.push_back({robot, r.links_size() > 0 ? r.links_size() : r.joints(), options});
+    planes.push_back({robot, joints, *options});
   }
   if (learn && q.batch == 0) {
     absl::StatusOr<int> batch = DefaultBatch(*learner);
@@ -292,7 +158,7 @@ absl::StatusOr<std::vector<RobotMap>> MapSweepOn(ResultsSource& c, Connection* l
   for (const Plane& plane : planes) {
     absl::StatusOr<MapResult> map;
     if (learn) {
-      map = LearnPlane(*learner, sweep_id, q, plane, fixed);
+      map = LearnPlane(*learner, sweep_id, q, plane, *fixed);
     } else {
       absl::StatusOr<std::vector<MapPoint>> known = ReadPlane(c, sweep_id, plane.robot, q);
       if (!known.ok()) return known.status();
@@ -358,53 +224,12 @@ std::string MapBoundaryCsv(const RobotMap& m, const SweepMapQuery& q) {
     const BoundaryLine& line = m.map.boundary[l];
     for (size_t k = 0; k < line.vertices.size(); ++k) {
       const BoundaryVertex& v = line.vertices[k];
-      absl::StrAppend(&out, l, ",", ClassName(q, line.a), ",", ClassName(q, line.b), ",",
+      absl::StrAppend(&out, l, ",", MapClassName(q, line.a), ",", MapClassName(q, line.b), ",",
                       line.closed ? 1 : 0, ",", k, ",", Num(v.x), ",", Num(v.y), ",", Num(v.dx), ",",
                       Num(v.dy), "\n");
     }
   }
   return out;
-}
-
-nlohmann::json MapJson(const RobotMap& m, const SweepMapQuery& q) {
-  nlohmann::json points = nlohmann::json::array();
-  for (size_t i = 0; i < m.map.points.size(); ++i) {
-    const MapPoint& p = m.map.points[i];
-    points.push_back({{"x", p.x},
-                      {"y", p.y},
-                      {"value", p.value ? nlohmann::json(*p.value) : nlohmann::json()},
-                      {"added", static_cast<bool>(m.map.added[i])}});
-  }
-  nlohmann::json lines = nlohmann::json::array();
-  for (const BoundaryLine& line : m.map.boundary) {
-    nlohmann::json vertices = nlohmann::json::array();
-    for (const BoundaryVertex& v : line.vertices) {
-      vertices.push_back({{"x", v.x}, {"y", v.y}, {"dx", v.dx}, {"dy", v.dy}});
-    }
-    lines.push_back({{"a", ClassName(q, line.a)},
-                     {"b", ClassName(q, line.b)},
-                     {"closed", line.closed},
-                     {"max_dx", line.max_dx},
-                     {"max_dy", line.max_dy},
-                     {"vertices", vertices}});
-  }
-  return {{"robot_index", m.robot},
-          {"joints", m.joints},
-          {"x_axis", q.x_axis},
-          {"y_axis", q.y_axis},
-          {"metric", q.metric},
-          {"chaotic", q.chaotic},
-          {"level", q.level ? nlohmann::json(*q.level) : nlohmann::json()},
-          {"x_resolution", m.options.x.resolution},
-          {"y_resolution", m.options.y.resolution},
-          {"budget", m.options.budget},
-          {"stop", MapStopName(m.map.stop)},
-          {"batches", m.map.batches},
-          {"evaluated", m.map.evaluated},
-          {"off_lattice", m.map.off_lattice},
-          {"points", points},
-          {"triangles", m.map.triangles},
-          {"boundary", lines}};
 }
 
 absl::Status RenderMap(const RobotMap& m, const SweepMapQuery& q, const std::string& out_path) {
@@ -455,7 +280,7 @@ absl::Status RenderMap(const RobotMap& m, const SweepMapQuery& q, const std::str
     size_t colour = 0;
     for (const auto& [cls, data] : by_class) {
       plots.push_back(absl::StrCat(figure.AddFile(data), " using 1:2 with points pt 7 ps 0.7 lc rgb '",
-                                   Color(colour++), "' title ", Quote(Escape(ClassName(q, cls)))));
+                                   Color(colour++), "' title ", Quote(Escape(MapClassName(q, cls)))));
     }
     if (!holes.empty()) {
       plots.push_back(absl::StrCat(figure.AddFile(holes),

@@ -18,32 +18,9 @@
 #include "absl/status/statusor.h"
 #include "client/connection.h"
 #include "client/map.h"
-#include "nlohmann/json.hpp"
+#include "client/map_plane.h"
 
 namespace clpsweep::client {
-
-struct SweepMapQuery {
-  std::string x_axis = "r", y_axis = "rho";  // two of r, rho, w0, dls_lambda, gp_gain, link_scale
-  // A surface metric: "regime" (0 PERIODIC, 1 UNSETTLED, 2 CHAOTIC, each a
-  // class), or a number (dim_c, drift, ...).
-  std::string metric = "regime";
-  bool chaotic = false;  // regime: CHAOTIC against PERIODIC and UNSETTLED together (r_s)
-  int joint = 1;         // of per-joint metrics
-  std::optional<double> level;                // a number's contour as the boundary
-  std::map<std::string, std::string> where;   // the other axes fixed (not robot)
-  double x_resolution = 0.02, y_resolution = 0.02;  // in the axes' units
-  int64_t budget = 500;   // points of each robot's map at most, the sweep's grid included
-  int batch = 0;          // points per ExtendSweep; 0: 4 per active worker, at least 8
-  int max_batches = 0;    // > 0: stop after this many (resume later)
-  std::vector<int> robots;  // indexes into the sweep's robots; empty: every robot
-};
-
-struct RobotMap {
-  int robot = 0;   // index into the sweep's robots
-  int joints = 0;
-  MapOptions options;
-  MapResult map;
-};
 
 // Each robot's map. With `learn`, waits for the sweep to end and adds
 // points until the budget or the resolution; without, rebuilds the map from
@@ -65,11 +42,10 @@ absl::StatusOr<std::vector<RobotMap>> RebuildMaps(ResultsSource& c, int64_t swee
 std::string FormatRobotMap(const RobotMap& map, const SweepMapQuery& query);
 
 // The map's points (x, y, value, added) and boundary (line, classes,
-// closed, vertex, x, y, dx, dy) as CSV with a header naming the axes, and
-// the whole map (points, triangles, boundary) as JSON.
+// closed, vertex, x, y, dx, dy) as CSV with a header naming the axes (the
+// whole map as JSON is MapJson, client/map_plane.h).
 std::string MapPointsCsv(const RobotMap& map, const SweepMapQuery& query);
 std::string MapBoundaryCsv(const RobotMap& map, const SweepMapQuery& query);
-nlohmann::json MapJson(const RobotMap& map, const SweepMapQuery& query);
 
 // The picture: the points coloured by regime (or by the metric) over the
 // triangulation, the boundary drawn, the axes with their units; .png or

@@ -40,15 +40,8 @@ absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(ResultsSource& c, i
 
 absl::StatusOr<v1::Surface> GetSurface(ResultsSource& c, int64_t sweep_id,
                                        const SurfaceQuery& query) {
-  v1::GetSurfaceRequest request;
-  request.set_sweep_id(sweep_id);
-  request.set_metric(query.metric);
-  request.set_joint(query.joint);
-  request.set_x_axis(query.x_axis);
-  request.set_y_axis(query.y_axis);
-  for (const auto& [axis, value] : query.where) (*request.mutable_where())[axis] = value;
   v1::GetSurfaceResponse response;
-  if (absl::Status s = c.GetSurface(request, &response); !s.ok()) return s;
+  if (absl::Status s = c.GetSurface(SurfaceRequest(sweep_id, query), &response); !s.ok()) return s;
   return response.surface();
 }
 

@@ -14,6 +14,7 @@
 #include "absl/status/statusor.h"
 #include "client/connection.h"
 #include "client/results_source.h"
+#include "client/surface_request.h"
 
 namespace clpsweep::client {
 
@@ -24,11 +25,6 @@ absl::StatusOr<v1::SweepStatus> GetStatus(ResultsSource& c, int64_t sweep_id,
 // The sweep's robots, as (index into its spec's robots, joints).
 absl::StatusOr<std::vector<std::pair<int, int>>> SweepRobots(ResultsSource& c, int64_t sweep_id);
 
-struct SurfaceQuery {
-  std::string metric, x_axis, y_axis;
-  int joint = 1;
-  std::map<std::string, std::string> where;
-};
 absl::StatusOr<v1::Surface> GetSurface(ResultsSource& c, int64_t sweep_id,
                                        const SurfaceQuery& query);
 
