@@ -59,7 +59,7 @@ add_library(clpsweep_dashboard http_api.cc)
 target_include_directories(clpsweep_dashboard PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_dashboard
   PUBLIC clpsweep_server absl::status absl::statusor
-  PRIVATE clpsweep_web clpsweep_refine clpsweep_common nlohmann_json::nlohmann_json
+  PRIVATE clpsweep_web clpsweep_refine clpsweep_map_plane clpsweep_common nlohmann_json::nlohmann_json
   protobuf::libprotobuf absl::strings absl::str_format)
 clpsweep_target_defaults(clpsweep_dashboard)
 
@@ -70,7 +70,8 @@ clpsweep_target_defaults(clpsweep-server)
 if(CLPSWEEP_BUILD_TESTS)
   add_executable(server_test coordinator_test.cc group_commit_test.cc metrics_test.cc
     result_check_test.cc sqlite_store_test.cc surface_test.cc http_api_test.cc)
-  target_link_libraries(server_test PRIVATE clpsweep_server clpsweep_dashboard SQLite::SQLite3
+  target_link_libraries(server_test PRIVATE clpsweep_server clpsweep_dashboard clpsweep_map_plane
+    SQLite::SQLite3
     PkgConfig::HTTPLIB nlohmann_json::nlohmann_json GTest::gtest_main)
   clpsweep_target_defaults(server_test)
   gtest_discover_tests(server_test)

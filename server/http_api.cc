@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <list>
 #include <optional>
 #include <set>
@@ -18,6 +19,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "client/map_plane.h"
 #include "client/refine.h"
 #include "common/secrets.h"
 #include "nlohmann/json.hpp"
@@ -607,13 +609,16 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       if (!points.ok()) return points.status();
       std::map<int, int> robots;                   // index -> joints
       std::map<int, std::string> resolvers;        // index -> name
-      std::set<double> r, rho, w0;
+      std::set<double> r, rho, w0, link_scale, dls_lambda, gp_gain;
       for (const StoredPoint& p : *points) {
         robots[p.ref.robot_index] = p.ref.joints;
         resolvers[p.ref.resolver] = std::string(engine::ResolverName(p.ref.resolver_kind));
         r.insert(p.ref.r);
         rho.insert(p.ref.rho);
         w0.insert(p.ref.w0);
+        link_scale.insert(p.ref.link_scale);
+        if (p.ref.dls_lambda) dls_lambda.insert(*p.ref.dls_lambda);
+        if (p.ref.gp_gain) gp_gain.insert(*p.ref.gp_gain);
       }
       json robot_axis = json::array(), resolver_axis = json::array();
       for (const auto& [index, joints] : robots) {
@@ -632,14 +637,27 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       if (!again.ok()) return again.status();
       absl::StatusOr<json> status_now = StatusJson(*again, now);
       if (!status_now.ok()) return status_now.status();
+      json axes = {{"robot", robot_axis},
+                   {"resolver", resolver_axis},
+                   {"r", json(std::vector<double>(r.begin(), r.end()))},
+                   {"rho", json(std::vector<double>(rho.begin(), rho.end()))},
+                   {"w0", json(std::vector<double>(w0.begin(), w0.end()))}};
+      // The optional axes, only where the sweep has them: submitted with
+      // the sweep, or (a lambda, a gain) taken by some point.
+      absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
+      if (!sweep.ok()) return sweep.status();
+      if (engine::AxisGiven(sweep->link_scale) || link_scale.size() > 1) {
+        axes["link_scale"] = std::vector<double>(link_scale.begin(), link_scale.end());
+      }
+      if (engine::AxisGiven(sweep->dls_lambda) || !dls_lambda.empty()) {
+        axes["dls_lambda"] = std::vector<double>(dls_lambda.begin(), dls_lambda.end());
+      }
+      if (engine::AxisGiven(sweep->gp_gain) || !gp_gain.empty()) {
+        axes["gp_gain"] = std::vector<double>(gp_gain.begin(), gp_gain.end());
+      }
       return json{{"status", *status_now},
                   {"spec", *spec_json},
-                  {"axes",
-                   {{"robot", robot_axis},
-                    {"resolver", resolver_axis},
-                    {"r", json(std::vector<double>(r.begin(), r.end()))},
-                    {"rho", json(std::vector<double>(rho.begin(), rho.end()))},
-                    {"w0", json(std::vector<double>(w0.begin(), w0.end()))}}},
+                  {"axes", std::move(axes)},
                   {"metrics", metrics}};
     });
   }
@@ -825,6 +843,84 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
         out.push_back(std::move(b));
       }
       return json{{"metric", base.metric()}, {"boundaries", out}};
+    });
+  }
+
+  if (parts.size() == 3 && parts[2] == "map") {
+    absl::StatusOr<Params> params =
+        Params::Parse(request, {"x", "y", "metric", "chaotic", "level", "joint", "robot",
+                                "resolver", "r", "rho", "w0", "link_scale", "dls_lambda",
+                                "gp_gain"});
+    if (!params.ok()) return fail(params.status());
+    client::SweepMapQuery query;
+    query.x_axis = params->Get("x").value_or("r");
+    query.y_axis = params->Get("y").value_or("rho");
+    query.metric = params->Get("metric").value_or("regime");
+    absl::StatusOr<int64_t> chaotic = params->Int("chaotic", 0, 0, 1);
+    if (!chaotic.ok()) return fail(chaotic.status());
+    query.chaotic = *chaotic == 1;
+    absl::StatusOr<int64_t> joint = params->Int("joint", 1, 1, 1000);
+    if (!joint.ok()) return fail(joint.status());
+    query.joint = static_cast<int>(*joint);
+    if (std::optional<std::string> level = params->Get("level")) {
+      double v = 0;
+      if (!absl::SimpleAtod(*level, &v) || !std::isfinite(v)) {
+        return fail(absl::InvalidArgumentError(
+            absl::StrCat("parameter level='", level->substr(0, 64), "' is not a finite number")));
+      }
+      query.level = v;
+    }
+    if (params->Get("robot")) {
+      absl::StatusOr<int64_t> robot = params->Int("robot", 0, 0, 1 << 20);
+      if (!robot.ok()) return fail(robot.status());
+      query.robots = {static_cast<int>(*robot)};
+    }
+    for (const char* axis : kGridAxes) {
+      if (std::optional<std::string> value = params->Get(axis); value && axis != std::string("robot")) {
+        query.where[axis] = *value;
+      }
+    }
+    if (absl::Status s = client::CheckMapQuery(query); !s.ok()) return fail(s);
+    std::string key = absl::StrCat(query.x_axis, " ", query.y_axis, " ", query.metric, " ",
+                                   query.chaotic, " ", query.joint, " ",
+                                   query.level ? absl::StrFormat("%.17g", *query.level) : "-", " ",
+                                   query.robots.empty() ? -1 : query.robots[0]);
+    for (const auto& [axis, value] : query.where) absl::StrAppend(&key, " ", axis, "=", value);
+    return cached(*sweep_id, "map " + key, [&]() -> absl::StatusOr<json> {
+      // The map `clpsweep plot --kind map` rebuilds from the same points
+      // (client/map_plane.h, client/map.h): the sweep's grid as the coarse
+      // grid, the plane's surface as GetSurface builds it.
+      absl::StatusOr<v1::SweepSpec> spec = coordinator_->GetSpec(*sweep_id);
+      if (!spec.ok()) return spec.status();
+      absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
+      if (!sweep.ok()) return sweep.status();
+      // A rebuild evaluates nothing: the budget only has to admit the
+      // coarse grid, and the resolution is not used.
+      query.budget = std::numeric_limits<int64_t>::max();
+      absl::StatusOr<client::MapOptions> options = client::MapOptionsFor(*sweep, query);
+      if (!options.ok()) return options.status();
+      absl::StatusOr<std::vector<std::pair<int, int>>> robots = client::MapRobots(*spec, query);
+      if (!robots.ok()) return robots.status();
+      absl::StatusOr<std::vector<StoredPoint>> points =
+          coordinator_->Points(*sweep_id, /*with_arrays=*/false);
+      if (!points.ok()) return points.status();
+      json maps = json::array();
+      for (const auto& [robot, joints] : *robots) {
+        absl::StatusOr<v1::Surface> surface =
+            BuildSurface(*points, client::PlaneRequest(*sweep_id, query, robot));
+        if (!surface.ok()) return surface.status();
+        absl::StatusOr<std::vector<client::MapPoint>> plane =
+            client::PlanePoints(*surface, query);
+        if (!plane.ok()) {
+          return absl::Status(plane.status().code(),
+                              absl::StrCat(joints, "R: ", plane.status().message()));
+        }
+        absl::StatusOr<client::MapResult> map = client::RebuildMap(*options, *plane);
+        if (!map.ok()) return map.status();
+        maps.push_back(client::MapJson({robot, joints, *options, *std::move(map)}, query,
+                                       /*learned=*/false));
+      }
+      return json{{"maps", std::move(maps)}};
     });
   }
 

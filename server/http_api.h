@@ -5,7 +5,9 @@
 // The API answers what the gRPC SweepService reads answer, built by the same
 // functions (server/reads.h, server/surface.h): sweeps, one sweep, its
 // status, surfaces, fit tables, one point, stats; and beside them the
-// workers and the regime boundaries (r_s) that the stored points show.
+// workers, the regime boundaries (r_s) that the stored points show, and the
+// regime maps over two axes (client/map_plane.h: the map `clpsweep plot
+// --kind map` rebuilds from the same points).
 // Bodies are the proto3 JSON mapping of the gRPC reply (the proto's field
 // names, enums by name, 64-bit integers as strings, every field printed),
 // except where docs/DASHBOARD.md says otherwise: a surface's holes are null.
@@ -53,7 +55,7 @@ struct DashboardOptions {
   // or ask a point without its arrays.
   int64_t max_response_bytes = 64 << 20;
   // Replies of the routes that read a sweep's points (surfaces, fits,
-  // boundaries, axes) kept for reuse while the sweep has not changed, so
+  // boundaries, maps, axes) kept for reuse while the sweep has not changed, so
   // that ten dashboards on one sweep cost one read of its points.
   int cached_replies = 64;
 };

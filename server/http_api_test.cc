@@ -6,14 +6,20 @@
 #include <google/protobuf/util/json_util.h>
 #include <grpcpp/grpcpp.h>
 
+#include <algorithm>
+#include <cmath>
 #include <memory>
+#include <set>
 #include <regex>
 #include <string>
 #include <vector>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "client/map.h"
+#include "client/map_plane.h"
 #include "client/refine.h"
 #include "clpsweep/v1/clpsweep.grpc.pb.h"
 #include "engine/point.h"
@@ -437,6 +443,218 @@ TEST_F(HttpApiTest, FitsPointsAndBoundariesAgreeWithTheGrpcReads) {
   }
   // The 4R robot has no result yet: fewer than 4 samples, a reason.
   EXPECT_TRUE(boundaries["boundaries"][1].contains("reason"));
+}
+
+// A 3R arm over a 4 x 3 grid of (r, rho), for the map.
+v1::SweepSpec PlaneSpec() {
+  v1::SweepSpec spec;
+  spec.set_name("plane");
+  spec.add_robots()->set_joints(3);
+  spec.add_resolvers()->set_kind(v1::RESOLVER_CLP);
+  for (double r : {0.5, 1.0, 1.5, 2.0}) spec.mutable_r()->add_values(r);
+  for (double rho : {0.05, 0.2, 0.35}) spec.mutable_rho()->add_values(rho);
+  spec.set_cycles(5);
+  spec.set_transient_cycles(1);
+  spec.set_points_per_job(4);
+  spec.add_analyses(v1::ANALYSIS_DIMENSIONS);
+  return spec;
+}
+
+TEST_F(HttpApiTest, TheMapIsTheOnePlotRebuildsWithItsBoundaryOnTheTriangles) {
+  absl::StatusOr<SweepInfo> plane = coordinator_->Submit(PlaneSpec());
+  ASSERT_TRUE(plane.ok()) << plane.status();
+  const std::string base = absl::StrCat("/api/v1/sweeps/", plane->id);
+  // Every job: the fixture's sweep's 10 and the plane's 3.
+  for (int i = 0; i < 4; ++i) Compute(5);
+  // Two places, as `clpsweep map` adds them: the cell (0.5..1.0,
+  // 0.05..0.2) split at its diagonal's midpoint (its two triangles split
+  // into four), then one of those at its longest edge's midpoint, on the
+  // grid's side r = 0.5 (no neighbour there: it alone splits).
+  Extension extension;
+  extension.sweep_id = plane->id;
+  extension.at = {{.r = 0.75, .rho = 0.125}, {.r = 0.5, .rho = 0.125}};
+  int64_t added = 0;
+  ASSERT_TRUE(coordinator_->Extend(extension, &added).ok());
+  ASSERT_EQ(added, 2);
+  Compute(1);
+
+  // The drift's median as the level: both classes are present, so the
+  // map has a boundary.
+  json rebuilt_regime = GetJson(base + "/map?x=r&y=rho&metric=regime");
+  ASSERT_EQ(rebuilt_regime["maps"].size(), 1u);
+  v1::GetSurfaceRequest drift_request;
+  drift_request.set_sweep_id(plane->id);
+  drift_request.set_metric("drift_norm");
+  drift_request.set_x_axis("r");
+  drift_request.set_y_axis("rho");
+  v1::GetSurfaceResponse drift;
+  ASSERT_TRUE(stub_->GetSurface(Context().get(), drift_request, &drift).ok());
+  std::vector<double> values;
+  for (int i = 0; i < drift.surface().series(0).values_size(); ++i) {
+    if (drift.surface().series(0).done(i)) values.push_back(drift.surface().series(0).values(i));
+  }
+  ASSERT_GE(values.size(), 4u);
+  std::sort(values.begin(), values.end());
+  const double level = 0.5 * (values[values.size() / 2 - 1] + values[values.size() / 2]);
+  ASSERT_LT(values.front(), level);
+
+  for (const std::string metric : {"regime", "drift_norm"}) {
+    SCOPED_TRACE(metric);
+    client::SweepMapQuery query;
+    query.metric = metric;
+    std::string target = base + "/map?x=r&y=rho&metric=" + metric;
+    if (metric == "regime") {
+      query.chaotic = true;
+      target += "&chaotic=1";
+    } else {
+      query.level = level;
+      target += absl::StrFormat("&level=%.17g", level);
+    }
+    json reply = GetJson(target);
+    ASSERT_EQ(reply["maps"].size(), 1u) << reply.dump();
+    const json& map = reply["maps"][0];
+
+    // The same map as plot --kind map rebuilds from the gRPC surface.
+    v1::GetSurfaceResponse surface;
+    ASSERT_TRUE(stub_->GetSurface(Context().get(), client::PlaneRequest(plane->id, query, 0),
+                                  &surface)
+                    .ok());
+    absl::StatusOr<std::vector<client::MapPoint>> points =
+        client::PlanePoints(surface.surface(), query);
+    ASSERT_TRUE(points.ok()) << points.status();
+    absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(PlaneSpec());
+    ASSERT_TRUE(sweep.ok());
+    query.budget = 1000;
+    absl::StatusOr<client::MapOptions> options = client::MapOptionsFor(*sweep, query);
+    ASSERT_TRUE(options.ok()) << options.status();
+    absl::StatusOr<client::MapResult> want = client::RebuildMap(*options, *points);
+    ASSERT_TRUE(want.ok()) << want.status();
+    EXPECT_EQ(map, client::MapJson({0, 3, *options, *want}, query, /*learned=*/false));
+
+    // What it holds, from its own points: the 12 of the grid and the 2
+    // places; the grid's 12 triangles, 2 more from the first place and 1
+    // from the second: 15.
+    EXPECT_EQ(map["joints"], 3);
+    EXPECT_EQ(map["x_values"], json({0.5, 1.0, 1.5, 2.0}));
+    EXPECT_EQ(map["y_values"], json({0.05, 0.2, 0.35}));
+    ASSERT_EQ(map["points"].size(), 14u);
+    EXPECT_EQ(map["triangles"].size(), 15u);
+    EXPECT_FALSE(map.contains("budget"));  // a rebuild: nothing was learned
+    const json& pts = map["points"];
+    auto cls = [&](int i) -> double {
+      const json& v = pts[i]["value"];
+      if (v.is_null()) return std::nan("");
+      return metric == "regime" ? v.get<double>() : (v.get<double>() >= level ? 1.0 : 0.0);
+    };
+    // Every boundary vertex lies on an edge of the triangulation whose ends
+    // are of different classes: at its midpoint (the regime) or where the
+    // drift interpolates to the level, with half the edge's extents as its
+    // uncertainty.
+    std::set<std::pair<int, int>> edges;
+    for (const json& t : map["triangles"]) {
+      for (int k = 0; k < 3; ++k) {
+        const int p = t[k], q = t[(k + 1) % 3];
+        edges.insert({std::min(p, q), std::max(p, q)});
+      }
+    }
+    if (metric == "drift_norm") ASSERT_FALSE(map["boundary"].empty());
+    int vertices = 0;
+    for (const json& line : map["boundary"]) {
+      for (const json& v : line["vertices"]) {
+        bool on_an_edge = false;
+        for (const auto& [p, q] : edges) {
+          const double a = cls(p), b = cls(q);
+          if ((std::isnan(a) && std::isnan(b)) || a == b) continue;
+          const double px = pts[p]["x"], py = pts[p]["y"], qx = pts[q]["x"], qy = pts[q]["y"];
+          double s = 0.5;
+          if (metric == "drift_norm") {
+            const double vp = pts[p]["value"], vq = pts[q]["value"];
+            s = (level - vp) / (vq - vp);
+          }
+          // Tolerance: the vertex and this check compute the same
+          // interpolation in a different order of operations.
+          const double tol = 1e-12;
+          if (std::abs(v["x"].get<double>() - (px + s * (qx - px))) < tol &&
+              std::abs(v["y"].get<double>() - (py + s * (qy - py))) < tol &&
+              std::abs(v["dx"].get<double>() - 0.5 * std::abs(qx - px)) < tol &&
+              std::abs(v["dy"].get<double>() - 0.5 * std::abs(qy - py)) < tol) {
+            on_an_edge = true;
+          }
+        }
+        EXPECT_TRUE(on_an_edge) << v.dump();
+        ++vertices;
+      }
+    }
+    if (metric == "drift_norm") {
+      EXPECT_GE(vertices, 2);
+      EXPECT_EQ(map["classes"],
+                json::parse(R"([{"value": 0.0, "name": "below the level"},
+                                {"value": 1.0, "name": "at or above the level"}])"));
+    }
+  }
+  // A robot chosen by index, and the token as for every route.
+  EXPECT_EQ(GetJson(base + "/map?metric=regime&robot=0")["maps"].size(), 1u);
+  EXPECT_EQ(Get(base + "/map?metric=regime", "").status, 401);
+  EXPECT_EQ(Get(base + "/map?metric=regime", kWorker).status, 403);
+}
+
+TEST_F(HttpApiTest, TheMapRefusesBadInputWithTheReason) {
+  absl::StatusOr<SweepInfo> plane = coordinator_->Submit(PlaneSpec());
+  ASSERT_TRUE(plane.ok()) << plane.status();
+  const std::string base = absl::StrCat("/api/v1/sweeps/", plane->id);
+  const std::pair<std::string, std::string> cases[] = {
+      {base + "/map?x=q", "unknown map axis 'q'"},
+      {base + "/map?y=r", "the map's two axes are both r"},
+      {base + "/map?metric=nope", "unknown metric"},
+      {base + "/map?metric=spectrum", "spectrum is not a map metric"},
+      {base + "/map?y=w0", "axis w0 has 1 value"},
+      {base + "/map?y=dls_lambda", "the sweep has no dls_lambda axis"},
+      {base + "/map?chaotic=1&metric=drift_norm", "chaotic splits the regime"},
+      {base + "/map?chaotic=2", "parameter chaotic='2'"},
+      {base + "/map?level=0.5", "a level is for a numeric metric"},
+      {base + "/map?metric=drift_norm&level=nan", "parameter level='nan'"},
+      {base + "/map?metric=drift_norm&level=x", "parameter level='x'"},
+      {base + "/map?rho=0.05", "may not fix rho (a map axis)"},
+      {base + "/map?robot=1", "robot 1 is not in the sweep"},
+      {base + "/map?robot=-1", "parameter robot='-1'"},
+      {base + "/map?joint=0", "parameter joint='0'"},
+      {base + "/map?budget=10", "unknown parameter 'budget'"},
+      {Base() + "/map", "axis rho has 1 value"},  // the fixture's sweep: one rho
+  };
+  for (const auto& [target, reason] : cases) {
+    SCOPED_TRACE(target);
+    HttpResponse r = Get(target);
+    EXPECT_EQ(r.status, 400) << r.body;
+    json body = json::parse(r.body, nullptr, false);
+    ASSERT_TRUE(body.is_object()) << r.body;
+    EXPECT_EQ(body["error"]["code"], "INVALID_ARGUMENT");
+    EXPECT_TRUE(absl::StrContains(body["error"]["message"].get<std::string>(), reason))
+        << body["error"]["message"];
+  }
+  EXPECT_EQ(Get("/api/v1/sweeps/999/map").status, 404);
+  // The map writes nothing: the sweep has the points it was submitted with.
+  absl::StatusOr<SweepInfo> after = coordinator_->Get(plane->id);
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->points_total, 12);
+}
+
+TEST_F(HttpApiTest, TheSweepNamesTheOptionalAxesOnlyWhenItHasThem) {
+  json plain = GetJson(Base());
+  for (const char* axis : {"link_scale", "dls_lambda", "gp_gain"}) {
+    EXPECT_FALSE(plain["axes"].contains(axis)) << axis;
+  }
+  v1::SweepSpec spec = PlaneSpec();
+  spec.mutable_resolvers(0)->set_kind(v1::RESOLVER_DLS);
+  spec.mutable_dls_lambda()->add_values(0.01);
+  spec.mutable_dls_lambda()->add_values(0.1);
+  spec.mutable_link_scale()->add_values(1.0);
+  spec.mutable_link_scale()->add_values(0.8);
+  absl::StatusOr<SweepInfo> dls = coordinator_->Submit(spec);
+  ASSERT_TRUE(dls.ok()) << dls.status();
+  json with = GetJson(absl::StrCat("/api/v1/sweeps/", dls->id));
+  EXPECT_EQ(with["axes"]["dls_lambda"], json({0.01, 0.1}));
+  EXPECT_EQ(with["axes"]["link_scale"], json({0.8, 1.0}));
+  EXPECT_FALSE(with["axes"].contains("gp_gain"));
 }
 
 TEST_F(HttpApiTest, ErrorsAreJsonWithTheGrpcCodeName) {
