@@ -1,14 +1,22 @@
 // One sweep: a metric against an axis (one curve per robot, and per joint
 // when asked), the other axes fixed by selectors; holes as gaps (null,
 // never 0), error bars where the metric has an uncertainty, r_s marked; the
-// map over two axes with its completeness mask; the spectrum; the fits; a
-// CSV of what the curve shows. Redrawn whenever the sweep's counts change.
+// map over two axes with its completeness mask; the regime map (the
+// triangulation, the points by regime, the boundary and its uncertainty);
+// the spectrum; the fits; a CSV of what the curve shows. Redrawn whenever
+// the sweep's counts change.
 "use strict";
 
 const sweepId = clp.param("id");
 const base = "/api/v1/sweeps/" + encodeURIComponent(sweepId);
-const gridAxes = ["robot", "resolver", "r", "rho", "w0"];
-const units = {r: "m", rho: "m", w0: "rad/s"};
+// The grid's axes, and the optional ones where the sweep has them (its
+// detail names them only then).
+const baseAxes = ["robot", "resolver", "r", "rho", "w0"];
+const optionalAxes = ["link_scale", "dls_lambda", "gp_gain"];
+const mapAxes = ["r", "rho", "w0", "link_scale", "dls_lambda", "gp_gain"];
+function gridAxes() { return baseAxes.concat(optionalAxes.filter((a) => detail.axes[a])); }
+const units = {r: "m", rho: "m", w0: "rad/s", dls_lambda: "m", gp_gain: "dimensionless",
+               link_scale: "dimensionless"};
 let detail = null;        // /api/v1/sweeps/ID
 let lastVersion = null;   // counts and state last drawn
 let curvePlot = null;
@@ -39,8 +47,18 @@ function buildControls() {
     const select = document.getElementById(id);
     const keepAxis = select.value;
     clp.clear(select);
-    for (const axis of gridAxes) option(select, axis, axis);
+    for (const axis of gridAxes()) option(select, axis, axis);
     select.value = keepAxis || (id === "map-y" ? "rho" : "r");
+  }
+  // The regime map's axes: the numbers, the first two of several values
+  // by default (r and rho on most sweeps).
+  const several = mapAxes.filter((a) => detail.axes[a] && detail.axes[a].length > 1);
+  for (const [id, fallback] of [["rmap-x", several[0] || "r"], ["rmap-y", several[1] || "rho"]]) {
+    const select = document.getElementById(id);
+    const keepAxis = select.value;
+    clp.clear(select);
+    for (const axis of mapAxes) if (detail.axes[axis]) option(select, axis, axis);
+    select.value = keepAxis || fallback;
   }
 
   const joint = document.getElementById("joint");
@@ -52,7 +70,7 @@ function buildControls() {
   joint.value = keepJoint;
 
   const filters = clp.clear(document.getElementById("filters"));
-  for (const axis of gridAxes) {
+  for (const axis of gridAxes()) {
     const values = axisValues(axis);
     const select = clp.el("select", {id: "filter-" + axis, dataset: {axis}});
     option(select, "", "all");
@@ -286,6 +304,40 @@ async function drawMaps() {
   }
 }
 
+// The regime map of each robot (GET .../map), the other axes fixed by the
+// selectors above.
+async function drawRegimeMaps() {
+  const container = document.getElementById("rmap");
+  const x = document.getElementById("rmap-x").value, y = document.getElementById("rmap-y").value;
+  const colour = document.getElementById("rmap-colour").value;
+  const levelText = document.getElementById("rmap-level").value.trim();
+  const metric = colour === "metric" ? document.getElementById("metric").value : "regime";
+  const params = {x, y, metric, ...filters([x, y, "robot"])};
+  if (colour === "chaotic") params.chaotic = "1";
+  if (colour === "metric" && levelText) params.level = levelText;
+  const perJoint = detail.metrics.find((m) => m.name === metric).per_joint;
+  const joint = document.getElementById("joint").value;
+  if (perJoint) params.joint = joint === "all" ? "1" : joint;
+  const robot = document.querySelector("#filters select[data-axis=robot]");
+  if (robot && robot.value.startsWith("#")) params.robot = robot.value.slice(1);
+  let maps;
+  try {
+    maps = (await clp.api(base + "/map?" + query(params))).body.maps;
+  } catch (e) {
+    clp.clear(container).appendChild(clp.el("p", {class: "note", id: "rmap-reason"},
+                                            "no map: " + e.message));
+    return;
+  }
+  clp.clear(container);
+  const what = colour === "chaotic" ? "CHAOTIC or not" : colour === "regime" ? "regime"
+      : metric + (params.level !== undefined ? ` against the level ${params.level}` : "");
+  for (const map of maps) {
+    regimeMap.draw(container, map, {
+      title: `${map.joints}R (#${map.robot_index}): ${what} over ${regimeMap.axisLabel(x)} and ` +
+             `${regimeMap.axisLabel(y)}`});
+  }
+}
+
 async function drawSpectrum() {
   const container = clp.clear(document.getElementById("spectrum"));
   const analyses = detail.spec.analyses || [];
@@ -369,13 +421,15 @@ async function redraw(all) {
   showFilters();
   await drawCurve();
   await drawMaps();
+  await drawRegimeMaps();
   if (all || Date.now() - lastSpectrum > 10000) {
     lastSpectrum = Date.now();
     await drawSpectrum();
   }
 }
 
-for (const id of ["metric", "x-axis", "joint", "map-x", "map-y"]) {
+for (const id of ["metric", "x-axis", "joint", "map-x", "map-y", "rmap-x", "rmap-y", "rmap-colour",
+                  "rmap-level"]) {
   document.getElementById(id).addEventListener("change", () => redraw(true).catch(
       (e) => clp.showError(e.message)));
 }

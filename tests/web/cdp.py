@@ -192,6 +192,23 @@ class Page:
             f.write(base64.b64decode(data))
         return path
 
+    def element_screenshot(self, path, selector, margin=8):
+        """A PNG of the element that `selector` names (its box and a margin), wherever it is
+        on the page."""
+        box = self.evaluate(
+            "(() => { const r = document.querySelector(%s).getBoundingClientRect();"
+            " return [r.left + window.scrollX, r.top + window.scrollY, r.width, r.height]; })()"
+            % json.dumps(selector))
+        x, y = max(0, box[0] - margin), max(0, box[1] - margin)
+        data = self.call("Page.captureScreenshot", {
+            "format": "png", "captureBeyondViewport": True,
+            "clip": {"x": x, "y": y, "width": box[2] + 2 * margin,
+                     "height": box[3] + 2 * margin, "scale": 1}})["data"]
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        with open(path, "wb") as f:
+            f.write(base64.b64decode(data))
+        return path
+
     def console_errors(self):
         """Exceptions thrown in the page and console.error messages since the last call."""
         errors = []

@@ -9,7 +9,9 @@ store (the SQLite file, read directly) has results, that it grows as more
 land, that a point not computed is a gap (null, never 0), that a hostile
 sweep name is shown as text, and that a wrong token gets the login page;
 and that `clpsweep run --ui` prints an address that opens the dashboard
-signed in, once, and serves until SIGINT after the sweep. Screenshots of
+signed in, once, and serves until SIGINT after the sweep; and that a sweep refined by
+`clpsweep map` has its regime map drawn (points, triangles, boundary paths and their
+uncertainty, as the map route says; axes with units). Screenshots of
 every page go to OUT_DIR. Exits 77 (skipped) without a Chromium.
 """
 
@@ -294,6 +296,130 @@ class DashboardTest(unittest.TestCase):
                 run.wait()
             run.stdout.close()
             run.stderr.close()
+
+
+class RegimeMapTest(unittest.TestCase):
+    """A sweep over (r, rho) refined by `clpsweep map`: the page draws its map, the points
+    coloured by regime over the triangulation, the boundary and its uncertainty, as the map
+    route (the code of `clpsweep map` and `plot --kind map`) says."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.dir = tempfile.mkdtemp(prefix="clpsweep-regime-map-")
+        cls.server = subprocess.Popen(
+            [os.path.join(ARGS.bin, "server", "clpsweep-server"), "--listen", "127.0.0.1:0",
+             "--db", os.path.join(cls.dir, "sweeps.db"), "--metrics-listen", "127.0.0.1:0",
+             "--quiet"],
+            env=env(), stdout=subprocess.PIPE, text=True, stderr=subprocess.DEVNULL)
+        cls.http = int(read_line(cls.server, "metrics ").split()[1])
+        cls.grpc = int(read_line(cls.server, "listening ").split()[1])
+        cls.worker = subprocess.Popen(
+            [os.path.join(ARGS.bin, "worker", "clpsweep-worker"), "--coordinator",
+             f"127.0.0.1:{cls.grpc}", "--threads", "2", "--quiet"],
+            env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        cls.browser = cdp.Browser().__enter__()
+        cls.base = f"http://127.0.0.1:{cls.http}"
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.browser.__exit__(None, None, None)
+        cls.worker.kill()
+        cls.worker.wait()
+        cls.server.terminate()
+        cls.server.wait(timeout=30)
+        cls.server.stdout.close()
+
+    def clpsweep(self, *args, timeout=300):
+        run = subprocess.run(
+            [os.path.join(ARGS.bin, "client", "clpsweep"), *args, "--server",
+             f"127.0.0.1:{self.grpc}"], env=env(), capture_output=True, text=True,
+            timeout=timeout)
+        self.assertEqual(run.returncode, 0, run.stderr)
+        return run.stdout
+
+    def test_the_page_draws_the_map_with_its_boundary(self):
+        spec = os.path.join(self.dir, "plane.json")
+        with open(spec, "w") as f:
+            json.dump({"name": "plane", "robots": [3], "resolver": "CLP",
+                       "r": [0.5, 1.0, 1.5, 2.0, 2.5], "rho": [0.05, 0.25, 0.45],
+                       "w0": [3.0], "cycles": 5, "transient": "settle",
+                       "max_transient_cycles": 150, "stall_cycles": 60,
+                       "analyses": ["DIMENSIONS"]}, f)
+        self.clpsweep("submit", spec, "--wait")
+        sweep_id = api(self.http, "/api/v1/sweeps")["sweeps"][0]["sweep_id"]
+        out = self.clpsweep("map", str(sweep_id), "--metric", "regime", "--resolution", "0.1",
+                            "--budget", "90", "--batch", "8", "--no-plot", "--out",
+                            os.path.join(self.dir, "map"))
+        self.assertIn("3R: ", out)
+        want = api(self.http, f"/api/v1/sweeps/{sweep_id}/map?x=r&y=rho&metric=regime")
+        self.assertEqual(len(want["maps"]), 1)
+        want = want["maps"][0]
+        # The map added points (the grid has 15) and found a boundary.
+        self.assertGreater(len(want["points"]), 15)
+        self.assertGreater(len(want["boundary"]), 0)
+
+        page = self.browser.new_page()
+        page.navigate(self.base + "/login")
+        page.wait_for("document.getElementById('token')")
+        page.evaluate(f"document.getElementById('token').value = {json.dumps(CLIENT_TOKEN)}")
+        page.evaluate("document.querySelector('#login button').click()")
+        page.wait_for("location.pathname === '/'")
+        page.navigate(f"{self.base}/sweep?id={sweep_id}")
+        # The menus offer the map's axes; the default map is over r and rho.
+        page.wait_for("document.querySelector('#rmap svg')", timeout=30)
+        self.assertEqual(page.evaluate("document.getElementById('rmap-x').value"), "r")
+        self.assertEqual(page.evaluate("document.getElementById('rmap-y').value"), "rho")
+        # Colour by regime (three classes), as the route was asked above.
+        page.evaluate("(() => { const c = document.getElementById('rmap-colour');"
+                      " c.value = 'regime'; c.dispatchEvent(new Event('change')); })()")
+        page.wait_for("document.querySelector('#rmap figcaption') && document.querySelector("
+                      "'#rmap figcaption').textContent.includes(': regime over')", timeout=30)
+        svg = "document.querySelector('#rmap svg')"
+        vertices = sum(len(line["vertices"]) for line in want["boundary"])
+        shown = page.evaluate(
+            f"(() => {{ const s = {svg}; return {{"
+            " points: s.querySelectorAll('g.points circle').length,"
+            " triangles: s.querySelectorAll('g.triangles polygon').length,"
+            " paths: [...s.querySelectorAll('g.boundary path')].map((p) => p.getAttribute('d')),"
+            " boxes: s.querySelectorAll('g.uncertainty rect').length,"
+            " x: s.querySelector('.x-label').textContent,"
+            " y: s.querySelector('.y-label').textContent,"
+            " legend: [...s.querySelectorAll('g.legend text')].map((t) => t.textContent),"
+            " data: {...s.dataset} }; })()")
+        self.assertEqual(shown["points"], len(want["points"]))
+        self.assertEqual(shown["triangles"], len(want["triangles"]))
+        self.assertEqual(len(shown["paths"]), len(want["boundary"]))
+        for d, line in zip(shown["paths"], want["boundary"]):
+            # One M and an L for each further vertex.
+            self.assertEqual(d.count("M"), 1)
+            self.assertEqual(d.count("L"), len(line["vertices"]) - 1)
+        self.assertEqual(shown["boxes"], vertices)
+        self.assertEqual(shown["x"], "r (m)")
+        self.assertEqual(shown["y"], "ρ (m)")
+        for c in want["classes"]:
+            self.assertIn(c["name"], shown["legend"])
+        self.assertIn("boundary", shown["legend"])
+        self.assertEqual(shown["data"]["lines"], str(len(want["boundary"])))
+        # A point's colour is its regime's: the circles of each class share one fill.
+        fills = page.evaluate(
+            f"[...{svg}.querySelectorAll('g.points circle')].map((c) => c.getAttribute('fill'))")
+        by_value = {}
+        for p, fill in zip(want["points"], fills):
+            by_value.setdefault(p["value"], set()).add(fill)
+        for value, colours in by_value.items():
+            self.assertEqual(len(colours), 1, f"regime {value}: {colours}")
+        self.assertEqual(len({next(iter(c)) for c in by_value.values()}), len(by_value))
+        self.assertEqual(page.console_errors(), [])
+        page.element_screenshot(os.path.join(ARGS.out, "regime_map.png"), "#rmap figure")
+        page.screenshot(os.path.join(ARGS.out, "sweep_regime_map.png"), full_page=True)
+
+        # An axis of one value: no map, and the page says why.
+        page.evaluate("(() => { const c = document.getElementById('rmap-y');"
+                      " c.value = 'w0'; c.dispatchEvent(new Event('change')); })()")
+        page.wait_for("document.getElementById('rmap-reason')", timeout=30)
+        self.assertIn("axis w0 has 1 value",
+                      page.evaluate("document.getElementById('rmap-reason').textContent"))
+        self.assertIsNone(page.evaluate("document.querySelector('#rmap svg')"))
 
 
 def main():
