@@ -25,15 +25,22 @@
 // Usage: clpsweep_map_points [--part synthetic|engine|all] [--resolution 0.02]
 //                            [--robot 3] [--max-transient 400] [--stall 150]
 //                            [--budget 3000] [--rho-step 0.15] [--ring 4]
-//                            [--uniform] [--quick]
+//                            [--uniform] [--quick] [--cache FILE]
 //   --quick  the engine part on a 0.1 m resolution with a 150-cycle transient
+//   --cache  the engine's regimes by (r, rho) kept in FILE (read at the start,
+//            written at the end): the engine is deterministic, so a second
+//            run (another refinement rule, say) computes only the points the
+//            first did not, and counts the same points as without the cache
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <functional>
 #include <iostream>
+#include <map>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -145,21 +152,83 @@ engine::PointSpec Spec(const EngineSettings& e, double r, double rho) {
   return spec;
 }
 
+// The engine's answers by (r, rho) (--cache), with the settings they were
+// computed under.
+struct Cache {
+  std::string path, settings;
+  std::map<std::pair<double, double>, std::optional<double>> values;
+  int64_t hits = 0, computed = 0;
+};
+Cache g_cache;
+
+std::string CacheSettings(const EngineSettings& e) {
+  return absl::StrFormat("clpsweep_map_points regimes robot=%d max_transient=%d stall=%d", e.robot,
+                         e.max_transient, e.stall);
+}
+
+void LoadCache(const EngineSettings& e) {
+  g_cache.settings = CacheSettings(e);
+  std::ifstream in(g_cache.path);
+  if (!in) return;  // a new cache
+  std::string line;
+  if (!std::getline(in, line) || line != g_cache.settings) {
+    std::cerr << g_cache.path << " holds regimes of other settings ('" << line << "', not '"
+              << g_cache.settings << "')\n";
+    std::exit(2);
+  }
+  while (std::getline(in, line)) {
+    std::istringstream fields(line);
+    std::string r, rho, value;
+    if (!(fields >> r >> rho >> value)) continue;
+    const std::pair<double, double> at{std::strtod(r.c_str(), nullptr),
+                                       std::strtod(rho.c_str(), nullptr)};
+    g_cache.values[at] = value == "-" ? std::nullopt : std::optional<double>(std::stod(value));
+  }
+}
+
+void SaveCache() {
+  if (g_cache.path.empty()) return;
+  const std::string tmp = g_cache.path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << g_cache.settings << "\n";
+    for (const auto& [at, value] : g_cache.values) {
+      out << absl::StrFormat("%a %a %s\n", at.first, at.second,
+                             value ? absl::StrFormat("%g", *value) : std::string("-"));
+    }
+  }
+  std::rename(tmp.c_str(), g_cache.path.c_str());
+}
+
 // CHAOTIC as 1, PERIODIC and UNSETTLED as 0, a point not OK as a hole.
 std::vector<std::optional<double>> Chaotic(const EngineSettings& e,
                                            const std::vector<MapPoint>& at) {
   std::vector<engine::PointSpec> specs;
-  for (const MapPoint& p : at) specs.push_back(Spec(e, p.x, p.y));
+  std::vector<size_t> missing;
+  std::vector<std::optional<double>> out(at.size());
+  for (size_t i = 0; i < at.size(); ++i) {
+    auto it = g_cache.values.find({at[i].x, at[i].y});
+    if (!g_cache.path.empty() && it != g_cache.values.end()) {
+      out[i] = it->second;
+      ++g_cache.hits;
+      continue;
+    }
+    missing.push_back(i);
+    specs.push_back(Spec(e, at[i].x, at[i].y));
+  }
   std::vector<engine::PointResult> results(specs.size());
   engine::RunBatch(specs, absl::MakeSpan(results), 0);
-  std::vector<std::optional<double>> out;
-  for (const engine::PointResult& result : results) {
-    if (result.status != engine::PointStatus::kOk) {
-      out.push_back(std::nullopt);
-    } else {
-      out.push_back(result.regime == engine::Regime::kChaotic ? 1.0 : 0.0);
+  for (size_t k = 0; k < missing.size(); ++k) {
+    const engine::PointResult& result = results[k];
+    std::optional<double> v;
+    if (result.status == engine::PointStatus::kOk) {
+      v = result.regime == engine::Regime::kChaotic ? 1.0 : 0.0;
     }
+    out[missing[k]] = v;
+    g_cache.values[{at[missing[k]].x, at[missing[k]].y}] = v;
+    ++g_cache.computed;
   }
+  if (!missing.empty()) SaveCache();  // a run stopped halfway keeps what it computed
   return out;
 }
 
@@ -235,7 +304,12 @@ void EnginePart(const EngineSettings& e, double resolution, int64_t budget, bool
     for (double r : rs) all.push_back({r, rho, std::nullopt});
   }
   const auto grid_start = std::chrono::steady_clock::now();
-  const std::vector<std::optional<double>> values = Chaotic(e, all);
+  // In chunks, so that a --cache keeps what a run stopped halfway computed.
+  std::vector<std::optional<double>> values;
+  for (size_t i = 0; i < all.size(); i += 256) {
+    const std::vector<MapPoint> chunk(all.begin() + i, all.begin() + std::min(all.size(), i + 256));
+    for (const std::optional<double>& v : Chaotic(e, chunk)) values.push_back(v);
+  }
   const double grid_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - grid_start).count();
   const std::vector<std::pair<double, double>> grid_crossings = GridCrossings(rs, rhos, values);
@@ -305,6 +379,8 @@ int main(int argc, char** argv) {
       g_rho_step = Number("--rho-step", next());
     } else if (arg == "--ring") {
       g_ring = Number("--ring", next());
+    } else if (arg == "--cache") {
+      g_cache.path = next();
     } else if (arg == "--uniform") {
       uniform = true;
     } else if (arg == "--quick") {
@@ -326,6 +402,11 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (part != "engine") SyntheticPart(resolution);
+  if (!g_cache.path.empty()) LoadCache(e);
   if (part != "synthetic") EnginePart(e, resolution, budget, uniform);
+  if (!g_cache.path.empty()) {
+    std::printf("cache %s: %lld points read from it, %lld computed\n", g_cache.path.c_str(),
+                static_cast<long long>(g_cache.hits), static_cast<long long>(g_cache.computed));
+  }
   return 0;
 }
