@@ -168,6 +168,23 @@ class Mesh {
     }
   }
 
+  // The largest extent, in resolutions, of t's edges between corners
+  // that `differ`.
+  template <typename Differ>
+  double CrossedSizeOf(int t, const Differ& differ) const {
+    const Triangle& tri = triangles_[t];
+    double size = 0;
+    const std::pair<int, int> edges[] = {{tri.apex, tri.b}, {tri.b, tri.c}, {tri.c, tri.apex}};
+    for (const auto& [p, q] : edges) {
+      if (!differ(p, q)) continue;
+      const Vertex& a = vertices_[p];
+      const Vertex& b = vertices_[q];
+      size = std::max({size, std::abs(a.x - b.x) / o_.x.resolution,
+                       std::abs(a.y - b.y) / o_.y.resolution});
+    }
+    return size;
+  }
+
   double SizeOf(int t) const {
     const Triangle& tri = triangles_[t];
     const Vertex& a = vertices_[tri.apex];
@@ -281,9 +298,17 @@ std::vector<std::pair<double, int>> Candidates(const MapOptions& o, const Mesh& 
     for (int t = 0; t < static_cast<int>(tris.size()); ++t) {
       if (tris[t].alive && Evaluated(mesh, t) && Disagrees(o, mesh, t)) boundary.push_back(t);
     }
+    // A boundary triangle is split while an edge the boundary crosses is
+    // longer than the resolution: that edge's half extents are the
+    // uncertainty of the boundary's vertex on it. An edge whose ends agree
+    // locates nothing, so a triangle whose crossed edges are short enough
+    // is left as it is, however long its third edge (the larger first).
     for (int t : boundary) {
-      const double size = mesh.SizeOf(t);
-      if (size > 1 + 1e-9) add(t, size);
+      if (mesh.CrossedSizeOf(t, [&](int p, int q) {
+            return !SameClass(*ClassOf(o, mesh.vertices()[p]), *ClassOf(o, mesh.vertices()[q]));
+          }) > 1 + 1e-9) {
+        add(t, mesh.SizeOf(t));
+      }
     }
     for (int t : boundary) {
       const Triangle& tri = tris[t];

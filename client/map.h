@@ -15,7 +15,11 @@
 //
 // Which triangles are split:
 //   regime   a triangle whose corners disagree (two values differ; a hole,
-//            a point with no value, is a class of its own) and one edge-ring
+//            a point with no value, is a class of its own) while an edge
+//            the boundary crosses (between corners of different classes) is
+//            longer than the resolution along either axis (its half extents
+//            are the uncertainty of the boundary's vertex on it: an edge
+//            whose ends agree locates nothing, however long), and one edge-ring
 //            around it (triangles sharing an edge with such a triangle, while
 //            they are larger than ring_factor times the resolution: the
 //            boundary may cross an edge twice and leave both corners agreeing,
@@ -29,7 +33,8 @@
 //            plus 0.3 times its area (areas over the whole map, so 1 is the
 //            map). Every triangle has a loss, so such a map runs to its budget
 //            or until every triangle is within the resolution.
-// A triangle no larger than the resolution along either axis is never split.
+// A triangle no larger than the resolution along either axis is never split,
+// nor a boundary triangle whose crossed edges are within it.
 // The map stops when no triangle is left to split (the resolution is
 // reached), when the next split would pass the budget, or after max_batches.
 //
