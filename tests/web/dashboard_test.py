@@ -421,6 +421,38 @@ class RegimeMapTest(unittest.TestCase):
                       page.evaluate("document.getElementById('rmap-reason').textContent"))
         self.assertIsNone(page.evaluate("document.querySelector('#rmap svg')"))
 
+    def test_the_menus_offer_the_optional_axes_the_sweep_has(self):
+        spec = os.path.join(self.dir, "dls.json")
+        with open(spec, "w") as f:
+            json.dump({"name": "dls", "robots": [3], "resolver": "DLS", "r": [0.5, 1.5, 2.5],
+                       "rho": 0.1, "dls_lambda": [0.01, 0.3], "cycles": 5,
+                       "transient": "settle", "max_transient_cycles": 150,
+                       "stall_cycles": 60, "analyses": ["DIMENSIONS"]}, f)
+        self.clpsweep("submit", spec, "--wait")
+        sweep_id = api(self.http, "/api/v1/sweeps")["sweeps"][0]["sweep_id"]
+        page = self.browser.new_page()
+        page.navigate(self.base + "/login")
+        page.wait_for("document.getElementById('token')")
+        page.evaluate(f"document.getElementById('token').value = {json.dumps(CLIENT_TOKEN)}")
+        page.evaluate("document.querySelector('#login button').click()")
+        page.wait_for("location.pathname === '/'")
+        page.navigate(f"{self.base}/sweep?id={sweep_id}")
+        page.wait_for("document.querySelector('#rmap svg')", timeout=30)
+        options = lambda id: page.evaluate(  # noqa: E731
+            f"[...document.getElementById('{id}').options].map((o) => o.value)")
+        for menu in ("x-axis", "map-x", "map-y", "rmap-x", "rmap-y"):
+            self.assertIn("dls_lambda", options(menu), menu)
+            self.assertNotIn("gp_gain", options(menu), menu)
+            self.assertNotIn("link_scale", options(menu), menu)
+        self.assertIsNotNone(page.evaluate("document.getElementById('filter-dls_lambda')"))
+        # The regime map's default axes are the two with several values.
+        self.assertEqual(page.evaluate("document.getElementById('rmap-y').value"), "dls_lambda")
+        self.assertEqual(page.evaluate("document.querySelector('#rmap svg .y-label').textContent"),
+                         "DLS λ (m)")
+        self.assertEqual(page.evaluate("document.querySelector('#rmap svg').dataset.points"),
+                         "6")
+        self.assertEqual(page.console_errors(), [])
+
 
 def main():
     global ARGS
