@@ -337,6 +337,15 @@ class RegimeMapTest(unittest.TestCase):
         self.assertEqual(run.returncode, 0, run.stderr)
         return run.stdout
 
+    def signed_in_page(self):
+        page = self.browser.new_page()
+        page.navigate(self.base + "/login")
+        page.wait_for("document.getElementById('token')")
+        page.evaluate(f"document.getElementById('token').value = {json.dumps(CLIENT_TOKEN)}")
+        page.evaluate("document.querySelector('#login button').click()")
+        page.wait_for("location.pathname === '/'")
+        return page
+
     def test_the_page_draws_the_map_with_its_boundary(self):
         spec = os.path.join(self.dir, "plane.json")
         with open(spec, "w") as f:
@@ -358,12 +367,7 @@ class RegimeMapTest(unittest.TestCase):
         self.assertGreater(len(want["points"]), 15)
         self.assertGreater(len(want["boundary"]), 0)
 
-        page = self.browser.new_page()
-        page.navigate(self.base + "/login")
-        page.wait_for("document.getElementById('token')")
-        page.evaluate(f"document.getElementById('token').value = {json.dumps(CLIENT_TOKEN)}")
-        page.evaluate("document.querySelector('#login button').click()")
-        page.wait_for("location.pathname === '/'")
+        page = self.signed_in_page()
         page.navigate(f"{self.base}/sweep?id={sweep_id}")
         # The menus offer the map's axes; the default map is over r and rho.
         page.wait_for("document.querySelector('#rmap svg')", timeout=30)
@@ -430,12 +434,7 @@ class RegimeMapTest(unittest.TestCase):
                        "stall_cycles": 60, "analyses": ["DIMENSIONS"]}, f)
         self.clpsweep("submit", spec, "--wait")
         sweep_id = api(self.http, "/api/v1/sweeps")["sweeps"][0]["sweep_id"]
-        page = self.browser.new_page()
-        page.navigate(self.base + "/login")
-        page.wait_for("document.getElementById('token')")
-        page.evaluate(f"document.getElementById('token').value = {json.dumps(CLIENT_TOKEN)}")
-        page.evaluate("document.querySelector('#login button').click()")
-        page.wait_for("location.pathname === '/'")
+        page = self.signed_in_page()
         page.navigate(f"{self.base}/sweep?id={sweep_id}")
         page.wait_for("document.querySelector('#rmap svg')", timeout=30)
         options = lambda id: page.evaluate(  # noqa: E731
