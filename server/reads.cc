@@ -130,11 +130,27 @@ absl::Status ReadSweeps(Store& store, const v1::ListSweepsRequest& request,
 
 absl::Status ReadSurface(Store& store, const v1::GetSurfaceRequest& request,
                          v1::GetSurfaceResponse* response) {
+  // A request that is wrong whatever the points is refused before any is
+  // read (no points give no series, and every check of the request alone).
+  if (absl::StatusOr<v1::Surface> empty = BuildSurface({}, request); !empty.ok()) {
+    return empty.status();
+  }
   const bool arrays = request.metric() == "spectrum";
-  absl::StatusOr<std::vector<StoredPoint>> points =
-      store.GetSweepPoints(request.sweep_id(), arrays);
+  // The points the filters leave, by their place; the whole sweep only when
+  // no point is left, for the error (or the empty surface) that gives.
+  SweepAxes axes;
+  absl::StatusOr<std::vector<StoredPoint>> points = store.GetSweepPointsAt(
+      request.sweep_id(),
+      [&](const SweepAxes& of_sweep) { return SurfaceSelection(request, of_sweep); }, arrays,
+      &axes);
   if (!points.ok()) return points.status();
-  absl::StatusOr<v1::Surface> surface = BuildSurface(*points, request);
+  absl::StatusOr<v1::Surface> surface = absl::NotFoundError("no point selected");
+  if (!points->empty()) surface = BuildSurface(*points, request, axes);
+  if (absl::IsNotFound(surface.status()) || (surface.ok() && surface->series_size() == 0)) {
+    points = store.GetSweepPoints(request.sweep_id(), arrays);
+    if (!points.ok()) return points.status();
+    surface = BuildSurface(*points, request);
+  }
   if (!surface.ok()) return surface.status();
   *response->mutable_surface() = *std::move(surface);
   return absl::OkStatus();

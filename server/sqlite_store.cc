@@ -73,6 +73,7 @@
 #include "server/sqlite_schema.h"
 #include "server/store.h"
 #include "server/store_rows.h"
+#include "server/sweep_recount.h"
 
 namespace clpsweep::server {
 
@@ -90,6 +91,40 @@ absl::string_view SweepStateName(SweepState state) {
       return "FAILED";
   }
   return "UNKNOWN";
+}
+
+absl::StatusOr<std::vector<StoredPoint>> Store::GetSweepPointsAt(int64_t sweep_id,
+                                                                 const PointSelector& select,
+                                                                 bool with_arrays,
+                                                                 SweepAxes* axes) {
+  absl::StatusOr<std::vector<StoredPoint>> all = GetSweepPoints(sweep_id, with_arrays);
+  if (!all.ok()) return all.status();
+  std::set<std::pair<int, int>> robots;
+  std::set<std::pair<int, engine::ResolverKind>> resolvers;
+  std::set<double> r, rho, w0;
+  for (const StoredPoint& p : *all) {
+    robots.insert({p.ref.robot_index, p.ref.joints});
+    resolvers.insert({p.ref.resolver, p.ref.resolver_kind});
+    r.insert(p.ref.r);
+    rho.insert(p.ref.rho);
+    w0.insert(p.ref.w0);
+  }
+  *axes = {.robots = {robots.begin(), robots.end()},
+           .resolvers = {resolvers.begin(), resolvers.end()},
+           .r = {r.begin(), r.end()},
+           .rho = {rho.begin(), rho.end()},
+           .w0 = {w0.begin(), w0.end()}};
+  const PointSelection selection = select(*axes);
+  const auto in = [](const std::optional<std::vector<double>>& chosen, double v) {
+    return !chosen || std::find(chosen->begin(), chosen->end(), v) != chosen->end();
+  };
+  std::vector<StoredPoint> points;
+  for (StoredPoint& p : *all) {
+    if (in(selection.r, p.ref.r) && in(selection.rho, p.ref.rho) && in(selection.w0, p.ref.w0)) {
+      points.push_back(std::move(p));
+    }
+  }
+  return points;
 }
 
 namespace {
@@ -120,6 +155,47 @@ SweepState DeriveState(bool cancelled, int64_t total, int64_t done, int64_t fail
   if (done == total) return failed == total ? SweepState::kFailed : SweepState::kDone;
   if (done > 0 || any_leased) return SweepState::kRunning;
   return SweepState::kPending;
+}
+
+// points_done and points_failed from the counts of sweep_counts (or of a
+// recount): settled are the points with a result no open job of the sweep
+// may still replace, those whose job failed for good without a result, and
+// the unreachable ones, which have no results row and are done from the
+// start.
+void SettleCounts(int64_t with_result, int64_t failed, int64_t failed_open,
+                  int64_t failed_no_result, SweepInfo* info) {
+  info->points_done = with_result - failed_open + failed_no_result + info->points_unreachable;
+  info->points_failed = failed - failed_open + failed_no_result;
+}
+
+// A change to a sweep's row of sweep_counts (its columns, in order).
+struct CountDelta {
+  int64_t points = 0, cached = 0, unreachable = 0, with_result = 0, failed = 0, singular = 0,
+          diverged = 0, failed_open = 0, failed_no_result = 0, jobs = 0, jobs_leased = 0,
+          jobs_closed = 0, jobs_cancelled = 0;
+};
+
+// n points of a sweep gaining (n < 0: losing) a result of this status.
+void CountResult(absl::string_view status, int64_t n, CountDelta* d) {
+  d->with_result += n;
+  if (status == "FAILED") d->failed += n;
+  if (status == "SINGULAR") d->singular += n;
+  if (status == "DIVERGED") d->diverged += n;
+}
+
+bool IsOpen(absl::string_view job_state) {
+  return job_state == "QUEUED" || job_state == "LEASED";
+}
+
+// A statement prepared for one use on `db`, finalized after it.
+absl::StatusOr<Statement> PrepareOnce(sqlite3* db, const std::string& sql) {
+  sqlite3_stmt* stmt = nullptr;
+  const int rc = sqlite3_prepare_v2(db, sql.c_str(), static_cast<int>(sql.size()), &stmt, nullptr);
+  if (rc != SQLITE_OK) {
+    sqlite3_finalize(stmt);
+    return SqliteStatus(rc, db, absl::StrCat("prepare ", absl::string_view(sql).substr(0, 72)));
+  }
+  return Statement(stmt, nullptr);
 }
 
 // A job's current lease, as read for a lease check.
@@ -189,6 +265,10 @@ class SqliteStore : public Store {
   absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsPage(int64_t sweep_id, int64_t after_index,
                                                               int max_points,
                                                               int64_t max_bytes) override;
+  absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsAt(int64_t sweep_id,
+                                                            const PointSelector& select,
+                                                            bool with_arrays,
+                                                            SweepAxes* axes) override;
   absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) override;
   absl::StatusOr<StoreStats> Stats() override;
 
@@ -241,6 +321,14 @@ class SqliteStore : public Store {
   absl::Status TouchSweep(int64_t sweep_id, double now);
   absl::Status SetJobState(int64_t job_id, absl::string_view state, absl::string_view error,
                            double now);
+  // Adds d to the sweep's row of sweep_counts.
+  absl::Status AddCounts(int64_t sweep_id, const CountDelta& d);
+  // SetJobState from state `from` to `to`, and the sweep's counts with it.
+  // REQUIRES: the job is in `from` (QUEUED or LEASED).
+  absl::Status MoveJob(int64_t job_id, int64_t sweep_id, absl::string_view from,
+                       absl::string_view to, absl::string_view error, double now);
+  // The state of the job of sweep_id holding its point idx; empty for none.
+  absl::StatusOr<std::string> JobStateOfPoint(int64_t sweep_id, int64_t idx);
   // Stores the result under key unless one is there (a FAILED one gives way
   // to a non-FAILED one); true when it wrote.
   absl::StatusOr<bool> StoreResult(const std::string& key, const engine::PointResult& result,
@@ -508,83 +596,33 @@ absl::Status SqliteStore::AddToCounter(const char* name, int64_t delta) {
 }
 
 absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
+  CLPSWEEP_ASSIGN_OR_RETURN(
+      Statement s,
+      Prepare("SELECT s.name, s.cancelled, s.created_at, s.updated_at, c.points, c.cached,"
+              " c.unreachable, c.with_result, c.failed, c.singular, c.diverged, c.failed_open,"
+              " c.failed_no_result, c.jobs, c.jobs_leased, c.jobs_closed, c.jobs_cancelled"
+              " FROM sweeps s LEFT JOIN sweep_counts c ON c.sweep_id = s.id WHERE s.id = ?1"));
+  CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+  if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+  if (s.IsNull(4)) return absl::DataLossError(absl::StrCat("sweep ", sweep_id, " has no counts"));
   SweepInfo info;
   info.id = sweep_id;
-  bool cancelled = false;
-  {
-    CLPSWEEP_ASSIGN_OR_RETURN(
-        Statement s,
-        Prepare("SELECT name, cancelled, created_at, updated_at FROM sweeps WHERE id = ?1"));
-    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-    if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-    info.name = s.Text(0);
-    cancelled = s.Int(1) != 0;
-    info.created_at = s.Real(2);
-    info.updated_at = s.Real(3);
-  }
-  int64_t with_result = 0, failed = 0;
-  {
-    CLPSWEEP_ASSIGN_OR_RETURN(
-        Statement s,
-        Prepare("SELECT count(*), count(r.point_key), coalesce(sum(r.status = 'FAILED'), 0),"
-                " coalesce(sum(sp.cached), 0), coalesce(sum(r.status = 'SINGULAR'), 0),"
-                " coalesce(sum(r.status = 'DIVERGED'), 0), coalesce(sum(sp.unreachable <> ''), 0)"
-                " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
-                " WHERE sp.sweep_id = ?1"));
-    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
-    info.points_total = s.Int(0);
-    with_result = s.Int(1);
-    failed = s.Int(2);
-    info.points_cached = s.Int(3);
-    info.points_singular = s.Int(4);
-    info.points_diverged = s.Int(5);
-    info.points_unreachable = s.Int(6);
-  }
-  int64_t failed_unsettled = 0;
-  {
-    // FAILED results an open job of this sweep is still to retry. Each point
-    // is in at most one job of its sweep, so nothing is counted twice.
-    CLPSWEEP_ASSIGN_OR_RETURN(
-        Statement s,
-        // CROSS JOIN keeps SQLite from scanning the whole sweep for it.
-        Prepare("SELECT count(*) FROM jobs j CROSS JOIN job_points jp ON jp.job_id = j.id"
-                " CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
-                " CROSS JOIN results r ON r.point_key = sp.point_key"
-                " WHERE j.sweep_id = ?1 AND j.state IN ('QUEUED', 'LEASED')"
-                " AND r.status = 'FAILED'"));
-    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
-    failed_unsettled = s.Int(0);
-  }
-  int64_t failed_without_result = 0;
-  {
-    // Points whose job failed for good without a FAILED row for them (the
-    // file could not take one): settled, as failed. Usually none.
-    CLPSWEEP_ASSIGN_OR_RETURN(
-        Statement s,
-        Prepare("SELECT count(*) FROM jobs j CROSS JOIN job_points jp ON jp.job_id = j.id"
-                " CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
-                " LEFT JOIN results r ON r.point_key = sp.point_key"
-                " WHERE j.sweep_id = ?1 AND j.state = 'FAILED' AND r.point_key IS NULL"));
-    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
-    failed_without_result = s.Int(0);
-  }
-  // An unreachable point has no results row: it is done from the start.
-  info.points_done =
-      with_result - failed_unsettled + failed_without_result + info.points_unreachable;
-  info.points_failed = failed - failed_unsettled + failed_without_result;
-  bool any_leased = false;
-  {
-    CLPSWEEP_ASSIGN_OR_RETURN(
-        Statement s,
-        Prepare("SELECT count(*), coalesce(sum(state IN ('DONE', 'FAILED')), 0),"
-                " coalesce(sum(state = 'CANCELLED'), 0), coalesce(sum(state = 'LEASED'), 0)"
-                " FROM jobs WHERE sweep_id = ?1"));
-    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
-    info.jobs_total = s.Int(0);
-    info.jobs_done = s.Int(1);
-    info.jobs_cancelled = s.Int(2);
-    any_leased = s.Int(3) > 0;
-  }
+  info.name = s.Text(0);
+  const bool cancelled = s.Int(1) != 0;
+  info.created_at = s.Real(2);
+  info.updated_at = s.Real(3);
+  info.points_total = s.Int(4);
+  info.points_cached = s.Int(5);
+  info.points_unreachable = s.Int(6);
+  const int64_t with_result = s.Int(7), failed = s.Int(8);
+  info.points_singular = s.Int(9);
+  info.points_diverged = s.Int(10);
+  const int64_t failed_open = s.Int(11), failed_no_result = s.Int(12);
+  info.jobs_total = s.Int(13);
+  const bool any_leased = s.Int(14) > 0;
+  info.jobs_done = s.Int(15);
+  info.jobs_cancelled = s.Int(16);
+  SettleCounts(with_result, failed, failed_open, failed_no_result, &info);
   info.state =
       DeriveState(cancelled, info.points_total, info.points_done, info.points_failed, any_leased);
   return info;
@@ -668,6 +706,73 @@ absl::Status SqliteStore::SetJobState(int64_t job_id, absl::string_view state,
       Statement s,
       Prepare("UPDATE jobs SET state = ?2, last_error = ?3, updated_at = ?4 WHERE id = ?1"));
   return s.BindInt(1, job_id).BindText(2, state).BindText(3, error).BindReal(4, now).Run();
+}
+
+absl::Status SqliteStore::AddCounts(int64_t sweep_id, const CountDelta& d) {
+  CLPSWEEP_ASSIGN_OR_RETURN(
+      Statement s,
+      Prepare("UPDATE sweep_counts SET points = points + ?2, cached = cached + ?3,"
+              " unreachable = unreachable + ?4, with_result = with_result + ?5,"
+              " failed = failed + ?6, singular = singular + ?7, diverged = diverged + ?8,"
+              " failed_open = failed_open + ?9, failed_no_result = failed_no_result + ?10,"
+              " jobs = jobs + ?11, jobs_leased = jobs_leased + ?12,"
+              " jobs_closed = jobs_closed + ?13, jobs_cancelled = jobs_cancelled + ?14"
+              " WHERE sweep_id = ?1"));
+  s.BindInt(1, sweep_id)
+      .BindInt(2, d.points)
+      .BindInt(3, d.cached)
+      .BindInt(4, d.unreachable)
+      .BindInt(5, d.with_result)
+      .BindInt(6, d.failed)
+      .BindInt(7, d.singular)
+      .BindInt(8, d.diverged)
+      .BindInt(9, d.failed_open)
+      .BindInt(10, d.failed_no_result)
+      .BindInt(11, d.jobs)
+      .BindInt(12, d.jobs_leased)
+      .BindInt(13, d.jobs_closed)
+      .BindInt(14, d.jobs_cancelled);
+  CLPSWEEP_RETURN_IF_ERROR(s.Run());
+  if (sqlite3_changes(conn_.db()) != 1) {
+    return absl::DataLossError(absl::StrCat("sweep ", sweep_id, " has no counts"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string_view from,
+                                  absl::string_view to, absl::string_view error, double now) {
+  CountDelta d;
+  if (from == "LEASED") --d.jobs_leased;
+  if (to == "LEASED") ++d.jobs_leased;
+  if (IsOpen(from) && !IsOpen(to)) {
+    // Its points' FAILED results are settled now, and those without a
+    // result count as failed when it fails for good.
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s,
+        Prepare("SELECT coalesce(sum(r.status = 'FAILED'), 0),"
+                " coalesce(sum(r.point_key IS NULL), 0)"
+                " FROM job_points jp CROSS JOIN sweep_points sp ON sp.sweep_id = ?2"
+                " AND sp.idx = jp.idx LEFT JOIN results r ON r.point_key = sp.point_key"
+                " WHERE jp.job_id = ?1"));
+    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, sweep_id).Step().status());
+    d.failed_open -= s.Int(0);
+    if (to == "FAILED") d.failed_no_result += s.Int(1);
+    if (to == "CANCELLED") {
+      ++d.jobs_cancelled;
+    } else {
+      ++d.jobs_closed;
+    }
+  }
+  CLPSWEEP_RETURN_IF_ERROR(SetJobState(job_id, to, error, now));
+  return AddCounts(sweep_id, d);
+}
+
+absl::StatusOr<std::string> SqliteStore::JobStateOfPoint(int64_t sweep_id, int64_t idx) {
+  CLPSWEEP_ASSIGN_OR_RETURN(
+      Statement s, Prepare("SELECT j.state FROM job_points jp CROSS JOIN jobs j ON j.id = jp.job_id"
+                           " WHERE jp.idx = ?2 AND j.sweep_id = ?1"));
+  CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).BindInt(2, idx).Step());
+  return row ? s.Text(0) : std::string();
 }
 
 absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
@@ -796,12 +901,46 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
   }
   if (result.lyapunov) CLPSWEEP_RETURN_IF_ERROR(StoreLyapunov(key, *result.lyapunov));
-  // Every sweep holding the key has changed.
-  CLPSWEEP_ASSIGN_OR_RETURN(
-      Statement touch,
-      Prepare("UPDATE sweeps SET updated_at = max(updated_at, ?2)"
-              " WHERE id IN (SELECT sweep_id FROM sweep_points WHERE point_key = ?1)"));
-  CLPSWEEP_RETURN_IF_ERROR(touch.BindText(1, key).BindReal(2, now).Run());
+  // Every sweep holding the key has changed: its counts of results, and
+  // where a point of it is in an open job (a FAILED result there is not
+  // settled) or in a FAILED one without a result (settled as failed), the
+  // counts of those. Only a FAILED result, old or new, or a sweep that has
+  // such failed points needs the point's job.
+  std::vector<std::pair<int64_t, int64_t>> holders;  // sweep id, idx
+  {
+    CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                              Prepare("SELECT sweep_id, idx FROM sweep_points WHERE point_key = ?1"
+                                      " ORDER BY sweep_id"));
+    s.BindText(1, key);
+    while (true) {
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
+      if (!row) break;
+      holders.push_back({s.Int(0), s.Int(1)});
+    }
+  }
+  const bool now_failed = result.status == engine::PointStatus::kFailed;
+  const bool was_failed = existing.has_value();  // only a FAILED result gives way
+  std::map<int64_t, CountDelta> deltas;
+  for (const auto& [sweep_id, idx] : holders) {
+    CountDelta& d = deltas[sweep_id];
+    if (was_failed) CountResult("FAILED", -1, &d);
+    CountResult(engine::PointStatusName(result.status), 1, &d);
+    bool need_job = was_failed || now_failed;
+    if (!need_job) {
+      CLPSWEEP_ASSIGN_OR_RETURN(
+          Statement s, Prepare("SELECT failed_no_result FROM sweep_counts WHERE sweep_id = ?1"));
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+      need_job = row && s.Int(0) > 0;
+    }
+    if (!need_job) continue;
+    CLPSWEEP_ASSIGN_OR_RETURN(const std::string state, JobStateOfPoint(sweep_id, idx));
+    if (IsOpen(state)) d.failed_open += (now_failed ? 1 : 0) - (was_failed ? 1 : 0);
+    if (state == "FAILED" && !was_failed) --d.failed_no_result;
+  }
+  for (const auto& [sweep_id, d] : deltas) {
+    CLPSWEEP_RETURN_IF_ERROR(AddCounts(sweep_id, d));
+    CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+  }
   return true;
 }
 
@@ -831,7 +970,7 @@ absl::Status SqliteStore::FailJobForGood(int64_t job_id, int64_t sweep_id, const
   } else {
     return stored;
   }
-  CLPSWEEP_RETURN_IF_ERROR(SetJobState(job_id, "FAILED", job_error, now));
+  CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, sweep_id, "LEASED", "FAILED", job_error, now));
   return TouchSweep(sweep_id, now);
 }
 
@@ -859,7 +998,8 @@ absl::Status SqliteStore::ExpireLeases(double now) {
           job.job_id, job.sweep_id,
           absl::StrCat("lease expired ", job.attempts, " times (worker lost?)"), now));
     } else {
-      CLPSWEEP_RETURN_IF_ERROR(SetJobState(job.job_id, "QUEUED", "lease expired", now));
+      CLPSWEEP_RETURN_IF_ERROR(
+          MoveJob(job.job_id, job.sweep_id, "LEASED", "QUEUED", "lease expired", now));
       CLPSWEEP_RETURN_IF_ERROR(TouchSweep(job.sweep_id, now));
     }
   }
@@ -970,14 +1110,20 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
                                        const std::vector<const engine::SweepPoint*>& points,
                                        int points_per_job, double now) {
   std::vector<int64_t> to_run;  // indexes, ascending
+  CountDelta counts;
+  std::set<std::pair<int, int>> robots;
+  std::set<std::pair<int, std::string>> resolvers;
+  std::set<double> rs, rhos, w0s;
   for (const engine::SweepPoint* p : points) {
-    bool cached = false;
-    if (p->unreachable.empty()) {
-      CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement s,
-          Prepare("SELECT 1 FROM results WHERE point_key = ?1 AND status <> 'FAILED'"));
-      CLPSWEEP_ASSIGN_OR_RETURN(cached, s.BindText(1, p->key).Step());
+    std::optional<std::string> status;  // of the key's stored result
+    {
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                                Prepare("SELECT status FROM results WHERE point_key = ?1"));
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindText(1, p->key).Step());
+      if (row) status = s.Text(0);
     }
+    const bool runs = p->unreachable.empty();
+    const bool cached = runs && status && *status != "FAILED";
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s, Prepare("INSERT INTO sweep_points (sweep_id, idx, robot, resolver, joints,"
                              " resolver_kind, r, rho, w0, point_key, cached, unreachable,"
@@ -1000,7 +1146,44 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
         .BindOptReal(14, p->dls_lambda)
         .BindOptReal(15, p->gp_gain);
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
-    if (!cached && p->unreachable.empty()) to_run.push_back(p->index);
+    ++counts.points;
+    counts.cached += cached;
+    counts.unreachable += !runs;
+    if (status) CountResult(*status, 1, &counts);
+    if (runs && !cached) {
+      to_run.push_back(p->index);
+      if (status) ++counts.failed_open;  // a FAILED result the new job retries
+    }
+    robots.insert({p->robot_index, p->spec.arm.joints()});
+    resolvers.insert({p->resolver, std::string(engine::ResolverName(p->spec.resolver.kind))});
+    rs.insert(p->r);
+    rhos.insert(p->rho);
+    w0s.insert(p->w0);
+  }
+  // The axes' values, for surfaces (GetSweepPointsAt).
+  const auto add_axis = [&](absl::string_view axis, auto bind_value,
+                            absl::string_view detail) -> absl::Status {
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s, Prepare("INSERT OR IGNORE INTO sweep_axes (sweep_id, axis, value, detail)"
+                             " VALUES (?1, ?2, ?3, ?4)"));
+    s.BindInt(1, sweep_id).BindText(2, axis).BindText(4, detail);
+    bind_value(s);
+    return s.Run();
+  };
+  for (const auto& [robot, joints] : robots) {
+    CLPSWEEP_RETURN_IF_ERROR(add_axis(
+        "robot", [&](Statement& s) { s.BindInt(3, robot); }, absl::StrCat(joints)));
+  }
+  for (const auto& [resolver, kind] : resolvers) {
+    CLPSWEEP_RETURN_IF_ERROR(
+        add_axis("resolver", [&](Statement& s) { s.BindInt(3, resolver); }, kind));
+  }
+  for (const auto& [axis, values] : {std::pair<absl::string_view, const std::set<double>*>{"r", &rs},
+                                     {"rho", &rhos},
+                                     {"w0", &w0s}}) {
+    for (const double v : *values) {
+      CLPSWEEP_RETURN_IF_ERROR(add_axis(axis, [&](Statement& s) { s.BindReal(3, v); }, ""));
+    }
   }
   for (size_t first = 0; first < to_run.size(); first += points_per_job) {
     int64_t job_id = 0;
@@ -1017,8 +1200,9 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
                                 Prepare("INSERT INTO job_points (job_id, idx) VALUES (?1, ?2)"));
       CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, to_run[i]).Run());
     }
+    ++counts.jobs;
   }
-  return absl::OkStatus();
+  return AddCounts(sweep_id, counts);
 }
 
 absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double now) {
@@ -1063,6 +1247,11 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double
           .BindReal(4, now);
       CLPSWEEP_RETURN_IF_ERROR(s.Run());
       sweep_id = conn_.LastInsertRowid();
+    }
+    {
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                                Prepare("INSERT INTO sweep_counts (sweep_id) VALUES (?1)"));
+      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Run());
     }
     CLPSWEEP_RETURN_IF_ERROR(InsertPoints(sweep_id, points, sweep.points_per_job, now));
     return LoadSweepInfo(sweep_id);
@@ -1195,6 +1384,14 @@ absl::StatusOr<SweepInfo> SqliteStore::CancelSweep(int64_t sweep_id, double now)
                                         " WHERE sweep_id = ?1 AND state IN ('QUEUED', 'LEASED')"));
       CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).BindReal(2, now).Run());
     }
+    {
+      // Every open job is cancelled: none is leased, and no FAILED result
+      // waits on a retry.
+      CLPSWEEP_ASSIGN_OR_RETURN(
+          Statement s, Prepare("UPDATE sweep_counts SET jobs_cancelled = jobs - jobs_closed,"
+                               " jobs_leased = 0, failed_open = 0 WHERE sweep_id = ?1"));
+      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Run());
+    }
     return LoadSweepInfo(sweep_id);
   });
 }
@@ -1230,7 +1427,7 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
         // it was queued: there is nothing left to run.
         if (std::all_of(points.begin(), points.end(),
                         [](const JobPoint& p) { return p.has_final_result; })) {
-          CLPSWEEP_RETURN_IF_ERROR(SetJobState(job_id, "DONE", "", now));
+          CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, sweep_id, "QUEUED", "DONE", "", now));
           CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
           continue;
         }
@@ -1264,6 +1461,9 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
           leased.push_back(std::move(job));
           CLPSWEEP_RETURN_IF_ERROR(s.Step().status());  // finish the statement
         }
+        CountDelta leased_one;
+        leased_one.jobs_leased = 1;
+        CLPSWEEP_RETURN_IF_ERROR(AddCounts(sweep_id, leased_one));
         CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
         auto spec = specs.find(sweep_id);
         if (spec == specs.end()) {
@@ -1345,7 +1545,7 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
     for (const KeyedResult& r : results) {
       CLPSWEEP_RETURN_IF_ERROR(StoreResult(r.key, r.result, now).status());
     }
-    CLPSWEEP_RETURN_IF_ERROR(SetJobState(job_id, "DONE", "", now));
+    CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now));
     return TouchSweep(job.sweep_id, now);
   });
 }
@@ -1365,7 +1565,7 @@ absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std
           Statement s, Prepare("UPDATE jobs SET attempts = max(attempts - 1, 0) WHERE id = ?1"));
       CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).Run());
     }
-    CLPSWEEP_RETURN_IF_ERROR(SetJobState(job_id, "QUEUED", error, now));
+    CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "QUEUED", error, now));
     return TouchSweep(job.sweep_id, now);
   });
 }
@@ -1435,6 +1635,125 @@ absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPointsPage(int64_t
   });
 }
 
+absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPointsAt(int64_t sweep_id,
+                                                                       const PointSelector& select,
+                                                                       bool with_arrays,
+                                                                       SweepAxes* axes) {
+  if (!readers_.empty()) {
+    return OnReader([&](SqliteStore* r) {
+      return r->GetSweepPointsAt(sweep_id, select, with_arrays, axes);
+    });
+  }
+  absl::MutexLock lock(&mu_);
+  return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {
+    int64_t total = 0;
+    {
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                                Prepare("SELECT points FROM sweep_counts WHERE sweep_id = ?1"));
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+      if (!row) {
+        CLPSWEEP_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
+        return absl::DataLossError(absl::StrCat("sweep ", sweep_id, " has no counts"));
+      }
+      total = s.Int(0);
+    }
+    *axes = SweepAxes();
+    {
+      CLPSWEEP_ASSIGN_OR_RETURN(
+          Statement s, Prepare("SELECT axis, value, detail FROM sweep_axes WHERE sweep_id = ?1"
+                               " ORDER BY axis, value"));
+      s.BindInt(1, sweep_id);
+      while (true) {
+        CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
+        if (!row) break;
+        const std::string axis = s.Text(0);
+        const std::string detail = s.Text(2);
+        if (axis == "robot") {
+          int joints = 0;
+          if (!absl::SimpleAtoi(detail, &joints)) {
+            return absl::DataLossError(absl::StrCat("sweep_axes: robot joints '", detail, "'"));
+          }
+          axes->robots.push_back({static_cast<int>(s.Int(1)), joints});
+        } else if (axis == "resolver") {
+          absl::StatusOr<engine::ResolverKind> kind = engine::ParseResolver(detail);
+          if (!kind.ok()) {
+            return absl::DataLossError(absl::StrCat("sweep_axes: resolver kind '", detail, "'"));
+          }
+          axes->resolvers.push_back({static_cast<int>(s.Int(1)), *kind});
+        } else if (axis == "r") {
+          axes->r.push_back(s.Real(1));
+        } else if (axis == "rho") {
+          axes->rho.push_back(s.Real(1));
+        } else if (axis == "w0") {
+          axes->w0.push_back(s.Real(1));
+        }
+      }
+    }
+    const PointSelection selection = select(*axes);
+    // Each axis' values to seek, sorted: the selection's, or all.
+    auto values = [](const std::optional<std::vector<double>>& chosen,
+                     const std::vector<double>& all) {
+      std::vector<double> v = chosen ? *chosen : all;
+      std::sort(v.begin(), v.end());
+      v.erase(std::unique(v.begin(), v.end()), v.end());
+      return v;
+    };
+    const std::vector<double> w0 = values(selection.w0, axes->w0);
+    const std::vector<double> rho = values(selection.rho, axes->rho);
+    const std::vector<double> r = values(selection.r, axes->r);
+    // A seek by place per combination of the values, or one pass over the
+    // sweep when there would be more seeks than a quarter of its points
+    // (or more values than a statement binds).
+    const double seeks = static_cast<double>(w0.size()) * rho.size() * r.size();
+    const bool by_place = (selection.w0 || selection.rho || selection.r) &&
+                          4 * seeks <= static_cast<double>(total) &&
+                          w0.size() + rho.size() + r.size() < 30000;
+    std::vector<StoredPoint> points;
+    if (by_place) {
+      std::string sql = kSelectSweepPointsByPlace;
+      int param = 2;
+      for (const auto& [column, list] :
+           {std::pair<const char*, const std::vector<double>*>{"sp.w0", &w0},
+            {"sp.rho", &rho},
+            {"sp.r", &r}}) {
+        absl::StrAppend(&sql, " AND ", column, " IN (");
+        for (size_t i = 0; i < list->size(); ++i) {
+          absl::StrAppend(&sql, i == 0 ? "?" : ", ?", param++);
+        }
+        absl::StrAppend(&sql, ")");
+      }
+      absl::StrAppend(&sql, " ORDER BY sp.idx");
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement s, PrepareOnce(conn_.db(), sql));
+      s.BindInt(1, sweep_id);
+      param = 2;
+      for (const std::vector<double>* list : {&w0, &rho, &r}) {
+        for (const double v : *list) s.BindReal(param++, v);
+      }
+      while (true) {
+        CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
+        if (!row) break;
+        CLPSWEEP_ASSIGN_OR_RETURN(StoredPoint point, ReadStoredPoint(s, with_arrays));
+        points.push_back(std::move(point));
+      }
+      return points;
+    }
+    const auto in = [](const std::vector<double>& sorted, double v) {
+      return std::binary_search(sorted.begin(), sorted.end(), v);
+    };
+    CLPSWEEP_ASSIGN_OR_RETURN(Statement s, Prepare(kSelectSweepPoints));
+    s.BindInt(1, sweep_id);
+    while (true) {
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
+      if (!row) break;
+      CLPSWEEP_ASSIGN_OR_RETURN(const PointRef ref, ReadPointRef(s));
+      if (!in(w0, ref.w0) || !in(rho, ref.rho) || !in(r, ref.r)) continue;
+      CLPSWEEP_ASSIGN_OR_RETURN(StoredPoint point, ReadStoredPoint(s, with_arrays));
+      points.push_back(std::move(point));
+    }
+    return points;
+  });
+}
+
 absl::StatusOr<StoredPoint> SqliteStore::GetPoint(int64_t sweep_id, int64_t index) {
   if (!readers_.empty())
     return OnReader([&](SqliteStore* r) { return r->GetPoint(sweep_id, index); });
@@ -1480,6 +1799,87 @@ absl::StatusOr<StoreStats> SqliteStore::Stats() {
 }
 
 }  // namespace
+
+absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
+  const auto Prepare = [db](const char* sql) { return PrepareOnce(db, sql); };
+  SweepInfo info;
+  info.id = sweep_id;
+  bool cancelled = false;
+  {
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s,
+        Prepare("SELECT name, cancelled, created_at, updated_at FROM sweeps WHERE id = ?1"));
+    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+    if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+    info.name = s.Text(0);
+    cancelled = s.Int(1) != 0;
+    info.created_at = s.Real(2);
+    info.updated_at = s.Real(3);
+  }
+  int64_t with_result = 0, failed = 0;
+  {
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s,
+        Prepare("SELECT count(*), count(r.point_key), coalesce(sum(r.status = 'FAILED'), 0),"
+                " coalesce(sum(sp.cached), 0), coalesce(sum(r.status = 'SINGULAR'), 0),"
+                " coalesce(sum(r.status = 'DIVERGED'), 0), coalesce(sum(sp.unreachable <> ''), 0)"
+                " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
+                " WHERE sp.sweep_id = ?1"));
+    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
+    info.points_total = s.Int(0);
+    with_result = s.Int(1);
+    failed = s.Int(2);
+    info.points_cached = s.Int(3);
+    info.points_singular = s.Int(4);
+    info.points_diverged = s.Int(5);
+    info.points_unreachable = s.Int(6);
+  }
+  int64_t failed_unsettled = 0;
+  {
+    // FAILED results an open job of this sweep is still to retry. Each point
+    // is in at most one job of its sweep, so nothing is counted twice.
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s,
+        // CROSS JOIN keeps SQLite from scanning the whole sweep for it.
+        Prepare("SELECT count(*) FROM jobs j CROSS JOIN job_points jp ON jp.job_id = j.id"
+                " CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
+                " CROSS JOIN results r ON r.point_key = sp.point_key"
+                " WHERE j.sweep_id = ?1 AND j.state IN ('QUEUED', 'LEASED')"
+                " AND r.status = 'FAILED'"));
+    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
+    failed_unsettled = s.Int(0);
+  }
+  int64_t failed_without_result = 0;
+  {
+    // Points whose job failed for good without a FAILED row for them (the
+    // file could not take one): settled, as failed. Usually none.
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s,
+        Prepare("SELECT count(*) FROM jobs j CROSS JOIN job_points jp ON jp.job_id = j.id"
+                " CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
+                " LEFT JOIN results r ON r.point_key = sp.point_key"
+                " WHERE j.sweep_id = ?1 AND j.state = 'FAILED' AND r.point_key IS NULL"));
+    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
+    failed_without_result = s.Int(0);
+  }
+  SettleCounts(with_result, failed, failed_unsettled, failed_without_result, &info);
+  bool any_leased = false;
+  {
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s,
+        Prepare("SELECT count(*), coalesce(sum(state IN ('DONE', 'FAILED')), 0),"
+                " coalesce(sum(state = 'CANCELLED'), 0), coalesce(sum(state = 'LEASED'), 0)"
+                " FROM jobs WHERE sweep_id = ?1"));
+    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
+    info.jobs_total = s.Int(0);
+    info.jobs_done = s.Int(1);
+    info.jobs_cancelled = s.Int(2);
+    any_leased = s.Int(3) > 0;
+  }
+  info.state =
+      DeriveState(cancelled, info.points_total, info.points_done, info.points_failed, any_leased);
+  return info;
+}
 
 absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
                                                        const StoreOptions& options) {

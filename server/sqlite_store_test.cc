@@ -9,6 +9,7 @@
 #include <fstream>
 #include <iterator>
 #include <limits>
+#include <map>
 #include <memory>
 #include <random>
 #include <set>
@@ -22,8 +23,13 @@
 #include "engine/fingerprint.h"
 #include "engine/point.h"
 #include "engine/sweep.h"
+#include "google/protobuf/io/coded_stream.h"
+#include "google/protobuf/io/zero_copy_stream_impl_lite.h"
 #include "gtest/gtest.h"
+#include "server/reads.h"
 #include "server/store.h"
+#include "server/surface.h"
+#include "server/sweep_recount.h"
 
 namespace clpsweep::server {
 namespace {
@@ -1140,7 +1146,7 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   });
   query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
-        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 5); });
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 6); });
   // LYAPUNOV's row of schema 3 (FullResult's): scalars REAL, arrays packed.
   query(
       "SELECT typeof(kaplan_yorke), steps_per_cycle, length(exponents), length(block_std),"
@@ -1208,10 +1214,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
 TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
   TempDb db("version");
   { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
-  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 6 WHERE key = 'schema_version'");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 7 WHERE key = 'schema_version'");
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 6; this build reads versions 1 to 5"),
+  EXPECT_NE(store.status().message().find("schema version 7; this build reads versions 1 to 6"),
             std::string::npos)
       << store.status();
 }
@@ -1232,6 +1238,14 @@ void StoreAnOldSweep(const std::string& path, const engine::PointResult& first,
                   .ok());
 }
 
+// Takes schema 6's tables and indexes away again, for a file of schema 5.
+void DropSchemaSix(const std::string& path) {
+  for (const char* sql : {"DROP TABLE sweep_counts", "DROP TABLE sweep_axes",
+                          "DROP INDEX sweep_points_by_place", "DROP INDEX job_points_by_idx"}) {
+    ExecOnFile(path, sql);
+  }
+}
+
 // A file of schema 1 (made here by taking schema 2's columns away again)
 // opens migrated, with its results kept and read with the documented
 // defaults, and takes results of the new kind.
@@ -1248,6 +1262,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   for (const char* column : {"link_scale", "dls_lambda", "gp_gain"}) {     // schema 5's
     ExecOnFile(db.path(), absl::StrCat("ALTER TABLE sweep_points DROP COLUMN ", column));
   }
+  DropSchemaSix(db.path());
   ExecOnFile(db.path(), "UPDATE schema_meta SET value = 1 WHERE key = 'schema_version'");
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
@@ -1275,7 +1290,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   ExpectSameBits(expected, old);
 
   // Migrated through 2, 3 and 4 to the current version.
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 5);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 6);
 
   ASSERT_TRUE(store->CreateSweep(MakeSweep("new", Keys(5, 1), 1), kT0 + 2).ok());
   absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0 + 2, kTtl);
@@ -1362,7 +1377,7 @@ TEST(SqliteStoreFileTest, ReadOnlyRefusesWhatItCannotReadAndCreatesNothing) {
   const std::string bytes = FileBytes(old.path());
   store = OpenSqliteStoreReadOnly(old.path());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 5"),
+  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 6"),
             std::string::npos)
       << store.status();
   EXPECT_EQ(FileBytes(old.path()), bytes);
@@ -1431,6 +1446,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaFourFile) {
   for (const char* column : {"link_scale", "dls_lambda", "gp_gain"}) {
     ExecOnFile(db.path(), absl::StrCat("ALTER TABLE sweep_points DROP COLUMN ", column));
   }
+  DropSchemaSix(db.path());
   ExecOnFile(db.path(), "UPDATE schema_meta SET value = 4 WHERE key = 'schema_version'");
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
@@ -1447,7 +1463,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaFourFile) {
   ExpectSameBits(FullResult(3), *(*points)[0].result);
   ExpectSameBits(FullResult(4), *(*points)[1].result);
 
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 5);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 6);
 
   engine::SweepPoint scaled = MakePoint(2, Key(2));
   scaled.link_scale = 2.0;
@@ -1730,6 +1746,310 @@ TEST(SqliteStoreFileTest, ConcurrentWritesCommitTogetherAndFailAlone) {
   EXPECT_EQ(sqlite3_column_int64(stmt, 0), 0);
   sqlite3_finalize(stmt);
   sqlite3_close(raw);
+}
+
+// The counts a sweep's status is read from (sweep_counts), held against a
+// recount of its rows after each of a random mix of every write that
+// changes them: sweeps made and extended over keys they share (results
+// cached, FAILED ones retried by another sweep), leases, results of every
+// status, failures, releases, expiries, jobs failed for good with and
+// without their FAILED rows (a fault injected for one key), unreachable
+// points and cancels.
+void ExpectSameInfo(const SweepInfo& want, const SweepInfo& got, const std::string& where) {
+  EXPECT_EQ(want.name, got.name) << where;
+  EXPECT_EQ(want.state, got.state) << where;
+  EXPECT_EQ(want.points_total, got.points_total) << where;
+  EXPECT_EQ(want.points_done, got.points_done) << where;
+  EXPECT_EQ(want.points_failed, got.points_failed) << where;
+  EXPECT_EQ(want.points_singular, got.points_singular) << where;
+  EXPECT_EQ(want.points_diverged, got.points_diverged) << where;
+  EXPECT_EQ(want.points_unreachable, got.points_unreachable) << where;
+  EXPECT_EQ(want.points_cached, got.points_cached) << where;
+  EXPECT_EQ(want.jobs_total, got.jobs_total) << where;
+  EXPECT_EQ(want.jobs_done, got.jobs_done) << where;
+  EXPECT_EQ(want.jobs_cancelled, got.jobs_cancelled) << where;
+  EXPECT_EQ(want.created_at, got.created_at) << where;
+  EXPECT_EQ(want.updated_at, got.updated_at) << where;
+}
+
+TEST(SqliteStoreFileTest, CountsEqualARecountAfterARandomMixOfWrites) {
+  TempDb db("counts");
+  StoreOptions options;
+  options.max_attempts = 2;
+  std::unique_ptr<Store> store = OpenOrDie(db.path(), options);
+  ASSERT_NE(store, nullptr);
+  // The FAILED rows of keys 18 to 23 cannot be stored: their jobs fail for
+  // good without them (and a later result of another status counts).
+  ExecOnFile(db.path(),
+             "CREATE TRIGGER fault BEFORE INSERT ON results"
+             " WHEN NEW.status = 'FAILED' AND NEW.point_key IN ('key-18', 'key-19', 'key-20',"
+             " 'key-21', 'key-22', 'key-23')"
+             " BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+
+  std::mt19937_64 rng(20261217);
+  const auto pick = [&](int n) { return static_cast<int>(rng() % static_cast<uint64_t>(n)); };
+  constexpr int kKeys = 24;
+  std::vector<int64_t> sweeps;
+  std::map<int64_t, int64_t> next_index;  // by sweep
+  std::vector<LeasedJob> held;
+  double now = kT0;
+  int failed_for_good_without_rows = 0;
+  const auto random_points = [&](int64_t first, int n) {
+    std::vector<engine::SweepPoint> points;
+    std::set<int> used;
+    for (int i = 0; i < n; ++i) {
+      int k = pick(kKeys);
+      while (!used.insert(k).second) k = (k + 1) % kKeys;
+      engine::SweepPoint p = MakePoint(first + i, Key(k));
+      if (pick(8) == 0) p.unreachable = "the circle is out of reach";
+      points.push_back(std::move(p));
+    }
+    return points;
+  };
+  for (int step = 0; step < 600; ++step) {
+    now += 0.25 + pick(4);
+    const int op = sweeps.empty() ? 0 : pick(20);
+    if (op == 0) {
+      NewSweep sweep;
+      sweep.name = absl::StrCat("s", step);
+      sweep.spec = "spec";
+      sweep.points = random_points(0, 1 + pick(8));
+      sweep.points_per_job = 1 + pick(3);
+      absl::StatusOr<SweepInfo> info = store->CreateSweep(sweep, now);
+      ASSERT_TRUE(info.ok()) << info.status();
+      sweeps.push_back(info->id);
+      next_index[info->id] = static_cast<int64_t>(sweep.points.size());
+    } else if (op == 1) {
+      const int64_t id = sweeps[pick(static_cast<int>(sweeps.size()))];
+      std::vector<engine::SweepPoint> points = random_points(next_index[id], 1 + pick(4));
+      absl::StatusOr<SweepInfo> info = store->AddPoints(id, points, now);
+      if (info.ok()) next_index[id] += static_cast<int64_t>(points.size());
+    } else if (op == 2) {
+      store->CancelSweep(sweeps[pick(static_cast<int>(sweeps.size()))], now).IgnoreError();
+    } else if (op <= 7) {
+      absl::StatusOr<std::vector<LeasedJob>> jobs =
+          store->LeaseJobs("w", 1 + pick(3), 0, now, kTtl);
+      ASSERT_TRUE(jobs.ok()) << jobs.status();
+      for (LeasedJob& job : *jobs) held.push_back(std::move(job));
+    } else if (op <= 13 && !held.empty()) {
+      const size_t i = static_cast<size_t>(pick(static_cast<int>(held.size())));
+      std::vector<KeyedResult> results = ResultsFor(held[i], step);
+      for (KeyedResult& r : results) {
+        const int status = pick(6);
+        if (status == 0) {
+          engine::PointResult failed;
+          failed.status = engine::PointStatus::kFailed;
+          failed.error = "the worker's engine failed";
+          r.result = failed;
+        }
+        if (status == 1) r.result.status = engine::PointStatus::kSingular;
+        if (status == 2) r.result.status = engine::PointStatus::kDiverged;
+      }
+      store->CompleteJob(held[i].job_id, held[i].lease_token, "w", results, now).IgnoreError();
+      held.erase(held.begin() + static_cast<std::ptrdiff_t>(i));
+    } else if (op <= 16 && !held.empty()) {
+      const size_t i = static_cast<size_t>(pick(static_cast<int>(held.size())));
+      store->FailJob(held[i].job_id, held[i].lease_token, "w", "boom", pick(3) == 0, now)
+          .IgnoreError();
+      held.erase(held.begin() + static_cast<std::ptrdiff_t>(i));
+    } else {
+      now += kTtl;  // every lease held expires, requeued or failed for good
+      held.clear();
+    }
+    for (const int64_t id : sweeps) {
+      absl::StatusOr<SweepInfo> want = RecountSweep(raw, id);
+      ASSERT_TRUE(want.ok()) << want.status();
+      absl::StatusOr<SweepInfo> got = store->GetSweep(id);
+      ASSERT_TRUE(got.ok()) << got.status();
+      ExpectSameInfo(*want, *got, absl::StrCat("sweep ", id, " after step ", step));
+      if (HasFailure()) {
+        sqlite3_close(raw);
+        return;
+      }
+    }
+  }
+  // The mix reached every kind of count.
+  int64_t done = 0, failed = 0, singular = 0, diverged = 0, unreachable = 0, cached = 0,
+          cancelled = 0;
+  for (const int64_t id : sweeps) {
+    absl::StatusOr<SweepInfo> info = store->GetSweep(id);
+    ASSERT_TRUE(info.ok());
+    done += info->points_done;
+    failed += info->points_failed;
+    singular += info->points_singular;
+    diverged += info->points_diverged;
+    unreachable += info->points_unreachable;
+    cached += info->points_cached;
+    cancelled += info->jobs_cancelled;
+  }
+  EXPECT_GT(done, 0);
+  EXPECT_GT(failed, 0);
+  EXPECT_GT(singular, 0);
+  EXPECT_GT(diverged, 0);
+  EXPECT_GT(unreachable, 0);
+  EXPECT_GT(cached, 0);
+  EXPECT_GT(cancelled, 0);
+  // Some job failed for good without the FAILED rows of its points.
+  {
+    sqlite3_stmt* stmt = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(raw,
+                                 "SELECT count(*) FROM jobs WHERE state = 'FAILED'"
+                                 " AND last_error LIKE '%could not be stored%'",
+                                 -1, &stmt, nullptr),
+              SQLITE_OK);
+    ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+    failed_for_good_without_rows = static_cast<int>(sqlite3_column_int64(stmt, 0));
+    sqlite3_finalize(stmt);
+  }
+  EXPECT_GT(failed_for_good_without_rows, 0);
+  sqlite3_close(raw);
+}
+
+// A file of schema 5 (made here by taking schema 6's tables away again)
+// opens with its counts recounted from its rows: leased, done and failed
+// jobs, a cached point and an unreachable one; and its axes are filled, so
+// its surfaces read by place.
+TEST(SqliteStoreFileTest, MigratesASchemaFiveFile) {
+  TempDb db("migrate5");
+  StoreAnOldSweep(db.path(), FullResult(3), FullResult(4));
+  std::vector<SweepInfo> before;
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_NE(store, nullptr);
+    NewSweep second = MakeSweep("second", Keys(1, 5), 1);  // key-1 cached
+    second.points[4].unreachable = "out of reach";
+    ASSERT_TRUE(store->CreateSweep(second, kT0 + 2).ok());
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0 + 2, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 2u);
+    ASSERT_TRUE(store->FailJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", "boom", false,
+                               kT0 + 3).ok());
+    for (int64_t id : {1, 2}) before.push_back(*store->GetSweep(id));
+  }
+  DropSchemaSix(db.path());
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 5 WHERE key = 'schema_version'");
+
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 6);
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+  for (int64_t id : {1, 2}) {
+    absl::StatusOr<SweepInfo> got = store->GetSweep(id);
+    ASSERT_TRUE(got.ok()) << got.status();
+    ExpectSameInfo(before[id - 1], *got, absl::StrCat("sweep ", id));
+    absl::StatusOr<SweepInfo> recount = RecountSweep(raw, id);
+    ASSERT_TRUE(recount.ok());
+    ExpectSameInfo(*recount, *got, absl::StrCat("recount of sweep ", id));
+  }
+  sqlite3_close(raw);
+  EXPECT_EQ(before[1].points_cached, 1);
+  EXPECT_EQ(before[1].points_unreachable, 1);
+  EXPECT_EQ(before[1].state, SweepState::kRunning);
+
+  SweepAxes axes;
+  absl::StatusOr<std::vector<StoredPoint>> points = store->GetSweepPointsAt(
+      2,
+      [](const SweepAxes& a) {
+        PointSelection at;
+        at.r = std::vector<double>{a.r[1]};
+        return at;
+      },
+      false, &axes);
+  ASSERT_TRUE(points.ok()) << points.status();
+  EXPECT_EQ(axes.r, (std::vector<double>{1.0, 1.125, 1.25, 1.375, 1.5}));
+  EXPECT_EQ(axes.robots, (std::vector<std::pair<int, int>>{{0, 3}, {1, 3}}));
+  ASSERT_EQ(axes.resolvers.size(), 1u);
+  EXPECT_EQ(axes.resolvers[0].first, 1);
+  EXPECT_EQ(axes.resolvers[0].second, engine::ResolverKind::kDls);
+  ASSERT_EQ(points->size(), 1u);
+  EXPECT_EQ((*points)[0].ref.index, 1);
+}
+
+// A message's bytes with its maps in key order, so that equal messages
+// have equal bytes.
+std::string DeterministicBytes(const google::protobuf::Message& message) {
+  std::string out;
+  {
+    google::protobuf::io::StringOutputStream stream(&out);
+    google::protobuf::io::CodedOutputStream coded(&stream);
+    coded.SetSerializationDeterministic(true);
+    message.SerializeToCodedStream(&coded);
+  }
+  return out;
+}
+
+// A surface read by place (ReadSurface) is the surface over every point of
+// the sweep, for requests on one and two axes, filters by a value that is
+// only near the stored one, split series, and a filter no point matches
+// (the same error, naming the same values).
+TEST(SqliteStoreFileTest, SurfacesReadByPlaceAreTheSurfacesOverTheWholeSweep) {
+  TempDb db("surfaces");
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  NewSweep sweep;
+  sweep.name = "grid";
+  sweep.spec = "spec";
+  sweep.points_per_job = 3;
+  int64_t index = 0;
+  for (int robot = 0; robot < 2; ++robot) {
+    for (int ir = 0; ir < 6; ++ir) {
+      for (int irho = 0; irho < 3; ++irho) {
+        for (int iw = 0; iw < 2; ++iw) {
+          engine::SweepPoint p = MakePoint(index, Key(static_cast<int>(index)));
+          p.robot_index = robot;
+          p.r = 0.1 * ir + 0.2;  // 0.30000000000000004 and the like
+          p.rho = 0.05 + 0.05 * irho;
+          p.w0 = 2.0 + iw;
+          sweep.points.push_back(p);
+          ++index;
+        }
+      }
+    }
+  }
+  ASSERT_TRUE(store->CreateSweep(sweep, kT0).ok());
+  for (int i = 0; i < 12; ++i) {  // some results, some cells still holes
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 1u);
+    ASSERT_TRUE(store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+                                   ResultsFor((*jobs)[0], i), kT0 + 1)
+                    .ok());
+  }
+  absl::StatusOr<std::vector<StoredPoint>> all = store->GetSweepPoints(1, false);
+  ASSERT_TRUE(all.ok());
+  struct Case {
+    std::string x, y;
+    std::map<std::string, std::string> where;
+  };
+  const std::vector<Case> cases = {
+      {"r", "", {{"rho", "0.1"}, {"w0", "3"}}},
+      {"r", "", {{"rho", "0.1"}, {"w0", "3"}, {"robot", "#1"}}},
+      {"r", "rho", {{"w0", "2"}}},
+      {"rho", "w0", {{"r", "0.3"}}},  // the stored r is 0.30000000000000004
+      {"r", "", {{"rho", "0.1"}}},    // split by w0 and robot
+      {"w0", "", {{"r", "0.7"}, {"rho", "0.15"}, {"robot", "3"}}},
+      {"r", "", {}},
+      {"r", "", {{"rho", "0.1"}, {"w0", "7"}}},  // no point: NOT_FOUND
+      {"r", "", {{"r", "0.35"}}},                // no point either
+  };
+  for (const Case& c : cases) {
+    v1::GetSurfaceRequest request;
+    request.set_sweep_id(1);
+    request.set_metric("mu_mean");
+    request.set_x_axis(c.x);
+    request.set_y_axis(c.y);
+    for (const auto& [axis, value] : c.where) (*request.mutable_where())[axis] = value;
+    absl::StatusOr<v1::Surface> want = BuildSurface(*all, request);
+    v1::GetSurfaceResponse got;
+    const absl::Status status = ReadSurface(*store, request, &got);
+    ASSERT_EQ(want.status(), status) << request.ShortDebugString();
+    if (status.ok()) {
+      EXPECT_EQ(DeterministicBytes(*want), DeterministicBytes(got.surface()))
+          << request.ShortDebugString();
+      EXPECT_GT(want->series_size(), 0);
+    }
+  }
 }
 
 }  // namespace

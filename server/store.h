@@ -19,9 +19,11 @@
 #define CLPSWEEP_SERVER_STORE_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -125,6 +127,21 @@ struct StoreOptions {
   int read_connections = 4;
 };
 
+// The values a sweep's points take on the axes a surface reads them by.
+struct SweepAxes {
+  std::vector<std::pair<int, int>> robots;  // (robot index, its joints), ascending
+  std::vector<std::pair<int, engine::ResolverKind>> resolvers;  // (resolver index, its kind)
+  std::vector<double> r, rho, w0;  // each ascending, without repeats
+};
+
+// Which of a sweep's points to read: those at one of the values listed for
+// each of r, rho and w0 (values as SweepAxes holds them, compared exactly);
+// an axis without a list takes any value.
+struct PointSelection {
+  std::optional<std::vector<double>> r, rho, w0;
+};
+using PointSelector = std::function<PointSelection(const SweepAxes&)>;
+
 // Counts for operators.
 struct StoreStats {
   int64_t jobs_queued = 0, jobs_leased = 0, jobs_done = 0, jobs_failed = 0;
@@ -200,6 +217,14 @@ class Store {
                                                                       int64_t after_index,
                                                                       int max_points,
                                                                       int64_t max_bytes) = 0;
+  // The sweep's points at the values select(axes) picks from its axes, in
+  // index order, and those axes in *axes, both from one snapshot: a read
+  // that costs in proportion to the points selected (a surface's), not to
+  // the sweep. This default reads every point (GetSweepPoints).
+  virtual absl::StatusOr<std::vector<StoredPoint>> GetSweepPointsAt(int64_t sweep_id,
+                                                                    const PointSelector& select,
+                                                                    bool with_arrays,
+                                                                    SweepAxes* axes);
   virtual absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) = 0;
   virtual absl::StatusOr<StoreStats> Stats() = 0;
 };

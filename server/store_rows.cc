@@ -160,6 +160,10 @@ const char kSelectSweepPointsPage[] =
     "SELECT " CLPSWEEP_POINT_COLUMNS
     " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
     " WHERE sp.sweep_id = ?1 AND sp.idx > ?2 ORDER BY sp.idx LIMIT ?3";
+const char kSelectSweepPointsByPlace[] =
+    "SELECT " CLPSWEEP_POINT_COLUMNS
+    " FROM sweep_points sp INDEXED BY sweep_points_by_place"
+    " LEFT JOIN results r ON r.point_key = sp.point_key WHERE sp.sweep_id = ?1";
 const char kSelectSweepPoint[] =
     "SELECT " CLPSWEEP_POINT_COLUMNS
     " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"

@@ -43,6 +43,10 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
 extern const char kSelectSweepPoints[];
 extern const char kSelectSweepPointsPage[];
 extern const char kSelectSweepPoint[];
+// The start of a query of the same rows by their place (schema 6's index
+// sweep_points_by_place), ?1 the sweep: the caller appends its conditions
+// on sp.w0, sp.rho and sp.r, and the order.
+extern const char kSelectSweepPointsByPlace[];
 // A result's result_joints rows, ?1 the point key, in joint order: with the
 // arrays, or their scalars alone.
 extern const char kSelectJointsWithArrays[];

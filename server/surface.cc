@@ -119,6 +119,13 @@ class AxisLabeler {
       resolvers_by_kind_[static_cast<int>(p.ref.resolver_kind)].insert(p.ref.resolver);
     }
   }
+  // The same from the robots and resolvers a sweep's points take.
+  explicit AxisLabeler(const SweepAxes& axes) {
+    for (const auto& [robot, joints] : axes.robots) robots_by_joints_[joints].insert(robot);
+    for (const auto& [resolver, kind] : axes.resolvers) {
+      resolvers_by_kind_[static_cast<int>(kind)].insert(resolver);
+    }
+  }
 
   std::string Label(const PointRef& ref, Axis axis) const {
     switch (axis) {
@@ -592,6 +599,13 @@ absl::StatusOr<SurfaceAxes> ParseAxes(const v1::GetSurfaceRequest& request, cons
   return axes;
 }
 
+// BuildSurface, labelled by the sweep's axes when given (else by the
+// points').
+absl::StatusOr<v1::Surface> BuildSurfaceLabelled(const std::vector<StoredPoint>& points,
+                                                 const v1::GetSurfaceRequest& request,
+                                                 std::vector<std::vector<int64_t>>* cell_points,
+                                                 const SweepAxes* axes_of_sweep);
+
 }  // namespace
 
 absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
@@ -602,6 +616,52 @@ absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
 absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
                                          const v1::GetSurfaceRequest& request,
                                          std::vector<std::vector<int64_t>>* cell_points) {
+  return BuildSurfaceLabelled(points, request, cell_points, nullptr);
+}
+
+absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
+                                         const v1::GetSurfaceRequest& request,
+                                         const SweepAxes& axes) {
+  return BuildSurfaceLabelled(points, request, nullptr, &axes);
+}
+
+PointSelection SurfaceSelection(const v1::GetSurfaceRequest& request, const SweepAxes& axes) {
+  PointSelection selection;
+  for (const auto& [axis_name, text] : request.where()) {
+    absl::StatusOr<Filter> filter = ParseFilter(axis_name, text);
+    if (!filter.ok()) continue;  // BuildSurface reports it
+    std::optional<std::vector<double>>* chosen = nullptr;
+    const std::vector<double>* all = nullptr;
+    switch (filter->axis) {
+      case kR:
+        chosen = &selection.r, all = &axes.r;
+        break;
+      case kRho:
+        chosen = &selection.rho, all = &axes.rho;
+        break;
+      case kW0:
+        chosen = &selection.w0, all = &axes.w0;
+        break;
+      default:
+        continue;
+    }
+    // What Matches keeps on these axes, where a point's value is its
+    // identity.
+    std::vector<double> kept;
+    for (const double v : *all) {
+      if (NearlyEqual(v, filter->value)) kept.push_back(v);
+    }
+    *chosen = std::move(kept);
+  }
+  return selection;
+}
+
+namespace {
+
+absl::StatusOr<v1::Surface> BuildSurfaceLabelled(const std::vector<StoredPoint>& points,
+                                                 const v1::GetSurfaceRequest& request,
+                                                 std::vector<std::vector<int64_t>>* cell_points,
+                                                 const SweepAxes* axes_of_sweep) {
   if (cell_points != nullptr) cell_points->clear();
   // Names are matched against short lists and echoed in errors: anything
   // longer than any of them is refused unread.
@@ -643,7 +703,8 @@ absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
     filters.push_back(*std::move(filter));
   }
 
-  const AxisLabeler labeler(points);
+  const AxisLabeler labeler =
+      axes_of_sweep != nullptr ? AxisLabeler(*axes_of_sweep) : AxisLabeler(points);
   std::vector<const StoredPoint*> selected;
   for (const StoredPoint& p : points) selected.push_back(&p);
   for (const Filter& filter : filters) {
@@ -742,6 +803,8 @@ absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
   }
   return surface;
 }
+
+}  // namespace
 
 // ---------------------------------------------------------------- fit table
 

@@ -115,6 +115,22 @@ absl::StatusOr<clpsweep::v1::Surface> BuildSurface(
     const std::vector<StoredPoint>& points, const clpsweep::v1::GetSurfaceRequest& request,
     std::vector<std::vector<int64_t>>* cell_points);
 
+// The points of a sweep with these axes that a surface of `request` can
+// use: on each of r, rho and w0 that a filter names, the values it matches
+// (the others unlisted). Every point BuildSurface keeps is among them, so a
+// surface reads those (Store::GetSweepPointsAt) rather than the sweep.
+PointSelection SurfaceSelection(const clpsweep::v1::GetSurfaceRequest& request,
+                                const SweepAxes& axes);
+// BuildSurface over a part of a sweep's points that holds all those
+// SurfaceSelection picks, labelled (robot "3#1", resolver "dls#2") as over
+// the whole sweep, whose axes are `axes`: the same surface as over every
+// point of the sweep whenever some point of `points` matches every filter.
+// When none does (NOT_FOUND, or no series), read the whole sweep for the
+// error the whole sweep gives.
+absl::StatusOr<clpsweep::v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
+                                                   const clpsweep::v1::GetSurfaceRequest& request,
+                                                   const SweepAxes& axes);
+
 // The metrics BuildSurface knows, in the order its error message lists them.
 struct SurfaceMetric {
   std::string name;
