@@ -61,3 +61,10 @@ clpsweep_target_defaults(clpsweep_map_points)
 add_executable(clpsweep_dashboard_fill dashboard_fill.cc)
 target_link_libraries(clpsweep_dashboard_fill PRIVATE clpsweep_server CLI11::CLI11)
 clpsweep_target_defaults(clpsweep_dashboard_fill)
+
+# Status, list and surfaces of a sweep of a million points against the scans
+# they replaced, and the submission's time and peak RSS; --quick in CI.
+add_executable(clpsweep_queries_bench queries_bench.cc)
+target_link_libraries(clpsweep_queries_bench PRIVATE clpsweep_server SQLite::SQLite3
+  absl::strings absl::str_format)
+clpsweep_target_defaults(clpsweep_queries_bench)
