@@ -7,11 +7,13 @@
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
+#include <limits>
 #include <map>
 #include <set>
 #include <string>
 #include <tuple>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -485,12 +487,14 @@ void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, bool with_r, 
 
 // The points of robots x link_scale x every resolver (x its parameter) x r
 // x rho x w0, numbered from first_index in grid order, each validated and
-// keyed; InvalidArgument with a reason per invalid point (up to
-// limits.max_reasons). REQUIRES: the lists passed CheckSweep; robots index
-// into sweep.robots.
-absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
-                                                   const std::vector<int>& robots, const Grid& grid,
-                                                   int64_t first_index, const SweepLimits& limits) {
+// keyed, handed to `each` in index order up to `chunk` at a time as they
+// are made; InvalidArgument with a reason per invalid point (up to
+// limits.max_reasons) once every point has been looked at, no point being
+// handed over after the first invalid one. REQUIRES: the lists passed
+// CheckSweep; robots index into sweep.robots.
+absl::Status ForEachGridPoint(const SweepSpec& sweep, const std::vector<int>& robots,
+                              const Grid& grid, int64_t first_index, const SweepLimits& limits,
+                              size_t chunk, const SweepChunkSink& each) {
   double resolver_points = 0;
   for (const auto& values : grid.parameters) resolver_points += static_cast<double>(values.size());
   const double total = static_cast<double>(robots.size()) * grid.link_scale.size() *
@@ -501,8 +505,8 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
   }
   std::vector<std::string> reasons;
   std::vector<SweepPoint> points;
-  points.reserve(static_cast<size_t>(total));
-  int64_t invalid = 0;
+  points.reserve(static_cast<size_t>(std::min(total, static_cast<double>(chunk))));
+  int64_t made = 0, invalid = 0;
   for (int robot : robots) {
     for (double scale : grid.link_scale) {
       for (int resolver = 0; resolver < static_cast<int>(sweep.resolvers.size()); ++resolver) {
@@ -515,7 +519,7 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
                 if (kind == ResolverKind::kDls) place.dls_lambda = parameter;
                 if (kind == ResolverKind::kGp) place.gp_gain = parameter;
                 SweepPoint point;
-                point.index = first_index + static_cast<int64_t>(points.size()) + invalid;
+                point.index = first_index + made + invalid;
                 point.robot_index = robot;
                 point.resolver = resolver;
                 point.spec = SweepPointSpec(sweep, robot, resolver, place);
@@ -549,8 +553,14 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
                   }
                   continue;
                 }
+                ++made;
+                if (invalid > 0) continue;  // nothing more is handed over
                 point.key = PointKey(spec);
                 points.push_back(std::move(point));
+                if (points.size() >= chunk) {
+                  if (absl::Status s = each(points); !s.ok()) return s;
+                  points.clear();
+                }
               }
             }
           }
@@ -567,8 +577,13 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
     }
     return absl::InvalidArgumentError(message);
   }
-  // The checks above leave no two points alike; a key seen twice would
-  // store one result for two points.
+  if (points.empty()) return absl::OkStatus();
+  return each(points);
+}
+
+// The checks of CheckSweep leave no two points alike; a key seen twice
+// would store one result for two points.
+absl::Status CheckKeysDistinct(const std::vector<SweepPoint>& points) {
   std::set<absl::string_view> keys;
   for (const SweepPoint& p : points) {
     if (!keys.insert(p.key).second) {
@@ -576,6 +591,22 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
           absl::StrCat("invalid sweep: point ", p.index, " has the key of an earlier point"));
     }
   }
+  return absl::OkStatus();
+}
+
+// The points of the grid, all at once.
+absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
+                                                   const std::vector<int>& robots, const Grid& grid,
+                                                   int64_t first_index, const SweepLimits& limits) {
+  std::vector<SweepPoint> points;
+  absl::Status s = ForEachGridPoint(sweep, robots, grid, first_index, limits,
+                                    std::numeric_limits<size_t>::max(),
+                                    [&](std::vector<SweepPoint>& chunk) {
+                                      points = std::move(chunk);
+                                      return absl::OkStatus();
+                                    });
+  if (!s.ok()) return s;
+  if (absl::Status distinct = CheckKeysDistinct(points); !distinct.ok()) return distinct;
   return points;
 }
 
@@ -594,6 +625,35 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
   CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
   if (!reasons.empty()) return reasons.ToStatus();
   return ExpandGrid(sweep, AllRobots(sweep), grid, /*first_index=*/0, limits);
+}
+
+absl::Status ExpandSweepInChunks(const SweepSpec& sweep, const SweepLimits& limits, size_t chunk,
+                                 const SweepChunkSink& each) {
+  Grid grid;
+  Reasons reasons(limits.max_reasons);
+  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
+  if (!reasons.empty()) return reasons.ToStatus();
+  // Keys told apart by their first 8 bytes of hash, not held whole: two
+  // distinct keys alike there (odds of about 1e-8 in a sweep of a million)
+  // are refused as one key seen twice.
+  std::vector<uint64_t> prefixes;
+  absl::Status s = ForEachGridPoint(
+      sweep, AllRobots(sweep), grid, /*first_index=*/0, limits, std::max<size_t>(chunk, 1),
+      [&](std::vector<SweepPoint>& points) {
+        for (const SweepPoint& p : points) {
+          uint64_t prefix = 0;
+          std::from_chars(p.key.data(), p.key.data() + std::min<size_t>(16, p.key.size()), prefix,
+                          16);
+          prefixes.push_back(prefix);
+        }
+        return each(points);
+      });
+  if (!s.ok()) return s;
+  std::sort(prefixes.begin(), prefixes.end());
+  if (std::adjacent_find(prefixes.begin(), prefixes.end()) != prefixes.end()) {
+    return absl::InternalError("invalid sweep: two points have the same key");
+  }
+  return absl::OkStatus();
 }
 
 namespace {

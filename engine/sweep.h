@@ -5,6 +5,7 @@
 #define CLPSWEEP_ENGINE_SWEEP_H_
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -118,6 +119,18 @@ PointSpec SweepPointSpec(const SweepSpec& sweep, int robot, int resolver, double
 // UnreachablePoints::kRefuse; under kSkip it is returned, marked unreachable.
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
                                                     const SweepLimits& limits);
+
+// ExpandSweep in pieces, for a sweep too large to hold whole: the same
+// points (indexes, keys, order), handed to `each` in index order at most
+// `chunk` at a time as they are made; `each` may take them (move them out).
+// An invalid sweep gets the same error as from ExpandSweep, but only once
+// every point has been looked at, so chunks may have been handed over by
+// then: the caller discards what it got (a store writes them in one
+// transaction and rolls it back). An error from `each` stops it and is
+// returned.
+using SweepChunkSink = std::function<absl::Status(std::vector<SweepPoint>& points)>;
+absl::Status ExpandSweepInChunks(const SweepSpec& sweep, const SweepLimits& limits, size_t chunk,
+                                 const SweepChunkSink& each);
 
 // The points a sweep gains at new r values (ExtendSweep): for each robot of
 // `robots` (indexes into sweep.robots, in that order; empty: every robot),

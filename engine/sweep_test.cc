@@ -596,5 +596,60 @@ TEST(SweepTest, RefusesSweepsOverTheLimit) {
   EXPECT_NE(points.status().message().find("limit"), absl::string_view::npos);
 }
 
+// In chunks, a sweep gives the same points (indexes, places, keys, holes)
+// in the same order as whole, whatever the chunk's size; an invalid one
+// the same error, with no chunk handed over after its first invalid point.
+TEST(SweepTest, ExpandsInChunksTheSamePointsAsWhole) {
+  SweepSpec sweep = Small();
+  sweep.r.stop = 3.5;  // holes at r = 3.0 and 3.5
+  sweep.unreachable = UnreachablePoints::kSkip;
+  absl::StatusOr<std::vector<SweepPoint>> whole = ExpandSweep(sweep, {});
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  ASSERT_EQ(whole->size(), 14u);
+  EXPECT_EQ((*whole)[0].key, kSmallFirstKey);
+  for (size_t chunk : {size_t{1}, size_t{3}, size_t{14}, size_t{100}}) {
+    std::vector<SweepPoint> got;
+    int chunks = 0;
+    const absl::Status s = ExpandSweepInChunks(sweep, {}, chunk, [&](std::vector<SweepPoint>& c) {
+      EXPECT_LE(c.size(), chunk);
+      ++chunks;
+      for (SweepPoint& p : c) got.push_back(std::move(p));
+      return absl::OkStatus();
+    });
+    ASSERT_TRUE(s.ok()) << s;
+    EXPECT_EQ(chunks, static_cast<int>((14 + chunk - 1) / chunk));
+    ASSERT_EQ(got.size(), whole->size());
+    for (size_t i = 0; i < got.size(); ++i) {
+      const SweepPoint& a = (*whole)[i];
+      const SweepPoint& b = got[i];
+      EXPECT_EQ(a.index, b.index);
+      EXPECT_EQ(a.robot_index, b.robot_index);
+      EXPECT_EQ(a.r, b.r);
+      EXPECT_EQ(a.key, b.key) << "point " << i;
+      EXPECT_EQ(a.unreachable, b.unreachable);
+    }
+  }
+  // An error from the sink stops it.
+  int calls = 0;
+  EXPECT_EQ(ExpandSweepInChunks(sweep, {}, 2,
+                                [&](std::vector<SweepPoint>&) {
+                                  ++calls;
+                                  return absl::UnavailableError("full");
+                                })
+                .code(),
+            absl::StatusCode::kUnavailable);
+  EXPECT_EQ(calls, 1);
+
+  sweep.unreachable = UnreachablePoints::kRefuse;
+  const absl::Status refused = ExpandSweep(sweep, {}).status();
+  int64_t handed = 0;
+  const absl::Status chunked = ExpandSweepInChunks(sweep, {}, 2, [&](std::vector<SweepPoint>& c) {
+    handed += static_cast<int64_t>(c.size());
+    return absl::OkStatus();
+  });
+  EXPECT_EQ(chunked, refused);
+  EXPECT_LT(handed, 14);  // what came before the first unreachable point, at most
+}
+
 }  // namespace
 }  // namespace clpsweep::engine

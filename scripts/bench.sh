@@ -21,6 +21,7 @@ if ((quick)); then
   build/bench/clpsweep_lockstep_bench --benchmark_filter=BM_Steps --benchmark_min_time=0.01 \
     >/dev/null
   build/bench/clpsweep_map_points --part synthetic >/dev/null
+  build/bench/clpsweep_queries_bench --quick >/dev/null
   echo "benchmarks: smoke run OK"
   exit 0
 fi
@@ -36,6 +37,7 @@ build/bench/clpsweep_settle_rule
   --benchmark_repetitions=3 --benchmark_min_time=0.3
 "${pin[@]}" build/bench/clpsweep_lockstep_bench --benchmark_filter='BM_SettledPoints|BM_DefaultPoint3R'
 build/bench/clpsweep_map_points --part synthetic
+build/bench/clpsweep_queries_bench
 build/tests/clpsweep_load --clients 16 --watchers 8 --workers 2 --points 800
 # The dashboard's figures, in a headless Chromium (when there is one).
 if command -v chromium >/dev/null; then python3 bench/dashboard_bench.py --bin build; fi

@@ -18,6 +18,8 @@ namespace {
 // The most sweeps one ListSweeps returns, and leases one heartbeat renews:
 // enough for any real caller, and a bound on one call's work.
 constexpr int kMaxLeasesPerHeartbeat = 16384;
+// The points a submission makes and stores at a time: a few MB of them.
+constexpr size_t kSubmitChunkPoints = 4096;
 // Engine versions are short names; a longer one is not repeated back.
 constexpr size_t kMaxEngineVersionBytes = 64;
 
@@ -51,18 +53,22 @@ absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
   if (!sweep.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("invalid sweep: ", sweep.status().message()));
   }
-  absl::StatusOr<std::vector<engine::SweepPoint>> points =
-      engine::ExpandSweep(*sweep, options_.limits);
-  if (!points.ok()) return points.status();
   NewSweep created;
   created.name = spec.name();
-  created.points = *std::move(points);
   created.points_per_job =
       sweep->points_per_job > 0 ? sweep->points_per_job : options_.default_points_per_job;
   if (!spec.SerializeToString(&created.spec)) {
     return absl::InternalError("cannot encode the sweep spec");
   }
-  absl::StatusOr<SweepInfo> info = store_->CreateSweep(created, clock_->Now());
+  // The points go into the store as they are made, a chunk at a time, so
+  // that a sweep of millions is never held whole; an invalid one is found
+  // in the same pass and leaves nothing stored.
+  absl::StatusOr<SweepInfo> info = store_->CreateSweepFrom(
+      created,
+      [&](const Store::PointChunkSink& sink) {
+        return engine::ExpandSweepInChunks(*sweep, options_.limits, kSubmitChunkPoints, sink);
+      },
+      clock_->Now());
   if (info.ok()) Publish(info->id);
   return info;
 }

@@ -93,6 +93,18 @@ absl::string_view SweepStateName(SweepState state) {
   return "UNKNOWN";
 }
 
+absl::StatusOr<SweepInfo> Store::CreateSweepFrom(const NewSweep& sweep, const PointSource& points,
+                                                 double now) {
+  NewSweep whole = sweep;
+  whole.points.clear();
+  absl::Status s = points([&](std::vector<engine::SweepPoint>& chunk) {
+    for (engine::SweepPoint& p : chunk) whole.points.push_back(std::move(p));
+    return absl::OkStatus();
+  });
+  if (!s.ok()) return s;
+  return CreateSweep(whole, now);
+}
+
 absl::StatusOr<std::vector<StoredPoint>> Store::GetSweepPointsAt(int64_t sweep_id,
                                                                  const PointSelector& select,
                                                                  bool with_arrays,
@@ -183,6 +195,27 @@ void CountResult(absl::string_view status, int64_t n, CountDelta* d) {
   if (status == "DIVERGED") d->diverged += n;
 }
 
+// What WritePoints has written of a sweep's new points and FinishPoints is
+// still to turn into jobs, counts and axes.
+struct PointsWritten {
+  std::vector<int64_t> to_run;  // indexes not yet in a job, ascending
+  CountDelta counts;
+  std::set<std::pair<int, int>> robots;                 // index, joints
+  std::set<std::pair<int, std::string>> resolvers;      // index, kind
+  std::set<double> r, rho, w0;
+};
+
+// A point as CreateSweep and AddPoints take it: keyed, at finite places.
+absl::Status CheckNewPoint(const engine::SweepPoint& p) {
+  if (p.key.empty()) return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " has no key"));
+  if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0) || !IsFinite(p.link_scale) ||
+      !IsFinite(p.dls_lambda.value_or(0)) || !IsFinite(p.gp_gain.value_or(0))) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "point ", p.index, ": r, rho, w0, link_scale, dls_lambda or gp_gain not finite"));
+  }
+  return absl::OkStatus();
+}
+
 bool IsOpen(absl::string_view job_state) {
   return job_state == "QUEUED" || job_state == "LEASED";
 }
@@ -243,6 +276,8 @@ class SqliteStore : public Store {
   absl::Status InitReadOnly();
 
   absl::StatusOr<SweepInfo> CreateSweep(const NewSweep& sweep, double now) override;
+  absl::StatusOr<SweepInfo> CreateSweepFrom(const NewSweep& sweep, const PointSource& points,
+                                            double now) override;
   absl::StatusOr<SweepInfo> AddPoints(int64_t sweep_id,
                                       const std::vector<engine::SweepPoint>& points,
                                       double now) override;
@@ -314,6 +349,17 @@ class SqliteStore : public Store {
   // those without a stored result. REQUIRES: points sorted by index, valid.
   absl::Status InsertPoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
                             int points_per_job, double now);
+  // InsertPoints in pieces: WritePoints for each piece, in index order,
+  // then FinishPoints once.
+  absl::Status WritePoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
+                           int points_per_job, double now, PointsWritten* written);
+  absl::Status FinishPoints(int64_t sweep_id, int points_per_job, double now,
+                            PointsWritten* written);
+  // Inserts the sweep's row and its counts; its id.
+  absl::StatusOr<int64_t> InsertSweep(const NewSweep& sweep, double now);
+  // Queues jobs of points_per_job of the indexes, in order.
+  absl::Status InsertJobs(int64_t sweep_id, absl::Span<const int64_t> indexes, int points_per_job,
+                          double now, CountDelta* counts);
   absl::StatusOr<JobRow> LoadJob(int64_t job_id);
   absl::Status CheckLease(int64_t job_id, const JobRow& job, int64_t token,
                           const std::string& worker_id, double now);
@@ -1109,11 +1155,15 @@ absl::StatusOr<StoredPoint> SqliteStore::ReadStoredPoint(const Statement& s, boo
 absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
                                        const std::vector<const engine::SweepPoint*>& points,
                                        int points_per_job, double now) {
-  std::vector<int64_t> to_run;  // indexes, ascending
-  CountDelta counts;
-  std::set<std::pair<int, int>> robots;
-  std::set<std::pair<int, std::string>> resolvers;
-  std::set<double> rs, rhos, w0s;
+  PointsWritten written;
+  CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, points, points_per_job, now, &written));
+  return FinishPoints(sweep_id, points_per_job, now, &written);
+}
+
+absl::Status SqliteStore::WritePoints(int64_t sweep_id,
+                                      const std::vector<const engine::SweepPoint*>& points,
+                                      int points_per_job, double now, PointsWritten* written) {
+  CountDelta& counts = written->counts;
   for (const engine::SweepPoint* p : points) {
     std::optional<std::string> status;  // of the key's stored result
     {
@@ -1151,15 +1201,58 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
     counts.unreachable += !runs;
     if (status) CountResult(*status, 1, &counts);
     if (runs && !cached) {
-      to_run.push_back(p->index);
+      written->to_run.push_back(p->index);
       if (status) ++counts.failed_open;  // a FAILED result the new job retries
     }
-    robots.insert({p->robot_index, p->spec.arm.joints()});
-    resolvers.insert({p->resolver, std::string(engine::ResolverName(p->spec.resolver.kind))});
-    rs.insert(p->r);
-    rhos.insert(p->rho);
-    w0s.insert(p->w0);
+    // Robots and resolvers come in runs of the same one.
+    if (const std::pair<int, int> robot{p->robot_index, p->spec.arm.joints()};
+        written->robots.empty() || *written->robots.rbegin() != robot) {
+      written->robots.insert(robot);
+    }
+    if (written->resolvers.empty() || written->resolvers.rbegin()->first != p->resolver) {
+      written->resolvers.insert(
+          {p->resolver, std::string(engine::ResolverName(p->spec.resolver.kind))});
+    }
+    written->r.insert(p->r);
+    written->rho.insert(p->rho);
+    written->w0.insert(p->w0);
   }
+  // The whole jobs now; the rest once the next points, or none, are known.
+  const size_t whole = written->to_run.size() / points_per_job * points_per_job;
+  CLPSWEEP_RETURN_IF_ERROR(InsertJobs(sweep_id, absl::MakeConstSpan(written->to_run).first(whole),
+                                      points_per_job, now, &counts));
+  written->to_run.erase(written->to_run.begin(),
+                        written->to_run.begin() + static_cast<std::ptrdiff_t>(whole));
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::InsertJobs(int64_t sweep_id, absl::Span<const int64_t> indexes,
+                                     int points_per_job, double now, CountDelta* counts) {
+  for (size_t first = 0; first < indexes.size(); first += points_per_job) {
+    int64_t job_id = 0;
+    {
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                                Prepare("INSERT INTO jobs (sweep_id, state, created_at, updated_at)"
+                                        " VALUES (?1, 'QUEUED', ?2, ?2)"));
+      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).BindReal(2, now).Run());
+      job_id = conn_.LastInsertRowid();
+    }
+    const size_t last = std::min(indexes.size(), first + points_per_job);
+    for (size_t i = first; i < last; ++i) {
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                                Prepare("INSERT INTO job_points (job_id, idx) VALUES (?1, ?2)"));
+      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, indexes[i]).Run());
+    }
+    ++counts->jobs;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::FinishPoints(int64_t sweep_id, int points_per_job, double now,
+                                       PointsWritten* written) {
+  CLPSWEEP_RETURN_IF_ERROR(
+      InsertJobs(sweep_id, written->to_run, points_per_job, now, &written->counts));
+  written->to_run.clear();
   // The axes' values, for surfaces (GetSweepPointsAt).
   const auto add_axis = [&](absl::string_view axis, auto bind_value,
                             absl::string_view detail) -> absl::Status {
@@ -1170,39 +1263,69 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
     bind_value(s);
     return s.Run();
   };
-  for (const auto& [robot, joints] : robots) {
+  for (const auto& [robot, joints] : written->robots) {
     CLPSWEEP_RETURN_IF_ERROR(add_axis(
         "robot", [&](Statement& s) { s.BindInt(3, robot); }, absl::StrCat(joints)));
   }
-  for (const auto& [resolver, kind] : resolvers) {
+  for (const auto& [resolver, kind] : written->resolvers) {
     CLPSWEEP_RETURN_IF_ERROR(
         add_axis("resolver", [&](Statement& s) { s.BindInt(3, resolver); }, kind));
   }
-  for (const auto& [axis, values] : {std::pair<absl::string_view, const std::set<double>*>{"r", &rs},
-                                     {"rho", &rhos},
-                                     {"w0", &w0s}}) {
+  for (const auto& [axis, values] :
+       {std::pair<absl::string_view, const std::set<double>*>{"r", &written->r},
+        {"rho", &written->rho},
+        {"w0", &written->w0}}) {
     for (const double v : *values) {
       CLPSWEEP_RETURN_IF_ERROR(add_axis(axis, [&](Statement& s) { s.BindReal(3, v); }, ""));
     }
   }
-  for (size_t first = 0; first < to_run.size(); first += points_per_job) {
-    int64_t job_id = 0;
-    {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                Prepare("INSERT INTO jobs (sweep_id, state, created_at, updated_at)"
-                                        " VALUES (?1, 'QUEUED', ?2, ?2)"));
-      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).BindReal(2, now).Run());
-      job_id = conn_.LastInsertRowid();
-    }
-    const size_t last = std::min(to_run.size(), first + points_per_job);
-    for (size_t i = first; i < last; ++i) {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                Prepare("INSERT INTO job_points (job_id, idx) VALUES (?1, ?2)"));
-      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, to_run[i]).Run());
-    }
-    ++counts.jobs;
+  return AddCounts(sweep_id, written->counts);
+}
+
+absl::StatusOr<int64_t> SqliteStore::InsertSweep(const NewSweep& sweep, double now) {
+  int64_t sweep_id = 0;
+  {
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s, Prepare("INSERT INTO sweeps (name, spec, points_per_job, cancelled, created_at,"
+                             " updated_at) VALUES (?1, ?2, ?3, 0, ?4, ?4)"));
+    s.BindText(1, sweep.name).BindBlob(2, sweep.spec).BindInt(3, sweep.points_per_job).BindReal(4, now);
+    CLPSWEEP_RETURN_IF_ERROR(s.Run());
+    sweep_id = conn_.LastInsertRowid();
   }
-  return AddCounts(sweep_id, counts);
+  CLPSWEEP_ASSIGN_OR_RETURN(Statement s, Prepare("INSERT INTO sweep_counts (sweep_id) VALUES (?1)"));
+  CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Run());
+  return sweep_id;
+}
+
+absl::StatusOr<SweepInfo> SqliteStore::CreateSweepFrom(const NewSweep& sweep,
+                                                       const PointSource& source, double now) {
+  CLPSWEEP_RETURN_IF_ERROR(CheckNow(now));
+  if (sweep.points_per_job < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("points_per_job is ", sweep.points_per_job, "; it must be >= 1"));
+  }
+  return Write([&]() -> absl::StatusOr<SweepInfo> {
+    CLPSWEEP_ASSIGN_OR_RETURN(const int64_t sweep_id, InsertSweep(sweep, now));
+    PointsWritten written;
+    std::optional<int64_t> last;  // the last index written
+    std::vector<const engine::SweepPoint*> chunk_points;
+    CLPSWEEP_RETURN_IF_ERROR(source([&](std::vector<engine::SweepPoint>& chunk) -> absl::Status {
+      chunk_points.clear();
+      for (const engine::SweepPoint& p : chunk) {
+        CLPSWEEP_RETURN_IF_ERROR(CheckNewPoint(p));
+        if (last && p.index <= *last) {
+          return absl::InvalidArgumentError(
+              absl::StrCat("point ", p.index, " comes after point ", *last));
+        }
+        last = p.index;
+        chunk_points.push_back(&p);
+      }
+      return WritePoints(sweep_id, chunk_points, sweep.points_per_job, now, &written);
+    }));
+    if (!last) return absl::InvalidArgumentError("a sweep needs at least one point");
+    CLPSWEEP_RETURN_IF_ERROR(FinishPoints(sweep_id, sweep.points_per_job, now, &written));
+    return LoadSweepInfo(sweep_id);
+  });
 }
 
 absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double now) {
@@ -1215,14 +1338,7 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double
   std::vector<const engine::SweepPoint*> points;
   points.reserve(sweep.points.size());
   for (const engine::SweepPoint& p : sweep.points) {
-    if (p.key.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " has no key"));
-    }
-    if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0) || !IsFinite(p.link_scale) ||
-        !IsFinite(p.dls_lambda.value_or(0)) || !IsFinite(p.gp_gain.value_or(0))) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "point ", p.index, ": r, rho, w0, link_scale, dls_lambda or gp_gain not finite"));
-    }
+    CLPSWEEP_RETURN_IF_ERROR(CheckNewPoint(p));
     points.push_back(&p);
   }
   std::sort(
@@ -1235,24 +1351,7 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double
   }
 
   return Write([&]() -> absl::StatusOr<SweepInfo> {
-    int64_t sweep_id = 0;
-    {
-      CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement s,
-          Prepare("INSERT INTO sweeps (name, spec, points_per_job, cancelled, created_at,"
-                  " updated_at) VALUES (?1, ?2, ?3, 0, ?4, ?4)"));
-      s.BindText(1, sweep.name)
-          .BindBlob(2, sweep.spec)
-          .BindInt(3, sweep.points_per_job)
-          .BindReal(4, now);
-      CLPSWEEP_RETURN_IF_ERROR(s.Run());
-      sweep_id = conn_.LastInsertRowid();
-    }
-    {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                Prepare("INSERT INTO sweep_counts (sweep_id) VALUES (?1)"));
-      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Run());
-    }
+    CLPSWEEP_ASSIGN_OR_RETURN(const int64_t sweep_id, InsertSweep(sweep, now));
     CLPSWEEP_RETURN_IF_ERROR(InsertPoints(sweep_id, points, sweep.points_per_job, now));
     return LoadSweepInfo(sweep_id);
   });
@@ -1264,14 +1363,7 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
   CLPSWEEP_RETURN_IF_ERROR(CheckNow(now));
   std::vector<const engine::SweepPoint*> sorted;
   for (const engine::SweepPoint& p : points) {
-    if (p.key.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " has no key"));
-    }
-    if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0) || !IsFinite(p.link_scale) ||
-        !IsFinite(p.dls_lambda.value_or(0)) || !IsFinite(p.gp_gain.value_or(0))) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "point ", p.index, ": r, rho, w0, link_scale, dls_lambda or gp_gain not finite"));
-    }
+    CLPSWEEP_RETURN_IF_ERROR(CheckNewPoint(p));
     sorted.push_back(&p);
   }
   std::sort(

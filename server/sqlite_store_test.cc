@@ -11,6 +11,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <optional>
 #include <random>
 #include <set>
 #include <string>
@@ -2050,6 +2051,87 @@ TEST(SqliteStoreFileTest, SurfacesReadByPlaceAreTheSurfacesOverTheWholeSweep) {
       EXPECT_GT(want->series_size(), 0);
     }
   }
+}
+
+// A sweep made in pieces (CreateSweepFrom) is stored as the same sweep
+// made whole: its points, jobs (of points_per_job across the pieces'
+// edges), counts and axes; and a source that fails or hands points out of
+// order, after pieces were written, leaves nothing at all.
+TEST(SqliteStoreFileTest, SweepsMadeInPiecesAreStoredWholeOrNotAtAll) {
+  TempDb db("pieces");
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  NewSweep sweep = MakeSweep("whole", Keys(0, 11), 3);
+  sweep.points[4].unreachable = "out of reach";
+  ASSERT_TRUE(store->CreateSweep(sweep, kT0).ok());
+  NewSweep header = sweep;
+  header.name = "pieces";
+  header.points.clear();
+  const auto in_pieces = [&](size_t piece, std::optional<absl::Status> fail_after_two,
+                             bool out_of_order) -> Store::PointSource {
+    return [=](const Store::PointChunkSink& sink) -> absl::Status {
+      int pieces = 0;
+      for (size_t first = 0; first < sweep.points.size(); first += piece) {
+        std::vector<engine::SweepPoint> chunk(
+            sweep.points.begin() + static_cast<std::ptrdiff_t>(first),
+            sweep.points.begin() +
+                static_cast<std::ptrdiff_t>(std::min(sweep.points.size(), first + piece)));
+        if (out_of_order && pieces == 2) std::swap(chunk.front().index, chunk.back().index);
+        if (fail_after_two && pieces == 2) return *fail_after_two;
+        if (absl::Status s = sink(chunk); !s.ok()) return s;
+        ++pieces;
+      }
+      return absl::OkStatus();
+    };
+  };
+  const auto rows = [&](const char* table) {
+    return QueryIntOnFile(db.path(), absl::StrCat("SELECT count(*) FROM ", table).c_str());
+  };
+  const std::vector<std::string> tables = {"sweeps",     "sweep_points", "jobs",
+                                           "job_points", "sweep_counts", "sweep_axes"};
+  std::vector<int64_t> before;
+  for (const std::string& t : tables) before.push_back(rows(t.c_str()));
+  EXPECT_EQ(store->CreateSweepFrom(header, in_pieces(2, absl::InvalidArgumentError("bad point"),
+                                                     false),
+                                   kT0)
+                .status()
+                .code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->CreateSweepFrom(header, in_pieces(2, std::nullopt, true), kT0).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->CreateSweepFrom(header, [](const Store::PointChunkSink&) {
+                                     return absl::OkStatus();
+                                   }, kT0)
+                .status()
+                .code(),
+            absl::StatusCode::kInvalidArgument);  // no point at all
+  for (size_t t = 0; t < tables.size(); ++t) {
+    EXPECT_EQ(rows(tables[t].c_str()), before[t]) << tables[t];
+  }
+
+  absl::StatusOr<SweepInfo> made = store->CreateSweepFrom(header, in_pieces(4, std::nullopt, false), kT0);
+  ASSERT_TRUE(made.ok()) << made.status();
+  absl::StatusOr<SweepInfo> whole = store->GetSweep(1);
+  ASSERT_TRUE(whole.ok());
+  EXPECT_EQ(made->points_total, whole->points_total);
+  EXPECT_EQ(made->points_unreachable, 1);
+  EXPECT_EQ(made->jobs_total, whole->jobs_total);
+  EXPECT_EQ(made->jobs_total, 4);  // 10 points to run, 3 a job
+  // The same jobs, point for point: sweep 2's are leased after sweep 1's.
+  std::vector<std::vector<int64_t>> jobs_of[3];
+  while (true) {
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 16, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok());
+    if (jobs->empty()) break;
+    for (const LeasedJob& job : *jobs) {
+      std::vector<int64_t>& indexes = jobs_of[job.sweep_id].emplace_back();
+      for (const PointRef& p : job.points) indexes.push_back(p.index);
+    }
+  }
+  EXPECT_EQ(jobs_of[1], jobs_of[2]);
+  EXPECT_EQ(jobs_of[2].size(), 4u);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM sweep_axes WHERE sweep_id = 2"),
+            QueryIntOnFile(db.path(), "SELECT count(*) FROM sweep_axes WHERE sweep_id = 1"));
 }
 
 }  // namespace

@@ -157,6 +157,16 @@ class Store {
   // result (FAILED results do not count as stored) into jobs of
   // points_per_job, in index order. REQUIRES: !sweep.points.empty().
   virtual absl::StatusOr<SweepInfo> CreateSweep(const NewSweep& sweep, double now) = 0;
+  // CreateSweep for a sweep made in pieces, so that its points are never
+  // all held at once: points(sink) hands them to sink a chunk at a time,
+  // in increasing index order (sweep.points is not read). Created whole or
+  // not at all: an error from points, or a point out of order, leaves
+  // nothing. points may be called more than once. This default gathers the
+  // chunks and calls CreateSweep.
+  using PointChunkSink = std::function<absl::Status(std::vector<engine::SweepPoint>& chunk)>;
+  using PointSource = std::function<absl::Status(const PointChunkSink& sink)>;
+  virtual absl::StatusOr<SweepInfo> CreateSweepFrom(const NewSweep& sweep,
+                                                    const PointSource& points, double now);
   // Adds points to an existing sweep, queueing jobs (of the sweep's
   // points_per_job) for those without a stored result. Points whose key or
   // index the sweep already holds are skipped, so a retried call adds
