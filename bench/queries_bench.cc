@@ -31,8 +31,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "google/protobuf/io/coded_stream.h"
-#include "google/protobuf/io/zero_copy_stream_impl_lite.h"
+#include "proto/deterministic.h"
 #include "server/clock.h"
 #include "server/coordinator.h"
 #include "server/reads.h"
@@ -112,8 +111,8 @@ int SubmitInChild(const std::string& db, const Size& size, int fd) {
     std::cerr << "submit: " << info.status() << "\n";
     return 1;
   }
-  const std::string report = absl::StrCat(seconds, " ", before_kb, " ", ProcStatusKb("VmHWM"),
-                                          " ", info->points_total, "\n");
+  const std::string report = absl::StrCat(seconds, " ", before_kb, " ", ProcStatusKb("VmHWM"), " ",
+                                          info->points_total, "\n");
   if (write(fd, report.data(), report.size()) != static_cast<ssize_t>(report.size())) return 1;
   return 0;
 }
@@ -150,7 +149,8 @@ absl::Status WriteResults(server::Store& store, int64_t count) {
         for (size_t i = next++; i < jobs->size(); i = next++) {
           const server::LeasedJob& job = (*jobs)[i];
           std::vector<server::KeyedResult> results;
-          for (const server::PointRef& p : job.points) results.push_back({p.key, SyntheticResult(p)});
+          for (const server::PointRef& p : job.points)
+            results.push_back({p.key, SyntheticResult(p)});
           absl::Status s =
               store.CompleteJob(job.job_id, job.lease_token, "bench", results, clock.Now());
           if (!s.ok()) errors[t] = s;
@@ -179,23 +179,11 @@ double MedianMs(int runs, F f) {
   return ms[ms.size() / 2];
 }
 
-std::string Deterministic(const google::protobuf::Message& message) {
-  std::string out;
-  {
-    google::protobuf::io::StringOutputStream stream(&out);
-    google::protobuf::io::CodedOutputStream coded(&stream);
-    coded.SetSerializationDeterministic(true);
-    message.SerializeToCodedStream(&coded);
-  }
-  return out;
-}
-
 bool SameInfo(const server::SweepInfo& a, const server::SweepInfo& b) {
-  return a.state == b.state && a.points_total == b.points_total &&
-         a.points_done == b.points_done && a.points_failed == b.points_failed &&
-         a.points_cached == b.points_cached && a.jobs_total == b.jobs_total &&
-         a.jobs_done == b.jobs_done && a.jobs_cancelled == b.jobs_cancelled &&
-         a.updated_at == b.updated_at;
+  return a.state == b.state && a.points_total == b.points_total && a.points_done == b.points_done &&
+         a.points_failed == b.points_failed && a.points_cached == b.points_cached &&
+         a.jobs_total == b.jobs_total && a.jobs_done == b.jobs_done &&
+         a.jobs_cancelled == b.jobs_cancelled && a.updated_at == b.updated_at;
 }
 
 void Report(const std::string& what, double new_ms, double old_ms) {
@@ -291,8 +279,7 @@ int main(int argc, char** argv) {
     std::cout << absl::StrFormat("           %ld of %ld points done\n", counted->points_done,
                                  counted->points_total);
     const double status_ms = MedianMs(50, [&] { (void)store.GetSweep(1); });
-    const double recount_ms =
-        MedianMs(2 * quick_runs, [&] { (void)server::RecountSweep(raw, 1); });
+    const double recount_ms = MedianMs(2 * quick_runs, [&] { (void)server::RecountSweep(raw, 1); });
     Report("status (GetSweep)", status_ms, recount_ms);
     const double list_ms = MedianMs(50, [&] { (void)store.ListSweeps(100); });
     const double relist_ms = MedianMs(2 * quick_runs, [&] {
@@ -307,7 +294,10 @@ int main(int argc, char** argv) {
       std::map<std::string, std::string> where;
     };
     const std::vector<SurfaceCase> cases = {
-        {absl::StrCat("surface r, ", size.r, " cells"), "r", "", {{"robot", "#0"}, {"rho", "0.01"}, {"w0", "1"}}},
+        {absl::StrCat("surface r, ", size.r, " cells"),
+         "r",
+         "",
+         {{"robot", "#0"}, {"rho", "0.01"}, {"w0", "1"}}},
         {absl::StrCat("surface rho x w0, ", size.rho * size.w0, " cells"),
          "rho",
          "w0",
@@ -328,7 +318,8 @@ int main(int argc, char** argv) {
       }
       absl::StatusOr<std::vector<server::StoredPoint>> all = store.GetSweepPoints(1, false);
       absl::StatusOr<v1::Surface> whole = server::BuildSurface(*all, request);
-      if (!whole.ok() || Deterministic(*whole) != Deterministic(by_place.surface())) {
+      if (!whole.ok() ||
+          wire::DeterministicBytes(*whole) != wire::DeterministicBytes(by_place.surface())) {
         std::cerr << c.name << ": the surface read by place is not the whole sweep's\n";
         rc = 1;
       }

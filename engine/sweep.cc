@@ -599,12 +599,12 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
                                                    const std::vector<int>& robots, const Grid& grid,
                                                    int64_t first_index, const SweepLimits& limits) {
   std::vector<SweepPoint> points;
-  absl::Status s = ForEachGridPoint(sweep, robots, grid, first_index, limits,
-                                    std::numeric_limits<size_t>::max(),
-                                    [&](std::vector<SweepPoint>& chunk) {
-                                      points = std::move(chunk);
-                                      return absl::OkStatus();
-                                    });
+  absl::Status s =
+      ForEachGridPoint(sweep, robots, grid, first_index, limits, std::numeric_limits<size_t>::max(),
+                       [&](std::vector<SweepPoint>& chunk) {
+                         points = std::move(chunk);
+                         return absl::OkStatus();
+                       });
   if (!s.ok()) return s;
   if (absl::Status distinct = CheckKeysDistinct(points); !distinct.ok()) return distinct;
   return points;

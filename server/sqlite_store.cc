@@ -200,14 +200,15 @@ void CountResult(absl::string_view status, int64_t n, CountDelta* d) {
 struct PointsWritten {
   std::vector<int64_t> to_run;  // indexes not yet in a job, ascending
   CountDelta counts;
-  std::set<std::pair<int, int>> robots;                 // index, joints
-  std::set<std::pair<int, std::string>> resolvers;      // index, kind
+  std::set<std::pair<int, int>> robots;             // index, joints
+  std::set<std::pair<int, std::string>> resolvers;  // index, kind
   std::set<double> r, rho, w0;
 };
 
 // A point as CreateSweep and AddPoints take it: keyed, at finite places.
 absl::Status CheckNewPoint(const engine::SweepPoint& p) {
-  if (p.key.empty()) return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " has no key"));
+  if (p.key.empty())
+    return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " has no key"));
   if (!IsFinite(p.r) || !IsFinite(p.rho) || !IsFinite(p.w0) || !IsFinite(p.link_scale) ||
       !IsFinite(p.dls_lambda.value_or(0)) || !IsFinite(p.gp_gain.value_or(0))) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -216,9 +217,7 @@ absl::Status CheckNewPoint(const engine::SweepPoint& p) {
   return absl::OkStatus();
 }
 
-bool IsOpen(absl::string_view job_state) {
-  return job_state == "QUEUED" || job_state == "LEASED";
-}
+bool IsOpen(absl::string_view job_state) { return job_state == "QUEUED" || job_state == "LEASED"; }
 
 // A statement prepared for one use on `db`, finalized after it.
 absl::StatusOr<Statement> PrepareOnce(sqlite3* db, const std::string& sql) {
@@ -1268,15 +1267,16 @@ absl::Status SqliteStore::FinishPoints(int64_t sweep_id, int points_per_job, dou
         "robot", [&](Statement& s) { s.BindInt(3, robot); }, absl::StrCat(joints)));
   }
   for (const auto& [resolver, kind] : written->resolvers) {
-    CLPSWEEP_RETURN_IF_ERROR(
-        add_axis("resolver", [&](Statement& s) { s.BindInt(3, resolver); }, kind));
+    CLPSWEEP_RETURN_IF_ERROR(add_axis(
+        "resolver", [&](Statement& s) { s.BindInt(3, resolver); }, kind));
   }
   for (const auto& [axis, values] :
        {std::pair<absl::string_view, const std::set<double>*>{"r", &written->r},
         {"rho", &written->rho},
         {"w0", &written->w0}}) {
     for (const double v : *values) {
-      CLPSWEEP_RETURN_IF_ERROR(add_axis(axis, [&](Statement& s) { s.BindReal(3, v); }, ""));
+      CLPSWEEP_RETURN_IF_ERROR(add_axis(
+          axis, [&](Statement& s) { s.BindReal(3, v); }, ""));
     }
   }
   return AddCounts(sweep_id, written->counts);
@@ -1286,13 +1286,18 @@ absl::StatusOr<int64_t> SqliteStore::InsertSweep(const NewSweep& sweep, double n
   int64_t sweep_id = 0;
   {
     CLPSWEEP_ASSIGN_OR_RETURN(
-        Statement s, Prepare("INSERT INTO sweeps (name, spec, points_per_job, cancelled, created_at,"
-                             " updated_at) VALUES (?1, ?2, ?3, 0, ?4, ?4)"));
-    s.BindText(1, sweep.name).BindBlob(2, sweep.spec).BindInt(3, sweep.points_per_job).BindReal(4, now);
+        Statement s,
+        Prepare("INSERT INTO sweeps (name, spec, points_per_job, cancelled, created_at,"
+                " updated_at) VALUES (?1, ?2, ?3, 0, ?4, ?4)"));
+    s.BindText(1, sweep.name)
+        .BindBlob(2, sweep.spec)
+        .BindInt(3, sweep.points_per_job)
+        .BindReal(4, now);
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
     sweep_id = conn_.LastInsertRowid();
   }
-  CLPSWEEP_ASSIGN_OR_RETURN(Statement s, Prepare("INSERT INTO sweep_counts (sweep_id) VALUES (?1)"));
+  CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                            Prepare("INSERT INTO sweep_counts (sweep_id) VALUES (?1)"));
   CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Run());
   return sweep_id;
 }
@@ -1732,9 +1737,8 @@ absl::StatusOr<std::vector<StoredPoint>> SqliteStore::GetSweepPointsAt(int64_t s
                                                                        bool with_arrays,
                                                                        SweepAxes* axes) {
   if (!readers_.empty()) {
-    return OnReader([&](SqliteStore* r) {
-      return r->GetSweepPointsAt(sweep_id, select, with_arrays, axes);
-    });
+    return OnReader(
+        [&](SqliteStore* r) { return r->GetSweepPointsAt(sweep_id, select, with_arrays, axes); });
   }
   absl::MutexLock lock(&mu_);
   return Transact(false, [&]() -> absl::StatusOr<std::vector<StoredPoint>> {

@@ -24,9 +24,8 @@
 #include "engine/fingerprint.h"
 #include "engine/point.h"
 #include "engine/sweep.h"
-#include "google/protobuf/io/coded_stream.h"
-#include "google/protobuf/io/zero_copy_stream_impl_lite.h"
 #include "gtest/gtest.h"
+#include "proto/deterministic.h"
 #include "server/reads.h"
 #include "server/store.h"
 #include "server/surface.h"
@@ -1924,8 +1923,9 @@ TEST(SqliteStoreFileTest, MigratesASchemaFiveFile) {
     ASSERT_TRUE(store->CreateSweep(second, kT0 + 2).ok());
     absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0 + 2, kTtl);
     ASSERT_TRUE(jobs.ok() && jobs->size() == 2u);
-    ASSERT_TRUE(store->FailJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", "boom", false,
-                               kT0 + 3).ok());
+    ASSERT_TRUE(
+        store->FailJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", "boom", false, kT0 + 3)
+            .ok());
     for (int64_t id : {1, 2}) before.push_back(*store->GetSweep(id));
   }
   DropSchemaSix(db.path());
@@ -1968,19 +1968,6 @@ TEST(SqliteStoreFileTest, MigratesASchemaFiveFile) {
   EXPECT_EQ((*points)[0].ref.index, 1);
 }
 
-// A message's bytes with its maps in key order, so that equal messages
-// have equal bytes.
-std::string DeterministicBytes(const google::protobuf::Message& message) {
-  std::string out;
-  {
-    google::protobuf::io::StringOutputStream stream(&out);
-    google::protobuf::io::CodedOutputStream coded(&stream);
-    coded.SetSerializationDeterministic(true);
-    message.SerializeToCodedStream(&coded);
-  }
-  return out;
-}
-
 // A surface read by place (ReadSurface) is the surface over every point of
 // the sweep, for requests on one and two axes, filters by a value that is
 // only near the stored one, split series, and a filter no point matches
@@ -2013,8 +2000,9 @@ TEST(SqliteStoreFileTest, SurfacesReadByPlaceAreTheSurfacesOverTheWholeSweep) {
   for (int i = 0; i < 12; ++i) {  // some results, some cells still holes
     absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
     ASSERT_TRUE(jobs.ok() && jobs->size() == 1u);
-    ASSERT_TRUE(store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
-                                   ResultsFor((*jobs)[0], i), kT0 + 1)
+    ASSERT_TRUE(store
+                    ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+                                  ResultsFor((*jobs)[0], i), kT0 + 1)
                     .ok());
   }
   absl::StatusOr<std::vector<StoredPoint>> all = store->GetSweepPoints(1, false);
@@ -2046,7 +2034,7 @@ TEST(SqliteStoreFileTest, SurfacesReadByPlaceAreTheSurfacesOverTheWholeSweep) {
     const absl::Status status = ReadSurface(*store, request, &got);
     ASSERT_EQ(want.status(), status) << request.ShortDebugString();
     if (status.ok()) {
-      EXPECT_EQ(DeterministicBytes(*want), DeterministicBytes(got.surface()))
+      EXPECT_EQ(wire::DeterministicBytes(*want), wire::DeterministicBytes(got.surface()))
           << request.ShortDebugString();
       EXPECT_GT(want->series_size(), 0);
     }
@@ -2091,17 +2079,17 @@ TEST(SqliteStoreFileTest, SweepsMadeInPiecesAreStoredWholeOrNotAtAll) {
                                            "job_points", "sweep_counts", "sweep_axes"};
   std::vector<int64_t> before;
   for (const std::string& t : tables) before.push_back(rows(t.c_str()));
-  EXPECT_EQ(store->CreateSweepFrom(header, in_pieces(2, absl::InvalidArgumentError("bad point"),
-                                                     false),
-                                   kT0)
+  EXPECT_EQ(store
+                ->CreateSweepFrom(header,
+                                  in_pieces(2, absl::InvalidArgumentError("bad point"), false), kT0)
                 .status()
                 .code(),
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(store->CreateSweepFrom(header, in_pieces(2, std::nullopt, true), kT0).status().code(),
             absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(store->CreateSweepFrom(header, [](const Store::PointChunkSink&) {
-                                     return absl::OkStatus();
-                                   }, kT0)
+  EXPECT_EQ(store
+                ->CreateSweepFrom(
+                    header, [](const Store::PointChunkSink&) { return absl::OkStatus(); }, kT0)
                 .status()
                 .code(),
             absl::StatusCode::kInvalidArgument);  // no point at all
@@ -2109,7 +2097,8 @@ TEST(SqliteStoreFileTest, SweepsMadeInPiecesAreStoredWholeOrNotAtAll) {
     EXPECT_EQ(rows(tables[t].c_str()), before[t]) << tables[t];
   }
 
-  absl::StatusOr<SweepInfo> made = store->CreateSweepFrom(header, in_pieces(4, std::nullopt, false), kT0);
+  absl::StatusOr<SweepInfo> made =
+      store->CreateSweepFrom(header, in_pieces(4, std::nullopt, false), kT0);
   ASSERT_TRUE(made.ok()) << made.status();
   absl::StatusOr<SweepInfo> whole = store->GetSweep(1);
   ASSERT_TRUE(whole.ok());

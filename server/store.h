@@ -131,7 +131,7 @@ struct StoreOptions {
 struct SweepAxes {
   std::vector<std::pair<int, int>> robots;  // (robot index, its joints), ascending
   std::vector<std::pair<int, engine::ResolverKind>> resolvers;  // (resolver index, its kind)
-  std::vector<double> r, rho, w0;  // each ascending, without repeats
+  std::vector<double> r, rho, w0;                               // each ascending, without repeats
 };
 
 // Which of a sweep's points to read: those at one of the values listed for
