@@ -117,13 +117,13 @@ inline void SubtractProjections(const double* __restrict h, const double* __rest
   }
 }
 
-// The spectrum along `map`, which has dimension(), steps(), Prepare(n) and
-// ApplyColumns(const double* y, double* out) as TangentSequence does.
 // Up to this dimension the columns' projections are taken from the columns
 // themselves, four chains side by side; above it, from a copy by rows, all
 // of them side by side (measured faster at 16, slower at 3). The same bits.
 inline constexpr int kColumnProjectionsUpTo = 8;
 
+// The spectrum along `map`, which has dimension(), steps(), Prepare(n) and
+// ApplyColumns(const double* y, double* out) as TangentSequence does.
 template <int K, class Map>
 absl::StatusOr<LyapunovSpectrum> BenettinLoop(Map& map, const LyapunovOptions& o) {
   const int k = K > 0 ? K : map.dimension();
