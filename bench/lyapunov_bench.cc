@@ -31,9 +31,9 @@ SimulationRequest WindowRequest(int k) {
 
 void SetStepCounter(benchmark::State& state, int64_t steps) {
   state.SetItemsProcessed(state.iterations() * steps);
-  state.counters["ns_per_step"] = benchmark::Counter(
-      static_cast<double>(steps),
-      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.counters["ns_per_step"] =
+      benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsIterationInvariantRate |
+                                                         benchmark::Counter::kInvert);
 }
 
 // The baseline: the window, simulated and recorded.
@@ -100,10 +100,7 @@ void BM_LyapunovAgainstSimulation(benchmark::State& state) {
   state.counters["ratio"] = spectrum / simulation;
   state.counters["goal"] = k + 1;
 }
-BENCHMARK(BM_LyapunovAgainstSimulation)
-    ->Args({3, 1})
-    ->Args({16, 1})
-    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LyapunovAgainstSimulation)->Args({3, 1})->Args({16, 1})->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace clpsweep::engine

@@ -78,8 +78,8 @@ inline void ColumnProjections(const double* __restrict x, int count, const doubl
 // ((x_i[0] y[0] + x_i[1] y[1]) + ...) over r, as a dot product in order,
 // the count of them side by side (contiguous, so they fill vector lanes).
 template <int N>
-inline void Projections(const double* __restrict rows, int count, const double* __restrict y,
-                        int n, double* __restrict h) {
+inline void Projections(const double* __restrict rows, int count, const double* __restrict y, int n,
+                        double* __restrict h) {
   if constexpr (N > 0) n = N;
   for (int i = 0; i < count; ++i) h[i] = 0;
   for (int r = 0; r < n; ++r) {
@@ -92,8 +92,8 @@ inline void Projections(const double* __restrict rows, int count, const double* 
 // y -= sum_i h_i x_i over n entries (x_i as above, apart from y): each entry
 // summed in order of i in a register, four entries at a time.
 template <int N>
-inline void SubtractProjections(const double* __restrict h, const double* __restrict x,
-                                int count, double* __restrict y, int n) {
+inline void SubtractProjections(const double* __restrict h, const double* __restrict x, int count,
+                                double* __restrict y, int n) {
   if constexpr (N > 0) n = N;
   int r = 0;
   for (; r + 4 <= n; r += 4) {

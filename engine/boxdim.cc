@@ -117,7 +117,8 @@ constexpr std::array<uint32_t, size_t{1} << kMaxLevel> SpreadTable() {
 constexpr std::array<uint32_t, size_t{1} << kMaxLevel> kSpread = SpreadTable();
 
 inline void SetBox(uint64_t* bits, int i, int j) {
-  const uint32_t index = kSpread[static_cast<uint32_t>(i)] | (kSpread[static_cast<uint32_t>(j)] << 1);
+  const uint32_t index =
+      kSpread[static_cast<uint32_t>(i)] | (kSpread[static_cast<uint32_t>(j)] << 1);
   bits[index >> 6] |= uint64_t{1} << (index & 63);
 }
 

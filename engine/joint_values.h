@@ -16,8 +16,7 @@ namespace clpsweep::engine {
 inline constexpr int kAnyJoints = -1;
 
 template <int N, class T = double>
-using JointValues =
-    std::conditional_t<(N > 0), std::array<T, (N > 0 ? N : 1)>, std::vector<T>>;
+using JointValues = std::conditional_t<(N > 0), std::array<T, (N > 0 ? N : 1)>, std::vector<T>>;
 
 // Sets every value to `value`; a vector gets n of them (an array has N).
 template <int N, class T>

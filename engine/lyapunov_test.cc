@@ -311,8 +311,7 @@ TEST(ArmLyapunovTest, CompiledPathsGiveTheGeneralPathsBits) {
         const absl::StatusOr<LyapunovSpectrum> general = Benettin(tangents, options);
         const absl::StatusOr<LyapunovSpectrum> compiled =
             WindowSpectrum(w.spec.arm, w.spec.resolver, circle, 0.001, w.sim, w.start, options);
-        const std::string where =
-            absl::StrCat("k ", k, " ", ResolverName(kind), " m ", m);
+        const std::string where = absl::StrCat("k ", k, " ", ResolverName(kind), " m ", m);
         ASSERT_TRUE(general.ok()) << general.status() << " " << where;
         ASSERT_TRUE(compiled.ok()) << compiled.status() << " " << where;
         // Vectors of doubles compare equal element by element; the NaN-free

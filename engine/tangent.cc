@@ -29,7 +29,8 @@ BasicStepTangent<K>::BasicStepTangent(const Arm& arm, const ResolverOptions& res
   } else {
     l_ = arm.links;
   }
-  for (JointValues<K>* v : {&q_, &j0_, &j1_, &g_, &w_b_, &g0_, &g1_, &d0_, &d1_, &p0_, &p1_, &dg_}) {
+  for (JointValues<K>* v :
+       {&q_, &j0_, &j1_, &g_, &w_b_, &g0_, &g1_, &d0_, &d1_, &p0_, &p1_, &dg_}) {
     SizeTo<K, double>(*v, k);
   }
 }
