@@ -7,6 +7,7 @@
 #include <functional>
 #include <limits>
 #include <list>
+#include <map>
 #include <optional>
 #include <set>
 #include <utility>
@@ -682,13 +683,11 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
     std::string key;
     surface_request.SerializeToString(&key);
     return cached(*sweep_id, "surface " + key, [&]() -> absl::StatusOr<json> {
-      // As GetSurface reads them.
-      const bool arrays = surface_request.metric() == "spectrum";
-      absl::StatusOr<std::vector<StoredPoint>> points = coordinator_->Points(*sweep_id, arrays);
-      if (!points.ok()) return points.status();
-      std::vector<std::vector<int64_t>> cell_points;
-      absl::StatusOr<v1::Surface> surface = BuildSurface(*points, surface_request, &cell_points);
-      if (!surface.ok()) return surface.status();
+      // As GetSurface reads it: the points at the places the filters name.
+      absl::StatusOr<SurfaceRead> read = ReadSurfaceOver(coordinator_->store(), surface_request);
+      if (!read.ok()) return read.status();
+      const v1::Surface* surface = &read->surface;
+      const std::vector<std::vector<int64_t>>& cell_points = read->cell_points;
       // The metric's uncertainty, on the same cells: dim_c's standard
       // error (value +- stderr), dim_L's range over the window's blocks.
       std::optional<v1::Surface> lo_hi[2];
@@ -696,7 +695,7 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       auto other = [&](const std::string& metric) -> std::optional<v1::Surface> {
         v1::GetSurfaceRequest r = surface_request;
         r.set_metric(metric);
-        absl::StatusOr<v1::Surface> s = BuildSurface(*points, r);
+        absl::StatusOr<v1::Surface> s = SurfaceOverRead(*read, r);
         if (!s.ok() || s->series_size() != surface->series_size()) return std::nullopt;
         for (int i = 0; i < s->series_size(); ++i) {
           if (s->series(i).values_size() != surface->series(i).values_size()) return std::nullopt;
@@ -901,24 +900,37 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       if (!options.ok()) return options.status();
       absl::StatusOr<std::vector<std::pair<int, int>>> robots = client::MapRobots(*spec, query);
       if (!robots.ok()) return robots.status();
-      absl::StatusOr<std::vector<StoredPoint>> points =
-          coordinator_->Points(*sweep_id, /*with_arrays=*/false);
-      if (!points.ok()) return points.status();
       json maps = json::array();
       for (const auto& [robot, joints] : *robots) {
-        absl::StatusOr<v1::Surface> surface =
-            BuildSurface(*points, client::PlaneRequest(*sweep_id, query, robot));
-        if (!surface.ok()) return surface.status();
+        // The plane's points alone, by their place, as GetSurface reads them.
+        absl::StatusOr<SurfaceRead> read =
+            ReadSurfaceOver(coordinator_->store(), client::PlaneRequest(*sweep_id, query, robot));
+        if (!read.ok()) return read.status();
         absl::StatusOr<std::vector<client::MapPoint>> plane =
-            client::PlanePoints(*surface, query);
+            client::PlanePoints(read->surface, query);
         if (!plane.ok()) {
           return absl::Status(plane.status().code(),
                               absl::StrCat(joints, "R: ", plane.status().message()));
         }
         absl::StatusOr<client::MapResult> map = client::RebuildMap(*options, *plane);
         if (!map.ok()) return map.status();
-        maps.push_back(client::MapJson({robot, joints, *options, *std::move(map)}, query,
-                                       /*learned=*/false));
+        json one = client::MapJson({robot, joints, *options, *std::move(map)}, query,
+                                   /*learned=*/false);
+        // Each point's index in the sweep, for the page to link it to its
+        // point page: the surface's one series holds the plane (PlanePoints).
+        const v1::Series& series = read->surface.series(0);
+        std::map<std::pair<double, double>, int64_t> index_at;
+        for (int iy = 0; iy < series.y_size(); ++iy) {
+          for (int ix = 0; ix < series.x_size(); ++ix) {
+            const int64_t index = read->cell_points[0][iy * series.x_size() + ix];
+            if (index >= 0) index_at[{series.x(ix), series.y(iy)}] = index;
+          }
+        }
+        for (json& point : one["points"]) {
+          auto it = index_at.find({point["x"].get<double>(), point["y"].get<double>()});
+          point["index"] = it != index_at.end() ? json(it->second) : json(nullptr);
+        }
+        maps.push_back(std::move(one));
       }
       return json{{"maps", std::move(maps)}};
     });

@@ -529,7 +529,17 @@ TEST_F(HttpApiTest, TheMapIsTheOnePlotRebuildsWithItsBoundaryOnTheTriangles) {
     ASSERT_TRUE(options.ok()) << options.status();
     absl::StatusOr<client::MapResult> want = client::RebuildMap(*options, *points);
     ASSERT_TRUE(want.ok()) << want.status();
-    EXPECT_EQ(map, client::MapJson({0, 3, *options, *want}, query, /*learned=*/false));
+    // Each point names its point in the sweep, the one at its place: the
+    // rest is the map rebuilt.
+    json without_index = map;
+    for (json& p : without_index["points"]) {
+      ASSERT_TRUE(p.contains("index") && p["index"].is_number_integer()) << p.dump();
+      json point = GetJson(absl::StrCat(base, "/points/", p["index"].get<int64_t>(), "?arrays=0"));
+      EXPECT_EQ(point["coordinates"]["r"], p["x"]) << point.dump();
+      EXPECT_EQ(point["coordinates"]["rho"], p["y"]) << point.dump();
+      p.erase("index");
+    }
+    EXPECT_EQ(without_index, client::MapJson({0, 3, *options, *want}, query, /*learned=*/false));
 
     // What it holds, from its own points: the 12 of the grid and the 2
     // places; the grid's 12 triangles, 2 more from the first place and 1

@@ -128,8 +128,7 @@ absl::Status ReadSweeps(Store& store, const v1::ListSweepsRequest& request,
   return absl::OkStatus();
 }
 
-absl::Status ReadSurface(Store& store, const v1::GetSurfaceRequest& request,
-                         v1::GetSurfaceResponse* response) {
+absl::StatusOr<SurfaceRead> ReadSurfaceOver(Store& store, const v1::GetSurfaceRequest& request) {
   // A request that is wrong whatever the points is refused before any is
   // read (no points give no series, and every check of the request alone).
   if (absl::StatusOr<v1::Surface> empty = BuildSurface({}, request); !empty.ok()) {
@@ -138,21 +137,41 @@ absl::Status ReadSurface(Store& store, const v1::GetSurfaceRequest& request,
   const bool arrays = request.metric() == "spectrum";
   // The points the filters leave, by their place; the whole sweep only when
   // no point is left, for the error (or the empty surface) that gives.
-  SweepAxes axes;
+  SurfaceRead read;
+  read.axes.emplace();
   absl::StatusOr<std::vector<StoredPoint>> points = store.GetSweepPointsAt(
       request.sweep_id(),
       [&](const SweepAxes& of_sweep) { return SurfaceSelection(request, of_sweep); }, arrays,
-      &axes);
+      &*read.axes);
   if (!points.ok()) return points.status();
+  read.points = *std::move(points);
   absl::StatusOr<v1::Surface> surface = absl::NotFoundError("no point selected");
-  if (!points->empty()) surface = BuildSurface(*points, request, axes);
+  if (!read.points.empty()) {
+    surface = BuildSurface(read.points, request, *read.axes, &read.cell_points);
+  }
   if (absl::IsNotFound(surface.status()) || (surface.ok() && surface->series_size() == 0)) {
     points = store.GetSweepPoints(request.sweep_id(), arrays);
     if (!points.ok()) return points.status();
-    surface = BuildSurface(*points, request);
+    read.points = *std::move(points);
+    read.axes.reset();
+    surface = BuildSurface(read.points, request, &read.cell_points);
   }
   if (!surface.ok()) return surface.status();
-  *response->mutable_surface() = *std::move(surface);
+  read.surface = *std::move(surface);
+  return read;
+}
+
+absl::StatusOr<v1::Surface> SurfaceOverRead(const SurfaceRead& read,
+                                            const v1::GetSurfaceRequest& request) {
+  return read.axes ? BuildSurface(read.points, request, *read.axes)
+                   : BuildSurface(read.points, request);
+}
+
+absl::Status ReadSurface(Store& store, const v1::GetSurfaceRequest& request,
+                         v1::GetSurfaceResponse* response) {
+  absl::StatusOr<SurfaceRead> read = ReadSurfaceOver(store, request);
+  if (!read.ok()) return read.status();
+  *response->mutable_surface() = std::move(read->surface);
   return absl::OkStatus();
 }
 

@@ -6,6 +6,8 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -44,6 +46,22 @@ absl::Status ReadSweeps(Store& store, const v1::ListSweepsRequest& request,
                         v1::ListSweepsResponse* response);
 absl::Status ReadSurface(Store& store, const v1::GetSurfaceRequest& request,
                          v1::GetSurfaceResponse* response);
+// ReadSurface's surface with what it was built from: the points read (those
+// at the places the filters name, Store::GetSweepPointsAt, or the whole
+// sweep when they leave none) and the sweep's axes when the points are a
+// part of it, so that other metrics can be laid over the same cells; and
+// each cell's point (BuildSurface's cell_points).
+struct SurfaceRead {
+  v1::Surface surface;
+  std::vector<StoredPoint> points;
+  std::optional<SweepAxes> axes;  // empty: `points` are the whole sweep
+  std::vector<std::vector<int64_t>> cell_points;
+};
+absl::StatusOr<SurfaceRead> ReadSurfaceOver(Store& store, const v1::GetSurfaceRequest& request);
+// A surface of `request` over the points `read` holds, labelled as
+// ReadSurfaceOver labelled its own.
+absl::StatusOr<v1::Surface> SurfaceOverRead(const SurfaceRead& read,
+                                            const v1::GetSurfaceRequest& request);
 absl::Status ReadFitTable(Store& store, const v1::GetFitTableRequest& request,
                           v1::GetFitTableResponse* response);
 absl::Status ReadPoint(Store& store, const v1::GetPointRequest& request,

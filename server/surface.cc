@@ -625,6 +625,13 @@ absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
   return BuildSurfaceLabelled(points, request, nullptr, &axes);
 }
 
+absl::StatusOr<v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
+                                         const v1::GetSurfaceRequest& request,
+                                         const SweepAxes& axes,
+                                         std::vector<std::vector<int64_t>>* cell_points) {
+  return BuildSurfaceLabelled(points, request, cell_points, &axes);
+}
+
 PointSelection SurfaceSelection(const v1::GetSurfaceRequest& request, const SweepAxes& axes) {
   PointSelection selection;
   for (const auto& [axis_name, text] : request.where()) {

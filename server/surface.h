@@ -130,6 +130,11 @@ PointSelection SurfaceSelection(const clpsweep::v1::GetSurfaceRequest& request,
 absl::StatusOr<clpsweep::v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
                                                    const clpsweep::v1::GetSurfaceRequest& request,
                                                    const SweepAxes& axes);
+// The same, with each cell's point as the overload with cell_points gives.
+absl::StatusOr<clpsweep::v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
+                                                   const clpsweep::v1::GetSurfaceRequest& request,
+                                                   const SweepAxes& axes,
+                                                   std::vector<std::vector<int64_t>>* cell_points);
 
 // The metrics BuildSurface knows, in the order its error message lists them.
 struct SurfaceMetric {

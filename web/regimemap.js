@@ -139,8 +139,14 @@ const regimeMap = (() => {
         fill: colour === null ? "#fff" : colour, stroke: colour === null ? holeColour : "#222",
         "stroke-width": colour === null ? 1.4 : 0.5, class: "point", "data-index": i},
         node("title", {}, `${map.x_axis} = ${clp.fmt(p.x, 6)}, ${map.y_axis} = ` +
-                          `${clp.fmt(p.y, 6)}: ${what}`));
-      if (onPoint) dot.addEventListener("click", () => onPoint(p));
+                          `${clp.fmt(p.y, 6)}: ${what}` +
+                          (p.index !== null && p.index !== undefined ? ` (point #${p.index})` : "")));
+      // A point the sweep holds opens its point page.
+      if (onPoint && p.index !== null && p.index !== undefined) {
+        dot.style.cursor = "pointer";
+        dot.dataset.point = String(p.index);
+        dot.addEventListener("click", () => onPoint(p));
+      }
       dots.appendChild(dot);
     });
     svg.appendChild(dots);

@@ -334,7 +334,8 @@ async function drawRegimeMaps() {
   for (const map of maps) {
     regimeMap.draw(container, map, {
       title: `${map.joints}R (#${map.robot_index}): ${what} over ${regimeMap.axisLabel(x)} and ` +
-             `${regimeMap.axisLabel(y)}`});
+             `${regimeMap.axisLabel(y)}`,
+      onPoint: (p) => openPoint(p.index)});
   }
 }
 

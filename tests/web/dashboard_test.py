@@ -425,6 +425,26 @@ class RegimeMapTest(unittest.TestCase):
                       page.evaluate("document.getElementById('rmap-reason').textContent"))
         self.assertIsNone(page.evaluate("document.querySelector('#rmap svg')"))
 
+        # Every point of the map is one of the sweep's, and a click on one
+        # opens its point page: the last point the map added (the grid's
+        # 15 are the sweep's first).
+        indexes = [p["index"] for p in want["points"]]
+        self.assertNotIn(None, indexes)
+        self.assertEqual(len(set(indexes)), len(indexes))
+        added = max(want["points"], key=lambda p: p["index"])
+        self.assertGreaterEqual(added["index"], 15)
+        page.navigate(f"{self.base}/sweep?id={sweep_id}")
+        page.wait_for("document.querySelector('#rmap svg')", timeout=30)
+        page.evaluate("(() => { const c = document.querySelector("
+                      f"'#rmap svg g.points circle[data-point=\"{added['index']}\"]');"
+                      " c.dispatchEvent(new MouseEvent('click', {bubbles: true})); })()")
+        page.wait_for("location.pathname === '/point'", timeout=30)
+        self.assertEqual(page.evaluate("new URLSearchParams(location.search).get('index')"),
+                         str(added["index"]))
+        point = api(self.http, f"/api/v1/sweeps/{sweep_id}/points/{added['index']}?arrays=0")
+        self.assertEqual(point["coordinates"]["r"], added["x"])
+        self.assertEqual(point["coordinates"]["rho"], added["y"])
+
     def test_the_menus_offer_the_optional_axes_the_sweep_has(self):
         spec = os.path.join(self.dir, "dls.json")
         with open(spec, "w") as f:
