@@ -148,10 +148,10 @@ class Params {
     Params params;
     for (const auto& [name, value] : request.query) {
       if (std::find(known.begin(), known.end(), name) == known.end()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("unknown parameter '", name.substr(0, 64), "'",
-                         known.size() == 0 ? "; this route takes none"
-                                           : absl::StrCat("; it takes ", absl::StrJoin(known, ", "))));
+        return absl::InvalidArgumentError(absl::StrCat(
+            "unknown parameter '", name.substr(0, 64), "'",
+            known.size() == 0 ? "; this route takes none"
+                              : absl::StrCat("; it takes ", absl::StrJoin(known, ", "))));
       }
       if (!params.values_.emplace(name, value).second) {
         return absl::InvalidArgumentError(absl::StrCat("parameter '", name, "' given twice"));
@@ -183,8 +183,8 @@ class Params {
 absl::StatusOr<int64_t> PathId(absl::string_view text, absl::string_view what, int64_t min) {
   int64_t value = 0;
   if (!absl::SimpleAtoi(text, &value) || value < min) {
-    return absl::InvalidArgumentError(absl::StrCat(what, " '", text.substr(0, 64),
-                                                   "' is not an integer >= ", min));
+    return absl::InvalidArgumentError(
+        absl::StrCat(what, " '", text.substr(0, 64), "' is not an integer >= ", min));
   }
   return value;
 }
@@ -246,7 +246,8 @@ struct Dashboard::State {
 
 absl::Status CheckDashboardOptions(const DashboardOptions& options) {
   if (options.client_token.size() < 16) {
-    return absl::InvalidArgumentError("the dashboard needs a client token of 16 characters or more");
+    return absl::InvalidArgumentError(
+        "the dashboard needs a client token of 16 characters or more");
   }
   if (options.max_sessions < 1 || options.max_sweeps < 1 || options.max_response_bytes < 1024) {
     return absl::InvalidArgumentError("the dashboard's limits must be positive");
@@ -305,9 +306,9 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
     std::lock_guard<std::mutex> lock(state_->sessions_mutex);
     std::erase_if(state_->sessions, [&](const auto& entry) { return entry.second <= now; });
     while (static_cast<int>(state_->sessions.size()) >= options_.max_sessions) {
-      auto oldest = std::min_element(
-          state_->sessions.begin(), state_->sessions.end(),
-          [](const auto& a, const auto& b) { return a.second < b.second; });
+      auto oldest =
+          std::min_element(state_->sessions.begin(), state_->sessions.end(),
+                           [](const auto& a, const auto& b) { return a.second < b.second; });
       state_->sessions.erase(oldest);
     }
     state_->sessions[id] = now + options_.session_ttl_s;
@@ -392,11 +393,10 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       out.headers.emplace_back("Location", "/");
       return finish(out, false);
     }
-    static const std::map<std::string, std::string> kPages = {
-        {"/", "index.html"},
-        {"/sweep", "sweep.html"},
-        {"/point", "point.html"},
-        {"/workers", "workers.html"}};
+    static const std::map<std::string, std::string> kPages = {{"/", "index.html"},
+                                                              {"/sweep", "sweep.html"},
+                                                              {"/point", "point.html"},
+                                                              {"/workers", "workers.html"}};
     auto it = kPages.find(path);
     if (it == kPages.end()) {
       HttpResponse out;
@@ -454,8 +454,9 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
         state_->sessions.erase(session);
       }
       HttpResponse out = JsonResponse(200, {{"signed_out", true}});
-      out.headers.emplace_back("Set-Cookie", absl::StrCat(kCookie, "=; Path=/; HttpOnly; "
-                                                                   "SameSite=Strict; Max-Age=0"));
+      out.headers.emplace_back("Set-Cookie", absl::StrCat(kCookie,
+                                                          "=; Path=/; HttpOnly; "
+                                                          "SameSite=Strict; Max-Age=0"));
       return finish(out, false);
     }
     if (!absl::StartsWith(Header(request, "content-type"), "application/json")) {
@@ -496,9 +497,9 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
                     const std::function<absl::StatusOr<json>()>& compute) -> HttpResponse {
     absl::StatusOr<SweepInfo> info = coordinator_->Get(sweep_id);
     if (!info.ok()) return fail(info.status());
-    const std::string version =
-        absl::StrCat(info->points_total, "/", info->points_done, "/", info->jobs_cancelled, "/",
-                     static_cast<int>(info->state), "/", absl::StrFormat("%.17g", info->updated_at));
+    const std::string version = absl::StrCat(
+        info->points_total, "/", info->points_done, "/", info->jobs_cancelled, "/",
+        static_cast<int>(info->state), "/", absl::StrFormat("%.17g", info->updated_at));
     const std::string full_key = absl::StrCat(sweep_id, " ", key);
     if (options_.cached_replies > 0) {
       std::lock_guard<std::mutex> lock(state_->cache_mutex);
@@ -563,7 +564,8 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
                          {"results", w.results},
                          {"results_per_s", w.results_per_s}});
     }
-    return reply({{"workers", workers}, {"lease_ttl_s", coordinator_->lease_ttl_s()}, {"now", now}});
+    return reply(
+        {{"workers", workers}, {"lease_ttl_s", coordinator_->lease_ttl_s()}, {"now", now}});
   }
 
   if (parts.empty() || parts[0] != "sweeps") {
@@ -576,8 +578,7 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
     if (!params.ok()) return fail(params.status());
     absl::StatusOr<int64_t> limit = params->Int("limit", 100, 1, options_.max_sweeps);
     if (!limit.ok()) return fail(limit.status());
-    absl::StatusOr<std::vector<SweepInfo>> sweeps =
-        coordinator_->List(static_cast<int>(*limit));
+    absl::StatusOr<std::vector<SweepInfo>> sweeps = coordinator_->List(static_cast<int>(*limit));
     if (!sweeps.ok()) return fail(sweeps.status());
     json list = json::array();
     for (const SweepInfo& info : *sweeps) {
@@ -608,8 +609,8 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       absl::StatusOr<std::vector<StoredPoint>> points =
           coordinator_->Points(*sweep_id, /*with_arrays=*/false);
       if (!points.ok()) return points.status();
-      std::map<int, int> robots;                   // index -> joints
-      std::map<int, std::string> resolvers;        // index -> name
+      std::map<int, int> robots;             // index -> joints
+      std::map<int, std::string> resolvers;  // index -> name
       std::set<double> r, rho, w0, link_scale, dls_lambda, gp_gain;
       for (const StoredPoint& p : *points) {
         robots[p.ref.robot_index] = p.ref.joints;
@@ -846,10 +847,9 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
   }
 
   if (parts.size() == 3 && parts[2] == "map") {
-    absl::StatusOr<Params> params =
-        Params::Parse(request, {"x", "y", "metric", "chaotic", "level", "joint", "robot",
-                                "resolver", "r", "rho", "w0", "link_scale", "dls_lambda",
-                                "gp_gain"});
+    absl::StatusOr<Params> params = Params::Parse(
+        request, {"x", "y", "metric", "chaotic", "level", "joint", "robot", "resolver", "r", "rho",
+                  "w0", "link_scale", "dls_lambda", "gp_gain"});
     if (!params.ok()) return fail(params.status());
     client::SweepMapQuery query;
     query.x_axis = params->Get("x").value_or("r");
@@ -875,15 +875,16 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       query.robots = {static_cast<int>(*robot)};
     }
     for (const char* axis : kGridAxes) {
-      if (std::optional<std::string> value = params->Get(axis); value && axis != std::string("robot")) {
+      if (std::optional<std::string> value = params->Get(axis);
+          value && axis != std::string("robot")) {
         query.where[axis] = *value;
       }
     }
     if (absl::Status s = client::CheckMapQuery(query); !s.ok()) return fail(s);
-    std::string key = absl::StrCat(query.x_axis, " ", query.y_axis, " ", query.metric, " ",
-                                   query.chaotic, " ", query.joint, " ",
-                                   query.level ? absl::StrFormat("%.17g", *query.level) : "-", " ",
-                                   query.robots.empty() ? -1 : query.robots[0]);
+    std::string key =
+        absl::StrCat(query.x_axis, " ", query.y_axis, " ", query.metric, " ", query.chaotic, " ",
+                     query.joint, " ", query.level ? absl::StrFormat("%.17g", *query.level) : "-",
+                     " ", query.robots.empty() ? -1 : query.robots[0]);
     for (const auto& [axis, value] : query.where) absl::StrAppend(&key, " ", axis, "=", value);
     return cached(*sweep_id, "map " + key, [&]() -> absl::StatusOr<json> {
       // The map `clpsweep plot --kind map` rebuilds from the same points
@@ -966,8 +967,8 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
     return reply(*body);
   }
 
-  return fail(absl::NotFoundError(
-      absl::StrCat("no route ", path.substr(0, 128), "; the API is described in docs/DASHBOARD.md")));
+  return fail(absl::NotFoundError(absl::StrCat("no route ", path.substr(0, 128),
+                                               "; the API is described in docs/DASHBOARD.md")));
 }
 
 }  // namespace clpsweep::server

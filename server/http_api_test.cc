@@ -9,8 +9,8 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
-#include <set>
 #include <regex>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -91,11 +91,12 @@ class HttpApiTest : public ::testing::Test {
     options.listen = "127.0.0.1:0";
     options.client_token = kClient;
     options.worker_token = kWorker;
-    absl::StatusOr<std::unique_ptr<RunningServer>> server = StartServer(coordinator_.get(), options);
+    absl::StatusOr<std::unique_ptr<RunningServer>> server =
+        StartServer(coordinator_.get(), options);
     ASSERT_TRUE(server.ok()) << server.status();
     grpc_ = *std::move(server);
-    stub_ = v1::SweepService::NewStub(grpc::CreateChannel(
-        absl::StrCat("127.0.0.1:", grpc_->port()), grpc::InsecureChannelCredentials()));
+    stub_ = v1::SweepService::NewStub(grpc::CreateChannel(absl::StrCat("127.0.0.1:", grpc_->port()),
+                                                          grpc::InsecureChannelCredentials()));
     absl::StatusOr<SweepInfo> info = coordinator_->Submit(Spec());
     ASSERT_TRUE(info.ok()) << info.status();
     sweep_ = info->id;
@@ -159,10 +160,10 @@ class HttpApiTest : public ::testing::Test {
 
 std::vector<std::string> Routes(int64_t sweep) {
   const std::string base = absl::StrCat("/api/v1/sweeps/", sweep);
-  return {"/api/v1/sweeps",           base,
-          base + "/status",           base + "/surface?metric=dim_l&x=r",
-          base + "/fits",             base + "/boundaries",
-          base + "/points/0",         "/api/v1/stats",
+  return {"/api/v1/sweeps",   base,
+          base + "/status",   base + "/surface?metric=dim_l&x=r",
+          base + "/fits",     base + "/boundaries",
+          base + "/points/0", "/api/v1/stats",
           "/api/v1/workers"};
 }
 
@@ -196,8 +197,8 @@ TEST_F(HttpApiTest, EveryRouteNeedsTheClientToken) {
     EXPECT_EQ(signed_in.content_type, "text/html; charset=utf-8");
   }
   // Scripts, styles and the login page hold no data: served to anyone.
-  for (const std::string& file : {"/static/common.js", "/static/uplot.iife.min.js",
-                                  "/static/uplot.min.css", "/login"}) {
+  for (const std::string& file :
+       {"/static/common.js", "/static/uplot.iife.min.js", "/static/uplot.min.css", "/login"}) {
     EXPECT_EQ(Get(file, "").status, 200) << file;
   }
   EXPECT_EQ(Get("/static/index.html", "").status, 404);  // pages only through their routes
@@ -225,8 +226,8 @@ TEST_F(HttpApiTest, LoginSetsAnHttpOnlyStrictCookieThatSignsInUntilLogout) {
   form.body = R"({"token": ")" + std::string(kClient) + R"("})";
   EXPECT_EQ(dashboard_->Handle(form).status, 400);
 
-  HttpResponse ok = login(R"({"token": ")" + std::string(kClient) + R"("})",
-                          "http://127.0.0.1:8080");
+  HttpResponse ok =
+      login(R"({"token": ")" + std::string(kClient) + R"("})", "http://127.0.0.1:8080");
   ASSERT_EQ(ok.status, 200) << ok.body;
   const std::string cookie = HeaderOf(ok, "Set-Cookie");
   EXPECT_TRUE(absl::StrContains(cookie, "HttpOnly")) << cookie;
@@ -254,7 +255,8 @@ TEST_F(HttpApiTest, LoginSetsAnHttpOnlyStrictCookieThatSignsInUntilLogout) {
 
   // A session ends after its TTL.
   HttpResponse again = login(R"({"token": ")" + std::string(kClient) + R"("})");
-  with_cookie.headers["cookie"] = HeaderOf(again, "Set-Cookie").substr(0, HeaderOf(again, "Set-Cookie").find(';'));
+  with_cookie.headers["cookie"] =
+      HeaderOf(again, "Set-Cookie").substr(0, HeaderOf(again, "Set-Cookie").find(';'));
   EXPECT_EQ(dashboard_->Handle(with_cookie).status, 200);
   clock_.Advance(DashboardOptions{}.session_ttl_s + 1);
   EXPECT_EQ(dashboard_->Handle(with_cookie).status, 401);
@@ -308,7 +310,8 @@ TEST_F(HttpApiTest, SweepsStatusSpecAndStatsAgreeWithTheGrpcReads) {
   EXPECT_EQ(detail_status, ProtoJson(get)["status"]);
   EXPECT_EQ(detail["spec"], ProtoJson(get)["spec"]);
   EXPECT_EQ(detail["axes"]["r"], json({0.5, 0.75, 1.0, 1.25, 1.5}));
-  EXPECT_EQ(detail["axes"]["robot"], json::parse(R"([{"index":0,"joints":3},{"index":1,"joints":4}])"));
+  EXPECT_EQ(detail["axes"]["robot"],
+            json::parse(R"([{"index":0,"joints":3},{"index":1,"joints":4}])"));
   EXPECT_EQ(detail["axes"]["resolver"], json::parse(R"([{"index":0,"name":"clp"}])"));
   json short_status = GetJson(Base() + "/status");
   EXPECT_EQ(short_status, detail["status"]);
@@ -516,9 +519,9 @@ TEST_F(HttpApiTest, TheMapIsTheOnePlotRebuildsWithItsBoundaryOnTheTriangles) {
 
     // The same map as plot --kind map rebuilds from the gRPC surface.
     v1::GetSurfaceResponse surface;
-    ASSERT_TRUE(stub_->GetSurface(Context().get(), client::PlaneRequest(plane->id, query, 0),
-                                  &surface)
-                    .ok());
+    ASSERT_TRUE(
+        stub_->GetSurface(Context().get(), client::PlaneRequest(plane->id, query, 0), &surface)
+            .ok());
     absl::StatusOr<std::vector<client::MapPoint>> points =
         client::PlanePoints(surface.surface(), query);
     ASSERT_TRUE(points.ok()) << points.status();
@@ -597,8 +600,7 @@ TEST_F(HttpApiTest, TheMapIsTheOnePlotRebuildsWithItsBoundaryOnTheTriangles) {
     }
     if (metric == "drift_norm") {
       EXPECT_GE(vertices, 2);
-      EXPECT_EQ(map["classes"],
-                json::parse(R"([{"value": 0.0, "name": "below the level"},
+      EXPECT_EQ(map["classes"], json::parse(R"([{"value": 0.0, "name": "below the level"},
                                 {"value": 1.0, "name": "at or above the level"}])"));
     }
   }

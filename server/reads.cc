@@ -204,8 +204,8 @@ absl::Status ReadExport(Store& store, const v1::ExportSweepRequest& request,
   int64_t after = -1;
   v1::ExportSweepResponse message;
   while (true) {
-    absl::StatusOr<std::vector<StoredPoint>> page = store.GetSweepPointsPage(
-        request.sweep_id(), after, kExportPagePoints, kExportPageBytes);
+    absl::StatusOr<std::vector<StoredPoint>> page =
+        store.GetSweepPointsPage(request.sweep_id(), after, kExportPagePoints, kExportPageBytes);
     if (!page.ok()) return page.status();
     if (page->empty()) return absl::OkStatus();
     for (const StoredPoint& point : *page) {

@@ -131,7 +131,8 @@ class AxisLabeler {
     switch (axis) {
       case kRobot: {
         std::string label = absl::StrCat(ref.joints);
-        if (robots_by_joints_.at(ref.joints).size() > 1) absl::StrAppend(&label, "#", ref.robot_index);
+        if (robots_by_joints_.at(ref.joints).size() > 1)
+          absl::StrAppend(&label, "#", ref.robot_index);
         return label;
       }
       case kResolver: {
@@ -270,104 +271,115 @@ struct Metric {
   bool spectrum = false;        // per joint, over w/w0
 };
 
-constexpr Metric kMetrics[] = {
-    {.name = "dim_c",
-     .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
-       if (!m.dim_c) return std::nullopt;
-       return m.dim_c->dim;
-     }},
-    {.name = "dim_c_r2",
-     .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
-       if (!m.dim_c) return std::nullopt;
-       return m.dim_c->r2;
-     }},
-    {.name = "dim_c_stderr",
-     .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
-       if (!m.dim_c) return std::nullopt;
-       return m.dim_c->stderr_dim;
-     }},
-    {.name = "dim_l",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.dim_l; }},
-    {.name = "dim_l_min",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       if (!r.dim_l_blocks) return std::nullopt;
-       return r.dim_l_blocks->min;
-     }},
-    {.name = "dim_l_max",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       if (!r.dim_l_blocks) return std::nullopt;
-       return r.dim_l_blocks->max;
-     }},
-    {.name = "dim_l_std",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       if (!r.dim_l_blocks) return std::nullopt;
-       return r.dim_l_blocks->std;
-     }},
-    // The regime as a number ordered from repeating to wandering, so that a
-    // map of it reads as one (and refine can bisect on it).
-    {.name = "regime",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       return RegimeValue(r.regime);
-     }},
-    {.name = "settled",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.settled; }},
-    {.name = "transient_cycles",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       return r.transient_cycles;
-     }},
-    {.name = "settle_step",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.settle_step; }},
-    {.name = "lambda1",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.lambda1; }},
-    {.name = "lambda2",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.lambda2; }},
-    {.name = "drift",
-     .joint = [](const engine::JointMetrics& m) -> std::optional<double> { return m.drift; }},
-    {.name = "drift_norm",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.drift_norm; }},
-    {.name = "dc",
-     .joint = [](const engine::JointMetrics& m) -> std::optional<double> { return m.dc; }},
-    {.name = "tracking_error_max",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       return r.tracking_error_max;
-     }},
-    {.name = "mu_min",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_min; }},
-    {.name = "mu_mean",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_mean; }},
-    {.name = "mu_max",
-     .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_max; }},
-    // LYAPUNOV (absent when the point did not ask for it): the largest
-    // exponent per second (1/s) and per cycle, its spread over the blocks
-    // (1/s), the sum per second, and the Kaplan-Yorke dimension.
-    {.name = "lyap_max",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       if (!r.lyapunov) return std::nullopt;
-       return r.lyapunov->PerSecond(LargestExponent(*r.lyapunov).first);
-     }},
-    {.name = "lyap_max_cycle",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       if (!r.lyapunov) return std::nullopt;
-       return r.lyapunov->PerCycle(LargestExponent(*r.lyapunov).first);
-     }},
-    {.name = "lyap_max_std",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       if (!r.lyapunov) return std::nullopt;
-       return r.lyapunov->PerSecond(LargestExponent(*r.lyapunov).second);
-     }},
-    {.name = "lyap_sum",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       if (!r.lyapunov) return std::nullopt;
-       double sum = 0;
-       for (double v : r.lyapunov->spectrum.exponents) sum += v;
-       return r.lyapunov->PerSecond(sum);
-     }},
-    {.name = "kaplan_yorke",
-     .point = [](const engine::PointResult& r) -> std::optional<double> {
-       if (!r.lyapunov) return std::nullopt;
-       return r.lyapunov->spectrum.kaplan_yorke;
-     }},
-    {.name = "spectrum", .spectrum = true},
+constexpr Metric kMetrics[] =
+    {
+        {.name = "dim_c",
+         .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
+           if (!m.dim_c) return std::nullopt;
+           return m.dim_c->dim;
+         }},
+        {.name = "dim_c_r2",
+         .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
+           if (!m.dim_c) return std::nullopt;
+           return m.dim_c->r2;
+         }},
+        {.name = "dim_c_stderr",
+         .joint = [](const engine::JointMetrics& m) -> std::optional<double> {
+           if (!m.dim_c) return std::nullopt;
+           return m.dim_c->stderr_dim;
+         }},
+        {.name = "dim_l",
+         .point = [](const engine::PointResult& r) -> std::optional<double> { return r.dim_l; }},
+        {.name = "dim_l_min",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           if (!r.dim_l_blocks) return std::nullopt;
+           return r.dim_l_blocks->min;
+         }},
+        {.name = "dim_l_max",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           if (!r.dim_l_blocks) return std::nullopt;
+           return r.dim_l_blocks->max;
+         }},
+        {.name = "dim_l_std",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           if (!r.dim_l_blocks) return std::nullopt;
+           return r.dim_l_blocks->std;
+         }},
+        // The regime as a number ordered from repeating to wandering, so that a
+        // map of it reads as one (and refine can bisect on it).
+        {.name = "regime",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           return RegimeValue(r.regime);
+         }},
+        {.name = "settled",
+         .point = [](const engine::PointResult& r) -> std::optional<double> { return r.settled; }},
+        {.name = "transient_cycles",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           return r.transient_cycles;
+         }},
+        {.name = "settle_step",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           return r.settle_step;
+         }},
+        {.name = "lambda1",
+         .point = [](const engine::PointResult& r) -> std::optional<double> { return r.lambda1; }},
+        {.name = "lambda2",
+         .point = [](const engine::PointResult& r) -> std::optional<double> { return r.lambda2; }},
+        {.name = "drift",
+         .joint = [](const engine::JointMetrics& m) -> std::optional<double> { return m.drift; }},
+        {.name = "drift_norm",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           return r.drift_norm;
+         }},
+        {.name = "dc",
+         .joint = [](const engine::JointMetrics& m) -> std::optional<double> { return m.dc; }},
+        {.name = "tracking_error_max",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           return r.tracking_error_max;
+         }},
+        {.name = "mu_min",
+         .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_min; }},
+        {.name = "mu_mean",
+         .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_mean; }},
+        {.name = "mu_max",
+         .point = [](const engine::PointResult& r) -> std::optional<double> { return r.mu_max; }},
+        // LYAPUNOV (absent when the point did not ask for it): the largest
+        // exponent per second (1/s) and per cycle, its spread over the blocks
+        // (1/s), the sum per second, and the Kaplan-Yorke dimension.
+        {.name = "lyap_max",
+         .point = [](
+                      const engine::PointResult& r) -> std::
+                                                        optional<double> {
+                                                          if (!r.lyapunov) return std::nullopt;
+                                                          return r.lyapunov->PerSecond(
+                                                              LargestExponent(*r.lyapunov).first);
+                                                        }},
+        {.name = "lyap_max_cycle",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           if (!r.lyapunov) return std::nullopt;
+           return r.lyapunov->PerCycle(LargestExponent(*r.lyapunov).first);
+         }},
+        {.name = "lyap_max_std",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           if (!r.lyapunov) return std::nullopt;
+           return r.lyapunov->PerSecond(LargestExponent(*r.lyapunov).second);
+         }},
+        {.name = "lyap_sum",
+         .point = [](const engine::PointResult& r) -> std::
+                                                       optional<double> {
+                                                         if (!r.lyapunov) return std::nullopt;
+                                                         double sum = 0;
+                                                         for (double v :
+                                                              r.lyapunov->spectrum.exponents)
+                                                           sum += v;
+                                                         return r.lyapunov->PerSecond(sum);
+                                                       }},
+        {.name = "kaplan_yorke",
+         .point = [](const engine::PointResult& r) -> std::optional<double> {
+           if (!r.lyapunov) return std::nullopt;
+           return r.lyapunov->spectrum.kaplan_yorke;
+         }},
+        {.name = "spectrum", .spectrum = true},
 };
 
 const Metric* FindMetric(absl::string_view name) {
@@ -378,9 +390,8 @@ const Metric* FindMetric(absl::string_view name) {
 }
 
 std::string KnownMetrics() {
-  return absl::StrJoin(SurfaceMetrics(), ", ", [](std::string* out, const SurfaceMetric& m) {
-    out->append(m.name);
-  });
+  return absl::StrJoin(SurfaceMetrics(), ", ",
+                       [](std::string* out, const SurfaceMetric& m) { out->append(m.name); });
 }
 
 const engine::PointResult* OkResult(const StoredPoint& p) {

@@ -111,9 +111,9 @@ absl::StatusOr<clpsweep::v1::Surface> BuildSurface(const std::vector<StoredPoint
 // in the sweep of the point in that cell, -1 for a cell no point is on (for
 // the spectrum, every w/w0 cell of a point gets its index). The dashboard
 // links each plotted value to its point with these.
-absl::StatusOr<clpsweep::v1::Surface> BuildSurface(
-    const std::vector<StoredPoint>& points, const clpsweep::v1::GetSurfaceRequest& request,
-    std::vector<std::vector<int64_t>>* cell_points);
+absl::StatusOr<clpsweep::v1::Surface> BuildSurface(const std::vector<StoredPoint>& points,
+                                                   const clpsweep::v1::GetSurfaceRequest& request,
+                                                   std::vector<std::vector<int64_t>>* cell_points);
 
 // The points of a sweep with these axes that a surface of `request` can
 // use: on each of r, rho and w0 that a filter names, the values it matches
