@@ -8,6 +8,8 @@
 // process on the same file:
 //   status   the sweep's counts (GetSweep)       against a recount of its rows
 //   list     ListSweeps(100)                     against a recount of each sweep listed
+//   axes     the values of r, rho, w0 (the sweep page's menus, ReadSweepAxes)
+//                                                against every point read
 //   surface  a one-axis surface of 500 cells and a two-axis one of 1,000,
 //            read by place (ReadSurface)          against every point read and filtered
 // and checks that each pair gives the same answer.
@@ -24,8 +26,10 @@
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <set>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "absl/strings/numbers.h"
@@ -287,6 +291,29 @@ int main(int argc, char** argv) {
       for (const server::SweepInfo& s : *listed) (void)server::RecountSweep(raw, s.id);
     });
     Report("list (ListSweeps 100)", list_ms, relist_ms);
+
+    // The sweep page's axes (the dashboard's menus): the store's, against
+    // the values every point takes.
+    const auto axes_of_points = [&] {
+      std::set<double> r, rho, w0;
+      absl::StatusOr<std::vector<server::StoredPoint>> all = store.GetSweepPoints(1, false);
+      for (const server::StoredPoint& p : *all) {
+        r.insert(p.ref.r);
+        rho.insert(p.ref.rho);
+        w0.insert(p.ref.w0);
+      }
+      return std::make_tuple(std::vector<double>(r.begin(), r.end()),
+                             std::vector<double>(rho.begin(), rho.end()),
+                             std::vector<double>(w0.begin(), w0.end()));
+    };
+    absl::StatusOr<server::SweepAxes> axes = server::ReadSweepAxes(store, 1);
+    if (!axes.ok() || std::make_tuple(axes->r, axes->rho, axes->w0) != axes_of_points()) {
+      std::cerr << "axes: the store's axes are not the points' values\n";
+      rc = 1;
+    }
+    const double axes_ms = MedianMs(50, [&] { (void)server::ReadSweepAxes(store, 1); });
+    const double scan_axes_ms = MedianMs(quick_runs, [&] { (void)axes_of_points(); });
+    Report("axes (the sweep page's menus)", axes_ms, scan_axes_ms);
 
     // surfaces
     struct SurfaceCase {

@@ -606,21 +606,38 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       if (!spec.ok()) return spec.status();
       absl::StatusOr<json> spec_json = ProtoJson(*spec);
       if (!spec_json.ok()) return spec_json.status();
-      absl::StatusOr<std::vector<StoredPoint>> points =
-          coordinator_->Points(*sweep_id, /*with_arrays=*/false);
-      if (!points.ok()) return points.status();
-      std::map<int, int> robots;             // index -> joints
-      std::map<int, std::string> resolvers;  // index -> name
-      std::set<double> r, rho, w0, link_scale, dls_lambda, gp_gain;
-      for (const StoredPoint& p : *points) {
-        robots[p.ref.robot_index] = p.ref.joints;
-        resolvers[p.ref.resolver] = std::string(engine::ResolverName(p.ref.resolver_kind));
-        r.insert(p.ref.r);
-        rho.insert(p.ref.rho);
-        w0.insert(p.ref.w0);
-        link_scale.insert(p.ref.link_scale);
-        if (p.ref.dls_lambda) dls_lambda.insert(*p.ref.dls_lambda);
-        if (p.ref.gp_gain) gp_gain.insert(*p.ref.gp_gain);
+      absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
+      if (!sweep.ok()) return sweep.status();
+      // The grid's axes as the store keeps them beside the points; the
+      // optional axes' values are in the points alone, which are read only
+      // for a sweep that can have them (a link_scale axis, a DLS or GP
+      // resolver), so a plain sweep's page costs nothing per point.
+      absl::StatusOr<SweepAxes> grid = ReadSweepAxes(coordinator_->store(), *sweep_id);
+      if (!grid.ok()) return grid.status();
+      std::map<int, int> robots(grid->robots.begin(), grid->robots.end());  // index -> joints
+      std::map<int, std::string> resolvers;                                 // index -> name
+      for (const auto& [index, kind] : grid->resolvers) {
+        resolvers[index] = std::string(engine::ResolverName(kind));
+      }
+      const std::vector<double>& r = grid->r;
+      const std::vector<double>& rho = grid->rho;
+      const std::vector<double>& w0 = grid->w0;
+      std::set<double> link_scale, dls_lambda, gp_gain;
+      const bool optional_axes = engine::AxisGiven(sweep->link_scale) ||
+                                 std::any_of(sweep->resolvers.begin(), sweep->resolvers.end(),
+                                             [](const engine::ResolverOptions& o) {
+                                               return o.kind == engine::ResolverKind::kDls ||
+                                                      o.kind == engine::ResolverKind::kGp;
+                                             });
+      if (optional_axes) {
+        absl::StatusOr<std::vector<StoredPoint>> points =
+            coordinator_->Points(*sweep_id, /*with_arrays=*/false);
+        if (!points.ok()) return points.status();
+        for (const StoredPoint& p : *points) {
+          link_scale.insert(p.ref.link_scale);
+          if (p.ref.dls_lambda) dls_lambda.insert(*p.ref.dls_lambda);
+          if (p.ref.gp_gain) gp_gain.insert(*p.ref.gp_gain);
+        }
       }
       json robot_axis = json::array(), resolver_axis = json::array();
       for (const auto& [index, joints] : robots) {
@@ -641,13 +658,11 @@ HttpResponse Dashboard::Handle(const HttpRequest& request) {
       if (!status_now.ok()) return status_now.status();
       json axes = {{"robot", robot_axis},
                    {"resolver", resolver_axis},
-                   {"r", json(std::vector<double>(r.begin(), r.end()))},
-                   {"rho", json(std::vector<double>(rho.begin(), rho.end()))},
-                   {"w0", json(std::vector<double>(w0.begin(), w0.end()))}};
+                   {"r", json(r)},
+                   {"rho", json(rho)},
+                   {"w0", json(w0)}};
       // The optional axes, only where the sweep has them: submitted with
       // the sweep, or (a lambda, a gain) taken by some point.
-      absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
-      if (!sweep.ok()) return sweep.status();
       if (engine::AxisGiven(sweep->link_scale) || link_scale.size() > 1) {
         axes["link_scale"] = std::vector<double>(link_scale.begin(), link_scale.end());
       }

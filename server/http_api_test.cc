@@ -480,6 +480,8 @@ TEST_F(HttpApiTest, TheMapIsTheOnePlotRebuildsWithItsBoundaryOnTheTriangles) {
   ASSERT_TRUE(coordinator_->Extend(extension, &added).ok());
   ASSERT_EQ(added, 2);
   Compute(1);
+  // The sweep's axes (kept by the store beside its points) grew with them.
+  EXPECT_EQ(GetJson(base)["axes"]["rho"], json({0.05, 0.125, 0.2, 0.35}));
 
   // The drift's median as the level: both classes are present, so the
   // map has a boundary.

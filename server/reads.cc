@@ -167,6 +167,21 @@ absl::StatusOr<v1::Surface> SurfaceOverRead(const SurfaceRead& read,
                    : BuildSurface(read.points, request);
 }
 
+absl::StatusOr<SweepAxes> ReadSweepAxes(Store& store, int64_t sweep_id) {
+  // The points at no r value: the axes alone.
+  SweepAxes axes;
+  absl::StatusOr<std::vector<StoredPoint>> none = store.GetSweepPointsAt(
+      sweep_id,
+      [](const SweepAxes&) {
+        PointSelection nothing;
+        nothing.r.emplace();
+        return nothing;
+      },
+      /*with_arrays=*/false, &axes);
+  if (!none.ok()) return none.status();
+  return axes;
+}
+
 absl::Status ReadSurface(Store& store, const v1::GetSurfaceRequest& request,
                          v1::GetSurfaceResponse* response) {
   absl::StatusOr<SurfaceRead> read = ReadSurfaceOver(store, request);

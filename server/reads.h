@@ -62,6 +62,9 @@ absl::StatusOr<SurfaceRead> ReadSurfaceOver(Store& store, const v1::GetSurfaceRe
 // ReadSurfaceOver labelled its own.
 absl::StatusOr<v1::Surface> SurfaceOverRead(const SurfaceRead& read,
                                             const v1::GetSurfaceRequest& request);
+// The values the sweep's points take on its grid axes (robots, resolvers,
+// r, rho, w0), as the store keeps them beside the points: no point is read.
+absl::StatusOr<SweepAxes> ReadSweepAxes(Store& store, int64_t sweep_id);
 absl::Status ReadFitTable(Store& store, const v1::GetFitTableRequest& request,
                           v1::GetFitTableResponse* response);
 absl::Status ReadPoint(Store& store, const v1::GetPointRequest& request,
