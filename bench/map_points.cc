@@ -15,15 +15,18 @@
 //              a wavy one, a circle, two boundaries): the map's points and the
 //              ratio; no engine.
 //   engine     the 3R arm through the engine itself (engine/batch.h, every
-//              core), on a cheap protocol (a settling transient of at most
-//              --max-transient cycles, a stall of --stall cycles, a window of
-//              one cycle, no analyses): its regime split CHAOTIC against the
-//              rest, the boundary r_s(rho). With --uniform the uniform grid is
-//              run too, and the two boundaries are compared (the largest
-//              distance from each one's crossings to the other's).
+//              core), with the regime-map preset's settling transient (at
+//              most --max-transient cycles, a stall of --stall cycles: the
+//              engine's defaults) and a window of one cycle, no analyses (the
+//              regime is the transient's): its regime split CHAOTIC against
+//              the rest, the boundary r_s(rho). With --uniform the uniform
+//              grid is run too, and the two boundaries are compared (each
+//              one's crossings to the nearest of the other's; the grid's
+//              again without those around a one-point feature, which the grid
+//              does not resolve either).
 //
 // Usage: clpsweep_map_points [--part synthetic|engine|all] [--resolution 0.02]
-//                            [--robot 3] [--max-transient 400] [--stall 150]
+//                            [--robot 3] [--max-transient 3000] [--stall 700]
 //                            [--budget 3000] [--rho-step 0.15] [--ring 4]
 //                            [--uniform] [--quick] [--cache FILE]
 //   --quick  the engine part on a 0.1 m resolution with a 150-cycle transient
@@ -134,8 +137,9 @@ void SyntheticPart(double resolution) {
 
 struct EngineSettings {
   int robot = 3;
-  int max_transient = 400;
-  int stall = 150;
+  // The preset's (and the engine's) settling transient.
+  int max_transient = 3000;
+  int stall = 700;
 };
 
 engine::PointSpec Spec(const EngineSettings& e, double r, double rho) {
@@ -232,23 +236,37 @@ std::vector<std::optional<double>> Chaotic(const EngineSettings& e,
   return out;
 }
 
-// Crossings of a uniform grid: the midpoints of neighbouring points (along r
-// or along rho) of different classes.
-std::vector<std::pair<double, double>> GridCrossings(const std::vector<double>& rs,
-                                                     const std::vector<double>& rhos,
-                                                     const std::vector<std::optional<double>>& v) {
+// A crossing of a uniform grid: the midpoint of neighbouring points (along r
+// or along rho) of different classes. `speck`: one of the two is a point of
+// one class alone among its neighbours (those along r and rho), a feature
+// smaller than the grid's step that the grid sees by where its points fall,
+// and does not resolve either.
+struct GridCrossing {
+  double x, y;
+  bool speck;
+};
+
+std::vector<GridCrossing> GridCrossings(const std::vector<double>& rs,
+                                        const std::vector<double>& rhos,
+                                        const std::vector<std::optional<double>>& v) {
+  const size_t nx = rs.size(), ny = rhos.size();
   auto cls = [&](size_t i, size_t j) {
-    const std::optional<double>& x = v[j * rs.size() + i];
+    const std::optional<double>& x = v[j * nx + i];
     return x ? *x : -1.0;
   };
-  std::vector<std::pair<double, double>> out;
-  for (size_t j = 0; j < rhos.size(); ++j) {
-    for (size_t i = 0; i < rs.size(); ++i) {
-      if (i + 1 < rs.size() && cls(i, j) != cls(i + 1, j)) {
-        out.push_back({(rs[i] + rs[i + 1]) / 2, rhos[j]});
+  auto alone = [&](size_t i, size_t j) {
+    const double c = cls(i, j);
+    return (i == 0 || cls(i - 1, j) != c) && (i + 1 == nx || cls(i + 1, j) != c) &&
+           (j == 0 || cls(i, j - 1) != c) && (j + 1 == ny || cls(i, j + 1) != c);
+  };
+  std::vector<GridCrossing> out;
+  for (size_t j = 0; j < ny; ++j) {
+    for (size_t i = 0; i < nx; ++i) {
+      if (i + 1 < nx && cls(i, j) != cls(i + 1, j)) {
+        out.push_back({(rs[i] + rs[i + 1]) / 2, rhos[j], alone(i, j) || alone(i + 1, j)});
       }
-      if (j + 1 < rhos.size() && cls(i, j) != cls(i, j + 1)) {
-        out.push_back({rs[i], (rhos[j] + rhos[j + 1]) / 2});
+      if (j + 1 < ny && cls(i, j) != cls(i, j + 1)) {
+        out.push_back({rs[i], (rhos[j] + rhos[j + 1]) / 2, alone(i, j) || alone(i, j + 1)});
       }
     }
   }
@@ -312,14 +330,20 @@ void EnginePart(const EngineSettings& e, double resolution, int64_t budget, bool
   }
   const double grid_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - grid_start).count();
-  const std::vector<std::pair<double, double>> grid_crossings = GridCrossings(rs, rhos, values);
+  const std::vector<GridCrossing> grid_crossings = GridCrossings(rs, rhos, values);
   // Each crossing of one, to the nearest of the other's: where both see the
   // same boundary, within a few resolutions; a larger figure is a part of
   // the boundary one of them missed (an island smaller than the map's coarse
-  // cells, or a crossing the grid's points straddle twice).
-  std::vector<double> to_map, to_grid;
-  for (const auto& [x, y] : grid_crossings) to_map.push_back(Nearest(crossings, x, y));
-  for (const auto& [x, y] : crossings) to_grid.push_back(Nearest(grid_crossings, x, y));
+  // cells, or a crossing the grid's points straddle twice). The grid's
+  // crossings around one-point features (specks) are counted apart.
+  std::vector<std::pair<double, double>> grid_points;
+  for (const GridCrossing& c : grid_crossings) grid_points.push_back({c.x, c.y});
+  std::vector<double> to_map, to_map_resolved, to_grid;
+  for (const GridCrossing& c : grid_crossings) {
+    to_map.push_back(Nearest(crossings, c.x, c.y));
+    if (!c.speck) to_map_resolved.push_back(to_map.back());
+  }
+  for (const auto& [x, y] : crossings) to_grid.push_back(Nearest(grid_points, x, y));
   auto summary = [&](std::vector<double> d, double within) {
     std::sort(d.begin(), d.end());
     size_t near = 0;
@@ -331,6 +355,8 @@ void EnginePart(const EngineSettings& e, double resolution, int64_t budget, bool
   std::printf("uniform grid run: %zu points (%.1f s); map time / grid time %.3f\n", all.size(),
               grid_s, map_s / grid_s);
   std::printf("  grid crossings to the map's: %s\n", summary(to_map, 2 * resolution).c_str());
+  std::printf("    of which not at a one-point feature: %s\n",
+              summary(to_map_resolved, 2 * resolution).c_str());
   std::printf("  map crossings to the grid's: %s\n", summary(to_grid, 2 * resolution).c_str());
 }
 
