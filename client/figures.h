@@ -46,8 +46,8 @@ struct PresetRefinement {
 };
 std::optional<PresetRefinement> RefinementOf(const std::string& preset);
 
-// How robots are named, everywhere in the client (docs/SWEEP-FORMAT.md, "Naming robots, joints and points"): by their
-// joints, "3" or "3R" (the arms of 3 joints), or by their place in the sweep
+// How robots are named, everywhere in the client (docs/SWEEP-FORMAT.md, "Naming robots, joints and
+// points"): by their joints, "3" or "3R" (the arms of 3 joints), or by their place in the sweep
 // file's `robots` list counted from 0, "#1" (the second robot), which tells
 // apart two arms of as many joints. Joints count from 1 (joint 1 is at the
 // base), points from 0.
@@ -62,14 +62,14 @@ absl::StatusOr<std::vector<std::pair<int, int>>> SelectRobots(ResultsSource& c, 
 std::string RobotFilter(const std::string& text);
 
 struct PlotOptions {
-  std::string kind;   // phase, dims, lyapunov, bode, spectrum, spectrum3d, fractional-table,
-                      // dclaw-table, map
-  int64_t index = 0;  // phase: the point
+  std::string kind = {};  // phase, dims, lyapunov, bode, spectrum, spectrum3d, fractional-table,
+                          // dclaw-table, map
+  int64_t index = 0;      // phase: the point
   // dims: the robots drawn (every one when empty); bode, spectrum: the one
   // robot (the first when empty). Named as SelectRobots reads it.
-  std::string robot;
+  std::string robot = {};
   int joint = 0;  // dims: the joint (0: every joint); spectrum: the joint (0: joint 1)
-  std::map<std::string, std::string> where;  // dims, spectrum: AXIS=VALUE filters
+  std::map<std::string, std::string> where = {};  // dims, spectrum: AXIS=VALUE filters
   // map: the axes and metric of the map to rebuild from the points stored
   // (client/map_sweep.h), for the robot above.
   std::string map_x = "r", map_y = "rho", map_metric = "regime";

@@ -76,9 +76,11 @@ struct SweepLimits {
 // point sets one (unset: the resolver's own; a parameter of another kind is
 // ignored).
 struct PointPlace {
-  double r = 0, rho = 0, w0 = 0;              // m, m, rad/s
-  double link_scale = 1;                      // the robot's links times this
-  std::optional<double> dls_lambda, gp_gain;  // DLS's lambda, GP's k0
+  double r = 0, rho = 0, w0 = 0;  // m, m, rad/s
+  double link_scale = 1;          // the robot's links times this
+  // DLS's lambda, GP's k0; initialised, so that a place written without
+  // them leaves them unset without a warning.
+  std::optional<double> dls_lambda = std::nullopt, gp_gain = std::nullopt;
 };
 
 // One point of an expanded sweep. `index` is its position in the grid, in
@@ -88,7 +90,7 @@ struct PointPlace {
 struct SweepPoint {
   int64_t index = 0;
   int robot_index = 0;  // into SweepSpec::robots (a robot's joints: spec.arm)
-  int resolver = 0;  // index into SweepSpec::resolvers
+  int resolver = 0;     // index into SweepSpec::resolvers
   double r = 0, rho = 0, w0 = 0;
   double link_scale = 1;
   // The resolver's parameter at this point, set for every DLS point
@@ -148,9 +150,12 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweepAtR(const SweepSpec& sweep,
 // A place to add points at (ExtendSweep's `at`): the axes set take these
 // values, the others each value of the sweep's own axis.
 struct GridPlace {
-  std::optional<double> r, rho, w0;  // m, m, rad/s
-  // The optional axes (initialised, so that a place written {r, rho, w0}
-  // leaves them unset without a warning).
+  // Each initialised, so that a place written with some of them ({.r, .rho})
+  // leaves the others unset without a warning.
+  std::optional<double> r = std::nullopt;    // m
+  std::optional<double> rho = std::nullopt;  // m
+  std::optional<double> w0 = std::nullopt;   // rad/s
+  // The optional axes.
   std::optional<double> dls_lambda = std::nullopt;  // of the DLS resolver
   std::optional<double> gp_gain = std::nullopt;     // of the GP resolver
   std::optional<double> link_scale = std::nullopt;

@@ -44,9 +44,9 @@
 namespace clpsweep::server {
 
 struct DashboardOptions {
-  std::string client_token;  // required: what the API and the login take
-  std::string worker_token;  // recognised, to answer 403 as gRPC does
-  bool secure_cookie = false;  // the listener is HTTPS: the cookie gets Secure
+  std::string client_token;          // required: what the API and the login take
+  std::string worker_token = {};     // recognised, to answer 403 as gRPC does
+  bool secure_cookie = false;        // the listener is HTTPS: the cookie gets Secure
   double session_ttl_s = 12 * 3600;  // a login's cookie lives this long
   int max_sessions = 1024;           // beyond it the oldest login is dropped
   int max_sweeps = 1000;             // the most /api/v1/sweeps?limit= lists

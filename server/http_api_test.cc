@@ -187,7 +187,7 @@ TEST_F(HttpApiTest, EveryRouteNeedsTheClientToken) {
     EXPECT_EQ(dashboard_->Handle(basic).status, 401);
   }
   // The pages answer the login page without a token, the page with one.
-  for (const std::string& page : {"/", "/sweep", "/point", "/workers"}) {
+  for (const std::string page : {"/", "/sweep", "/point", "/workers"}) {
     HttpResponse anonymous = Get(page, "");
     EXPECT_EQ(anonymous.status, 401) << page;
     EXPECT_NE(anonymous.body.find("id=\"login-page\""), std::string::npos) << page;
@@ -197,7 +197,7 @@ TEST_F(HttpApiTest, EveryRouteNeedsTheClientToken) {
     EXPECT_EQ(signed_in.content_type, "text/html; charset=utf-8");
   }
   // Scripts, styles and the login page hold no data: served to anyone.
-  for (const std::string& file :
+  for (const std::string file :
        {"/static/common.js", "/static/uplot.iife.min.js", "/static/uplot.min.css", "/login"}) {
     EXPECT_EQ(Get(file, "").status, 200) << file;
   }
@@ -324,7 +324,7 @@ TEST_F(HttpApiTest, SweepsStatusSpecAndStatsAgreeWithTheGrpcReads) {
 
 TEST_F(HttpApiTest, SurfacesAgreeWithGetSurfaceWithHolesAsNullAndErrorBars) {
   Compute(3);  // 3R at r = 0.5, 0.75, 1.0; the rest are holes
-  for (const std::string& metric : {"dim_c", "dim_l", "lambda1"}) {
+  for (const std::string metric : {"dim_c", "dim_l", "lambda1"}) {
     SCOPED_TRACE(metric);
     v1::GetSurfaceRequest request;
     request.set_sweep_id(sweep_);
@@ -572,7 +572,9 @@ TEST_F(HttpApiTest, TheMapIsTheOnePlotRebuildsWithItsBoundaryOnTheTriangles) {
         edges.insert({std::min(p, q), std::max(p, q)});
       }
     }
-    if (metric == "drift_norm") ASSERT_FALSE(map["boundary"].empty());
+    if (metric == "drift_norm") {
+      ASSERT_FALSE(map["boundary"].empty());
+    }
     int vertices = 0;
     for (const json& line : map["boundary"]) {
       for (const json& v : line["vertices"]) {
@@ -723,7 +725,7 @@ TEST_F(HttpApiTest, ErrorsAreJsonWithTheGrpcCodeName) {
   EXPECT_EQ(body["error"]["message"], status.error_message());
 
   // The API writes nothing: other methods are refused.
-  for (const std::string& method : {"POST", "PUT", "DELETE"}) {
+  for (const std::string method : {"POST", "PUT", "DELETE"}) {
     HttpResponse r = dashboard_->Handle(Request(method, base, kClient));
     EXPECT_EQ(r.status, 405);
     EXPECT_EQ(json::parse(r.body)["error"]["code"], "UNIMPLEMENTED");
@@ -756,7 +758,7 @@ TEST_F(HttpApiTest, HeadersForbidInlineScriptAndCorsAndEtagsAnswer304) {
     EXPECT_FALSE(HeaderOf(r, "Cache-Control").empty()) << target;
   }
   // The pages carry no inline script: every <script> has a src.
-  for (const std::string& page : {"/", "/sweep", "/point", "/workers", "/login"}) {
+  for (const std::string page : {"/", "/sweep", "/point", "/workers", "/login"}) {
     const std::string body = Get(page).body;
     size_t at = 0;
     while ((at = body.find("<script", at)) != std::string::npos) {
