@@ -38,6 +38,7 @@ struct RunFlags {
   bool quick = false, no_plots = false;
   std::string db, out_dir = "clpsweep-out";
   int threads = 0;
+  std::string lockstep = "auto";  // worker::ParseLockstepFlag
   bool ui = false;  // run --ui: the dashboard on loopback (client/run_ui.h)
   int ui_port = 0;
 };
@@ -46,6 +47,8 @@ struct RunFlags {
 // with fresh tokens, a local worker on every core, and the same RPCs as the
 // distributed service.
 absl::Status Run(const RunFlags& f, std::ostream& out) {
+  worker::WorkerOptions worker_options;
+  if (absl::Status s = worker::ParseLockstepFlag(f.lockstep, &worker_options); !s.ok()) return s;
   absl::StatusOr<v1::SweepSpec> spec = LoadSweepSpec(f.spec_file, f.preset, f.quick);
   if (!spec.ok()) return spec.status();
   // What the coordinator would refuse is refused before the folder and the
@@ -116,7 +119,6 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
   out << absl::StrFormat("sweep %d '%s': %d points (%d cached), database %s\n", id, spec->name(),
                          response.status().points_total(), response.status().points_cached(), db);
 
-  worker::WorkerOptions worker_options;
   worker_options.coordinator = address;
   worker_options.token = options.server.worker_token;
   worker_options.threads = f.threads;
@@ -207,6 +209,11 @@ void AddRunCommand(CLI::App& app, Action* action, std::ostream& out) {
   run->add_option("--threads", f->threads, "Worker threads (0: every core)")
       ->capture_default_str()
       ->check(CLI::Range(0, 4096));
+  run->add_option("--lockstep", f->lockstep,
+                  "How each worker thread runs its points: auto (in the lanes of the lockstep "
+                  "kernel, the widest path this CPU runs), baseline, avx2 or avx512, off (one at "
+                  "a time); the same bits every way")
+      ->capture_default_str();
   run->add_flag("--ui", f->ui,
                 "Serve the web dashboard on loopback while the sweep runs, and after it until "
                 "Ctrl-C; prints an address that opens it signed in");

@@ -3,8 +3,8 @@
 add_library(clpsweep_worker connection.cc worker.cc)
 target_include_directories(clpsweep_worker PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(clpsweep_worker
-  PUBLIC clpsweep_proto absl::status
-  PRIVATE clpsweep_wire clpsweep::engine clpsweep_common gRPC::grpc++ absl::strings OpenMP::OpenMP_CXX Threads::Threads)
+  PUBLIC clpsweep_proto clpsweep::engine absl::status absl::strings
+  PRIVATE clpsweep_wire clpsweep_common gRPC::grpc++ OpenMP::OpenMP_CXX Threads::Threads)
 clpsweep_target_defaults(clpsweep_worker)
 
 add_executable(clpsweep-worker main.cc)

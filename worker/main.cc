@@ -15,7 +15,7 @@
 
 int main(int argc, char** argv) {
   clpsweep::worker::WorkerOptions options;
-  std::string token_file, tls_ca, health_listen;
+  std::string token_file, tls_ca, health_listen, lockstep = "auto";
   bool quiet = false;
   CLI::App app{"clpsweep-worker: runs sweep points for a clpsweep coordinator"};
   app.add_option("--coordinator", options.coordinator, "Coordinator address, host:port")
@@ -34,9 +34,17 @@ int main(int argc, char** argv) {
                  "Seconds after SIGTERM to finish the jobs in hand before handing them back")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--jobs-per-thread", options.jobs_per_thread, "Jobs leased per thread per round")
+  app.add_option("--jobs-per-thread", options.jobs_per_thread,
+                 "Jobs leased per thread per round, at most: the worker leases while fewer than "
+                 "threads x lanes points wait to start, and holds at most twice that many not yet "
+                 "run (a larger job alone)")
       ->capture_default_str()
       ->check(CLI::Range(1, 64));
+  app.add_option("--lockstep", lockstep,
+                 "How each thread runs its points: auto (in the lanes of the lockstep kernel, the "
+                 "widest path this CPU runs), baseline, avx2 or avx512 (that path), off (one "
+                 "point at a time, the one-point kernel); the same bits every way")
+      ->capture_default_str();
   app.add_option("--health-listen", health_listen,
                  "Serve the gRPC health service at host:port: SERVING while the coordinator "
                  "answers (for Kubernetes probes; default: off)");
@@ -46,6 +54,10 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     if (e.get_exit_code() == 0) return app.exit(e);
     std::cerr << "clpsweep-worker: error: " << e.what() << " (see --help)\n";
+    return 2;
+  }
+  if (absl::Status s = clpsweep::worker::ParseLockstepFlag(lockstep, &options); !s.ok()) {
+    std::cerr << "clpsweep-worker: error: " << s.message() << " (see --help)\n";
     return 2;
   }
   clpsweep::SetLogOptions("clpsweep-worker", !quiet);

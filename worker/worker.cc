@@ -10,17 +10,20 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <new>
 #include <optional>
 #include <string>
 #include <thread>
 #include <utility>
 #include <vector>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/types/span.h"
 #include "clpsweep/v1/clpsweep.pb.h"
 #include "common/log.h"
-#include "engine/batch.h"
+#include "engine/lockstep.h"
+#include "engine/point.h"
 #include "engine/sweep.h"
 #include "engine/version.h"
 #include "proto/convert.h"
@@ -29,12 +32,19 @@
 // The worker is a pipeline, so that its threads never wait for the
 // coordinator:
 // - the lease loop (Run()'s thread) keeps a queue of leased points and leases
-//   the next round while fewer points wait than there are threads, so a
-//   thread that finishes a point always finds another;
-// - an OpenMP team of `threads` compute threads takes points one at a time
-//   from the queue, in lease order, each thread running its point with the
-//   engine's batch on one thread (a point's result depends on nothing else,
-//   so its bits are the same in any batch, on any thread);
+//   the next round while fewer points wait than the compute threads have
+//   lanes (threads x lanes), so a lane that finishes a point always finds
+//   another; it holds at most twice that many points not yet run (each
+//   lease asks for no more than the room left), so that at the end of a
+//   sweep the points it has not started are still the coordinator's to
+//   lease to another worker;
+// - an OpenMP team of `threads` compute threads, each running the lockstep
+//   kernel (engine::RunPointsInLockstep) over the queue: it takes points of
+//   one robot (LockstepGroup) into its lanes, in lease order, and a lane
+//   whose point is done takes the next one of the group at once (a point's
+//   result depends on nothing else, so its bits are RunPoint's whatever
+//   shared the lanes, on any thread); with lockstep off, each thread takes
+//   one point at a time and runs it with engine::RunPoint;
 // - an upload thread sends each job's results as soon as its last point is
 //   done, while the compute threads go on with the next jobs;
 // - the heartbeat thread renews the leases in hand.
@@ -86,40 +96,133 @@ struct HeldJob {
   Clock::time_point renewed;                 // leased or last heartbeat; under Pool::mutex
 };
 
+// A leased point not started yet: point `index` of `job`, the `order`-th
+// point queued (lease order).
+struct QueuedPoint {
+  std::shared_ptr<HeldJob> job;
+  size_t index = 0;
+  int64_t order = 0;
+};
+
 // What the compute threads share with the rest of the worker. It is shared,
-// not owned: a thread still inside a point when the grace period ends is
-// left to finish it, and may outlive the worker.
+// not owned: a thread still inside its lanes when the grace period ends is
+// left to finish the step, and may outlive the worker.
 struct Pool {
   std::mutex mutex;
   std::condition_variable work;     // to the compute threads: a point to run, or exit
   std::condition_variable changed;  // from them: a point taken or a job finished
-  // Points not started, in lease order, and jobs whose every point has run,
-  // waiting for their upload.
-  std::deque<std::pair<std::shared_ptr<HeldJob>, size_t>> queue;
+  // Points not started, by lockstep group, each group's in lease order; no
+  // group is empty.
+  std::map<int, std::deque<QueuedPoint>> queue;
+  size_t queued = 0;       // points in `queue`
+  int64_t next_order = 0;  // of the next point queued
+  // Jobs whose every point has run, waiting for their upload.
   std::deque<std::shared_ptr<HeldJob>> finished;
-  int running = 0;    // points being run
-  bool exit = false;  // take no more points
+  int running = 0;  // points taken into lanes and not done
+  // Take no more points; set under `mutex`, read without it by Stopping().
+  std::atomic<bool> exit{false};
+  // The worker's, written under `mutex` while !exit only: Run() sets exit
+  // before it returns, so a thread left behind writes nothing of it.
+  WorkerStats* stats = nullptr;
 };
 
-void ComputeLoop(const std::shared_ptr<Pool>& pool) {
-  std::unique_lock<std::mutex> lock(pool->mutex);
-  while (true) {
-    pool->work.wait(lock, [&] { return pool->exit || !pool->queue.empty(); });
-    if (pool->exit) return;
-    auto [job, i] = std::move(pool->queue.front());
-    pool->queue.pop_front();
-    ++pool->running;
-    pool->changed.notify_all();  // the lease loop keeps the queue filled
-    lock.unlock();
-    if (!job->revoked.load()) {
-      engine::RunBatch(absl::MakeConstSpan(&job->specs[i], 1), absl::MakeSpan(&job->results[i], 1),
-                       1);
+// One compute thread's queue for the lockstep runner, over the pool: it
+// takes points in lease order (the first of the runner's group), skips those
+// of revoked jobs as if run, and when a job's last point is done queues the
+// job for its upload, unless the worker has stopped (past the grace period
+// the job went back unfinished: nothing to upload).
+class PoolQueue final : public engine::PointQueue {
+ public:
+  explicit PoolQueue(std::shared_ptr<Pool> pool) : pool_(std::move(pool)) {}
+
+  bool Take(int group, const engine::PointSpec** spec, int64_t* token) override {
+    std::lock_guard<std::mutex> lock(pool_->mutex);
+    while (!pool_->exit.load()) {
+      auto from = pool_->queue.end();
+      if (group >= 0) {
+        from = pool_->queue.find(group);
+      } else {
+        for (auto it = pool_->queue.begin(); it != pool_->queue.end(); ++it) {
+          if (from == pool_->queue.end() || it->second.front().order < from->second.front().order) {
+            from = it;
+          }
+        }
+      }
+      if (from == pool_->queue.end()) return false;
+      QueuedPoint point = std::move(from->second.front());
+      from->second.pop_front();
+      if (from->second.empty()) pool_->queue.erase(from);
+      --pool_->queued;
+      pool_->changed.notify_all();  // the lease loop keeps the queue filled
+      if (point.job->revoked.load()) {
+        // Not run; the upload thread drops the job once it is through.
+        if (--point.job->left == 0) pool_->finished.push_back(std::move(point.job));
+        continue;
+      }
+      ++pool_->running;
+      *spec = &point.job->specs[point.index];
+      *token = next_token_++;
+      in_lanes_.emplace(*token, std::make_pair(std::move(point.job), point.index));
+      const auto in_lanes = static_cast<int64_t>(in_lanes_.size());
+      if (in_lanes > pool_->stats->max_points_in_lanes.load()) {
+        pool_->stats->max_points_in_lanes.store(in_lanes);
+      }
+      return true;
     }
-    lock.lock();
-    --pool->running;
-    // Past the grace period the job went back unfinished: nothing to upload.
-    if (--job->left == 0 && !pool->exit) pool->finished.push_back(std::move(job));
-    pool->changed.notify_all();
+    return false;
+  }
+
+  void Done(int64_t token, engine::PointResult result) override {
+    auto it = in_lanes_.find(token);
+    std::shared_ptr<HeldJob> job = std::move(it->second.first);
+    const size_t index = it->second.second;
+    in_lanes_.erase(it);
+    job->results[index] = std::move(result);
+    std::lock_guard<std::mutex> lock(pool_->mutex);
+    --pool_->running;
+    // After exit the job went back unfinished (and a point ended by the
+    // stop is FAILED "stopped before it finished"): nothing is uploaded.
+    if (--job->left == 0 && !pool_->exit.load()) pool_->finished.push_back(std::move(job));
+    pool_->changed.notify_all();
+  }
+
+  bool Stopping() override { return pool_->exit.load(); }
+
+ private:
+  const std::shared_ptr<Pool> pool_;
+  // The points in this thread's lanes, by token: their jobs are kept alive
+  // (and their specs valid) until Done.
+  std::map<int64_t, std::pair<std::shared_ptr<HeldJob>, size_t>> in_lanes_;
+  int64_t next_token_ = 0;
+};
+
+// Each point alone, the one-point kernel (WorkerOptions::lockstep false).
+void RunPointsOneByOne(engine::PointQueue& queue) {
+  const engine::PointSpec* spec;
+  int64_t token;
+  while (!queue.Stopping() && queue.Take(-1, &spec, &token)) {
+    engine::PointResult result;
+    try {
+      result = engine::RunPoint(*spec);
+    } catch (const std::bad_alloc&) {
+      result.status = engine::PointStatus::kFailed;
+      result.error = "out of memory";
+    }
+    queue.Done(token, std::move(result));
+  }
+}
+
+void ComputeLoop(const std::shared_ptr<Pool>& pool, bool lockstep,
+                 const engine::LockstepOptions& options) {
+  PoolQueue queue(pool);
+  while (true) {
+    {
+      std::unique_lock<std::mutex> lock(pool->mutex);
+      pool->work.wait(lock, [&] { return pool->exit.load() || pool->queued > 0; });
+      if (pool->exit.load()) return;
+    }
+    // Until the queue is empty and the lanes with it.
+    lockstep ? engine::RunPointsInLockstep(queue, options) : RunPointsOneByOne(queue);
   }
 }
 
@@ -134,19 +237,29 @@ class Worker::Impl {
         coordinator_(std::move(connection)),
         pool_(std::make_shared<Pool>()) {
     if (options_.worker_id.empty()) options_.worker_id = DefaultWorkerId();
-    threads_ = options_.threads > 0
-                   ? options_.threads
-                   : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    pool_->stats = stats_;
   }
 
   absl::Status Run() {
-    LogInfo("worker ", options_.worker_id, " with ", threads_, " threads, coordinator ",
-            options_.coordinator, ", engine ", engine::EngineVersion());
+    if (absl::Status valid = ValidateWorkerOptions(options_); !valid.ok()) return valid;
+    threads_ = WorkerThreads(options_);
+    const int lanes = options_.lockstep ? engine::LockstepLanes(options_.lockstep_options) : 1;
+    waiting_ = static_cast<size_t>(threads_) * lanes;
+    max_held_ = static_cast<size_t>(MaxPointsHeld(options_));
+    LogInfo("worker ", options_.worker_id, " with ", threads_, " threads (",
+            options_.lockstep
+                ? absl::StrCat(lanes, " lanes each, ",
+                               engine::VectorIsaName(options_.lockstep_options.isa
+                                                         ? *options_.lockstep_options.isa
+                                                         : engine::BestVectorIsa()))
+                : std::string("one point at a time"),
+            "), coordinator ", options_.coordinator, ", engine ", engine::EngineVersion());
     // The team runs under a thread of its own, so that a stop past the grace
     // period can leave it behind.
-    std::thread compute([pool = pool_, threads = threads_] {
+    std::thread compute([pool = pool_, threads = threads_, lockstep = options_.lockstep,
+                         lockstep_options = options_.lockstep_options] {
 #pragma omp parallel num_threads(threads)
-      ComputeLoop(pool);
+      ComputeLoop(pool, lockstep, lockstep_options);
     });
     std::thread uploader([this] { UploadLoop(); });
     std::thread heartbeat([this] { HeartbeatLoop(); });
@@ -166,8 +279,9 @@ class Worker::Impl {
     heartbeat_cv_.notify_all();
     uploader.join();
     heartbeat.join();
-    // A point still running past the grace period: the process is about to
-    // exit, and the thread owns what it touches.
+    // Points still in lanes past the grace period (a thread ends them at
+    // its next step): the process is about to exit, and the thread owns what
+    // it touches.
     detach ? compute.detach() : compute.join();
     return result;
   }
@@ -233,19 +347,28 @@ class Worker::Impl {
     double backoff = 0.1;
     bool away = false;
     while (true) {
+      size_t room = 0;
       {
-        // Lease while fewer points wait than there are threads: the next
-        // round comes back before a thread finds the queue empty.
+        // Lease while fewer points wait than the threads have lanes
+        // (threads x lanes): the next round comes back before a lane finds
+        // the queue empty. But hold at most max_held_ points not yet run
+        // (waiting and in lanes), and lease only when a job as large as the
+        // largest so far fits (or nothing is held): the coordinator leases
+        // whole jobs, at least one, whatever max_points says.
         std::unique_lock<std::mutex> lock(pool_->mutex);
         pool_->changed.wait(lock, [this] {
-          return stopping_ || pool_->queue.size() < static_cast<size_t>(threads_);
+          const size_t held = pool_->queued + pool_->running;
+          return stopping_ ||
+                 (pool_->queued < waiting_ && (held == 0 || held + largest_job_ <= max_held_));
         });
         if (stopping_) return absl::OkStatus();
+        room = max_held_ - std::min(max_held_, pool_->queued + pool_->running);
       }
       v1::LeaseJobsRequest request;
       request.set_worker_id(options_.worker_id);
       request.set_engine_version(std::string(engine::EngineVersion()));
       request.set_max_jobs(threads_ * options_.jobs_per_thread);
+      request.set_max_points(static_cast<int32_t>(std::max<size_t>(1, room)));
       v1::LeaseJobsResponse response;
       const absl::Status status = coordinator_->LeaseJobs(request, &response);
       if (!status.ok()) {
@@ -304,6 +427,7 @@ class Worker::Impl {
       }
       leased->results.resize(leased->specs.size());
       leased->left = leased->specs.size();
+      largest_job_ = std::max(largest_job_, leased->specs.size());
       ready.push_back(std::move(leased));
     }
     if (ready.empty()) return;
@@ -314,8 +438,14 @@ class Worker::Impl {
         job->renewed = now;
         in_hand_[job->job.job_id()] = job;
         if (job->left == 0) pool_->finished.push_back(job);
-        for (size_t i = 0; i < job->specs.size(); ++i) pool_->queue.emplace_back(job, i);
+        for (size_t i = 0; i < job->specs.size(); ++i) {
+          pool_->queue[engine::LockstepGroup(job->specs[i])].push_back(
+              {job, i, pool_->next_order++});
+        }
+        pool_->queued += job->specs.size();
       }
+      const auto held = static_cast<int64_t>(pool_->queued + pool_->running);
+      if (held > stats_->max_points_held.load()) stats_->max_points_held.store(held);
     }
     pool_->work.notify_all();
     pool_->changed.notify_all();
@@ -342,6 +472,7 @@ class Worker::Impl {
         }
       }
       pool_->queue.clear();
+      pool_->queued = 0;
     }
     pool_->work.notify_all();
     if (unfinished.empty()) return;
@@ -468,6 +599,9 @@ class Worker::Impl {
   WorkerOptions options_;
   WorkerStats* stats_;
   int threads_ = 1;
+  size_t waiting_ = 1;      // points to keep waiting: threads x lanes
+  size_t max_held_ = 2;     // points not yet run to hold at most: twice that
+  size_t largest_job_ = 0;  // points of the largest job leased; the lease loop's
   std::unique_ptr<CoordinatorConnection> coordinator_;
   std::atomic<double> lease_ttl_s_{30.0};
   std::optional<bool> reachable_;  // as last reported; only Run()'s thread
@@ -481,6 +615,59 @@ class Worker::Impl {
   Clock::time_point deadline_{};
   std::map<int64_t, std::shared_ptr<HeldJob>> in_hand_;  // by job id: leased, not yet uploaded
 };
+
+absl::Status ParseLockstepFlag(absl::string_view value, WorkerOptions* options) {
+  std::string runs;
+  for (engine::VectorIsa isa : engine::SupportedVectorIsas()) {
+    absl::StrAppend(&runs, runs.empty() ? "" : ", ", engine::VectorIsaName(isa));
+  }
+  const std::string word = absl::AsciiStrToLower(value);
+  if (word == "off" || word == "auto") {
+    options->lockstep = word == "auto";
+    options->lockstep_options.isa.reset();
+    return absl::OkStatus();
+  }
+  absl::StatusOr<engine::VectorIsa> isa = engine::ParseVectorIsa(word);
+  if (!isa.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--lockstep must be auto, off, baseline, avx2 or avx512, got '", value, "'"));
+  }
+  if (!engine::VectorIsaSupported(*isa)) {
+    return absl::FailedPreconditionError(absl::StrCat("--lockstep ", value,
+                                                      ": this CPU does not run the ", word,
+                                                      " kernel (it runs ", runs, ")"));
+  }
+  options->lockstep = true;
+  options->lockstep_options.isa = *isa;
+  return absl::OkStatus();
+}
+
+absl::Status ValidateWorkerOptions(const WorkerOptions& options) {
+  if (options.threads < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("threads must be 0 (every core) or more, got ", options.threads));
+  }
+  if (options.jobs_per_thread < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("jobs per thread must be at least 1, got ", options.jobs_per_thread));
+  }
+  if (options.lockstep) {
+    if (absl::Status s = engine::ValidateLockstepOptions(options.lockstep_options); !s.ok()) {
+      return absl::Status(s.code(), absl::StrCat("lockstep: ", s.message()));
+    }
+  }
+  return absl::OkStatus();
+}
+
+int WorkerThreads(const WorkerOptions& options) {
+  return options.threads > 0 ? options.threads
+                             : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+int MaxPointsHeld(const WorkerOptions& options) {
+  const int lanes = options.lockstep ? engine::LockstepLanes(options.lockstep_options) : 1;
+  return 2 * WorkerThreads(options) * lanes;
+}
 
 Worker::Worker(WorkerOptions options) : Worker(options, ConnectGrpc(options)) {}
 

@@ -1,7 +1,16 @@
 // The worker: leases jobs from a coordinator, runs their points on a team of
-// OpenMP threads that take them one by one from a shared queue, uploads each
-// job's results from a thread of its own as soon as the job is done, and
-// heartbeats its leases from another (worker.cc describes the pipeline).
+// OpenMP threads that take them from a shared queue into the lanes of the
+// lockstep kernel (engine/lockstep.h), uploads each job's results from a
+// thread of its own as soon as the job is done, and heartbeats its leases
+// from another (worker.cc describes the pipeline).
+//
+// Points in hand: the worker leases again while fewer than threads x lanes
+// points wait to start (lanes: LockstepLanes of its lockstep options, 1 with
+// lockstep off), and holds at most twice that many points not yet run, in
+// lanes or waiting (MaxPointsHeld), so that the lanes are never short of a
+// point and, at the end of a sweep, a second worker finds the rest queued.
+// The coordinator leases whole jobs, so a job larger than that is leased
+// alone, once the worker holds nothing else.
 //
 // Failure handling: while the coordinator is away every call is retried
 // with exponential backoff, cut short when the channel connects again (so a
@@ -23,6 +32,8 @@
 #include <string>
 
 #include "absl/status/status.h"
+#include "absl/strings/string_view.h"
+#include "engine/lockstep.h"
 
 namespace clpsweep::worker {
 
@@ -38,6 +49,11 @@ struct WorkerOptions {
   double max_backoff_s = 5;                    // cap of the retry backoff
   double idle_poll_s = 0.5;                    // wait between leases when there is no work
   double rpc_timeout_s = 30;
+  // true: each compute thread runs points of one robot together in the
+  // lanes of the lockstep kernel; false: one point at a time through
+  // engine::RunPoint, the one-point kernel (for comparison: the same bits).
+  bool lockstep = true;
+  engine::LockstepOptions lockstep_options;  // the path and lanes
   // Called (from Run()'s thread) when the coordinator becomes reachable or
   // unreachable, and with false once stopping; the health endpoint uses it.
   std::function<void(bool reachable)> on_reachability;
@@ -48,7 +64,28 @@ struct WorkerStats {
   std::atomic<int64_t> jobs_refused{0};  // results refused as stale
   std::atomic<int64_t> jobs_released{0};
   std::atomic<int64_t> points_done{0};
+  // The most points one compute thread ran at once (its lanes in use), and
+  // the most points leased and not yet run (waiting or in lanes) the worker
+  // held at once.
+  std::atomic<int64_t> max_points_in_lanes{0};
+  std::atomic<int64_t> max_points_held{0};
 };
+
+// The lockstep choice of a --lockstep flag into `options`: "auto" (the widest
+// path this CPU runs), "off" (the one-point kernel), or a path: "baseline",
+// "avx2", "avx512". InvalidArgument for another word, FailedPrecondition for
+// a path this CPU does not run, each saying which it runs.
+absl::Status ParseLockstepFlag(absl::string_view value, WorkerOptions* options);
+
+// OK when Run() can start with these options: InvalidArgument (or
+// FailedPrecondition, for a lockstep path this CPU lacks) naming the field.
+absl::Status ValidateWorkerOptions(const WorkerOptions& options);
+
+// The compute threads Run() starts: options.threads, or every core.
+int WorkerThreads(const WorkerOptions& options);
+// The most points not yet run that a worker with these options holds (the
+// rule above): 2 x threads x lanes. REQUIRES: ValidateWorkerOptions(options).ok().
+int MaxPointsHeld(const WorkerOptions& options);
 
 class CoordinatorConnection;  // worker/connection.h
 
@@ -63,7 +100,8 @@ class Worker {
 
   // Works until Stop(). Returns OK after a clean stop, FAILED_PRECONDITION
   // when the coordinator refuses this engine version, PERMISSION_DENIED or
-  // UNAUTHENTICATED for a bad token (retrying cannot help those).
+  // UNAUTHENTICATED for a bad token (retrying cannot help those), and
+  // ValidateWorkerOptions' error, before any call, for bad options.
   absl::Status Run();
 
   // Asks Run() to stop; safe from any thread, once or many times.

@@ -4,18 +4,23 @@
 
 #include <google/protobuf/util/message_differencer.h>
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
 #include "clpsweep/v1/clpsweep.pb.h"
+#include "engine/lockstep.h"
 #include "engine/point.h"
 #include "engine/sweep.h"
 #include "engine/version.h"
@@ -81,7 +86,13 @@ class FakeCoordinator : public CoordinatorConnection {
       }
       if (!answer.ok()) return answer;
       response->set_lease_ttl_s(lease_ttl_s_);
+      // As the store leases (server/store.h): whole jobs, up to max_jobs,
+      // no more than max_points points unless the first job alone has more.
+      int points = 0;
       for (int i = 0; i < request.max_jobs() && !offered_.empty(); ++i) {
+        const int n = offered_.front().points_size();
+        if (request.max_points() > 0 && i > 0 && points + n > request.max_points()) break;
+        points += n;
         *response->add_jobs() = offered_.front();
         offered_.pop_front();
       }
@@ -141,26 +152,43 @@ v1::SweepSpec TinySpec() {
   return spec;
 }
 
-// A job of the tiny sweep's points at these r values (r = 2.95 is out of
-// the 3R arm's reach), each under the key the engine gives it.
-v1::Job MakeJob(int64_t job_id, const std::vector<double>& r) {
+// A job of `spec`'s points at these coordinates, each under the key the
+// engine gives it.
+v1::Job JobOf(int64_t job_id, const v1::SweepSpec& spec,
+              const std::vector<v1::PointCoordinates>& points) {
   v1::Job job;
   job.set_job_id(job_id);
   job.set_lease_token(100 + job_id);
   job.set_sweep_id(1);
-  *job.mutable_spec() = TinySpec();
-  for (size_t i = 0; i < r.size(); ++i) {
+  *job.mutable_spec() = spec;
+  for (const v1::PointCoordinates& at : points) {
     v1::PointJob* point = job.add_points();
-    v1::PointCoordinates* at = point->mutable_coordinates();
-    at->set_index(static_cast<int64_t>(i));
-    at->set_r(r[i]);
-    at->set_rho(0.1);
-    at->set_w0(1);
-    absl::StatusOr<engine::PointSpec> spec = wire::PointSpecFromProto(job.spec(), *at);
-    EXPECT_TRUE(spec.ok()) << spec.status();
-    if (spec.ok()) point->set_key(engine::PointKey(*spec));
+    *point->mutable_coordinates() = at;
+    absl::StatusOr<engine::PointSpec> point_spec = wire::PointSpecFromProto(spec, at);
+    EXPECT_TRUE(point_spec.ok()) << point_spec.status();
+    if (point_spec.ok()) point->set_key(engine::PointKey(*point_spec));
   }
   return job;
+}
+
+v1::PointCoordinates At(int64_t index, double r, double rho, double w0, int robot_index = 0,
+                        int resolver_index = 0) {
+  v1::PointCoordinates at;
+  at.set_index(index);
+  at.set_r(r);
+  at.set_rho(rho);
+  at.set_w0(w0);
+  at.set_robot_index(robot_index);
+  at.set_resolver_index(resolver_index);
+  return at;
+}
+
+// A job of the tiny sweep's points at these r values (r = 2.95 is out of
+// the 3R arm's reach).
+v1::Job MakeJob(int64_t job_id, const std::vector<double>& r) {
+  std::vector<v1::PointCoordinates> points;
+  for (size_t i = 0; i < r.size(); ++i) points.push_back(At(static_cast<int64_t>(i), r[i], 0.1, 1));
+  return JobOf(job_id, TinySpec(), points);
 }
 
 // What an honest worker uploads for the job's point i.
@@ -451,6 +479,319 @@ TEST(WorkerTest, RetriesAnAbsentCoordinatorAndStopsOnARefusal) {
   EXPECT_EQ(status.code(), absl::StatusCode::kFailedPrecondition) << status;
   EXPECT_EQ(fake.calls().leases.size(), 4u);
   EXPECT_EQ(reachability, std::vector<bool>({false, true, false}));
+}
+
+// The bits of a result as uploaded: its wire form, NaNs and all.
+std::string Bits(const v1::PointResult& result) { return result.SerializeAsString(); }
+
+// What an honest worker uploads for each of the jobs' points, by job id.
+std::map<int64_t, std::vector<std::string>> ExpectedBits(const std::vector<v1::Job>& jobs) {
+  std::map<int64_t, std::vector<std::string>> expected;
+  for (const v1::Job& job : jobs) {
+    for (int i = 0; i < job.points_size(); ++i) {
+      expected[job.job_id()].push_back(Bits(Expected(job, i)));
+    }
+  }
+  return expected;
+}
+
+// Every job uploaded once, each point's result the engine's bits (RunPoint),
+// in the job's order; nothing handed back.
+void ExpectEveryJobUploadedOnceWithRunPointsBits(
+    const Calls& calls, const std::map<int64_t, std::vector<std::string>>& expected) {
+  EXPECT_EQ(calls.uploads.size(), expected.size());
+  ASSERT_EQ(calls.completed.size(), expected.size());
+  EXPECT_TRUE(calls.fails.empty());
+  for (const auto& [id, bits] : expected) {
+    ASSERT_EQ(CountJob(calls.completed, id), 1) << "job " << id;
+  }
+  for (const v1::CompleteJobRequest& done : calls.completed) {
+    const std::vector<std::string>& bits = expected.at(done.job_id());
+    ASSERT_EQ(done.results_size(), static_cast<int>(bits.size())) << "job " << done.job_id();
+    for (int i = 0; i < done.results_size(); ++i) {
+      EXPECT_EQ(Bits(done.results(i)), bits[i])
+          << "job " << done.job_id() << " point " << i << ": "
+          << v1::PointStatus_Name(done.results(i).status()) << " " << done.results(i).error();
+    }
+  }
+}
+
+// The arms the lockstep kernel keeps apart (joint count, GP or not): 2R, 3R,
+// 4R and 7R, links of 1 m, each under CLP and GP, with a loose settling
+// rule (as engine/lockstep_test.cc's mixed points) so that the transients
+// end at different cycles and lanes take new points mid-run.
+v1::SweepSpec MixedSpec() {
+  v1::SweepSpec spec;
+  spec.set_name("mixed");
+  for (int k : {2, 3, 4, 7}) spec.add_robots()->set_joints(k);
+  spec.add_resolvers()->set_kind(v1::RESOLVER_CLP);
+  v1::ResolverSpec* gp = spec.add_resolvers();
+  gp->set_kind(v1::RESOLVER_GP);
+  gp->set_gp_gain(0.05);
+  spec.mutable_r()->add_values(0.5);
+  spec.mutable_rho()->add_values(0.1);
+  spec.set_cycles(6);
+  spec.set_transient(v1::TRANSIENT_MODE_SETTLE);
+  spec.set_settle_tol(1e-4);
+  spec.set_settle_cycles(2);
+  spec.set_max_transient_cycles(40);
+  spec.set_stall_cycles(25);
+  spec.mutable_options()->set_dim_l_blocks(3);
+  return spec;
+}
+
+// Jobs of three points of MixedSpec, each job of several groups (robots
+// and resolvers interleaved); a job of a 2R arm started stretched out,
+// SINGULAR at its first sample, beside a point out of the tiny sweep's
+// reach (FAILED) and one that runs.
+std::vector<v1::Job> MixedJobs() {
+  const v1::SweepSpec spec = MixedSpec();
+  std::vector<v1::PointCoordinates> points;
+  const int joints[] = {2, 3, 4, 7};
+  for (int i = 0; i < 6; ++i) {
+    for (int robot = 0; robot < 4; ++robot) {
+      for (int resolver = 0; resolver < 2; ++resolver) {
+        const double k = joints[robot];
+        points.push_back(At(static_cast<int64_t>(points.size()), (0.3 + 0.09 * i) * k, 0.1 * k / 3,
+                            6.0, robot, resolver));
+      }
+    }
+  }
+  std::vector<v1::Job> jobs;
+  for (size_t at = 0; at < points.size(); at += 3) {
+    jobs.push_back(JobOf(static_cast<int64_t>(jobs.size() + 1), spec,
+                         {points.begin() + at, points.begin() + at + 3}));
+  }
+  v1::SweepSpec stretched = TinySpec();
+  stretched.mutable_robots(0)->set_joints(2);
+  stretched.add_q0(0);
+  stretched.add_q0(0);
+  jobs.push_back(JobOf(static_cast<int64_t>(jobs.size() + 1), stretched,
+                       {At(0, 0.9, 0.1, 1), At(1, 1.2, 0.1, 1)}));
+  jobs.push_back(MakeJob(static_cast<int64_t>(jobs.size() + 1), {2.95, 0.75}));
+  return jobs;
+}
+
+// Jobs of robots of every group, some points ending early (SINGULAR at
+// once, FAILED, settled at different cycles), through the lockstep lanes of
+// one and of two threads and through the one-point kernel: every result is
+// RunPoint's bits, every point uploaded once.
+TEST(WorkerTest, MixedJobsGiveRunPointsBitsOnEveryFeed) {
+  const std::vector<v1::Job> jobs = MixedJobs();
+  const std::map<int64_t, std::vector<std::string>> expected = ExpectedBits(jobs);
+  // The points do end at different times, for several reasons.
+  std::set<int> statuses, transient_cycles;
+  for (const v1::Job& job : jobs) {
+    for (int i = 0; i < job.points_size(); ++i) {
+      const v1::PointResult result = Expected(job, i);
+      statuses.insert(result.status());
+      if (result.status() == v1::POINT_STATUS_OK)
+        transient_cycles.insert(result.transient_cycles());
+    }
+  }
+  EXPECT_TRUE(statuses.count(v1::POINT_STATUS_SINGULAR));
+  EXPECT_TRUE(statuses.count(v1::POINT_STATUS_FAILED));
+  EXPECT_GE(transient_cycles.size(), 5u);
+
+  struct Feed {
+    int threads;
+    bool lockstep;
+  };
+  for (const Feed feed : {Feed{1, true}, Feed{2, true}, Feed{2, false}}) {
+    SCOPED_TRACE(absl::StrCat(feed.threads, " threads, lockstep ", feed.lockstep ? "on" : "off"));
+    FakeCoordinator fake;
+    fake.Offer(jobs);
+    WorkerOptions options = TestOptions();
+    options.threads = feed.threads;
+    options.lockstep = feed.lockstep;
+    RunningWorker running(options, &fake);
+    running.Start();
+    ASSERT_TRUE(fake.WaitFor([&](const Calls& c) { return c.completed.size() >= jobs.size(); }));
+    EXPECT_TRUE(running.StopAndJoin().ok());
+    ExpectEveryJobUploadedOnceWithRunPointsBits(fake.calls(), expected);
+    int points = 0;
+    for (const v1::Job& job : jobs) points += job.points_size();
+    EXPECT_EQ(running.worker().stats().points_done.load(), points);
+  }
+}
+
+// One thread, points of one robot: the thread's lanes are all in use at
+// once (the lockstep kernel is fed from the queue, not a point at a time);
+// with lockstep off, one point at a time. The same bits either way.
+TEST(WorkerTest, OneThreadFillsItsLanesFromTheQueue) {
+  std::vector<v1::Job> jobs;
+  for (int j = 0; j < 8; ++j) jobs.push_back(MakeJob(j + 1, {0.5 + 0.1 * j, 0.55 + 0.1 * j}));
+  const std::map<int64_t, std::vector<std::string>> expected = ExpectedBits(jobs);
+  for (const bool lockstep : {true, false}) {
+    SCOPED_TRACE(lockstep ? "lockstep" : "one point at a time");
+    FakeCoordinator fake;
+    fake.Offer(jobs);
+    WorkerOptions options = TestOptions();
+    options.threads = 1;
+    options.jobs_per_thread = 8;  // every job in the first lease
+    options.lockstep = lockstep;
+    const int lanes = lockstep ? engine::LockstepLanes(options.lockstep_options) : 1;
+    ASSERT_LE(lanes, 16);  // the 16 points fill the lanes
+    RunningWorker running(options, &fake);
+    running.Start();
+    ASSERT_TRUE(fake.WaitFor([&](const Calls& c) { return c.completed.size() >= jobs.size(); }));
+    EXPECT_TRUE(running.StopAndJoin().ok());
+    ExpectEveryJobUploadedOnceWithRunPointsBits(fake.calls(), expected);
+    EXPECT_EQ(running.worker().stats().max_points_in_lanes.load(), lanes);
+  }
+}
+
+// With many jobs offered, the worker holds at most 2 x threads x lanes
+// points not yet run, and more than its lanes (points wait for a lane that
+// frees); each lease asks for no more than the room left. A job larger than
+// that is leased alone.
+TEST(WorkerTest, HoldsAtMostTwiceItsLanesOfPoints) {
+  for (const int threads : {1, 2}) {
+    WorkerOptions options = TestOptions();
+    options.threads = threads;
+    options.jobs_per_thread = 64;  // max_jobs is not what limits the lease
+    const int cap = MaxPointsHeld(options);
+    const int lanes = engine::LockstepLanes(options.lockstep_options);
+    ASSERT_EQ(cap, 2 * threads * lanes);
+    for (const int job_size : {3, cap + 4}) {
+      SCOPED_TRACE(absl::StrCat(threads, " threads, jobs of ", job_size, " points"));
+      std::vector<v1::Job> jobs;
+      const int count = job_size == 3 ? 10 * cap / 3 : 3;
+      for (int j = 0; j < count; ++j) {
+        std::vector<double> r;
+        for (int i = 0; i < job_size; ++i) r.push_back(0.4 + 0.01 * ((j * job_size + i) % 100));
+        jobs.push_back(MakeJob(j + 1, r));
+      }
+      FakeCoordinator fake;
+      fake.Offer(jobs);
+      RunningWorker running(options, &fake);
+      running.Start();
+      ASSERT_TRUE(fake.WaitFor([&](const Calls& c) { return c.completed.size() >= jobs.size(); }));
+      EXPECT_TRUE(running.StopAndJoin().ok());
+      const Calls calls = fake.calls();
+      ASSERT_EQ(calls.completed.size(), jobs.size());
+      for (const v1::Job& job : jobs) EXPECT_EQ(CountJob(calls.completed, job.job_id()), 1);
+      EXPECT_EQ(calls.leases[0].max_points(), cap);  // nothing held yet
+      for (const v1::LeaseJobsRequest& lease : calls.leases) {
+        EXPECT_GE(lease.max_points(), 1);
+        EXPECT_LE(lease.max_points(), cap);
+      }
+      const int64_t held = running.worker().stats().max_points_held.load();
+      if (job_size <= cap) {
+        EXPECT_LE(held, cap);
+        EXPECT_GT(held, threads * lanes);
+      } else {
+        EXPECT_EQ(held, job_size);  // one job at a time
+      }
+    }
+  }
+}
+
+// A stop past the grace period while points are in lanes: the jobs not
+// finished go back unrun (released), and no result is uploaded FAILED for
+// the stop (the lockstep runner ends the points in its lanes "stopped
+// before it finished", which the worker keeps to itself).
+TEST(WorkerTest, AStopPastTheGracePeriodWithPointsInLanesHandsThemBack) {
+  // 3R points whose transient runs at least 1,000 cycles of 6,283 samples.
+  v1::SweepSpec spec = TinySpec();
+  spec.clear_transient_cycles();
+  spec.set_transient(v1::TRANSIENT_MODE_SETTLE);
+  spec.set_settle_cycles(1000);
+  spec.set_max_transient_cycles(1500);
+  std::vector<v1::Job> jobs;
+  for (int j = 0; j < 4; ++j) {
+    std::vector<v1::PointCoordinates> points;
+    for (int i = 0; i < 4; ++i) points.push_back(At(i, 0.5 + 0.05 * (4 * j + i), 0.1, 1));
+    jobs.push_back(JobOf(j + 1, spec, points));
+  }
+  FakeCoordinator fake;
+  fake.Offer(jobs);
+  WorkerOptions options = TestOptions();
+  options.threads = 1;
+  options.grace_s = 0;
+  RunningWorker running(options, &fake);
+  running.Start();
+  while (running.worker().stats().max_points_in_lanes.load() < 2) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  EXPECT_TRUE(running.StopAndJoin().ok());
+
+  const Calls calls = fake.calls();
+  for (const v1::CompleteJobRequest& upload : calls.uploads) {
+    for (const v1::PointResult& result : upload.results()) {
+      EXPECT_NE(result.status(), v1::POINT_STATUS_FAILED) << result.error();
+    }
+  }
+  int leased = 0;
+  for (const v1::Job& job : jobs) {
+    const int released =
+        std::count_if(calls.fails.begin(), calls.fails.end(),
+                      [&](const v1::FailJobRequest& f) { return f.job_id() == job.job_id(); });
+    if (released + CountJob(calls.uploads, job.job_id()) == 0) continue;  // never leased
+    ++leased;
+    EXPECT_EQ(released + CountJob(calls.uploads, job.job_id()), 1) << "job " << job.job_id();
+  }
+  EXPECT_GE(leased, 2);  // the lanes' points were of two jobs at least
+  ASSERT_FALSE(calls.fails.empty());
+  for (const v1::FailJobRequest& fail : calls.fails) {
+    EXPECT_TRUE(fail.release());
+    EXPECT_EQ(fail.error(), "worker shutting down");
+  }
+  EXPECT_EQ(running.worker().stats().jobs_released.load(),
+            static_cast<int64_t>(calls.fails.size()));
+}
+
+TEST(WorkerTest, ParsesTheLockstepFlag) {
+  WorkerOptions options;
+  ASSERT_TRUE(ParseLockstepFlag("off", &options).ok());
+  EXPECT_FALSE(options.lockstep);
+  ASSERT_TRUE(ParseLockstepFlag("baseline", &options).ok());
+  EXPECT_TRUE(options.lockstep);
+  EXPECT_EQ(options.lockstep_options.isa, engine::VectorIsa::kBaseline);
+  ASSERT_TRUE(ParseLockstepFlag("AUTO", &options).ok());
+  EXPECT_TRUE(options.lockstep);
+  EXPECT_FALSE(options.lockstep_options.isa.has_value());
+
+  absl::Status bad = ParseLockstepFlag("fast", &options);
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.message().find("auto, off, baseline, avx2 or avx512, got 'fast'"),
+            std::string::npos)
+      << bad;
+  EXPECT_TRUE(options.lockstep);  // unchanged by the refusal
+  for (const engine::VectorIsa isa : {engine::VectorIsa::kAvx2, engine::VectorIsa::kAvx512}) {
+    const absl::Status s = ParseLockstepFlag(engine::VectorIsaName(isa), &options);
+    if (engine::VectorIsaSupported(isa)) {
+      EXPECT_TRUE(s.ok()) << s;
+      EXPECT_EQ(options.lockstep_options.isa, isa);
+    } else {
+      EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+      EXPECT_NE(s.message().find("this CPU does not run"), std::string::npos) << s;
+    }
+  }
+}
+
+// Options Run() cannot work with end it before any call.
+TEST(WorkerTest, RefusesBadOptionsBeforeLeasing) {
+  WorkerOptions options = TestOptions();
+  options.lockstep_options.groups = 3;
+  EXPECT_EQ(ValidateWorkerOptions(options).code(), absl::StatusCode::kInvalidArgument);
+  FakeCoordinator fake;
+  fake.Offer({MakeJob(1, {0.5})});
+  RunningWorker running(options, &fake);
+  running.Start();
+  const absl::Status status = running.Join();
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
+  EXPECT_NE(status.message().find("lockstep: lockstep groups must be"), std::string::npos)
+      << status;
+  EXPECT_TRUE(fake.calls().leases.empty());
+
+  options = TestOptions();
+  options.jobs_per_thread = 0;
+  EXPECT_EQ(ValidateWorkerOptions(options).code(), absl::StatusCode::kInvalidArgument);
+  options = TestOptions();
+  options.lockstep = false;
+  options.lockstep_options.groups = 3;  // not used with lockstep off
+  EXPECT_TRUE(ValidateWorkerOptions(options).ok());
 }
 
 }  // namespace
