@@ -1923,5 +1923,35 @@ TEST_F(ServiceTest, StatusSaysWhenNoWorkerAsksForWork) {
   EXPECT_EQ(run.out.find("no worker"), std::string::npos) << run.out;
 }
 
+// `run --lockstep`: a word it does not know is refused before anything is
+// written; the worker's lockstep lanes (points of three robots in each job
+// of 8) and the one-point kernel give the same results, to the CSV's last
+// digit.
+TEST_F(ServiceTest, RunGivesTheSameResultsWithLockstepOnAndOff) {
+  const std::string spec = (dir_ / "lanes.json").string();
+  std::ofstream(spec) << R"({"name": "lanes", "robots": [2, 3, 4], "r": [0.5, 0.9, 1.3],
+      "rho": 0.1, "cycles": 10, "transient": "fixed", "transient_cycles": 2})";
+  CliRun run =
+      Clpsweep({"run", spec, "--lockstep", "fast", "--out", (dir_ / "bad").string()}, {}, dir_);
+  EXPECT_NE(run.code, 0);
+  EXPECT_NE(run.err.find("--lockstep must be auto, off, baseline, avx2 or avx512, got 'fast'"),
+            std::string::npos)
+      << run.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "bad"));
+
+  std::string csv[2];
+  for (int off = 0; off < 2; ++off) {
+    const std::filesystem::path out = dir_ / (off ? "off" : "on");
+    std::vector<std::string> args = {"run", spec, "--no-plots", "--out", out.string()};
+    if (off) args.insert(args.end(), {"--lockstep", "off"});
+    run = Clpsweep(args, {}, dir_);
+    ASSERT_EQ(run.code, 0) << run.err;
+    EXPECT_NE(run.out.find("9 points done (9 OK"), std::string::npos) << run.out;
+    csv[off] = ReadFile(out / "results.csv");
+  }
+  EXPECT_FALSE(csv[0].empty());
+  EXPECT_EQ(csv[0], csv[1]);
+}
+
 }  // namespace
 }  // namespace clpsweep
