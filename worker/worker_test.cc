@@ -711,7 +711,9 @@ TEST(WorkerTest, AStopPastTheGracePeriodWithPointsInLanesHandsThemBack) {
   options.grace_s = 0;
   RunningWorker running(options, &fake);
   running.Start();
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
   while (running.worker().stats().max_points_in_lanes.load() < 2) {
+    ASSERT_LT(std::chrono::steady_clock::now(), give_up) << "no two points in lanes";
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   EXPECT_TRUE(running.StopAndJoin().ok());
