@@ -122,7 +122,9 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
   worker_options.coordinator = address;
   worker_options.token = options.server.worker_token;
   worker_options.threads = f.threads;
-  worker_options.jobs_per_thread = 1;
+  // Two jobs a thread: its lanes take the next job's points while the last
+  // points of one finish (a lone local worker starves no other).
+  worker_options.jobs_per_thread = 2;
   worker_options.worker_id = "local";
   // Polling a coordinator in the same process costs nothing, and a refinement
   // waits on each point it adds.

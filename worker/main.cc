@@ -35,9 +35,9 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   app.add_option("--jobs-per-thread", options.jobs_per_thread,
-                 "Jobs leased per thread per round, at most: the worker leases while fewer than "
-                 "threads x lanes points wait to start, and holds at most twice that many not yet "
-                 "run (a larger job alone)")
+                 "Jobs not yet run held per thread, at most: the worker leases while fewer than "
+                 "threads x lanes points wait to start, and holds at most threads x this many jobs "
+                 "and twice threads x lanes points not yet run (a larger job alone)")
       ->capture_default_str()
       ->check(CLI::Range(1, 64));
   app.add_option("--lockstep", lockstep,

@@ -34,10 +34,10 @@
 // - the lease loop (Run()'s thread) keeps a queue of leased points and leases
 //   the next round while fewer points wait than the compute threads have
 //   lanes (threads x lanes), so a lane that finishes a point always finds
-//   another; it holds at most twice that many points not yet run (each
-//   lease asks for no more than the room left), so that at the end of a
-//   sweep the points it has not started are still the coordinator's to
-//   lease to another worker;
+//   another; it holds at most twice that many points not yet run, and at
+//   most threads x jobs_per_thread jobs (each lease asks for no more than
+//   the room left), so that at the end of a sweep the points it has not
+//   started are still the coordinator's to lease to another worker;
 // - an OpenMP team of `threads` compute threads, each running the lockstep
 //   kernel (engine::RunPointsInLockstep) over the queue: it takes points of
 //   one robot (LockstepGroup) into its lanes, in lease order, and a lane
@@ -118,7 +118,8 @@ struct Pool {
   int64_t next_order = 0;  // of the next point queued
   // Jobs whose every point has run, waiting for their upload.
   std::deque<std::shared_ptr<HeldJob>> finished;
-  int running = 0;  // points taken into lanes and not done
+  int running = 0;     // points taken into lanes and not done
+  int unrun_jobs = 0;  // jobs with points queued or in lanes
   // Take no more points; set under `mutex`, read without it by Stopping().
   std::atomic<bool> exit{false};
   // The worker's, written under `mutex` while !exit only: Run() sets exit
@@ -156,7 +157,10 @@ class PoolQueue final : public engine::PointQueue {
       pool_->changed.notify_all();  // the lease loop keeps the queue filled
       if (point.job->revoked.load()) {
         // Not run; the upload thread drops the job once it is through.
-        if (--point.job->left == 0) pool_->finished.push_back(std::move(point.job));
+        if (--point.job->left == 0) {
+          --pool_->unrun_jobs;
+          pool_->finished.push_back(std::move(point.job));
+        }
         continue;
       }
       ++pool_->running;
@@ -182,7 +186,10 @@ class PoolQueue final : public engine::PointQueue {
     --pool_->running;
     // After exit the job went back unfinished (and a point ended by the
     // stop is FAILED "stopped before it finished"): nothing is uploaded.
-    if (--job->left == 0 && !pool_->exit.load()) pool_->finished.push_back(std::move(job));
+    if (--job->left == 0 && !pool_->exit.load()) {
+      --pool_->unrun_jobs;
+      pool_->finished.push_back(std::move(job));
+    }
     pool_->changed.notify_all();
   }
 
@@ -246,6 +253,7 @@ class Worker::Impl {
     const int lanes = options_.lockstep ? engine::LockstepLanes(options_.lockstep_options) : 1;
     waiting_ = static_cast<size_t>(threads_) * lanes;
     max_held_ = static_cast<size_t>(MaxPointsHeld(options_));
+    max_jobs_ = threads_ * options_.jobs_per_thread;
     LogInfo("worker ", options_.worker_id, " with ", threads_, " threads (",
             options_.lockstep
                 ? absl::StrCat(lanes, " lanes each, ",
@@ -348,26 +356,29 @@ class Worker::Impl {
     bool away = false;
     while (true) {
       size_t room = 0;
+      int jobs_room = 0;
       {
         // Lease while fewer points wait than the threads have lanes
         // (threads x lanes): the next round comes back before a lane finds
-        // the queue empty. But hold at most max_held_ points not yet run
-        // (waiting and in lanes), and lease only when a job as large as the
-        // largest so far fits (or nothing is held): the coordinator leases
-        // whole jobs, at least one, whatever max_points says.
+        // the queue empty. But hold at most threads x jobs_per_thread jobs
+        // and max_held_ points not yet run (waiting and in lanes), and lease
+        // only when a job as large as the largest so far fits (or nothing
+        // is held): the coordinator leases whole jobs, at least one,
+        // whatever max_points says.
         std::unique_lock<std::mutex> lock(pool_->mutex);
         pool_->changed.wait(lock, [this] {
           const size_t held = pool_->queued + pool_->running;
-          return stopping_ ||
-                 (pool_->queued < waiting_ && (held == 0 || held + largest_job_ <= max_held_));
+          return stopping_ || (pool_->queued < waiting_ && pool_->unrun_jobs < max_jobs_ &&
+                               (held == 0 || held + largest_job_ <= max_held_));
         });
         if (stopping_) return absl::OkStatus();
         room = max_held_ - std::min(max_held_, pool_->queued + pool_->running);
+        jobs_room = max_jobs_ - pool_->unrun_jobs;
       }
       v1::LeaseJobsRequest request;
       request.set_worker_id(options_.worker_id);
       request.set_engine_version(std::string(engine::EngineVersion()));
-      request.set_max_jobs(threads_ * options_.jobs_per_thread);
+      request.set_max_jobs(jobs_room);
       request.set_max_points(static_cast<int32_t>(std::max<size_t>(1, room)));
       v1::LeaseJobsResponse response;
       const absl::Status status = coordinator_->LeaseJobs(request, &response);
@@ -438,6 +449,7 @@ class Worker::Impl {
         job->renewed = now;
         in_hand_[job->job.job_id()] = job;
         if (job->left == 0) pool_->finished.push_back(job);
+        if (job->left > 0) ++pool_->unrun_jobs;
         for (size_t i = 0; i < job->specs.size(); ++i) {
           pool_->queue[engine::LockstepGroup(job->specs[i])].push_back(
               {job, i, pool_->next_order++});
@@ -473,6 +485,7 @@ class Worker::Impl {
       }
       pool_->queue.clear();
       pool_->queued = 0;
+      pool_->unrun_jobs = 0;
     }
     pool_->work.notify_all();
     if (unfinished.empty()) return;
@@ -602,6 +615,7 @@ class Worker::Impl {
   size_t waiting_ = 1;      // points to keep waiting: threads x lanes
   size_t max_held_ = 2;     // points not yet run to hold at most: twice that
   size_t largest_job_ = 0;  // points of the largest job leased; the lease loop's
+  int max_jobs_ = 1;        // jobs not yet run to hold at most: threads x jobs_per_thread
   std::unique_ptr<CoordinatorConnection> coordinator_;
   std::atomic<double> lease_ttl_s_{30.0};
   std::optional<bool> reachable_;  // as last reported; only Run()'s thread

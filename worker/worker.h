@@ -7,10 +7,11 @@
 // Points in hand: the worker leases again while fewer than threads x lanes
 // points wait to start (lanes: LockstepLanes of its lockstep options, 1 with
 // lockstep off), and holds at most twice that many points not yet run, in
-// lanes or waiting (MaxPointsHeld), so that the lanes are never short of a
-// point and, at the end of a sweep, a second worker finds the rest queued.
-// The coordinator leases whole jobs, so a job larger than that is leased
-// alone, once the worker holds nothing else.
+// lanes or waiting (MaxPointsHeld), and at most threads x jobs_per_thread
+// jobs not yet run, so that the lanes are never short of a point and, at
+// the end of a sweep, a second worker finds the rest queued. The
+// coordinator leases whole jobs, so a job larger than MaxPointsHeld is
+// leased alone, once the worker holds nothing else.
 //
 // Failure handling: while the coordinator is away every call is retried
 // with exponential backoff, cut short when the channel connects again (so a
@@ -44,7 +45,7 @@ struct WorkerOptions {
   std::string tls_server_name;                 // override of the name checked in the certificate
   std::string worker_id;                       // default: host name and pid
   int threads = 0;                             // OpenMP threads; 0: every core
-  int jobs_per_thread = 4;                     // jobs leased per thread per round
+  int jobs_per_thread = 4;                     // jobs not yet run held per thread, at most
   double grace_s = 20;                         // after Stop(): time to finish the jobs in hand
   double max_backoff_s = 5;                    // cap of the retry backoff
   double idle_poll_s = 0.5;                    // wait between leases when there is no work

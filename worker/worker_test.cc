@@ -687,6 +687,28 @@ TEST(WorkerTest, HoldsAtMostTwiceItsLanesOfPoints) {
   }
 }
 
+// --jobs-per-thread bounds the jobs in hand too: with one a thread, a
+// thread's lanes hold one job's points at a time, and the other jobs stay
+// with the coordinator (for another worker) until it is run.
+TEST(WorkerTest, HoldsAtMostJobsPerThreadJobsNotYetRun) {
+  std::vector<v1::Job> jobs;
+  for (int j = 0; j < 6; ++j) jobs.push_back(MakeJob(j + 1, {0.5 + 0.1 * j, 0.55 + 0.1 * j}));
+  FakeCoordinator fake;
+  fake.Offer(jobs);
+  WorkerOptions options = TestOptions();
+  options.threads = 1;
+  options.jobs_per_thread = 1;
+  RunningWorker running(options, &fake);
+  running.Start();
+  ASSERT_TRUE(fake.WaitFor([&](const Calls& c) { return c.completed.size() >= jobs.size(); }));
+  EXPECT_TRUE(running.StopAndJoin().ok());
+  const Calls calls = fake.calls();
+  for (const v1::LeaseJobsRequest& lease : calls.leases) EXPECT_EQ(lease.max_jobs(), 1);
+  EXPECT_EQ(running.worker().stats().max_points_held.load(), 2);
+  EXPECT_EQ(running.worker().stats().max_points_in_lanes.load(), 2);
+  ASSERT_EQ(calls.completed.size(), jobs.size());
+}
+
 // A stop past the grace period while points are in lanes: the jobs not
 // finished go back unrun (released), and no result is uploaded FAILED for
 // the stop (the lockstep runner ends the points in its lanes "stopped
