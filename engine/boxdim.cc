@@ -65,11 +65,27 @@ int ExactSumSign(const double* terms, int n) {
   return expansion[size - 1] > 0 ? 1 : -1;
 }
 
+// The sign of (cx - x0)(y1 - y0) - (cy - y0)(x1 - x0) by exact arithmetic.
+// Expanded: cx y1 - cx y0 - x0 y1 - cy x1 + cy x0 + y0 x1 (the x0 y0 terms
+// cancel), six exact products. Kept out of line: it runs for hardly any
+// corner, and inlined it would crowd the walk's loop.
+[[gnu::noinline]] int ExactOrientationSign(double x0, double y0, double x1, double y1, double cx,
+                                           double cy) {
+  double terms[12];
+  TwoProduct(cx, y1, terms[0], terms[1]);
+  TwoProduct(-cx, y0, terms[2], terms[3]);
+  TwoProduct(-x0, y1, terms[4], terms[5]);
+  TwoProduct(-cy, x1, terms[6], terms[7]);
+  TwoProduct(cy, x0, terms[8], terms[9]);
+  TwoProduct(y0, x1, terms[10], terms[11]);
+  return ExactSumSign(terms, 12);
+}
+
 // The sign of (cx - x0)(y1 - y0) - (cy - y0)(x1 - x0), exactly: which side of
 // the line through p0 and p1 the point c lies on. A floating-point filter
 // settles almost every call; the exact sum runs only when the rounded value is
 // too close to 0 to trust, which in practice means c on or next to the line.
-int OrientationSign(double x0, double y0, double x1, double y1, double cx, double cy) {
+inline int OrientationSign(double x0, double y0, double x1, double y1, double cx, double cy) {
   const double left = (cx - x0) * (y1 - y0);
   const double right = (cy - y0) * (x1 - x0);
   const double det = left - right;
@@ -79,16 +95,7 @@ int OrientationSign(double x0, double y0, double x1, double y1, double cx, doubl
   const double bound = kErrBound * (std::abs(left) + std::abs(right));
   if (det > bound) return 1;
   if (det < -bound) return -1;
-  // Expanded: cx y1 - cx y0 - x0 y1 - cy x1 + cy x0 + y0 x1 (the x0 y0 terms
-  // cancel), six exact products.
-  double terms[12];
-  TwoProduct(cx, y1, terms[0], terms[1]);
-  TwoProduct(-cx, y0, terms[2], terms[3]);
-  TwoProduct(-x0, y1, terms[4], terms[5]);
-  TwoProduct(-cy, x1, terms[6], terms[7]);
-  TwoProduct(cy, x0, terms[8], terms[9]);
-  TwoProduct(y0, x1, terms[10], terms[11]);
-  return ExactSumSign(terms, 12);
+  return ExactOrientationSign(x0, y0, x1, y1, cx, cy);
 }
 
 // ---------------------------------------------------------------------------
@@ -259,23 +266,42 @@ inline int BoxOf(double g, int n) {
   return i < n ? i : n - 1;
 }
 
-// Marks every box of the n x n grid holding a point of the segment from
-// (x0, y0) to (x1, y1), in grid coordinates, which lie in the distinct boxes
-// (i, j) and (i_end, j_end): the end's box is marked, the start's is not
-// (the caller marked it as the previous segment's end). A segment whose ends
-// share a box stays in it, boxes being convex, and marks nothing new: the
-// caller skips it.
+// BoxOf of g[0 .. count) into out, bit for bit, two values to an instruction
+// where the CPU has SSE2: cvttpd2dq truncates toward zero as the cast does
+// (every g is in [0, n], n <= 4096, so none is out of range), and adding the
+// comparison's -1 moves the value n into the last box. Found one at a time,
+// each box's conversion and comparison sat in the walk's loop, ahead of its
+// branches.
+void BoxesOf(const double* g, size_t count, int n, int32_t* out) {
+  size_t k = 0;
+#if defined(__SSE2__)
+  const __m128i last = _mm_set1_epi32(n - 1);
+  for (; k + 2 <= count; k += 2) {
+    const __m128i box = _mm_cvttpd_epi32(_mm_loadu_pd(g + k));
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(out + k),
+                     _mm_add_epi32(box, _mm_cmpgt_epi32(box, last)));
+  }
+#endif
+  for (; k < count; ++k) out[k] = BoxOf(g[k], n);
+}
+
+// The walk of a segment from box (i, j) to the distinct box (i_end, j_end):
+// mark(i, j) for every box of the n x n grid holding a point of the segment,
+// the end's box included and the start's not (the caller marked it as the
+// previous segment's end). A segment whose ends share a box stays in it,
+// boxes being convex, and marks nothing new: the caller skips it.
 //
-// The walk steps box to box like Amanatides and Woo's, but decides which grid
-// line comes next by the exact sign of the crossing parameters' difference
-// instead of accumulating rounded parameters. At a tie (the segment runs
-// through a corner) the half-open rule decides: an axis moving up enters its
-// new box at the corner itself, an axis moving down leaves its box only after
-// it. So two axes moving the same way step together (the off-diagonal boxes
-// hold no point of the segment), while mixed directions visit the box with the
-// upward axis stepped first, which holds the corner.
-void TraceSegment(double x0, double y0, double x1, double y1, int i, int j, int i_end, int j_end,
-                  uint64_t* bits) {
+// It steps box to box like Amanatides and Woo's, but decides which grid line
+// comes next by order(line_x, line_y), the sign of the orientation of the
+// grid corner (line_x, line_y) against the segment (OrientationSign), exact,
+// instead of accumulating rounded crossing parameters. At a tie (the segment
+// runs through a corner) the half-open rule decides: an axis moving up
+// enters its new box at the corner itself, an axis moving down leaves its
+// box only after it. So two axes moving the same way step together (the
+// off-diagonal boxes hold no point of the segment), while mixed directions
+// visit the box with the upward axis stepped first, which holds the corner.
+template <typename Order, typename Mark>
+inline void WalkSegment(int i, int j, int i_end, int j_end, Order order, Mark mark) {
   const int sx = i_end >= i ? 1 : -1;
   const int sy = j_end >= j ? 1 : -1;
   int steps_x = std::abs(i_end - i);
@@ -283,14 +309,14 @@ void TraceSegment(double x0, double y0, double x1, double y1, int i, int j, int 
   while (steps_x > 0 && steps_y > 0) {
     // The line left by the current box: its upper edge moving up, its lower
     // (closed) edge moving down.
-    const double line_x = sx > 0 ? i + 1 : i;
-    const double line_y = sy > 0 ? j + 1 : j;
+    const int line_x = sx > 0 ? i + 1 : i;
+    const int line_y = sy > 0 ? j + 1 : j;
     // t_x - t_y has the sign of sx * sy * orientation.
-    const int order = sx * sy * OrientationSign(x0, y0, x1, y1, line_x, line_y);
-    if (order < 0) {
+    const int o = sx * sy * order(line_x, line_y);
+    if (o < 0) {
       i += sx;
       --steps_x;
-    } else if (order > 0) {
+    } else if (o > 0) {
       j += sy;
       --steps_y;
     } else if (sx == sy) {
@@ -306,7 +332,7 @@ void TraceSegment(double x0, double y0, double x1, double y1, int i, int j, int 
         j += sy;
         --steps_y;
       }
-      SetBox(bits, i, j);
+      mark(i, j);
       if (sx > 0) {
         j += sy;
         --steps_y;
@@ -315,16 +341,27 @@ void TraceSegment(double x0, double y0, double x1, double y1, int i, int j, int 
         --steps_x;
       }
     }
-    SetBox(bits, i, j);
+    mark(i, j);
   }
   for (; steps_x > 0; --steps_x) {
     i += sx;
-    SetBox(bits, i, j);
+    mark(i, j);
   }
   for (; steps_y > 0; --steps_y) {
     j += sy;
-    SetBox(bits, i, j);
+    mark(i, j);
   }
+}
+
+// WalkSegment for the segment from (x0, y0) to (x1, y1), in grid
+// coordinates, which lie in the boxes (i, j) and (i_end, j_end).
+template <typename Mark>
+inline void TraceSegment(double x0, double y0, double x1, double y1, int i, int j, int i_end,
+                         int j_end, Mark mark) {
+  WalkSegment(
+      i, j, i_end, j_end,
+      [&](int line_x, int line_y) { return OrientationSign(x0, y0, x1, y1, line_x, line_y); },
+      mark);
 }
 
 // The first non-finite value, named: one is enough to act on. Run only
@@ -428,9 +465,18 @@ absl::Status ValidateBoxCountOptions(const BoxCountOptions& options) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
-                                               absl::Span<const double> y, BoxGeometry geometry,
-                                               const BoxCountOptions& options) {
+namespace {
+
+// BoxCounter::Count with its scratch passed in; kBlockBoxes: the boxes of a
+// block found by BoxesOf, else one sample at a time by BoxOf, the way the
+// counter found them before (boxdim_internal::CountWithScalarBoxes). The same
+// boxes either way, so the same bits.
+template <bool kBlockBoxes>
+absl::StatusOr<BoxDimension> CountInto(absl::Span<const double> x, absl::Span<const double> y,
+                                       BoxGeometry geometry, const BoxCountOptions& options,
+                                       std::vector<uint64_t>& bit_store,
+                                       std::vector<double>& grid_store,
+                                       std::vector<int32_t>& box_store) {
   if (absl::Status s = ValidateBoxCountOptions(options); !s.ok()) return s;
   if (absl::Status s = ValidateSamples(x, y, geometry); !s.ok()) return s;
   const AxisRange range_x = ScanAxis(x);
@@ -444,41 +490,51 @@ absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
   const int n = 1 << finest;
   size_t words = WordsAtLevel(finest);
   // assign() keeps the capacity, so a reused counter does not reallocate.
-  bits_.assign(words, 0);
-  uint64_t* bits = bits_.data();
+  bit_store.assign(words, 0);
+  uint64_t* bits = bit_store.data();
+  const auto mark = [bits](int i, int j) { SetBox(bits, i, j); };
 
   const AxisMap map_x(range_x, static_cast<double>(n));
   const AxisMap map_y(range_y, static_cast<double>(n));
   // Grid coordinates are made a block at a time (AxisMap::ToGridBlock).
   constexpr size_t kBlock = 2048;
-  grid_.resize(2 * kBlock);
-  double* const gx = grid_.data();
+  grid_store.resize(2 * kBlock);
+  double* const gx = grid_store.data();
   double* const gy = gx + kBlock;
+  box_store.resize(2 * kBlock);
+  int32_t* const bx = box_store.data();
+  int32_t* const by = bx + kBlock;
   double gx0 = 0, gy0 = 0;  // the polyline's previous sample
   int i0 = 0, j0 = 0;       // and its box, already marked
   for (size_t start = 0; start < x.size(); start += kBlock) {
     const size_t count = std::min(kBlock, x.size() - start);
     map_x.ToGridBlock(x.data() + start, count, gx);
     map_y.ToGridBlock(y.data() + start, count, gy);
+    if (kBlockBoxes) {
+      BoxesOf(gx, count, n, bx);
+      BoxesOf(gy, count, n, by);
+    }
     if (geometry == BoxGeometry::kPoints) {
-      for (size_t k = 0; k < count; ++k) SetBox(bits, BoxOf(gx[k], n), BoxOf(gy[k], n));
+      for (size_t k = 0; k < count; ++k) {
+        SetBox(bits, kBlockBoxes ? bx[k] : BoxOf(gx[k], n), kBlockBoxes ? by[k] : BoxOf(gy[k], n));
+      }
       continue;
     }
     size_t k = 0;
     if (start == 0) {
       gx0 = gx[0];
       gy0 = gy[0];
-      i0 = BoxOf(gx0, n);
-      j0 = BoxOf(gy0, n);
+      i0 = kBlockBoxes ? bx[0] : BoxOf(gx0, n);
+      j0 = kBlockBoxes ? by[0] : BoxOf(gy0, n);
       SetBox(bits, i0, j0);
       k = 1;
     }
     for (; k < count; ++k) {
       // Most steps stay in their box: nothing to mark.
-      const int i1 = BoxOf(gx[k], n);
-      const int j1 = BoxOf(gy[k], n);
+      const int i1 = kBlockBoxes ? bx[k] : BoxOf(gx[k], n);
+      const int j1 = kBlockBoxes ? by[k] : BoxOf(gy[k], n);
       if (i1 != i0 || j1 != j0) {
-        TraceSegment(gx0, gy0, gx[k], gy[k], i0, j0, i1, j1, bits);
+        TraceSegment(gx0, gy0, gx[k], gy[k], i0, j0, i1, j1, mark);
         i0 = i1;
         j0 = j1;
       }
@@ -510,11 +566,32 @@ absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
   return result;
 }
 
+}  // namespace
+
+absl::StatusOr<BoxDimension> BoxCounter::Count(absl::Span<const double> x,
+                                               absl::Span<const double> y, BoxGeometry geometry,
+                                               const BoxCountOptions& options) {
+  return CountInto<true>(x, y, geometry, options, bits_, grid_, boxes_);
+}
+
 absl::StatusOr<BoxDimension> BoxCountingDimension(absl::Span<const double> x,
                                                   absl::Span<const double> y, BoxGeometry geometry,
                                                   const BoxCountOptions& options) {
   BoxCounter counter;
   return counter.Count(x, y, geometry, options);
 }
+
+namespace boxdim_internal {
+
+absl::StatusOr<BoxDimension> CountWithScalarBoxes(absl::Span<const double> x,
+                                                  absl::Span<const double> y, BoxGeometry geometry,
+                                                  const BoxCountOptions& options) {
+  std::vector<uint64_t> bit_store;
+  std::vector<double> grid_store;
+  std::vector<int32_t> box_store;
+  return CountInto<false>(x, y, geometry, options, bit_store, grid_store, box_store);
+}
+
+}  // namespace boxdim_internal
 
 }  // namespace clpsweep::engine

@@ -97,8 +97,9 @@ class BoxCounter {
   // 4^j_max bits in Z (Morton) order, so that the four children of a box at
   // the next coarser level are four adjacent bits.
   std::vector<uint64_t> bits_;
-  // Scratch for one block of grid coordinates, x then y.
+  // Scratch for one block of grid coordinates, x then y, and of their boxes.
   std::vector<double> grid_;
+  std::vector<int32_t> boxes_;
 };
 
 // The box-counting dimension of the samples (x[n], y[n]).
@@ -118,6 +119,18 @@ class BoxCounter {
 absl::StatusOr<BoxDimension> BoxCountingDimension(absl::Span<const double> x,
                                                   absl::Span<const double> y, BoxGeometry geometry,
                                                   const BoxCountOptions& options);
+
+namespace boxdim_internal {
+
+// BoxCountingDimension with each sample's box found one at a time, as the
+// counter found them before it found a block's at once (BoxesOf in
+// boxdim.cc): the same result, bit for bit. The reference the counter is
+// tested and timed against.
+absl::StatusOr<BoxDimension> CountWithScalarBoxes(absl::Span<const double> x,
+                                                  absl::Span<const double> y, BoxGeometry geometry,
+                                                  const BoxCountOptions& options);
+
+}  // namespace boxdim_internal
 
 }  // namespace clpsweep::engine
 

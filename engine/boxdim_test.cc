@@ -8,11 +8,13 @@
 #include <numbers>
 #include <random>
 #include <set>
+#include <string>
 #include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
 #include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
 
 namespace clpsweep::engine {
@@ -624,6 +626,65 @@ TEST(BoxCounterTest, ReuseGivesTheSameResultAsAFreshCounter) {
       EXPECT_EQ(reused->r2, fresh->r2);
     }
   }
+}
+
+// Count against boxdim_internal::CountWithScalarBoxes, the counter as it
+// found each sample's box before it found a block's at once: every count and
+// every bit of the fit must agree.
+void ExpectSameAsScalarBoxes(BoxCounter& counter, const std::vector<double>& x,
+                             const std::vector<double>& y, BoxGeometry geometry,
+                             const BoxCountOptions& options, const std::string& what) {
+  absl::StatusOr<BoxDimension> block = counter.Count(x, y, geometry, options);
+  absl::StatusOr<BoxDimension> scalar =
+      boxdim_internal::CountWithScalarBoxes(x, y, geometry, options);
+  ASSERT_TRUE(block.ok() && scalar.ok()) << what;
+  EXPECT_EQ(Counts(*block), Counts(*scalar)) << what;
+  EXPECT_EQ(std::bit_cast<uint64_t>(block->dim), std::bit_cast<uint64_t>(scalar->dim)) << what;
+  EXPECT_EQ(std::bit_cast<uint64_t>(block->r2), std::bit_cast<uint64_t>(scalar->r2)) << what;
+}
+
+TEST(BoxCounterTest, BlockBoxesMatchBoxesFoundOneAtATime) {
+  BoxCounter counter;
+  std::vector<double> x;
+  std::vector<double> y;
+  const BoxGeometry geometries[] = {BoxGeometry::kPolyline, BoxGeometry::kPoints};
+  const BoxCountOptions levels[] = {Levels(1, 2), Levels(2, 10), Levels(3, 9), Levels(1, 12)};
+  // Random walks in general position, of lengths on both sides of a block
+  // (2,048 samples) and of a pair of boxes found together.
+  for (int samples : {2, 3, 4, 5, 2047, 2048, 2049, 4097, 30001}) {
+    RandomCurve(static_cast<uint32_t>(samples), samples, x, y);
+    for (BoxGeometry geometry : geometries) {
+      for (const BoxCountOptions& options : levels) {
+        ExpectSameAsScalarBoxes(counter, x, y, geometry, options,
+                                absl::StrCat("walk of ", samples, " j_max ", options.j_max));
+      }
+    }
+  }
+  // Lattice polylines: vertices on grid lines and corners, the value 1 (the
+  // last box's upper edge) at both ends.
+  for (uint32_t seed = 200; seed < 206; ++seed) {
+    ToDoubles(RandomLatticePolyline(seed, 3000), x, y);
+    for (BoxGeometry geometry : geometries) {
+      for (const BoxCountOptions& options : levels) {
+        ExpectSameAsScalarBoxes(counter, x, y, geometry, options,
+                                absl::StrCat("lattice seed ", seed, " j_max ", options.j_max));
+      }
+    }
+  }
+  // Steps of every size from a fraction of the finest box to the whole
+  // range, and a constant axis (every sample in column 0).
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  x.clear();
+  y.clear();
+  for (int k = 0; k < 20000; ++k) {
+    const double scale = std::ldexp(1.0, -static_cast<int>(unit(rng) * 16));
+    x.push_back(k == 0 ? 0.0 : std::clamp(x.back() + scale * (unit(rng) - 0.5), 0.0, 1.0));
+    y.push_back(k == 0 ? 1.0 : std::clamp(y.back() + scale * (unit(rng) - 0.5), 0.0, 1.0));
+  }
+  ExpectSameAsScalarBoxes(counter, x, y, BoxGeometry::kPolyline, Levels(2, 12), "mixed steps");
+  const std::vector<double> constant(x.size(), 0.25);
+  ExpectSameAsScalarBoxes(counter, constant, y, BoxGeometry::kPolyline, {}, "constant x");
 }
 
 TEST(BoxCountingDimensionTest, DeterministicBitForBit) {
