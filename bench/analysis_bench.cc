@@ -4,14 +4,18 @@
 
 #include <cmath>
 #include <cstdint>
+#include <map>
 #include <numbers>
 #include <random>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "engine/arm.h"
 #include "engine/boxdim.h"
 #include "engine/dft.h"
 #include "engine/point.h"
+#include "engine/posture.h"
+#include "engine/simulate.h"
 #include "engine/spectrum.h"
 
 namespace clpsweep::engine {
@@ -45,6 +49,69 @@ void BM_BoxCount1M(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * kSamples);
 }
 BENCHMARK(BM_BoxCount1M)->Unit(benchmark::kMillisecond);
+
+// A fig4-like window of a k-R arm (r = 2.1 m, rho = 0.1 m, w0 = 3 rad/s,
+// the default 500 cycles, 1,047,198 samples) after 300,000 samples (143
+// cycles) of transient: each joint's phase plane (q, qd), qd as the point's
+// analyses make it.
+struct Window {
+  std::vector<std::vector<double>> q;
+  std::vector<std::vector<double>> qd;
+};
+
+// Null when the run stops before the window's end.
+const Window* FigWindow(int k) {
+  static std::map<int, Window> windows;
+  auto [it, inserted] = windows.try_emplace(k);
+  if (!inserted) return it->second.q.empty() ? nullptr : &it->second;
+  SimulationRequest request;
+  request.arm = EqualArm(k);
+  request.reference = {2.1, 0.1, 3.0};
+  request.q0 = *ArcPosture(request.arm, request.reference.At(0));
+  request.window_start = 300000;
+  request.window_samples = SamplesForCycles(500, 3.0, request.dt);
+  absl::StatusOr<SimulationResult> sim = Simulate(request);
+  if (!sim.ok() || sim->status != RunStatus::kOk) return nullptr;
+  const int64_t n = request.window_samples;
+  for (int j = 0; j < k; ++j) {
+    const absl::Span<const double> q = sim->joint(j);
+    it->second.q.emplace_back(q.begin(), q.begin() + n);
+    std::vector<double>& qd = it->second.qd.emplace_back(n);
+    for (int64_t s = 0; s < n; ++s) qd[s] = (q[s + 1] - q[s]) / request.dt;
+  }
+  return &it->second;
+}
+
+// Every joint's dim_C of FigWindow(arg 0) at the default levels, by the
+// counter (arg 1 = 0) or by boxdim_internal::CountWithScalarBoxes (arg 1 =
+// 1), the counter as it found each sample's box before it found a block's at
+// once: the same bits, side by side. Items are samples (joints times
+// window).
+void BM_BoxCountWindow(benchmark::State& state) {
+  const Window* window = FigWindow(static_cast<int>(state.range(0)));
+  if (window == nullptr) {
+    state.SkipWithError("the window's run stopped");
+    return;
+  }
+  const bool scalar_boxes = state.range(1) == 1;
+  BoxCounter counter;
+  const BoxCountOptions options;
+  int64_t samples = 0;
+  for (auto _ : state) {
+    for (size_t j = 0; j < window->q.size(); ++j) {
+      absl::StatusOr<BoxDimension> dim =
+          scalar_boxes
+              ? boxdim_internal::CountWithScalarBoxes(window->q[j], window->qd[j],
+                                                      BoxGeometry::kPolyline, options)
+              : counter.Count(window->q[j], window->qd[j], BoxGeometry::kPolyline, options);
+      benchmark::DoNotOptimize(dim);
+      samples += static_cast<int64_t>(window->q[j].size());
+    }
+  }
+  state.SetLabel(scalar_boxes ? "scalar_boxes" : "counter");
+  state.SetItemsProcessed(samples);
+}
+BENCHMARK(BM_BoxCountWindow)->ArgsProduct({{3, 4, 16}, {0, 1}})->Unit(benchmark::kMillisecond);
 
 // One joint's spectrum at the default f_max; items are samples.
 void BM_Spectrum1M(benchmark::State& state) {
