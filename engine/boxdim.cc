@@ -530,7 +530,7 @@ absl::StatusOr<BoxDimension> CountInto(absl::Span<const double> x, absl::Span<co
       k = 1;
     }
     for (; k < count; ++k) {
-      // Most steps stay in their box: nothing to mark.
+      // A step that stays in its box marks nothing.
       const int i1 = kBlockBoxes ? bx[k] : BoxOf(gx[k], n);
       const int j1 = kBlockBoxes ? by[k] : BoxOf(gy[k], n);
       if (i1 != i0 || j1 != j0) {
