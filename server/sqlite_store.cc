@@ -187,6 +187,32 @@ struct CountDelta {
           jobs_closed = 0, jobs_cancelled = 0;
 };
 
+// Counts that several writes of one call change, written with one UPDATE a
+// sweep (AddCounts) when the call is done writing rather than one a write.
+struct CountBatch {
+  std::map<int64_t, CountDelta> deltas;  // by sweep id
+  // Whether a sweep had points without a result in a FAILED job, as read
+  // before the batch began. The batch's writes only lower that count, so a
+  // stale true costs a needless look at a point's job, never a wrong count.
+  std::map<int64_t, bool> had_failed_no_result;
+};
+
+void AddDelta(const CountDelta& d, CountDelta* into) {
+  into->points += d.points;
+  into->cached += d.cached;
+  into->unreachable += d.unreachable;
+  into->with_result += d.with_result;
+  into->failed += d.failed;
+  into->singular += d.singular;
+  into->diverged += d.diverged;
+  into->failed_open += d.failed_open;
+  into->failed_no_result += d.failed_no_result;
+  into->jobs += d.jobs;
+  into->jobs_leased += d.jobs_leased;
+  into->jobs_closed += d.jobs_closed;
+  into->jobs_cancelled += d.jobs_cancelled;
+}
+
 // n points of a sweep gaining (n < 0: losing) a result of this status.
 void CountResult(absl::string_view status, int64_t n, CountDelta* d) {
   d->with_result += n;
@@ -368,10 +394,14 @@ class SqliteStore : public Store {
                            double now);
   // Adds d to the sweep's row of sweep_counts.
   absl::Status AddCounts(int64_t sweep_id, const CountDelta& d);
-  // SetJobState from state `from` to `to`, and the sweep's counts with it.
+  // Writes a batch's counts, one UPDATE a sweep, and empties it.
+  absl::Status FlushCounts(CountBatch* batch);
+  // SetJobState from state `from` to `to`, and the sweep's counts with it
+  // (into `batch` when given, for the caller to flush).
   // REQUIRES: the job is in `from` (QUEUED or LEASED).
   absl::Status MoveJob(int64_t job_id, int64_t sweep_id, absl::string_view from,
-                       absl::string_view to, absl::string_view error, double now);
+                       absl::string_view to, absl::string_view error, double now,
+                       CountBatch* batch = nullptr);
   // The state of the job of sweep_id holding its point idx; empty for none.
   absl::StatusOr<std::string> JobStateOfPoint(int64_t sweep_id, int64_t idx);
   // What the store holds under a key, when the caller has read it in the
@@ -379,10 +409,12 @@ class SqliteStore : public Store {
   enum class Held { kUnknown, kNothing, kFailed, kFinal };
   // Stores the result under key unless one is there (a FAILED one gives way
   // to a non-FAILED one); true when it wrote. Unless touch_sweeps is false
-  // (the caller touches them), every sweep holding the key is touched.
+  // (the caller touches them), every sweep holding the key is touched. The
+  // counts it changes go into `batch` when given (the caller flushes it),
+  // and are written before it returns otherwise.
   absl::StatusOr<bool> StoreResult(const std::string& key, const engine::PointResult& result,
                                    double now, Held held = Held::kUnknown,
-                                   bool touch_sweeps = true);
+                                   bool touch_sweeps = true, CountBatch* batch = nullptr);
   // Marks the job FAILED with `error`, storing a FAILED result with it for
   // each of its points without a result.
   absl::Status FailJobForGood(int64_t job_id, int64_t sweep_id, const std::string& error,
@@ -789,8 +821,15 @@ absl::Status SqliteStore::AddCounts(int64_t sweep_id, const CountDelta& d) {
   return absl::OkStatus();
 }
 
+absl::Status SqliteStore::FlushCounts(CountBatch* batch) {
+  for (const auto& [sweep_id, d] : batch->deltas) CLPSWEEP_RETURN_IF_ERROR(AddCounts(sweep_id, d));
+  batch->deltas.clear();
+  return absl::OkStatus();
+}
+
 absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string_view from,
-                                  absl::string_view to, absl::string_view error, double now) {
+                                  absl::string_view to, absl::string_view error, double now,
+                                  CountBatch* batch) {
   CountDelta d;
   if (from == "LEASED") --d.jobs_leased;
   if (to == "LEASED") ++d.jobs_leased;
@@ -814,6 +853,10 @@ absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string
     }
   }
   CLPSWEEP_RETURN_IF_ERROR(SetJobState(job_id, to, error, now));
+  if (batch != nullptr) {
+    AddDelta(d, &batch->deltas[sweep_id]);
+    return absl::OkStatus();
+  }
   return AddCounts(sweep_id, d);
 }
 
@@ -827,7 +870,7 @@ absl::StatusOr<std::string> SqliteStore::JobStateOfPoint(int64_t sweep_id, int64
 
 absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
                                               const engine::PointResult& result, double now,
-                                              Held held, bool touch_sweeps) {
+                                              Held held, bool touch_sweeps, CountBatch* batch) {
   if (held == Held::kUnknown) {
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
                               Prepare("SELECT status FROM results WHERE point_key = ?1"));
@@ -970,26 +1013,36 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
   }
   const bool now_failed = result.status == engine::PointStatus::kFailed;
   const bool was_failed = held == Held::kFailed;  // only a FAILED result gives way
-  std::map<int64_t, CountDelta> deltas;
+  CountBatch own;
+  CountBatch* const counts = batch != nullptr ? batch : &own;
   for (const auto& [sweep_id, idx] : holders) {
-    CountDelta& d = deltas[sweep_id];
+    CountDelta& d = counts->deltas[sweep_id];
     if (was_failed) CountResult("FAILED", -1, &d);
     CountResult(engine::PointStatusName(result.status), 1, &d);
     bool need_job = was_failed || now_failed;
     if (!need_job) {
-      CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement s, Prepare("SELECT failed_no_result FROM sweep_counts WHERE sweep_id = ?1"));
-      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      need_job = row && s.Int(0) > 0;
+      auto known = counts->had_failed_no_result.find(sweep_id);
+      if (known == counts->had_failed_no_result.end()) {
+        CLPSWEEP_ASSIGN_OR_RETURN(
+            Statement s, Prepare("SELECT failed_no_result FROM sweep_counts WHERE sweep_id = ?1"));
+        CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+        known = counts->had_failed_no_result.emplace(sweep_id, row && s.Int(0) > 0).first;
+      }
+      need_job = known->second;
     }
     if (!need_job) continue;
     CLPSWEEP_ASSIGN_OR_RETURN(const std::string state, JobStateOfPoint(sweep_id, idx));
     if (IsOpen(state)) d.failed_open += (now_failed ? 1 : 0) - (was_failed ? 1 : 0);
     if (state == "FAILED" && !was_failed) --d.failed_no_result;
   }
-  for (const auto& [sweep_id, d] : deltas) {
-    CLPSWEEP_RETURN_IF_ERROR(AddCounts(sweep_id, d));
-    if (touch_sweeps) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+  if (batch == nullptr) CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&own));
+  if (touch_sweeps) {
+    int64_t touched = -1;
+    for (const auto& holder : holders) {  // by sweep id: each sweep once
+      if (holder.first == touched) continue;
+      touched = holder.first;
+      CLPSWEEP_RETURN_IF_ERROR(TouchSweep(touched, now));
+    }
   }
   return true;
 }
@@ -1508,6 +1561,12 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
     std::vector<LeasedJob> leased;
     std::map<int64_t, std::string> specs;  // by sweep id
     int64_t points_leased = 0;
+    // The counts, the sweeps touched and the lease token counter, each
+    // written once when the jobs are leased rather than once a job.
+    CountBatch counts;
+    std::set<int64_t> touched;
+    std::optional<int64_t> first_token;
+    int64_t tokens = 0;
     bool full = false;
     while (!full && static_cast<int>(leased.size()) < max_jobs) {
       std::vector<std::pair<int64_t, int64_t>> candidates;  // job id, sweep id
@@ -1529,8 +1588,8 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
         // it was queued: there is nothing left to run.
         if (std::all_of(points.begin(), points.end(),
                         [](const JobPoint& p) { return p.has_final_result; })) {
-          CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, sweep_id, "QUEUED", "DONE", "", now));
-          CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+          CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, sweep_id, "QUEUED", "DONE", "", now, &counts));
+          touched.insert(sweep_id);
           continue;
         }
         const int64_t n = static_cast<int64_t>(points.size());
@@ -1538,8 +1597,10 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
           full = true;
           break;
         }
-        CLPSWEEP_ASSIGN_OR_RETURN(const int64_t token, Counter("next_lease_token"));
-        CLPSWEEP_RETURN_IF_ERROR(AddToCounter("next_lease_token", 1));
+        if (!first_token) {
+          CLPSWEEP_ASSIGN_OR_RETURN(first_token, Counter("next_lease_token"));
+        }
+        const int64_t token = *first_token + tokens++;
         {
           CLPSWEEP_ASSIGN_OR_RETURN(
               Statement s,
@@ -1563,10 +1624,8 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
           leased.push_back(std::move(job));
           CLPSWEEP_RETURN_IF_ERROR(s.Step().status());  // finish the statement
         }
-        CountDelta leased_one;
-        leased_one.jobs_leased = 1;
-        CLPSWEEP_RETURN_IF_ERROR(AddCounts(sweep_id, leased_one));
-        CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+        ++counts.deltas[sweep_id].jobs_leased;
+        touched.insert(sweep_id);
         auto spec = specs.find(sweep_id);
         if (spec == specs.end()) {
           absl::StatusOr<std::string> bytes = GetSpecLocked(sweep_id);
@@ -1581,6 +1640,9 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
         if (static_cast<int>(leased.size()) >= max_jobs) break;
       }
     }
+    if (tokens > 0) CLPSWEEP_RETURN_IF_ERROR(AddToCounter("next_lease_token", tokens));
+    CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&counts));
+    for (int64_t sweep_id : touched) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
     return leased;
   });
 }
@@ -1651,14 +1713,17 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
       }
     }
     // Every sweep holding a key written has changed: touched once each,
-    // after the writes, rather than once a result.
+    // after the writes, rather than once a result, and its counts updated
+    // once, with the job's own move to DONE.
     std::vector<const std::string*> written;
+    CountBatch counts;
     for (const KeyedResult& r : results) {
       CLPSWEEP_ASSIGN_OR_RETURN(const bool wrote, StoreResult(r.key, r.result, now, keys[r.key],
-                                                              /*touch_sweeps=*/false));
+                                                              /*touch_sweeps=*/false, &counts));
       if (wrote) written.push_back(&r.key);
     }
-    CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now));
+    CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now, &counts));
+    CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&counts));
     if (written.size() == keys.size()) {
       // The common case: one statement for the sweeps of all the job's
       // points, the job's own among them.
