@@ -48,6 +48,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <thread>
 #include <unordered_map>
 #include <utility>
 #include <vector>
@@ -142,6 +143,10 @@ absl::StatusOr<std::vector<StoredPoint>> Store::GetSweepPointsAt(int64_t sweep_i
 namespace {
 
 constexpr int kBusyTimeoutMs = 5000;
+// How far past StoreOptions::checkpoint_pages the WAL grows before the
+// writer checkpoints in its own commit, as SQLite would, should the
+// checkpoint thread fall behind or fail.
+constexpr int kInlineCheckpointFactor = 4;
 // The most calls one group commit holds, so the first of them waits at most
 // for this many others.
 constexpr size_t kMaxGroupCalls = 64;
@@ -281,6 +286,7 @@ class SqliteStore : public Store {
   SqliteStore(sqlite3* db, int lock_fd, const StoreOptions& options)
       : conn_(db), lock_fd_(lock_fd), options_(options), group_(&conn_, &mu_, kMaxGroupCalls) {}
   ~SqliteStore() override {
+    StopCheckpoints();
     readers_.clear();
     conn_.Close();
     // Closing any descriptor of the file drops this process's POSIX locks
@@ -293,6 +299,11 @@ class SqliteStore : public Store {
   absl::Status OpenReaders(const std::string& path);
   // Sets a read connection up: read-only, SQLite's waits, its own cache.
   absl::Status InitReader();
+  // Moves the WAL's checkpoints off the commits: a thread of the store's
+  // with a connection of its own on the file at `path` checkpoints once a
+  // commit leaves the WAL past options_.checkpoint_pages. REQUIRES: Init has
+  // succeeded on a file.
+  absl::Status StartCheckpoints(const std::string& path);
 
   // Sets the connection up and creates or checks the schema.
   absl::Status Init(bool in_memory);
@@ -431,6 +442,11 @@ class SqliteStore : public Store {
   // The point of the current row of a kSelectSweepPoint* statement.
   absl::StatusOr<StoredPoint> ReadStoredPoint(const Statement& s, bool with_arrays);
 
+  // The writer's WAL hook, after each commit: wakes the checkpoint thread.
+  static int OnWalCommit(void* store, sqlite3* db, const char* name, int pages);
+  void CheckpointLoop();
+  void StopCheckpoints();
+
   absl::Mutex mu_;  // serialises every use of the connection
   SqliteConnection conn_ ABSL_GUARDED_BY(mu_);
   const int lock_fd_;
@@ -443,6 +459,14 @@ class SqliteStore : public Store {
   absl::Mutex readers_mu_;
   absl::CondVar readers_cv_;
   std::vector<SqliteStore*> free_readers_ ABSL_GUARDED_BY(readers_mu_);
+
+  // The checkpoint thread and its connection (none for ":memory:").
+  sqlite3* checkpoint_db_ = nullptr;
+  std::thread checkpointer_;
+  absl::Mutex checkpoint_mu_;  // never held while taking mu_
+  absl::CondVar checkpoint_cv_;
+  bool checkpoint_due_ ABSL_GUARDED_BY(checkpoint_mu_) = false;
+  bool stopping_ ABSL_GUARDED_BY(checkpoint_mu_) = false;
 };
 
 template <typename Read>
@@ -476,6 +500,87 @@ absl::Status SqliteStore::OpenReaders(const std::string& path) {
     readers_.push_back(std::move(reader));
   }
   return absl::OkStatus();
+}
+
+absl::Status SqliteStore::StartCheckpoints(const std::string& path) {
+  const int rc =
+      sqlite3_open_v2(path.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
+                      nullptr);
+  if (rc != SQLITE_OK) return SqliteStatus(rc, checkpoint_db_, absl::StrCat("open ", path));
+  sqlite3_busy_timeout(checkpoint_db_, kBusyTimeoutMs);
+  // FULL: the WAL is synced before its pages are copied, the database after.
+  if (const int set = sqlite3_exec(checkpoint_db_, "PRAGMA synchronous = FULL", nullptr, nullptr,
+                                   nullptr);
+      set != SQLITE_OK) {
+    return SqliteStatus(set, checkpoint_db_, "set the checkpoint connection up");
+  }
+  checkpointer_ = std::thread([this] { CheckpointLoop(); });
+  absl::MutexLock lock(&mu_);
+  // Replaces SQLite's own checkpoint in the commit (wal_autocheckpoint).
+  sqlite3_wal_hook(conn_.db(), &SqliteStore::OnWalCommit, this);
+  return absl::OkStatus();
+}
+
+int SqliteStore::OnWalCommit(void* arg, sqlite3* db, const char* name, int pages) {
+  auto* store = static_cast<SqliteStore*>(arg);
+  const int due = store->options_.checkpoint_pages;
+  if (pages / kInlineCheckpointFactor >= due) {
+    // The thread has not kept up (or its checkpoints fail): this commit
+    // checkpoints, as SQLite's wal_autocheckpoint does, so the WAL stays
+    // bounded. An error here is no error of the commit, which is durable.
+    sqlite3_wal_checkpoint_v2(db, name, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+    return SQLITE_OK;
+  }
+  if (pages >= due) {
+    absl::MutexLock lock(&store->checkpoint_mu_);
+    store->checkpoint_due_ = true;
+    store->checkpoint_cv_.Signal();
+  }
+  return SQLITE_OK;
+}
+
+void SqliteStore::CheckpointLoop() {
+  while (true) {
+    {
+      absl::MutexLock lock(&checkpoint_mu_);
+      while (!checkpoint_due_ && !stopping_) checkpoint_cv_.Wait(&checkpoint_mu_);
+      if (stopping_) return;
+      checkpoint_due_ = false;
+    }
+    // Beside the writer: it commits meanwhile. A passive checkpoint waits
+    // for nobody; what it cannot copy yet (pages a reader's snapshot still
+    // needs) waits for the next one. Its errors are left to the next one,
+    // or to the writer's own once the WAL is past kInlineCheckpointFactor
+    // times checkpoint_pages.
+    sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr,
+                              nullptr);
+    // Then what was committed during it, with the writer held, so that the
+    // WAL is copied whole and the next write starts it over from its first
+    // page instead of growing it.
+    absl::MutexLock writer(&mu_);
+    sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr,
+                              nullptr);
+  }
+}
+
+void SqliteStore::StopCheckpoints() {
+  if (!checkpointer_.joinable()) {
+    if (checkpoint_db_ != nullptr) sqlite3_close(checkpoint_db_);
+    checkpoint_db_ = nullptr;
+    return;
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    sqlite3_wal_hook(conn_.db(), nullptr, nullptr);
+  }
+  {
+    absl::MutexLock lock(&checkpoint_mu_);
+    stopping_ = true;
+    checkpoint_cv_.Signal();
+  }
+  checkpointer_.join();
+  sqlite3_close(checkpoint_db_);
+  checkpoint_db_ = nullptr;
 }
 
 absl::Status SqliteStore::InitReader() {
@@ -539,12 +644,11 @@ absl::Status SqliteStore::Init(bool in_memory) {
   // of cache most of those leaves are read back from the file on every
   // CompleteJob. 64 MiB keeps the indexes of a few hundred thousand results.
   CLPSWEEP_RETURN_IF_ERROR(Exec("PRAGMA cache_size = -65536"));
-  // A checkpoint (copying the WAL into the database and syncing both) runs
-  // inside the commit that takes the WAL past this many pages. 8192 pages
-  // (32 MiB) rather than SQLite's 1000: checkpoints are rarer, and a page
-  // rewritten by many commits in between (a sweep's row, the jobs' indexes)
-  // is copied once.
-  CLPSWEEP_RETURN_IF_ERROR(Exec("PRAGMA wal_autocheckpoint = 8192"));
+  // Checkpoints (copying the WAL into the database, syncing both) run on a
+  // thread of their own (StartCheckpoints) once the file is open; until
+  // then, SQLite's in the commit that takes the WAL past checkpoint_pages.
+  CLPSWEEP_RETURN_IF_ERROR(
+      Exec(absl::StrCat("PRAGMA wal_autocheckpoint = ", options_.checkpoint_pages).c_str()));
   // Statement journals in memory. SQLite keeps one for a statement that
   // writes inside a transaction, to undo that statement alone should it
   // fail; in a file, that was an open, writes and an unlink in /var/tmp
@@ -2091,6 +2195,10 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
   if (options.read_connections < 0) {
     return absl::InvalidArgumentError("read_connections must be >= 0");
   }
+  if (options.checkpoint_pages < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("checkpoint_pages is ", options.checkpoint_pages, "; it must be >= 1"));
+  }
   const bool in_memory = path == ":memory:";
   // One coordinator per file: the first holds an exclusive flock(2) on it
   // for as long as its store is open (the kernel drops it when the process
@@ -2126,7 +2234,10 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
     }
     return s;
   }
-  if (!in_memory) CLPSWEEP_RETURN_IF_ERROR(store->OpenReaders(path));
+  if (!in_memory) {
+    CLPSWEEP_RETURN_IF_ERROR(store->OpenReaders(path));
+    CLPSWEEP_RETURN_IF_ERROR(store->StartCheckpoints(path));
+  }
   return store;
 }
 

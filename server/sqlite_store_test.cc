@@ -1,11 +1,13 @@
 #include <sqlite3.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <limits>
@@ -1153,6 +1155,58 @@ TEST(SqliteStoreFileTest, PersistsAcrossReopen) {
   ASSERT_EQ(jobs->size(), 1u);
   EXPECT_GT((*jobs)[0].lease_token, last_token);
   EXPECT_EQ((*jobs)[0].attempt, 2);
+}
+
+// With the store open and writing, the WAL is copied into the file and
+// starts over, so it stays near checkpoint_pages whatever is written; with
+// a threshold never reached, the same writes leave it growing.
+TEST(SqliteStoreFileTest, CheckpointsKeepTheWalNearItsThreshold) {
+  // The largest size the WAL reaches over 75 completions of 8 results, each
+  // its own commit; the results stored, counted after the store is closed.
+  auto wal_high_water = [](const std::string& name, int checkpoint_pages, int64_t* results) {
+    TempDb db(name);
+    StoreOptions options;
+    options.checkpoint_pages = checkpoint_pages;
+    int64_t largest = 0;
+    {
+      std::unique_ptr<Store> store = OpenOrDie(db.path(), options);
+      EXPECT_NE(store, nullptr);
+      if (store == nullptr) return largest;
+      EXPECT_TRUE(store->CreateSweep(MakeSweep("wal", Keys(0, 600), 8), kT0).ok());
+      while (true) {
+        absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+        EXPECT_TRUE(jobs.ok()) << jobs.status();
+        if (!jobs.ok() || jobs->empty()) break;
+        const LeasedJob& job = jobs->front();
+        EXPECT_TRUE(
+            store->CompleteJob(job.job_id, job.lease_token, job.worker_id, ResultsFor(job), kT0)
+                .ok());
+        std::error_code error;
+        const auto size = std::filesystem::file_size(db.path() + "-wal", error);
+        if (!error) largest = std::max<int64_t>(largest, static_cast<int64_t>(size));
+      }
+    }
+    *results = QueryIntOnFile(db.path(), "SELECT count(*) FROM results");
+    return largest;
+  };
+  constexpr int64_t kFrame = 4096 + 24;  // a page and its frame header
+  int64_t results = 0;
+  const int64_t unchecked = wal_high_water("wal_unchecked", 1 << 20, &results);
+  EXPECT_EQ(results, 600);
+  // 16 pages to start a checkpoint, 64 at most before the writer does one
+  // itself, plus one commit's pages (under 40 here) and the WAL's header.
+  const int64_t checked = wal_high_water("wal_checked", 16, &results);
+  EXPECT_EQ(results, 600);
+  EXPECT_LE(checked, (64 + 40) * kFrame + 32);
+  // Without checkpoints the same writes take the WAL several times past it.
+  EXPECT_GT(unchecked, 4 * checked);
+}
+
+TEST(SqliteStoreFileTest, RefusesACheckpointThresholdBelowOnePage) {
+  StoreOptions options;
+  options.checkpoint_pages = 0;
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(":memory:", options);
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {

@@ -125,6 +125,13 @@ struct StoreOptions {
   // for no commit and holds up no write. 0: every call on one connection
   // (always so for ":memory:").
   int read_connections = 4;
+  // WAL pages past which a thread of the store's copies the WAL into the
+  // file (a checkpoint), beside the commits rather than in one of them; a
+  // commit checkpoints itself past four times as many, should that thread
+  // fall behind. 8192 pages (32 MiB) rather than SQLite's 1000: a page that
+  // many commits rewrite in between (a sweep's row, the jobs' indexes) is
+  // copied once. Must be >= 1.
+  int checkpoint_pages = 8192;
 };
 
 // The values a sweep's points take on the axes a surface reads them by.
