@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <map>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
@@ -134,6 +135,7 @@ absl::StatusOr<Leases> Coordinator::Lease(const LeaseRequest& request) {
       store_->LeaseJobs(request.worker_id, max_jobs, std::max(0, request.max_points), clock_->Now(),
                         options_.lease_ttl_s);
   if (!jobs.ok()) return jobs.status();
+  KeepLeased(*jobs);
   activity_.JobsLeased(static_cast<int64_t>(jobs->size()));
   activity_.WorkerWork(request.worker_id, static_cast<int64_t>(jobs->size()), 0);
   // Leasing may have requeued expired jobs, or stored their points FAILED,
@@ -195,23 +197,82 @@ void Coordinator::CompletionRefused(const std::string& worker_id, int64_t result
   activity_.ResultsRefused(results);
 }
 
+namespace {
+
+// The sweep a stored spec describes; DATA_LOSS when it cannot be read.
+absl::StatusOr<std::shared_ptr<const engine::SweepSpec>> ParseStoredSpec(int64_t sweep_id,
+                                                                         const std::string& bytes) {
+  v1::SweepSpec spec;
+  if (!spec.ParseFromString(bytes)) {
+    return absl::DataLossError(absl::StrCat("sweep ", sweep_id, ": stored spec corrupt"));
+  }
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
+  if (!sweep.ok()) return absl::DataLossError(sweep.status().message());
+  return std::make_shared<const engine::SweepSpec>(*std::move(sweep));
+}
+
+}  // namespace
+
+void Coordinator::KeepLeased(const std::vector<LeasedJob>& jobs) {
+  std::vector<std::pair<int64_t, std::shared_ptr<const LeasedKept>>> kept;
+  std::map<int64_t, std::shared_ptr<const engine::SweepSpec>> sweeps;  // of this lease, by id
+  for (const LeasedJob& job : jobs) {
+    auto sweep = sweeps.find(job.sweep_id);
+    if (sweep == sweeps.end()) {
+      absl::StatusOr<std::shared_ptr<const engine::SweepSpec>> parsed =
+          ParseStoredSpec(job.sweep_id, job.spec);
+      // Not kept: its completion reads the job, and says what is wrong.
+      if (!parsed.ok()) continue;
+      sweep = sweeps.emplace(job.sweep_id, *std::move(parsed)).first;
+    }
+    auto lease = std::make_shared<LeasedKept>();
+    lease->lease_token = job.lease_token;
+    lease->sweep = sweep->second;
+    lease->points = job.points;
+    kept.emplace_back(job.job_id, std::move(lease));
+  }
+  absl::MutexLock lock(&kept_mutex_);
+  if (kept_.size() + kept.size() > kMaxLeasedKept) kept_.clear();
+  for (auto& [job_id, lease] : kept) kept_[job_id] = std::move(lease);
+}
+
+std::shared_ptr<const Coordinator::LeasedKept> Coordinator::KeptLease(int64_t job_id,
+                                                                      int64_t lease_token) {
+  absl::MutexLock lock(&kept_mutex_);
+  auto it = kept_.find(job_id);
+  if (it == kept_.end() || it->second->lease_token != lease_token) return nullptr;
+  return it->second;
+}
+
+void Coordinator::DropKeptLease(int64_t job_id, int64_t lease_token) {
+  absl::MutexLock lock(&kept_mutex_);
+  auto it = kept_.find(job_id);
+  if (it != kept_.end() && it->second->lease_token == lease_token) kept_.erase(it);
+}
+
 absl::Status Coordinator::CompleteJob(Completion completion) {
   if (absl::Status s = CheckEngineVersion(completion.engine_version, "results from"); !s.ok()) {
     return s;
   }
   // The job's points, to hold each result against (the store checks the
   // lease and the keys again, atomically with the write; a job's points
-  // never change, so what is read here stays true).
-  absl::StatusOr<LeasedJob> job = store_->GetJob(completion.job_id);
-  if (!job.ok()) return job.status();
-  v1::SweepSpec spec;
-  if (!spec.ParseFromString(job->spec)) {
-    return absl::DataLossError(absl::StrCat("sweep ", job->sweep_id, ": stored spec corrupt"));
+  // never change, so what is read here stays true): as its lease read them,
+  // else read back.
+  std::shared_ptr<const LeasedKept> kept = KeptLease(completion.job_id, completion.lease_token);
+  if (kept == nullptr) {
+    absl::StatusOr<LeasedJob> job = store_->GetJob(completion.job_id);
+    if (!job.ok()) return job.status();
+    absl::StatusOr<std::shared_ptr<const engine::SweepSpec>> sweep =
+        ParseStoredSpec(job->sweep_id, job->spec);
+    if (!sweep.ok()) return sweep.status();
+    auto read = std::make_shared<LeasedKept>();
+    read->sweep = *std::move(sweep);
+    read->points = std::move(job->points);
+    kept = std::move(read);
   }
-  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
-  if (!sweep.ok()) return absl::DataLossError(sweep.status().message());
+  const engine::SweepSpec* const sweep = kept->sweep.get();
   std::map<std::string, const PointRef*> points;
-  for (const PointRef& ref : job->points) points.emplace(ref.key, &ref);
+  for (const PointRef& ref : kept->points) points.emplace(ref.key, &ref);
 
   std::vector<KeyedResult> results;
   results.reserve(completion.results.size());
@@ -246,8 +307,10 @@ absl::Status Coordinator::CompleteJob(Completion completion) {
     }
     results.push_back({std::move(result.key), std::move(result.result)});
   }
-  return store_->CompleteJob(completion.job_id, completion.lease_token, completion.worker_id,
-                             results, clock_->Now());
+  absl::Status stored = store_->CompleteJob(completion.job_id, completion.lease_token,
+                                            completion.worker_id, results, clock_->Now());
+  if (stored.ok()) DropKeptLease(completion.job_id, completion.lease_token);
+  return stored;
 }
 
 absl::Status Coordinator::Fail(const JobFailure& failure) {

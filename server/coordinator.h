@@ -10,7 +10,9 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <memory>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -109,6 +111,23 @@ class Coordinator {
   // Complete without the bookkeeping: checks and stores.
   absl::Status CompleteJob(Completion completion);
 
+  // What a completion is checked against: the job's points and its sweep,
+  // as the lease that handed the job out read them (a job's points and a
+  // sweep's spec never change), so that a completion need not read the job
+  // back from the store. Kept for a lease until its job completes, and
+  // dropped whole past kMaxLeasedKept leases (jobs whose workers left);
+  // a completion whose lease is not kept reads the job instead.
+  struct LeasedKept {
+    int64_t lease_token = 0;
+    std::shared_ptr<const engine::SweepSpec> sweep;
+    std::vector<PointRef> points;
+  };
+  static constexpr size_t kMaxLeasedKept = 16384;
+  void KeepLeased(const std::vector<LeasedJob>& jobs);
+  // The kept lease of the job, if it is `lease_token`; null otherwise.
+  std::shared_ptr<const LeasedKept> KeptLease(int64_t job_id, int64_t lease_token);
+  void DropKeptLease(int64_t job_id, int64_t lease_token);
+
   Store* store_;
   Clock* clock_;
   const CoordinatorOptions options_;
@@ -118,6 +137,10 @@ class Coordinator {
   uint64_t next_read_ ABSL_GUARDED_BY(listeners_mutex_) = 0;  // numbers the status reads
   std::map<int64_t, Watched> watched_ ABSL_GUARDED_BY(listeners_mutex_);   // by sweep
   std::map<int64_t, int64_t> sweep_of_ ABSL_GUARDED_BY(listeners_mutex_);  // handle -> sweep
+
+  absl::Mutex kept_mutex_;
+  std::unordered_map<int64_t, std::shared_ptr<const LeasedKept>> kept_
+      ABSL_GUARDED_BY(kept_mutex_);  // by job id
 };
 
 }  // namespace clpsweep::server

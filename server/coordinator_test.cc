@@ -247,6 +247,38 @@ TEST_F(CoordinatorTest, CompletionsMustMatchTheirJob) {
   EXPECT_EQ(coordinator_->Get(info.id)->points_done, 2);
 }
 
+// A coordinator checks a completion against the job its lease handed out;
+// one that did not lease it (started after the lease, on the same store)
+// reads the job back and checks the same.
+TEST_F(CoordinatorTest, CompletionsOfLeasesFromBeforeARestartAreCheckedAlike) {
+  const SweepInfo info = Submit(SmallSpec());
+  absl::StatusOr<Leases> leased =
+      coordinator_->Lease({"w1", std::string(engine::EngineVersion()), 2});
+  ASSERT_TRUE(leased.ok()) << leased.status();
+  ASSERT_EQ(leased->jobs.size(), 2u);
+  Coordinator restarted(store_.get(), &clock_, CoordinatorOptions{});
+  for (Coordinator* c : {coordinator_.get(), &restarted}) {
+    const LeasedJob& job = leased->jobs[c == &restarted ? 1 : 0];
+    const Completion honest = HonestCompletion(job, "w1");
+    Completion bad = honest;
+    bad.results[0].result.joints.clear();  // an OK 3R result with 0 joints
+    absl::Status s = c->Complete(bad);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+    EXPECT_NE(s.message().find("0 joints"), absl::string_view::npos) << s;
+    bad = honest;
+    bad.results[0].key = HonestCompletion(leased->jobs[c == &restarted ? 0 : 1], "w1").results[0].key;
+    EXPECT_EQ(c->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
+    // A lease token that is not the job's: refused whoever checks it.
+    bad = honest;
+    bad.lease_token += 1000;
+    EXPECT_EQ(c->Complete(bad).code(), absl::StatusCode::kFailedPrecondition);
+    ASSERT_TRUE(c->Complete(honest).ok());
+    // Its retry (the lease no longer kept) is acknowledged and lands once.
+    ASSERT_TRUE(c->Complete(honest).ok());
+  }
+  EXPECT_EQ(coordinator_->Get(info.id)->points_done, 4);
+}
+
 // The worker calls in domain types, over the fake clock (lease TTL 30 s).
 class CoordinatorJobsTest : public CoordinatorTest {
  protected:

@@ -424,8 +424,8 @@ class SqliteStore : public Store {
   // counts it changes go into `batch` when given (the caller flushes it),
   // and are written before it returns otherwise.
   absl::StatusOr<bool> StoreResult(const std::string& key, const engine::PointResult& result,
-                                   double now, Held held = Held::kUnknown,
-                                   bool touch_sweeps = true, CountBatch* batch = nullptr);
+                                   double now, Held held = Held::kUnknown, bool touch_sweeps = true,
+                                   CountBatch* batch = nullptr);
   // Marks the job FAILED with `error`, storing a FAILED result with it for
   // each of its points without a result.
   absl::Status FailJobForGood(int64_t job_id, int64_t sweep_id, const std::string& error,
@@ -503,14 +503,13 @@ absl::Status SqliteStore::OpenReaders(const std::string& path) {
 }
 
 absl::Status SqliteStore::StartCheckpoints(const std::string& path) {
-  const int rc =
-      sqlite3_open_v2(path.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
-                      nullptr);
+  const int rc = sqlite3_open_v2(path.c_str(), &checkpoint_db_,
+                                 SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr);
   if (rc != SQLITE_OK) return SqliteStatus(rc, checkpoint_db_, absl::StrCat("open ", path));
   sqlite3_busy_timeout(checkpoint_db_, kBusyTimeoutMs);
   // FULL: the WAL is synced before its pages are copied, the database after.
-  if (const int set = sqlite3_exec(checkpoint_db_, "PRAGMA synchronous = FULL", nullptr, nullptr,
-                                   nullptr);
+  if (const int set =
+          sqlite3_exec(checkpoint_db_, "PRAGMA synchronous = FULL", nullptr, nullptr, nullptr);
       set != SQLITE_OK) {
     return SqliteStatus(set, checkpoint_db_, "set the checkpoint connection up");
   }
@@ -552,14 +551,12 @@ void SqliteStore::CheckpointLoop() {
     // needs) waits for the next one. Its errors are left to the next one,
     // or to the writer's own once the WAL is past kInlineCheckpointFactor
     // times checkpoint_pages.
-    sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr,
-                              nullptr);
+    sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
     // Then what was committed during it, with the writer held, so that the
     // WAL is copied whole and the next write starts it over from its first
     // page instead of growing it.
     absl::MutexLock writer(&mu_);
-    sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr,
-                              nullptr);
+    sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
   }
 }
 
