@@ -266,7 +266,8 @@ TEST_F(CoordinatorTest, CompletionsOfLeasesFromBeforeARestartAreCheckedAlike) {
     EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
     EXPECT_NE(s.message().find("0 joints"), absl::string_view::npos) << s;
     bad = honest;
-    bad.results[0].key = HonestCompletion(leased->jobs[c == &restarted ? 0 : 1], "w1").results[0].key;
+    bad.results[0].key =
+        HonestCompletion(leased->jobs[c == &restarted ? 0 : 1], "w1").results[0].key;
     EXPECT_EQ(c->Complete(bad).code(), absl::StatusCode::kInvalidArgument);
     // A lease token that is not the job's: refused whoever checks it.
     bad = honest;
