@@ -48,6 +48,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <thread>
 #include <unordered_map>
 #include <utility>
 #include <vector>
@@ -142,6 +143,10 @@ absl::StatusOr<std::vector<StoredPoint>> Store::GetSweepPointsAt(int64_t sweep_i
 namespace {
 
 constexpr int kBusyTimeoutMs = 5000;
+// How far past StoreOptions::checkpoint_pages the WAL grows before the
+// writer checkpoints in its own commit, as SQLite would, should the
+// checkpoint thread fall behind or fail.
+constexpr int kInlineCheckpointFactor = 4;
 // The most calls one group commit holds, so the first of them waits at most
 // for this many others.
 constexpr size_t kMaxGroupCalls = 64;
@@ -186,6 +191,32 @@ struct CountDelta {
           diverged = 0, failed_open = 0, failed_no_result = 0, jobs = 0, jobs_leased = 0,
           jobs_closed = 0, jobs_cancelled = 0;
 };
+
+// Counts that several writes of one call change, written with one UPDATE a
+// sweep (AddCounts) when the call is done writing rather than one a write.
+struct CountBatch {
+  std::map<int64_t, CountDelta> deltas;  // by sweep id
+  // Whether a sweep had points without a result in a FAILED job, as read
+  // before the batch began. The batch's writes only lower that count, so a
+  // stale true costs a needless look at a point's job, never a wrong count.
+  std::map<int64_t, bool> had_failed_no_result;
+};
+
+void AddDelta(const CountDelta& d, CountDelta* into) {
+  into->points += d.points;
+  into->cached += d.cached;
+  into->unreachable += d.unreachable;
+  into->with_result += d.with_result;
+  into->failed += d.failed;
+  into->singular += d.singular;
+  into->diverged += d.diverged;
+  into->failed_open += d.failed_open;
+  into->failed_no_result += d.failed_no_result;
+  into->jobs += d.jobs;
+  into->jobs_leased += d.jobs_leased;
+  into->jobs_closed += d.jobs_closed;
+  into->jobs_cancelled += d.jobs_cancelled;
+}
 
 // n points of a sweep gaining (n < 0: losing) a result of this status.
 void CountResult(absl::string_view status, int64_t n, CountDelta* d) {
@@ -255,6 +286,7 @@ class SqliteStore : public Store {
   SqliteStore(sqlite3* db, int lock_fd, const StoreOptions& options)
       : conn_(db), lock_fd_(lock_fd), options_(options), group_(&conn_, &mu_, kMaxGroupCalls) {}
   ~SqliteStore() override {
+    StopCheckpoints();
     readers_.clear();
     conn_.Close();
     // Closing any descriptor of the file drops this process's POSIX locks
@@ -267,6 +299,11 @@ class SqliteStore : public Store {
   absl::Status OpenReaders(const std::string& path);
   // Sets a read connection up: read-only, SQLite's waits, its own cache.
   absl::Status InitReader();
+  // Moves the WAL's checkpoints off the commits: a thread of the store's
+  // with a connection of its own on the file at `path` checkpoints once a
+  // commit leaves the WAL past options_.checkpoint_pages. REQUIRES: Init has
+  // succeeded on a file.
+  absl::Status StartCheckpoints(const std::string& path);
 
   // Sets the connection up and creates or checks the schema.
   absl::Status Init(bool in_memory);
@@ -368,10 +405,14 @@ class SqliteStore : public Store {
                            double now);
   // Adds d to the sweep's row of sweep_counts.
   absl::Status AddCounts(int64_t sweep_id, const CountDelta& d);
-  // SetJobState from state `from` to `to`, and the sweep's counts with it.
+  // Writes a batch's counts, one UPDATE a sweep, and empties it.
+  absl::Status FlushCounts(CountBatch* batch);
+  // SetJobState from state `from` to `to`, and the sweep's counts with it
+  // (into `batch` when given, for the caller to flush).
   // REQUIRES: the job is in `from` (QUEUED or LEASED).
   absl::Status MoveJob(int64_t job_id, int64_t sweep_id, absl::string_view from,
-                       absl::string_view to, absl::string_view error, double now);
+                       absl::string_view to, absl::string_view error, double now,
+                       CountBatch* batch = nullptr);
   // The state of the job of sweep_id holding its point idx; empty for none.
   absl::StatusOr<std::string> JobStateOfPoint(int64_t sweep_id, int64_t idx);
   // What the store holds under a key, when the caller has read it in the
@@ -379,10 +420,12 @@ class SqliteStore : public Store {
   enum class Held { kUnknown, kNothing, kFailed, kFinal };
   // Stores the result under key unless one is there (a FAILED one gives way
   // to a non-FAILED one); true when it wrote. Unless touch_sweeps is false
-  // (the caller touches them), every sweep holding the key is touched.
+  // (the caller touches them), every sweep holding the key is touched. The
+  // counts it changes go into `batch` when given (the caller flushes it),
+  // and are written before it returns otherwise.
   absl::StatusOr<bool> StoreResult(const std::string& key, const engine::PointResult& result,
-                                   double now, Held held = Held::kUnknown,
-                                   bool touch_sweeps = true);
+                                   double now, Held held = Held::kUnknown, bool touch_sweeps = true,
+                                   CountBatch* batch = nullptr);
   // Marks the job FAILED with `error`, storing a FAILED result with it for
   // each of its points without a result.
   absl::Status FailJobForGood(int64_t job_id, int64_t sweep_id, const std::string& error,
@@ -399,6 +442,11 @@ class SqliteStore : public Store {
   // The point of the current row of a kSelectSweepPoint* statement.
   absl::StatusOr<StoredPoint> ReadStoredPoint(const Statement& s, bool with_arrays);
 
+  // The writer's WAL hook, after each commit: wakes the checkpoint thread.
+  static int OnWalCommit(void* store, sqlite3* db, const char* name, int pages);
+  void CheckpointLoop();
+  void StopCheckpoints();
+
   absl::Mutex mu_;  // serialises every use of the connection
   SqliteConnection conn_ ABSL_GUARDED_BY(mu_);
   const int lock_fd_;
@@ -411,6 +459,14 @@ class SqliteStore : public Store {
   absl::Mutex readers_mu_;
   absl::CondVar readers_cv_;
   std::vector<SqliteStore*> free_readers_ ABSL_GUARDED_BY(readers_mu_);
+
+  // The checkpoint thread and its connection (none for ":memory:").
+  sqlite3* checkpoint_db_ = nullptr;
+  std::thread checkpointer_;
+  absl::Mutex checkpoint_mu_;  // never held while taking mu_
+  absl::CondVar checkpoint_cv_;
+  bool checkpoint_due_ ABSL_GUARDED_BY(checkpoint_mu_) = false;
+  bool stopping_ ABSL_GUARDED_BY(checkpoint_mu_) = false;
 };
 
 template <typename Read>
@@ -444,6 +500,84 @@ absl::Status SqliteStore::OpenReaders(const std::string& path) {
     readers_.push_back(std::move(reader));
   }
   return absl::OkStatus();
+}
+
+absl::Status SqliteStore::StartCheckpoints(const std::string& path) {
+  const int rc = sqlite3_open_v2(path.c_str(), &checkpoint_db_,
+                                 SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX, nullptr);
+  if (rc != SQLITE_OK) return SqliteStatus(rc, checkpoint_db_, absl::StrCat("open ", path));
+  sqlite3_busy_timeout(checkpoint_db_, kBusyTimeoutMs);
+  // FULL: the WAL is synced before its pages are copied, the database after.
+  if (const int set =
+          sqlite3_exec(checkpoint_db_, "PRAGMA synchronous = FULL", nullptr, nullptr, nullptr);
+      set != SQLITE_OK) {
+    return SqliteStatus(set, checkpoint_db_, "set the checkpoint connection up");
+  }
+  checkpointer_ = std::thread([this] { CheckpointLoop(); });
+  absl::MutexLock lock(&mu_);
+  // Replaces SQLite's own checkpoint in the commit (wal_autocheckpoint).
+  sqlite3_wal_hook(conn_.db(), &SqliteStore::OnWalCommit, this);
+  return absl::OkStatus();
+}
+
+int SqliteStore::OnWalCommit(void* arg, sqlite3* db, const char* name, int pages) {
+  auto* store = static_cast<SqliteStore*>(arg);
+  const int due = store->options_.checkpoint_pages;
+  if (pages / kInlineCheckpointFactor >= due) {
+    // The thread has not kept up (or its checkpoints fail): this commit
+    // checkpoints, as SQLite's wal_autocheckpoint does, so the WAL stays
+    // bounded. An error here is no error of the commit, which is durable.
+    sqlite3_wal_checkpoint_v2(db, name, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+    return SQLITE_OK;
+  }
+  if (pages >= due) {
+    absl::MutexLock lock(&store->checkpoint_mu_);
+    store->checkpoint_due_ = true;
+    store->checkpoint_cv_.Signal();
+  }
+  return SQLITE_OK;
+}
+
+void SqliteStore::CheckpointLoop() {
+  while (true) {
+    {
+      absl::MutexLock lock(&checkpoint_mu_);
+      while (!checkpoint_due_ && !stopping_) checkpoint_cv_.Wait(&checkpoint_mu_);
+      if (stopping_) return;
+      checkpoint_due_ = false;
+    }
+    // Beside the writer: it commits meanwhile. A passive checkpoint waits
+    // for nobody; what it cannot copy yet (pages a reader's snapshot still
+    // needs) waits for the next one. Its errors are left to the next one,
+    // or to the writer's own once the WAL is past kInlineCheckpointFactor
+    // times checkpoint_pages.
+    sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+    // Then what was committed during it, with the writer held, so that the
+    // WAL is copied whole and the next write starts it over from its first
+    // page instead of growing it.
+    absl::MutexLock writer(&mu_);
+    sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+  }
+}
+
+void SqliteStore::StopCheckpoints() {
+  if (!checkpointer_.joinable()) {
+    if (checkpoint_db_ != nullptr) sqlite3_close(checkpoint_db_);
+    checkpoint_db_ = nullptr;
+    return;
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    sqlite3_wal_hook(conn_.db(), nullptr, nullptr);
+  }
+  {
+    absl::MutexLock lock(&checkpoint_mu_);
+    stopping_ = true;
+    checkpoint_cv_.Signal();
+  }
+  checkpointer_.join();
+  sqlite3_close(checkpoint_db_);
+  checkpoint_db_ = nullptr;
 }
 
 absl::Status SqliteStore::InitReader() {
@@ -507,12 +641,11 @@ absl::Status SqliteStore::Init(bool in_memory) {
   // of cache most of those leaves are read back from the file on every
   // CompleteJob. 64 MiB keeps the indexes of a few hundred thousand results.
   CLPSWEEP_RETURN_IF_ERROR(Exec("PRAGMA cache_size = -65536"));
-  // A checkpoint (copying the WAL into the database and syncing both) runs
-  // inside the commit that takes the WAL past this many pages. 8192 pages
-  // (32 MiB) rather than SQLite's 1000: checkpoints are rarer, and a page
-  // rewritten by many commits in between (a sweep's row, the jobs' indexes)
-  // is copied once.
-  CLPSWEEP_RETURN_IF_ERROR(Exec("PRAGMA wal_autocheckpoint = 8192"));
+  // Checkpoints (copying the WAL into the database, syncing both) run on a
+  // thread of their own (StartCheckpoints) once the file is open; until
+  // then, SQLite's in the commit that takes the WAL past checkpoint_pages.
+  CLPSWEEP_RETURN_IF_ERROR(
+      Exec(absl::StrCat("PRAGMA wal_autocheckpoint = ", options_.checkpoint_pages).c_str()));
   // Statement journals in memory. SQLite keeps one for a statement that
   // writes inside a transaction, to undo that statement alone should it
   // fail; in a file, that was an open, writes and an unlink in /var/tmp
@@ -789,8 +922,15 @@ absl::Status SqliteStore::AddCounts(int64_t sweep_id, const CountDelta& d) {
   return absl::OkStatus();
 }
 
+absl::Status SqliteStore::FlushCounts(CountBatch* batch) {
+  for (const auto& [sweep_id, d] : batch->deltas) CLPSWEEP_RETURN_IF_ERROR(AddCounts(sweep_id, d));
+  batch->deltas.clear();
+  return absl::OkStatus();
+}
+
 absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string_view from,
-                                  absl::string_view to, absl::string_view error, double now) {
+                                  absl::string_view to, absl::string_view error, double now,
+                                  CountBatch* batch) {
   CountDelta d;
   if (from == "LEASED") --d.jobs_leased;
   if (to == "LEASED") ++d.jobs_leased;
@@ -814,6 +954,10 @@ absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string
     }
   }
   CLPSWEEP_RETURN_IF_ERROR(SetJobState(job_id, to, error, now));
+  if (batch != nullptr) {
+    AddDelta(d, &batch->deltas[sweep_id]);
+    return absl::OkStatus();
+  }
   return AddCounts(sweep_id, d);
 }
 
@@ -827,7 +971,7 @@ absl::StatusOr<std::string> SqliteStore::JobStateOfPoint(int64_t sweep_id, int64
 
 absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
                                               const engine::PointResult& result, double now,
-                                              Held held, bool touch_sweeps) {
+                                              Held held, bool touch_sweeps, CountBatch* batch) {
   if (held == Held::kUnknown) {
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
                               Prepare("SELECT status FROM results WHERE point_key = ?1"));
@@ -970,26 +1114,36 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
   }
   const bool now_failed = result.status == engine::PointStatus::kFailed;
   const bool was_failed = held == Held::kFailed;  // only a FAILED result gives way
-  std::map<int64_t, CountDelta> deltas;
+  CountBatch own;
+  CountBatch* const counts = batch != nullptr ? batch : &own;
   for (const auto& [sweep_id, idx] : holders) {
-    CountDelta& d = deltas[sweep_id];
+    CountDelta& d = counts->deltas[sweep_id];
     if (was_failed) CountResult("FAILED", -1, &d);
     CountResult(engine::PointStatusName(result.status), 1, &d);
     bool need_job = was_failed || now_failed;
     if (!need_job) {
-      CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement s, Prepare("SELECT failed_no_result FROM sweep_counts WHERE sweep_id = ?1"));
-      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      need_job = row && s.Int(0) > 0;
+      auto known = counts->had_failed_no_result.find(sweep_id);
+      if (known == counts->had_failed_no_result.end()) {
+        CLPSWEEP_ASSIGN_OR_RETURN(
+            Statement s, Prepare("SELECT failed_no_result FROM sweep_counts WHERE sweep_id = ?1"));
+        CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+        known = counts->had_failed_no_result.emplace(sweep_id, row && s.Int(0) > 0).first;
+      }
+      need_job = known->second;
     }
     if (!need_job) continue;
     CLPSWEEP_ASSIGN_OR_RETURN(const std::string state, JobStateOfPoint(sweep_id, idx));
     if (IsOpen(state)) d.failed_open += (now_failed ? 1 : 0) - (was_failed ? 1 : 0);
     if (state == "FAILED" && !was_failed) --d.failed_no_result;
   }
-  for (const auto& [sweep_id, d] : deltas) {
-    CLPSWEEP_RETURN_IF_ERROR(AddCounts(sweep_id, d));
-    if (touch_sweeps) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+  if (batch == nullptr) CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&own));
+  if (touch_sweeps) {
+    int64_t touched = -1;
+    for (const auto& holder : holders) {  // by sweep id: each sweep once
+      if (holder.first == touched) continue;
+      touched = holder.first;
+      CLPSWEEP_RETURN_IF_ERROR(TouchSweep(touched, now));
+    }
   }
   return true;
 }
@@ -1508,6 +1662,12 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
     std::vector<LeasedJob> leased;
     std::map<int64_t, std::string> specs;  // by sweep id
     int64_t points_leased = 0;
+    // The counts, the sweeps touched and the lease token counter, each
+    // written once when the jobs are leased rather than once a job.
+    CountBatch counts;
+    std::set<int64_t> touched;
+    std::optional<int64_t> first_token;
+    int64_t tokens = 0;
     bool full = false;
     while (!full && static_cast<int>(leased.size()) < max_jobs) {
       std::vector<std::pair<int64_t, int64_t>> candidates;  // job id, sweep id
@@ -1529,8 +1689,8 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
         // it was queued: there is nothing left to run.
         if (std::all_of(points.begin(), points.end(),
                         [](const JobPoint& p) { return p.has_final_result; })) {
-          CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, sweep_id, "QUEUED", "DONE", "", now));
-          CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+          CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, sweep_id, "QUEUED", "DONE", "", now, &counts));
+          touched.insert(sweep_id);
           continue;
         }
         const int64_t n = static_cast<int64_t>(points.size());
@@ -1538,8 +1698,10 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
           full = true;
           break;
         }
-        CLPSWEEP_ASSIGN_OR_RETURN(const int64_t token, Counter("next_lease_token"));
-        CLPSWEEP_RETURN_IF_ERROR(AddToCounter("next_lease_token", 1));
+        if (!first_token) {
+          CLPSWEEP_ASSIGN_OR_RETURN(first_token, Counter("next_lease_token"));
+        }
+        const int64_t token = *first_token + tokens++;
         {
           CLPSWEEP_ASSIGN_OR_RETURN(
               Statement s,
@@ -1563,10 +1725,8 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
           leased.push_back(std::move(job));
           CLPSWEEP_RETURN_IF_ERROR(s.Step().status());  // finish the statement
         }
-        CountDelta leased_one;
-        leased_one.jobs_leased = 1;
-        CLPSWEEP_RETURN_IF_ERROR(AddCounts(sweep_id, leased_one));
-        CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+        ++counts.deltas[sweep_id].jobs_leased;
+        touched.insert(sweep_id);
         auto spec = specs.find(sweep_id);
         if (spec == specs.end()) {
           absl::StatusOr<std::string> bytes = GetSpecLocked(sweep_id);
@@ -1581,6 +1741,9 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
         if (static_cast<int>(leased.size()) >= max_jobs) break;
       }
     }
+    if (tokens > 0) CLPSWEEP_RETURN_IF_ERROR(AddToCounter("next_lease_token", tokens));
+    CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&counts));
+    for (int64_t sweep_id : touched) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
     return leased;
   });
 }
@@ -1651,14 +1814,17 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
       }
     }
     // Every sweep holding a key written has changed: touched once each,
-    // after the writes, rather than once a result.
+    // after the writes, rather than once a result, and its counts updated
+    // once, with the job's own move to DONE.
     std::vector<const std::string*> written;
+    CountBatch counts;
     for (const KeyedResult& r : results) {
       CLPSWEEP_ASSIGN_OR_RETURN(const bool wrote, StoreResult(r.key, r.result, now, keys[r.key],
-                                                              /*touch_sweeps=*/false));
+                                                              /*touch_sweeps=*/false, &counts));
       if (wrote) written.push_back(&r.key);
     }
-    CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now));
+    CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now, &counts));
+    CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&counts));
     if (written.size() == keys.size()) {
       // The common case: one statement for the sweeps of all the job's
       // points, the job's own among them.
@@ -2026,6 +2192,10 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
   if (options.read_connections < 0) {
     return absl::InvalidArgumentError("read_connections must be >= 0");
   }
+  if (options.checkpoint_pages < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("checkpoint_pages is ", options.checkpoint_pages, "; it must be >= 1"));
+  }
   const bool in_memory = path == ":memory:";
   // One coordinator per file: the first holds an exclusive flock(2) on it
   // for as long as its store is open (the kernel drops it when the process
@@ -2061,7 +2231,10 @@ absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
     }
     return s;
   }
-  if (!in_memory) CLPSWEEP_RETURN_IF_ERROR(store->OpenReaders(path));
+  if (!in_memory) {
+    CLPSWEEP_RETURN_IF_ERROR(store->OpenReaders(path));
+    CLPSWEEP_RETURN_IF_ERROR(store->StartCheckpoints(path));
+  }
   return store;
 }
 
