@@ -11,9 +11,11 @@
 //   surface  a one-axis surface of 500 cells and a two-axis one of 1,000,
 //            read by place (ReadSurface)          against every point read and filtered
 // and checks that each pair gives the same answer.
-// Usage: clpsweep_queries_bench [--quick] [--dir DIR]
-//   --quick  2 x 50 x 10 x 10 points, 400 of them with results: CI's smoke run
+// Usage: clpsweep_queries_bench [--quick] [--submit-only] [--dir DIR]
+//   --quick        2 x 50 x 10 x 10 points, 400 of them with results: CI's smoke run
+//   --submit-only  the submission and nothing after it (to time it alone)
 #include <sqlite3.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -92,6 +94,15 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
+// This process's CPU time so far, user and system, s: on a shared machine
+// the part of a wall time that is this process's own work.
+double CpuSeconds() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  const auto s = [](const timeval& t) { return static_cast<double>(t.tv_sec) + 1e-6 * t.tv_usec; };
+  return s(usage.ru_utime) + s(usage.ru_stime);
+}
+
 // The child's part: submits the sweep and reports its time and VmHWM.
 int SubmitInChild(const std::string& db, const Size& size, int fd) {
   absl::StatusOr<std::unique_ptr<server::Store>> store = server::OpenSqliteStore(db, {});
@@ -105,13 +116,15 @@ int SubmitInChild(const std::string& db, const Size& size, int fd) {
   server::Coordinator coordinator(store->get(), &clock, options);
   const int64_t before_kb = ProcStatusKb("VmHWM");
   const auto start = std::chrono::steady_clock::now();
+  const double cpu_start = CpuSeconds();
   absl::StatusOr<server::SweepInfo> info = coordinator.Submit(BenchSpec(size));
   const double seconds = Seconds(start);
+  const double cpu_seconds = CpuSeconds() - cpu_start;
   if (!info.ok()) {
     std::cerr << "submit: " << info.status() << "\n";
     return 1;
   }
-  const std::string report = absl::StrCat(seconds, " ", before_kb, " ", ProcStatusKb("VmHWM"), " ",
+  const std::string report = absl::StrCat(seconds, " ", cpu_seconds, " ", before_kb, " ", ProcStatusKb("VmHWM"), " ",
                                           info->points_total, "\n");
   if (write(fd, report.data(), report.size()) != static_cast<ssize_t>(report.size())) return 1;
   return 0;
@@ -195,15 +208,18 @@ void Report(const std::string& what, double new_ms, double old_ms) {
 
 int main(int argc, char** argv) {
   Size size;
+  bool submit_only = false;
   std::string dir = std::getenv("TMPDIR") != nullptr ? std::getenv("TMPDIR") : "/tmp";
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--quick") {
       size = {.r = 50, .rho = 10, .w0 = 10, .results = 400};
+    } else if (arg == "--submit-only") {
+      submit_only = true;
     } else if (arg == "--dir" && i + 1 < argc) {
       dir = argv[++i];
     } else {
-      std::cerr << "usage: clpsweep_queries_bench [--quick] [--dir DIR]\n";
+      std::cerr << "usage: clpsweep_queries_bench [--quick] [--submit-only] [--dir DIR]\n";
       return 2;
     }
   }
@@ -234,19 +250,23 @@ int main(int argc, char** argv) {
     remove_db();
     return 1;
   }
-  double submit_s = 0;
+  double submit_s = 0, submit_cpu_s = 0;
   int64_t before_kb = 0, peak_kb = 0, points = 0;
-  if (std::sscanf(report.c_str(), "%lf %ld %ld %ld", &submit_s, &before_kb, &peak_kb, &points) !=
-      4) {
+  if (std::sscanf(report.c_str(), "%lf %lf %ld %ld %ld", &submit_s, &submit_cpu_s, &before_kb,
+                  &peak_kb, &points) != 5) {
     std::cerr << "the submission's report is unreadable: " << report << "\n";
     remove_db();
     return 1;
   }
   std::cout << absl::StrFormat(
-      "submit     %ld points in %.2f s; the coordinator's peak RSS %.0f MB (%.0f MB before); "
-      "database and WAL %.0f MB\n",
-      points, submit_s, peak_kb / 1024.0, before_kb / 1024.0,
+      "submit     %ld points in %.2f s (%.2f s of CPU); the coordinator's peak RSS %.0f MB "
+      "(%.0f MB before); database and WAL %.0f MB\n",
+      points, submit_s, submit_cpu_s, peak_kb / 1024.0, before_kb / 1024.0,
       (FileBytes(db) + FileBytes(db + "-wal")) / 1e6);
+  if (submit_only) {
+    remove_db();
+    return 0;
+  }
 
   int rc = 0;
   {
