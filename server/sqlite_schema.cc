@@ -71,12 +71,23 @@ absl::StatusOr<SchemaShape> ReadSchemaShape(sqlite3* db) {
                                      " FROM pragma_index_xinfo(?1) WHERE key = 1 ORDER BY seqno",
                                      index[0]));
       std::string columns;
+      bool expression = false;  // a key that is an expression (cid -2), not a column
       for (const std::vector<std::string>& k : keys) {
         absl::StrAppend(&columns, columns.empty() ? "" : ",", k[0], k[1] == "1" ? " DESC" : "",
                         k[2] == "BINARY" ? "" : " COLLATE " + k[2]);
+        expression = expression || k[0] == "-2";
       }
-      shape[absl::StrCat("index ", name, ".", index[0])] = absl::StrCat(
-          "(", columns, ") unique=", index[1], " origin=", index[2], " partial=", index[3]);
+      std::string& entry = shape[absl::StrCat("index ", name, ".", index[0])];
+      entry = absl::StrCat("(", columns, ") unique=", index[1], " origin=", index[2],
+                           " partial=", index[3]);
+      if (expression || index[3] == "1") {
+        // What the expression or the WHERE is shows only in the DDL itself.
+        CLPSWEEP_ASSIGN_OR_RETURN(
+            const auto sql,
+            QueryText(db, "SELECT sql FROM sqlite_master WHERE type = 'index' AND name = ?1",
+                      index[0]));
+        for (const std::vector<std::string>& row : sql) absl::StrAppend(&entry, " sql=", row[0]);
+      }
     }
   }
   return shape;

@@ -75,6 +75,13 @@
 #include "server/store_rows.h"
 #include "server/sweep_recount.h"
 
+// The condition "sweep_points.point_key is `param`", written so that SQLite
+// finds the rows through sweep_points_by_key, which indexes the key's first
+// 16 hex digits (schema 7) rather than all 64: an index a quarter the size,
+// which a sweep of a million points fills in random order.
+#define CLPSWEEP_POINT_KEY_IS(param) \
+  "substr(point_key, 1, 16) = substr(" param ", 1, 16) AND point_key = " param
+
 namespace clpsweep::server {
 
 absl::string_view SweepStateName(SweepState state) {
@@ -198,7 +205,12 @@ void CountResult(absl::string_view status, int64_t n, CountDelta* d) {
 // What WritePoints has written of a sweep's new points and FinishPoints is
 // still to turn into jobs, counts and axes.
 struct PointsWritten {
-  std::vector<int64_t> to_run;  // indexes not yet in a job, ascending
+  // The job being filled: its id (ids are given in order from the table's
+  // next, so that its points can name it before its row is written), its
+  // first and last point and how many it has; none while `open` is 0.
+  int64_t next_job_id = 0;  // 0: not read yet
+  int64_t job_first = 0, job_last = 0;
+  int open = 0;
   CountDelta counts;
   std::set<std::pair<int, int>> robots;             // index, joints
   std::set<std::pair<int, std::string>> resolvers;  // index, kind
@@ -352,13 +364,11 @@ class SqliteStore : public Store {
   // then FinishPoints once.
   absl::Status WritePoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
                            int points_per_job, double now, PointsWritten* written);
-  absl::Status FinishPoints(int64_t sweep_id, int points_per_job, double now,
-                            PointsWritten* written);
+  absl::Status FinishPoints(int64_t sweep_id, double now, PointsWritten* written);
   // Inserts the sweep's row and its counts; its id.
   absl::StatusOr<int64_t> InsertSweep(const NewSweep& sweep, double now);
-  // Queues jobs of points_per_job of the indexes, in order.
-  absl::Status InsertJobs(int64_t sweep_id, absl::Span<const int64_t> indexes, int points_per_job,
-                          double now, CountDelta* counts);
+  // Writes the row of the job being filled, if any, and closes it.
+  absl::Status InsertOpenJob(int64_t sweep_id, double now, PointsWritten* written);
   absl::StatusOr<JobRow> LoadJob(int64_t job_id);
   absl::Status CheckLease(int64_t job_id, const JobRow& job, int64_t token,
                           const std::string& worker_id, double now);
@@ -593,13 +603,19 @@ absl::Status SqliteStore::CheckFile() {
 }
 
 absl::Status SqliteStore::EnsureSchema(bool* created) {
-  CLPSWEEP_ASSIGN_OR_RETURN(
-      Statement tables,
-      Prepare("SELECT count(*), coalesce(sum(name = 'schema_meta'), 0) FROM sqlite_master"
-              " WHERE type = 'table' AND name NOT LIKE 'sqlite_%'"));
-  CLPSWEEP_RETURN_IF_ERROR(tables.Step().status());
-  const int64_t table_count = tables.Int(0);
-  const bool has_meta = tables.Int(1) != 0;
+  int64_t table_count = 0;
+  bool has_meta = false;
+  {
+    // Done with before the migrations: a statement still reading
+    // sqlite_master would keep them from dropping a table.
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement tables,
+        Prepare("SELECT count(*), coalesce(sum(name = 'schema_meta'), 0) FROM sqlite_master"
+                " WHERE type = 'table' AND name NOT LIKE 'sqlite_%'"));
+    CLPSWEEP_RETURN_IF_ERROR(tables.Step().status());
+    table_count = tables.Int(0);
+    has_meta = tables.Int(1) != 0;
+  }
   if (!has_meta) {
     if (table_count > 0) {
       return absl::FailedPreconditionError(
@@ -726,10 +742,10 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
       Statement s,
       Prepare("SELECT sp.idx, sp.robot, sp.resolver, sp.joints, sp.resolver_kind, sp.r, sp.rho,"
               " sp.w0, sp.point_key, r.status, sp.link_scale, sp.dls_lambda, sp.gp_gain"
-              " FROM job_points jp JOIN jobs j ON j.id = jp.job_id"
-              " JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
+              " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
+              " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
               " LEFT JOIN results r ON r.point_key = sp.point_key"
-              " WHERE jp.job_id = ?1 ORDER BY jp.idx"));
+              " WHERE j.id = ?1 AND sp.job_id = ?1 ORDER BY sp.idx"));
   s.BindInt(1, job_id);
   std::vector<JobPoint> points;
   while (true) {
@@ -801,9 +817,10 @@ absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string
         Statement s,
         Prepare("SELECT coalesce(sum(r.status = 'FAILED'), 0),"
                 " coalesce(sum(r.point_key IS NULL), 0)"
-                " FROM job_points jp CROSS JOIN sweep_points sp ON sp.sweep_id = ?2"
-                " AND sp.idx = jp.idx LEFT JOIN results r ON r.point_key = sp.point_key"
-                " WHERE jp.job_id = ?1"));
+                " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = ?2"
+                " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
+                " LEFT JOIN results r ON r.point_key = sp.point_key"
+                " WHERE j.id = ?1 AND sp.job_id = ?1"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, sweep_id).Step().status());
     d.failed_open -= s.Int(0);
     if (to == "FAILED") d.failed_no_result += s.Int(1);
@@ -819,8 +836,8 @@ absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string
 
 absl::StatusOr<std::string> SqliteStore::JobStateOfPoint(int64_t sweep_id, int64_t idx) {
   CLPSWEEP_ASSIGN_OR_RETURN(
-      Statement s, Prepare("SELECT j.state FROM job_points jp CROSS JOIN jobs j ON j.id = jp.job_id"
-                           " WHERE jp.idx = ?2 AND j.sweep_id = ?1"));
+      Statement s, Prepare("SELECT j.state FROM sweep_points sp CROSS JOIN jobs j ON j.id = sp.job_id"
+                           " WHERE sp.sweep_id = ?1 AND sp.idx = ?2"));
   CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).BindInt(2, idx).Step());
   return row ? s.Text(0) : std::string();
 }
@@ -959,8 +976,8 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
   std::vector<std::pair<int64_t, int64_t>> holders;  // sweep id, idx
   {
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                              Prepare("SELECT sweep_id, idx FROM sweep_points WHERE point_key = ?1"
-                                      " ORDER BY sweep_id"));
+                              Prepare("SELECT sweep_id, idx FROM sweep_points"
+                                      " WHERE " CLPSWEEP_POINT_KEY_IS("?1") " ORDER BY sweep_id"));
     s.BindText(1, key);
     while (true) {
       CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
@@ -1161,13 +1178,18 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
                                        int points_per_job, double now) {
   PointsWritten written;
   CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, points, points_per_job, now, &written));
-  return FinishPoints(sweep_id, points_per_job, now, &written);
+  return FinishPoints(sweep_id, now, &written);
 }
 
 absl::Status SqliteStore::WritePoints(int64_t sweep_id,
                                       const std::vector<const engine::SweepPoint*>& points,
                                       int points_per_job, double now, PointsWritten* written) {
   CountDelta& counts = written->counts;
+  if (written->next_job_id == 0) {
+    CLPSWEEP_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT coalesce(max(id), 0) + 1 FROM jobs"));
+    CLPSWEEP_RETURN_IF_ERROR(s.Step().status());
+    written->next_job_id = s.Int(0);
+  }
   for (const engine::SweepPoint* p : points) {
     std::optional<std::string> status;  // of the key's stored result
     {
@@ -1178,12 +1200,18 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
     }
     const bool runs = p->unreachable.empty();
     const bool cached = runs && status && *status != "FAILED";
+    const bool queued = runs && !cached;
+    if (queued) {
+      if (written->open == 0) written->job_first = p->index;
+      written->job_last = p->index;
+      ++written->open;
+    }
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s, Prepare("INSERT INTO sweep_points (sweep_id, idx, robot, resolver, joints,"
                              " resolver_kind, r, rho, w0, point_key, cached, unreachable,"
-                             " link_scale, dls_lambda, gp_gain)"
+                             " link_scale, dls_lambda, gp_gain, job_id)"
                              " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13,"
-                             " ?14, ?15)"));
+                             " ?14, ?15, ?16)"));
     s.BindInt(1, sweep_id)
         .BindInt(2, p->index)
         .BindInt(3, p->robot_index)
@@ -1199,14 +1227,19 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
         .BindReal(13, p->link_scale)
         .BindOptReal(14, p->dls_lambda)
         .BindOptReal(15, p->gp_gain);
+    if (queued) {
+      s.BindInt(16, written->next_job_id);
+    } else {
+      s.BindNull(16);
+    }
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
     ++counts.points;
     counts.cached += cached;
     counts.unreachable += !runs;
     if (status) CountResult(*status, 1, &counts);
-    if (runs && !cached) {
-      written->to_run.push_back(p->index);
-      if (status) ++counts.failed_open;  // a FAILED result the new job retries
+    if (queued && status) ++counts.failed_open;  // a FAILED result the new job retries
+    if (written->open == points_per_job) {
+      CLPSWEEP_RETURN_IF_ERROR(InsertOpenJob(sweep_id, now, written));
     }
     // Robots and resolvers come in runs of the same one.
     if (const std::pair<int, int> robot{p->robot_index, p->spec.arm.joints()};
@@ -1221,42 +1254,28 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
     written->rho.insert(p->rho);
     written->w0.insert(p->w0);
   }
-  // The whole jobs now; the rest once the next points, or none, are known.
-  const size_t whole = written->to_run.size() / points_per_job * points_per_job;
-  CLPSWEEP_RETURN_IF_ERROR(InsertJobs(sweep_id, absl::MakeConstSpan(written->to_run).first(whole),
-                                      points_per_job, now, &counts));
-  written->to_run.erase(written->to_run.begin(),
-                        written->to_run.begin() + static_cast<std::ptrdiff_t>(whole));
   return absl::OkStatus();
 }
 
-absl::Status SqliteStore::InsertJobs(int64_t sweep_id, absl::Span<const int64_t> indexes,
-                                     int points_per_job, double now, CountDelta* counts) {
-  for (size_t first = 0; first < indexes.size(); first += points_per_job) {
-    int64_t job_id = 0;
-    {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                Prepare("INSERT INTO jobs (sweep_id, state, created_at, updated_at)"
-                                        " VALUES (?1, 'QUEUED', ?2, ?2)"));
-      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).BindReal(2, now).Run());
-      job_id = conn_.LastInsertRowid();
-    }
-    const size_t last = std::min(indexes.size(), first + points_per_job);
-    for (size_t i = first; i < last; ++i) {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                Prepare("INSERT INTO job_points (job_id, idx) VALUES (?1, ?2)"));
-      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, indexes[i]).Run());
-    }
-    ++counts->jobs;
-  }
+absl::Status SqliteStore::InsertOpenJob(int64_t sweep_id, double now, PointsWritten* written) {
+  if (written->open == 0) return absl::OkStatus();
+  CLPSWEEP_ASSIGN_OR_RETURN(
+      Statement s, Prepare("INSERT INTO jobs (id, sweep_id, state, created_at, updated_at,"
+                           " first_idx, last_idx) VALUES (?1, ?2, 'QUEUED', ?3, ?3, ?4, ?5)"));
+  CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, written->next_job_id)
+                               .BindInt(2, sweep_id)
+                               .BindReal(3, now)
+                               .BindInt(4, written->job_first)
+                               .BindInt(5, written->job_last)
+                               .Run());
+  ++written->next_job_id;
+  written->open = 0;
+  ++written->counts.jobs;
   return absl::OkStatus();
 }
 
-absl::Status SqliteStore::FinishPoints(int64_t sweep_id, int points_per_job, double now,
-                                       PointsWritten* written) {
-  CLPSWEEP_RETURN_IF_ERROR(
-      InsertJobs(sweep_id, written->to_run, points_per_job, now, &written->counts));
-  written->to_run.clear();
+absl::Status SqliteStore::FinishPoints(int64_t sweep_id, double now, PointsWritten* written) {
+  CLPSWEEP_RETURN_IF_ERROR(InsertOpenJob(sweep_id, now, written));
   // The axes' values, for surfaces (GetSweepPointsAt).
   const auto add_axis = [&](absl::string_view axis, auto bind_value,
                             absl::string_view detail) -> absl::Status {
@@ -1333,7 +1352,7 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweepFrom(const NewSweep& sweep,
       return WritePoints(sweep_id, chunk_points, sweep.points_per_job, now, &written);
     }));
     if (!last) return absl::InvalidArgumentError("a sweep needs at least one point");
-    CLPSWEEP_RETURN_IF_ERROR(FinishPoints(sweep_id, sweep.points_per_job, now, &written));
+    CLPSWEEP_RETURN_IF_ERROR(FinishPoints(sweep_id, now, &written));
     return LoadSweepInfo(sweep_id);
   });
 }
@@ -1398,8 +1417,8 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
     for (const engine::SweepPoint* p : sorted) {
       CLPSWEEP_ASSIGN_OR_RETURN(
           Statement s,
-          Prepare(
-              "SELECT 1 FROM sweep_points WHERE sweep_id = ?1 AND (point_key = ?2 OR idx = ?3)"));
+          Prepare("SELECT 1 FROM sweep_points WHERE sweep_id = ?1"
+                  " AND ((" CLPSWEEP_POINT_KEY_IS("?2") ") OR idx = ?3)"));
       CLPSWEEP_ASSIGN_OR_RETURN(
           const bool exists,
           s.BindInt(1, sweep_id).BindText(2, p->key).BindInt(3, p->index).Step());
@@ -1665,16 +1684,18 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
       CLPSWEEP_ASSIGN_OR_RETURN(
           Statement touch,
           Prepare("UPDATE sweeps SET updated_at = max(updated_at, ?2) WHERE id IN"
-                  " (SELECT other.sweep_id FROM job_points jp JOIN jobs j ON j.id = jp.job_id"
-                  " JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
-                  " JOIN sweep_points other ON other.point_key = sp.point_key"
-                  " WHERE jp.job_id = ?1)"));
+                  " (SELECT other.sweep_id FROM jobs j CROSS JOIN sweep_points sp"
+                  " ON sp.sweep_id = j.sweep_id AND sp.idx BETWEEN j.first_idx AND j.last_idx"
+                  " JOIN sweep_points other ON substr(other.point_key, 1, 16)"
+                  " = substr(sp.point_key, 1, 16) AND other.point_key = sp.point_key"
+                  " WHERE j.id = ?1 AND sp.job_id = ?1)"));
       return touch.BindInt(1, job_id).BindReal(2, now).Run();
     }
     std::set<int64_t> sweeps = {job.sweep_id};
     for (const std::string* key : written) {
       CLPSWEEP_ASSIGN_OR_RETURN(Statement holders,
-                                Prepare("SELECT sweep_id FROM sweep_points WHERE point_key = ?1"));
+                                Prepare("SELECT sweep_id FROM sweep_points"
+                                        " WHERE " CLPSWEEP_POINT_KEY_IS("?1")));
       holders.BindText(1, *key);
       while (true) {
         CLPSWEEP_ASSIGN_OR_RETURN(const bool row, holders.Step());
@@ -1977,9 +1998,9 @@ absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
         // CROSS JOIN keeps SQLite from scanning the whole sweep for it.
-        Prepare("SELECT count(*) FROM jobs j CROSS JOIN job_points jp ON jp.job_id = j.id"
-                " CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
-                " CROSS JOIN results r ON r.point_key = sp.point_key"
+        Prepare("SELECT count(*) FROM jobs j CROSS JOIN sweep_points sp"
+                " ON sp.sweep_id = j.sweep_id AND sp.idx BETWEEN j.first_idx AND j.last_idx"
+                " AND sp.job_id = j.id CROSS JOIN results r ON r.point_key = sp.point_key"
                 " WHERE j.sweep_id = ?1 AND j.state IN ('QUEUED', 'LEASED')"
                 " AND r.status = 'FAILED'"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
@@ -1991,9 +2012,9 @@ absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
     // file could not take one): settled, as failed. Usually none.
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
-        Prepare("SELECT count(*) FROM jobs j CROSS JOIN job_points jp ON jp.job_id = j.id"
-                " CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id AND sp.idx = jp.idx"
-                " LEFT JOIN results r ON r.point_key = sp.point_key"
+        Prepare("SELECT count(*) FROM jobs j CROSS JOIN sweep_points sp"
+                " ON sp.sweep_id = j.sweep_id AND sp.idx BETWEEN j.first_idx AND j.last_idx"
+                " AND sp.job_id = j.id LEFT JOIN results r ON r.point_key = sp.point_key"
                 " WHERE j.sweep_id = ?1 AND j.state = 'FAILED' AND r.point_key IS NULL"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     failed_without_result = s.Int(0);
@@ -2005,7 +2026,8 @@ absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
         Statement s,
         Prepare("SELECT count(*), coalesce(sum(state IN ('DONE', 'FAILED')), 0),"
                 " coalesce(sum(state = 'CANCELLED'), 0), coalesce(sum(state = 'LEASED'), 0)"
-                " FROM jobs WHERE sweep_id = ?1"));
+                " FROM jobs WHERE sweep_id = ?1"
+                " AND state IN ('QUEUED', 'LEASED', 'DONE', 'FAILED', 'CANCELLED')"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     info.jobs_total = s.Int(0);
     info.jobs_done = s.Int(1);

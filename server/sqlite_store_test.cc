@@ -1189,7 +1189,7 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   });
   query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
-        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 6); });
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 7); });
   // LYAPUNOV's row of schema 3 (FullResult's): scalars REAL, arrays packed.
   query(
       "SELECT typeof(kaplan_yorke), steps_per_cycle, length(exponents), length(block_std),"
@@ -1257,10 +1257,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
 TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
   TempDb db("version");
   { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
-  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 7 WHERE key = 'schema_version'");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 8 WHERE key = 'schema_version'");
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 7; this build reads versions 1 to 6"),
+  EXPECT_NE(store.status().message().find("schema version 8; this build reads versions 1 to 7"),
             std::string::npos)
       << store.status();
 }
@@ -1281,8 +1281,29 @@ void StoreAnOldSweep(const std::string& path, const engine::PointResult& first,
                   .ok());
 }
 
-// Takes schema 6's tables and indexes away again, for a file of schema 5.
+// Takes schema 7 away again, for a file of schema 6: a job_points row for
+// each point of a job, and the indexes as they were.
+void DropSchemaSeven(const std::string& path) {
+  for (const char* sql :
+       {"CREATE TABLE job_points (job_id INTEGER NOT NULL REFERENCES jobs (id),"
+        " idx INTEGER NOT NULL, PRIMARY KEY (job_id, idx)) WITHOUT ROWID",
+        "INSERT INTO job_points (job_id, idx)"
+        " SELECT job_id, idx FROM sweep_points WHERE job_id IS NOT NULL",
+        "CREATE INDEX job_points_by_idx ON job_points (idx)",
+        "ALTER TABLE sweep_points DROP COLUMN job_id", "ALTER TABLE jobs DROP COLUMN first_idx",
+        "ALTER TABLE jobs DROP COLUMN last_idx", "DROP INDEX sweep_points_by_key",
+        "CREATE INDEX sweep_points_by_key ON sweep_points (point_key)",
+        "DROP INDEX jobs_by_lease_token",
+        "CREATE UNIQUE INDEX jobs_by_lease_token ON jobs (lease_token)",
+        "CREATE INDEX jobs_by_sweep ON jobs (sweep_id, state)",
+        "UPDATE schema_meta SET value = 6 WHERE key = 'schema_version'"}) {
+    ExecOnFile(path, sql);
+  }
+}
+
+// Takes schema 7 and 6 away again, for a file of schema 5.
 void DropSchemaSix(const std::string& path) {
+  DropSchemaSeven(path);
   for (const char* sql : {"DROP TABLE sweep_counts", "DROP TABLE sweep_axes",
                           "DROP INDEX sweep_points_by_place", "DROP INDEX job_points_by_idx"}) {
     ExecOnFile(path, sql);
@@ -1333,7 +1354,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   ExpectSameBits(expected, old);
 
   // Migrated through 2, 3 and 4 to the current version.
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 6);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
 
   ASSERT_TRUE(store->CreateSweep(MakeSweep("new", Keys(5, 1), 1), kT0 + 2).ok());
   absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0 + 2, kTtl);
@@ -1420,7 +1441,7 @@ TEST(SqliteStoreFileTest, ReadOnlyRefusesWhatItCannotReadAndCreatesNothing) {
   const std::string bytes = FileBytes(old.path());
   store = OpenSqliteStoreReadOnly(old.path());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 6"),
+  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 7"),
             std::string::npos)
       << store.status();
   EXPECT_EQ(FileBytes(old.path()), bytes);
@@ -1506,7 +1527,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaFourFile) {
   ExpectSameBits(FullResult(3), *(*points)[0].result);
   ExpectSameBits(FullResult(4), *(*points)[1].result);
 
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 6);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
 
   engine::SweepPoint scaled = MakePoint(2, Key(2));
   scaled.link_scale = 2.0;
@@ -1583,6 +1604,16 @@ TEST(SqliteStoreFileTest, RefusesAFileWhoseSchemaIsNotTheStores) {
       {"ALTER TABLE jobs DROP COLUMN last_error", "jobs"},
       {"ALTER TABLE sweeps ADD COLUMN owner TEXT", "sweeps"},
       {"DROP INDEX jobs_by_state; CREATE INDEX jobs_by_state ON jobs (state)", "jobs_by_state"},
+      // Schema 6's key index, and one on another expression of the key.
+      {"DROP INDEX sweep_points_by_key;"
+       " CREATE INDEX sweep_points_by_key ON sweep_points (point_key)",
+       "sweep_points_by_key"},
+      {"DROP INDEX sweep_points_by_key;"
+       " CREATE INDEX sweep_points_by_key ON sweep_points (substr(point_key, 1, 8))",
+       "sweep_points_by_key"},
+      {"DROP INDEX jobs_by_lease_token;"
+       " CREATE UNIQUE INDEX jobs_by_lease_token ON jobs (lease_token)",
+       "jobs_by_lease_token"},
   };
   for (const auto& [sql, named] : damage) {
     TempDb db("schema");
@@ -1976,7 +2007,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaFiveFile) {
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
   ASSERT_NE(store, nullptr);
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 6);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
   sqlite3* raw = nullptr;
   ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
   for (int64_t id : {1, 2}) {
@@ -2009,6 +2040,102 @@ TEST(SqliteStoreFileTest, MigratesASchemaFiveFile) {
   EXPECT_EQ(axes.resolvers[0].second, engine::ResolverKind::kDls);
   ASSERT_EQ(points->size(), 1u);
   EXPECT_EQ((*points)[0].ref.index, 1);
+}
+
+// A file of schema 6 (a job_points row for each point of a job) opens
+// migrated to 7: every job keeps its points, in order, whatever its state;
+// the counts are the recount's; and the jobs still to run lease, complete
+// and fail as before.
+TEST(SqliteStoreFileTest, MigratesASchemaSixFile) {
+  TempDb db("migrate6");
+  StoreAnOldSweep(db.path(), FullResult(3), FullResult(4));  // sweep 1: one job, DONE
+  std::vector<SweepInfo> before;
+  std::map<int64_t, std::vector<int64_t>> job_points;  // job id: its points' indexes
+  int64_t queued_job = 0;
+  LeasedJob held;  // leased under schema 6, completed under 7
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_NE(store, nullptr);
+    NewSweep second = MakeSweep("second", Keys(1, 9), 2);  // key-1 cached
+    second.points[4].unreachable = "out of reach";
+    ASSERT_TRUE(store->CreateSweep(second, kT0 + 2).ok());
+    // Sweep 2's jobs: [key-2, key-3], [key-4, key-6] (key-5 a hole),
+    // [key-7, key-8], [key-9].
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 3, 0, kT0 + 2, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 3u);
+    for (const LeasedJob& job : *jobs) {
+      for (const PointRef& p : job.points) job_points[job.job_id].push_back(p.index);
+    }
+    ASSERT_TRUE(
+        store->FailJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w", "boom", false, kT0 + 3)
+            .ok());
+    std::vector<KeyedResult> done;
+    for (const PointRef& p : (*jobs)[1].points) done.push_back({p.key, FullResult(p.joints)});
+    ASSERT_TRUE(
+        store->CompleteJob((*jobs)[1].job_id, (*jobs)[1].lease_token, "w", done, kT0 + 3).ok());
+    for (int64_t id : {1, 2}) before.push_back(*store->GetSweep(id));
+    held = (*jobs)[2];
+    queued_job = held.job_id + 1;
+  }
+  EXPECT_EQ(job_points.begin()->second, (std::vector<int64_t>{1, 2}));
+  EXPECT_EQ(std::next(job_points.begin())->second, (std::vector<int64_t>{3, 5}));
+  DropSchemaSeven(db.path());
+  ASSERT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM job_points"), 9);
+
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM sqlite_master"
+                                      " WHERE name IN ('job_points', 'job_points_by_idx')"),
+            0);
+  // Every point that was in a job is in the same one, and in no other.
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM sweep_points WHERE job_id IS NOT NULL"),
+            9);
+  for (const auto& [job_id, indexes] : job_points) {
+    // The indexes (each a digit here) read as one number: 12 for 1 and 2.
+    const std::string sql = absl::StrCat(
+        "SELECT CAST(group_concat(idx, '') AS INTEGER) FROM (SELECT sp.idx FROM jobs j",
+        " JOIN sweep_points sp ON sp.sweep_id = j.sweep_id",
+        " AND sp.idx BETWEEN j.first_idx AND j.last_idx AND sp.job_id = j.id WHERE j.id = ",
+        job_id, " ORDER BY sp.idx)");
+    int64_t want = 0;
+    for (int64_t i : indexes) want = 10 * want + i;
+    EXPECT_EQ(QueryIntOnFile(db.path(), sql.c_str()), want) << "job " << job_id;
+  }
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+  for (int64_t id : {1, 2}) {
+    absl::StatusOr<SweepInfo> got = store->GetSweep(id);
+    ASSERT_TRUE(got.ok()) << got.status();
+    ExpectSameInfo(before[id - 1], *got, absl::StrCat("sweep ", id));
+    absl::StatusOr<SweepInfo> recount = RecountSweep(raw, id);
+    ASSERT_TRUE(recount.ok());
+    ExpectSameInfo(*recount, *got, absl::StrCat("recount of sweep ", id));
+  }
+  // The job that failed once is retried and the last one, never leased,
+  // leases with its one point; they and the one leased before complete, and
+  // the sweep is done.
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 4, 0, kT0 + 4, kTtl);
+  ASSERT_TRUE(jobs.ok()) << jobs.status();
+  ASSERT_EQ(jobs->size(), 2u);
+  jobs->push_back(held);
+  EXPECT_EQ((*jobs)[0].job_id, job_points.begin()->first);
+  EXPECT_EQ((*jobs)[1].job_id, queued_job);
+  ASSERT_EQ((*jobs)[1].points.size(), 1u);
+  EXPECT_EQ((*jobs)[1].points[0].key, Key(9));
+  for (const LeasedJob& job : *jobs) {
+    std::vector<KeyedResult> results;
+    for (const PointRef& p : job.points) results.push_back({p.key, FullResult(p.joints)});
+    ASSERT_TRUE(store->CompleteJob(job.job_id, job.lease_token, "w", results, kT0 + 5).ok());
+  }
+  absl::StatusOr<SweepInfo> after = store->GetSweep(2);
+  ASSERT_TRUE(after.ok());
+  absl::StatusOr<SweepInfo> recount = RecountSweep(raw, 2);
+  ASSERT_TRUE(recount.ok());
+  ExpectSameInfo(*recount, *after, "sweep 2 after its last jobs");
+  EXPECT_EQ(after->state, SweepState::kDone);
+  EXPECT_EQ(after->points_done, after->points_total);
+  sqlite3_close(raw);
 }
 
 // A surface read by place (ReadSurface) is the surface over every point of
@@ -2118,8 +2245,8 @@ TEST(SqliteStoreFileTest, SweepsMadeInPiecesAreStoredWholeOrNotAtAll) {
   const auto rows = [&](const char* table) {
     return QueryIntOnFile(db.path(), absl::StrCat("SELECT count(*) FROM ", table).c_str());
   };
-  const std::vector<std::string> tables = {"sweeps",     "sweep_points", "jobs",
-                                           "job_points", "sweep_counts", "sweep_axes"};
+  const std::vector<std::string> tables = {"sweeps", "sweep_points", "jobs", "sweep_counts",
+                                           "sweep_axes"};
   std::vector<int64_t> before;
   for (const std::string& t : tables) before.push_back(rows(t.c_str()));
   EXPECT_EQ(store
