@@ -1,8 +1,12 @@
 #include "server/coordinator.h"
 
 #include <algorithm>
+#include <condition_variable>
+#include <deque>
 #include <map>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -22,6 +26,61 @@ constexpr int kMaxLeasesPerHeartbeat = 16384;
 constexpr size_t kSubmitChunkPoints = 4096;
 // Engine versions are short names; a longer one is not repeated back.
 constexpr size_t kMaxEngineVersionBytes = 64;
+
+// The chunks a submission's expansion may have made ahead of the store.
+constexpr size_t kSubmitChunksAhead = 2;
+
+// ExpandSweepInChunks into `store`, the points made and keyed on a thread of
+// their own while the store writes the chunk before: the same chunks in the
+// same order, so the same rows, with at most kSubmitChunksAhead chunks more
+// held. The store's error if it failed, else the expansion's.
+absl::Status ExpandAhead(const engine::SweepSpec& sweep, const engine::SweepLimits& limits,
+                         const Store::PointChunkSink& store) {
+  std::mutex mu;
+  std::condition_variable changed;
+  std::deque<std::vector<engine::SweepPoint>> ready;  // guarded by mu, as are the next two
+  bool expanded = false;
+  bool stopped = false;  // the store failed: no more chunks
+  absl::Status expansion;
+  std::thread maker([&] {
+    absl::Status s = engine::ExpandSweepInChunks(
+        sweep, limits, kSubmitChunkPoints,
+        [&](std::vector<engine::SweepPoint>& points) -> absl::Status {
+          std::unique_lock<std::mutex> lock(mu);
+          changed.wait(lock, [&] { return ready.size() < kSubmitChunksAhead || stopped; });
+          if (stopped) return absl::CancelledError("the store took no more points");
+          ready.push_back(std::move(points));
+          points.clear();
+          changed.notify_all();
+          return absl::OkStatus();
+        });
+    std::lock_guard<std::mutex> lock(mu);
+    expansion = std::move(s);
+    expanded = true;
+    changed.notify_all();
+  });
+  absl::Status stored;
+  while (true) {
+    std::vector<engine::SweepPoint> points;
+    {
+      std::unique_lock<std::mutex> lock(mu);
+      changed.wait(lock, [&] { return !ready.empty() || expanded; });
+      if (ready.empty()) break;
+      points = std::move(ready.front());
+      ready.pop_front();
+      changed.notify_all();
+    }
+    stored = store(points);
+    if (!stored.ok()) {
+      std::lock_guard<std::mutex> lock(mu);
+      stopped = true;
+      changed.notify_all();
+      break;
+    }
+  }
+  maker.join();
+  return stored.ok() ? expansion : stored;
+}
 
 // Every worker call names its worker: not empty, and bounded.
 absl::Status CheckWorkerId(const std::string& worker_id) {
@@ -61,13 +120,12 @@ absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
     return absl::InternalError("cannot encode the sweep spec");
   }
   // The points go into the store as they are made, a chunk at a time, so
-  // that a sweep of millions is never held whole; an invalid one is found
-  // in the same pass and leaves nothing stored.
+  // that a sweep of millions is never held whole (the next chunks are made
+  // while the store writes one); an invalid one is found in the same pass
+  // and leaves nothing stored.
   absl::StatusOr<SweepInfo> info = store_->CreateSweepFrom(
       created,
-      [&](const Store::PointChunkSink& sink) {
-        return engine::ExpandSweepInChunks(*sweep, options_.limits, kSubmitChunkPoints, sink);
-      },
+      [&](const Store::PointChunkSink& sink) { return ExpandAhead(*sweep, options_.limits, sink); },
       clock_->Now());
   if (info.ok()) Publish(info->id);
   return info;
