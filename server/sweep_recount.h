@@ -15,8 +15,9 @@
 
 namespace clpsweep::server {
 
-// NOT_FOUND for a sweep `db` does not hold. Reads no table of schema 6, so
-// it counts a file of schema 4 or 5 as well.
+// NOT_FOUND for a sweep `db` does not hold. Reads no table of schema 6, but
+// finds a job's points as schema 7 names them (sweep_points.job_id), so it
+// counts a file of schema 7 only.
 absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id);
 
 }  // namespace clpsweep::server

@@ -115,10 +115,10 @@ def job_results(db, job_id):
     """(point key, result rows, status, computed_at) of each point of a job."""
     return harness.query(
         db, "SELECT p.point_key, count(r.point_key), max(r.status), max(r.computed_at)"
-            " FROM job_points jp JOIN jobs j ON j.id = jp.job_id"
-            " JOIN sweep_points p ON p.sweep_id = j.sweep_id AND p.idx = jp.idx"
+            " FROM jobs j JOIN sweep_points p ON p.sweep_id = j.sweep_id"
+            " AND p.idx BETWEEN j.first_idx AND j.last_idx AND p.job_id = j.id"
             " LEFT JOIN results r ON r.point_key = p.point_key"
-            " WHERE jp.job_id = ? GROUP BY p.point_key ORDER BY p.point_key", job_id)
+            " WHERE j.id = ? GROUP BY p.point_key ORDER BY p.point_key", job_id)
 
 
 def done_since(db, worker, since):

@@ -30,10 +30,12 @@ except ImportError as e:
 # none, version 3 adds a table (result_lyapunov), version 4 a column
 # (sweep_points.unreachable: holes, which have no results row and so are
 # left out here as any point without an OK result is) and version 5 columns
-# of sweep_points (the optional axes), and version 6 tables this reader does
-# not read (sweep_counts, sweep_axes), so this reader's queries hold for all
-# six.
-SCHEMA_VERSIONS = (1, 2, 3, 4, 5, 6)
+# of sweep_points (the optional axes), version 6 tables this reader does
+# not read (sweep_counts, sweep_axes), and version 7 changes only what names
+# a job's points (jobs.first_idx, last_idx and sweep_points.job_id instead of
+# job_points) and indexes, which this reader does not read either, so its
+# queries hold for all seven.
+SCHEMA_VERSIONS = (1, 2, 3, 4, 5, 6, 7)
 
 
 def connect(path):
