@@ -1764,7 +1764,7 @@ TEST_F(ServiceTest, QueryCommandsReadADatabaseFileWithoutAServer) {
   run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--db", old.string()}, {},
                  dir_);
   EXPECT_EQ(run.code, 1);
-  EXPECT_NE(run.err.find("schema version 3, older than this build's 6"), std::string::npos)
+  EXPECT_NE(run.err.find("schema version 3, older than this build's 7"), std::string::npos)
       << run.err;
   EXPECT_NE(run.err.find("opening it once with `clpsweep run`"), std::string::npos) << run.err;
   EXPECT_EQ(FileBytes(old), old_bytes);
