@@ -124,8 +124,8 @@ int SubmitInChild(const std::string& db, const Size& size, int fd) {
     std::cerr << "submit: " << info.status() << "\n";
     return 1;
   }
-  const std::string report = absl::StrCat(seconds, " ", cpu_seconds, " ", before_kb, " ", ProcStatusKb("VmHWM"), " ",
-                                          info->points_total, "\n");
+  const std::string report = absl::StrCat(seconds, " ", cpu_seconds, " ", before_kb, " ",
+                                          ProcStatusKb("VmHWM"), " ", info->points_total, "\n");
   if (write(fd, report.data(), report.size()) != static_cast<ssize_t>(report.size())) return 1;
   return 0;
 }

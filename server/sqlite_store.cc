@@ -813,14 +813,13 @@ absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string
   if (IsOpen(from) && !IsOpen(to)) {
     // Its points' FAILED results are settled now, and those without a
     // result count as failed when it fails for good.
-    CLPSWEEP_ASSIGN_OR_RETURN(
-        Statement s,
-        Prepare("SELECT coalesce(sum(r.status = 'FAILED'), 0),"
-                " coalesce(sum(r.point_key IS NULL), 0)"
-                " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = ?2"
-                " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-                " LEFT JOIN results r ON r.point_key = sp.point_key"
-                " WHERE j.id = ?1 AND sp.job_id = ?1"));
+    CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                              Prepare("SELECT coalesce(sum(r.status = 'FAILED'), 0),"
+                                      " coalesce(sum(r.point_key IS NULL), 0)"
+                                      " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = ?2"
+                                      " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
+                                      " LEFT JOIN results r ON r.point_key = sp.point_key"
+                                      " WHERE j.id = ?1 AND sp.job_id = ?1"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, sweep_id).Step().status());
     d.failed_open -= s.Int(0);
     if (to == "FAILED") d.failed_no_result += s.Int(1);
@@ -836,8 +835,9 @@ absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string
 
 absl::StatusOr<std::string> SqliteStore::JobStateOfPoint(int64_t sweep_id, int64_t idx) {
   CLPSWEEP_ASSIGN_OR_RETURN(
-      Statement s, Prepare("SELECT j.state FROM sweep_points sp CROSS JOIN jobs j ON j.id = sp.job_id"
-                           " WHERE sp.sweep_id = ?1 AND sp.idx = ?2"));
+      Statement s,
+      Prepare("SELECT j.state FROM sweep_points sp CROSS JOIN jobs j ON j.id = sp.job_id"
+              " WHERE sp.sweep_id = ?1 AND sp.idx = ?2"));
   CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).BindInt(2, idx).Step());
   return row ? s.Text(0) : std::string();
 }
@@ -1415,10 +1415,9 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
     // new indexes must follow the existing ones.
     std::vector<const engine::SweepPoint*> fresh;
     for (const engine::SweepPoint* p : sorted) {
-      CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement s,
-          Prepare("SELECT 1 FROM sweep_points WHERE sweep_id = ?1"
-                  " AND ((" CLPSWEEP_POINT_KEY_IS("?2") ") OR idx = ?3)"));
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                                Prepare("SELECT 1 FROM sweep_points WHERE sweep_id = ?1"
+                                        " AND ((" CLPSWEEP_POINT_KEY_IS("?2") ") OR idx = ?3)"));
       CLPSWEEP_ASSIGN_OR_RETURN(
           const bool exists,
           s.BindInt(1, sweep_id).BindText(2, p->key).BindInt(3, p->index).Step());
@@ -1693,9 +1692,8 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
     }
     std::set<int64_t> sweeps = {job.sweep_id};
     for (const std::string* key : written) {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement holders,
-                                Prepare("SELECT sweep_id FROM sweep_points"
-                                        " WHERE " CLPSWEEP_POINT_KEY_IS("?1")));
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement holders, Prepare("SELECT sweep_id FROM sweep_points"
+                                                           " WHERE " CLPSWEEP_POINT_KEY_IS("?1")));
       holders.BindText(1, *key);
       while (true) {
         CLPSWEEP_ASSIGN_OR_RETURN(const bool row, holders.Step());

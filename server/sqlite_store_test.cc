@@ -2085,8 +2085,9 @@ TEST(SqliteStoreFileTest, MigratesASchemaSixFile) {
   std::unique_ptr<Store> store = OpenOrDie(db.path());
   ASSERT_NE(store, nullptr);
   EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
-  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM sqlite_master"
-                                      " WHERE name IN ('job_points', 'job_points_by_idx')"),
+  EXPECT_EQ(QueryIntOnFile(db.path(),
+                           "SELECT count(*) FROM sqlite_master"
+                           " WHERE name IN ('job_points', 'job_points_by_idx')"),
             0);
   // Every point that was in a job is in the same one, and in no other.
   EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM sweep_points WHERE job_id IS NOT NULL"),
@@ -2096,8 +2097,8 @@ TEST(SqliteStoreFileTest, MigratesASchemaSixFile) {
     const std::string sql = absl::StrCat(
         "SELECT CAST(group_concat(idx, '') AS INTEGER) FROM (SELECT sp.idx FROM jobs j",
         " JOIN sweep_points sp ON sp.sweep_id = j.sweep_id",
-        " AND sp.idx BETWEEN j.first_idx AND j.last_idx AND sp.job_id = j.id WHERE j.id = ",
-        job_id, " ORDER BY sp.idx)");
+        " AND sp.idx BETWEEN j.first_idx AND j.last_idx AND sp.job_id = j.id WHERE j.id = ", job_id,
+        " ORDER BY sp.idx)");
     int64_t want = 0;
     for (int64_t i : indexes) want = 10 * want + i;
     EXPECT_EQ(QueryIntOnFile(db.path(), sql.c_str()), want) << "job " << job_id;
