@@ -78,9 +78,11 @@
 // The condition "sweep_points.point_key is `param`", written so that SQLite
 // finds the rows through sweep_points_by_key, which indexes the key's first
 // 16 hex digits (schema 7) rather than all 64: an index a quarter the size,
-// which a sweep of a million points fills in random order.
+// which a sweep of a million points fills in random order. The + keeps
+// SQLite from putting `param` for point_key into the first term, which
+// would then no longer name the index's expression (a scan of every point).
 #define CLPSWEEP_POINT_KEY_IS(param) \
-  "substr(point_key, 1, 16) = substr(" param ", 1, 16) AND point_key = " param
+  "substr(point_key, 1, 16) = substr(" param ", 1, 16) AND +point_key = " param
 
 namespace clpsweep::server {
 
@@ -1415,9 +1417,13 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
     // new indexes must follow the existing ones.
     std::vector<const engine::SweepPoint*> fresh;
     for (const engine::SweepPoint* p : sorted) {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                Prepare("SELECT 1 FROM sweep_points WHERE sweep_id = ?1"
-                                        " AND ((" CLPSWEEP_POINT_KEY_IS("?2") ") OR idx = ?3)"));
+      // Two searches, by index and by key: as one OR, SQLite would read
+      // every point of the sweep.
+      CLPSWEEP_ASSIGN_OR_RETURN(
+          Statement s,
+          Prepare("SELECT 1 FROM sweep_points WHERE sweep_id = ?1 AND idx = ?3 UNION ALL"
+                  " SELECT 1 FROM sweep_points WHERE " CLPSWEEP_POINT_KEY_IS("?2")
+                  " AND sweep_id = ?1"));
       CLPSWEEP_ASSIGN_OR_RETURN(
           const bool exists,
           s.BindInt(1, sweep_id).BindText(2, p->key).BindInt(3, p->index).Step());

@@ -2042,6 +2042,44 @@ TEST(SqliteStoreFileTest, MigratesASchemaFiveFile) {
   EXPECT_EQ((*points)[0].ref.index, 1);
 }
 
+// A key's points are found through sweep_points_by_key, as SCHEMA.md says
+// to ask for them, and not when asked for by point_key alone; a job's
+// points through the primary key.
+TEST(SqliteStoreFileTest, KeysAndJobsAreSoughtThroughTheirIndexes) {
+  TempDb db("plans");
+  { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+  const auto plan = [&](const std::string& sql) {
+    std::string details;
+    sqlite3_stmt* stmt = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(raw, ("EXPLAIN QUERY PLAN " + sql).c_str(), -1, &stmt, nullptr),
+              SQLITE_OK)
+        << sqlite3_errmsg(raw);
+    while (sqlite3_step(stmt) == SQLITE_ROW) {
+      absl::StrAppend(&details, reinterpret_cast<const char*>(sqlite3_column_text(stmt, 3)), "; ");
+    }
+    sqlite3_finalize(stmt);
+    return details;
+  };
+  const std::string by_key =
+      plan("SELECT sweep_id, idx FROM sweep_points WHERE substr(point_key, 1, 16) ="
+           " substr(?1, 1, 16) AND +point_key = ?1 ORDER BY sweep_id");
+  EXPECT_NE(by_key.find("USING INDEX sweep_points_by_key"), std::string::npos) << by_key;
+  // Without the +, SQLite puts ?1 for point_key into the first term.
+  const std::string rewritten =
+      plan("SELECT sweep_id, idx FROM sweep_points WHERE substr(point_key, 1, 16) ="
+           " substr(?1, 1, 16) AND point_key = ?1");
+  EXPECT_EQ(rewritten.find("sweep_points_by_key"), std::string::npos) << rewritten;
+  const std::string job =
+      plan("SELECT sp.idx FROM jobs j JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
+           " AND sp.idx BETWEEN j.first_idx AND j.last_idx AND sp.job_id = j.id WHERE j.id = ?1");
+  EXPECT_NE(job.find("SEARCH sp USING PRIMARY KEY (sweep_id=? AND idx>? AND idx<?)"),
+            std::string::npos)
+      << job;
+  sqlite3_close(raw);
+}
+
 // A file of schema 6 (a job_points row for each point of a job) opens
 // migrated to 7: every job keeps its points, in order, whatever its state;
 // the counts are the recount's; and the jobs still to run lease, complete

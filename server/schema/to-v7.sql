@@ -29,7 +29,9 @@ CREATE UNIQUE INDEX jobs_by_lease_token ON jobs (lease_token) WHERE lease_token 
 -- A point's key sought by its first 16 hex digits (64 bits), then
 -- compared whole: index entries a quarter the size, which a sweep's keys,
 -- being hashes, go into in random order. Queries name the same expression:
--- WHERE substr(point_key, 1, 16) = substr(?1, 1, 16) AND point_key = ?1.
+-- WHERE substr(point_key, 1, 16) = substr(?1, 1, 16) AND +point_key = ?1
+-- (without the +, SQLite puts ?1 into the first term, which then no longer
+-- names the index's expression).
 DROP INDEX sweep_points_by_key;
 CREATE INDEX sweep_points_by_key ON sweep_points (substr(point_key, 1, 16));
 UPDATE schema_meta SET value = 7 WHERE key = 'schema_version';
