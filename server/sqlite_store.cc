@@ -1422,8 +1422,8 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
       CLPSWEEP_ASSIGN_OR_RETURN(
           Statement s,
           Prepare("SELECT 1 FROM sweep_points WHERE sweep_id = ?1 AND idx = ?3 UNION ALL"
-                  " SELECT 1 FROM sweep_points WHERE " CLPSWEEP_POINT_KEY_IS("?2")
-                  " AND sweep_id = ?1"));
+                  " SELECT 1 FROM sweep_points WHERE sweep_id = ?1"
+                  " AND " CLPSWEEP_POINT_KEY_IS("?2")));
       CLPSWEEP_ASSIGN_OR_RETURN(
           const bool exists,
           s.BindInt(1, sweep_id).BindText(2, p->key).BindInt(3, p->index).Step());

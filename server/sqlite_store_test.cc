@@ -2062,18 +2062,18 @@ TEST(SqliteStoreFileTest, KeysAndJobsAreSoughtThroughTheirIndexes) {
     sqlite3_finalize(stmt);
     return details;
   };
-  const std::string by_key =
-      plan("SELECT sweep_id, idx FROM sweep_points WHERE substr(point_key, 1, 16) ="
-           " substr(?1, 1, 16) AND +point_key = ?1 ORDER BY sweep_id");
+  const std::string by_key = plan(
+      "SELECT sweep_id, idx FROM sweep_points WHERE substr(point_key, 1, 16) ="
+      " substr(?1, 1, 16) AND +point_key = ?1 ORDER BY sweep_id");
   EXPECT_NE(by_key.find("USING INDEX sweep_points_by_key"), std::string::npos) << by_key;
   // Without the +, SQLite puts ?1 for point_key into the first term.
-  const std::string rewritten =
-      plan("SELECT sweep_id, idx FROM sweep_points WHERE substr(point_key, 1, 16) ="
-           " substr(?1, 1, 16) AND point_key = ?1");
+  const std::string rewritten = plan(
+      "SELECT sweep_id, idx FROM sweep_points WHERE substr(point_key, 1, 16) ="
+      " substr(?1, 1, 16) AND point_key = ?1");
   EXPECT_EQ(rewritten.find("sweep_points_by_key"), std::string::npos) << rewritten;
-  const std::string job =
-      plan("SELECT sp.idx FROM jobs j JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
-           " AND sp.idx BETWEEN j.first_idx AND j.last_idx AND sp.job_id = j.id WHERE j.id = ?1");
+  const std::string job = plan(
+      "SELECT sp.idx FROM jobs j JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
+      " AND sp.idx BETWEEN j.first_idx AND j.last_idx AND sp.job_id = j.id WHERE j.id = ?1");
   EXPECT_NE(job.find("SEARCH sp USING PRIMARY KEY (sweep_id=? AND idx>? AND idx<?)"),
             std::string::npos)
       << job;
