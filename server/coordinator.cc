@@ -153,27 +153,31 @@ absl::StatusOr<SweepInfo> Coordinator::Extend(const Extension& extension, int64_
   if (!spec.ok()) return spec.status();
   absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
   if (!sweep.ok()) return sweep.status();
-  absl::StatusOr<std::vector<StoredPoint>> existing =
-      store_->GetSweepPoints(extension.sweep_id, false);
+  // Extensions of one coordinator one at a time: each numbers its points
+  // after the last point stored, which the one before it may have added.
+  absl::MutexLock lock(&extend_mutex_);
+  // The sweep's size and its next index, from its counts and one seek: no
+  // point is read, so a map's batch costs the same on a sweep of a million.
+  absl::StatusOr<SweepInfo> existing = store_->GetSweep(extension.sweep_id);
   if (!existing.ok()) return existing.status();
-  int64_t next_index = 0;
-  for (const StoredPoint& p : *existing) next_index = std::max(next_index, p.ref.index + 1);
+  absl::StatusOr<int64_t> next_index = store_->NextPointIndex(extension.sweep_id);
+  if (!next_index.ok()) return next_index.status();
   // The same expansion and checks as a submission, at the new r values.
   if (!extension.r.empty() && !extension.at.empty()) {
     return absl::InvalidArgumentError("give new r values or places (at), not both");
   }
   absl::StatusOr<std::vector<engine::SweepPoint>> points =
       extension.at.empty() ? engine::ExpandSweepAtR(*sweep, extension.robots, extension.r,
-                                                    next_index, options_.limits)
+                                                    *next_index, options_.limits)
                            : engine::ExpandSweepAt(*sweep, extension.robots, extension.at,
-                                                   next_index, options_.limits);
+                                                   *next_index, options_.limits);
   if (!points.ok()) return points.status();
-  if (static_cast<int64_t>(existing->size() + points->size()) > options_.limits.max_points) {
+  const int64_t before = existing->points_total;
+  if (before + static_cast<int64_t>(points->size()) > options_.limits.max_points) {
     return absl::InvalidArgumentError(
-        absl::StrCat("the sweep would have ", existing->size() + points->size(),
+        absl::StrCat("the sweep would have ", before + static_cast<int64_t>(points->size()),
                      " points, more than the limit of ", options_.limits.max_points));
   }
-  const int64_t before = static_cast<int64_t>(existing->size());
   absl::StatusOr<SweepInfo> info = store_->AddPoints(extension.sweep_id, *points, clock_->Now());
   if (!info.ok()) return info.status();
   *added = info->points_total - before;
@@ -354,8 +358,8 @@ absl::Status Coordinator::CompleteJob(Completion completion) {
                        ": a worker's result cannot be UNREACHABLE (a job's points are reachable)"));
     }
     const PointRef& ref = *point->second;
-    if (ref.robot_index < 0 || ref.robot_index >= static_cast<int>(sweep->robots.size()) || ref.resolver < 0 ||
-        ref.resolver >= static_cast<int>(sweep->resolvers.size())) {
+    if (ref.robot_index < 0 || ref.robot_index >= static_cast<int>(sweep->robots.size()) ||
+        ref.resolver < 0 || ref.resolver >= static_cast<int>(sweep->resolvers.size())) {
       return absl::DataLossError(absl::StrCat("point ", ref.key, ": outside its sweep's grid"));
     }
     const engine::PointSpec point_spec =

@@ -138,6 +138,7 @@ class Coordinator {
   std::map<int64_t, Watched> watched_ ABSL_GUARDED_BY(listeners_mutex_);   // by sweep
   std::map<int64_t, int64_t> sweep_of_ ABSL_GUARDED_BY(listeners_mutex_);  // handle -> sweep
 
+  absl::Mutex extend_mutex_;  // held by Extend: one extension at a time
   absl::Mutex kept_mutex_;
   std::unordered_map<int64_t, std::shared_ptr<const LeasedKept>> kept_
       ABSL_GUARDED_BY(kept_mutex_);  // by job id

@@ -97,6 +97,37 @@ TEST_F(CoordinatorTest, ExtendRefusesAnRGivenTwiceAndAddsNothing) {
   EXPECT_EQ(extended->points_total, 8);
 }
 
+// An extension numbers its points after the last point stored, which a
+// skipped point (one the sweep had) leaves above the count: numbering from
+// the count would give the next extension's points indexes already held.
+TEST_F(CoordinatorTest, ExtensionsNumberTheirPointsAfterTheLastStored) {
+  const SweepInfo info = Submit(SmallSpec());
+  ASSERT_EQ(info.points_total, 4);
+  auto place = [](double r, double rho) { return engine::GridPlace{r, rho, std::nullopt}; };
+  Extension first;
+  first.sweep_id = info.id;
+  first.robots = {1};
+  first.at = {place(0.5, 0.1), place(0.75, 0.15)};  // the first is the sweep's own: skipped
+  int64_t added = -1;
+  ASSERT_TRUE(coordinator_->Extend(first, &added).ok());
+  EXPECT_EQ(added, 1);
+  EXPECT_EQ(*store_->NextPointIndex(info.id), 6);  // 4 skipped, 5 stored
+  Extension second = first;
+  second.at = {place(0.8, 0.2), place(0.9, 0.25)};
+  ASSERT_TRUE(coordinator_->Extend(second, &added).ok());
+  EXPECT_EQ(added, 2);
+  absl::StatusOr<std::vector<StoredPoint>> points = coordinator_->Points(info.id, false);
+  ASSERT_TRUE(points.ok());
+  std::vector<int64_t> indexes;
+  for (const StoredPoint& p : *points) indexes.push_back(p.ref.index);
+  EXPECT_EQ(indexes, (std::vector<int64_t>{0, 1, 2, 3, 5, 6, 7}));
+  EXPECT_EQ(coordinator_->Get(info.id)->points_total, 7);
+  // The store's seek and the interface's default (every point read) agree.
+  EXPECT_EQ(*store_->NextPointIndex(info.id), 8);
+  EXPECT_EQ(*store_->Store::NextPointIndex(info.id), 8);
+  EXPECT_EQ(store_->NextPointIndex(info.id + 1).status().code(), absl::StatusCode::kNotFound);
+}
+
 // A regime map's points: places along r and rho at once, for one robot;
 // a place added again (a resumed map) adds nothing, and a refused request
 // stores nothing.
@@ -125,8 +156,7 @@ TEST_F(CoordinatorTest, ExtendAtPlacesAddsEachPointOnce) {
 
   Extension both = request;
   both.r.push_back(1.5);
-  EXPECT_EQ(coordinator_->Extend(both, &added).status().code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(coordinator_->Extend(both, &added).status().code(), absl::StatusCode::kInvalidArgument);
   Extension twice;
   twice.sweep_id = info.id;
   twice.at = {place(0.8, 0.2), place(0.8, 0.2)};

@@ -115,6 +115,14 @@ absl::StatusOr<SweepInfo> Store::CreateSweepFrom(const NewSweep& sweep, const Po
   return CreateSweep(whole, now);
 }
 
+absl::StatusOr<int64_t> Store::NextPointIndex(int64_t sweep_id) {
+  absl::StatusOr<std::vector<StoredPoint>> all = GetSweepPoints(sweep_id, false);
+  if (!all.ok()) return all.status();
+  int64_t next = 0;
+  for (const StoredPoint& p : *all) next = std::max(next, p.ref.index + 1);
+  return next;
+}
+
 absl::StatusOr<std::vector<StoredPoint>> Store::GetSweepPointsAt(int64_t sweep_id,
                                                                  const PointSelector& select,
                                                                  bool with_arrays,
@@ -355,6 +363,7 @@ class SqliteStore : public Store {
                                                             bool with_arrays,
                                                             SweepAxes* axes) override;
   absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) override;
+  absl::StatusOr<int64_t> NextPointIndex(int64_t sweep_id) override;
   absl::StatusOr<StoreStats> Stats() override;
 
  private:
@@ -2093,6 +2102,21 @@ absl::StatusOr<StoredPoint> SqliteStore::GetPoint(int64_t sweep_id, int64_t inde
       return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " has no point ", index));
     }
     return ReadStoredPoint(s, /*with_arrays=*/true);
+  });
+}
+
+absl::StatusOr<int64_t> SqliteStore::NextPointIndex(int64_t sweep_id) {
+  // On the writer's connection, not a reader's: an extension numbers its
+  // points from this, so it must see every point committed before it.
+  absl::MutexLock lock(&mu_);
+  return Transact(false, [&]() -> absl::StatusOr<int64_t> {
+    CLPSWEEP_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
+    // The primary key's last entry of the sweep: one seek.
+    CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                              Prepare("SELECT max(idx) FROM sweep_points WHERE sweep_id = ?1"));
+    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+    if (!row || s.IsNull(0)) return int64_t{0};
+    return s.Int(0) + 1;
   });
 }
 

@@ -41,12 +41,12 @@ struct SweepInfo {
   std::string name;
   SweepState state = SweepState::kPending;
   int64_t points_total = 0;
-  int64_t points_done = 0;    // with a stored result (cached included)
-  int64_t points_failed = 0;  // FAILED among the done
-  int64_t points_singular = 0;  // SINGULAR among the done
-  int64_t points_diverged = 0;  // DIVERGED among the done
+  int64_t points_done = 0;         // with a stored result (cached included)
+  int64_t points_failed = 0;       // FAILED among the done
+  int64_t points_singular = 0;     // SINGULAR among the done
+  int64_t points_diverged = 0;     // DIVERGED among the done
   int64_t points_unreachable = 0;  // UNREACHABLE among the done (holes, never run)
-  int64_t points_cached = 0;  // already stored when the sweep was created
+  int64_t points_cached = 0;       // already stored when the sweep was created
   int64_t jobs_total = 0;
   int64_t jobs_done = 0;       // finished or failed
   int64_t jobs_cancelled = 0;  // cancelled before they finished
@@ -68,7 +68,7 @@ struct NewSweep {
 struct PointRef {
   int64_t index = 0;
   int robot_index = 0;  // into the sweep's robots (its joints: `joints`)
-  int resolver = 0;  // index into the sweep's resolvers
+  int resolver = 0;     // index into the sweep's resolvers
   int joints = 0;
   engine::ResolverKind resolver_kind = engine::ResolverKind::kClp;
   double r = 0, rho = 0, w0 = 0;
@@ -243,6 +243,10 @@ class Store {
                                                                     bool with_arrays,
                                                                     SweepAxes* axes);
   virtual absl::StatusOr<StoredPoint> GetPoint(int64_t sweep_id, int64_t index) = 0;
+  // One past the largest index of the sweep's points (0 when it has none):
+  // where the points an extension adds are numbered from. NOT_FOUND for an
+  // unknown sweep. This default reads every point (GetSweepPoints).
+  virtual absl::StatusOr<int64_t> NextPointIndex(int64_t sweep_id);
   virtual absl::StatusOr<StoreStats> Stats() = 0;
 };
 
