@@ -107,7 +107,10 @@ double CpuSeconds() {
   return s(usage.ru_utime) + s(usage.ru_stime);
 }
 
-// The child's part: submits the sweep and reports its time and VmHWM.
+// The child's part: submits the sweep and reports the time the submission
+// took to return, until the first job could be leased and until every
+// point was written (a sweep this large is written after its submission
+// returns, a piece at a time), the CPU time of each, and VmHWM.
 int SubmitInChild(const std::string& db, const Size& size, int fd) {
   absl::StatusOr<std::unique_ptr<server::Store>> store = server::OpenSqliteStore(db, {});
   if (!store.ok()) {
@@ -128,8 +131,30 @@ int SubmitInChild(const std::string& db, const Size& size, int fd) {
     std::cerr << "submit: " << info.status() << "\n";
     return 1;
   }
-  const std::string report = absl::StrCat(seconds, " ", cpu_seconds, " ", before_kb, " ",
-                                          ProcStatusKb("VmHWM"), " ", info->points_total, "\n");
+  const int64_t returned_kb = ProcStatusKb("VmHWM");
+  double first_job_s = 0;
+  while (true) {
+    absl::StatusOr<server::SweepInfo> now = coordinator.Get(info->id);
+    if (!now.ok()) {
+      std::cerr << "status: " << now.status() << "\n";
+      return 1;
+    }
+    if (now->jobs_total > 0) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  first_job_s = Seconds(start);
+  coordinator.AwaitWritten();
+  const double written_s = Seconds(start);
+  const double written_cpu_s = CpuSeconds() - cpu_start;
+  absl::StatusOr<server::SweepInfo> written = coordinator.Get(info->id);
+  if (!written.ok() || written->points_to_write != 0 ||
+      written->points_total != info->points_total) {
+    std::cerr << "the sweep was not written whole\n";
+    return 1;
+  }
+  const std::string report = absl::StrCat(
+      seconds, " ", cpu_seconds, " ", before_kb, " ", returned_kb, " ", info->points_total, " ",
+      first_job_s, " ", written_s, " ", written_cpu_s, " ", ProcStatusKb("VmHWM"), "\n");
   if (write(fd, report.data(), report.size()) != static_cast<ssize_t>(report.size())) return 1;
   return 0;
 }
@@ -254,19 +279,22 @@ int main(int argc, char** argv) {
     remove_db();
     return 1;
   }
-  double submit_s = 0, submit_cpu_s = 0;
-  int64_t before_kb = 0, peak_kb = 0, points = 0;
-  if (std::sscanf(report.c_str(), "%lf %lf %ld %ld %ld", &submit_s, &submit_cpu_s, &before_kb,
-                  &peak_kb, &points) != 5) {
+  double submit_s = 0, submit_cpu_s = 0, first_job_s = 0, written_s = 0, written_cpu_s = 0;
+  int64_t before_kb = 0, returned_kb = 0, points = 0, peak_kb = 0;
+  if (std::sscanf(report.c_str(), "%lf %lf %ld %ld %ld %lf %lf %lf %ld", &submit_s, &submit_cpu_s,
+                  &before_kb, &returned_kb, &points, &first_job_s, &written_s, &written_cpu_s,
+                  &peak_kb) != 9) {
     std::cerr << "the submission's report is unreadable: " << report << "\n";
     remove_db();
     return 1;
   }
   std::cout << absl::StrFormat(
-      "submit     %ld points in %.2f s (%.2f s of CPU); the coordinator's peak RSS %.0f MB "
-      "(%.0f MB before); database and WAL %.0f MB\n",
-      points, submit_s, submit_cpu_s, peak_kb / 1024.0, before_kb / 1024.0,
-      (FileBytes(db) + FileBytes(db + "-wal")) / 1e6);
+      "submit     %ld points: returned in %.3f s (%.3f s of CPU), peak RSS %.0f MB (%.0f MB "
+      "before)\n"
+      "           first job queued after %.3f s; every point written after %.2f s (%.2f s of "
+      "CPU), the coordinator's peak RSS %.0f MB; database and WAL %.0f MB\n",
+      points, submit_s, submit_cpu_s, returned_kb / 1024.0, before_kb / 1024.0, first_job_s,
+      written_s, written_cpu_s, peak_kb / 1024.0, (FileBytes(db) + FileBytes(db + "-wal")) / 1e6);
   if (submit_only) {
     remove_db();
     return 0;

@@ -50,7 +50,8 @@ nlohmann::json StatusJson(const v1::SweepStatus& s) {
           {"points_ok", CountsOf(s).ok},        {"points_singular", s.points_singular()},
           {"points_diverged", s.points_diverged()},
           {"points_unreachable", s.points_unreachable()},
-          {"points_cached", s.points_cached()}, {"jobs_total", s.jobs_total()},
+          {"points_cached", s.points_cached()}, {"points_to_write", s.points_to_write()},
+          {"jobs_total", s.jobs_total()},
           {"jobs_done", s.jobs_done()},         {"jobs_cancelled", s.jobs_cancelled()},
           {"created_at", s.created_at()},       {"updated_at", s.updated_at()}};
 }

@@ -219,6 +219,10 @@ absl::Status Status(const ServiceFlags& f, std::ostream& out) {
         s->sweep_id(), s->name(), StateName(s->state()), s->points_total(), s->points_done(),
         CountsText(CountsOf(*s)), s->points_cached(), s->jobs_total(), s->jobs_done(),
         s->jobs_cancelled());
+    if (s->points_to_write() > 0 && s->state() != v1::SWEEP_STATE_CANCELLED) {
+      out << absl::StrFormat("  storing its points: %d of %d written; jobs follow them\n",
+                             s->points_total() - s->points_to_write(), s->points_total());
+    }
     if (!Final(s->state()) && c->coordinator != nullptr) {
       // A sweep waits without a word when no worker runs: say so.
       v1::GetStatsResponse stats;

@@ -491,16 +491,27 @@ void CheckSweep(const SweepSpec& sweep, const SweepLimits& limits, bool with_r, 
   }
 }
 
+// Which of the grid's points a pass makes: those at positions [begin, end)
+// of the grid (0 its first point), keyed or not.
+struct GridPass {
+  int64_t begin = 0;
+  int64_t end = std::numeric_limits<int64_t>::max();
+  bool keys = true;
+};
+
 // The points of robots x link_scale x every resolver (x its parameter) x r
 // x rho x w0, numbered from first_index in grid order, each validated and
 // keyed, handed to `each` in index order up to `chunk` at a time as they
 // are made; InvalidArgument with a reason per invalid point (up to
 // limits.max_reasons) once every point has been looked at, no point being
-// handed over after the first invalid one. REQUIRES: the lists passed
-// CheckSweep; robots index into sweep.robots.
+// handed over after the first invalid one. Only the points of `pass` are
+// made (the others are neither validated nor counted among the invalid),
+// keyed only if it says so. REQUIRES: the lists passed CheckSweep; robots
+// index into sweep.robots.
 absl::Status ForEachGridPoint(const SweepSpec& sweep, const std::vector<int>& robots,
                               const Grid& grid, int64_t first_index, const SweepLimits& limits,
-                              size_t chunk, const SweepChunkSink& each) {
+                              size_t chunk, const SweepChunkSink& each,
+                              const GridPass& pass = {}) {
   double resolver_points = 0;
   for (const auto& values : grid.parameters) resolver_points += static_cast<double>(values.size());
   const double total = static_cast<double>(robots.size()) * grid.link_scale.size() *
@@ -513,6 +524,7 @@ absl::Status ForEachGridPoint(const SweepSpec& sweep, const std::vector<int>& ro
   std::vector<SweepPoint> points;
   points.reserve(static_cast<size_t>(std::min(total, static_cast<double>(chunk))));
   int64_t made = 0, invalid = 0;
+  int64_t position = -1;  // of the point in the grid
   for (int robot : robots) {
     for (double scale : grid.link_scale) {
       for (int resolver = 0; resolver < static_cast<int>(sweep.resolvers.size()); ++resolver) {
@@ -521,11 +533,14 @@ absl::Status ForEachGridPoint(const SweepSpec& sweep, const std::vector<int>& ro
           for (double r : grid.r) {
             for (double rho : grid.rho) {
               for (double w0 : grid.w0) {
+                ++position;
+                if (position >= pass.end) break;
+                if (position < pass.begin) continue;
                 PointPlace place{.r = r, .rho = rho, .w0 = w0, .link_scale = scale};
                 if (kind == ResolverKind::kDls) place.dls_lambda = parameter;
                 if (kind == ResolverKind::kGp) place.gp_gain = parameter;
                 SweepPoint point;
-                point.index = first_index + made + invalid;
+                point.index = first_index + position;
                 point.robot_index = robot;
                 point.resolver = resolver;
                 point.spec = SweepPointSpec(sweep, robot, resolver, place);
@@ -561,7 +576,7 @@ absl::Status ForEachGridPoint(const SweepSpec& sweep, const std::vector<int>& ro
                 }
                 ++made;
                 if (invalid > 0) continue;  // nothing more is handed over
-                point.key = PointKey(spec);
+                if (pass.keys) point.key = PointKey(spec);
                 points.push_back(std::move(point));
                 if (points.size() >= chunk) {
                   if (absl::Status s = each(points); !s.ok()) return s;
@@ -616,6 +631,9 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
   return points;
 }
 
+// Points held at once by a pass that only counts them.
+constexpr size_t kCheckChunk = 4096;
+
 std::vector<int> AllRobots(const SweepSpec& sweep) {
   std::vector<int> robots(sweep.robots.size());
   for (size_t i = 0; i < robots.size(); ++i) robots[i] = static_cast<int>(i);
@@ -631,6 +649,33 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
   CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
   if (!reasons.empty()) return reasons.ToStatus();
   return ExpandGrid(sweep, AllRobots(sweep), grid, /*first_index=*/0, limits);
+}
+
+absl::StatusOr<int64_t> CheckSweepPoints(const SweepSpec& sweep, const SweepLimits& limits) {
+  Grid grid;
+  Reasons reasons(limits.max_reasons);
+  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
+  if (!reasons.empty()) return reasons.ToStatus();
+  int64_t count = 0;
+  absl::Status s = ForEachGridPoint(
+      sweep, AllRobots(sweep), grid, /*first_index=*/0, limits, kCheckChunk,
+      [&](std::vector<SweepPoint>& points) {
+        count += static_cast<int64_t>(points.size());
+        return absl::OkStatus();
+      },
+      {.keys = false});
+  if (!s.ok()) return s;
+  return count;
+}
+
+absl::Status ExpandSweepRange(const SweepSpec& sweep, const SweepLimits& limits, int64_t begin,
+                              int64_t end, size_t chunk, const SweepChunkSink& each) {
+  Grid grid;
+  Reasons reasons(limits.max_reasons);
+  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
+  if (!reasons.empty()) return reasons.ToStatus();
+  return ForEachGridPoint(sweep, AllRobots(sweep), grid, /*first_index=*/0, limits,
+                          std::max<size_t>(chunk, 1), each, {.begin = begin, .end = end});
 }
 
 absl::Status ExpandSweepInChunks(const SweepSpec& sweep, const SweepLimits& limits, size_t chunk,

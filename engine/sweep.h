@@ -134,6 +134,20 @@ using SweepChunkSink = std::function<absl::Status(std::vector<SweepPoint>& point
 absl::Status ExpandSweepInChunks(const SweepSpec& sweep, const SweepLimits& limits, size_t chunk,
                                  const SweepChunkSink& each);
 
+// The number of points ExpandSweep makes of the sweep, after the same
+// checks (the same error for an invalid sweep), without making their keys:
+// a sweep too large to store in one go is checked whole by this before any
+// of it is stored, then made a range at a time (ExpandSweepRange).
+absl::StatusOr<int64_t> CheckSweepPoints(const SweepSpec& sweep, const SweepLimits& limits);
+
+// The points of ExpandSweepInChunks whose indexes are in [begin, end), and
+// only those: the same points (indexes, keys), handed to `each` in index
+// order at most `chunk` at a time. end may lie past the last point. The
+// points outside the range are not looked at. An error from `each` stops it
+// and is returned.
+absl::Status ExpandSweepRange(const SweepSpec& sweep, const SweepLimits& limits, int64_t begin,
+                              int64_t end, size_t chunk, const SweepChunkSink& each);
+
 // The points a sweep gains at new r values (ExtendSweep): for each robot of
 // `robots` (indexes into sweep.robots, in that order; empty: every robot),
 // the sweep's link scales, every resolver (over its parameter axis), each r

@@ -651,5 +651,53 @@ TEST(SweepTest, ExpandsInChunksTheSamePointsAsWhole) {
   EXPECT_LT(handed, 14);  // what came before the first unreachable point, at most
 }
 
+// A sweep too large for one transaction is checked whole without keys,
+// then made a range at a time: the count is ExpandSweep's, the error an
+// invalid sweep's from ExpandSweep, and each range the slice of the whole
+// expansion with the same indexes and keys.
+TEST(SweepTest, ChecksWithoutKeysAndExpandsRangesOfTheWhole) {
+  SweepSpec sweep = Small();
+  sweep.r.stop = 3.5;  // holes at r = 3.0 and 3.5
+  sweep.unreachable = UnreachablePoints::kSkip;
+  absl::StatusOr<std::vector<SweepPoint>> whole = ExpandSweep(sweep, {});
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  ASSERT_EQ(whole->size(), 14u);
+  absl::StatusOr<int64_t> count = CheckSweepPoints(sweep, {});
+  ASSERT_TRUE(count.ok()) << count.status();
+  EXPECT_EQ(*count, 14);
+
+  for (const auto& [begin, end] : std::vector<std::pair<int64_t, int64_t>>{
+           {0, 14}, {0, 5}, {5, 6}, {6, 14}, {9, 1000}, {13, 14}, {14, 20}, {3, 3}}) {
+    std::vector<SweepPoint> got;
+    const absl::Status s = ExpandSweepRange(sweep, {}, begin, end, 4, [&](std::vector<SweepPoint>& c) {
+      EXPECT_LE(c.size(), 4u);
+      for (SweepPoint& p : c) got.push_back(std::move(p));
+      return absl::OkStatus();
+    });
+    ASSERT_TRUE(s.ok()) << s;
+    const int64_t want = std::max<int64_t>(0, std::min<int64_t>(end, 14) - begin);
+    ASSERT_EQ(static_cast<int64_t>(got.size()), want) << begin << " to " << end;
+    for (size_t i = 0; i < got.size(); ++i) {
+      const SweepPoint& a = (*whole)[begin + i];
+      const SweepPoint& b = got[i];
+      EXPECT_EQ(a.index, b.index);
+      EXPECT_EQ(a.robot_index, b.robot_index);
+      EXPECT_EQ(a.r, b.r);
+      EXPECT_EQ(a.rho, b.rho);
+      EXPECT_EQ(a.w0, b.w0);
+      EXPECT_EQ(a.key, b.key) << "point " << begin + i;
+      EXPECT_EQ(a.unreachable, b.unreachable);
+    }
+  }
+
+  sweep.unreachable = UnreachablePoints::kRefuse;
+  EXPECT_EQ(CheckSweepPoints(sweep, {}).status(), ExpandSweep(sweep, {}).status());
+  EXPECT_EQ(CheckSweepPoints(sweep, {.max_points = 10}).status(),
+            ExpandSweep(sweep, {.max_points = 10}).status());
+  sweep.rho.values.clear();
+  EXPECT_EQ(CheckSweepPoints(sweep, {}).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(CheckSweepPoints(sweep, {}).status(), ExpandSweep(sweep, {}).status());
+}
+
 }  // namespace
 }  // namespace clpsweep::engine

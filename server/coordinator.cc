@@ -12,6 +12,8 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
+#include "common/log.h"
 #include "engine/version.h"
 #include "proto/convert.h"
 #include "server/reads.h"
@@ -31,12 +33,16 @@ constexpr size_t kMaxEngineVersionBytes = 64;
 // The chunks a submission's expansion may have made ahead of the store.
 constexpr size_t kSubmitChunksAhead = 2;
 
-// ExpandSweepInChunks into `store`, the points made and keyed on a thread of
-// their own while the store writes the chunk before: the same chunks in the
-// same order, so the same rows, with at most kSubmitChunksAhead chunks more
-// held. The store's error if it failed, else the expansion's.
-absl::Status ExpandAhead(const engine::SweepSpec& sweep, const engine::SweepLimits& limits,
-                         const Store::PointChunkSink& store) {
+// An expansion of a sweep's points (ExpandSweepInChunks, ExpandSweepRange),
+// handing them to its sink a chunk at a time.
+using Expansion = std::function<absl::Status(const engine::SweepChunkSink& sink)>;
+
+// The expansion's chunks into `store`, the points made and keyed on a
+// thread of their own while the store writes the chunk before: the same
+// chunks in the same order, so the same rows, with at most
+// kSubmitChunksAhead chunks more held. The store's error if it failed, else
+// the expansion's.
+absl::Status ExpandAhead(const Expansion& expand, const Store::PointChunkSink& store) {
   std::mutex mu;
   std::condition_variable changed;
   std::deque<std::vector<engine::SweepPoint>> ready;  // guarded by mu, as are the next two
@@ -44,17 +50,15 @@ absl::Status ExpandAhead(const engine::SweepSpec& sweep, const engine::SweepLimi
   bool stopped = false;  // the store failed: no more chunks
   absl::Status expansion;
   std::thread maker([&] {
-    absl::Status s = engine::ExpandSweepInChunks(
-        sweep, limits, kSubmitChunkPoints,
-        [&](std::vector<engine::SweepPoint>& points) -> absl::Status {
-          std::unique_lock<std::mutex> lock(mu);
-          changed.wait(lock, [&] { return ready.size() < kSubmitChunksAhead || stopped; });
-          if (stopped) return absl::CancelledError("the store took no more points");
-          ready.push_back(std::move(points));
-          points.clear();
-          changed.notify_all();
-          return absl::OkStatus();
-        });
+    absl::Status s = expand([&](std::vector<engine::SweepPoint>& points) -> absl::Status {
+      std::unique_lock<std::mutex> lock(mu);
+      changed.wait(lock, [&] { return ready.size() < kSubmitChunksAhead || stopped; });
+      if (stopped) return absl::CancelledError("the store took no more points");
+      ready.push_back(std::move(points));
+      points.clear();
+      changed.notify_all();
+      return absl::OkStatus();
+    });
     std::lock_guard<std::mutex> lock(mu);
     expansion = std::move(s);
     expanded = true;
@@ -108,6 +112,140 @@ Coordinator::Coordinator(Store* store, Clock* clock, CoordinatorOptions options)
       options_(std::move(options)),
       activity_(clock, options_.activity_window_s) {}
 
+Coordinator::~Coordinator() {
+  {
+    absl::MutexLock lock(&write_mutex_);
+    stopping_ = true;
+  }
+  if (writer_.joinable()) writer_.join();
+}
+
+absl::Status Coordinator::ResumeWriting() {
+  absl::StatusOr<std::vector<SweepToWrite>> sweeps = store_->SweepsToWrite();
+  if (!sweeps.ok()) return sweeps.status();
+  for (const SweepToWrite& sweep : *sweeps) {
+    LogInfo("sweep ", sweep.sweep_id, ": ", sweep.points, " points still to store; storing them");
+    WriteLater(sweep.sweep_id);
+  }
+  return absl::OkStatus();
+}
+
+void Coordinator::AwaitWritten() {
+  absl::MutexLock lock(&write_mutex_);
+  write_mutex_.Await(absl::Condition(
+      +[](Coordinator* c) ABSL_EXCLUSIVE_LOCKS_REQUIRED(c->write_mutex_) {
+        return (c->to_write_.empty() && !c->writing_) || c->stopping_;
+      },
+      this));
+}
+
+void Coordinator::WriteLater(int64_t sweep_id) {
+  absl::MutexLock lock(&write_mutex_);
+  if (std::find(to_write_.begin(), to_write_.end(), sweep_id) == to_write_.end()) {
+    to_write_.push_back(sweep_id);
+  }
+  if (!writer_.joinable()) writer_ = std::thread([this] { WriteLoop(); });
+}
+
+void Coordinator::WriteLoop() {
+  int failures = 0;  // in a row, of the sweep at the front
+  while (true) {
+    int64_t sweep_id = 0;
+    {
+      absl::MutexLock lock(&write_mutex_);
+      write_mutex_.Await(absl::Condition(
+          +[](Coordinator* c) ABSL_EXCLUSIVE_LOCKS_REQUIRED(c->write_mutex_) {
+            return !c->to_write_.empty() || c->stopping_;
+          },
+          this));
+      if (stopping_) return;
+      sweep_id = to_write_.front();
+      writing_ = true;
+    }
+    const absl::Status s = WriteSweep(sweep_id);
+    absl::MutexLock lock(&write_mutex_);
+    writing_ = false;
+    if (stopping_) return;
+    if (!s.ok()) {
+      // The database's trouble (busy, full, I/O): tried again, less often
+      // the longer it lasts, until the coordinator stops.
+      if (failures++ == 0) {
+        LogError("sweep ", sweep_id, ": storing its points: ", s.message(), " (trying again)");
+      }
+      const absl::Duration wait = absl::Milliseconds(std::min(100 << std::min(failures, 6), 5000));
+      write_mutex_.AwaitWithTimeout(absl::Condition(&stopping_), wait);
+      continue;
+    }
+    if (failures > 0) LogInfo("sweep ", sweep_id, ": storing its points again");
+    failures = 0;
+    to_write_.pop_front();
+  }
+}
+
+absl::Status Coordinator::WriteSweep(int64_t sweep_id) {
+  absl::StatusOr<SweepInfo> info = store_->GetSweep(sweep_id);
+  if (absl::IsNotFound(info.status())) return absl::OkStatus();
+  if (!info.ok()) return info.status();
+  if (info->points_to_write == 0 || info->state == SweepState::kCancelled) {
+    return absl::OkStatus();
+  }
+  absl::StatusOr<v1::SweepSpec> spec = GetSpec(sweep_id);
+  if (!spec.ok()) return spec.status();
+  absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(*spec);
+  if (!sweep.ok()) return absl::InternalError(absl::StrCat("its spec: ", sweep.status().message()));
+  absl::StatusOr<int64_t> next = store_->NextPointIndex(sweep_id);
+  if (!next.ok()) return next.status();
+  const int64_t end = *next + info->points_to_write;
+  // Made as its submission was checked, under a limit no lower than its
+  // size, should a later coordinator's be lower.
+  engine::SweepLimits limits = options_.limits;
+  limits.max_points = std::max(limits.max_points, info->points_total);
+  const int64_t least = std::max<int64_t>(options_.points_per_write, 1);
+  const int64_t most = std::max(least, options_.max_points_per_write);
+  int64_t piece = std::clamp(*next, least, most);
+  bool stopped = false;  // cancelled or gone meanwhile
+  // The points made and not yet written, from *next on: a piece ends at the
+  // end of a job, so what follows it is written with the next one.
+  std::vector<engine::SweepPoint> held;
+  absl::Status s = ExpandAhead(
+      [&](const engine::SweepChunkSink& each) {
+        return engine::ExpandSweepRange(*sweep, limits, *next, end, kSubmitChunkPoints, each);
+      },
+      [&](std::vector<engine::SweepPoint>& chunk) -> absl::Status {
+        for (engine::SweepPoint& p : chunk) held.push_back(std::move(p));
+        while (static_cast<int64_t>(held.size()) >= piece ||
+               (!held.empty() && *next + static_cast<int64_t>(held.size()) == end)) {
+          {
+            absl::MutexLock lock(&write_mutex_);
+            if (stopping_) return absl::CancelledError("the coordinator is stopping");
+          }
+          absl::StatusOr<int64_t> written = store_->AppendPoints(sweep_id, held, clock_->Now());
+          if (absl::IsFailedPrecondition(written.status()) || absl::IsNotFound(written.status())) {
+            stopped = true;
+            return absl::CancelledError("the sweep takes no more points");
+          }
+          if (!written.ok()) return written.status();
+          if (*written == 0) {
+            // No job ends among them (a job longer than the piece, or its
+            // points cached but for the start of one): more are needed.
+            piece = 2 * static_cast<int64_t>(held.size());
+            continue;
+          }
+          held.erase(held.begin(), held.begin() + *written);
+          *next += *written;
+          piece = std::clamp(*next, least, most);
+          Publish(sweep_id);
+        }
+        return absl::OkStatus();
+      });
+  if (stopped) return absl::OkStatus();
+  if (!s.ok()) return s;
+  if (*next != end) {
+    return absl::InternalError(absl::StrCat("its grid ended at point ", *next, ", not ", end));
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
   absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(spec);
   if (!sweep.ok()) {
@@ -120,13 +258,33 @@ absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
   if (!spec.SerializeToString(&created.spec)) {
     return absl::InternalError("cannot encode the sweep spec");
   }
+  // Every point checked first, without keys (a fraction of a microsecond
+  // each): a sweep too large to write in one transaction is then stored
+  // without its points, and they are written after this returns.
+  absl::StatusOr<int64_t> size = engine::CheckSweepPoints(*sweep, options_.limits);
+  if (!size.ok()) return size.status();
+  if (*size > options_.points_written_at_once) {
+    created.points_to_write = *size;
+    absl::StatusOr<SweepInfo> info = store_->CreateSweep(created, clock_->Now());
+    if (!info.ok()) return info;
+    WriteLater(info->id);
+    Publish(info->id);
+    return info;
+  }
   // The points go into the store as they are made, a chunk at a time, so
   // that a sweep of millions is never held whole (the next chunks are made
   // while the store writes one); an invalid one is found in the same pass
   // and leaves nothing stored.
   absl::StatusOr<SweepInfo> info = store_->CreateSweepFrom(
       created,
-      [&](const Store::PointChunkSink& sink) { return ExpandAhead(*sweep, options_.limits, sink); },
+      [&](const Store::PointChunkSink& sink) {
+        return ExpandAhead(
+            [&](const engine::SweepChunkSink& each) {
+              return engine::ExpandSweepInChunks(*sweep, options_.limits, kSubmitChunkPoints,
+                                                 each);
+            },
+            sink);
+      },
       clock_->Now());
   if (info.ok()) Publish(info->id);
   return info;

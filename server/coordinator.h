@@ -8,10 +8,12 @@
 #define CLPSWEEP_SERVER_COORDINATOR_H_
 
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <map>
 #include <memory>
 #include <string>
+#include <thread>
 #include <unordered_map>
 #include <vector>
 
@@ -33,12 +35,38 @@ struct CoordinatorOptions {
   int default_points_per_job = 2;  // when a sweep does not say
   int max_jobs_per_lease = 256;    // per LeaseJobs call
   engine::SweepLimits limits;      // sweep size and reasons listed
+  // A sweep of more points than this is stored in pieces: its submission
+  // checks every point (without keys) and stores the sweep without points,
+  // and a thread of the coordinator's then writes them, each piece one
+  // transaction, while workers run the jobs of those written. A piece is as
+  // many points as are written already, at least points_per_write (so the
+  // first jobs come soon) and at most max_points_per_write (so a piece holds
+  // the other writes up for about a second at most): each commit rewrites
+  // the leaves of the key index that the piece's keys, hashes, land on, so
+  // fewer, larger pieces write less. A smaller sweep is written whole by
+  // its submission.
+  int64_t points_written_at_once = 16384;
+  int64_t points_per_write = 8192;
+  int64_t max_points_per_write = 32768;
 };
 
 class Coordinator {
  public:
   // REQUIRES: store and clock outlive the coordinator.
   Coordinator(Store* store, Clock* clock, CoordinatorOptions options);
+  // Stops writing sweeps' points (after the piece being written).
+  ~Coordinator();
+  Coordinator(const Coordinator&) = delete;
+  Coordinator& operator=(const Coordinator&) = delete;
+
+  // Goes on writing the points of the sweeps the store still has points to
+  // write for (a coordinator stopped before it had written them all): call
+  // once the coordinator is made.
+  absl::Status ResumeWriting();
+  // Waits until no sweep has points waiting to be written by this
+  // coordinator (for tests and benchmarks; a sweep whose writing fails
+  // waits until it succeeds).
+  void AwaitWritten();
 
   // INVALID_ARGUMENT with every reason for a sweep that cannot be run
   // whole; nothing is stored then.
@@ -111,6 +139,18 @@ class Coordinator {
   // Complete without the bookkeeping: checks and stores.
   absl::Status CompleteJob(Completion completion);
 
+  // Queues the sweep's points to be written by the writer thread, starting
+  // it if need be.
+  void WriteLater(int64_t sweep_id);
+  // The writer thread: writes queued sweeps' points, oldest sweep first,
+  // until the coordinator goes.
+  void WriteLoop();
+  // Writes the rest of the sweep's points, a piece (a transaction) at a
+  // time, the next piece's points made while the store writes one. OK once
+  // all are written, or the sweep takes no more (cancelled, gone); an error
+  // to try again.
+  absl::Status WriteSweep(int64_t sweep_id);
+
   // What a completion is checked against: the job's points and its sweep,
   // as the lease that handed the job out read them (a job's points and a
   // sweep's spec never change), so that a completion need not read the job
@@ -137,6 +177,12 @@ class Coordinator {
   uint64_t next_read_ ABSL_GUARDED_BY(listeners_mutex_) = 0;  // numbers the status reads
   std::map<int64_t, Watched> watched_ ABSL_GUARDED_BY(listeners_mutex_);   // by sweep
   std::map<int64_t, int64_t> sweep_of_ ABSL_GUARDED_BY(listeners_mutex_);  // handle -> sweep
+
+  absl::Mutex write_mutex_;
+  std::deque<int64_t> to_write_ ABSL_GUARDED_BY(write_mutex_);  // sweeps, oldest first
+  bool writing_ ABSL_GUARDED_BY(write_mutex_) = false;         // a piece is being written
+  bool stopping_ ABSL_GUARDED_BY(write_mutex_) = false;
+  std::thread writer_;  // started by the first WriteLater
 
   absl::Mutex extend_mutex_;  // held by Extend: one extension at a time
   absl::Mutex kept_mutex_;

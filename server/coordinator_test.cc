@@ -16,6 +16,7 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "engine/point.h"
+#include "engine/sweep.h"
 #include "engine/version.h"
 #include "gtest/gtest.h"
 #include "proto/convert.h"
@@ -537,6 +538,14 @@ class CountingStore : public Store {
                                       double now) override {
     return store_->AddPoints(sweep_id, points, now);
   }
+  absl::StatusOr<int64_t> AppendPoints(int64_t sweep_id,
+                                       const std::vector<engine::SweepPoint>& points,
+                                       double now) override {
+    return store_->AppendPoints(sweep_id, points, now);
+  }
+  absl::StatusOr<std::vector<SweepToWrite>> SweepsToWrite() override {
+    return store_->SweepsToWrite();
+  }
   absl::StatusOr<std::string> GetSweepSpec(int64_t sweep_id) override {
     return store_->GetSweepSpec(sweep_id);
   }
@@ -725,6 +734,179 @@ TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
   ASSERT_TRUE(leased.ok());
   EXPECT_TRUE(leased->jobs.empty());
   store->reset();
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
+}
+
+// 3R CLP arms at 5 r x 3 rho x 4 w0 = 60 points, 4 a job.
+v1::SweepSpec SixtyPointSpec() {
+  v1::SweepSpec spec = SmallSpec();
+  spec.set_name("sixty");
+  spec.clear_robots();
+  spec.add_robots()->set_joints(3);
+  spec.mutable_r()->clear_values();
+  for (double r : {0.5, 0.75, 1.0, 1.25, 1.5}) spec.mutable_r()->add_values(r);
+  spec.mutable_rho()->clear_values();
+  for (double rho : {0.05, 0.1, 0.2}) spec.mutable_rho()->add_values(rho);
+  for (double w0 : {1.0, 2.0, 3.0, 4.0}) spec.mutable_w0()->add_values(w0);
+  spec.set_points_per_job(4);
+  return spec;
+}
+
+// The points' indexes and keys of a sweep, then the points of each of its
+// jobs as leased (every job of the store is leased on the way).
+std::vector<std::string> PointsAndJobs(Coordinator& coordinator, int64_t sweep_id) {
+  std::vector<std::string> rows;
+  absl::StatusOr<std::vector<StoredPoint>> points = coordinator.Points(sweep_id, false);
+  EXPECT_TRUE(points.ok()) << points.status();
+  for (const StoredPoint& p : points.ok() ? *points : std::vector<StoredPoint>{}) {
+    rows.push_back(absl::StrCat("point ", p.ref.index, " ", p.ref.key));
+  }
+  while (true) {
+    LeaseRequest request;
+    request.worker_id = "w";
+    request.engine_version = std::string(engine::EngineVersion());
+    request.max_jobs = 64;
+    absl::StatusOr<Leases> leases = coordinator.Lease(request);
+    EXPECT_TRUE(leases.ok()) << leases.status();
+    if (!leases.ok() || leases->jobs.empty()) break;
+    for (const LeasedJob& job : leases->jobs) {
+      std::string row = absl::StrCat("sweep ", job.sweep_id, " job");
+      for (const PointRef& p : job.points) absl::StrAppend(&row, " ", p.index);
+      rows.push_back(row);
+    }
+  }
+  return rows;
+}
+
+// Rows of PointsAndJobs with the sweep named `from` renamed `to`.
+std::vector<std::string> Renamed(std::vector<std::string> rows, int64_t from, int64_t to) {
+  for (std::string& row : rows) {
+    const std::string prefix = absl::StrCat("sweep ", from, " ");
+    if (row.rfind(prefix, 0) == 0) row = absl::StrCat("sweep ", to, " ", row.substr(prefix.size()));
+  }
+  return rows;
+}
+
+CoordinatorOptions InPieces() {
+  CoordinatorOptions options;
+  options.points_written_at_once = 10;
+  options.points_per_write = 7;
+  options.max_points_per_write = 11;
+  return options;
+}
+
+// A sweep larger than points_written_at_once is checked whole and stored
+// without its points, which a thread of the coordinator's then writes a
+// piece at a time: its status counts them all from the start, and in the
+// end it has the points and jobs of the same sweep submitted whole. An
+// invalid one is refused with the error of a whole submission, and nothing
+// is stored.
+TEST(CoordinatorWritingTest, ALargeSweepIsCheckedWholeThenWrittenInPieces) {
+  absl::StatusOr<std::unique_ptr<Store>> opened = OpenSqliteStore(":memory:", {});
+  ASSERT_TRUE(opened.ok()) << opened.status();
+  FakeClock clock;
+  std::vector<std::string> whole;
+  {
+    Coordinator coordinator(opened->get(), &clock, CoordinatorOptions{});
+    absl::StatusOr<SweepInfo> info = coordinator.Submit(SixtyPointSpec());
+    ASSERT_TRUE(info.ok()) << info.status();
+    EXPECT_EQ(info->points_to_write, 0);
+    EXPECT_EQ(info->jobs_total, 15);
+    whole = PointsAndJobs(coordinator, info->id);
+  }
+  Coordinator coordinator(opened->get(), &clock, InPieces());
+  absl::StatusOr<SweepInfo> info = coordinator.Submit(SixtyPointSpec());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->id, 2);
+  EXPECT_EQ(info->points_total, 60);
+  EXPECT_EQ(info->points_to_write, 60);
+  EXPECT_EQ(info->jobs_total, 0);
+  coordinator.AwaitWritten();
+  absl::StatusOr<SweepInfo> written = coordinator.Get(2);
+  ASSERT_TRUE(written.ok());
+  EXPECT_EQ(written->points_total, 60);
+  EXPECT_EQ(written->points_to_write, 0);
+  EXPECT_EQ(written->jobs_total, 15);
+  EXPECT_EQ(PointsAndJobs(coordinator, 2), Renamed(whole, 1, 2));
+
+  v1::SweepSpec bad = SixtyPointSpec();
+  bad.mutable_r()->add_values(9.0);  // beyond a 3R arm's reach
+  absl::StatusOr<SweepInfo> refused = coordinator.Submit(bad);
+  ASSERT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument) << refused.status();
+  Coordinator at_once(opened->get(), &clock, CoordinatorOptions{});
+  EXPECT_EQ(refused.status(), at_once.Submit(bad).status());
+  absl::StatusOr<std::vector<SweepInfo>> listed = coordinator.List(10);
+  ASSERT_TRUE(listed.ok());
+  EXPECT_EQ(listed->size(), 2u);
+}
+
+// A coordinator stopped before it had written a sweep's points leaves
+// them to the next one on the file, which writes the rest once told to
+// resume (ResumeWriting): the same points and jobs as the sweep submitted
+// whole. A cancelled sweep is not written on.
+TEST(CoordinatorWritingTest, TheNextCoordinatorWritesWhatAStoppedOneLeft) {
+  const std::string path =
+      absl::StrCat(::testing::TempDir(), "/clpsweep_resume_", getpid(), ".db");
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
+  FakeClock clock;
+  std::vector<std::string> whole;
+  {
+    absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(path, {});
+    ASSERT_TRUE(store.ok()) << store.status();
+    Coordinator coordinator(store->get(), &clock, CoordinatorOptions{});
+    absl::StatusOr<SweepInfo> info = coordinator.Submit(SixtyPointSpec());
+    ASSERT_TRUE(info.ok()) << info.status();
+    whole = PointsAndJobs(coordinator, info->id);
+
+    // What a stopped coordinator leaves: sweep 2 with its first 12 points
+    // written, sweep 3 with none, sweep 4 cancelled.
+    absl::StatusOr<engine::SweepSpec> sweep = wire::SweepFromProto(SixtyPointSpec());
+    ASSERT_TRUE(sweep.ok());
+    NewSweep header;
+    header.name = "sixty";
+    ASSERT_TRUE(SixtyPointSpec().SerializeToString(&header.spec));
+    header.points_per_job = 4;
+    header.points_to_write = 60;
+    for (int i = 0; i < 3; ++i) ASSERT_TRUE((*store)->CreateSweep(header, clock.Now()).ok());
+    std::vector<engine::SweepPoint> first;
+    ASSERT_TRUE(engine::ExpandSweepRange(*sweep, {}, 0, 12, 100,
+                                         [&](std::vector<engine::SweepPoint>& c) {
+                                           first = std::move(c);
+                                           return absl::OkStatus();
+                                         })
+                    .ok());
+    ASSERT_EQ(*(*store)->AppendPoints(2, first, clock.Now()), 12);
+    ASSERT_TRUE((*store)->CancelSweep(4, clock.Now()).ok());
+  }
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(path, {});
+  ASSERT_TRUE(store.ok()) << store.status();
+  Coordinator coordinator(store->get(), &clock, InPieces());
+  EXPECT_EQ(coordinator.Get(2)->points_to_write, 48);
+  ASSERT_TRUE(coordinator.ResumeWriting().ok());
+  coordinator.AwaitWritten();
+  for (int64_t id : {2, 3}) {
+    absl::StatusOr<SweepInfo> info = coordinator.Get(id);
+    ASSERT_TRUE(info.ok());
+    EXPECT_EQ(info->points_to_write, 0) << "sweep " << id;
+    EXPECT_EQ(info->jobs_total, 15) << "sweep " << id;
+  }
+  // Sweeps 2 and 3's jobs are leased in turn: read apart.
+  std::vector<std::string> both = PointsAndJobs(coordinator, 2);
+  std::vector<std::string> two, three;
+  for (const std::string& row : both) {
+    (row.rfind("sweep 3 ", 0) == 0 ? three : two).push_back(row);
+  }
+  EXPECT_EQ(two, Renamed(whole, 1, 2));
+  std::vector<std::string> want_three;
+  for (const std::string& row : Renamed(whole, 1, 3)) {
+    if (row.rfind("sweep 3 ", 0) == 0) want_three.push_back(row);
+  }
+  EXPECT_EQ(three, want_three);
+  absl::StatusOr<SweepInfo> cancelled = coordinator.Get(4);
+  ASSERT_TRUE(cancelled.ok());
+  EXPECT_EQ(cancelled->state, SweepState::kCancelled);
+  EXPECT_EQ(cancelled->points_to_write, 60);
+  EXPECT_EQ(cancelled->jobs_total, 0);
   for (const char* suffix : {"", "-wal", "-shm"}) std::remove((path + suffix).c_str());
 }
 

@@ -12,6 +12,7 @@ absl::StatusOr<std::unique_ptr<EmbeddedCoordinator>> EmbeddedCoordinator::Start(
   embedded->store_ = *std::move(store);
   embedded->coordinator_ =
       std::make_unique<Coordinator>(embedded->store_.get(), &embedded->clock_, options.coordinator);
+  if (absl::Status s = embedded->coordinator_->ResumeWriting(); !s.ok()) return s;
   absl::StatusOr<std::unique_ptr<RunningServer>> server =
       StartServer(embedded->coordinator_.get(), options.server);
   if (!server.ok()) return server.status();

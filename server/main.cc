@@ -26,6 +26,7 @@ struct Flags {
   int max_attempts = 3;
   int64_t max_points = 100000;
   int points_per_job = 2;
+  int64_t write_at_once = 16384;
   double shutdown_grace = 10;
   bool quiet = false;
   bool full_check = false;
@@ -61,6 +62,11 @@ int main(int argc, char** argv) {
   app.add_option("--points-per-job", f.points_per_job, "Points per job when a sweep does not say")
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));
+  app.add_option("--write-at-once", f.write_at_once,
+                 "A sweep of more points is stored after its submission returns, a piece at a "
+                 "time, while workers run the jobs of the points stored (server/SCHEMA.md)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{1}, int64_t{100000000}));
   app.add_option("--shutdown-grace", f.shutdown_grace,
                  "Seconds running calls get to finish on SIGTERM")
       ->capture_default_str();
@@ -119,6 +125,7 @@ int main(int argc, char** argv) {
   options.coordinator.lease_ttl_s = f.lease_ttl;
   options.coordinator.default_points_per_job = f.points_per_job;
   options.coordinator.limits.max_points = f.max_points;
+  options.coordinator.points_written_at_once = f.write_at_once;
   absl::StatusOr<std::unique_ptr<clpsweep::server::EmbeddedCoordinator>> server =
       clpsweep::server::EmbeddedCoordinator::Start(options);
   if (!server.ok()) return Fail(server.status());

@@ -60,6 +60,7 @@ void InfoToProto(const SweepInfo& info, v1::SweepStatus* out) {
   out->set_points_diverged(info.points_diverged);
   out->set_points_unreachable(info.points_unreachable);
   out->set_points_cached(info.points_cached);
+  out->set_points_to_write(info.points_to_write);
   out->set_jobs_total(info.jobs_total);
   out->set_jobs_done(info.jobs_done);
   out->set_jobs_cancelled(info.jobs_cancelled);

@@ -339,6 +339,10 @@ class SqliteStore : public Store {
   absl::StatusOr<SweepInfo> AddPoints(int64_t sweep_id,
                                       const std::vector<engine::SweepPoint>& points,
                                       double now) override;
+  absl::StatusOr<int64_t> AppendPoints(int64_t sweep_id,
+                                       const std::vector<engine::SweepPoint>& points,
+                                       double now) override;
+  absl::StatusOr<std::vector<SweepToWrite>> SweepsToWrite() override;
   absl::StatusOr<SweepInfo> GetSweep(int64_t sweep_id) override;
   absl::StatusOr<std::string> GetSweepSpec(int64_t sweep_id) override;
   absl::StatusOr<std::vector<SweepInfo>> ListSweeps(int limit) override;
@@ -408,9 +412,13 @@ class SqliteStore : public Store {
   // those without a stored result. REQUIRES: points sorted by index, valid.
   absl::Status InsertPoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
                             int points_per_job, double now);
+  // The status of the result stored under each point's key, if any.
+  absl::StatusOr<std::vector<std::optional<std::string>>> StoredStatuses(
+      const std::vector<const engine::SweepPoint*>& points);
   // InsertPoints in pieces: WritePoints for each piece, in index order,
-  // then FinishPoints once.
+  // then FinishPoints once. statuses: StoredStatuses(points).
   absl::Status WritePoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
+                           const std::vector<std::optional<std::string>>& statuses,
                            int points_per_job, double now, PointsWritten* written);
   absl::Status FinishPoints(int64_t sweep_id, double now, PointsWritten* written);
   // Inserts the sweep's row and its counts; its id.
@@ -810,7 +818,8 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
       Statement s,
       Prepare("SELECT s.name, s.cancelled, s.created_at, s.updated_at, c.points, c.cached,"
               " c.unreachable, c.with_result, c.failed, c.singular, c.diverged, c.failed_open,"
-              " c.failed_no_result, c.jobs, c.jobs_leased, c.jobs_closed, c.jobs_cancelled"
+              " c.failed_no_result, c.jobs, c.jobs_leased, c.jobs_closed, c.jobs_cancelled,"
+              " s.points_to_write"
               " FROM sweeps s LEFT JOIN sweep_counts c ON c.sweep_id = s.id WHERE s.id = ?1"));
   CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
   if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
@@ -821,7 +830,8 @@ absl::StatusOr<SweepInfo> SqliteStore::LoadSweepInfo(int64_t sweep_id) {
   const bool cancelled = s.Int(1) != 0;
   info.created_at = s.Real(2);
   info.updated_at = s.Real(3);
-  info.points_total = s.Int(4);
+  info.points_to_write = s.Int(17);
+  info.points_total = s.Int(4) + info.points_to_write;
   info.points_cached = s.Int(5);
   info.points_unreachable = s.Int(6);
   const int64_t with_result = s.Int(7), failed = s.Int(8);
@@ -1342,12 +1352,27 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
                                        const std::vector<const engine::SweepPoint*>& points,
                                        int points_per_job, double now) {
   PointsWritten written;
-  CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, points, points_per_job, now, &written));
+  CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<std::optional<std::string>> statuses,
+                            StoredStatuses(points));
+  CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, points, statuses, points_per_job, now, &written));
   return FinishPoints(sweep_id, now, &written);
+}
+
+absl::StatusOr<std::vector<std::optional<std::string>>> SqliteStore::StoredStatuses(
+    const std::vector<const engine::SweepPoint*>& points) {
+  std::vector<std::optional<std::string>> statuses(points.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                              Prepare("SELECT status FROM results WHERE point_key = ?1"));
+    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindText(1, points[i]->key).Step());
+    if (row) statuses[i] = s.Text(0);
+  }
+  return statuses;
 }
 
 absl::Status SqliteStore::WritePoints(int64_t sweep_id,
                                       const std::vector<const engine::SweepPoint*>& points,
+                                      const std::vector<std::optional<std::string>>& statuses,
                                       int points_per_job, double now, PointsWritten* written) {
   CountDelta& counts = written->counts;
   if (written->next_job_id == 0) {
@@ -1355,14 +1380,9 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
     CLPSWEEP_RETURN_IF_ERROR(s.Step().status());
     written->next_job_id = s.Int(0);
   }
-  for (const engine::SweepPoint* p : points) {
-    std::optional<std::string> status;  // of the key's stored result
-    {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                Prepare("SELECT status FROM results WHERE point_key = ?1"));
-      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindText(1, p->key).Step());
-      if (row) status = s.Text(0);
-    }
+  for (size_t i = 0; i < points.size(); ++i) {
+    const engine::SweepPoint* p = points[i];
+    const std::optional<std::string>& status = statuses[i];  // of the key's stored result
     const bool runs = p->unreachable.empty();
     const bool cached = runs && status && *status != "FAILED";
     const bool queued = runs && !cached;
@@ -1477,11 +1497,12 @@ absl::StatusOr<int64_t> SqliteStore::InsertSweep(const NewSweep& sweep, double n
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
         Prepare("INSERT INTO sweeps (name, spec, points_per_job, cancelled, created_at,"
-                " updated_at) VALUES (?1, ?2, ?3, 0, ?4, ?4)"));
+                " updated_at, points_to_write) VALUES (?1, ?2, ?3, 0, ?4, ?4, ?5)"));
     s.BindText(1, sweep.name)
         .BindBlob(2, sweep.spec)
         .BindInt(3, sweep.points_per_job)
-        .BindReal(4, now);
+        .BindReal(4, now)
+        .BindInt(5, sweep.points_to_write);
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
     sweep_id = conn_.LastInsertRowid();
   }
@@ -1497,6 +1518,9 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweepFrom(const NewSweep& sweep,
   if (sweep.points_per_job < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("points_per_job is ", sweep.points_per_job, "; it must be >= 1"));
+  }
+  if (sweep.points_to_write != 0) {
+    return absl::InvalidArgumentError("a sweep made in pieces has no points to write later");
   }
   return Write([&]() -> absl::StatusOr<SweepInfo> {
     CLPSWEEP_ASSIGN_OR_RETURN(const int64_t sweep_id, InsertSweep(sweep, now));
@@ -1514,7 +1538,9 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweepFrom(const NewSweep& sweep,
         last = p.index;
         chunk_points.push_back(&p);
       }
-      return WritePoints(sweep_id, chunk_points, sweep.points_per_job, now, &written);
+      CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<std::optional<std::string>> statuses,
+                                StoredStatuses(chunk_points));
+      return WritePoints(sweep_id, chunk_points, statuses, sweep.points_per_job, now, &written);
     }));
     if (!last) return absl::InvalidArgumentError("a sweep needs at least one point");
     CLPSWEEP_RETURN_IF_ERROR(FinishPoints(sweep_id, now, &written));
@@ -1524,7 +1550,17 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweepFrom(const NewSweep& sweep,
 
 absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double now) {
   CLPSWEEP_RETURN_IF_ERROR(CheckNow(now));
-  if (sweep.points.empty()) return absl::InvalidArgumentError("a sweep needs at least one point");
+  if (sweep.points_to_write < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("points_to_write is ", sweep.points_to_write, "; it must be >= 0"));
+  }
+  if (sweep.points_to_write > 0 && !sweep.points.empty()) {
+    return absl::InvalidArgumentError(
+        "a sweep with points to write later is created without points");
+  }
+  if (sweep.points.empty() && sweep.points_to_write == 0) {
+    return absl::InvalidArgumentError("a sweep needs at least one point");
+  }
   if (sweep.points_per_job < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("points_per_job is ", sweep.points_per_job, "; it must be >= 1"));
@@ -1546,8 +1582,101 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double
 
   return Write([&]() -> absl::StatusOr<SweepInfo> {
     CLPSWEEP_ASSIGN_OR_RETURN(const int64_t sweep_id, InsertSweep(sweep, now));
-    CLPSWEEP_RETURN_IF_ERROR(InsertPoints(sweep_id, points, sweep.points_per_job, now));
+    if (!points.empty()) {
+      CLPSWEEP_RETURN_IF_ERROR(InsertPoints(sweep_id, points, sweep.points_per_job, now));
+    }
     return LoadSweepInfo(sweep_id);
+  });
+}
+
+absl::StatusOr<int64_t> SqliteStore::AppendPoints(int64_t sweep_id,
+                                                  const std::vector<engine::SweepPoint>& points,
+                                                  double now) {
+  CLPSWEEP_RETURN_IF_ERROR(CheckNow(now));
+  if (points.empty()) return absl::InvalidArgumentError("no points to append");
+  std::vector<const engine::SweepPoint*> given;
+  given.reserve(points.size());
+  for (const engine::SweepPoint& p : points) {
+    CLPSWEEP_RETURN_IF_ERROR(CheckNewPoint(p));
+    if (p.index != points.front().index + static_cast<int64_t>(given.size())) {
+      return absl::InvalidArgumentError(absl::StrCat("point ", p.index, " does not follow point ",
+                                                     given.back()->index));
+    }
+    given.push_back(&p);
+  }
+  return Write([&]() -> absl::StatusOr<int64_t> {
+    int points_per_job = 1;
+    int64_t to_write = 0;
+    {
+      CLPSWEEP_ASSIGN_OR_RETURN(
+          Statement s, Prepare("SELECT points_per_job, cancelled, points_to_write FROM sweeps"
+                               " WHERE id = ?1"));
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+      if (s.Int(1) != 0) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("sweep ", sweep_id, " is cancelled; its points are not written"));
+      }
+      points_per_job = static_cast<int>(s.Int(0));
+      to_write = s.Int(2);
+    }
+    if (static_cast<int64_t>(given.size()) > to_write) {
+      return absl::FailedPreconditionError(absl::StrCat("sweep ", sweep_id, " has ", to_write,
+                                                        " points to write, not ", given.size()));
+    }
+    {
+      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                                Prepare("SELECT max(idx) FROM sweep_points WHERE sweep_id = ?1"));
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+      const int64_t next = !row || s.IsNull(0) ? 0 : s.Int(0) + 1;
+      if (given.front()->index != next) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "sweep ", sweep_id, "'s next point is ", next, ", not ", given.front()->index));
+      }
+    }
+    CLPSWEEP_ASSIGN_OR_RETURN(std::vector<std::optional<std::string>> statuses,
+                              StoredStatuses(given));
+    // Up to the end of the last whole job, so that the next call starts a
+    // job of its own and the jobs are those of the sweep written at once;
+    // all of them when they are the sweep's last; none when they end no job
+    // (the caller gives them again with more).
+    size_t cut = 0;
+    int open = 0;
+    for (size_t i = 0; i < given.size(); ++i) {
+      const bool queued = given[i]->unreachable.empty() &&
+                          !(statuses[i] && *statuses[i] != "FAILED");
+      if (queued && ++open == points_per_job) open = 0;
+      if (open == 0) cut = i + 1;
+    }
+    if (static_cast<int64_t>(given.size()) == to_write) cut = given.size();
+    if (cut == 0) return int64_t{0};
+    given.resize(cut);
+    statuses.resize(cut);
+    PointsWritten written;
+    CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, given, statuses, points_per_job, now, &written));
+    CLPSWEEP_RETURN_IF_ERROR(FinishPoints(sweep_id, now, &written));
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s, Prepare("UPDATE sweeps SET points_to_write = points_to_write - ?2,"
+                             " updated_at = max(updated_at, ?3) WHERE id = ?1"));
+    CLPSWEEP_RETURN_IF_ERROR(
+        s.BindInt(1, sweep_id).BindInt(2, static_cast<int64_t>(cut)).BindReal(3, now).Run());
+    return static_cast<int64_t>(cut);
+  });
+}
+
+absl::StatusOr<std::vector<SweepToWrite>> SqliteStore::SweepsToWrite() {
+  absl::MutexLock lock(&mu_);
+  return Transact(false, [&]() -> absl::StatusOr<std::vector<SweepToWrite>> {
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s, Prepare("SELECT id, points_to_write FROM sweeps WHERE points_to_write > 0"
+                             " AND cancelled = 0 ORDER BY id"));
+    std::vector<SweepToWrite> sweeps;
+    while (true) {
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
+      if (!row) break;
+      sweeps.push_back({.sweep_id = s.Int(0), .points = s.Int(1)});
+    }
+    return sweeps;
   });
 }
 
@@ -1567,12 +1696,18 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
     int points_per_job = 1;
     {
       CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement s, Prepare("SELECT points_per_job, cancelled FROM sweeps WHERE id = ?1"));
+          Statement s, Prepare("SELECT points_per_job, cancelled, points_to_write FROM sweeps"
+                               " WHERE id = ?1"));
       CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
       if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
       if (s.Int(1) != 0) {
         return absl::FailedPreconditionError(
             absl::StrCat("sweep ", sweep_id, " is cancelled; no points can be added"));
+      }
+      if (s.Int(2) > 0) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("sweep ", sweep_id, " is still being stored (", s.Int(2),
+                         " of its points to write); add points once it is"));
       }
       points_per_job = static_cast<int>(s.Int(0));
     }
@@ -2159,13 +2294,15 @@ absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
   {
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
-        Prepare("SELECT name, cancelled, created_at, updated_at FROM sweeps WHERE id = ?1"));
+        Prepare("SELECT name, cancelled, created_at, updated_at, points_to_write FROM sweeps"
+                " WHERE id = ?1"));
     CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
     if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
     info.name = s.Text(0);
     cancelled = s.Int(1) != 0;
     info.created_at = s.Real(2);
     info.updated_at = s.Real(3);
+    info.points_to_write = s.Int(4);
   }
   int64_t with_result = 0, failed = 0;
   {
@@ -2177,7 +2314,7 @@ absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
                 " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
                 " WHERE sp.sweep_id = ?1"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
-    info.points_total = s.Int(0);
+    info.points_total = s.Int(0) + info.points_to_write;
     with_result = s.Int(1);
     failed = s.Int(2);
     info.points_cached = s.Int(3);

@@ -1243,7 +1243,7 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   });
   query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
-        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 7); });
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 8); });
   // LYAPUNOV's row of schema 3 (FullResult's): scalars REAL, arrays packed.
   query(
       "SELECT typeof(kaplan_yorke), steps_per_cycle, length(exponents), length(block_std),"
@@ -1311,10 +1311,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
 TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
   TempDb db("version");
   { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
-  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 8 WHERE key = 'schema_version'");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 9 WHERE key = 'schema_version'");
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 8; this build reads versions 1 to 7"),
+  EXPECT_NE(store.status().message().find("schema version 9; this build reads versions 1 to 8"),
             std::string::npos)
       << store.status();
 }
@@ -1335,9 +1335,18 @@ void StoreAnOldSweep(const std::string& path, const engine::PointResult& first,
                   .ok());
 }
 
-// Takes schema 7 away again, for a file of schema 6: a job_points row for
-// each point of a job, and the indexes as they were.
+// Takes schema 8 away again, for a file of schema 7.
+void DropSchemaEight(const std::string& path) {
+  for (const char* sql : {"ALTER TABLE sweeps DROP COLUMN points_to_write",
+                          "UPDATE schema_meta SET value = 7 WHERE key = 'schema_version'"}) {
+    ExecOnFile(path, sql);
+  }
+}
+
+// Takes schema 8 and 7 away again, for a file of schema 6: a job_points
+// row for each point of a job, and the indexes as they were.
 void DropSchemaSeven(const std::string& path) {
+  DropSchemaEight(path);
   for (const char* sql :
        {"CREATE TABLE job_points (job_id INTEGER NOT NULL REFERENCES jobs (id),"
         " idx INTEGER NOT NULL, PRIMARY KEY (job_id, idx)) WITHOUT ROWID",
@@ -1408,7 +1417,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   ExpectSameBits(expected, old);
 
   // Migrated through 2, 3 and 4 to the current version.
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
 
   ASSERT_TRUE(store->CreateSweep(MakeSweep("new", Keys(5, 1), 1), kT0 + 2).ok());
   absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0 + 2, kTtl);
@@ -1495,7 +1504,7 @@ TEST(SqliteStoreFileTest, ReadOnlyRefusesWhatItCannotReadAndCreatesNothing) {
   const std::string bytes = FileBytes(old.path());
   store = OpenSqliteStoreReadOnly(old.path());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 7"),
+  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 8"),
             std::string::npos)
       << store.status();
   EXPECT_EQ(FileBytes(old.path()), bytes);
@@ -1581,7 +1590,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaFourFile) {
   ExpectSameBits(FullResult(3), *(*points)[0].result);
   ExpectSameBits(FullResult(4), *(*points)[1].result);
 
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
 
   engine::SweepPoint scaled = MakePoint(2, Key(2));
   scaled.link_scale = 2.0;
@@ -1887,6 +1896,7 @@ void ExpectSameInfo(const SweepInfo& want, const SweepInfo& got, const std::stri
   EXPECT_EQ(want.name, got.name) << where;
   EXPECT_EQ(want.state, got.state) << where;
   EXPECT_EQ(want.points_total, got.points_total) << where;
+  EXPECT_EQ(want.points_to_write, got.points_to_write) << where;
   EXPECT_EQ(want.points_done, got.points_done) << where;
   EXPECT_EQ(want.points_failed, got.points_failed) << where;
   EXPECT_EQ(want.points_singular, got.points_singular) << where;
@@ -2061,7 +2071,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaFiveFile) {
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
   ASSERT_NE(store, nullptr);
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
   sqlite3* raw = nullptr;
   ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
   for (int64_t id : {1, 2}) {
@@ -2176,7 +2186,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaSixFile) {
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
   ASSERT_NE(store, nullptr);
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 7);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
   EXPECT_EQ(QueryIntOnFile(db.path(),
                            "SELECT count(*) FROM sqlite_master"
                            " WHERE name IN ('job_points', 'job_points_by_idx')"),
@@ -2384,6 +2394,210 @@ TEST(SqliteStoreFileTest, SweepsMadeInPiecesAreStoredWholeOrNotAtAll) {
   EXPECT_EQ(jobs_of[2].size(), 4u);
   EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM sweep_axes WHERE sweep_id = 2"),
             QueryIntOnFile(db.path(), "SELECT count(*) FROM sweep_axes WHERE sweep_id = 1"));
+}
+
+// A file of schema 7 opens migrated to 8: its sweeps have no points left
+// to write, and read as before.
+TEST(SqliteStoreFileTest, MigratesASchemaSevenFile) {
+  TempDb db("migrate7");
+  StoreAnOldSweep(db.path(), FullResult(3), FullResult(4));
+  SweepInfo before;
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_NE(store, nullptr);
+    before = *store->GetSweep(1);
+  }
+  DropSchemaEight(db.path());
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT points_to_write FROM sweeps WHERE id = 1"), 0);
+  absl::StatusOr<SweepInfo> after = store->GetSweep(1);
+  ASSERT_TRUE(after.ok()) << after.status();
+  ExpectSameInfo(before, *after, "sweep 1");
+  EXPECT_EQ(after->state, SweepState::kDone);
+  absl::StatusOr<std::vector<SweepToWrite>> to_write = store->SweepsToWrite();
+  ASSERT_TRUE(to_write.ok());
+  EXPECT_TRUE(to_write->empty());
+}
+
+// The rows of a sweep's points and jobs, relative to its first job: what a
+// sweep written in pieces must share with the same sweep written at once.
+std::vector<std::string> PointAndJobRows(const std::string& path, int64_t sweep_id) {
+  sqlite3* raw = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
+  std::vector<std::string> rows;
+  const std::string sql = absl::StrCat(
+      "SELECT 'point', sp.idx, sp.point_key, sp.cached, sp.unreachable,"
+      " sp.job_id - (SELECT min(id) FROM jobs WHERE sweep_id = ", sweep_id, ")"
+      " FROM sweep_points sp WHERE sp.sweep_id = ", sweep_id,
+      " UNION ALL SELECT 'job', j.first_idx, j.last_idx, j.state, '',"
+      " j.id - (SELECT min(id) FROM jobs WHERE sweep_id = ", sweep_id, ")"
+      " FROM jobs j WHERE j.sweep_id = ", sweep_id, " ORDER BY 1, 2");
+  sqlite3_stmt* stmt = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(raw, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK)
+      << sqlite3_errmsg(raw);
+  while (sqlite3_step(stmt) == SQLITE_ROW) {
+    std::string row;
+    for (int c = 0; c < 6; ++c) {
+      const unsigned char* text = sqlite3_column_text(stmt, c);
+      absl::StrAppend(&row, text ? reinterpret_cast<const char*>(text) : "NULL", "|");
+    }
+    rows.push_back(row);
+  }
+  sqlite3_finalize(stmt);
+  sqlite3_close(raw);
+  return rows;
+}
+
+// A sweep created without its points and written a piece at a time
+// (AppendPoints) ends with the rows, jobs and counts of the same sweep
+// written at once, whatever the pieces: each piece stops at the end of
+// its last whole job, so that no job is cut (a piece that ends none
+// writes nothing, and is given again with more points). Until its last point is
+// written it counts every point in its total and is not done, whatever
+// its jobs. Pieces out of turn, or more than are left, are refused, as is
+// adding points (an extension) meanwhile; a cancelled sweep takes no more.
+TEST(SqliteStoreFileTest, ASweepWrittenInPiecesIsTheSweepWrittenAtOnce) {
+  TempDb db("append");
+  StoreOptions options;
+  options.max_attempts = 1;
+  std::unique_ptr<Store> store = OpenOrDie(db.path(), options);
+  ASSERT_NE(store, nullptr);
+  // Results stored before: key-6 and key-7 OK (cached), key-15 FAILED (run again).
+  {
+    NewSweep seed = MakeSweep("seed", {Key(6), Key(7), Key(15)}, 2);
+    ASSERT_TRUE(store->CreateSweep(seed, kT0).ok());
+    absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 2, 0, kT0, kTtl);
+    ASSERT_TRUE(jobs.ok() && jobs->size() == 2u);
+    ASSERT_TRUE(store->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+                                   ResultsFor((*jobs)[0]), kT0)
+                    .ok());
+    ASSERT_TRUE(
+        store->FailJob((*jobs)[1].job_id, (*jobs)[1].lease_token, "w", "boom", false, kT0).ok());
+  }
+  NewSweep whole = MakeSweep("sweep", Keys(0, 23), 3);
+  whole.points[4].unreachable = "out of reach";
+  whole.points[11].unreachable = "out of reach";
+  absl::StatusOr<SweepInfo> at_once = store->CreateSweep(whole, kT0);
+  ASSERT_TRUE(at_once.ok()) << at_once.status();
+  ASSERT_EQ(at_once->points_cached, 2);
+
+  sqlite3* raw = nullptr;
+  ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
+  int64_t sweep_id = 2;
+  for (const std::vector<size_t>& pieces :
+       {std::vector<size_t>{23}, {1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1},
+        {5, 7, 2, 9, 8}, {4, 30}}) {
+    NewSweep header = whole;
+    header.name = "pieces";
+    header.points.clear();
+    header.points_to_write = 23;
+    absl::StatusOr<SweepInfo> created = store->CreateSweep(header, kT0);
+    ASSERT_TRUE(created.ok()) << created.status();
+    sweep_id = created->id;
+    EXPECT_EQ(created->points_total, 23);
+    EXPECT_EQ(created->points_to_write, 23);
+    EXPECT_EQ(created->jobs_total, 0);
+    EXPECT_EQ(created->state, SweepState::kPending);
+    size_t next_piece = 0;
+    size_t grown = 0;  // the points of a piece that ended no job, given again with more
+    while (true) {
+      absl::StatusOr<int64_t> next = store->NextPointIndex(sweep_id);
+      ASSERT_TRUE(next.ok());
+      if (*next == 23) break;
+      const size_t want = grown > 0 ? grown : pieces[std::min(next_piece++, pieces.size() - 1)];
+      std::vector<engine::SweepPoint> piece(
+          whole.points.begin() + *next,
+          whole.points.begin() + std::min<int64_t>(23, *next + static_cast<int64_t>(want)));
+      absl::StatusOr<int64_t> written = store->AppendPoints(sweep_id, piece, kT0 + 1);
+      ASSERT_TRUE(written.ok()) << written.status();
+      EXPECT_LE(*written, static_cast<int64_t>(piece.size()));
+      if (*written == 0) {
+        // The piece ends inside the job it starts: nothing written.
+        EXPECT_LT(*next + static_cast<int64_t>(piece.size()), 23);
+        EXPECT_EQ(store->GetSweep(sweep_id)->points_to_write, 23 - *next);
+        grown = 2 * want;
+        continue;
+      }
+      grown = 0;
+      absl::StatusOr<SweepInfo> info = store->GetSweep(sweep_id);
+      ASSERT_TRUE(info.ok());
+      EXPECT_EQ(info->points_total, 23);
+      EXPECT_EQ(info->points_to_write, 23 - (*next + *written));
+      absl::StatusOr<SweepInfo> recount = RecountSweep(raw, sweep_id);
+      ASSERT_TRUE(recount.ok());
+      ExpectSameInfo(*recount, *info, absl::StrCat("recount after a piece to ", *next + *written));
+      if (info->points_to_write > 0) {
+        EXPECT_NE(info->state, SweepState::kDone);
+        absl::StatusOr<std::vector<SweepToWrite>> to_write = store->SweepsToWrite();
+        ASSERT_TRUE(to_write.ok());
+        ASSERT_EQ(to_write->size(), 1u);
+        EXPECT_EQ((*to_write)[0].sweep_id, sweep_id);
+        EXPECT_EQ((*to_write)[0].points, info->points_to_write);
+      }
+    }
+    EXPECT_EQ(PointAndJobRows(db.path(), sweep_id), PointAndJobRows(db.path(), 2))
+        << "pieces of " << pieces[0] << ", " << (pieces.size() > 1 ? pieces[1] : 0) << "...";
+    absl::StatusOr<SweepInfo> done = store->GetSweep(sweep_id);
+    ASSERT_TRUE(done.ok());
+    EXPECT_EQ(done->points_to_write, 0);
+    EXPECT_EQ(done->jobs_total, at_once->jobs_total);
+    EXPECT_EQ(done->points_cached, at_once->points_cached);
+    EXPECT_EQ(done->points_unreachable, 2);
+    EXPECT_EQ(QueryIntOnFile(db.path(),
+                             absl::StrCat("SELECT count(*) FROM sweep_axes WHERE sweep_id = ",
+                                          sweep_id)
+                                 .c_str()),
+              QueryIntOnFile(db.path(), "SELECT count(*) FROM sweep_axes WHERE sweep_id = 2"));
+    absl::StatusOr<std::vector<SweepToWrite>> to_write = store->SweepsToWrite();
+    ASSERT_TRUE(to_write.ok());
+    EXPECT_TRUE(to_write->empty());
+  }
+  sqlite3_close(raw);
+
+  // Refusals, on a sweep with points left: each leaves it as it was.
+  NewSweep header = whole;
+  header.points.clear();
+  header.points_to_write = 23;
+  absl::StatusOr<SweepInfo> created = store->CreateSweep(header, kT0);
+  ASSERT_TRUE(created.ok());
+  const int64_t id = created->id;
+  const auto points = [&](int64_t first, int64_t count) {
+    return std::vector<engine::SweepPoint>(whole.points.begin() + first,
+                                           whole.points.begin() + first + count);
+  };
+  EXPECT_EQ(store->AppendPoints(id, points(1, 3), kT0).status().code(),
+            absl::StatusCode::kFailedPrecondition);  // not the next point
+  std::vector<engine::SweepPoint> gap = points(0, 3);
+  gap[2].index = 5;
+  EXPECT_EQ(store->AppendPoints(id, gap, kT0).status().code(), absl::StatusCode::kInvalidArgument);
+  std::vector<engine::SweepPoint> too_many = points(0, 23);
+  too_many.push_back(MakePoint(23, Key(99)));
+  EXPECT_EQ(store->AppendPoints(id, too_many, kT0).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(store->AppendPoints(id, {}, kT0).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->AppendPoints(99, points(0, 3), kT0).status().code(),
+            absl::StatusCode::kNotFound);
+  EXPECT_EQ(*store->AppendPoints(id, points(0, 2), kT0), 0);  // inside job 1
+  EXPECT_EQ(*store->AppendPoints(id, points(0, 7), kT0), 3);  // to the end of job 1
+  EXPECT_EQ(*store->AppendPoints(id, points(3, 8), kT0), 6);  // job 2 (3, 5, 8), then 9 and 10
+  absl::StatusOr<SweepInfo> adding = store->AddPoints(id, {MakePoint(30, Key(30))}, kT0);
+  EXPECT_EQ(adding.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(adding.status().message().find("still being stored"), std::string::npos)
+      << adding.status();
+  EXPECT_EQ(store->GetSweep(id)->points_to_write, 14);
+  NewSweep both = whole;
+  both.points_to_write = 23;
+  EXPECT_EQ(store->CreateSweep(both, kT0).status().code(), absl::StatusCode::kInvalidArgument);
+  // Cancelled: no more points, and not among those to write.
+  ASSERT_TRUE(store->CancelSweep(id, kT0).ok());
+  EXPECT_EQ(store->AppendPoints(id, points(9, 3), kT0).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  absl::StatusOr<std::vector<SweepToWrite>> to_write = store->SweepsToWrite();
+  ASSERT_TRUE(to_write.ok());
+  EXPECT_TRUE(to_write->empty());
+  EXPECT_EQ(store->GetSweep(id)->state, SweepState::kCancelled);
 }
 
 }  // namespace

@@ -40,7 +40,8 @@ struct SweepInfo {
   int64_t id = 0;
   std::string name;
   SweepState state = SweepState::kPending;
-  int64_t points_total = 0;
+  int64_t points_total = 0;        // the grid's, those still to write included
+  int64_t points_to_write = 0;     // not written yet (Store::AppendPoints): in no job yet
   int64_t points_done = 0;         // with a stored result (cached included)
   int64_t points_failed = 0;       // FAILED among the done
   int64_t points_singular = 0;     // SINGULAR among the done
@@ -62,6 +63,17 @@ struct NewSweep {
   std::string spec;
   std::vector<engine::SweepPoint> points;  // validated, with keys
   int points_per_job = 4;                  // >= 1
+  // > 0: the sweep is created without points (`points` empty), and this
+  // many, its grid's, are written afterwards by AppendPoints, a piece at a
+  // time: a sweep too large to write in one transaction. They count in its
+  // points_total from the start, so it is not done before they are written.
+  int64_t points_to_write = 0;
+};
+
+// A sweep with points still to write, and how many.
+struct SweepToWrite {
+  int64_t sweep_id = 0;
+  int64_t points = 0;
 };
 
 // A point as stored in a sweep: its place in the grid and its key.
@@ -177,10 +189,26 @@ class Store {
   // Adds points to an existing sweep, queueing jobs (of the sweep's
   // points_per_job) for those without a stored result. Points whose key or
   // index the sweep already holds are skipped, so a retried call adds
-  // nothing twice. FAILED_PRECONDITION for a cancelled sweep.
+  // nothing twice. FAILED_PRECONDITION for a cancelled sweep, or one with
+  // points still to write.
   virtual absl::StatusOr<SweepInfo> AddPoints(int64_t sweep_id,
                                               const std::vector<engine::SweepPoint>& points,
                                               double now) = 0;
+  // Writes some of the points a sweep was created without
+  // (NewSweep::points_to_write), queueing jobs for those without a stored
+  // result as CreateSweep does. `points` are the sweep's next ones: numbered
+  // on from its last point without a gap, and no more than it has to write.
+  // It writes them up to the end of the last whole job among them (all of
+  // them when they are the sweep's last), so that each call starts a job of
+  // its own and the jobs are those of the sweep written at once; returns how
+  // many it wrote: 0 when they end no job (give them again with more).
+  // FAILED_PRECONDITION for a cancelled sweep, points out of turn, or more
+  // than are to write.
+  virtual absl::StatusOr<int64_t> AppendPoints(int64_t sweep_id,
+                                               const std::vector<engine::SweepPoint>& points,
+                                               double now) = 0;
+  // The sweeps not cancelled with points still to write, oldest first.
+  virtual absl::StatusOr<std::vector<SweepToWrite>> SweepsToWrite() = 0;
   virtual absl::StatusOr<SweepInfo> GetSweep(int64_t sweep_id) = 0;
   virtual absl::StatusOr<std::string> GetSweepSpec(int64_t sweep_id) = 0;
   // Newest first, at most `limit`.

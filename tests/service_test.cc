@@ -351,6 +351,25 @@ TEST_F(ServiceTest, SameSweepAgainIsServedFromTheCache) {
   EXPECT_EQ(CountRows("SELECT count(*) FROM results"), 10);
 }
 
+// A sweep of more points than the coordinator writes at once is stored
+// after its submission returns: the submission says how many points it
+// has, the coordinator writes them and their jobs, and the worker runs
+// them; every point ends with one result, and the status and the file
+// have nothing left to write.
+TEST_F(ServiceTest, ALargerSweepIsStoredAfterItsSubmissionReturns) {
+  StartServer(0, {"--write-at-once", "4"});
+  const int64_t id = Submit(SmallSweep(40, 3));
+  EXPECT_EQ(Status(id).points_total(), 10);
+  StartWorker(2);
+  const v1::SweepStatus done = WaitDone(id);
+  EXPECT_EQ(done.state(), v1::SWEEP_STATE_DONE);
+  EXPECT_EQ(done.points_done(), 10);
+  EXPECT_EQ(done.points_to_write(), 0);
+  EXPECT_EQ(done.jobs_total(), 4);  // 3 a job, as written whole
+  ExpectEveryPointOnce(id, 10);
+  EXPECT_EQ(CountRows(absl::StrCat("SELECT points_to_write FROM sweeps WHERE id = ", id)), 0);
+}
+
 TEST_F(ServiceTest, CancelStopsTheJobsAndTheWorkerMovesOn) {
   StartServer();
   StartWorker(1);
@@ -1764,7 +1783,7 @@ TEST_F(ServiceTest, QueryCommandsReadADatabaseFileWithoutAServer) {
   run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--db", old.string()}, {},
                  dir_);
   EXPECT_EQ(run.code, 1);
-  EXPECT_NE(run.err.find("schema version 3, older than this build's 7"), std::string::npos)
+  EXPECT_NE(run.err.find("schema version 3, older than this build's 8"), std::string::npos)
       << run.err;
   EXPECT_NE(run.err.find("opening it once with `clpsweep run`"), std::string::npos) << run.err;
   EXPECT_EQ(FileBytes(old), old_bytes);

@@ -455,6 +455,12 @@ clp.every(2000, async () => {
       `${clp.fmt(status.points_failed || 0)} FAILED` +
       (status.points_unreachable ? `, ${clp.fmt(status.points_unreachable)} UNREACHABLE` : "") +
       `; ${clp.fmt(status.points_cached || 0)} cached)` +
+      // A large sweep's points are stored after its submission, a piece at
+      // a time; its jobs follow them.
+      (status.points_to_write && status.state !== "SWEEP_STATE_CANCELLED"
+        ? `, storing its points: ${clp.fmt(clp.num(status.points_total) -
+                                             clp.num(status.points_to_write))} written`
+        : "") +
       (status.rate_per_s !== null ? `, ${clp.fmt(status.rate_per_s, 3)} points/s` : "") +
       (status.eta_s !== null && status.eta_s > 0 ? `, ETA ${clp.duration(status.eta_s)}` : "");
   const version = [status.points_total, status.points_done, status.state].join("/");

@@ -56,6 +56,7 @@ def status_dict(s):
         "points_diverged": s.points_diverged,
         "points_unreachable": s.points_unreachable,
         "points_cached": s.points_cached,
+        "points_to_write": s.points_to_write,
         "jobs_total": s.jobs_total,
         "jobs_done": s.jobs_done,
         "jobs_cancelled": s.jobs_cancelled,

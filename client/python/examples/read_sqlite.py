@@ -33,9 +33,11 @@ except ImportError as e:
 # of sweep_points (the optional axes), version 6 tables this reader does
 # not read (sweep_counts, sweep_axes), and version 7 changes only what names
 # a job's points (jobs.first_idx, last_idx and sweep_points.job_id instead of
-# job_points) and indexes, which this reader does not read either, so its
-# queries hold for all seven.
-SCHEMA_VERSIONS = (1, 2, 3, 4, 5, 6, 7)
+# job_points) and indexes, which this reader does not read either, and
+# version 8 a column (sweeps.points_to_write: the points of a large sweep
+# still to be written, which have no rows yet), so its queries hold for all
+# eight.
+SCHEMA_VERSIONS = (1, 2, 3, 4, 5, 6, 7, 8)
 
 
 def connect(path):
