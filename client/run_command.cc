@@ -116,8 +116,14 @@ absl::Status Run(const RunFlags& f, std::ostream& out) {
   grpc::Status submitted = (*c)->stub().SubmitSweep((*c)->Context().get(), request, &response);
   if (!submitted.ok()) return CallError(submitted, address);
   const int64_t id = response.sweep_id();
-  out << absl::StrFormat("sweep %d '%s': %d points (%d cached), database %s\n", id, spec->name(),
-                         response.status().points_total(), response.status().points_cached(), db);
+  if (response.status().points_to_write() > 0) {
+    out << absl::StrFormat("sweep %d '%s': %d points (being stored), database %s\n", id,
+                           spec->name(), response.status().points_total(), db);
+  } else {
+    out << absl::StrFormat("sweep %d '%s': %d points (%d cached), database %s\n", id,
+                           spec->name(), response.status().points_total(),
+                           response.status().points_cached(), db);
+  }
 
   worker_options.coordinator = address;
   worker_options.token = options.server.worker_token;

@@ -113,6 +113,11 @@ absl::Status Submit(const ServiceFlags& f, std::ostream& out) {
   if (!status.ok()) return CallError(status, (*c)->server());
   if (f.json) {
     out << StatusJson(response.status()).dump() << "\n";
+  } else if (response.status().points_to_write() > 0) {
+    // Its points are stored after the answer, and found cached as they are.
+    out << absl::StrFormat(
+        "sweep %d accepted: %d points, being stored (`clpsweep status %d` shows how far)\n",
+        response.sweep_id(), response.status().points_total(), response.sweep_id());
   } else {
     out << absl::StrFormat("sweep %d accepted: %d points, %d cached\n", response.sweep_id(),
                            response.status().points_total(), response.status().points_cached());

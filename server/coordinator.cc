@@ -243,6 +243,7 @@ absl::Status Coordinator::WriteSweep(int64_t sweep_id) {
   if (*next != end) {
     return absl::InternalError(absl::StrCat("its grid ended at point ", *next, ", not ", end));
   }
+  LogInfo("sweep ", sweep_id, ": its ", info->points_total, " points are stored");
   return absl::OkStatus();
 }
 
@@ -260,7 +261,11 @@ absl::StatusOr<SweepInfo> Coordinator::Submit(const v1::SweepSpec& spec) {
   }
   // Every point checked first, without keys (a fraction of a microsecond
   // each): a sweep too large to write in one transaction is then stored
-  // without its points, and they are written after this returns.
+  // without its points, and they are written after this returns. Written so,
+  // its keys are not held against each other as ExpandSweepInChunks holds a
+  // whole sweep's: CheckSweep refuses a value repeated on any axis, so two
+  // points differ in an input their keys hash, and that check only guards
+  // the expansion against a fault of its own.
   absl::StatusOr<int64_t> size = engine::CheckSweepPoints(*sweep, options_.limits);
   if (!size.ok()) return size.status();
   if (*size > options_.points_written_at_once) {

@@ -362,8 +362,13 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
     return calls_.Run(context, Role::kClient, writes_, [=, this]() -> absl::Status {
       absl::StatusOr<SweepInfo> info = coordinator_->Submit(request->spec());
       if (!info.ok()) return info.status();
-      LogInfo("sweep ", info->id, " '", info->name, "' accepted: ", info->points_total, " points, ",
-              info->points_cached, " cached");
+      if (info->points_to_write > 0) {
+        LogInfo("sweep ", info->id, " '", info->name, "' accepted: ", info->points_total,
+                " points, to be stored in pieces");
+      } else {
+        LogInfo("sweep ", info->id, " '", info->name, "' accepted: ", info->points_total,
+                " points, ", info->points_cached, " cached");
+      }
       response->set_sweep_id(info->id);
       InfoToProto(*info, response->mutable_status());
       return absl::OkStatus();
