@@ -370,6 +370,41 @@ TEST_F(ServiceTest, ALargerSweepIsStoredAfterItsSubmissionReturns) {
   EXPECT_EQ(CountRows(absl::StrCat("SELECT points_to_write FROM sweeps WHERE id = ", id)), 0);
 }
 
+// kill -9 of the coordinator while it stores a sweep's points loses
+// nothing: restarted on the same file, it goes on from the last piece
+// committed, and the sweep ends with every point once, each in one job of
+// the sweep's size, as if it had been written whole.
+TEST_F(ServiceTest, ACoordinatorKilledWhileStoringASweepGoesOnWhereItStopped) {
+  const int port = StartServer(0, {"--write-at-once", "4"});
+  const int64_t id = Submit(R"({"name": "stored in pieces", "robots": [{"joints": 3}],
+    "resolver": "CLP", "r": {"start": 0.5, "stop": 2.5, "count": 500},
+    "rho": {"start": 0.01, "stop": 0.4, "count": 20}, "w0": {"start": 1, "stop": 10, "count": 10},
+    "cycles": 20, "transient_cycles": 2, "points_per_job": 3})");
+  ASSERT_EQ(Status(id).points_total(), 100000);
+  const v1::SweepStatus midway = WaitUntil(
+      id, [](const v1::SweepStatus& s) { return s.points_to_write() < s.points_total(); }, 60);
+  server_.Signal(SIGKILL);
+  server_.Wait();
+  ASSERT_GT(midway.points_to_write(), 0) << "stored whole before the kill";
+  StartServer(port, {"--write-at-once", "4"});
+  const v1::SweepStatus stored = WaitUntil(
+      id, [](const v1::SweepStatus& s) { return s.points_to_write() == 0; }, 120);
+  EXPECT_EQ(stored.points_total(), 100000);
+  EXPECT_EQ(stored.jobs_total(), 33334);  // 3 a job, the last of 1
+  const std::string sweep = absl::StrCat(" WHERE sweep_id = ", id);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points" + sweep), 100000);
+  EXPECT_EQ(CountRows("SELECT count(DISTINCT idx) FROM sweep_points" + sweep), 100000);
+  EXPECT_EQ(CountRows("SELECT max(idx) FROM sweep_points" + sweep), 99999);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM sweep_points" + sweep + " AND job_id IS NULL"), 0);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM jobs" + sweep), 33334);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM (SELECT job_id, count(*) AS n, min(idx) AS lo FROM"
+                      " sweep_points" + sweep + " GROUP BY job_id HAVING n <> 3 AND lo <> 99999)"),
+            0);
+  EXPECT_EQ(CountRows("SELECT count(*) FROM jobs j WHERE j.sweep_id = " + std::to_string(id) +
+                      " AND j.first_idx <> 3 * (j.id - (SELECT min(id) FROM jobs))"),
+            0);
+}
+
 TEST_F(ServiceTest, CancelStopsTheJobsAndTheWorkerMovesOn) {
   StartServer();
   StartWorker(1);
