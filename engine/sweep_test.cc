@@ -596,6 +596,17 @@ TEST(SweepTest, RefusesSweepsOverTheLimit) {
   EXPECT_NE(points.status().message().find("limit"), absl::string_view::npos);
 }
 
+// The same point: index, place, key and hole.
+void ExpectSamePoint(const SweepPoint& a, const SweepPoint& b) {
+  EXPECT_EQ(a.index, b.index);
+  EXPECT_EQ(a.robot_index, b.robot_index);
+  EXPECT_EQ(a.r, b.r);
+  EXPECT_EQ(a.rho, b.rho);
+  EXPECT_EQ(a.w0, b.w0);
+  EXPECT_EQ(a.key, b.key) << "point " << a.index;
+  EXPECT_EQ(a.unreachable, b.unreachable);
+}
+
 // In chunks, a sweep gives the same points (indexes, places, keys, holes)
 // in the same order as whole, whatever the chunk's size; an invalid one
 // the same error, with no chunk handed over after its first invalid point.
@@ -619,15 +630,7 @@ TEST(SweepTest, ExpandsInChunksTheSamePointsAsWhole) {
     ASSERT_TRUE(s.ok()) << s;
     EXPECT_EQ(chunks, static_cast<int>((14 + chunk - 1) / chunk));
     ASSERT_EQ(got.size(), whole->size());
-    for (size_t i = 0; i < got.size(); ++i) {
-      const SweepPoint& a = (*whole)[i];
-      const SweepPoint& b = got[i];
-      EXPECT_EQ(a.index, b.index);
-      EXPECT_EQ(a.robot_index, b.robot_index);
-      EXPECT_EQ(a.r, b.r);
-      EXPECT_EQ(a.key, b.key) << "point " << i;
-      EXPECT_EQ(a.unreachable, b.unreachable);
-    }
+    for (size_t i = 0; i < got.size(); ++i) ExpectSamePoint((*whole)[i], got[i]);
   }
   // An error from the sink stops it.
   int calls = 0;
@@ -677,17 +680,7 @@ TEST(SweepTest, ChecksWithoutKeysAndExpandsRangesOfTheWhole) {
     ASSERT_TRUE(s.ok()) << s;
     const int64_t want = std::max<int64_t>(0, std::min<int64_t>(end, 14) - begin);
     ASSERT_EQ(static_cast<int64_t>(got.size()), want) << begin << " to " << end;
-    for (size_t i = 0; i < got.size(); ++i) {
-      const SweepPoint& a = (*whole)[begin + i];
-      const SweepPoint& b = got[i];
-      EXPECT_EQ(a.index, b.index);
-      EXPECT_EQ(a.robot_index, b.robot_index);
-      EXPECT_EQ(a.r, b.r);
-      EXPECT_EQ(a.rho, b.rho);
-      EXPECT_EQ(a.w0, b.w0);
-      EXPECT_EQ(a.key, b.key) << "point " << begin + i;
-      EXPECT_EQ(a.unreachable, b.unreachable);
-    }
+    for (size_t i = 0; i < got.size(); ++i) ExpectSamePoint((*whole)[begin + i], got[i]);
   }
 
   sweep.unreachable = UnreachablePoints::kRefuse;

@@ -258,6 +258,12 @@ struct PointsWritten {
   std::set<double> r, rho, w0;
 };
 
+// A sweep as the writes that add points to it read it.
+struct SweepTakingPoints {
+  int points_per_job = 1;
+  int64_t points_to_write = 0;
+};
+
 // A point as CreateSweep and AddPoints take it: keyed, at finite places.
 absl::Status CheckNewPoint(const engine::SweepPoint& p) {
   if (p.key.empty())
@@ -421,6 +427,11 @@ class SqliteStore : public Store {
                            const std::vector<std::optional<std::string>>& statuses,
                            int points_per_job, double now, PointsWritten* written);
   absl::Status FinishPoints(int64_t sweep_id, double now, PointsWritten* written);
+  // The sweep that points are added to; NOT_FOUND for an unknown one,
+  // FAILED_PRECONDITION for a cancelled one ("sweep N is cancelled; " then
+  // `refused`).
+  absl::StatusOr<SweepTakingPoints> LoadSweepTakingPoints(int64_t sweep_id,
+                                                          absl::string_view refused);
   // Inserts the sweep's row and its counts; its id.
   absl::StatusOr<int64_t> InsertSweep(const NewSweep& sweep, double now);
   // Writes the row of the job being filled, if any, and closes it.
@@ -1589,6 +1600,21 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweep(const NewSweep& sweep, double
   });
 }
 
+absl::StatusOr<SweepTakingPoints> SqliteStore::LoadSweepTakingPoints(int64_t sweep_id,
+                                                                    absl::string_view refused) {
+  CLPSWEEP_ASSIGN_OR_RETURN(
+      Statement s,
+      Prepare("SELECT points_per_job, cancelled, points_to_write FROM sweeps WHERE id = ?1"));
+  CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+  if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
+  if (s.Int(1) != 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("sweep ", sweep_id, " is cancelled; ", refused));
+  }
+  return SweepTakingPoints{.points_per_job = static_cast<int>(s.Int(0)),
+                           .points_to_write = s.Int(2)};
+}
+
 absl::StatusOr<int64_t> SqliteStore::AppendPoints(int64_t sweep_id,
                                                   const std::vector<engine::SweepPoint>& points,
                                                   double now) {
@@ -1605,21 +1631,10 @@ absl::StatusOr<int64_t> SqliteStore::AppendPoints(int64_t sweep_id,
     given.push_back(&p);
   }
   return Write([&]() -> absl::StatusOr<int64_t> {
-    int points_per_job = 1;
-    int64_t to_write = 0;
-    {
-      CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement s, Prepare("SELECT points_per_job, cancelled, points_to_write FROM sweeps"
-                               " WHERE id = ?1"));
-      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-      if (s.Int(1) != 0) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("sweep ", sweep_id, " is cancelled; its points are not written"));
-      }
-      points_per_job = static_cast<int>(s.Int(0));
-      to_write = s.Int(2);
-    }
+    CLPSWEEP_ASSIGN_OR_RETURN(const SweepTakingPoints sweep,
+                              LoadSweepTakingPoints(sweep_id, "its points are not written"));
+    const int points_per_job = sweep.points_per_job;
+    const int64_t to_write = sweep.points_to_write;
     if (static_cast<int64_t>(given.size()) > to_write) {
       return absl::FailedPreconditionError(absl::StrCat("sweep ", sweep_id, " has ", to_write,
                                                         " points to write, not ", given.size()));
@@ -1693,24 +1708,14 @@ absl::StatusOr<SweepInfo> SqliteStore::AddPoints(int64_t sweep_id,
       sorted.begin(), sorted.end(),
       [](const engine::SweepPoint* a, const engine::SweepPoint* b) { return a->index < b->index; });
   return Write([&]() -> absl::StatusOr<SweepInfo> {
-    int points_per_job = 1;
-    {
-      CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement s, Prepare("SELECT points_per_job, cancelled, points_to_write FROM sweeps"
-                               " WHERE id = ?1"));
-      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      if (!row) return absl::NotFoundError(absl::StrCat("sweep ", sweep_id, " not found"));
-      if (s.Int(1) != 0) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("sweep ", sweep_id, " is cancelled; no points can be added"));
-      }
-      if (s.Int(2) > 0) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("sweep ", sweep_id, " is still being stored (", s.Int(2),
-                         " of its points to write); add points once it is"));
-      }
-      points_per_job = static_cast<int>(s.Int(0));
+    CLPSWEEP_ASSIGN_OR_RETURN(const SweepTakingPoints sweep,
+                              LoadSweepTakingPoints(sweep_id, "no points can be added"));
+    if (sweep.points_to_write > 0) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("sweep ", sweep_id, " is still being stored (", sweep.points_to_write,
+                       " of its points to write); add points once it is"));
     }
+    const int points_per_job = sweep.points_per_job;
     // Points the sweep already holds (same key) are not added twice, and
     // new indexes must follow the existing ones.
     std::vector<const engine::SweepPoint*> fresh;
