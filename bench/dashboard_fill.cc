@@ -57,6 +57,7 @@ int main(int argc, char** argv) {
     std::cerr << info.status() << "\n";
     return 1;
   }
+  coordinator.AwaitWritten();  // a large sweep's jobs are written after the submission
   int64_t stored = 0;
   for (;;) {
     absl::StatusOr<std::vector<server::LeasedJob>> jobs =

@@ -146,6 +146,10 @@ struct IngestSweep {
         !info.ok()) {
       Die(info.status().ToString());
     }
+    // A sweep above the coordinator's points_written_at_once is written
+    // after its submission returns: every job in place before the workers
+    // start, so that they measure ingest alone.
+    embedded->coordinator().AwaitWritten();
   }
   ~IngestSweep() {
     embedded.reset();
