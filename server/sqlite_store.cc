@@ -1665,10 +1665,11 @@ absl::StatusOr<int64_t> SqliteStore::AppendPoints(int64_t sweep_id,
     }
     if (static_cast<int64_t>(given.size()) == to_write) cut = given.size();
     if (cut == 0) return int64_t{0};
-    given.resize(cut);
+    // A copy, not `given` cut down: this body may run again.
+    const std::vector<const engine::SweepPoint*> piece(given.begin(), given.begin() + cut);
     statuses.resize(cut);
     PointsWritten written;
-    CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, given, statuses, points_per_job, now, &written));
+    CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, piece, statuses, points_per_job, now, &written));
     CLPSWEEP_RETURN_IF_ERROR(FinishPoints(sweep_id, now, &written));
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s, Prepare("UPDATE sweeps SET points_to_write = points_to_write - ?2,"
