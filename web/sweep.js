@@ -445,27 +445,32 @@ clp.every(2000, async () => {
       `${clp.shortState(status.state)}: ${clp.fmt(status.points_done)} of ` +
       `${clp.fmt(status.points_total)} points done (` +
       // OK, SINGULAR, DIVERGED and FAILED apart, as the CLI counts them, and
-      // UNREACHABLE when a sweep that skips them has any; the JSON leaves out
-      // a count of 0.
+      // UNREACHABLE when a sweep that skips them has any (the JSON gives
+      // 64-bit counts as strings, "0" among them: compared as numbers).
       `${clp.fmt(clp.num(status.points_done) - clp.num(status.points_singular || 0) -
                  clp.num(status.points_diverged || 0) - clp.num(status.points_failed || 0) -
                  clp.num(status.points_unreachable || 0))} OK, ` +
       `${clp.fmt(status.points_singular || 0)} SINGULAR, ` +
       `${clp.fmt(status.points_diverged || 0)} DIVERGED, ` +
       `${clp.fmt(status.points_failed || 0)} FAILED` +
-      (status.points_unreachable ? `, ${clp.fmt(status.points_unreachable)} UNREACHABLE` : "") +
+      (clp.num(status.points_unreachable) > 0
+        ? `, ${clp.fmt(status.points_unreachable)} UNREACHABLE` : "") +
       `; ${clp.fmt(status.points_cached || 0)} cached)` +
       // A large sweep's points are stored after its submission, a piece at
       // a time; its jobs follow them.
-      (status.points_to_write && status.state !== "SWEEP_STATE_CANCELLED"
+      (clp.num(status.points_to_write) > 0 && status.state !== "SWEEP_STATE_CANCELLED"
         ? `, storing its points: ${clp.fmt(clp.num(status.points_total) -
-                                             clp.num(status.points_to_write))} written`
+                                             clp.num(status.points_to_write))} of ` +
+          `${clp.fmt(status.points_total)} written`
         : "") +
       (status.rate_per_s !== null ? `, ${clp.fmt(status.rate_per_s, 3)} points/s` : "") +
       (status.eta_s !== null && status.eta_s > 0 ? `, ETA ${clp.duration(status.eta_s)}` : "");
-  const version = [status.points_total, status.points_done, status.state].join("/");
+  // The points stored so far: a large sweep's grow while its points are
+  // written, and with them the axes' values the menus offer.
+  const stored = clp.num(status.points_total) - (clp.num(status.points_to_write) || 0);
+  const version = [stored, status.points_done, status.state].join("/");
   if (version === lastVersion) return;
-  const totalChanged = !lastVersion || lastVersion.split("/")[0] !== String(status.points_total);
+  const totalChanged = !lastVersion || lastVersion.split("/")[0] !== String(stored);
   lastVersion = version;
   if (totalChanged || !detail) {
     detail = (await clp.api(base)).body;

@@ -473,6 +473,63 @@ class RegimeMapTest(unittest.TestCase):
         self.assertEqual(page.console_errors(), [])
 
 
+class StoringTest(unittest.TestCase):
+    """A sweep larger than the coordinator writes at once: its page says, while the
+    coordinator stores its points after the submission, how many are written, and stops
+    saying so once all are."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.dir = tempfile.mkdtemp(prefix="clpsweep-storing-")
+        cls.server = subprocess.Popen(
+            [os.path.join(ARGS.bin, "server", "clpsweep-server"), "--listen", "127.0.0.1:0",
+             "--db", os.path.join(cls.dir, "sweeps.db"), "--metrics-listen", "127.0.0.1:0",
+             "--max-points", "200000", "--quiet"],
+            env=env(), stdout=subprocess.PIPE, text=True, stderr=subprocess.DEVNULL)
+        cls.http = int(read_line(cls.server, "metrics ").split()[1])
+        cls.grpc = int(read_line(cls.server, "listening ").split()[1])
+        cls.browser = cdp.Browser().__enter__()
+        cls.base = f"http://127.0.0.1:{cls.http}"
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.browser.__exit__(None, None, None)
+        cls.server.terminate()
+        cls.server.wait(timeout=30)
+        cls.server.stdout.close()
+
+    def test_the_page_says_how_far_the_points_are_stored(self):
+        page = RegimeMapTest.signed_in_page(self)
+        spec = os.path.join(self.dir, "large.json")
+        with open(spec, "w") as f:
+            json.dump({"name": "large", "robots": [{"joints": 3}, {"joints": 4}],
+                       "resolver": "CLP", "r": {"start": 0.5, "stop": 2.5, "count": 200},
+                       "rho": {"start": 0.01, "stop": 0.45, "count": 50},
+                       "w0": {"start": 1, "stop": 10, "count": 10}, "cycles": 20,
+                       "transient_cycles": 2}, f)
+        submitted = subprocess.run(
+            [os.path.join(ARGS.bin, "client", "clpsweep"), "submit", spec, "--server",
+             f"127.0.0.1:{self.grpc}"], env=env(), capture_output=True, text=True, timeout=30)
+        self.assertEqual(submitted.returncode, 0, submitted.stderr)
+        self.assertIn("being stored", submitted.stdout)
+        page.navigate(f"{self.base}/sweep?id=1")
+        page.wait_for("document.getElementById('status').textContent.includes('storing')")
+        status = page.evaluate("document.getElementById('status').textContent")
+        self.assertRegex(status, r"storing its points: [0-9,]+ of 200,?000 written")
+        self.assertNotIn("UNREACHABLE", status)  # none: a count of "0" is not shown
+        page.screenshot(os.path.join(ARGS.out, "sweep_storing.png"), full_page=True)
+        # The curves along r (one a robot) have the r values of the points stored when
+        # the page first read the sweep; once all are stored, every one of the 200 each
+        # (every one a hole: no result yet).
+        first = int(page.evaluate("document.getElementById('curve').dataset.holes || '0'"))
+        self.assertLess(first, 400)
+        page.wait_for("!document.getElementById('status').textContent.includes('storing')",
+                      timeout=120)
+        self.assertEqual(int(api(self.http, "/api/v1/sweeps/1/status")["points_to_write"]), 0)
+        page.wait_for("document.getElementById('curve').dataset.holes === '400'", timeout=30)
+        self.assertEqual(page.console_errors(), [])
+
+
 def main():
     global ARGS
     parser = argparse.ArgumentParser()
