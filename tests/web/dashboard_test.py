@@ -63,6 +63,25 @@ def read_line(process, prefix, timeout=30):
     raise AssertionError(f"no '{prefix}' line in {timeout} s")
 
 
+def start_server(directory, *extra):
+    """A coordinator on loopback with its database in `directory` and the dashboard on;
+    the process and its HTTP and gRPC ports."""
+    server = subprocess.Popen(
+        [os.path.join(ARGS.bin, "server", "clpsweep-server"), "--listen", "127.0.0.1:0",
+         "--db", os.path.join(directory, "sweeps.db"), "--metrics-listen", "127.0.0.1:0",
+         "--quiet", *extra],
+        env=env(), stdout=subprocess.PIPE, text=True, stderr=subprocess.DEVNULL)
+    http = int(read_line(server, "metrics ").split()[1])
+    grpc = int(read_line(server, "listening ").split()[1])
+    return server, http, grpc
+
+
+def stop_server(server):
+    server.terminate()
+    server.wait(timeout=30)
+    server.stdout.close()
+
+
 def stored_dim_c(db, sweep_id):
     """Points of the sweep whose stored result is OK with dim_C of joint 1."""
     with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=10) as c:
@@ -85,13 +104,7 @@ class DashboardTest(unittest.TestCase):
     def setUpClass(cls):
         cls.dir = tempfile.mkdtemp(prefix="clpsweep-dashboard-")
         cls.db = os.path.join(cls.dir, "sweeps.db")
-        cls.server = subprocess.Popen(
-            [os.path.join(ARGS.bin, "server", "clpsweep-server"), "--listen", "127.0.0.1:0",
-             "--db", cls.db, "--metrics-listen", "127.0.0.1:0", "--quiet"],
-            env=env(), stdout=subprocess.PIPE, text=True,
-            stderr=subprocess.DEVNULL)
-        cls.http = int(read_line(cls.server, "metrics ").split()[1])
-        cls.grpc = int(read_line(cls.server, "listening ").split()[1])
+        cls.server, cls.http, cls.grpc = start_server(cls.dir)
         spec = os.path.join(cls.dir, "spec.json")
         with open(spec, "w") as f:
             json.dump(sweep_spec(HOSTILE), f)
@@ -113,9 +126,7 @@ class DashboardTest(unittest.TestCase):
             cls.worker.send_signal(signal.SIGCONT)
             cls.worker.kill()
             cls.worker.wait()
-        cls.server.terminate()
-        cls.server.wait(timeout=30)
-        cls.server.stdout.close()
+        stop_server(cls.server)
 
     def shot(self, page, name):
         page.screenshot(os.path.join(ARGS.out, name), full_page=True)
@@ -306,13 +317,7 @@ class RegimeMapTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.dir = tempfile.mkdtemp(prefix="clpsweep-regime-map-")
-        cls.server = subprocess.Popen(
-            [os.path.join(ARGS.bin, "server", "clpsweep-server"), "--listen", "127.0.0.1:0",
-             "--db", os.path.join(cls.dir, "sweeps.db"), "--metrics-listen", "127.0.0.1:0",
-             "--quiet"],
-            env=env(), stdout=subprocess.PIPE, text=True, stderr=subprocess.DEVNULL)
-        cls.http = int(read_line(cls.server, "metrics ").split()[1])
-        cls.grpc = int(read_line(cls.server, "listening ").split()[1])
+        cls.server, cls.http, cls.grpc = start_server(cls.dir)
         cls.worker = subprocess.Popen(
             [os.path.join(ARGS.bin, "worker", "clpsweep-worker"), "--coordinator",
              f"127.0.0.1:{cls.grpc}", "--threads", "2", "--quiet"],
@@ -325,9 +330,7 @@ class RegimeMapTest(unittest.TestCase):
         cls.browser.__exit__(None, None, None)
         cls.worker.kill()
         cls.worker.wait()
-        cls.server.terminate()
-        cls.server.wait(timeout=30)
-        cls.server.stdout.close()
+        stop_server(cls.server)
 
     def clpsweep(self, *args, timeout=300):
         run = subprocess.run(
@@ -481,22 +484,14 @@ class StoringTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.dir = tempfile.mkdtemp(prefix="clpsweep-storing-")
-        cls.server = subprocess.Popen(
-            [os.path.join(ARGS.bin, "server", "clpsweep-server"), "--listen", "127.0.0.1:0",
-             "--db", os.path.join(cls.dir, "sweeps.db"), "--metrics-listen", "127.0.0.1:0",
-             "--max-points", "200000", "--quiet"],
-            env=env(), stdout=subprocess.PIPE, text=True, stderr=subprocess.DEVNULL)
-        cls.http = int(read_line(cls.server, "metrics ").split()[1])
-        cls.grpc = int(read_line(cls.server, "listening ").split()[1])
+        cls.server, cls.http, cls.grpc = start_server(cls.dir, "--max-points", "200000")
         cls.browser = cdp.Browser().__enter__()
         cls.base = f"http://127.0.0.1:{cls.http}"
 
     @classmethod
     def tearDownClass(cls):
         cls.browser.__exit__(None, None, None)
-        cls.server.terminate()
-        cls.server.wait(timeout=30)
-        cls.server.stdout.close()
+        stop_server(cls.server)
 
     def test_the_page_says_how_far_the_points_are_stored(self):
         page = RegimeMapTest.signed_in_page(self)
