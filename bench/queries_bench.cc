@@ -132,7 +132,6 @@ int SubmitInChild(const std::string& db, const Size& size, int fd) {
     return 1;
   }
   const int64_t returned_kb = ProcStatusKb("VmHWM");
-  double first_job_s = 0;
   while (true) {
     absl::StatusOr<server::SweepInfo> now = coordinator.Get(info->id);
     if (!now.ok()) {
@@ -142,7 +141,7 @@ int SubmitInChild(const std::string& db, const Size& size, int fd) {
     if (now->jobs_total > 0) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
-  first_job_s = Seconds(start);
+  const double first_job_s = Seconds(start);
   coordinator.AwaitWritten();
   const double written_s = Seconds(start);
   const double written_cpu_s = CpuSeconds() - cpu_start;

@@ -219,20 +219,17 @@ struct CountBatch {
   std::map<int64_t, bool> had_failed_no_result;
 };
 
+// CountDelta's fields in the order of sweep_counts' columns, as AddCounts
+// binds them.
+constexpr int64_t CountDelta::*kCountFields[] = {
+    &CountDelta::points,      &CountDelta::cached,         &CountDelta::unreachable,
+    &CountDelta::with_result, &CountDelta::failed,         &CountDelta::singular,
+    &CountDelta::diverged,    &CountDelta::failed_open,    &CountDelta::failed_no_result,
+    &CountDelta::jobs,        &CountDelta::jobs_leased,    &CountDelta::jobs_closed,
+    &CountDelta::jobs_cancelled};
+
 void AddDelta(const CountDelta& d, CountDelta* into) {
-  into->points += d.points;
-  into->cached += d.cached;
-  into->unreachable += d.unreachable;
-  into->with_result += d.with_result;
-  into->failed += d.failed;
-  into->singular += d.singular;
-  into->diverged += d.diverged;
-  into->failed_open += d.failed_open;
-  into->failed_no_result += d.failed_no_result;
-  into->jobs += d.jobs;
-  into->jobs_leased += d.jobs_leased;
-  into->jobs_closed += d.jobs_closed;
-  into->jobs_cancelled += d.jobs_cancelled;
+  for (int64_t CountDelta::*field : kCountFields) into->*field += d.*field;
 }
 
 // n points of a sweep gaining (n < 0: losing) a result of this status.
@@ -274,6 +271,13 @@ absl::Status CheckNewPoint(const engine::SweepPoint& p) {
         "point ", p.index, ": r, rho, w0, link_scale, dls_lambda or gp_gain not finite"));
   }
   return absl::OkStatus();
+}
+
+// Whether a new point goes into a job: it runs (is reachable) and its key
+// has no stored result, or a FAILED one to retry (`status`: the stored
+// result's).
+bool Queued(const engine::SweepPoint& p, const std::optional<std::string>& status) {
+  return p.unreachable.empty() && !(status && *status != "FAILED");
 }
 
 bool IsOpen(absl::string_view job_state) { return job_state == "QUEUED" || job_state == "LEASED"; }
@@ -432,6 +436,8 @@ class SqliteStore : public Store {
   // `refused`).
   absl::StatusOr<SweepTakingPoints> LoadSweepTakingPoints(int64_t sweep_id,
                                                           absl::string_view refused);
+  // NextPointIndex within the transaction under way.
+  absl::StatusOr<int64_t> NextIndexLocked(int64_t sweep_id);
   // Inserts the sweep's row and its counts; its id.
   absl::StatusOr<int64_t> InsertSweep(const NewSweep& sweep, double now);
   // Writes the row of the job being filled, if any, and closes it.
@@ -949,20 +955,9 @@ absl::Status SqliteStore::AddCounts(int64_t sweep_id, const CountDelta& d) {
               " jobs = jobs + ?11, jobs_leased = jobs_leased + ?12,"
               " jobs_closed = jobs_closed + ?13, jobs_cancelled = jobs_cancelled + ?14"
               " WHERE sweep_id = ?1"));
-  s.BindInt(1, sweep_id)
-      .BindInt(2, d.points)
-      .BindInt(3, d.cached)
-      .BindInt(4, d.unreachable)
-      .BindInt(5, d.with_result)
-      .BindInt(6, d.failed)
-      .BindInt(7, d.singular)
-      .BindInt(8, d.diverged)
-      .BindInt(9, d.failed_open)
-      .BindInt(10, d.failed_no_result)
-      .BindInt(11, d.jobs)
-      .BindInt(12, d.jobs_leased)
-      .BindInt(13, d.jobs_closed)
-      .BindInt(14, d.jobs_cancelled);
+  s.BindInt(1, sweep_id);
+  int param = 2;
+  for (int64_t CountDelta::*field : kCountFields) s.BindInt(param++, d.*field);
   CLPSWEEP_RETURN_IF_ERROR(s.Run());
   if (sqlite3_changes(conn_.db()) != 1) {
     return absl::DataLossError(absl::StrCat("sweep ", sweep_id, " has no counts"));
@@ -1395,8 +1390,8 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
     const engine::SweepPoint* p = points[i];
     const std::optional<std::string>& status = statuses[i];  // of the key's stored result
     const bool runs = p->unreachable.empty();
-    const bool cached = runs && status && *status != "FAILED";
-    const bool queued = runs && !cached;
+    const bool queued = Queued(*p, status);
+    const bool cached = runs && !queued;
     if (queued) {
       if (written->open == 0) written->job_first = p->index;
       written->job_last = p->index;
@@ -1639,15 +1634,10 @@ absl::StatusOr<int64_t> SqliteStore::AppendPoints(int64_t sweep_id,
       return absl::FailedPreconditionError(absl::StrCat("sweep ", sweep_id, " has ", to_write,
                                                         " points to write, not ", given.size()));
     }
-    {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                Prepare("SELECT max(idx) FROM sweep_points WHERE sweep_id = ?1"));
-      CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-      const int64_t next = !row || s.IsNull(0) ? 0 : s.Int(0) + 1;
-      if (given.front()->index != next) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            "sweep ", sweep_id, "'s next point is ", next, ", not ", given.front()->index));
-      }
+    CLPSWEEP_ASSIGN_OR_RETURN(const int64_t next, NextIndexLocked(sweep_id));
+    if (given.front()->index != next) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "sweep ", sweep_id, "'s next point is ", next, ", not ", given.front()->index));
     }
     CLPSWEEP_ASSIGN_OR_RETURN(std::vector<std::optional<std::string>> statuses,
                               StoredStatuses(given));
@@ -1658,9 +1648,7 @@ absl::StatusOr<int64_t> SqliteStore::AppendPoints(int64_t sweep_id,
     size_t cut = 0;
     int open = 0;
     for (size_t i = 0; i < given.size(); ++i) {
-      const bool queued = given[i]->unreachable.empty() &&
-                          !(statuses[i] && *statuses[i] != "FAILED");
-      if (queued && ++open == points_per_job) open = 0;
+      if (Queued(*given[i], statuses[i]) && ++open == points_per_job) open = 0;
       if (open == 0) cut = i + 1;
     }
     if (static_cast<int64_t>(given.size()) == to_write) cut = given.size();
@@ -2252,13 +2240,17 @@ absl::StatusOr<int64_t> SqliteStore::NextPointIndex(int64_t sweep_id) {
   absl::MutexLock lock(&mu_);
   return Transact(false, [&]() -> absl::StatusOr<int64_t> {
     CLPSWEEP_RETURN_IF_ERROR(CheckSweepExists(sweep_id));
-    // The primary key's last entry of the sweep: one seek.
-    CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                              Prepare("SELECT max(idx) FROM sweep_points WHERE sweep_id = ?1"));
-    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
-    if (!row || s.IsNull(0)) return int64_t{0};
-    return s.Int(0) + 1;
+    return NextIndexLocked(sweep_id);
   });
+}
+
+absl::StatusOr<int64_t> SqliteStore::NextIndexLocked(int64_t sweep_id) {
+  // The primary key's last entry of the sweep: one seek.
+  CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
+                            Prepare("SELECT max(idx) FROM sweep_points WHERE sweep_id = ?1"));
+  CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, sweep_id).Step());
+  if (!row || s.IsNull(0)) return int64_t{0};
+  return s.Int(0) + 1;
 }
 
 absl::StatusOr<StoreStats> SqliteStore::Stats() {
