@@ -631,6 +631,16 @@ absl::StatusOr<std::vector<SweepPoint>> ExpandGrid(const SweepSpec& sweep,
   return points;
 }
 
+// The axes of the whole sweep (with r), after CheckSweep's checks; the
+// error with every reason otherwise.
+absl::StatusOr<Grid> WholeGrid(const SweepSpec& sweep, const SweepLimits& limits) {
+  Grid grid;
+  Reasons reasons(limits.max_reasons);
+  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
+  if (!reasons.empty()) return reasons.ToStatus();
+  return grid;
+}
+
 // Points held at once by a pass that only counts them.
 constexpr size_t kCheckChunk = 4096;
 
@@ -644,21 +654,17 @@ std::vector<int> AllRobots(const SweepSpec& sweep) {
 
 absl::StatusOr<std::vector<SweepPoint>> ExpandSweep(const SweepSpec& sweep,
                                                     const SweepLimits& limits) {
-  Grid grid;
-  Reasons reasons(limits.max_reasons);
-  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
-  if (!reasons.empty()) return reasons.ToStatus();
-  return ExpandGrid(sweep, AllRobots(sweep), grid, /*first_index=*/0, limits);
+  absl::StatusOr<Grid> grid = WholeGrid(sweep, limits);
+  if (!grid.ok()) return grid.status();
+  return ExpandGrid(sweep, AllRobots(sweep), *grid, /*first_index=*/0, limits);
 }
 
 absl::StatusOr<int64_t> CheckSweepPoints(const SweepSpec& sweep, const SweepLimits& limits) {
-  Grid grid;
-  Reasons reasons(limits.max_reasons);
-  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
-  if (!reasons.empty()) return reasons.ToStatus();
+  absl::StatusOr<Grid> grid = WholeGrid(sweep, limits);
+  if (!grid.ok()) return grid.status();
   int64_t count = 0;
   absl::Status s = ForEachGridPoint(
-      sweep, AllRobots(sweep), grid, /*first_index=*/0, limits, kCheckChunk,
+      sweep, AllRobots(sweep), *grid, /*first_index=*/0, limits, kCheckChunk,
       [&](std::vector<SweepPoint>& points) {
         count += static_cast<int64_t>(points.size());
         return absl::OkStatus();
@@ -670,26 +676,22 @@ absl::StatusOr<int64_t> CheckSweepPoints(const SweepSpec& sweep, const SweepLimi
 
 absl::Status ExpandSweepRange(const SweepSpec& sweep, const SweepLimits& limits, int64_t begin,
                               int64_t end, size_t chunk, const SweepChunkSink& each) {
-  Grid grid;
-  Reasons reasons(limits.max_reasons);
-  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
-  if (!reasons.empty()) return reasons.ToStatus();
-  return ForEachGridPoint(sweep, AllRobots(sweep), grid, /*first_index=*/0, limits,
+  absl::StatusOr<Grid> grid = WholeGrid(sweep, limits);
+  if (!grid.ok()) return grid.status();
+  return ForEachGridPoint(sweep, AllRobots(sweep), *grid, /*first_index=*/0, limits,
                           std::max<size_t>(chunk, 1), each, {.begin = begin, .end = end});
 }
 
 absl::Status ExpandSweepInChunks(const SweepSpec& sweep, const SweepLimits& limits, size_t chunk,
                                  const SweepChunkSink& each) {
-  Grid grid;
-  Reasons reasons(limits.max_reasons);
-  CheckSweep(sweep, limits, /*with_r=*/true, &grid, &reasons);
-  if (!reasons.empty()) return reasons.ToStatus();
+  absl::StatusOr<Grid> grid = WholeGrid(sweep, limits);
+  if (!grid.ok()) return grid.status();
   // Keys told apart by their first 8 bytes of hash, not held whole: two
   // distinct keys alike there (odds of about 1e-8 in a sweep of a million)
   // are refused as one key seen twice.
   std::vector<uint64_t> prefixes;
   absl::Status s = ForEachGridPoint(
-      sweep, AllRobots(sweep), grid, /*first_index=*/0, limits, std::max<size_t>(chunk, 1),
+      sweep, AllRobots(sweep), *grid, /*first_index=*/0, limits, std::max<size_t>(chunk, 1),
       [&](std::vector<SweepPoint>& points) {
         for (const SweepPoint& p : points) {
           uint64_t prefix = 0;
