@@ -703,8 +703,9 @@ TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
   ASSERT_EQ(sqlite3_exec(
                 db,
                 absl::StrCat("CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN "
-                             "NEW.point_key = '",
-                             broken_key, "' BEGIN SELECT RAISE(ABORT, 'injected store fault'); END")
+                             "NEW.point_id = (SELECT point_id FROM sweep_points WHERE point_key = '",
+                             broken_key,
+                             "') BEGIN SELECT RAISE(ABORT, 'injected store fault'); END")
                     .c_str(),
                 nullptr, nullptr, nullptr),
             SQLITE_OK);

@@ -255,6 +255,14 @@ struct PointsWritten {
   std::set<double> r, rho, w0;
 };
 
+// What the store holds under a point's key (StoredKeys): the point id of
+// the sweep_points rows holding it (0: none yet) and the status of its
+// result, if any.
+struct StoredKey {
+  int64_t point_id = 0;
+  std::optional<std::string> status;
+};
+
 // A sweep as the writes that add points to it read it.
 struct SweepTakingPoints {
   int points_per_job = 1;
@@ -306,6 +314,7 @@ struct JobRow {
 // A point of a job and whether a result is stored for it.
 struct JobPoint {
   PointRef ref;
+  int64_t point_id = 0;           // sweep_points.point_id: its result's key in the store
   bool has_result = false;        // any result, FAILED included
   bool has_final_result = false;  // a non-FAILED result, which nothing replaces
 };
@@ -422,14 +431,15 @@ class SqliteStore : public Store {
   // those without a stored result. REQUIRES: points sorted by index, valid.
   absl::Status InsertPoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
                             int points_per_job, double now);
-  // The status of the result stored under each point's key, if any.
-  absl::StatusOr<std::vector<std::optional<std::string>>> StoredStatuses(
+  // What the store holds under each point's key: its point id and result.
+  absl::StatusOr<std::vector<StoredKey>> StoredKeys(
       const std::vector<const engine::SweepPoint*>& points);
   // InsertPoints in pieces: WritePoints for each piece, in index order,
-  // then FinishPoints once. statuses: StoredStatuses(points).
+  // then FinishPoints once. stored: StoredKeys(points), read after the
+  // pieces before.
   absl::Status WritePoints(int64_t sweep_id, const std::vector<const engine::SweepPoint*>& points,
-                           const std::vector<std::optional<std::string>>& statuses,
-                           int points_per_job, double now, PointsWritten* written);
+                           const std::vector<StoredKey>& stored, int points_per_job, double now,
+                           PointsWritten* written);
   absl::Status FinishPoints(int64_t sweep_id, double now, PointsWritten* written);
   // The sweep that points are added to; NOT_FOUND for an unknown one,
   // FAILED_PRECONDITION for a cancelled one ("sweep N is cancelled; " then
@@ -469,20 +479,24 @@ class SqliteStore : public Store {
   // (the caller touches them), every sweep holding the key is touched. The
   // counts it changes go into `batch` when given (the caller flushes it),
   // and are written before it returns otherwise.
-  absl::StatusOr<bool> StoreResult(const std::string& key, const engine::PointResult& result,
-                                   double now, Held held = Held::kUnknown, bool touch_sweeps = true,
+  absl::StatusOr<bool> StoreResult(int64_t point_id, const std::string& key,
+                                   const engine::PointResult& result, double now,
+                                   Held held = Held::kUnknown, bool touch_sweeps = true,
                                    CountBatch* batch = nullptr);
   // Marks the job FAILED with `error`, storing a FAILED result with it for
   // each of its points without a result.
   absl::Status FailJobForGood(int64_t job_id, int64_t sweep_id, const std::string& error,
                               double now);
   absl::Status ExpireLeases(double now);
-  absl::StatusOr<std::vector<engine::JointMetrics>> LoadJoints(const std::string& key,
+  // key: the point's, for the messages.
+  absl::StatusOr<std::vector<engine::JointMetrics>> LoadJoints(int64_t point_id,
+                                                               const std::string& key,
                                                                int64_t count, bool with_arrays);
   // LYAPUNOV's row of a result (schema 3), if any; without the arrays, no
   // convergence curve.
-  absl::Status StoreLyapunov(const std::string& key, const engine::LyapunovResult& lyapunov);
-  absl::StatusOr<std::optional<engine::LyapunovResult>> LoadLyapunov(const std::string& key,
+  absl::Status StoreLyapunov(int64_t point_id, const engine::LyapunovResult& lyapunov);
+  absl::StatusOr<std::optional<engine::LyapunovResult>> LoadLyapunov(int64_t point_id,
+                                                                     const std::string& key,
                                                                      size_t joints,
                                                                      bool with_arrays);
   // The point of the current row of a kSelectSweepPoint* statement.
@@ -912,10 +926,10 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
   CLPSWEEP_ASSIGN_OR_RETURN(
       Statement s,
       Prepare("SELECT sp.idx, sp.robot, sp.resolver, sp.joints, sp.resolver_kind, sp.r, sp.rho,"
-              " sp.w0, sp.point_key, r.status, sp.link_scale, sp.dls_lambda, sp.gp_gain"
-              " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
+              " sp.w0, sp.point_key, r.status, sp.link_scale, sp.dls_lambda, sp.gp_gain,"
+              " sp.point_id FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
               " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-              " LEFT JOIN results r ON r.point_key = sp.point_key"
+              " LEFT JOIN results r ON r.point_id = sp.point_id"
               " WHERE j.id = ?1 AND sp.job_id = ?1 ORDER BY sp.idx"));
   s.BindInt(1, job_id);
   std::vector<JobPoint> points;
@@ -924,6 +938,7 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
     if (!row) break;
     JobPoint point;
     CLPSWEEP_ASSIGN_OR_RETURN(point.ref, ReadPointRef(s, /*axes_column=*/10));
+    point.point_id = s.Int(13);
     point.has_result = !s.IsNull(9);
     point.has_final_result = point.has_result && s.Text(9) != "FAILED";
     points.push_back(std::move(point));
@@ -982,10 +997,10 @@ absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string
     // result count as failed when it fails for good.
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
                               Prepare("SELECT coalesce(sum(r.status = 'FAILED'), 0),"
-                                      " coalesce(sum(r.point_key IS NULL), 0)"
+                                      " coalesce(sum(r.point_id IS NULL), 0)"
                                       " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = ?2"
                                       " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-                                      " LEFT JOIN results r ON r.point_key = sp.point_key"
+                                      " LEFT JOIN results r ON r.point_id = sp.point_id"
                                       " WHERE j.id = ?1 AND sp.job_id = ?1"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, sweep_id).Step().status());
     d.failed_open -= s.Int(0);
@@ -1013,25 +1028,25 @@ absl::StatusOr<std::string> SqliteStore::JobStateOfPoint(int64_t sweep_id, int64
   return row ? s.Text(0) : std::string();
 }
 
-absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
+absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::string& key,
                                               const engine::PointResult& result, double now,
                                               Held held, bool touch_sweeps, CountBatch* batch) {
   if (held == Held::kUnknown) {
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                              Prepare("SELECT status FROM results WHERE point_key = ?1"));
-    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindText(1, key).Step());
+                              Prepare("SELECT status FROM results WHERE point_id = ?1"));
+    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, point_id).Step());
     held = !row ? Held::kNothing : s.Text(0) == "FAILED" ? Held::kFailed : Held::kFinal;
   }
   if (held != Held::kNothing) {
     if (held == Held::kFinal || result.status == engine::PointStatus::kFailed) return false;
     CLPSWEEP_ASSIGN_OR_RETURN(Statement joints,
-                              Prepare("DELETE FROM result_joints WHERE point_key = ?1"));
-    CLPSWEEP_RETURN_IF_ERROR(joints.BindText(1, key).Run());
+                              Prepare("DELETE FROM result_joints WHERE point_id = ?1"));
+    CLPSWEEP_RETURN_IF_ERROR(joints.BindInt(1, point_id).Run());
     CLPSWEEP_ASSIGN_OR_RETURN(Statement lyapunov,
-                              Prepare("DELETE FROM result_lyapunov WHERE point_key = ?1"));
-    CLPSWEEP_RETURN_IF_ERROR(lyapunov.BindText(1, key).Run());
-    CLPSWEEP_ASSIGN_OR_RETURN(Statement old, Prepare("DELETE FROM results WHERE point_key = ?1"));
-    CLPSWEEP_RETURN_IF_ERROR(old.BindText(1, key).Run());
+                              Prepare("DELETE FROM result_lyapunov WHERE point_id = ?1"));
+    CLPSWEEP_RETURN_IF_ERROR(lyapunov.BindInt(1, point_id).Run());
+    CLPSWEEP_ASSIGN_OR_RETURN(Statement old, Prepare("DELETE FROM results WHERE point_id = ?1"));
+    CLPSWEEP_RETURN_IF_ERROR(old.BindInt(1, point_id).Run());
   }
   {
     CLPSWEEP_ASSIGN_OR_RETURN(
@@ -1039,10 +1054,11 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
         Prepare("INSERT INTO results (point_key, status, error, stop_time, tracking_error_max,"
                 " mu_min, mu_mean, mu_max, drift_norm, drift_cycles, lambda1, lambda2, dim_l,"
                 " dim_l_reason, joints, computed_at, q0, transient_cycles, settled, regime,"
-                " settle_step, dim_l_min, dim_l_max, dim_l_std, dim_l_blocks, settle_steps)"
-                " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16,"
-                " ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, ?25, ?26)"));
+                " settle_step, dim_l_min, dim_l_max, dim_l_std, dim_l_blocks, settle_steps,"
+                " point_id) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14,"
+                " ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27)"));
     s.BindText(1, key)
+        .BindInt(27, point_id)
         .BindText(2, engine::PointStatusName(result.status))
         .BindText(3, result.error)
         .BindReal(4, result.stop_time)
@@ -1076,14 +1092,14 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
     const engine::JointMetrics& j = result.joints[i];
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
-        Prepare("INSERT INTO result_joints (point_key, joint, drift, dc, dim_c, dim_c_r2,"
+        Prepare("INSERT INTO result_joints (point_id, joint, drift, dc, dim_c, dim_c_r2,"
                 " has_spectrum, spectrum_dc, has_phase_plane, has_response, fit_k, fit_a, fit_b,"
                 " fit_alpha, fit_rms_db, fit_error, box_j, box_eps, box_counts, spectrum_ratio,"
                 " spectrum_magnitude, phase_q, phase_qd, response_w, response_re, response_im,"
                 " response_bins, dim_c_stderr) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10,"
                 " ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, ?25, ?26,"
                 " ?27, ?28)"));
-    s.BindText(1, key)
+    s.BindInt(1, point_id)
         .BindInt(2, static_cast<int64_t>(i))
         .BindReal(3, j.drift)
         .BindReal(4, j.dc)
@@ -1138,7 +1154,7 @@ absl::StatusOr<bool> SqliteStore::StoreResult(const std::string& key,
     }
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
   }
-  if (result.lyapunov) CLPSWEEP_RETURN_IF_ERROR(StoreLyapunov(key, *result.lyapunov));
+  if (result.lyapunov) CLPSWEEP_RETURN_IF_ERROR(StoreLyapunov(point_id, *result.lyapunov));
   // Every sweep holding the key has changed: its counts of results, and
   // where a point of it is in an open job (a FAILED result there is not
   // settled) or in a FAILED one without a result (settled as failed), the
@@ -1200,7 +1216,7 @@ absl::Status SqliteStore::FailJobForGood(int64_t job_id, int64_t sweep_id, const
   absl::Status stored;
   for (const JobPoint& point : points) {
     if (point.has_result) continue;
-    stored = StoreResult(point.ref.key, failed, now).status();
+    stored = StoreResult(point.point_id, point.ref.key, failed, now).status();
     if (!stored.ok()) break;
   }
   std::string job_error = error;
@@ -1254,14 +1270,14 @@ absl::Status SqliteStore::ExpireLeases(double now) {
   return absl::OkStatus();
 }
 
-absl::Status SqliteStore::StoreLyapunov(const std::string& key,
+absl::Status SqliteStore::StoreLyapunov(int64_t point_id,
                                         const engine::LyapunovResult& lyapunov) {
   const engine::LyapunovSpectrum& l = lyapunov.spectrum;
   CLPSWEEP_ASSIGN_OR_RETURN(
-      Statement s, Prepare("INSERT INTO result_lyapunov (point_key, kaplan_yorke, step_seconds,"
+      Statement s, Prepare("INSERT INTO result_lyapunov (point_id, kaplan_yorke, step_seconds,"
                            " steps_per_cycle, exponents, block_std, convergence_steps, convergence)"
                            " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)"));
-  return s.BindText(1, key)
+  return s.BindInt(1, point_id)
       .BindReal(2, l.kaplan_yorke)
       .BindReal(3, lyapunov.step_seconds)
       .BindReal(4, lyapunov.steps_per_cycle)
@@ -1273,15 +1289,15 @@ absl::Status SqliteStore::StoreLyapunov(const std::string& key,
 }
 
 absl::StatusOr<std::optional<engine::LyapunovResult>> SqliteStore::LoadLyapunov(
-    const std::string& key, size_t joints, bool with_arrays) {
+    int64_t point_id, const std::string& key, size_t joints, bool with_arrays) {
   CLPSWEEP_ASSIGN_OR_RETURN(
       Statement s,
       Prepare(with_arrays ? "SELECT kaplan_yorke, step_seconds, steps_per_cycle, exponents,"
                             " block_std, convergence_steps, convergence"
-                            " FROM result_lyapunov WHERE point_key = ?1"
+                            " FROM result_lyapunov WHERE point_id = ?1"
                           : "SELECT kaplan_yorke, step_seconds, steps_per_cycle, exponents,"
-                            " block_std FROM result_lyapunov WHERE point_key = ?1"));
-  CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindText(1, key).Step());
+                            " block_std FROM result_lyapunov WHERE point_id = ?1"));
+  CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, point_id).Step());
   if (!row) return std::nullopt;
   engine::LyapunovResult out;
   engine::LyapunovSpectrum& l = out.spectrum;
@@ -1308,12 +1324,11 @@ absl::StatusOr<std::optional<engine::LyapunovResult>> SqliteStore::LoadLyapunov(
   return out;
 }
 
-absl::StatusOr<std::vector<engine::JointMetrics>> SqliteStore::LoadJoints(const std::string& key,
-                                                                          int64_t count,
-                                                                          bool with_arrays) {
+absl::StatusOr<std::vector<engine::JointMetrics>> SqliteStore::LoadJoints(
+    int64_t point_id, const std::string& key, int64_t count, bool with_arrays) {
   CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
                             Prepare(with_arrays ? kSelectJointsWithArrays : kSelectJointsScalars));
-  s.BindText(1, key);
+  s.BindInt(1, point_id);
   std::vector<engine::JointMetrics> joints;
   while (true) {
     CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
@@ -1345,9 +1360,11 @@ absl::StatusOr<StoredPoint> SqliteStore::ReadStoredPoint(const Statement& s, boo
   if (!RowHasResult(s)) return point;
   CLPSWEEP_ASSIGN_OR_RETURN(ResultRow row, ReadResultRow(s, with_arrays));
   engine::PointResult& r = row.result;
-  CLPSWEEP_ASSIGN_OR_RETURN(r.joints, LoadJoints(point.ref.key, row.joints, with_arrays));
-  CLPSWEEP_ASSIGN_OR_RETURN(
-      r.lyapunov, LoadLyapunov(point.ref.key, static_cast<size_t>(row.joints), with_arrays));
+  const int64_t point_id = RowPointId(s);
+  CLPSWEEP_ASSIGN_OR_RETURN(r.joints,
+                            LoadJoints(point_id, point.ref.key, row.joints, with_arrays));
+  CLPSWEEP_ASSIGN_OR_RETURN(r.lyapunov, LoadLyapunov(point_id, point.ref.key,
+                                                     static_cast<size_t>(row.joints), with_arrays));
   point.result = std::move(r);
   return point;
 }
@@ -1358,29 +1375,39 @@ absl::Status SqliteStore::InsertPoints(int64_t sweep_id,
                                        const std::vector<const engine::SweepPoint*>& points,
                                        int points_per_job, double now) {
   PointsWritten written;
-  CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<std::optional<std::string>> statuses,
-                            StoredStatuses(points));
-  CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, points, statuses, points_per_job, now, &written));
+  CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<StoredKey> stored, StoredKeys(points));
+  CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, points, stored, points_per_job, now, &written));
   return FinishPoints(sweep_id, now, &written);
 }
 
-absl::StatusOr<std::vector<std::optional<std::string>>> SqliteStore::StoredStatuses(
+absl::StatusOr<std::vector<StoredKey>> SqliteStore::StoredKeys(
     const std::vector<const engine::SweepPoint*>& points) {
-  std::vector<std::optional<std::string>> statuses(points.size());
+  std::vector<StoredKey> stored(points.size());
   for (size_t i = 0; i < points.size(); ++i) {
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement id,
+        Prepare("SELECT point_id FROM sweep_points WHERE " CLPSWEEP_POINT_KEY_IS("?1") " LIMIT 1"));
+    CLPSWEEP_ASSIGN_OR_RETURN(const bool held, id.BindText(1, points[i]->key).Step());
+    if (!held) continue;
+    stored[i].point_id = id.Int(0);
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                              Prepare("SELECT status FROM results WHERE point_key = ?1"));
-    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindText(1, points[i]->key).Step());
-    if (row) statuses[i] = s.Text(0);
+                              Prepare("SELECT status FROM results WHERE point_id = ?1"));
+    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.BindInt(1, stored[i].point_id).Step());
+    if (row) stored[i].status = s.Text(0);
   }
-  return statuses;
+  return stored;
 }
 
 absl::Status SqliteStore::WritePoints(int64_t sweep_id,
                                       const std::vector<const engine::SweepPoint*>& points,
-                                      const std::vector<std::optional<std::string>>& statuses,
-                                      int points_per_job, double now, PointsWritten* written) {
+                                      const std::vector<StoredKey>& stored, int points_per_job,
+                                      double now, PointsWritten* written) {
   CountDelta& counts = written->counts;
+  // Keys no sweep held before these points take the next point ids, in
+  // index order; a key these points hold twice takes one.
+  CLPSWEEP_ASSIGN_OR_RETURN(const int64_t ids_before, Counter("point_ids"));
+  int64_t last_id = ids_before;
+  std::map<absl::string_view, int64_t> new_ids;
   if (written->next_job_id == 0) {
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s, Prepare("SELECT coalesce(max(id), 0) + 1 FROM jobs"));
     CLPSWEEP_RETURN_IF_ERROR(s.Step().status());
@@ -1388,7 +1415,13 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
   }
   for (size_t i = 0; i < points.size(); ++i) {
     const engine::SweepPoint* p = points[i];
-    const std::optional<std::string>& status = statuses[i];  // of the key's stored result
+    const std::optional<std::string>& status = stored[i].status;  // of the key's stored result
+    int64_t point_id = stored[i].point_id;
+    if (point_id == 0) {
+      auto [it, fresh] = new_ids.emplace(p->key, last_id + 1);
+      if (fresh) ++last_id;
+      point_id = it->second;
+    }
     const bool runs = p->unreachable.empty();
     const bool queued = Queued(*p, status);
     const bool cached = runs && !queued;
@@ -1400,9 +1433,9 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s, Prepare("INSERT INTO sweep_points (sweep_id, idx, robot, resolver, joints,"
                              " resolver_kind, r, rho, w0, point_key, cached, unreachable,"
-                             " link_scale, dls_lambda, gp_gain, job_id)"
+                             " link_scale, dls_lambda, gp_gain, job_id, point_id)"
                              " VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13,"
-                             " ?14, ?15, ?16)"));
+                             " ?14, ?15, ?16, ?17)"));
     s.BindInt(1, sweep_id)
         .BindInt(2, p->index)
         .BindInt(3, p->robot_index)
@@ -1417,7 +1450,8 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
         .BindText(12, p->unreachable)
         .BindReal(13, p->link_scale)
         .BindOptReal(14, p->dls_lambda)
-        .BindOptReal(15, p->gp_gain);
+        .BindOptReal(15, p->gp_gain)
+        .BindInt(17, point_id);
     if (queued) {
       s.BindInt(16, written->next_job_id);
     } else {
@@ -1445,7 +1479,8 @@ absl::Status SqliteStore::WritePoints(int64_t sweep_id,
     written->rho.insert(p->rho);
     written->w0.insert(p->w0);
   }
-  return absl::OkStatus();
+  if (last_id == ids_before) return absl::OkStatus();
+  return AddToCounter("point_ids", last_id - ids_before);
 }
 
 absl::Status SqliteStore::InsertOpenJob(int64_t sweep_id, double now, PointsWritten* written) {
@@ -1544,9 +1579,8 @@ absl::StatusOr<SweepInfo> SqliteStore::CreateSweepFrom(const NewSweep& sweep,
         last = p.index;
         chunk_points.push_back(&p);
       }
-      CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<std::optional<std::string>> statuses,
-                                StoredStatuses(chunk_points));
-      return WritePoints(sweep_id, chunk_points, statuses, sweep.points_per_job, now, &written);
+      CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<StoredKey> stored, StoredKeys(chunk_points));
+      return WritePoints(sweep_id, chunk_points, stored, sweep.points_per_job, now, &written);
     }));
     if (!last) return absl::InvalidArgumentError("a sweep needs at least one point");
     CLPSWEEP_RETURN_IF_ERROR(FinishPoints(sweep_id, now, &written));
@@ -1639,8 +1673,7 @@ absl::StatusOr<int64_t> SqliteStore::AppendPoints(int64_t sweep_id,
       return absl::FailedPreconditionError(absl::StrCat(
           "sweep ", sweep_id, "'s next point is ", next, ", not ", given.front()->index));
     }
-    CLPSWEEP_ASSIGN_OR_RETURN(std::vector<std::optional<std::string>> statuses,
-                              StoredStatuses(given));
+    CLPSWEEP_ASSIGN_OR_RETURN(std::vector<StoredKey> stored, StoredKeys(given));
     // Up to the end of the last whole job, so that the next call starts a
     // job of its own and the jobs are those of the sweep written at once;
     // all of them when they are the sweep's last; none when they end no job
@@ -1648,16 +1681,16 @@ absl::StatusOr<int64_t> SqliteStore::AppendPoints(int64_t sweep_id,
     size_t cut = 0;
     int open = 0;
     for (size_t i = 0; i < given.size(); ++i) {
-      if (Queued(*given[i], statuses[i]) && ++open == points_per_job) open = 0;
+      if (Queued(*given[i], stored[i].status) && ++open == points_per_job) open = 0;
       if (open == 0) cut = i + 1;
     }
     if (static_cast<int64_t>(given.size()) == to_write) cut = given.size();
     if (cut == 0) return int64_t{0};
     // A copy, not `given` cut down: this body may run again.
     const std::vector<const engine::SweepPoint*> piece(given.begin(), given.begin() + cut);
-    statuses.resize(cut);
+    stored.resize(cut);
     PointsWritten written;
-    CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, piece, statuses, points_per_job, now, &written));
+    CLPSWEEP_RETURN_IF_ERROR(WritePoints(sweep_id, piece, stored, points_per_job, now, &written));
     CLPSWEEP_RETURN_IF_ERROR(FinishPoints(sweep_id, now, &written));
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s, Prepare("UPDATE sweeps SET points_to_write = points_to_write - ?2,"
@@ -1949,13 +1982,18 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
     }
     CLPSWEEP_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
     CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobPoints(job_id));
-    // What each key holds, as read in this transaction (a job may hold a
-    // point twice; both are one key, and one result).
-    std::map<std::string, Held> keys;
+    // What each key holds, as read in this transaction, and its point id
+    // (a job may hold a point twice; both are one key, and one result).
+    struct KeyHeld {
+      int64_t point_id = 0;
+      Held held = Held::kNothing;
+    };
+    std::map<std::string, KeyHeld> keys;
     for (const JobPoint& p : points) {
-      keys[p.ref.key] = !p.has_result        ? Held::kNothing
-                        : p.has_final_result ? Held::kFinal
-                                             : Held::kFailed;
+      keys[p.ref.key] = {.point_id = p.point_id,
+                         .held = !p.has_result        ? Held::kNothing
+                                 : p.has_final_result ? Held::kFinal
+                                                      : Held::kFailed};
     }
     std::set<std::string> covered;
     for (const KeyedResult& r : results) {
@@ -1981,8 +2019,10 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
     std::vector<const std::string*> written;
     CountBatch counts;
     for (const KeyedResult& r : results) {
-      CLPSWEEP_ASSIGN_OR_RETURN(const bool wrote, StoreResult(r.key, r.result, now, keys[r.key],
-                                                              /*touch_sweeps=*/false, &counts));
+      const KeyHeld& at = keys[r.key];
+      CLPSWEEP_ASSIGN_OR_RETURN(const bool wrote,
+                                StoreResult(at.point_id, r.key, r.result, now, at.held,
+                                            /*touch_sweeps=*/false, &counts));
       if (wrote) written.push_back(&r.key);
     }
     CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now, &counts));
@@ -2306,10 +2346,10 @@ absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
   {
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
-        Prepare("SELECT count(*), count(r.point_key), coalesce(sum(r.status = 'FAILED'), 0),"
+        Prepare("SELECT count(*), count(r.point_id), coalesce(sum(r.status = 'FAILED'), 0),"
                 " coalesce(sum(sp.cached), 0), coalesce(sum(r.status = 'SINGULAR'), 0),"
                 " coalesce(sum(r.status = 'DIVERGED'), 0), coalesce(sum(sp.unreachable <> ''), 0)"
-                " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
+                " FROM sweep_points sp LEFT JOIN results r ON r.point_id = sp.point_id"
                 " WHERE sp.sweep_id = ?1"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     info.points_total = s.Int(0) + info.points_to_write;
@@ -2329,7 +2369,7 @@ absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
         // CROSS JOIN keeps SQLite from scanning the whole sweep for it.
         Prepare("SELECT count(*) FROM jobs j CROSS JOIN sweep_points sp"
                 " ON sp.sweep_id = j.sweep_id AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-                " AND sp.job_id = j.id CROSS JOIN results r ON r.point_key = sp.point_key"
+                " AND sp.job_id = j.id CROSS JOIN results r ON r.point_id = sp.point_id"
                 " WHERE j.sweep_id = ?1 AND j.state IN ('QUEUED', 'LEASED')"
                 " AND r.status = 'FAILED'"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
@@ -2343,8 +2383,8 @@ absl::StatusOr<SweepInfo> RecountSweep(sqlite3* db, int64_t sweep_id) {
         Statement s,
         Prepare("SELECT count(*) FROM jobs j CROSS JOIN sweep_points sp"
                 " ON sp.sweep_id = j.sweep_id AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-                " AND sp.job_id = j.id LEFT JOIN results r ON r.point_key = sp.point_key"
-                " WHERE j.sweep_id = ?1 AND j.state = 'FAILED' AND r.point_key IS NULL"));
+                " AND sp.job_id = j.id LEFT JOIN results r ON r.point_id = sp.point_id"
+                " WHERE j.sweep_id = ?1 AND j.state = 'FAILED' AND r.point_id IS NULL"));
     CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, sweep_id).Step().status());
     failed_without_result = s.Int(0);
   }

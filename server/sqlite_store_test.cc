@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -29,6 +30,7 @@
 #include "gtest/gtest.h"
 #include "proto/deterministic.h"
 #include "server/reads.h"
+#include "server/sqlite_schema.h"
 #include "server/store.h"
 #include "server/surface.h"
 #include "server/sweep_recount.h"
@@ -1243,7 +1245,7 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
     EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(s, 0)), "wal");
   });
   query("SELECT value FROM schema_meta WHERE key = 'schema_version'",
-        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 8); });
+        [](sqlite3_stmt* s) { EXPECT_EQ(sqlite3_column_int64(s, 0), 9); });
   // LYAPUNOV's row of schema 3 (FullResult's): scalars REAL, arrays packed.
   query(
       "SELECT typeof(kaplan_yorke), steps_per_cycle, length(exponents), length(block_std),"
@@ -1311,10 +1313,10 @@ TEST(SqliteStoreFileTest, UsesWalAndDocumentedLayout) {
 TEST(SqliteStoreFileTest, RefusesANewerSchemaVersion) {
   TempDb db("version");
   { ASSERT_NE(OpenOrDie(db.path()), nullptr); }
-  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 9 WHERE key = 'schema_version'");
+  ExecOnFile(db.path(), "UPDATE schema_meta SET value = 10 WHERE key = 'schema_version'");
   absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(db.path(), {});
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 9; this build reads versions 1 to 8"),
+  EXPECT_NE(store.status().message().find("schema version 10; this build reads versions 1 to 9"),
             std::string::npos)
       << store.status();
 }
@@ -1335,8 +1337,79 @@ void StoreAnOldSweep(const std::string& path, const engine::PointResult& first,
                   .ok());
 }
 
-// Takes schema 8 away again, for a file of schema 7.
+// The DDL of the tables of schema `version`, by name, made by running the
+// store's own SQL (version 1, then the migrations up to it) on a fresh
+// in-memory database.
+std::map<std::string, std::string> TablesAtVersion(int64_t version) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(":memory:", &db), SQLITE_OK);
+  EXPECT_EQ(sqlite3_exec(db, SchemaSql(), nullptr, nullptr, nullptr), SQLITE_OK);
+  for (int64_t v = 1; v < version; ++v) {
+    EXPECT_EQ(sqlite3_exec(db, MigrationSql(v), nullptr, nullptr, nullptr), SQLITE_OK);
+  }
+  std::map<std::string, std::string> tables;
+  sqlite3_stmt* stmt = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT name, sql FROM sqlite_master WHERE type = 'table'", -1,
+                               &stmt, nullptr),
+            SQLITE_OK);
+  while (sqlite3_step(stmt) == SQLITE_ROW) {
+    tables[reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0))] =
+        reinterpret_cast<const char*>(sqlite3_column_text(stmt, 1));
+  }
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
+  return tables;
+}
+
+// Takes schema 9 away again, for a file of schema 8: the result tables as
+// schema 8 made them (keyed by point_key), holding the same rows, and no
+// point ids. Nothing for a file without them (taken away already).
+void DropSchemaNine(const std::string& path) {
+  if (QueryIntOnFile(path, "SELECT count(*) FROM pragma_table_info('sweep_points')"
+                           " WHERE name = 'point_id'") == 0) {
+    return;
+  }
+  std::map<std::string, std::string> v8 = TablesAtVersion(8);
+  std::string sql;
+  for (const char* table : {"results", "result_joints", "result_lyapunov"}) {
+    std::string ddl = v8[table];
+    ASSERT_FALSE(ddl.empty()) << table;
+    // Made beside the tables of schema 9 under a name of their own.
+    ddl.replace(ddl.find(table), strlen(table), absl::StrCat(table, "_v8"));
+    for (size_t at = ddl.find("REFERENCES results ("); at != std::string::npos;
+         at = ddl.find("REFERENCES results (", at + 1)) {
+      ddl.replace(at, strlen("REFERENCES results ("), "REFERENCES results_v8 (");
+    }
+    absl::StrAppend(&sql, ddl, ";\n");
+  }
+  absl::StrAppend(
+      &sql,
+      "INSERT INTO results_v8 SELECT point_key, status, error, stop_time, tracking_error_max,"
+      " mu_min, mu_mean, mu_max, drift_norm, drift_cycles, lambda1, lambda2, dim_l, dim_l_reason,"
+      " joints, computed_at, q0, transient_cycles, settled, regime, settle_step, dim_l_min,"
+      " dim_l_max, dim_l_std, dim_l_blocks, settle_steps FROM results;\n"
+      "INSERT INTO result_joints_v8 SELECT r.point_key, j.joint, j.drift, j.dc, j.dim_c,"
+      " j.dim_c_r2, j.has_spectrum, j.spectrum_dc, j.has_phase_plane, j.has_response, j.fit_k,"
+      " j.fit_a, j.fit_b, j.fit_alpha, j.fit_rms_db, j.fit_error, j.box_j, j.box_eps,"
+      " j.box_counts, j.spectrum_ratio, j.spectrum_magnitude, j.phase_q, j.phase_qd,"
+      " j.response_w, j.response_re, j.response_im, j.response_bins, j.dim_c_stderr"
+      " FROM result_joints j JOIN results r USING (point_id);\n"
+      "INSERT INTO result_lyapunov_v8 SELECT r.point_key, l.kaplan_yorke, l.step_seconds,"
+      " l.steps_per_cycle, l.exponents, l.block_std, l.convergence_steps, l.convergence"
+      " FROM result_lyapunov l JOIN results r USING (point_id);\n"
+      "DROP TABLE result_lyapunov; DROP TABLE result_joints; DROP TABLE results;\n"
+      "ALTER TABLE results_v8 RENAME TO results;\n"
+      "ALTER TABLE result_joints_v8 RENAME TO result_joints;\n"
+      "ALTER TABLE result_lyapunov_v8 RENAME TO result_lyapunov;\n"
+      "ALTER TABLE sweep_points DROP COLUMN point_id;\n"
+      "DELETE FROM counters WHERE name = 'point_ids';\n"
+      "UPDATE schema_meta SET value = 8 WHERE key = 'schema_version';\n");
+  ExecOnFile(path, "BEGIN;\n" + sql + "COMMIT;");
+}
+
+// Takes schema 9 and 8 away again, for a file of schema 7.
 void DropSchemaEight(const std::string& path) {
+  DropSchemaNine(path);
   for (const char* sql : {"ALTER TABLE sweeps DROP COLUMN points_to_write",
                           "UPDATE schema_meta SET value = 7 WHERE key = 'schema_version'"}) {
     ExecOnFile(path, sql);
@@ -1379,6 +1452,7 @@ void DropSchemaSix(const std::string& path) {
 TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   TempDb db("migrate");
   StoreAnOldSweep(db.path(), FullResult(3), FullResult(3));
+  DropSchemaNine(db.path());  // before the result tables lose schema 2's columns
   for (const char* column : {"transient_cycles", "settled", "regime", "settle_step", "dim_l_min",
                              "dim_l_max", "dim_l_std", "dim_l_blocks", "settle_steps"}) {
     ExecOnFile(db.path(), absl::StrCat("ALTER TABLE results DROP COLUMN ", column));
@@ -1417,7 +1491,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaOneFile) {
   ExpectSameBits(expected, old);
 
   // Migrated through 2, 3 and 4 to the current version.
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 9);
 
   ASSERT_TRUE(store->CreateSweep(MakeSweep("new", Keys(5, 1), 1), kT0 + 2).ok());
   absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0 + 2, kTtl);
@@ -1504,7 +1578,7 @@ TEST(SqliteStoreFileTest, ReadOnlyRefusesWhatItCannotReadAndCreatesNothing) {
   const std::string bytes = FileBytes(old.path());
   store = OpenSqliteStoreReadOnly(old.path());
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
-  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 8"),
+  EXPECT_NE(store.status().message().find("schema version 2, older than this build's 9"),
             std::string::npos)
       << store.status();
   EXPECT_EQ(FileBytes(old.path()), bytes);
@@ -1590,7 +1664,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaFourFile) {
   ExpectSameBits(FullResult(3), *(*points)[0].result);
   ExpectSameBits(FullResult(4), *(*points)[1].result);
 
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 9);
 
   engine::SweepPoint scaled = MakePoint(2, Key(2));
   scaled.link_scale = 2.0;
@@ -1831,8 +1905,8 @@ TEST(SqliteStoreFileTest, ConcurrentWritesCommitTogetherAndFailAlone) {
     ASSERT_TRUE(jobs.ok()) << jobs.status();
     ASSERT_EQ(jobs->size(), static_cast<size_t>(kJobs));
     ExecOnFile(db.path(),
-               "CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN NEW.point_key = 'key-5'"
-               " AND NEW.joint = 2 BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
+               "CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN NEW.point_id ="
+               " (SELECT point_id FROM sweep_points WHERE point_key = 'key-5') AND NEW.joint = 2 BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
 
     sqlite3* blocker = nullptr;
     ASSERT_EQ(sqlite3_open(db.path().c_str(), &blocker), SQLITE_OK);
@@ -1876,7 +1950,9 @@ TEST(SqliteStoreFileTest, ConcurrentWritesCommitTogetherAndFailAlone) {
   sqlite3* raw = nullptr;
   ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
   sqlite3_stmt* stmt = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(raw, "SELECT count(*) FROM result_joints WHERE point_key = 'key-5'",
+  ASSERT_EQ(sqlite3_prepare_v2(raw,
+                               "SELECT count(*) FROM result_joints WHERE point_id ="
+                               " (SELECT point_id FROM sweep_points WHERE point_key = 'key-5')",
                                -1, &stmt, nullptr),
             SQLITE_OK);
   ASSERT_EQ(sqlite3_step(stmt), SQLITE_ROW);
@@ -2071,7 +2147,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaFiveFile) {
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
   ASSERT_NE(store, nullptr);
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 9);
   sqlite3* raw = nullptr;
   ASSERT_EQ(sqlite3_open(db.path().c_str(), &raw), SQLITE_OK);
   for (int64_t id : {1, 2}) {
@@ -2186,7 +2262,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaSixFile) {
 
   std::unique_ptr<Store> store = OpenOrDie(db.path());
   ASSERT_NE(store, nullptr);
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 9);
   EXPECT_EQ(QueryIntOnFile(db.path(),
                            "SELECT count(*) FROM sqlite_master"
                            " WHERE name IN ('job_points', 'job_points_by_idx')"),
@@ -2410,7 +2486,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaSevenFile) {
   DropSchemaEight(db.path());
   std::unique_ptr<Store> store = OpenOrDie(db.path());
   ASSERT_NE(store, nullptr);
-  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 9);
   EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT points_to_write FROM sweeps WHERE id = 1"), 0);
   absl::StatusOr<SweepInfo> after = store->GetSweep(1);
   ASSERT_TRUE(after.ok()) << after.status();
@@ -2421,6 +2497,125 @@ TEST(SqliteStoreFileTest, MigratesASchemaSevenFile) {
   EXPECT_TRUE(to_write->empty());
 }
 
+// The point id of each of a sweep's points, in index order.
+std::vector<int64_t> PointIds(const std::string& path, int64_t sweep_id) {
+  std::vector<int64_t> ids;
+  const int64_t points = QueryIntOnFile(
+      path, absl::StrCat("SELECT count(*) FROM sweep_points WHERE sweep_id = ", sweep_id).c_str());
+  for (int64_t idx = 0; idx < points; ++idx) {
+    ids.push_back(QueryIntOnFile(path, absl::StrCat("SELECT point_id FROM sweep_points WHERE"
+                                                    " sweep_id = ", sweep_id, " AND idx = ", idx)
+                                           .c_str()));
+  }
+  return ids;
+}
+
+// A file of schema 8 opens migrated to 9: each key takes a point id, in
+// the order sweeps first held the keys, shared by every row of the key;
+// the results, their joints and LYAPUNOV rows are the same bits under it;
+// the next keys take the ids after those, and a key already held keeps
+// its id (and its result).
+TEST(SqliteStoreFileTest, MigratesASchemaEightFile) {
+  TempDb db("migrate8");
+  StoreAnOldSweep(db.path(), FullResult(3), FullResult(4));
+  SweepInfo before_one, before_two;
+  std::vector<StoredPoint> points_one, points_two;
+  {
+    std::unique_ptr<Store> store = OpenOrDie(db.path());
+    ASSERT_NE(store, nullptr);
+    // Key(1) again, cached, and a key not run yet.
+    ASSERT_TRUE(store->CreateSweep(MakeSweep("later", {Key(2), Key(1)}, 2), kT0 + 2).ok());
+    before_one = *store->GetSweep(1);
+    before_two = *store->GetSweep(2);
+    points_one = *store->GetSweepPoints(1, true);
+    points_two = *store->GetSweepPoints(2, true);
+  }
+  DropSchemaNine(db.path());
+  ASSERT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
+  ASSERT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM result_lyapunov"), 2);
+
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 9);
+  EXPECT_EQ(PointIds(db.path(), 1), (std::vector<int64_t>{1, 2}));
+  EXPECT_EQ(PointIds(db.path(), 2), (std::vector<int64_t>{3, 2}));
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT value FROM counters WHERE name = 'point_ids'"), 3);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-1'"),
+            2);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM result_joints WHERE point_id = 2"), 3);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM result_lyapunov"), 2);
+  ExpectSameInfo(before_one, *store->GetSweep(1), "sweep 1");
+  ExpectSameInfo(before_two, *store->GetSweep(2), "sweep 2");
+  for (const auto& [sweep_id, want] : {std::pair{1, &points_one}, std::pair{2, &points_two}}) {
+    absl::StatusOr<std::vector<StoredPoint>> got = store->GetSweepPoints(sweep_id, true);
+    ASSERT_TRUE(got.ok()) << got.status();
+    ASSERT_EQ(got->size(), want->size());
+    for (size_t i = 0; i < got->size(); ++i) {
+      EXPECT_EQ((*got)[i].ref.key, (*want)[i].ref.key);
+      ASSERT_EQ((*got)[i].result.has_value(), (*want)[i].result.has_value()) << i;
+      if ((*got)[i].result) ExpectSameBits(*(*want)[i].result, *(*got)[i].result);
+    }
+  }
+
+  // Key(2)'s job runs as before the migration; new keys go on from id 4.
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0 + 3, kTtl);
+  ASSERT_TRUE(jobs.ok() && jobs->size() == 1u);
+  ASSERT_TRUE(store
+                  ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+                                {{Key(2), FullResult(5)}}, kT0 + 4)
+                  .ok());
+  ExpectSameBits(FullResult(5), *(*store->GetSweepPoints(2, true))[0].result);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-2'"),
+            3);
+  absl::StatusOr<SweepInfo> third = store->CreateSweep(MakeSweep("third", {Key(3), Key(0)}, 2),
+                                                       kT0 + 5);
+  ASSERT_TRUE(third.ok()) << third.status();
+  EXPECT_EQ(third->points_cached, 1);
+  EXPECT_EQ(PointIds(db.path(), third->id), (std::vector<int64_t>{4, 1}));
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT value FROM counters WHERE name = 'point_ids'"), 4);
+}
+
+// A key takes a point id when a sweep first holds it, in index order, and
+// every later row of it (in the same sweep, a later sweep, or a later
+// piece) takes the same: the id its result is stored under.
+TEST(SqliteStoreFileTest, AKeyKeepsOnePointIdInEverySweep) {
+  TempDb db("point_ids");
+  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<SweepInfo> a = store->CreateSweep(
+      MakeSweep("a", {Key(0), Key(1), Key(0), Key(2)}, 4), kT0);
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ(PointIds(db.path(), a->id), (std::vector<int64_t>{1, 2, 1, 3}));
+  absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
+  ASSERT_TRUE(jobs.ok() && jobs->size() == 1u);
+  ASSERT_TRUE(store
+                  ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+                                {{Key(0), SimpleResult(1)}, {Key(1), SimpleResult(2)},
+                                 {Key(2), SimpleResult(3)}},
+                                kT0 + 1)
+                  .ok());
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-2'"),
+            3);
+  // A later sweep written in pieces: held keys keep their ids, new ones
+  // go on from the last.
+  NewSweep later = MakeSweep("b", {Key(3), Key(2), Key(4), Key(0)}, 1);
+  NewSweep header = later;
+  header.points.clear();
+  header.points_to_write = 4;
+  absl::StatusOr<SweepInfo> b = store->CreateSweep(header, kT0 + 2);
+  ASSERT_TRUE(b.ok()) << b.status();
+  for (size_t i = 0; i < later.points.size(); ++i) {
+    absl::StatusOr<int64_t> written =
+        store->AppendPoints(b->id, {later.points[i]}, kT0 + 2);
+    ASSERT_TRUE(written.ok()) << written.status();
+    ASSERT_EQ(*written, 1);
+  }
+  EXPECT_EQ(PointIds(db.path(), b->id), (std::vector<int64_t>{4, 3, 5, 1}));
+  EXPECT_EQ(store->GetSweep(b->id)->points_cached, 2);
+  ExpectSameBits(SimpleResult(3), *(*store->GetSweepPoints(b->id, true))[1].result);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT value FROM counters WHERE name = 'point_ids'"), 5);
+}
+
 // The rows of a sweep's points and jobs, relative to its first job: what a
 // sweep written in pieces must share with the same sweep written at once.
 std::vector<std::string> PointAndJobRows(const std::string& path, int64_t sweep_id) {
@@ -2428,7 +2623,7 @@ std::vector<std::string> PointAndJobRows(const std::string& path, int64_t sweep_
   EXPECT_EQ(sqlite3_open(path.c_str(), &raw), SQLITE_OK);
   std::vector<std::string> rows;
   const std::string sql = absl::StrCat(
-      "SELECT 'point', sp.idx, sp.point_key, sp.cached, sp.unreachable,"
+      "SELECT 'point', sp.idx, sp.point_key || ' ' || sp.point_id, sp.cached, sp.unreachable,"
       " sp.job_id - (SELECT min(id) FROM jobs WHERE sweep_id = ", sweep_id, ")"
       " FROM sweep_points sp WHERE sp.sweep_id = ", sweep_id,
       " UNION ALL SELECT 'job', j.first_idx, j.last_idx, j.state, '',"

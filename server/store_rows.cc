@@ -142,11 +142,12 @@ absl::Status ValidateResult(absl::string_view key, const engine::PointResult& r)
   "r.mu_max, r.drift_norm, r.drift_cycles, r.lambda1, r.lambda2, r.dim_l, r.dim_l_reason, "   \
   "r.joints, r.q0, r.transient_cycles, r.settled, r.regime, r.settle_step, r.dim_l_min, "     \
   "r.dim_l_max, r.dim_l_std, r.dim_l_blocks, r.settle_steps, sp.unreachable, sp.link_scale, " \
-  "sp.dls_lambda, sp.gp_gain"
+  "sp.dls_lambda, sp.gp_gain, sp.point_id"
 // Positions in CLPSWEEP_POINT_COLUMNS (kPointAxesColumn, in the header, is
 // the third).
 constexpr int kResultColumn = 9;        // r.status, the first of the result's
 constexpr int kUnreachableColumn = 33;  // sp.unreachable
+constexpr int kPointIdColumn = 37;      // sp.point_id
 #define CLPSWEEP_JOINT_SCALARS                                                            \
   "joint, drift, dc, dim_c, dim_c_r2, has_spectrum, spectrum_dc, has_phase_plane, "       \
   "has_response, fit_k, fit_a, fit_b, fit_alpha, fit_rms_db, fit_error, box_j, box_eps, " \
@@ -154,26 +155,26 @@ constexpr int kUnreachableColumn = 33;  // sp.unreachable
 
 const char kSelectSweepPoints[] =
     "SELECT " CLPSWEEP_POINT_COLUMNS
-    " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
+    " FROM sweep_points sp LEFT JOIN results r ON r.point_id = sp.point_id"
     " WHERE sp.sweep_id = ?1 ORDER BY sp.idx";
 const char kSelectSweepPointsPage[] =
     "SELECT " CLPSWEEP_POINT_COLUMNS
-    " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
+    " FROM sweep_points sp LEFT JOIN results r ON r.point_id = sp.point_id"
     " WHERE sp.sweep_id = ?1 AND sp.idx > ?2 ORDER BY sp.idx LIMIT ?3";
 const char kSelectSweepPointsByPlace[] =
     "SELECT " CLPSWEEP_POINT_COLUMNS
     " FROM sweep_points sp INDEXED BY sweep_points_by_place"
-    " LEFT JOIN results r ON r.point_key = sp.point_key WHERE sp.sweep_id = ?1";
+    " LEFT JOIN results r ON r.point_id = sp.point_id WHERE sp.sweep_id = ?1";
 const char kSelectSweepPoint[] =
     "SELECT " CLPSWEEP_POINT_COLUMNS
-    " FROM sweep_points sp LEFT JOIN results r ON r.point_key = sp.point_key"
+    " FROM sweep_points sp LEFT JOIN results r ON r.point_id = sp.point_id"
     " WHERE sp.sweep_id = ?1 AND sp.idx = ?2";
 const char kSelectJointsWithArrays[] =
     "SELECT " CLPSWEEP_JOINT_SCALARS
     ", spectrum_ratio, spectrum_magnitude, phase_q, phase_qd, response_w, response_re,"
-    " response_im, response_bins FROM result_joints WHERE point_key = ?1 ORDER BY joint";
+    " response_im, response_bins FROM result_joints WHERE point_id = ?1 ORDER BY joint";
 const char kSelectJointsScalars[] =
-    "SELECT " CLPSWEEP_JOINT_SCALARS " FROM result_joints WHERE point_key = ?1 ORDER BY joint";
+    "SELECT " CLPSWEEP_JOINT_SCALARS " FROM result_joints WHERE point_id = ?1 ORDER BY joint";
 #undef CLPSWEEP_POINT_COLUMNS
 #undef CLPSWEEP_JOINT_SCALARS
 
@@ -266,6 +267,8 @@ absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arr
 }
 
 bool RowHasResult(const Statement& s) { return !s.IsNull(kResultColumn); }
+
+int64_t RowPointId(const Statement& s) { return s.Int(kPointIdColumn); }
 
 std::string RowUnreachable(const Statement& s) { return s.Text(kUnreachableColumn); }
 

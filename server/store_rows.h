@@ -47,7 +47,7 @@ extern const char kSelectSweepPoint[];
 // sweep_points_by_place), ?1 the sweep: the caller appends its conditions
 // on sp.w0, sp.rho and sp.r, and the order.
 extern const char kSelectSweepPointsByPlace[];
-// A result's result_joints rows, ?1 the point key, in joint order: with the
+// A result's result_joints rows, ?1 the point id, in joint order: with the
 // arrays, or their scalars alone.
 extern const char kSelectJointsWithArrays[];
 extern const char kSelectJointsScalars[];
@@ -59,6 +59,9 @@ inline constexpr int kPointAxesColumn = 34;  // of kSelectSweepPoint*: after sp.
 absl::StatusOr<PointRef> ReadPointRef(const Statement& s, int axes_column = kPointAxesColumn);
 // Whether that row has a result.
 bool RowHasResult(const Statement& s);
+// The row's sweep_points.point_id: its result's key in results,
+// result_joints (kSelectJoints*) and result_lyapunov.
+int64_t RowPointId(const Statement& s);
 // Why the row's point is a hole (a sweep that skips unreachable points
 // keeps them so: no job, no results row); empty for a point that runs.
 std::string RowUnreachable(const Statement& s);

@@ -273,7 +273,7 @@ int Run(const Flags& f) {
   const int64_t points = Count(db, "SELECT count(*) FROM sweep_points WHERE sweep_id = " + id);
   const int64_t stored = Count(db,
                                "SELECT count(*) FROM sweep_points p JOIN results r ON "
-                               "r.point_key = p.point_key WHERE r.status != 'FAILED' AND "
+                               "r.point_id = p.point_id WHERE r.status != 'FAILED' AND "
                                "p.sweep_id = " +
                                    id);
   const int64_t rows = Count(db, "SELECT count(*) FROM results");

@@ -193,7 +193,7 @@ class ServiceTest : public ::testing::Test {
     EXPECT_EQ(CountRows(absl::StrCat("SELECT count(*) FROM sweep_points WHERE sweep_id = ", id)),
               points);
     EXPECT_EQ(CountRows(absl::StrCat("SELECT count(*) FROM sweep_points s JOIN results r ON "
-                                     "r.point_key = s.point_key WHERE s.sweep_id = ",
+                                     "r.point_id = s.point_id WHERE s.sweep_id = ",
                                      id)),
               points);
     EXPECT_EQ(CountRows("SELECT count(*) FROM results"),
@@ -796,8 +796,8 @@ TEST_F(ServiceTest, AStoreErrorFailsTheJobInsteadOfLooping) {
     sqlite3* db = nullptr;
     ASSERT_EQ(sqlite3_open(db_.c_str(), &db), SQLITE_OK);
     const std::string trigger =
-        "CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN NEW.point_key = (SELECT "
-        "point_key FROM sweep_points WHERE idx = 0) BEGIN SELECT RAISE(ABORT, 'injected fault'); "
+        "CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN NEW.point_id = (SELECT "
+        "point_id FROM sweep_points WHERE idx = 0) BEGIN SELECT RAISE(ABORT, 'injected fault'); "
         "END";
     ASSERT_EQ(sqlite3_exec(db, trigger.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
     sqlite3_close(db);
@@ -1818,7 +1818,7 @@ TEST_F(ServiceTest, QueryCommandsReadADatabaseFileWithoutAServer) {
   run = Clpsweep({"surface", "1", "--metric", "dim_c", "--x", "r", "--db", old.string()}, {},
                  dir_);
   EXPECT_EQ(run.code, 1);
-  EXPECT_NE(run.err.find("schema version 3, older than this build's 8"), std::string::npos)
+  EXPECT_NE(run.err.find("schema version 3, older than this build's 9"), std::string::npos)
       << run.err;
   EXPECT_NE(run.err.find("opening it once with `clpsweep run`"), std::string::npos) << run.err;
   EXPECT_EQ(FileBytes(old), old_bytes);

@@ -118,19 +118,22 @@ def results_of(db, sweep_id):
     column but computed_at, as exact bytes (columns by name, so a schema with
     more columns compares them too)."""
     with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=30) as c:
-        keys = [k for (k,) in c.execute("SELECT point_key FROM sweep_points WHERE sweep_id = ?",
-                                        (sweep_id,))]
+        points = c.execute("SELECT point_key, point_id FROM sweep_points WHERE sweep_id = ?",
+                           (sweep_id,)).fetchall()
         out = {}
-        for key in keys:
-            cur = c.execute("SELECT * FROM results WHERE point_key = ?", (key,))
+        # The point id is where the file keeps a result, not part of it.
+        kept = ("computed_at", "point_id")
+        for key, point_id in points:
+            cur = c.execute("SELECT * FROM results WHERE point_id = ?", (point_id,))
             names = [d[0] for d in cur.description]
             rows = cur.fetchall()
             check(len(rows) == 1, f"point {key[:12]}: {len(rows)} result rows")
-            result = tuple((n, bits(v)) for n, v in zip(names, rows[0]) if n != "computed_at")
-            cur = c.execute("SELECT * FROM result_joints WHERE point_key = ? ORDER BY joint",
-                            (key,))
+            result = tuple((n, bits(v)) for n, v in zip(names, rows[0]) if n not in kept)
+            cur = c.execute("SELECT * FROM result_joints WHERE point_id = ? ORDER BY joint",
+                            (point_id,))
             names = [d[0] for d in cur.description]
-            joints = tuple(tuple((n, bits(v)) for n, v in zip(names, row)) for row in cur)
+            joints = tuple(tuple((n, bits(v)) for n, v in zip(names, row) if n not in kept)
+                           for row in cur)
             out[key] = (result, joints)
         return out
 

@@ -162,7 +162,7 @@ def check_every_point_once(db, sweep_id):
     every job of it ended DONE, and no key is stored twice."""
     points = query(db, "SELECT count(*) FROM sweep_points WHERE sweep_id = ?", sweep_id)[0][0]
     stored = query(db, "SELECT count(*) FROM sweep_points p JOIN results r "
-                       "ON r.point_key = p.point_key WHERE p.sweep_id = ? "
+                       "ON r.point_id = p.point_id WHERE p.sweep_id = ? "
                        "AND r.status != 'FAILED'", sweep_id)[0][0]
     jobs = query(db, "SELECT state, count(*) FROM jobs WHERE sweep_id = ? GROUP BY state",
                  sweep_id)

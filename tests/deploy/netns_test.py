@@ -114,10 +114,10 @@ def max_token(db):
 def job_results(db, job_id):
     """(point key, result rows, status, computed_at) of each point of a job."""
     return harness.query(
-        db, "SELECT p.point_key, count(r.point_key), max(r.status), max(r.computed_at)"
+        db, "SELECT p.point_key, count(r.point_id), max(r.status), max(r.computed_at)"
             " FROM jobs j JOIN sweep_points p ON p.sweep_id = j.sweep_id"
             " AND p.idx BETWEEN j.first_idx AND j.last_idx AND p.job_id = j.id"
-            " LEFT JOIN results r ON r.point_key = p.point_key"
+            " LEFT JOIN results r ON r.point_id = p.point_id"
             " WHERE j.id = ? GROUP BY p.point_key ORDER BY p.point_key", job_id)
 
 

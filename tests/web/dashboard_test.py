@@ -86,8 +86,8 @@ def stored_dim_c(db, sweep_id):
     """Points of the sweep whose stored result is OK with dim_C of joint 1."""
     with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=10) as c:
         return c.execute(
-            "SELECT count(*) FROM sweep_points p JOIN results r ON r.point_key = p.point_key "
-            "JOIN result_joints j ON j.point_key = p.point_key AND j.joint = 0 "
+            "SELECT count(*) FROM sweep_points p JOIN results r ON r.point_id = p.point_id "
+            "JOIN result_joints j ON j.point_id = p.point_id AND j.joint = 0 "
             "WHERE p.sweep_id = ? AND r.status = 'OK' AND j.dim_c IS NOT NULL",
             (sweep_id,)).fetchone()[0]
 

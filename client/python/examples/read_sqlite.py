@@ -36,8 +36,20 @@ except ImportError as e:
 # job_points) and indexes, which this reader does not read either, and
 # version 8 a column (sweeps.points_to_write: the points of a large sweep
 # still to be written, which have no rows yet), so its queries hold for all
-# eight.
-SCHEMA_VERSIONS = (1, 2, 3, 4, 5, 6, 7, 8)
+# eight. Version 9 keys the result tables by a point id (sweep_points.point_id,
+# results.point_id, result_joints.point_id) instead of the point key, which
+# is how a point finds its result from then on (`_keyed`).
+SCHEMA_VERSIONS = (1, 2, 3, 4, 5, 6, 7, 8, 9)
+
+
+def _version(con):
+    return con.execute("SELECT value FROM schema_meta WHERE key = 'schema_version'").fetchone()[0]
+
+
+def _keyed(con):
+    """The column a result's rows are keyed by in the file's schema, in
+    sweep_points and in results and result_joints alike."""
+    return "point_id" if _version(con) >= 9 else "point_key"
 
 
 def connect(path):
@@ -71,12 +83,12 @@ def list_sweeps(con):
     rows = con.execute("""
         SELECT s.id, s.name, s.created_at, s.cancelled,
                COUNT(sp.idx),
-               COUNT(r.point_key),
+               COUNT(r.status),
                SUM(CASE WHEN r.status = 'FAILED' THEN 1 ELSE 0 END)
         FROM sweeps s
         LEFT JOIN sweep_points sp ON sp.sweep_id = s.id
-        LEFT JOIN results r ON r.point_key = sp.point_key
-        GROUP BY s.id ORDER BY s.id DESC""").fetchall()
+        LEFT JOIN results r ON r.{key} = sp.{key}
+        GROUP BY s.id ORDER BY s.id DESC""".format(key=_keyed(con))).fetchall()
     return [{"id": i, "name": name, "created_at": created, "cancelled": bool(cancelled),
              "points": points, "with_result": with_result, "failed": failed or 0}
             for i, name, created, cancelled, points, with_result, failed in rows]
@@ -101,11 +113,12 @@ def dim_c_against_r(con, sweep_id, rho=None, w0=None, resolver=None):
         if value is not None:
             where.append(f"{column} = ?")
             args.append(value)
+    key = _keyed(con)
     rows = con.execute(f"""
         SELECT sp.robot, sp.joints, sp.r, sp.rho, sp.w0, sp.resolver, r.status, j.joint, j.dim_c
         FROM sweep_points sp
-        LEFT JOIN results r ON r.point_key = sp.point_key
-        LEFT JOIN result_joints j ON j.point_key = sp.point_key
+        LEFT JOIN results r ON r.{key} = sp.{key}
+        LEFT JOIN result_joints j ON j.{key} = sp.{key}
         WHERE {' AND '.join(where)}
         ORDER BY sp.robot, sp.r, j.joint""", args).fetchall()
     others = {(rho_, w0_, res) for _, _, _, rho_, w0_, res, _, _, _ in rows}
@@ -128,19 +141,21 @@ def regimes(con, sweep_id):
     """The regime of each point with a result: [(index, robot index, r, regime,
     transient cycles)] in index order; the regime is None for a point that is
     not OK, and for files of schema version 1, which did not record it."""
-    version = con.execute("SELECT value FROM schema_meta WHERE key = 'schema_version'").fetchone()
-    recorded = version[0] >= 2
+    recorded = _version(con) >= 2
+    key = _keyed(con)
     rows = con.execute(f"""
         SELECT sp.idx, sp.robot, sp.r, r.status,
                {'r.regime, r.transient_cycles' if recorded else 'NULL, NULL'}
-        FROM sweep_points sp JOIN results r ON r.point_key = sp.point_key
+        FROM sweep_points sp JOIN results r ON r.{key} = sp.{key}
         WHERE sp.sweep_id = ? ORDER BY sp.idx""", (sweep_id,)).fetchall()
     return [(idx, robot, r, regime if status == "OK" else None, cycles)
             for idx, robot, r, status, regime, cycles in rows]
 
 
-def point_key(con, sweep_id, index):
-    row = con.execute("SELECT point_key FROM sweep_points WHERE sweep_id = ? AND idx = ?",
+def result_key(con, sweep_id, index):
+    """What the point's result rows are keyed by: its point id (schema 9 on),
+    else its point key."""
+    row = con.execute(f"SELECT {_keyed(con)} FROM sweep_points WHERE sweep_id = ? AND idx = ?",
                       (sweep_id, index)).fetchone()
     if row is None:
         raise KeyError(f"sweep {sweep_id} has no point {index}")
@@ -150,10 +165,10 @@ def point_key(con, sweep_id, index):
 def spectrum(con, sweep_id, index=0, joint=0):
     """The spectrum of one joint (0-based) of one point: (w/w0, |X|) arrays,
     decoded from the little-endian float64 BLOBs; None if it has none."""
-    key = point_key(con, sweep_id, index)
-    row = con.execute("""
+    key = result_key(con, sweep_id, index)
+    row = con.execute(f"""
         SELECT spectrum_ratio, spectrum_magnitude FROM result_joints
-        WHERE point_key = ? AND joint = ? AND has_spectrum = 1""", (key, joint)).fetchone()
+        WHERE {_keyed(con)} = ? AND joint = ? AND has_spectrum = 1""", (key, joint)).fetchone()
     if row is None:
         return None
     return f64(row[0]), f64(row[1])
