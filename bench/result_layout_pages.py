@@ -1,5 +1,6 @@
-"""WAL pages a stored result writes, for the store's layout of the result
-tables against one keyed by a row id (a schema change not made yet).
+"""WAL pages a stored result writes, for the layouts of the result tables:
+schema 8's (keyed by the point key), one keyed by a row id, and schema 9's
+(keyed by the point id).
 
     python3 bench/result_layout_pages.py [--results 20000] [--group 36]
 
@@ -10,11 +11,15 @@ like point keys, are inserted `--group` to a transaction into a fresh file in
 WAL mode with checkpoints off; the WAL's growth over the results is the
 frames (pages) the commits wrote.
 
-- current: `results` WITHOUT ROWID keyed by point_key, `result_joints` a row
+- schema8: `results` WITHOUT ROWID keyed by point_key, `result_joints` a row
   id table with its (point_key, joint) key index, as server/schema/v1.sql.
 - rowid: `results` keyed by an integer appended in order with a unique index
   on point_key, and `result_joints` WITHOUT ROWID keyed by (result id,
   joint), so only the point_key index takes random inserts.
+- schema9: `results` keyed by the point id, given in the order the points
+  were written (here the results' order), with point_key unindexed, and
+  `result_joints` a row id table with its (point_id, joint) key index, as
+  server/schema/to-v9.sql: no random inserts.
 """
 
 import argparse
@@ -30,7 +35,7 @@ def scalars(n):
 
 
 LAYOUTS = {
-    "current": [
+    "schema8": [
         f"CREATE TABLE results (point_key TEXT PRIMARY KEY NOT NULL, {scalars(24)}, q0 BLOB)"
         " WITHOUT ROWID",
         "CREATE TABLE result_joints (point_key TEXT NOT NULL REFERENCES results (point_key),"
@@ -43,6 +48,13 @@ LAYOUTS = {
         "CREATE TABLE result_joints (result_id INTEGER NOT NULL REFERENCES results (id),"
         f" joint INTEGER, {scalars(12)}, box_j BLOB, box_eps BLOB, box_counts BLOB,"
         " PRIMARY KEY (result_id, joint)) WITHOUT ROWID",
+    ],
+    "schema9": [
+        f"CREATE TABLE results (point_id INTEGER PRIMARY KEY, point_key TEXT NOT NULL,"
+        f" {scalars(24)}, q0 BLOB)",
+        "CREATE TABLE result_joints (point_id INTEGER NOT NULL REFERENCES results (point_id),"
+        f" joint INTEGER, {scalars(12)}, box_j BLOB, box_eps BLOB, box_counts BLOB,"
+        " PRIMARY KEY (point_id, joint))",
     ],
 }
 
@@ -69,9 +81,13 @@ def frames_a_result(layout, path, results, group):
         for i in range(start, min(results, start + group)):
             key = hashlib.sha256(str(i).encode()).hexdigest()
             values = [float(i)] * 24
-            if layout == "current":
+            if layout == "schema8":
                 db.execute(f"INSERT INTO results VALUES (?, {row}, ?)", [key, *values, ARRAY[:24]])
                 parent = key
+            elif layout == "schema9":
+                db.execute(f"INSERT INTO results VALUES (?, ?, {row}, ?)",
+                           [i + 1, key, *values, ARRAY[:24]])
+                parent = i + 1
             else:
                 parent = db.execute(
                     f"INSERT INTO results VALUES (NULL, ?, {row}, ?) RETURNING id",
