@@ -2,6 +2,8 @@
 # nor the coordinator. The schema's SQL files are compiled in
 # (schema_sql.inc), and an edit to one makes the next build configure again.
 file(GLOB CLPSWEEP_SCHEMA_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/schema/*.sql)
+# (The glob sees a file added or removed; this, a file edited.)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CLPSWEEP_SCHEMA_FILES})
 file(READ ${CMAKE_CURRENT_SOURCE_DIR}/schema/v1.sql schema_text)
 string(CONCAT CLPSWEEP_SCHEMA_INC
   "constexpr char kSchemaSql[] = R\"clpsweep_sql(${schema_text})clpsweep_sql\";\n"

@@ -80,7 +80,7 @@ absl::Status SqliteConnection::Exec(const char* sql) {
 }
 
 absl::StatusOr<Statement> SqliteConnection::Prepare(const char* sql) {
-  auto it = cache_.find(sql);
+  auto it = cache_.find(std::string_view(sql));
   if (it != cache_.end() && !it->second.in_use) {
     it->second.in_use = true;
     return Statement(it->second.stmt, &it->second.in_use);
@@ -92,7 +92,7 @@ absl::StatusOr<Statement> SqliteConnection::Prepare(const char* sql) {
     return SqliteStatus(rc, db_, absl::StrCat("prepare ", absl::string_view(sql).substr(0, 60)));
   }
   if (it != cache_.end()) return Statement(stmt, nullptr);  // the cached one is busy: nested use
-  CachedStatement& cached = cache_[sql];
+  CachedStatement& cached = cache_[std::string(sql)];
   cached = {stmt, true};
   return Statement(stmt, &cached.in_use);
 }

@@ -474,14 +474,16 @@ class SqliteStore : public Store {
   // What the store holds under a key, when the caller has read it in the
   // same transaction (LoadJobPoints), so StoreResult need not look again.
   enum class Held { kUnknown, kNothing, kFailed, kFinal };
-  // Stores the result under key unless one is there (a FAILED one gives way
-  // to a non-FAILED one); true when it wrote. Unless touch_sweeps is false
-  // (the caller touches them), every sweep holding the key is touched. The
-  // counts it changes go into `batch` when given (the caller flushes it),
-  // and are written before it returns otherwise.
+  // Stores the result under the key's point id unless one is there (a
+  // FAILED one gives way to a non-FAILED one); true when it wrote. Every
+  // sweep holding the key has changed: their ids go into `touched` when
+  // given (the caller touches each once), and are touched here otherwise.
+  // The counts it changes go into `batch` when given (the caller flushes
+  // it), and are written before it returns otherwise.
   absl::StatusOr<bool> StoreResult(int64_t point_id, const std::string& key,
                                    const engine::PointResult& result, double now,
-                                   Held held = Held::kUnknown, bool touch_sweeps = true,
+                                   Held held = Held::kUnknown,
+                                   std::set<int64_t>* touched = nullptr,
                                    CountBatch* batch = nullptr);
   // Marks the job FAILED with `error`, storing a FAILED result with it for
   // each of its points without a result.
@@ -1030,7 +1032,8 @@ absl::StatusOr<std::string> SqliteStore::JobStateOfPoint(int64_t sweep_id, int64
 
 absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::string& key,
                                               const engine::PointResult& result, double now,
-                                              Held held, bool touch_sweeps, CountBatch* batch) {
+                                              Held held, std::set<int64_t>* touched,
+                                              CountBatch* batch) {
   if (held == Held::kUnknown) {
     CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
                               Prepare("SELECT status FROM results WHERE point_id = ?1"));
@@ -1162,10 +1165,10 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
   // such failed points needs the point's job.
   std::vector<std::pair<int64_t, int64_t>> holders;  // sweep id, idx
   {
-    CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                              Prepare("SELECT sweep_id, idx FROM sweep_points"
-                                      " WHERE " CLPSWEEP_POINT_KEY_IS("?1") " ORDER BY sweep_id"));
-    s.BindText(1, key);
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        Statement s, Prepare("SELECT sweep_id, idx FROM sweep_points INDEXED BY"
+                             " sweep_points_by_point_id WHERE point_id = ?1 ORDER BY sweep_id"));
+    s.BindInt(1, point_id);
     while (true) {
       CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
       if (!row) break;
@@ -1197,13 +1200,15 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
     if (state == "FAILED" && !was_failed) --d.failed_no_result;
   }
   if (batch == nullptr) CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&own));
-  if (touch_sweeps) {
-    int64_t touched = -1;
-    for (const auto& holder : holders) {  // by sweep id: each sweep once
-      if (holder.first == touched) continue;
-      touched = holder.first;
-      CLPSWEEP_RETURN_IF_ERROR(TouchSweep(touched, now));
-    }
+  if (touched != nullptr) {
+    for (const auto& holder : holders) touched->insert(holder.first);
+    return true;
+  }
+  int64_t last = -1;
+  for (const auto& holder : holders) {  // by sweep id: each sweep once
+    if (holder.first == last) continue;
+    last = holder.first;
+    CLPSWEEP_RETURN_IF_ERROR(TouchSweep(last, now));
   }
   return true;
 }
@@ -2013,45 +2018,19 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
             absl::StrCat("job ", job_id, ": no result for point ", key));
       }
     }
-    // Every sweep holding a key written has changed: touched once each,
-    // after the writes, rather than once a result, and its counts updated
-    // once, with the job's own move to DONE.
-    std::vector<const std::string*> written;
+    // Every sweep holding a key written has changed, and the job's own:
+    // touched once each, after the writes, rather than once a result, and
+    // its counts updated once, with the job's own move to DONE.
+    std::set<int64_t> touched = {job.sweep_id};
     CountBatch counts;
     for (const KeyedResult& r : results) {
       const KeyHeld& at = keys[r.key];
-      CLPSWEEP_ASSIGN_OR_RETURN(const bool wrote,
-                                StoreResult(at.point_id, r.key, r.result, now, at.held,
-                                            /*touch_sweeps=*/false, &counts));
-      if (wrote) written.push_back(&r.key);
+      CLPSWEEP_RETURN_IF_ERROR(
+          StoreResult(at.point_id, r.key, r.result, now, at.held, &touched, &counts).status());
     }
     CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now, &counts));
     CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&counts));
-    if (written.size() == keys.size()) {
-      // The common case: one statement for the sweeps of all the job's
-      // points, the job's own among them.
-      CLPSWEEP_ASSIGN_OR_RETURN(
-          Statement touch,
-          Prepare("UPDATE sweeps SET updated_at = max(updated_at, ?2) WHERE id IN"
-                  " (SELECT other.sweep_id FROM jobs j CROSS JOIN sweep_points sp"
-                  " ON sp.sweep_id = j.sweep_id AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-                  " JOIN sweep_points other ON substr(other.point_key, 1, 16)"
-                  " = substr(sp.point_key, 1, 16) AND other.point_key = sp.point_key"
-                  " WHERE j.id = ?1 AND sp.job_id = ?1)"));
-      return touch.BindInt(1, job_id).BindReal(2, now).Run();
-    }
-    std::set<int64_t> sweeps = {job.sweep_id};
-    for (const std::string* key : written) {
-      CLPSWEEP_ASSIGN_OR_RETURN(Statement holders, Prepare("SELECT sweep_id FROM sweep_points"
-                                                           " WHERE " CLPSWEEP_POINT_KEY_IS("?1")));
-      holders.BindText(1, *key);
-      while (true) {
-        CLPSWEEP_ASSIGN_OR_RETURN(const bool row, holders.Step());
-        if (!row) break;
-        sweeps.insert(holders.Int(0));
-      }
-    }
-    for (int64_t sweep_id : sweeps) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+    for (int64_t sweep_id : touched) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
     return absl::OkStatus();
   });
 }

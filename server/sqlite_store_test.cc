@@ -1401,6 +1401,7 @@ void DropSchemaNine(const std::string& path) {
       "ALTER TABLE results_v8 RENAME TO results;\n"
       "ALTER TABLE result_joints_v8 RENAME TO result_joints;\n"
       "ALTER TABLE result_lyapunov_v8 RENAME TO result_lyapunov;\n"
+      "DROP INDEX sweep_points_by_point_id;\n"
       "ALTER TABLE sweep_points DROP COLUMN point_id;\n"
       "DELETE FROM counters WHERE name = 'point_ids';\n"
       "UPDATE schema_meta SET value = 8 WHERE key = 'schema_version';\n");

@@ -120,6 +120,10 @@ INSERT INTO result_lyapunov_v9
          l.convergence_steps, l.convergence
   FROM result_lyapunov l JOIN point_ids_v9 m USING (point_key) ORDER BY m.id;
 
+-- A key's rows in every sweep, by its point id: the sweeps a stored result
+-- changes. Ids are given in index order, so new points append to it.
+CREATE INDEX sweep_points_by_point_id ON sweep_points (point_id);
+
 -- Children first, so that nothing refers to the results dropped; renaming
 -- results_v9 renames what refers to it.
 DROP TABLE result_lyapunov;
