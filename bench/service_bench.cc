@@ -6,7 +6,8 @@
 //     same RPCs as the service) over a plain loop of the engine's batch on
 //     the same points.
 // Usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle]
-//                                [--repeat N] [--in-flight N] [--preset NAME]
+//                                [--repeat N] [--in-flight N] [--workers N]
+//                                [--preset NAME]
 //   --quick   small sizes, one repetition (the smoke run of CI)
 //   --part    measure only one of the figures; `store` (not run by default)
 //             sends the ingest traffic straight into the store, without
@@ -18,6 +19,8 @@
 //   --in-flight  completions a bench worker keeps outstanding while it
 //             leases more (default 4, the jobs of one lease; 1: each job
 //             completed before the next is sent)
+//   --workers  ingest from N workers (the store: N callers) alone, instead
+//             of 1, 4 and 16 in turn
 //   --preset  the overhead on a shipped preset's sweep (fig4: the paper's
 //             Fig. 4, 168 points of 500 cycles) instead of 56 points of 100
 //             cycles; plots are not drawn.
@@ -395,6 +398,7 @@ int main(int argc, char** argv) {
   std::string preset;
   int repeat = 0;
   int in_flight = 4;
+  std::vector<int> clients = {1, 4, 16};  // workers (ingest), callers (store)
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--quick") {
@@ -407,11 +411,13 @@ int main(int argc, char** argv) {
       repeat = std::atoi(argv[++i]);
     } else if (arg == "--in-flight" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
       in_flight = std::atoi(argv[++i]);
+    } else if (arg == "--workers" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
+      clients = {std::atoi(argv[++i])};
     } else if (arg == "--preset" && i + 1 < argc) {
       preset = argv[++i];
     } else {
       std::cerr << "usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle] "
-                   "[--repeat N] [--in-flight N] [--preset NAME]\n";
+                   "[--repeat N] [--in-flight N] [--workers N] [--preset NAME]\n";
       return 2;
     }
   }
@@ -419,7 +425,7 @@ int main(int argc, char** argv) {
 
   if (part.empty() || part == "ingest") {
     const int points = quick ? 500 : 20000;
-    for (int workers : {1, 4, 16}) {
+    for (int workers : clients) {
       std::vector<double> rates, cpus;
       for (int i = 0; i < repeat; ++i) {
         const clpsweep::Ingest ingest = clpsweep::IngestRate(points, workers, 8, in_flight);
@@ -435,7 +441,7 @@ int main(int argc, char** argv) {
   }
   if (part == "store") {
     const int points = quick ? 500 : 20000;
-    for (int callers : {1, 4, 16}) {
+    for (int callers : clients) {
       std::vector<double> rates, cpus;
       for (int i = 0; i < repeat; ++i) {
         const clpsweep::Ingest ingest = clpsweep::StoreRate(points, callers, 8);
