@@ -1,7 +1,9 @@
 #include "server/service.h"
 
+#include <google/protobuf/arena.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/support/message_allocator.h>
 
 #include <atomic>
 #include <chrono>
@@ -473,10 +475,41 @@ class SweepServiceImpl final : public v1::SweepService::CallbackService {
   Calls calls_;
 };
 
+// A call's request and reply on a protobuf arena of their own. A
+// completion's request is a few hundred nested messages (each result's
+// joints and box counts), which the arena makes from a few blocks as the
+// request is parsed and frees at once when the call ends, instead of one
+// allocation and one free each.
+template <typename Request, typename Reply>
+class ArenaMessages final : public grpc::MessageAllocator<Request, Reply> {
+ public:
+  grpc::MessageHolder<Request, Reply>* AllocateMessages() override { return new Holder; }
+
+ private:
+  class Holder final : public grpc::MessageHolder<Request, Reply> {
+   public:
+    Holder() : arena_(Options()) {
+      this->set_request(google::protobuf::Arena::CreateMessage<Request>(&arena_));
+      this->set_response(google::protobuf::Arena::CreateMessage<Reply>(&arena_));
+    }
+    void Release() override { delete this; }
+
+   private:
+    static google::protobuf::ArenaOptions Options() {
+      google::protobuf::ArenaOptions options;
+      options.start_block_size = 16 << 10;  // about a completion of 8 results
+      return options;
+    }
+    google::protobuf::Arena arena_;
+  };
+};
+
 class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
  public:
   WorkerServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* pool)
-      : coordinator_(coordinator), pool_(pool), calls_(options) {}
+      : coordinator_(coordinator), pool_(pool), calls_(options) {
+    SetMessageAllocatorFor_CompleteJob(&completions_);
+  }
 
   ServerUnaryReactor* LeaseJobs(CallbackServerContext* context, const v1::LeaseJobsRequest* request,
                                 v1::LeaseJobsResponse* response) override {
@@ -535,6 +568,7 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
   Coordinator* const coordinator_;
   ThreadPool* const pool_;  // every worker call writes
   Calls calls_;
+  ArenaMessages<v1::CompleteJobRequest, v1::CompleteJobResponse> completions_;
 };
 
 class GrpcRunningServer : public RunningServer {

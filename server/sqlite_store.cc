@@ -456,6 +456,9 @@ class SqliteStore : public Store {
   absl::Status CheckLease(int64_t job_id, const JobRow& job, int64_t token,
                           const std::string& worker_id, double now);
   absl::StatusOr<std::vector<JobPoint>> LoadJobPoints(int64_t job_id);
+  // The same points with only their keys of their refs: what a completion
+  // checks its results against.
+  absl::StatusOr<std::vector<JobPoint>> LoadJobKeys(int64_t job_id);
   absl::Status TouchSweep(int64_t sweep_id, double now);
   absl::Status SetJobState(int64_t job_id, absl::string_view state, absl::string_view error,
                            double now);
@@ -698,10 +701,10 @@ absl::Status SqliteStore::Init(bool in_memory) {
   // FULL: each commit syncs the WAL, so a committed result survives power loss.
   CLPSWEEP_RETURN_IF_ERROR(Exec("PRAGMA synchronous = FULL"));
   CLPSWEEP_RETURN_IF_ERROR(Exec("PRAGMA foreign_keys = ON"));
-  // Point keys are hashes, so each stored result lands on a leaf of its own
-  // in results and in result_joints' key index; with SQLite's default 2 MiB
-  // of cache most of those leaves are read back from the file on every
-  // CompleteJob. 64 MiB keeps the indexes of a few hundred thousand results.
+  // Point keys are hashes, so a sweep's points land at random leaves of
+  // sweep_points_by_key, which submissions and extensions seek; with
+  // SQLite's default 2 MiB of cache most of those leaves are read back from
+  // the file. 64 MiB keeps the indexes of a few hundred thousand points.
   CLPSWEEP_RETURN_IF_ERROR(Exec("PRAGMA cache_size = -65536"));
   // Checkpoints (copying the WAL into the database, syncing both) run on a
   // thread of their own (StartCheckpoints) once the file is open; until
@@ -944,6 +947,28 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
     point.has_result = !s.IsNull(9);
     point.has_final_result = point.has_result && s.Text(9) != "FAILED";
     points.push_back(std::move(point));
+  }
+  return points;
+}
+
+absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobKeys(int64_t job_id) {
+  CLPSWEEP_ASSIGN_OR_RETURN(
+      Statement s,
+      Prepare("SELECT sp.point_key, sp.point_id, r.status"
+              " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
+              " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
+              " LEFT JOIN results r ON r.point_id = sp.point_id"
+              " WHERE j.id = ?1 AND sp.job_id = ?1 ORDER BY sp.idx"));
+  s.BindInt(1, job_id);
+  std::vector<JobPoint> points;
+  while (true) {
+    CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
+    if (!row) break;
+    JobPoint& point = points.emplace_back();
+    point.ref.key = s.Text(0);
+    point.point_id = s.Int(1);
+    point.has_result = !s.IsNull(2);
+    point.has_final_result = point.has_result && s.Bytes(2) != "FAILED";
   }
   return points;
 }
@@ -1215,7 +1240,7 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
 
 absl::Status SqliteStore::FailJobForGood(int64_t job_id, int64_t sweep_id, const std::string& error,
                                          double now) {
-  CLPSWEEP_ASSIGN_OR_RETURN(std::vector<JobPoint> points, LoadJobPoints(job_id));
+  CLPSWEEP_ASSIGN_OR_RETURN(std::vector<JobPoint> points, LoadJobKeys(job_id));
   const engine::PointResult failed = FailedResult(error);
   CLPSWEEP_RETURN_IF_ERROR(Exec("SAVEPOINT failed_results"));
   absl::Status stored;
@@ -1978,6 +2003,9 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
                                       const std::string& worker_id,
                                       const std::vector<KeyedResult>& results, double now) {
   CLPSWEEP_RETURN_IF_ERROR(CheckNow(now));
+  // What each result holds is checked before the write, which it does not
+  // depend on, so that the store's one writer spends no time on it.
+  for (const KeyedResult& r : results) CLPSWEEP_RETURN_IF_ERROR(ValidateResult(r.key, r.result));
   return Write([&]() -> absl::Status {
     CLPSWEEP_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
     // A retry of the completion that finished the job (its reply was lost,
@@ -1986,7 +2014,7 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
       return absl::OkStatus();
     }
     CLPSWEEP_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
-    CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobPoints(job_id));
+    CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobKeys(job_id));
     // What each key holds, as read in this transaction, and its point id
     // (a job may hold a point twice; both are one key, and one result).
     struct KeyHeld {
@@ -2006,7 +2034,6 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
         return absl::InvalidArgumentError(
             absl::StrCat("job ", job_id, ": result for point ", r.key, ", not one of the job's"));
       }
-      CLPSWEEP_RETURN_IF_ERROR(ValidateResult(r.key, r.result));
       if (!covered.insert(r.key).second) {
         return absl::InvalidArgumentError(
             absl::StrCat("job ", job_id, ": two results for point ", r.key));

@@ -14,8 +14,9 @@ namespace clpsweep::server {
 
 namespace {
 
-void AppendU64(uint64_t v, std::string* out) {
-  for (int i = 0; i < 8; ++i) out->push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+// Little-endian, whatever the host's order.
+void StoreU64(uint64_t v, char* out) {
+  for (int i = 0; i < 8; ++i) out[i] = static_cast<char>((v >> (8 * i)) & 0xff);
 }
 
 uint64_t ReadU64(const char* p) {
@@ -27,16 +28,16 @@ uint64_t ReadU64(const char* p) {
 }  // namespace
 
 std::string EncodeF64(absl::Span<const double> values) {
-  std::string out;
-  out.reserve(8 * values.size());
-  for (double v : values) AppendU64(std::bit_cast<uint64_t>(v), &out);
+  std::string out(8 * values.size(), '\0');
+  for (size_t i = 0; i < values.size(); ++i) {
+    StoreU64(std::bit_cast<uint64_t>(values[i]), &out[8 * i]);
+  }
   return out;
 }
 
 std::string EncodeI64(absl::Span<const int64_t> values) {
-  std::string out;
-  out.reserve(8 * values.size());
-  for (int64_t v : values) AppendU64(static_cast<uint64_t>(v), &out);
+  std::string out(8 * values.size(), '\0');
+  for (size_t i = 0; i < values.size(); ++i) StoreU64(static_cast<uint64_t>(values[i]), &out[8 * i]);
   return out;
 }
 
