@@ -7,7 +7,7 @@
 //     the same points.
 // Usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle]
 //                                [--repeat N] [--in-flight N] [--workers N]
-//                                [--preset NAME]
+//                                [--one-job-uploads] [--preset NAME]
 //   --quick   small sizes, one repetition (the smoke run of CI)
 //   --part    measure only one of the figures; `store` (not run by default)
 //             sends the ingest traffic straight into the store, without
@@ -16,9 +16,12 @@
 //             Ingest reports the median rate; the overhead is the median of
 //             paired ratios, the plain loop and `clpsweep run` alternating
 //             first, so a change in the machine's load hits both sides.
-//   --in-flight  completions a bench worker keeps outstanding while it
-//             leases more (default 4, the jobs of one lease; 1: each job
-//             completed before the next is sent)
+//   --in-flight  jobs a bench worker keeps uploading while it leases more
+//             (default 4, the jobs of one lease, in one CompleteJobs call;
+//             1: each job completed before the next is sent)
+//   --one-job-uploads  a CompleteJob call a job instead of one CompleteJobs
+//             call for a lease's jobs (as a worker uploads to a coordinator
+//             without CompleteJobs)
 //   --workers  ingest from N workers (the store: N callers) alone, instead
 //             of 1, 4 and 16 in turn
 //   --preset  the overhead on a shipped preset's sweep (fig4: the paper's
@@ -211,11 +214,15 @@ struct IngestSweep {
 };
 
 // Workers that lease and complete jobs with canned results, as fast as the
-// coordinator lets them. Like a worker process (worker.cc), each uploads a
-// job's results while it leases the next ones, with at most `in_flight`
-// completions outstanding (1: lease, then complete each job in turn). A
-// completion the coordinator refuses ends the bench.
-Ingest IngestRate(int points, int workers, int points_per_job, int in_flight) {
+// coordinator lets them. Like a worker process (worker.cc), each uploads
+// the jobs done (here: a lease's, all done at once) in one CompleteJobs
+// call while it leases the next ones, with at most `in_flight` jobs
+// outstanding (1: lease, then complete each job in turn); with
+// `one_job_uploads`, a CompleteJob call a job, as worker.cc does with a
+// coordinator without CompleteJobs. A job the coordinator refuses ends the
+// bench.
+Ingest IngestRate(int points, int workers, int points_per_job, int in_flight,
+                  bool one_job_uploads) {
   IngestSweep sweep("ingest", points, points_per_job);
   const std::string address = sweep.embedded->loopback_address();
   v1::PointResult canned_wire;
@@ -227,11 +234,14 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight) {
   absl::Mutex refusal_mu;
   std::string refusal;  // guarded by refusal_mu
 
-  // One completion on the wire, owned by its callback.
+  // One upload on the wire, owned by its callback: a job's CompleteJob, or
+  // the jobs' CompleteJobs.
   struct Upload {
     grpc::ClientContext context;
     v1::CompleteJobRequest request;
     v1::CompleteJobResponse response;
+    v1::CompleteJobsRequest requests;
+    v1::CompleteJobsResponse responses;
   };
   const Usage before = ProcessUsage();
   const auto start = std::chrono::steady_clock::now();
@@ -261,40 +271,62 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight) {
           absl::MutexLock lock(&refusal_mu);
           if (!refusal.empty()) break;
         }
-        for (const v1::Job& job : jobs.jobs()) {
+        // Each job's request, and the calls that carry them: one a job, or
+        // one for the lease's jobs.
+        const int calls = one_job_uploads ? jobs.jobs_size() : 1;
+        for (int c = 0; c < calls; ++c) {
           auto* upload = new Upload;
           upload->context.AddMetadata("authorization", bearer);
-          v1::CompleteJobRequest& complete = upload->request;
-          complete.set_worker_id(worker_id);
-          complete.set_job_id(job.job_id());
-          complete.set_lease_token(job.lease_token());
-          complete.set_engine_version(std::string(engine::EngineVersion()));
-          for (const v1::PointJob& p : job.points()) {
-            v1::PointResult* r = complete.add_results();
-            *r = canned_wire;
-            r->set_key(p.key());
+          const int first = one_job_uploads ? c : 0;
+          const int last = one_job_uploads ? c + 1 : jobs.jobs_size();
+          for (int j = first; j < last; ++j) {
+            const v1::Job& job = jobs.jobs(j);
+            v1::CompleteJobRequest& complete =
+                one_job_uploads ? upload->request : *upload->requests.add_jobs();
+            complete.set_worker_id(worker_id);
+            complete.set_job_id(job.job_id());
+            complete.set_lease_token(job.lease_token());
+            complete.set_engine_version(std::string(engine::EngineVersion()));
+            for (const v1::PointJob& p : job.points()) {
+              v1::PointResult* r = complete.add_results();
+              *r = canned_wire;
+              r->set_key(p.key());
+            }
           }
+          const int n = last - first;  // jobs in this call
           {
             absl::MutexLock lock(&mu);
-            while (outstanding >= in_flight) settled.Wait(&mu);
-            ++outstanding;
+            while (outstanding > 0 && outstanding + n > in_flight) settled.Wait(&mu);
+            outstanding += n;
           }
-          auto done = [upload, &mu, &settled, &outstanding, &refusal_mu,
+          auto done = [upload, n, &mu, &settled, &outstanding, &refusal_mu,
                        &refusal](grpc::Status status) {
+            std::string refused;
             if (!status.ok()) {
-              absl::MutexLock lock(&refusal_mu);
-              if (refusal.empty()) {
-                refusal = absl::StrCat("job ", upload->request.job_id(),
-                                       " refused: ", status.error_message());
+              refused = absl::StrCat("upload refused: ", status.error_message());
+            } else {
+              for (const v1::JobOutcome& outcome : upload->responses.outcomes()) {
+                if (outcome.code() != 0 && refused.empty()) {
+                  refused = absl::StrCat("job ", outcome.job_id(), " refused: ", outcome.message());
+                }
               }
+            }
+            if (!refused.empty()) {
+              absl::MutexLock lock(&refusal_mu);
+              if (refusal.empty()) refusal = refused;
             }
             delete upload;
             absl::MutexLock lock(&mu);
-            --outstanding;
+            outstanding -= n;
             settled.Signal();
           };
-          stub->async()->CompleteJob(&upload->context, &upload->request, &upload->response,
-                                     std::move(done));
+          if (one_job_uploads) {
+            stub->async()->CompleteJob(&upload->context, &upload->request, &upload->response,
+                                       std::move(done));
+          } else {
+            stub->async()->CompleteJobs(&upload->context, &upload->requests, &upload->responses,
+                                        std::move(done));
+          }
         }
       }
       absl::MutexLock lock(&mu);
@@ -399,6 +431,7 @@ int main(int argc, char** argv) {
   int repeat = 0;
   int in_flight = 4;
   std::vector<int> clients = {1, 4, 16};  // workers (ingest), callers (store)
+  bool one_job_uploads = false;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--quick") {
@@ -411,13 +444,16 @@ int main(int argc, char** argv) {
       repeat = std::atoi(argv[++i]);
     } else if (arg == "--in-flight" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
       in_flight = std::atoi(argv[++i]);
+    } else if (arg == "--one-job-uploads") {
+      one_job_uploads = true;
     } else if (arg == "--workers" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
       clients = {std::atoi(argv[++i])};
     } else if (arg == "--preset" && i + 1 < argc) {
       preset = argv[++i];
     } else {
       std::cerr << "usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle] "
-                   "[--repeat N] [--in-flight N] [--workers N] [--preset NAME]\n";
+                   "[--repeat N] [--in-flight N] [--workers N] [--one-job-uploads] "
+                   "[--preset NAME]\n";
       return 2;
     }
   }
@@ -428,14 +464,16 @@ int main(int argc, char** argv) {
     for (int workers : clients) {
       std::vector<double> rates, cpus;
       for (int i = 0; i < repeat; ++i) {
-        const clpsweep::Ingest ingest = clpsweep::IngestRate(points, workers, 8, in_flight);
+        const clpsweep::Ingest ingest =
+            clpsweep::IngestRate(points, workers, 8, in_flight, one_job_uploads);
         rates.push_back(ingest.rate);
         cpus.push_back(1e6 * ingest.cpu_per_result);
       }
       std::cout << absl::StrFormat(
-          "ingest: %d results, %d workers, 8 points/job, %d completions in flight: %.0f "
+          "ingest: %d results, %d workers, 8 points/job, %d jobs in flight%s: %.0f "
           "results/s%s, cpu %.0f us/result\n",
-          points, workers, in_flight, clpsweep::Median(rates), clpsweep::Spread(rates),
+          points, workers, in_flight, one_job_uploads ? ", a call each" : "",
+          clpsweep::Median(rates), clpsweep::Spread(rates),
           clpsweep::Median(cpus));
     }
   }

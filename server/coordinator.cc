@@ -381,39 +381,79 @@ absl::StatusOr<std::vector<JobLease>> Coordinator::Heartbeat(const HeartbeatRequ
 }
 
 absl::Status Coordinator::Complete(Completion completion) {
-  if (absl::Status s = CheckWorkerId(completion.worker_id); !s.ok()) return s;
-  activity_.WorkerCall(completion.worker_id);
-  const std::string worker_id = completion.worker_id;
-  const int64_t job_id = completion.job_id, lease_token = completion.lease_token;
-  const int64_t results = static_cast<int64_t>(completion.results.size());
-  absl::Status status = CompleteJob(std::move(completion));
-  if (status.code() == absl::StatusCode::kDataLoss ||
-      status.code() == absl::StatusCode::kInternal) {
-    // The store itself cannot take these results (a corrupt page, a broken
-    // constraint): retrying the upload would meet the same error forever.
-    // The job fails with the reason, as if its worker had, and runs again
-    // while it has attempts left. (UNAVAILABLE, a full disk or a busy file,
-    // passes: the worker's retry succeeds once it clears.)
-    const std::string reason =
-        absl::StrCat("the coordinator could not store the results: ", status.message());
-    absl::Status failed =
-        store_->FailJob(job_id, lease_token, worker_id, reason, /*release=*/false, clock_->Now());
-    if (failed.ok()) {
-      PublishAll();
-      status = absl::FailedPreconditionError(absl::StrCat("job ", job_id, " failed: ", reason));
+  std::vector<Completion> one;
+  one.push_back(std::move(completion));
+  return CompleteAll(std::move(one))[0];
+}
+
+std::vector<absl::Status> Coordinator::CompleteAll(std::vector<Completion> completions) {
+  struct Job {
+    std::string worker_id;
+    int64_t job_id = 0, lease_token = 0, results = 0;
+  };
+  std::vector<Job> jobs;
+  std::vector<absl::Status> statuses(completions.size());
+  std::vector<JobResults> checked;  // those that pass the checks, to store
+  std::vector<size_t> at;           // their places
+  for (size_t i = 0; i < completions.size(); ++i) {
+    Completion& completion = completions[i];
+    jobs.push_back({completion.worker_id, completion.job_id, completion.lease_token,
+                    static_cast<int64_t>(completion.results.size())});
+    if (absl::Status s = CheckWorkerId(completion.worker_id); !s.ok()) {
+      statuses[i] = s;
+      continue;
+    }
+    activity_.WorkerCall(completion.worker_id);
+    absl::StatusOr<std::vector<KeyedResult>> results = CheckResults(std::move(completion));
+    if (!results.ok()) {
+      statuses[i] = results.status();
+      continue;
+    }
+    checked.push_back(
+        {jobs[i].job_id, jobs[i].lease_token, jobs[i].worker_id, *std::move(results)});
+    at.push_back(i);
+  }
+  if (!checked.empty()) {
+    std::vector<absl::Status> stored = store_->CompleteJobs(checked, clock_->Now());
+    for (size_t k = 0; k < at.size(); ++k) {
+      statuses[at[k]] = std::move(stored[k]);
+      if (statuses[at[k]].ok()) DropKeptLease(checked[k].job_id, checked[k].lease_token);
     }
   }
-  if (status.ok()) {
-    activity_.ResultsIngested(results);
-    activity_.WorkerWork(worker_id, 0, results);
-    // Results are stored by point: every sweep holding one of these points
-    // may have moved, not only the job's.
-    PublishAll();
-  } else if (status.code() == absl::StatusCode::kFailedPrecondition ||
-             status.code() == absl::StatusCode::kInvalidArgument) {
-    activity_.ResultsRefused(results);
+  bool changed = false;
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    const Job& job = jobs[i];
+    absl::Status& status = statuses[i];
+    if (status.code() == absl::StatusCode::kDataLoss ||
+        status.code() == absl::StatusCode::kInternal) {
+      // The store itself cannot take these results (a corrupt page, a broken
+      // constraint): retrying the upload would meet the same error forever.
+      // The job fails with the reason, as if its worker had, and runs again
+      // while it has attempts left. (UNAVAILABLE, a full disk or a busy file,
+      // passes: the worker's retry succeeds once it clears.)
+      const std::string reason =
+          absl::StrCat("the coordinator could not store the results: ", status.message());
+      absl::Status failed = store_->FailJob(job.job_id, job.lease_token, job.worker_id, reason,
+                                            /*release=*/false, clock_->Now());
+      if (failed.ok()) {
+        changed = true;
+        status =
+            absl::FailedPreconditionError(absl::StrCat("job ", job.job_id, " failed: ", reason));
+      }
+    }
+    if (status.ok()) {
+      activity_.ResultsIngested(job.results);
+      activity_.WorkerWork(job.worker_id, 0, job.results);
+      changed = true;
+    } else if (status.code() == absl::StatusCode::kFailedPrecondition ||
+               status.code() == absl::StatusCode::kInvalidArgument) {
+      activity_.ResultsRefused(job.results);
+    }
   }
-  return status;
+  // Results are stored by point: every sweep holding one of these points
+  // may have moved, not only the jobs'.
+  if (changed) PublishAll();
+  return statuses;
 }
 
 void Coordinator::CompletionRefused(const std::string& worker_id, int64_t results) {
@@ -475,7 +515,7 @@ void Coordinator::DropKeptLease(int64_t job_id, int64_t lease_token) {
   if (it != kept_.end() && it->second->lease_token == lease_token) kept_.erase(it);
 }
 
-absl::Status Coordinator::CompleteJob(Completion completion) {
+absl::StatusOr<std::vector<KeyedResult>> Coordinator::CheckResults(Completion completion) {
   if (absl::Status s = CheckEngineVersion(completion.engine_version, "results from"); !s.ok()) {
     return s;
   }
@@ -532,10 +572,7 @@ absl::Status Coordinator::CompleteJob(Completion completion) {
     }
     results.push_back({std::move(result.key), std::move(result.result)});
   }
-  absl::Status stored = store_->CompleteJob(completion.job_id, completion.lease_token,
-                                            completion.worker_id, results, clock_->Now());
-  if (stored.ok()) DropKeptLease(completion.job_id, completion.lease_token);
-  return stored;
+  return results;
 }
 
 absl::Status Coordinator::Fail(const JobFailure& failure) {

@@ -86,6 +86,10 @@ class Coordinator {
   // FAILED_PRECONDITION for a stale lease or another engine version,
   // INVALID_ARGUMENT for a result that does not fit its point.
   absl::Status Complete(Completion completion);
+  // Complete for each of several jobs (a worker's CompleteJobs): each is
+  // checked and stored or refused on its own, its status in its place, and
+  // those stored share the store's commit.
+  std::vector<absl::Status> CompleteAll(std::vector<Completion> completions);
   // What the RPC edge refuses before Complete (a result it cannot decode)
   // counts among the results refused.
   void CompletionRefused(const std::string& worker_id, int64_t results);
@@ -136,8 +140,9 @@ class Coordinator {
   // touched any sweep. Results are stored by point, and a point may be in
   // several sweeps: a result stored for one job's sweep moves the others.
   void PublishAll();
-  // Complete without the bookkeeping: checks and stores.
-  absl::Status CompleteJob(Completion completion);
+  // A completion's results held against its job's points (as its lease
+  // read them): what the store is given.
+  absl::StatusOr<std::vector<KeyedResult>> CheckResults(Completion completion);
 
   // Queues the sweep's points to be written by the writer thread, starting
   // it if need be.

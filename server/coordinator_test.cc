@@ -712,12 +712,24 @@ TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
   sqlite3_close(db);
 
   for (int attempt = 1; attempt <= 2; ++attempt) {
-    const absl::Status refused = coordinator.Complete(HonestCompletion(leased->jobs[0], "w1"));
+    absl::Status refused;
+    if (attempt == 1) {
+      // With the other job in one CompleteAll (a worker's CompleteJobs):
+      // the other is stored all the same.
+      std::vector<Completion> both;
+      both.push_back(HonestCompletion(leased->jobs[0], "w1"));
+      both.push_back(HonestCompletion(leased->jobs[1], "w1"));
+      const std::vector<absl::Status> statuses = coordinator.CompleteAll(std::move(both));
+      ASSERT_EQ(statuses.size(), 2u);
+      refused = statuses[0];
+      EXPECT_TRUE(statuses[1].ok()) << statuses[1];
+    } else {
+      refused = coordinator.Complete(HonestCompletion(leased->jobs[0], "w1"));
+    }
     // Not a code a worker retries: the job is no longer its to complete.
     EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
     EXPECT_NE(refused.message().find("injected store fault"), absl::string_view::npos) << refused;
     if (attempt == 1) {
-      ASSERT_TRUE(coordinator.Complete(HonestCompletion(leased->jobs[1], "w1")).ok());
       leased = coordinator.Lease(lease);
       ASSERT_TRUE(leased.ok() && leased->jobs.size() == 1) << leased.status();
     }

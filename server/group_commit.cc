@@ -14,15 +14,25 @@ GroupCommit::GroupCommit(TransactionalConnection* connection, absl::Mutex* conne
       max_calls_(std::max<size_t>(max_calls, 1)) {}
 
 absl::Status GroupCommit::Run(absl::FunctionRef<absl::Status()> call) {
-  Pending write(call);
+  return RunAll({call})[0];
+}
+
+std::vector<absl::Status> GroupCommit::RunAll(
+    absl::Span<const absl::FunctionRef<absl::Status()>> calls) {
+  std::vector<Pending> writes;
+  writes.reserve(calls.size());
+  for (absl::FunctionRef<absl::Status()> call : calls) writes.emplace_back(call);
   queue_mu_.Lock();
-  queue_.push_back(&write);
-  while (!write.done) {
+  for (Pending& w : writes) queue_.push_back(&w);
+  const auto all_done = [&writes] {
+    return std::all_of(writes.begin(), writes.end(), [](const Pending& w) { return w.done; });
+  };
+  while (!all_done()) {
     if (leading_) {
       queue_cv_.Wait(&queue_mu_);
       continue;
     }
-    // Lead a group: ours and every call queued before it commits.
+    // Lead a group: ours and every call queued before them commit.
     leading_ = true;
     queue_mu_.Unlock();
     std::vector<Pending*> group;
@@ -36,7 +46,10 @@ absl::Status GroupCommit::Run(absl::FunctionRef<absl::Status()> call) {
     queue_cv_.SignalAll();
   }
   queue_mu_.Unlock();
-  return write.status;
+  std::vector<absl::Status> statuses;
+  statuses.reserve(writes.size());
+  for (Pending& w : writes) statuses.push_back(std::move(w.status));
+  return statuses;
 }
 
 size_t GroupCommit::Queued() {

@@ -29,6 +29,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
+#include "absl/types/span.h"
 #include "absl/synchronization/mutex.h"
 
 namespace clpsweep::server {
@@ -55,6 +56,11 @@ class GroupCommit {
   // transaction has committed; the commit's error instead if the commit
   // failed. Call it without holding *connection_mu; call runs with it held.
   absl::Status Run(absl::FunctionRef<absl::Status()> call) ABSL_LOCKS_EXCLUDED(queue_mu_);
+  // Run for each call, queued together in their order, so that they share
+  // a group when no more than max_calls are queued; each is atomic on its
+  // own. Their statuses, in order, once every one has committed.
+  std::vector<absl::Status> RunAll(absl::Span<const absl::FunctionRef<absl::Status()>> calls)
+      ABSL_LOCKS_EXCLUDED(queue_mu_);
 
   // Calls queued and not yet taken into a group (for tests and metrics).
   size_t Queued() ABSL_LOCKS_EXCLUDED(queue_mu_);

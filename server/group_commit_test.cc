@@ -1,6 +1,7 @@
 #include "server/group_commit.h"
 
 #include <atomic>
+#include <functional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -100,6 +101,49 @@ TEST_F(GroupCommitTest, AFailedCallIsUndoneAloneAndReturnsItsError) {
   EXPECT_EQ(bad.message(), "no");
   EXPECT_TRUE(conn_.committed_.empty());
   EXPECT_EQ(conn_.log_[3], "ROLLBACK TO store_call");
+}
+
+// Calls given together (RunAll) are queued together: one transaction, each
+// call in a savepoint of its own, one COMMIT; a failed one is undone alone
+// and its status is in its place.
+TEST_F(GroupCommitTest, CallsGivenTogetherShareOneCommitAndFailAlone) {
+  GroupCommit group(&conn_, &mu_, 64);
+  std::vector<std::function<absl::Status()>> bodies;
+  for (int i = 0; i < 4; ++i) {
+    bodies.push_back([&, i] {
+      mu_.AssertHeld();
+      conn_.Write(std::to_string(i));
+      return i == 1 ? absl::FailedPreconditionError("stale") : absl::OkStatus();
+    });
+  }
+  const std::vector<absl::FunctionRef<absl::Status()>> calls(bodies.begin(), bodies.end());
+  const std::vector<absl::Status> status = group.RunAll(calls);
+  ASSERT_EQ(status.size(), 4u);
+  for (int i : {0, 2, 3}) EXPECT_TRUE(status[i].ok()) << i << ": " << status[i];
+  EXPECT_EQ(status[1].code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(conn_.commits_, 1);
+  EXPECT_EQ(conn_.committed_, (std::vector<std::string>{"0", "2", "3"}));
+  int savepoints = 0;
+  for (const std::string& line : conn_.log_) savepoints += line == "SAVEPOINT store_call";
+  EXPECT_EQ(savepoints, 4);
+}
+
+// More calls given together than a group holds take as many groups.
+TEST_F(GroupCommitTest, CallsGivenTogetherPastAGroupTakeMoreCommits) {
+  GroupCommit group(&conn_, &mu_, 3);
+  std::vector<std::function<absl::Status()>> bodies;
+  for (int i = 0; i < 7; ++i) {
+    bodies.push_back([&, i] {
+      conn_.Write(std::to_string(i));
+      return absl::OkStatus();
+    });
+  }
+  const std::vector<absl::FunctionRef<absl::Status()>> calls(bodies.begin(), bodies.end());
+  const std::vector<absl::Status> status = group.RunAll(calls);
+  for (const absl::Status& s : status) EXPECT_TRUE(s.ok()) << s;
+  EXPECT_EQ(conn_.commits_, 3);  // 3 + 3 + 1
+  EXPECT_EQ(conn_.committed_,
+            (std::vector<std::string>{"0", "1", "2", "3", "4", "5", "6"}));
 }
 
 // Calls that queue while a group runs join its transaction: one COMMIT for

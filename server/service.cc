@@ -508,7 +508,8 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
  public:
   WorkerServiceImpl(Coordinator* coordinator, const ServerOptions& options, ThreadPool* pool)
       : coordinator_(coordinator), pool_(pool), calls_(options) {
-    SetMessageAllocatorFor_CompleteJob(&completions_);
+    SetMessageAllocatorFor_CompleteJob(&completion_);
+    SetMessageAllocatorFor_CompleteJobs(&completions_);
   }
 
   ServerUnaryReactor* LeaseJobs(CallbackServerContext* context, const v1::LeaseJobsRequest* request,
@@ -553,6 +554,49 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
     });
   }
 
+  ServerUnaryReactor* CompleteJobs(CallbackServerContext* context,
+                                   const v1::CompleteJobsRequest* request,
+                                   v1::CompleteJobsResponse* response) override {
+    return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
+      if (request->jobs_size() == 0) {
+        return absl::InvalidArgumentError("CompleteJobs: no jobs");
+      }
+      if (request->jobs_size() > kMaxJobsPerCall) {
+        return absl::InvalidArgumentError(absl::StrCat("CompleteJobs: ", request->jobs_size(),
+                                                       " jobs; at most ", kMaxJobsPerCall));
+      }
+      // Each job as its CompleteJob: one it cannot decode is refused alone.
+      std::vector<absl::Status> statuses(request->jobs_size());
+      std::vector<Completion> completions;
+      std::vector<int> at;
+      for (int i = 0; i < request->jobs_size(); ++i) {
+        const v1::CompleteJobRequest& job = request->jobs(i);
+        absl::StatusOr<Completion> completion = CompletionFromProto(job);
+        if (!completion.ok()) {
+          coordinator_->CompletionRefused(job.worker_id(), job.results_size());
+          statuses[i] = completion.status();
+          continue;
+        }
+        completions.push_back(*std::move(completion));
+        at.push_back(i);
+      }
+      std::vector<absl::Status> done = coordinator_->CompleteAll(std::move(completions));
+      for (size_t k = 0; k < at.size(); ++k) statuses[at[k]] = std::move(done[k]);
+      for (int i = 0; i < request->jobs_size(); ++i) {
+        const v1::CompleteJobRequest& job = request->jobs(i);
+        if (!statuses[i].ok()) {
+          LogWarning("job ", job.job_id(), " from ", job.worker_id(),
+                     ": result refused: ", statuses[i].message());
+        }
+        v1::JobOutcome* outcome = response->add_outcomes();
+        outcome->set_job_id(job.job_id());
+        outcome->set_code(static_cast<int>(statuses[i].code()));
+        outcome->set_message(std::string(statuses[i].message()));
+      }
+      return absl::OkStatus();
+    });
+  }
+
   ServerUnaryReactor* FailJob(CallbackServerContext* context, const v1::FailJobRequest* request,
                               v1::FailJobResponse*) override {
     return calls_.Run(context, Role::kWorker, pool_, [=, this]() -> absl::Status {
@@ -568,7 +612,10 @@ class WorkerServiceImpl final : public v1::WorkerService::CallbackService {
   Coordinator* const coordinator_;
   ThreadPool* const pool_;  // every worker call writes
   Calls calls_;
-  ArenaMessages<v1::CompleteJobRequest, v1::CompleteJobResponse> completions_;
+  // The most jobs a CompleteJobs call may carry.
+  static constexpr int kMaxJobsPerCall = 256;
+  ArenaMessages<v1::CompleteJobRequest, v1::CompleteJobResponse> completion_;
+  ArenaMessages<v1::CompleteJobsRequest, v1::CompleteJobsResponse> completions_;
 };
 
 class GrpcRunningServer : public RunningServer {

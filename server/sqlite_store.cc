@@ -43,6 +43,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -373,6 +374,9 @@ class SqliteStore : public Store {
                                                   double ttl) override;
   absl::Status CompleteJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
                            const std::vector<KeyedResult>& results, double now) override;
+  // Each job a call of its own, all queued at once: one commit for them.
+  std::vector<absl::Status> CompleteJobs(const std::vector<JobResults>& jobs,
+                                         double now) override;
   absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
                        const std::string& error, bool release, double now) override;
   absl::StatusOr<LeasedJob> GetJob(int64_t job_id) override;
@@ -488,6 +492,11 @@ class SqliteStore : public Store {
                                    Held held = Held::kUnknown,
                                    std::set<int64_t>* touched = nullptr,
                                    CountBatch* batch = nullptr);
+  // CompleteJob's write, in the transaction under way. REQUIRES: results
+  // validated (ValidateResult).
+  absl::Status CompleteJobLocked(int64_t job_id, int64_t lease_token, const std::string& worker_id,
+                                 const std::vector<KeyedResult>& results, double now)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Marks the job FAILED with `error`, storing a FAILED result with it for
   // each of its points without a result.
   absl::Status FailJobForGood(int64_t job_id, int64_t sweep_id, const std::string& error,
@@ -2006,60 +2015,92 @@ absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
   // What each result holds is checked before the write, which it does not
   // depend on, so that the store's one writer spends no time on it.
   for (const KeyedResult& r : results) CLPSWEEP_RETURN_IF_ERROR(ValidateResult(r.key, r.result));
-  return Write([&]() -> absl::Status {
-    CLPSWEEP_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
-    // A retry of the completion that finished the job (its reply was lost,
-    // or the call timed out after it landed): acknowledged, nothing changes.
-    if (job.state == "DONE" && job.lease_token == lease_token && job.worker_id == worker_id) {
-      return absl::OkStatus();
+  return Write([&] { return CompleteJobLocked(job_id, lease_token, worker_id, results, now); });
+}
+
+std::vector<absl::Status> SqliteStore::CompleteJobs(const std::vector<JobResults>& jobs,
+                                                    double now) {
+  std::vector<absl::Status> statuses(jobs.size());
+  if (absl::Status s = CheckNow(now); !s.ok()) {
+    for (absl::Status& status : statuses) status = s;
+    return statuses;
+  }
+  std::vector<size_t> valid;  // the jobs whose results are well formed
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    for (const KeyedResult& r : jobs[i].results) {
+      statuses[i] = ValidateResult(r.key, r.result);
+      if (!statuses[i].ok()) break;
     }
-    CLPSWEEP_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
-    CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobKeys(job_id));
-    // What each key holds, as read in this transaction, and its point id
-    // (a job may hold a point twice; both are one key, and one result).
-    struct KeyHeld {
-      int64_t point_id = 0;
-      Held held = Held::kNothing;
-    };
-    std::map<std::string, KeyHeld> keys;
-    for (const JobPoint& p : points) {
-      keys[p.ref.key] = {.point_id = p.point_id,
-                         .held = !p.has_result        ? Held::kNothing
-                                 : p.has_final_result ? Held::kFinal
-                                                      : Held::kFailed};
-    }
-    std::set<std::string> covered;
-    for (const KeyedResult& r : results) {
-      if (keys.count(r.key) == 0) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("job ", job_id, ": result for point ", r.key, ", not one of the job's"));
-      }
-      if (!covered.insert(r.key).second) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("job ", job_id, ": two results for point ", r.key));
-      }
-    }
-    for (const auto& [key, held] : keys) {
-      if (covered.count(key) == 0) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("job ", job_id, ": no result for point ", key));
-      }
-    }
-    // Every sweep holding a key written has changed, and the job's own:
-    // touched once each, after the writes, rather than once a result, and
-    // its counts updated once, with the job's own move to DONE.
-    std::set<int64_t> touched = {job.sweep_id};
-    CountBatch counts;
-    for (const KeyedResult& r : results) {
-      const KeyHeld& at = keys[r.key];
-      CLPSWEEP_RETURN_IF_ERROR(
-          StoreResult(at.point_id, r.key, r.result, now, at.held, &touched, &counts).status());
-    }
-    CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now, &counts));
-    CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&counts));
-    for (int64_t sweep_id : touched) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+    if (statuses[i].ok()) valid.push_back(i);
+  }
+  std::vector<std::function<absl::Status()>> bodies;
+  bodies.reserve(valid.size());
+  for (size_t i : valid) {
+    bodies.push_back([this, &job = jobs[i], now]() ABSL_NO_THREAD_SAFETY_ANALYSIS {
+      return CompleteJobLocked(job.job_id, job.lease_token, job.worker_id, job.results, now);
+    });
+  }
+  const std::vector<absl::FunctionRef<absl::Status()>> calls(bodies.begin(), bodies.end());
+  std::vector<absl::Status> stored = group_.RunAll(calls);
+  for (size_t k = 0; k < valid.size(); ++k) statuses[valid[k]] = std::move(stored[k]);
+  return statuses;
+}
+
+absl::Status SqliteStore::CompleteJobLocked(int64_t job_id, int64_t lease_token,
+                                            const std::string& worker_id,
+                                            const std::vector<KeyedResult>& results, double now) {
+  CLPSWEEP_ASSIGN_OR_RETURN(const JobRow job, LoadJob(job_id));
+  // A retry of the completion that finished the job (its reply was lost,
+  // or the call timed out after it landed): acknowledged, nothing changes.
+  if (job.state == "DONE" && job.lease_token == lease_token && job.worker_id == worker_id) {
     return absl::OkStatus();
-  });
+  }
+  CLPSWEEP_RETURN_IF_ERROR(CheckLease(job_id, job, lease_token, worker_id, now));
+  CLPSWEEP_ASSIGN_OR_RETURN(const std::vector<JobPoint> points, LoadJobKeys(job_id));
+  // What each key holds, as read in this transaction, and its point id
+  // (a job may hold a point twice; both are one key, and one result).
+  struct KeyHeld {
+    int64_t point_id = 0;
+    Held held = Held::kNothing;
+  };
+  std::map<std::string, KeyHeld> keys;
+  for (const JobPoint& p : points) {
+    keys[p.ref.key] = {.point_id = p.point_id,
+                       .held = !p.has_result        ? Held::kNothing
+                               : p.has_final_result ? Held::kFinal
+                                                    : Held::kFailed};
+  }
+  std::set<std::string> covered;
+  for (const KeyedResult& r : results) {
+    if (keys.count(r.key) == 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("job ", job_id, ": result for point ", r.key, ", not one of the job's"));
+    }
+    if (!covered.insert(r.key).second) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("job ", job_id, ": two results for point ", r.key));
+    }
+  }
+  for (const auto& [key, held] : keys) {
+    if (covered.count(key) == 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("job ", job_id, ": no result for point ", key));
+    }
+  }
+  // Every sweep holding a key written has changed, and the job's own:
+  // touched once each, after the writes, rather than once a result, and
+  // its counts updated once, with the job's own move to DONE.
+  std::set<int64_t> touched = {job.sweep_id};
+  CountBatch counts;
+  for (const KeyedResult& r : results) {
+    const KeyHeld& at = keys[r.key];
+    CLPSWEEP_RETURN_IF_ERROR(
+        StoreResult(at.point_id, r.key, r.result, now, at.held, &touched, &counts).status());
+  }
+  CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now, &counts));
+  CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&counts));
+  for (int64_t sweep_id : touched) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
+  return absl::OkStatus();
 }
 
 absl::Status SqliteStore::FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,

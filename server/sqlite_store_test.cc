@@ -726,6 +726,39 @@ TEST_F(SqliteStoreTest, CompletionTouchesTheSweepsOfWhatItWrote) {
 
 // A sweep may hold one point twice (the same inputs at two grid places):
 // its job takes one result for the key, stored once.
+// CompleteJobs: each job stored or refused as its CompleteJob alone would
+// be, its status in its place: a stale lease and a malformed result refuse
+// their jobs only, and a job given twice lands once (the second is a retry).
+TEST_F(SqliteStoreTest, CompleteJobsAnswersEachJobAsAlone) {
+  const SweepInfo a = Create(MakeSweep("a", Keys(0, 8), 2));
+  const std::vector<LeasedJob> jobs = Lease(4, kT0);
+  ASSERT_EQ(jobs.size(), 4u);
+  const auto given = [](const LeasedJob& job, double v) {
+    return JobResults{job.job_id, job.lease_token, job.worker_id, ResultsFor(job, v)};
+  };
+  std::vector<JobResults> batch = {given(jobs[0], 1.0), given(jobs[1], 2.0), given(jobs[2], 3.0),
+                                   given(jobs[3], 4.0), given(jobs[0], 9.0)};
+  batch[1].lease_token += 1;  // not its lease
+  batch[2].results[1].result.mu_min = std::nan("");
+  const std::vector<absl::Status> statuses = store_->CompleteJobs(batch, kT0 + 1);
+  ASSERT_EQ(statuses.size(), 5u);
+  EXPECT_TRUE(statuses[0].ok()) << statuses[0];
+  EXPECT_EQ(statuses[1].code(), absl::StatusCode::kFailedPrecondition) << statuses[1];
+  EXPECT_EQ(statuses[2].code(), absl::StatusCode::kInvalidArgument) << statuses[2];
+  EXPECT_NE(statuses[2].message().find("mu_min is NaN"), std::string::npos) << statuses[2];
+  EXPECT_TRUE(statuses[3].ok()) << statuses[3];
+  EXPECT_TRUE(statuses[4].ok()) << statuses[4];  // job 0 again: acknowledged
+  EXPECT_EQ(GetStats().results, 4);
+  ExpectSameBits(SimpleResult(1.0 + 0), *Point(a.id, 0).result);  // the first, not the retry's
+  ExpectSameBits(SimpleResult(4.0 + 7), *Point(a.id, 7).result);
+  for (int64_t idx : {2, 3, 4, 5}) EXPECT_FALSE(Point(a.id, idx).result) << idx;
+  EXPECT_EQ(Get(a.id).points_done, 4);
+  // The refused jobs are still leased, and land when given right.
+  EXPECT_TRUE(store_->CompleteJobs({given(jobs[1], 2.0), given(jobs[2], 3.0)}, kT0 + 2)[1].ok());
+  EXPECT_EQ(Get(a.id).points_done, 8);
+  EXPECT_EQ(Get(a.id).state, SweepState::kDone);
+}
+
 TEST_F(SqliteStoreTest, AJobHoldingAKeyTwiceStoresItOnce) {
   const SweepInfo a = Create(MakeSweep("a", {Key(0), Key(1), Key(0)}, 3));
   const std::vector<LeasedJob> jobs = Lease(1, kT0);

@@ -121,6 +121,14 @@ struct KeyedResult {
   engine::PointResult result;
 };
 
+// One job's results, as CompleteJob takes them.
+struct JobResults {
+  int64_t job_id = 0;
+  int64_t lease_token = 0;
+  std::string worker_id;
+  std::vector<KeyedResult> results;
+};
+
 // A point of a sweep with its result, if it has one yet.
 struct StoredPoint {
   PointRef ref;
@@ -240,6 +248,16 @@ class Store {
   virtual absl::Status CompleteJob(int64_t job_id, int64_t lease_token,
                                    const std::string& worker_id,
                                    const std::vector<KeyedResult>& results, double now) = 0;
+  // CompleteJob for each job, its status in the job's place: each stored
+  // or refused on its own, as alone. A store may commit them together.
+  virtual std::vector<absl::Status> CompleteJobs(const std::vector<JobResults>& jobs, double now) {
+    std::vector<absl::Status> statuses;
+    statuses.reserve(jobs.size());
+    for (const JobResults& job : jobs) {
+      statuses.push_back(CompleteJob(job.job_id, job.lease_token, job.worker_id, job.results, now));
+    }
+    return statuses;
+  }
   // Gives the job back. release: unrun (the worker is shutting down), no
   // attempt used; otherwise an attempt is used and at max_attempts its
   // points are stored FAILED with `error`.

@@ -335,6 +335,66 @@ TEST_F(ServiceTest, ResultFromAnExpiredLeaseIsRefusedAcrossARestart) {
   ExpectEveryPointOnce(id, 10);
 }
 
+// CompleteJobs over gRPC: each job answered as its own CompleteJob, in its
+// place (stored; a stale lease refused; a stray key refused), the call
+// itself OK; a call of no jobs, or without the worker token, refused whole.
+TEST_F(ServiceTest, CompleteJobsAnswersEachJobInItsPlace) {
+  const int port = StartServer();
+  const int64_t id = Submit(SmallSweep(5, 2));  // 10 points, 5 jobs of 2
+  auto workers = v1::WorkerService::NewStub(
+      grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials()));
+  auto context = [](bool token = true) {
+    auto c = std::make_unique<grpc::ClientContext>();
+    if (token) c->AddMetadata("authorization", absl::StrCat("Bearer ", kWorkerToken));
+    return c;
+  };
+  v1::LeaseJobsRequest lease;
+  lease.set_worker_id("hand");
+  lease.set_engine_version(std::string(engine::EngineVersion()));
+  lease.set_max_jobs(3);
+  v1::LeaseJobsResponse leased;
+  ASSERT_TRUE(workers->LeaseJobs(context().get(), lease, &leased).ok());
+  ASSERT_EQ(leased.jobs_size(), 3);
+  v1::CompleteJobsRequest request;
+  for (const v1::Job& job : leased.jobs()) {
+    v1::CompleteJobRequest* done = request.add_jobs();
+    done->set_worker_id("hand");
+    done->set_job_id(job.job_id());
+    done->set_lease_token(job.lease_token());
+    done->set_engine_version(std::string(engine::EngineVersion()));
+    for (const v1::PointJob& p : job.points()) {
+      v1::PointResult* r = done->add_results();
+      r->set_key(p.key());
+      r->set_engine_version(std::string(engine::EngineVersion()));
+      r->set_status(v1::POINT_STATUS_FAILED);
+      r->set_error("by hand");
+    }
+  }
+  request.mutable_jobs(1)->set_lease_token(leased.jobs(1).lease_token() + 100);
+  request.mutable_jobs(2)->mutable_results(0)->set_key(std::string(64, 'a'));
+  v1::CompleteJobsResponse response;
+  const grpc::Status call = workers->CompleteJobs(context().get(), request, &response);
+  ASSERT_TRUE(call.ok()) << call.error_message();
+  ASSERT_EQ(response.outcomes_size(), 3);
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(response.outcomes(i).job_id(), leased.jobs(i).job_id());
+  EXPECT_EQ(response.outcomes(0).code(), 0) << response.outcomes(0).message();
+  EXPECT_EQ(response.outcomes(1).code(), static_cast<int>(grpc::StatusCode::FAILED_PRECONDITION));
+  EXPECT_NE(response.outcomes(1).message().find("not current"), std::string::npos)
+      << response.outcomes(1).message();
+  EXPECT_EQ(response.outcomes(2).code(), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT));
+  EXPECT_NE(response.outcomes(2).message().find("not one of the job's"), std::string::npos)
+      << response.outcomes(2).message();
+  const v1::SweepStatus status = Status(id);
+  EXPECT_EQ(status.points_done(), 2);  // job 0's points, FAILED by hand
+  EXPECT_EQ(CountRows("SELECT count(*) FROM results"), 2);
+
+  v1::CompleteJobsResponse none;
+  EXPECT_EQ(workers->CompleteJobs(context().get(), v1::CompleteJobsRequest(), &none).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(workers->CompleteJobs(context(false).get(), request, &none).error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+}
+
 TEST_F(ServiceTest, SameSweepAgainIsServedFromTheCache) {
   StartServer();
   StartWorker(2);

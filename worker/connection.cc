@@ -38,6 +38,10 @@ class GrpcConnection : public CoordinatorConnection {
     v1::CompleteJobResponse response;
     return wire::FromGrpcStatus(stub_->CompleteJob(Context().get(), request, &response));
   }
+  absl::Status CompleteJobs(const v1::CompleteJobsRequest& request,
+                            v1::CompleteJobsResponse* response) override {
+    return wire::FromGrpcStatus(stub_->CompleteJobs(Context().get(), request, response));
+  }
   absl::Status FailJob(const v1::FailJobRequest& request) override {
     v1::FailJobResponse response;
     return wire::FromGrpcStatus(stub_->FailJob(Context().get(), request, &response));

@@ -1,4 +1,4 @@
-// What the worker asks of its coordinator: the four calls of
+// What the worker asks of its coordinator: the calls of
 // clpsweep.v1.WorkerService and the state of the link. The worker reaches
 // the coordinator only through this interface, so that its logic (leases,
 // heartbeats, uploads, the drain on stop) can be tested against a fake.
@@ -26,6 +26,10 @@ class CoordinatorConnection {
   virtual absl::Status Heartbeat(const v1::HeartbeatRequest& request,
                                  v1::HeartbeatResponse* response) = 0;
   virtual absl::Status CompleteJob(const v1::CompleteJobRequest& request) = 0;
+  // Several jobs at once: OK with an outcome for each job, in order, or the
+  // call's own error (UNIMPLEMENTED from a coordinator without it).
+  virtual absl::Status CompleteJobs(const v1::CompleteJobsRequest& request,
+                                    v1::CompleteJobsResponse* response) = 0;
   virtual absl::Status FailJob(const v1::FailJobRequest& request) = 0;
 
   // Whether the link is up now.

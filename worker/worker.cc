@@ -45,8 +45,10 @@
 //   result depends on nothing else, so its bits are RunPoint's whatever
 //   shared the lanes, on any thread); with lockstep off, each thread takes
 //   one point at a time and runs it with engine::RunPoint;
-// - an upload thread sends each job's results as soon as its last point is
-//   done, while the compute threads go on with the next jobs;
+// - an upload thread sends the results of the jobs done, in one
+//   CompleteJobs call for every job done since its last call went out (one
+//   job at a time to a coordinator without it), while the compute threads
+//   go on with the next jobs;
 // - the heartbeat thread renews the leases in hand.
 // So no thread waits at the end of a round of leases for the slowest point
 // of the round, and then for the uploads and the next lease.
@@ -495,32 +497,37 @@ class Worker::Impl {
 
   void UploadLoop() {
     while (true) {
-      std::shared_ptr<HeldJob> job;
+      std::vector<std::shared_ptr<HeldJob>> jobs;
       {
         std::unique_lock<std::mutex> lock(pool_->mutex);
         pool_->changed.wait(lock, [this] { return uploads_exit_ || !pool_->finished.empty(); });
         if (pool_->finished.empty()) return;
-        job = std::move(pool_->finished.front());
-        pool_->finished.pop_front();
+        // Every job done since the last upload went out, in one call.
+        while (!pool_->finished.empty() && jobs.size() < kMaxJobsPerUpload) {
+          jobs.push_back(std::move(pool_->finished.front()));
+          pool_->finished.pop_front();
+        }
       }
-      Upload(*job);
+      if (one_job_uploads_) {
+        for (const std::shared_ptr<HeldJob>& job : jobs) Upload(*job);
+      } else {
+        UploadAll(jobs);
+      }
       {
         std::lock_guard<std::mutex> lock(pool_->mutex);
         // Not a later lease of the same job, should the coordinator have
         // handed it out again.
-        auto it = in_hand_.find(job->job.job_id());
-        if (it != in_hand_.end() && it->second == job) in_hand_.erase(it);
+        for (const std::shared_ptr<HeldJob>& job : jobs) {
+          auto it = in_hand_.find(job->job.job_id());
+          if (it != in_hand_.end() && it->second == job) in_hand_.erase(it);
+        }
       }
       pool_->changed.notify_all();
     }
   }
 
-  void Upload(const HeldJob& job) {
-    if (job.revoked.load()) {
-      ++stats_->jobs_refused;
-      LogWarning("job ", job.job.job_id(), ": lease revoked, result dropped");
-      return;
-    }
+  // A job's upload: its results, as CompleteJob and CompleteJobs take them.
+  v1::CompleteJobRequest Completion(const HeldJob& job) const {
     v1::CompleteJobRequest request;
     request.set_worker_id(options_.worker_id);
     request.set_job_id(job.job.job_id());
@@ -532,6 +539,78 @@ class Worker::Impl {
       out->set_key(job.job.points(static_cast<int>(i)).key());
       out->set_engine_version(std::string(engine::EngineVersion()));
     }
+    return request;
+  }
+
+  // The jobs in one CompleteJobs call, each job's outcome its own: stored,
+  // refused (dropped, as Upload drops one), or to be sent again with the
+  // others still to land. A coordinator without CompleteJobs gets the jobs
+  // one by one, from then on.
+  void UploadAll(const std::vector<std::shared_ptr<HeldJob>>& jobs) {
+    std::vector<const HeldJob*> left;
+    for (const std::shared_ptr<HeldJob>& job : jobs) {
+      if (job->revoked.load()) {
+        ++stats_->jobs_refused;
+        LogWarning("job ", job->job.job_id(), ": lease revoked, result dropped");
+      } else {
+        left.push_back(job.get());
+      }
+    }
+    v1::CompleteJobsRequest request;
+    for (const HeldJob* job : left) *request.add_jobs() = Completion(*job);
+    double backoff = 0.1;
+    while (!left.empty()) {
+      v1::CompleteJobsResponse response;
+      absl::Status status = coordinator_->CompleteJobs(request, &response);
+      if (status.code() == absl::StatusCode::kUnimplemented) {
+        LogInfo("the coordinator takes one job an upload: uploading so from now on");
+        one_job_uploads_ = true;
+        for (const HeldJob* job : left) Upload(*job);
+        return;
+      }
+      if (status.ok() && response.outcomes_size() != request.jobs_size()) {
+        status = absl::InternalError(absl::StrCat("the coordinator answered ",
+                                                  response.outcomes_size(), " outcomes for ",
+                                                  request.jobs_size(), " jobs"));
+      }
+      std::vector<const HeldJob*> again;
+      v1::CompleteJobsRequest retry;
+      for (size_t i = 0; i < left.size(); ++i) {
+        const HeldJob& job = *left[i];
+        const absl::Status outcome =
+            !status.ok() ? status
+                         : absl::Status(static_cast<absl::StatusCode>(response.outcomes(i).code()),
+                                        response.outcomes(i).message());
+        if (outcome.ok()) {
+          ++stats_->jobs_done;
+          stats_->points_done += job.specs.size();
+        } else if (UploadCannotLand(outcome.code())) {
+          ++stats_->jobs_refused;
+          LogWarning("job ", job.job.job_id(), ": result refused: ", outcome.message());
+        } else {
+          again.push_back(&job);
+          *retry.add_jobs() = std::move(*request.mutable_jobs(static_cast<int>(i)));
+        }
+      }
+      if (again.empty()) return;
+      if (PastDeadline()) {
+        LogWarning(again.size(), " jobs could not be uploaded before the grace period ended");
+        return;
+      }
+      WaitToRetry(backoff, /*stoppable=*/false);  // uploads go on while stopping
+      backoff = std::min(2 * backoff, options_.max_backoff_s);
+      left = std::move(again);
+      request = std::move(retry);
+    }
+  }
+
+  void Upload(const HeldJob& job) {
+    if (job.revoked.load()) {
+      ++stats_->jobs_refused;
+      LogWarning("job ", job.job.job_id(), ": lease revoked, result dropped");
+      return;
+    }
+    const v1::CompleteJobRequest request = Completion(job);
     double backoff = 0.1;
     while (true) {
       const absl::Status status = coordinator_->CompleteJob(request);
@@ -616,6 +695,8 @@ class Worker::Impl {
   size_t max_held_ = 2;     // points not yet run to hold at most: twice that
   size_t largest_job_ = 0;  // points of the largest job leased; the lease loop's
   int max_jobs_ = 1;        // jobs not yet run to hold at most: threads x jobs_per_thread
+  // The most jobs in one CompleteJobs call (the coordinator takes 256).
+  static constexpr size_t kMaxJobsPerUpload = 64;
   std::unique_ptr<CoordinatorConnection> coordinator_;
   std::atomic<double> lease_ttl_s_{30.0};
   std::optional<bool> reachable_;  // as last reported; only Run()'s thread
@@ -625,6 +706,8 @@ class Worker::Impl {
   std::condition_variable heartbeat_cv_;
   bool stopping_ = false;
   bool uploads_exit_ = false;
+  // The upload thread's: the coordinator has no CompleteJobs.
+  bool one_job_uploads_ = false;
   bool heartbeat_exit_ = false;
   Clock::time_point deadline_{};
   std::map<int64_t, std::shared_ptr<HeldJob>> in_hand_;  // by job id: leased, not yet uploaded

@@ -5,6 +5,7 @@
 #include <google/protobuf/util/message_differencer.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <deque>
@@ -37,8 +38,10 @@ using google::protobuf::util::MessageDifferencer;
 struct Calls {
   std::vector<v1::LeaseJobsRequest> leases;
   std::vector<v1::HeartbeatRequest> heartbeats;
-  std::vector<v1::CompleteJobRequest> uploads;    // every attempt
+  std::vector<v1::CompleteJobRequest> uploads;    // every attempt, a job each
   std::vector<v1::CompleteJobRequest> completed;  // those answered OK
+  std::vector<int> batches;                       // jobs in each CompleteJobs call
+  int single_uploads = 0;                         // CompleteJob calls
   std::vector<v1::FailJobRequest> fails;
 };
 
@@ -62,6 +65,18 @@ class FakeCoordinator : public CoordinatorConnection {
   void set_upload_answer(std::function<absl::Status(const Calls&)> f) {
     upload_answer_ = std::move(f);
   }
+  // An older coordinator: CompleteJobs is UNIMPLEMENTED, jobs come one by
+  // one.
+  void set_without_complete_jobs() { without_complete_jobs_ = true; }
+  // Decides each job's answer from the job and the calls so far, in place
+  // of set_upload_answer's.
+  void set_job_answer(
+      std::function<absl::Status(const v1::CompleteJobRequest&, const Calls&)> f) {
+    job_answer_ = std::move(f);
+  }
+  // Called at the start of each CompleteJobs call, outside the fake's lock,
+  // with how many calls came before it.
+  void set_before_upload(std::function<void(int)> f) { before_upload_ = std::move(f); }
 
   // Waits (up to a minute) until `done` holds of the calls.
   bool WaitFor(const std::function<bool(const Calls&)>& done) {
@@ -110,11 +125,25 @@ class FakeCoordinator : public CoordinatorConnection {
 
   absl::Status CompleteJob(const v1::CompleteJobRequest& request) override {
     std::lock_guard<std::mutex> lock(mutex_);
-    const absl::Status answer = upload_answer_ ? upload_answer_(calls_) : absl::OkStatus();
-    calls_.uploads.push_back(request);
-    if (answer.ok()) calls_.completed.push_back(request);
-    changed_.notify_all();
-    return answer;
+    ++calls_.single_uploads;
+    return UploadLocked(request);
+  }
+
+  // Each job answered as its own upload would be.
+  absl::Status CompleteJobs(const v1::CompleteJobsRequest& request,
+                            v1::CompleteJobsResponse* response) override {
+    if (before_upload_) before_upload_(upload_calls_++);
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (without_complete_jobs_) return absl::UnimplementedError("no CompleteJobs here");
+    calls_.batches.push_back(request.jobs_size());
+    for (const v1::CompleteJobRequest& job : request.jobs()) {
+      const absl::Status answer = UploadLocked(job);
+      v1::JobOutcome* outcome = response->add_outcomes();
+      outcome->set_job_id(job.job_id());
+      outcome->set_code(static_cast<int>(answer.code()));
+      outcome->set_message(std::string(answer.message()));
+    }
+    return absl::OkStatus();
   }
 
   absl::Status FailJob(const v1::FailJobRequest& request) override {
@@ -136,6 +165,20 @@ class FakeCoordinator : public CoordinatorConnection {
   std::deque<absl::Status> lease_answers_;
   std::function<void()> after_lease_;
   std::function<absl::Status(const Calls&)> upload_answer_;
+  bool without_complete_jobs_ = false;
+  std::function<absl::Status(const v1::CompleteJobRequest&, const Calls&)> job_answer_;
+  std::function<void(int)> before_upload_;
+  std::atomic<int> upload_calls_{0};
+
+  absl::Status UploadLocked(const v1::CompleteJobRequest& request) {
+    const absl::Status answer = job_answer_      ? job_answer_(request, calls_)
+                                : upload_answer_ ? upload_answer_(calls_)
+                                                 : absl::OkStatus();
+    calls_.uploads.push_back(request);
+    if (answer.ok()) calls_.completed.push_back(request);
+    changed_.notify_all();
+    return answer;
+  }
 };
 
 // A 3R CLP arm at rho = 0.1 over a short window (a point runs in
@@ -255,6 +298,10 @@ class RunningWorker {
     absl::Status CompleteJob(const v1::CompleteJobRequest& q) override {
       return fake_->CompleteJob(q);
     }
+    absl::Status CompleteJobs(const v1::CompleteJobsRequest& q,
+                              v1::CompleteJobsResponse* r) override {
+      return fake_->CompleteJobs(q, r);
+    }
     absl::Status FailJob(const v1::FailJobRequest& q) override { return fake_->FailJob(q); }
     bool Connected() override { return fake_->Connected(); }
     bool WaitForConnected(std::chrono::system_clock::time_point d) override {
@@ -308,6 +355,67 @@ TEST(WorkerTest, RunsALeasedJobAndCompletesItOnce) {
   EXPECT_TRUE(calls.fails.empty());
   EXPECT_EQ(running.worker().stats().jobs_done.load(), 1);
   EXPECT_EQ(running.worker().stats().points_done.load(), 2);
+}
+
+// The jobs done while an upload is on the wire go out together in the next
+// CompleteJobs call, each answered on its own: here one is refused as stale
+// (dropped, never sent again), one fails to land once (sent again, alone),
+// and the rest land at once.
+TEST(WorkerTest, UploadsTheJobsDoneMeanwhileInOneCallEachAnsweredAlone) {
+  FakeCoordinator fake;
+  std::vector<v1::Job> jobs;
+  for (int64_t id = 1; id <= 5; ++id) jobs.push_back(MakeJob(id, {0.5}));
+  fake.Offer(jobs);
+  // The first call is slow, so the other four jobs are done before it returns.
+  fake.set_before_upload([](int before) {
+    if (before == 0) std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  });
+  fake.set_job_answer([](const v1::CompleteJobRequest& job, const Calls& c) -> absl::Status {
+    if (job.job_id() == 2) return absl::FailedPreconditionError("lease 102 is not current");
+    if (job.job_id() == 3 && CountJob(c.uploads, 3) == 0) {
+      return absl::UnavailableError("the disk is full for now");
+    }
+    return absl::OkStatus();
+  });
+  RunningWorker running(TestOptions(), &fake);
+  running.Start();
+  ASSERT_TRUE(fake.WaitFor([](const Calls& c) { return c.completed.size() == 4; }));
+  EXPECT_TRUE(running.StopAndJoin().ok());
+  const Calls calls = fake.calls();
+  EXPECT_EQ(calls.single_uploads, 0);
+  int sent = 0;
+  for (int n : calls.batches) sent += n;
+  EXPECT_EQ(sent, 6);  // every job once, and job 3 again
+  EXPECT_LT(calls.batches.size(), 6u) << "no call carried two jobs";
+  for (int64_t id : {1, 4, 5}) {
+    EXPECT_EQ(CountJob(calls.uploads, id), 1) << id;
+    EXPECT_EQ(CountJob(calls.completed, id), 1) << id;
+  }
+  EXPECT_EQ(CountJob(calls.uploads, 2), 1);  // refused: not sent again
+  EXPECT_EQ(CountJob(calls.completed, 2), 0);
+  EXPECT_EQ(CountJob(calls.uploads, 3), 2);
+  EXPECT_EQ(CountJob(calls.completed, 3), 1);
+  EXPECT_EQ(running.worker().stats().jobs_done.load(), 4);
+  EXPECT_EQ(running.worker().stats().jobs_refused.load(), 1);
+}
+
+// A coordinator without CompleteJobs (an older build) gets the jobs one
+// CompleteJob at a time, from the first refusal on, and every job lands.
+TEST(WorkerTest, UploadsOneJobACallToACoordinatorWithoutCompleteJobs) {
+  FakeCoordinator fake;
+  fake.set_without_complete_jobs();
+  std::vector<v1::Job> jobs;
+  for (int64_t id = 1; id <= 3; ++id) jobs.push_back(MakeJob(id, {0.5}));
+  fake.Offer(jobs);
+  RunningWorker running(TestOptions(), &fake);
+  running.Start();
+  ASSERT_TRUE(fake.WaitFor([](const Calls& c) { return c.completed.size() == 3; }));
+  EXPECT_TRUE(running.StopAndJoin().ok());
+  const Calls calls = fake.calls();
+  EXPECT_TRUE(calls.batches.empty());
+  EXPECT_EQ(calls.single_uploads, 3);
+  for (int64_t id = 1; id <= 3; ++id) EXPECT_EQ(CountJob(calls.completed, id), 1) << id;
+  EXPECT_EQ(running.worker().stats().jobs_done.load(), 3);
 }
 
 // While an upload is retried (the coordinator is away for it), the job stays
