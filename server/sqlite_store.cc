@@ -86,6 +86,14 @@
 #define CLPSWEEP_POINT_KEY_IS(param) \
   "substr(point_key, 1, 16) = substr(" param ", 1, 16) AND +point_key = " param
 
+// The points of job ?1 (sp), in index order, each with its result (r), if
+// any: the rows of its sweep in the job's range that name the job.
+#define CLPSWEEP_FROM_JOB_POINTS                                                      \
+  " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"               \
+  " AND sp.idx BETWEEN j.first_idx AND j.last_idx"                                    \
+  " LEFT JOIN results r ON r.point_id = sp.point_id WHERE j.id = ?1 AND sp.job_id = ?1" \
+  " ORDER BY sp.idx"
+
 namespace clpsweep::server {
 
 absl::string_view SweepStateName(SweepState state) {
@@ -941,10 +949,7 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
       Statement s,
       Prepare("SELECT sp.idx, sp.robot, sp.resolver, sp.joints, sp.resolver_kind, sp.r, sp.rho,"
               " sp.w0, sp.point_key, r.status, sp.link_scale, sp.dls_lambda, sp.gp_gain,"
-              " sp.point_id FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
-              " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-              " LEFT JOIN results r ON r.point_id = sp.point_id"
-              " WHERE j.id = ?1 AND sp.job_id = ?1 ORDER BY sp.idx"));
+              " sp.point_id" CLPSWEEP_FROM_JOB_POINTS));
   s.BindInt(1, job_id);
   std::vector<JobPoint> points;
   while (true) {
@@ -963,11 +968,7 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
 absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobKeys(int64_t job_id) {
   CLPSWEEP_ASSIGN_OR_RETURN(
       Statement s,
-      Prepare("SELECT sp.point_key, sp.point_id, r.status"
-              " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"
-              " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-              " LEFT JOIN results r ON r.point_id = sp.point_id"
-              " WHERE j.id = ?1 AND sp.job_id = ?1 ORDER BY sp.idx"));
+      Prepare("SELECT sp.point_key, sp.point_id, r.status" CLPSWEEP_FROM_JOB_POINTS));
   s.BindInt(1, job_id);
   std::vector<JobPoint> points;
   while (true) {
