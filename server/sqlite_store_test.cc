@@ -1370,41 +1370,42 @@ void StoreAnOldSweep(const std::string& path, const engine::PointResult& first,
                   .ok());
 }
 
-// The DDL of the tables of schema `version`, by name, made by running the
-// store's own SQL (version 1, then the migrations up to it) on a fresh
-// in-memory database.
-std::map<std::string, std::string> TablesAtVersion(int64_t version) {
+// The DDL of the tables and indexes of schema `version`, by name, made by
+// running the store's own SQL (version 1, then the migrations up to it) on
+// a fresh in-memory database.
+std::map<std::string, std::string> SchemaAtVersion(int64_t version) {
   sqlite3* db = nullptr;
   EXPECT_EQ(sqlite3_open(":memory:", &db), SQLITE_OK);
   EXPECT_EQ(sqlite3_exec(db, SchemaSql(), nullptr, nullptr, nullptr), SQLITE_OK);
   for (int64_t v = 1; v < version; ++v) {
     EXPECT_EQ(sqlite3_exec(db, MigrationSql(v), nullptr, nullptr, nullptr), SQLITE_OK);
   }
-  std::map<std::string, std::string> tables;
+  std::map<std::string, std::string> ddl;
   sqlite3_stmt* stmt = nullptr;
-  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT name, sql FROM sqlite_master WHERE type = 'table'", -1,
-                               &stmt, nullptr),
+  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT name, sql FROM sqlite_master WHERE sql IS NOT NULL",
+                               -1, &stmt, nullptr),
             SQLITE_OK);
   while (sqlite3_step(stmt) == SQLITE_ROW) {
-    tables[reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0))] =
+    ddl[reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0))] =
         reinterpret_cast<const char*>(sqlite3_column_text(stmt, 1));
   }
   sqlite3_finalize(stmt);
   sqlite3_close(db);
-  return tables;
+  return ddl;
 }
 
-// Takes schema 9 away again, for a file of schema 8: the result tables as
-// schema 8 made them (keyed by point_key), holding the same rows, and no
-// point ids. Nothing for a file without them (taken away already).
+// Takes schema 9 away again, for a file of schema 8: the tables schema 9
+// rebuilt as schema 8 made them (the results keyed by point_key), holding
+// the same rows, with their indexes, and no point ids. Nothing for a file
+// without them (taken away already).
 void DropSchemaNine(const std::string& path) {
   if (QueryIntOnFile(path, "SELECT count(*) FROM pragma_table_info('sweep_points')"
                            " WHERE name = 'point_id'") == 0) {
     return;
   }
-  std::map<std::string, std::string> v8 = TablesAtVersion(8);
+  std::map<std::string, std::string> v8 = SchemaAtVersion(8);
   std::string sql;
-  for (const char* table : {"results", "result_joints", "result_lyapunov"}) {
+  for (const char* table : {"results", "result_joints", "result_lyapunov", "sweep_points", "jobs"}) {
     std::string ddl = v8[table];
     ASSERT_FALSE(ddl.empty()) << table;
     // Made beside the tables of schema 9 under a name of their own.
@@ -1430,15 +1431,26 @@ void DropSchemaNine(const std::string& path) {
       "INSERT INTO result_lyapunov_v8 SELECT r.point_key, l.kaplan_yorke, l.step_seconds,"
       " l.steps_per_cycle, l.exponents, l.block_std, l.convergence_steps, l.convergence"
       " FROM result_lyapunov l JOIN results r USING (point_id);\n"
+      "INSERT INTO sweep_points_v8 SELECT sweep_id, idx, robot, resolver, joints, resolver_kind,"
+      " r, rho, w0, point_key, cached, unreachable, link_scale, dls_lambda, gp_gain, job_id"
+      " FROM sweep_points;\n"
+      "INSERT INTO jobs_v8 SELECT id, sweep_id, state, attempts, lease_token, worker_id,"
+      " lease_expires_at, last_error, created_at, updated_at, first_idx, last_idx FROM jobs;\n"
       "DROP TABLE result_lyapunov; DROP TABLE result_joints; DROP TABLE results;\n"
-      "ALTER TABLE results_v8 RENAME TO results;\n"
-      "ALTER TABLE result_joints_v8 RENAME TO result_joints;\n"
-      "ALTER TABLE result_lyapunov_v8 RENAME TO result_lyapunov;\n"
-      "DROP INDEX sweep_points_by_point_id;\n"
-      "ALTER TABLE sweep_points DROP COLUMN point_id;\n"
-      "DELETE FROM counters WHERE name = 'point_ids';\n"
-      "UPDATE schema_meta SET value = 8 WHERE key = 'schema_version';\n");
+      "DROP TABLE sweep_points; DROP TABLE jobs;\n");
+  for (const char* table : {"results", "result_joints", "result_lyapunov", "sweep_points", "jobs"}) {
+    absl::StrAppend(&sql, "ALTER TABLE ", table, "_v8 RENAME TO ", table, ";\n");
+  }
+  for (const char* index :
+       {"sweep_points_by_place", "sweep_points_by_key", "jobs_by_state", "jobs_by_lease_token"}) {
+    ASSERT_FALSE(v8[index].empty()) << index;
+    absl::StrAppend(&sql, v8[index], ";\n");
+  }
+  absl::StrAppend(&sql,
+                  "DELETE FROM counters WHERE name = 'point_ids';\n"
+                  "UPDATE schema_meta SET value = 8 WHERE key = 'schema_version';\n");
   ExecOnFile(path, "BEGIN;\n" + sql + "COMMIT;");
+  ASSERT_EQ(QueryIntOnFile(path, kSchemaVersion), 8);
 }
 
 // Takes schema 9 and 8 away again, for a file of schema 7.
@@ -1678,6 +1690,7 @@ TEST(SqliteStoreFileTest, StoresTheOptionalAxes) {
 TEST(SqliteStoreFileTest, MigratesASchemaFourFile) {
   TempDb db("migrate4");
   StoreAnOldSweep(db.path(), FullResult(3), FullResult(4));
+  DropSchemaNine(db.path());  // before sweep_points loses schema 5's columns
   for (const char* column : {"link_scale", "dls_lambda", "gp_gain"}) {
     ExecOnFile(db.path(), absl::StrCat("ALTER TABLE sweep_points DROP COLUMN ", column));
   }

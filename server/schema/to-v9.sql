@@ -14,7 +14,13 @@
 -- when a sweep's points are, not when their results are.
 --
 -- counters 'point_ids' holds the last id given.
-ALTER TABLE sweep_points ADD COLUMN point_id INTEGER NOT NULL DEFAULT 0;  -- results.point_id
+--
+-- The tables rebuilt here also lose their CHECKs of a value IN a list of
+-- more than two: SQLite builds a table of the list for every row it checks
+-- against one (about 3 us a list, as much as the rest of a result's row),
+-- and the same test written with = and OR costs next to nothing. So
+-- results, jobs (whose state every lease and completion writes) and
+-- sweep_points test their words so.
 
 -- Ids in the order the keys first appear (by sweep, then index); a result
 -- whose key no sweep holds (none should be) keeps its row with an id after
@@ -23,16 +29,75 @@ CREATE TABLE point_ids_v9 (id INTEGER PRIMARY KEY, point_key TEXT UNIQUE NOT NUL
 INSERT INTO point_ids_v9 (point_key)
   SELECT point_key FROM sweep_points GROUP BY point_key ORDER BY min(sweep_id * 4294967296 + idx);
 INSERT OR IGNORE INTO point_ids_v9 (point_key) SELECT point_key FROM results ORDER BY point_key;
-UPDATE sweep_points
-  SET point_id = (SELECT id FROM point_ids_v9 m WHERE m.point_key = sweep_points.point_key);
 INSERT INTO counters (name, value)
   VALUES ('point_ids', (SELECT coalesce(max(id), 0) FROM point_ids_v9));
+
+CREATE TABLE sweep_points_v9 (
+  sweep_id      INTEGER NOT NULL REFERENCES sweeps (id),
+  idx           INTEGER NOT NULL,
+  robot         INTEGER NOT NULL,
+  resolver      INTEGER NOT NULL,
+  joints        INTEGER NOT NULL,
+  resolver_kind TEXT NOT NULL CHECK (resolver_kind = 'clp' OR resolver_kind = 'olp'
+                                     OR resolver_kind = 'dls' OR resolver_kind = 'gp'),
+  r             NOT NULL,
+  rho           NOT NULL,
+  w0            NOT NULL,
+  point_key     TEXT NOT NULL,
+  cached        INTEGER NOT NULL CHECK (cached IN (0, 1)),
+  unreachable   TEXT NOT NULL DEFAULT '',
+  link_scale    NOT NULL DEFAULT 1.0,
+  dls_lambda    DEFAULT NULL,
+  gp_gain       DEFAULT NULL,
+  job_id        INTEGER DEFAULT NULL,
+  point_id      INTEGER NOT NULL,  -- results.point_id: the same in every row of the key
+  PRIMARY KEY (sweep_id, idx)
+) WITHOUT ROWID;
+INSERT INTO sweep_points_v9
+  SELECT sp.sweep_id, sp.idx, sp.robot, sp.resolver, sp.joints, sp.resolver_kind, sp.r, sp.rho,
+         sp.w0, sp.point_key, sp.cached, sp.unreachable, sp.link_scale, sp.dls_lambda,
+         sp.gp_gain, sp.job_id, m.id
+  FROM sweep_points sp JOIN point_ids_v9 m USING (point_key) ORDER BY sp.sweep_id, sp.idx;
+DROP INDEX sweep_points_by_place;
+DROP INDEX sweep_points_by_key;
+DROP TABLE sweep_points;
+ALTER TABLE sweep_points_v9 RENAME TO sweep_points;
+CREATE INDEX sweep_points_by_place ON sweep_points (sweep_id, w0, rho, r);
+CREATE INDEX sweep_points_by_key ON sweep_points (substr(point_key, 1, 16));
+
+CREATE TABLE jobs_v9 (
+  id               INTEGER PRIMARY KEY,
+  sweep_id         INTEGER NOT NULL REFERENCES sweeps (id),
+  state            TEXT NOT NULL
+                   CHECK (state = 'QUEUED' OR state = 'LEASED' OR state = 'DONE'
+                          OR state = 'FAILED' OR state = 'CANCELLED'),
+  attempts         INTEGER NOT NULL DEFAULT 0,
+  lease_token      INTEGER,
+  worker_id        TEXT,
+  lease_expires_at,
+  last_error       TEXT NOT NULL DEFAULT '',
+  created_at       NOT NULL,
+  updated_at       NOT NULL,
+  first_idx        INTEGER NOT NULL DEFAULT 0,
+  last_idx         INTEGER NOT NULL DEFAULT 0
+);
+INSERT INTO jobs_v9
+  SELECT id, sweep_id, state, attempts, lease_token, worker_id, lease_expires_at, last_error,
+         created_at, updated_at, first_idx, last_idx
+  FROM jobs ORDER BY id;
+DROP INDEX jobs_by_state;
+DROP INDEX jobs_by_lease_token;
+DROP TABLE jobs;
+ALTER TABLE jobs_v9 RENAME TO jobs;
+CREATE INDEX jobs_by_state ON jobs (state, sweep_id, id);
+CREATE UNIQUE INDEX jobs_by_lease_token ON jobs (lease_token) WHERE lease_token IS NOT NULL;
 
 -- The same tables, columns and checks, keyed by point_id.
 CREATE TABLE results_v9 (
   point_id           INTEGER PRIMARY KEY,  -- sweep_points.point_id
   point_key          TEXT NOT NULL,        -- the point's key, as in sweep_points (not indexed)
-  status             TEXT NOT NULL CHECK (status IN ('OK', 'SINGULAR', 'DIVERGED', 'FAILED')),
+  status             TEXT NOT NULL CHECK (status = 'OK' OR status = 'SINGULAR'
+                                        OR status = 'DIVERGED' OR status = 'FAILED'),
   error              TEXT NOT NULL,
   stop_time          NOT NULL,
   tracking_error_max NOT NULL,
@@ -51,7 +116,7 @@ CREATE TABLE results_v9 (
   transient_cycles   INTEGER NOT NULL DEFAULT 0 CHECK (transient_cycles >= 0),
   settled            INTEGER NOT NULL DEFAULT 0 CHECK (settled IN (0, 1)),
   regime             TEXT NOT NULL DEFAULT 'UNSETTLED'
-                     CHECK (regime IN ('PERIODIC', 'CHAOTIC', 'UNSETTLED')),
+                     CHECK (regime = 'PERIODIC' OR regime = 'CHAOTIC' OR regime = 'UNSETTLED'),
   settle_step        DEFAULT NULL,
   dim_l_min          DEFAULT NULL,
   dim_l_max          DEFAULT NULL,
