@@ -1,13 +1,22 @@
 #include "server/embedded.h"
 
 #include "absl/strings/str_cat.h"
+#include "common/log.h"
 
 namespace clpsweep::server {
 
 absl::StatusOr<std::unique_ptr<EmbeddedCoordinator>> EmbeddedCoordinator::Start(
     const EmbeddedOptions& options) {
   std::unique_ptr<EmbeddedCoordinator> embedded(new EmbeddedCoordinator());
-  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(options.db, options.store);
+  StoreOptions store_options = options.store;
+  if (!store_options.on_migrate) {
+    // Said before the wait, which is long for a large file.
+    store_options.on_migrate = [db = options.db](int64_t from, int64_t to) {
+      LogInfo("database ", db, ": schema version ", from, ", migrating it to version ", to,
+              " (a large file takes a while)");
+    };
+  }
+  absl::StatusOr<std::unique_ptr<Store>> store = OpenSqliteStore(options.db, store_options);
   if (!store.ok()) return store.status();
   embedded->store_ = *std::move(store);
   embedded->coordinator_ =

@@ -843,6 +843,8 @@ absl::Status SqliteStore::EnsureSchema(bool* created) {
                                                       found, "; this build reads versions 1 to ",
                                                       latest));
   }
+  // (A new file is made at version 1 and migrated too, unannounced.)
+  if (!*created && found < latest && options_.on_migrate) options_.on_migrate(found, latest);
   for (int64_t v = found; v < latest; ++v) {
     if (absl::Status s = Exec(MigrationSql(v)); !s.ok()) {
       return absl::Status(s.code(), absl::StrCat("migrating the schema from version ", v, " to ",

@@ -2581,8 +2581,12 @@ TEST(SqliteStoreFileTest, MigratesASchemaEightFile) {
   ASSERT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 8);
   ASSERT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM result_lyapunov"), 2);
 
-  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  StoreOptions options;
+  std::vector<std::pair<int64_t, int64_t>> told;  // on_migrate's
+  options.on_migrate = [&](int64_t from, int64_t to) { told.push_back({from, to}); };
+  std::unique_ptr<Store> store = OpenOrDie(db.path(), options);
   ASSERT_NE(store, nullptr);
+  EXPECT_EQ(told, (std::vector<std::pair<int64_t, int64_t>>{{8, 9}}));
   EXPECT_EQ(QueryIntOnFile(db.path(), kSchemaVersion), 9);
   EXPECT_EQ(PointIds(db.path(), 1), (std::vector<int64_t>{1, 2}));
   EXPECT_EQ(PointIds(db.path(), 2), (std::vector<int64_t>{3, 2}));
@@ -2627,8 +2631,12 @@ TEST(SqliteStoreFileTest, MigratesASchemaEightFile) {
 // piece) takes the same: the id its result is stored under.
 TEST(SqliteStoreFileTest, AKeyKeepsOnePointIdInEverySweep) {
   TempDb db("point_ids");
-  std::unique_ptr<Store> store = OpenOrDie(db.path());
+  StoreOptions options;
+  bool told = false;  // a new file is no migration to tell of
+  options.on_migrate = [&](int64_t, int64_t) { told = true; };
+  std::unique_ptr<Store> store = OpenOrDie(db.path(), options);
   ASSERT_NE(store, nullptr);
+  EXPECT_FALSE(told);
   absl::StatusOr<SweepInfo> a = store->CreateSweep(
       MakeSweep("a", {Key(0), Key(1), Key(0), Key(2)}, 4), kT0);
   ASSERT_TRUE(a.ok()) << a.status();

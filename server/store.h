@@ -152,6 +152,10 @@ struct StoreOptions {
   // many commits rewrite in between (a sweep's row, the jobs' indexes) is
   // copied once. Must be >= 1.
   int checkpoint_pages = 8192;
+  // Told, before a file of an older schema is migrated, its version and
+  // the one it is migrated to (a large file takes a while: 30-50 s for
+  // 1,000,000 points from version 8 to 9). Unset: nothing is told.
+  std::function<void(int64_t from, int64_t to)> on_migrate;
 };
 
 // The values a sweep's points take on the axes a surface reads them by.
