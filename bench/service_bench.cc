@@ -473,8 +473,7 @@ int main(int argc, char** argv) {
           "ingest: %d results, %d workers, 8 points/job, %d jobs in flight%s: %.0f "
           "results/s%s, cpu %.0f us/result\n",
           points, workers, in_flight, one_job_uploads ? ", a call each" : "",
-          clpsweep::Median(rates), clpsweep::Spread(rates),
-          clpsweep::Median(cpus));
+          clpsweep::Median(rates), clpsweep::Spread(rates), clpsweep::Median(cpus));
     }
   }
   if (part == "store") {

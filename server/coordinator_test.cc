@@ -700,15 +700,15 @@ TEST(CoordinatorStoreFaultTest, AStoreErrorFailsTheJobWithTheReason) {
   const std::string broken_key = leased->jobs[0].points[0].key;
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(
-                db,
-                absl::StrCat("CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN "
-                             "NEW.point_id = (SELECT point_id FROM sweep_points WHERE point_key = '",
-                             broken_key,
-                             "') BEGIN SELECT RAISE(ABORT, 'injected store fault'); END")
-                    .c_str(),
-                nullptr, nullptr, nullptr),
-            SQLITE_OK);
+  ASSERT_EQ(
+      sqlite3_exec(
+          db,
+          absl::StrCat("CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN "
+                       "NEW.point_id = (SELECT point_id FROM sweep_points WHERE point_key = '",
+                       broken_key, "') BEGIN SELECT RAISE(ABORT, 'injected store fault'); END")
+              .c_str(),
+          nullptr, nullptr, nullptr),
+      SQLITE_OK);
   sqlite3_close(db);
 
   for (int attempt = 1; attempt <= 2; ++attempt) {

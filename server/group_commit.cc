@@ -13,9 +13,7 @@ GroupCommit::GroupCommit(TransactionalConnection* connection, absl::Mutex* conne
       connection_mu_(connection_mu),
       max_calls_(std::max<size_t>(max_calls, 1)) {}
 
-absl::Status GroupCommit::Run(absl::FunctionRef<absl::Status()> call) {
-  return RunAll({call})[0];
-}
+absl::Status GroupCommit::Run(absl::FunctionRef<absl::Status()> call) { return RunAll({call})[0]; }
 
 std::vector<absl::Status> GroupCommit::RunAll(
     absl::Span<const absl::FunctionRef<absl::Status()>> calls) {

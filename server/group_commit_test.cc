@@ -142,8 +142,7 @@ TEST_F(GroupCommitTest, CallsGivenTogetherPastAGroupTakeMoreCommits) {
   const std::vector<absl::Status> status = group.RunAll(calls);
   for (const absl::Status& s : status) EXPECT_TRUE(s.ok()) << s;
   EXPECT_EQ(conn_.commits_, 3);  // 3 + 3 + 1
-  EXPECT_EQ(conn_.committed_,
-            (std::vector<std::string>{"0", "1", "2", "3", "4", "5", "6"}));
+  EXPECT_EQ(conn_.committed_, (std::vector<std::string>{"0", "1", "2", "3", "4", "5", "6"}));
 }
 
 // Calls that queue while a group runs join its transaction: one COMMIT for

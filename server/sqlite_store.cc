@@ -88,9 +88,9 @@
 
 // The points of job ?1 (sp), in index order, each with its result (r), if
 // any: the rows of its sweep in the job's range that name the job.
-#define CLPSWEEP_FROM_JOB_POINTS                                                      \
-  " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"               \
-  " AND sp.idx BETWEEN j.first_idx AND j.last_idx"                                    \
+#define CLPSWEEP_FROM_JOB_POINTS                                                        \
+  " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = j.sweep_id"                 \
+  " AND sp.idx BETWEEN j.first_idx AND j.last_idx"                                      \
   " LEFT JOIN results r ON r.point_id = sp.point_id WHERE j.id = ?1 AND sp.job_id = ?1" \
   " ORDER BY sp.idx"
 
@@ -383,8 +383,7 @@ class SqliteStore : public Store {
   absl::Status CompleteJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
                            const std::vector<KeyedResult>& results, double now) override;
   // Each job a call of its own, all queued at once: one commit for them.
-  std::vector<absl::Status> CompleteJobs(const std::vector<JobResults>& jobs,
-                                         double now) override;
+  std::vector<absl::Status> CompleteJobs(const std::vector<JobResults>& jobs, double now) override;
   absl::Status FailJob(int64_t job_id, int64_t lease_token, const std::string& worker_id,
                        const std::string& error, bool release, double now) override;
   absl::StatusOr<LeasedJob> GetJob(int64_t job_id) override;
@@ -497,8 +496,7 @@ class SqliteStore : public Store {
   // it), and are written before it returns otherwise.
   absl::StatusOr<bool> StoreResult(int64_t point_id, const std::string& key,
                                    const engine::PointResult& result, double now,
-                                   Held held = Held::kUnknown,
-                                   std::set<int64_t>* touched = nullptr,
+                                   Held held = Held::kUnknown, std::set<int64_t>* touched = nullptr,
                                    CountBatch* batch = nullptr);
   // CompleteJob's write, in the transaction under way. REQUIRES: results
   // validated (ValidateResult).
@@ -969,8 +967,7 @@ absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobPoints(int64_t job_id)
 
 absl::StatusOr<std::vector<JobPoint>> SqliteStore::LoadJobKeys(int64_t job_id) {
   CLPSWEEP_ASSIGN_OR_RETURN(
-      Statement s,
-      Prepare("SELECT sp.point_key, sp.point_id, r.status" CLPSWEEP_FROM_JOB_POINTS));
+      Statement s, Prepare("SELECT sp.point_key, sp.point_id, r.status" CLPSWEEP_FROM_JOB_POINTS));
   s.BindInt(1, job_id);
   std::vector<JobPoint> points;
   while (true) {
@@ -1312,8 +1309,7 @@ absl::Status SqliteStore::ExpireLeases(double now) {
   return absl::OkStatus();
 }
 
-absl::Status SqliteStore::StoreLyapunov(int64_t point_id,
-                                        const engine::LyapunovResult& lyapunov) {
+absl::Status SqliteStore::StoreLyapunov(int64_t point_id, const engine::LyapunovResult& lyapunov) {
   const engine::LyapunovSpectrum& l = lyapunov.spectrum;
   CLPSWEEP_ASSIGN_OR_RETURN(
       Statement s, Prepare("INSERT INTO result_lyapunov (point_id, kaplan_yorke, step_seconds,"
@@ -1366,8 +1362,10 @@ absl::StatusOr<std::optional<engine::LyapunovResult>> SqliteStore::LoadLyapunov(
   return out;
 }
 
-absl::StatusOr<std::vector<engine::JointMetrics>> SqliteStore::LoadJoints(
-    int64_t point_id, const std::string& key, int64_t count, bool with_arrays) {
+absl::StatusOr<std::vector<engine::JointMetrics>> SqliteStore::LoadJoints(int64_t point_id,
+                                                                          const std::string& key,
+                                                                          int64_t count,
+                                                                          bool with_arrays) {
   CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
                             Prepare(with_arrays ? kSelectJointsWithArrays : kSelectJointsScalars));
   s.BindInt(1, point_id);
@@ -1403,8 +1401,7 @@ absl::StatusOr<StoredPoint> SqliteStore::ReadStoredPoint(const Statement& s, boo
   CLPSWEEP_ASSIGN_OR_RETURN(ResultRow row, ReadResultRow(s, with_arrays));
   engine::PointResult& r = row.result;
   const int64_t point_id = RowPointId(s);
-  CLPSWEEP_ASSIGN_OR_RETURN(r.joints,
-                            LoadJoints(point_id, point.ref.key, row.joints, with_arrays));
+  CLPSWEEP_ASSIGN_OR_RETURN(r.joints, LoadJoints(point_id, point.ref.key, row.joints, with_arrays));
   CLPSWEEP_ASSIGN_OR_RETURN(r.lyapunov, LoadLyapunov(point_id, point.ref.key,
                                                      static_cast<size_t>(row.joints), with_arrays));
   point.result = std::move(r);

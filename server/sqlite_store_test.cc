@@ -1382,8 +1382,8 @@ std::map<std::string, std::string> SchemaAtVersion(int64_t version) {
   }
   std::map<std::string, std::string> ddl;
   sqlite3_stmt* stmt = nullptr;
-  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT name, sql FROM sqlite_master WHERE sql IS NOT NULL",
-                               -1, &stmt, nullptr),
+  EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT name, sql FROM sqlite_master WHERE sql IS NOT NULL", -1,
+                               &stmt, nullptr),
             SQLITE_OK);
   while (sqlite3_step(stmt) == SQLITE_ROW) {
     ddl[reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0))] =
@@ -1399,13 +1399,15 @@ std::map<std::string, std::string> SchemaAtVersion(int64_t version) {
 // the same rows, with their indexes, and no point ids. Nothing for a file
 // without them (taken away already).
 void DropSchemaNine(const std::string& path) {
-  if (QueryIntOnFile(path, "SELECT count(*) FROM pragma_table_info('sweep_points')"
-                           " WHERE name = 'point_id'") == 0) {
+  if (QueryIntOnFile(path,
+                     "SELECT count(*) FROM pragma_table_info('sweep_points')"
+                     " WHERE name = 'point_id'") == 0) {
     return;
   }
   std::map<std::string, std::string> v8 = SchemaAtVersion(8);
   std::string sql;
-  for (const char* table : {"results", "result_joints", "result_lyapunov", "sweep_points", "jobs"}) {
+  for (const char* table :
+       {"results", "result_joints", "result_lyapunov", "sweep_points", "jobs"}) {
     std::string ddl = v8[table];
     ASSERT_FALSE(ddl.empty()) << table;
     // Made beside the tables of schema 9 under a name of their own.
@@ -1438,7 +1440,8 @@ void DropSchemaNine(const std::string& path) {
       " lease_expires_at, last_error, created_at, updated_at, first_idx, last_idx FROM jobs;\n"
       "DROP TABLE result_lyapunov; DROP TABLE result_joints; DROP TABLE results;\n"
       "DROP TABLE sweep_points; DROP TABLE jobs;\n");
-  for (const char* table : {"results", "result_joints", "result_lyapunov", "sweep_points", "jobs"}) {
+  for (const char* table :
+       {"results", "result_joints", "result_lyapunov", "sweep_points", "jobs"}) {
     absl::StrAppend(&sql, "ALTER TABLE ", table, "_v8 RENAME TO ", table, ";\n");
   }
   for (const char* index :
@@ -1953,7 +1956,8 @@ TEST(SqliteStoreFileTest, ConcurrentWritesCommitTogetherAndFailAlone) {
     ASSERT_EQ(jobs->size(), static_cast<size_t>(kJobs));
     ExecOnFile(db.path(),
                "CREATE TRIGGER fault BEFORE INSERT ON result_joints WHEN NEW.point_id ="
-               " (SELECT point_id FROM sweep_points WHERE point_key = 'key-5') AND NEW.joint = 2 BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
+               " (SELECT point_id FROM sweep_points WHERE point_key = 'key-5') AND NEW.joint = 2 "
+               "BEGIN SELECT RAISE(ABORT, 'injected fault'); END");
 
     sqlite3* blocker = nullptr;
     ASSERT_EQ(sqlite3_open(db.path().c_str(), &blocker), SQLITE_OK);
@@ -2551,7 +2555,8 @@ std::vector<int64_t> PointIds(const std::string& path, int64_t sweep_id) {
       path, absl::StrCat("SELECT count(*) FROM sweep_points WHERE sweep_id = ", sweep_id).c_str());
   for (int64_t idx = 0; idx < points; ++idx) {
     ids.push_back(QueryIntOnFile(path, absl::StrCat("SELECT point_id FROM sweep_points WHERE"
-                                                    " sweep_id = ", sweep_id, " AND idx = ", idx)
+                                                    " sweep_id = ",
+                                                    sweep_id, " AND idx = ", idx)
                                            .c_str()));
   }
   return ids;
@@ -2591,8 +2596,7 @@ TEST(SqliteStoreFileTest, MigratesASchemaEightFile) {
   EXPECT_EQ(PointIds(db.path(), 1), (std::vector<int64_t>{1, 2}));
   EXPECT_EQ(PointIds(db.path(), 2), (std::vector<int64_t>{3, 2}));
   EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT value FROM counters WHERE name = 'point_ids'"), 3);
-  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-1'"),
-            2);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-1'"), 2);
   EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM result_joints WHERE point_id = 2"), 3);
   EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT count(*) FROM result_lyapunov"), 2);
   ExpectSameInfo(before_one, *store->GetSweep(1), "sweep 1");
@@ -2616,10 +2620,9 @@ TEST(SqliteStoreFileTest, MigratesASchemaEightFile) {
                                 {{Key(2), FullResult(5)}}, kT0 + 4)
                   .ok());
   ExpectSameBits(FullResult(5), *(*store->GetSweepPoints(2, true))[0].result);
-  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-2'"),
-            3);
-  absl::StatusOr<SweepInfo> third = store->CreateSweep(MakeSweep("third", {Key(3), Key(0)}, 2),
-                                                       kT0 + 5);
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-2'"), 3);
+  absl::StatusOr<SweepInfo> third =
+      store->CreateSweep(MakeSweep("third", {Key(3), Key(0)}, 2), kT0 + 5);
   ASSERT_TRUE(third.ok()) << third.status();
   EXPECT_EQ(third->points_cached, 1);
   EXPECT_EQ(PointIds(db.path(), third->id), (std::vector<int64_t>{4, 1}));
@@ -2637,20 +2640,20 @@ TEST(SqliteStoreFileTest, AKeyKeepsOnePointIdInEverySweep) {
   std::unique_ptr<Store> store = OpenOrDie(db.path(), options);
   ASSERT_NE(store, nullptr);
   EXPECT_FALSE(told);
-  absl::StatusOr<SweepInfo> a = store->CreateSweep(
-      MakeSweep("a", {Key(0), Key(1), Key(0), Key(2)}, 4), kT0);
+  absl::StatusOr<SweepInfo> a =
+      store->CreateSweep(MakeSweep("a", {Key(0), Key(1), Key(0), Key(2)}, 4), kT0);
   ASSERT_TRUE(a.ok()) << a.status();
   EXPECT_EQ(PointIds(db.path(), a->id), (std::vector<int64_t>{1, 2, 1, 3}));
   absl::StatusOr<std::vector<LeasedJob>> jobs = store->LeaseJobs("w", 1, 0, kT0, kTtl);
   ASSERT_TRUE(jobs.ok() && jobs->size() == 1u);
-  ASSERT_TRUE(store
-                  ->CompleteJob((*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
-                                {{Key(0), SimpleResult(1)}, {Key(1), SimpleResult(2)},
-                                 {Key(2), SimpleResult(3)}},
-                                kT0 + 1)
-                  .ok());
-  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-2'"),
-            3);
+  ASSERT_TRUE(
+      store
+          ->CompleteJob(
+              (*jobs)[0].job_id, (*jobs)[0].lease_token, "w",
+              {{Key(0), SimpleResult(1)}, {Key(1), SimpleResult(2)}, {Key(2), SimpleResult(3)}},
+              kT0 + 1)
+          .ok());
+  EXPECT_EQ(QueryIntOnFile(db.path(), "SELECT point_id FROM results WHERE point_key = 'key-2'"), 3);
   // A later sweep written in pieces: held keys keep their ids, new ones
   // go on from the last.
   NewSweep later = MakeSweep("b", {Key(3), Key(2), Key(4), Key(0)}, 1);
@@ -2660,8 +2663,7 @@ TEST(SqliteStoreFileTest, AKeyKeepsOnePointIdInEverySweep) {
   absl::StatusOr<SweepInfo> b = store->CreateSweep(header, kT0 + 2);
   ASSERT_TRUE(b.ok()) << b.status();
   for (size_t i = 0; i < later.points.size(); ++i) {
-    absl::StatusOr<int64_t> written =
-        store->AppendPoints(b->id, {later.points[i]}, kT0 + 2);
+    absl::StatusOr<int64_t> written = store->AppendPoints(b->id, {later.points[i]}, kT0 + 2);
     ASSERT_TRUE(written.ok()) << written.status();
     ASSERT_EQ(*written, 1);
   }
@@ -2679,11 +2681,17 @@ std::vector<std::string> PointAndJobRows(const std::string& path, int64_t sweep_
   std::vector<std::string> rows;
   const std::string sql = absl::StrCat(
       "SELECT 'point', sp.idx, sp.point_key || ' ' || sp.point_id, sp.cached, sp.unreachable,"
-      " sp.job_id - (SELECT min(id) FROM jobs WHERE sweep_id = ", sweep_id, ")"
-      " FROM sweep_points sp WHERE sp.sweep_id = ", sweep_id,
+      " sp.job_id - (SELECT min(id) FROM jobs WHERE sweep_id = ",
+      sweep_id,
+      ")"
+      " FROM sweep_points sp WHERE sp.sweep_id = ",
+      sweep_id,
       " UNION ALL SELECT 'job', j.first_idx, j.last_idx, j.state, '',"
-      " j.id - (SELECT min(id) FROM jobs WHERE sweep_id = ", sweep_id, ")"
-      " FROM jobs j WHERE j.sweep_id = ", sweep_id, " ORDER BY 1, 2");
+      " j.id - (SELECT min(id) FROM jobs WHERE sweep_id = ",
+      sweep_id,
+      ")"
+      " FROM jobs j WHERE j.sweep_id = ",
+      sweep_id, " ORDER BY 1, 2");
   sqlite3_stmt* stmt = nullptr;
   EXPECT_EQ(sqlite3_prepare_v2(raw, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK)
       << sqlite3_errmsg(raw);

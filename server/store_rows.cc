@@ -37,7 +37,8 @@ std::string EncodeF64(absl::Span<const double> values) {
 
 std::string EncodeI64(absl::Span<const int64_t> values) {
   std::string out(8 * values.size(), '\0');
-  for (size_t i = 0; i < values.size(); ++i) StoreU64(static_cast<uint64_t>(values[i]), &out[8 * i]);
+  for (size_t i = 0; i < values.size(); ++i)
+    StoreU64(static_cast<uint64_t>(values[i]), &out[8 * i]);
   return out;
 }
 

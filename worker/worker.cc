@@ -569,9 +569,9 @@ class Worker::Impl {
         return;
       }
       if (status.ok() && response.outcomes_size() != request.jobs_size()) {
-        status = absl::InternalError(absl::StrCat("the coordinator answered ",
-                                                  response.outcomes_size(), " outcomes for ",
-                                                  request.jobs_size(), " jobs"));
+        status =
+            absl::InternalError(absl::StrCat("the coordinator answered ", response.outcomes_size(),
+                                             " outcomes for ", request.jobs_size(), " jobs"));
       }
       std::vector<const HeldJob*> again;
       v1::CompleteJobsRequest retry;

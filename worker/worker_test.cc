@@ -70,8 +70,7 @@ class FakeCoordinator : public CoordinatorConnection {
   void set_without_complete_jobs() { without_complete_jobs_ = true; }
   // Decides each job's answer from the job and the calls so far, in place
   // of set_upload_answer's.
-  void set_job_answer(
-      std::function<absl::Status(const v1::CompleteJobRequest&, const Calls&)> f) {
+  void set_job_answer(std::function<absl::Status(const v1::CompleteJobRequest&, const Calls&)> f) {
     job_answer_ = std::move(f);
   }
   // Called at the start of each CompleteJobs call, outside the fake's lock,
