@@ -2011,11 +2011,7 @@ absl::StatusOr<std::vector<JobLease>> SqliteStore::Heartbeat(const std::string& 
 absl::Status SqliteStore::CompleteJob(int64_t job_id, int64_t lease_token,
                                       const std::string& worker_id,
                                       const std::vector<KeyedResult>& results, double now) {
-  CLPSWEEP_RETURN_IF_ERROR(CheckNow(now));
-  // What each result holds is checked before the write, which it does not
-  // depend on, so that the store's one writer spends no time on it.
-  for (const KeyedResult& r : results) CLPSWEEP_RETURN_IF_ERROR(ValidateResult(r.key, r.result));
-  return Write([&] { return CompleteJobLocked(job_id, lease_token, worker_id, results, now); });
+  return CompleteJobs({{job_id, lease_token, worker_id, results}}, now)[0];
 }
 
 std::vector<absl::Status> SqliteStore::CompleteJobs(const std::vector<JobResults>& jobs,
@@ -2025,6 +2021,8 @@ std::vector<absl::Status> SqliteStore::CompleteJobs(const std::vector<JobResults
     for (absl::Status& status : statuses) status = s;
     return statuses;
   }
+  // What each result holds is checked before the write, which it does not
+  // depend on, so that the store's one writer spends no time on it.
   std::vector<size_t> valid;  // the jobs whose results are well formed
   for (size_t i = 0; i < jobs.size(); ++i) {
     for (const KeyedResult& r : jobs[i].results) {
