@@ -508,11 +508,7 @@ class Worker::Impl {
           pool_->finished.pop_front();
         }
       }
-      if (one_job_uploads_) {
-        for (const std::shared_ptr<HeldJob>& job : jobs) Upload(*job);
-      } else {
-        UploadAll(jobs);
-      }
+      UploadAll(jobs);
       {
         std::lock_guard<std::mutex> lock(pool_->mutex);
         // Not a later lease of the same job, should the coordinator have
@@ -526,7 +522,8 @@ class Worker::Impl {
     }
   }
 
-  // A job's upload: its results, as CompleteJob and CompleteJobs take them.
+  // A job's upload: its results, as CompleteJob takes them (and each job of
+  // CompleteJobs).
   v1::CompleteJobRequest Completion(const HeldJob& job) const {
     v1::CompleteJobRequest request;
     request.set_worker_id(options_.worker_id);
@@ -542,10 +539,29 @@ class Worker::Impl {
     return request;
   }
 
-  // The jobs in one CompleteJobs call, each job's outcome its own: stored,
-  // refused (dropped, as Upload drops one), or to be sent again with the
-  // others still to land. A coordinator without CompleteJobs gets the jobs
-  // one by one, from then on.
+  // Sends the jobs in one CompleteJobs call, or, to a coordinator without
+  // it (from its first UNIMPLEMENTED on), in a CompleteJob call each, whose
+  // status is then the job's outcome.
+  absl::Status Send(const v1::CompleteJobsRequest& request, v1::CompleteJobsResponse* response) {
+    if (!one_job_uploads_) {
+      const absl::Status status = coordinator_->CompleteJobs(request, response);
+      if (status.code() != absl::StatusCode::kUnimplemented) return status;
+      LogInfo("the coordinator takes one job an upload: uploading so from now on");
+      one_job_uploads_ = true;
+      response->Clear();
+    }
+    for (const v1::CompleteJobRequest& job : request.jobs()) {
+      const absl::Status status = coordinator_->CompleteJob(job);
+      v1::JobOutcome* outcome = response->add_outcomes();
+      outcome->set_job_id(job.job_id());
+      outcome->set_code(static_cast<int>(status.code()));
+      outcome->set_message(std::string(status.message()));
+    }
+    return absl::OkStatus();
+  }
+
+  // The jobs' upload (Send), each job's outcome its own: stored, refused
+  // (dropped), or sent again, with the others still to land, after a wait.
   void UploadAll(const std::vector<std::shared_ptr<HeldJob>>& jobs) {
     std::vector<const HeldJob*> left;
     for (const std::shared_ptr<HeldJob>& job : jobs) {
@@ -561,13 +577,7 @@ class Worker::Impl {
     double backoff = 0.1;
     while (!left.empty()) {
       v1::CompleteJobsResponse response;
-      absl::Status status = coordinator_->CompleteJobs(request, &response);
-      if (status.code() == absl::StatusCode::kUnimplemented) {
-        LogInfo("the coordinator takes one job an upload: uploading so from now on");
-        one_job_uploads_ = true;
-        for (const HeldJob* job : left) Upload(*job);
-        return;
-      }
+      absl::Status status = Send(request, &response);
       if (status.ok() && response.outcomes_size() != request.jobs_size()) {
         status =
             absl::InternalError(absl::StrCat("the coordinator answered ", response.outcomes_size(),
@@ -601,35 +611,6 @@ class Worker::Impl {
       backoff = std::min(2 * backoff, options_.max_backoff_s);
       left = std::move(again);
       request = std::move(retry);
-    }
-  }
-
-  void Upload(const HeldJob& job) {
-    if (job.revoked.load()) {
-      ++stats_->jobs_refused;
-      LogWarning("job ", job.job.job_id(), ": lease revoked, result dropped");
-      return;
-    }
-    const v1::CompleteJobRequest request = Completion(job);
-    double backoff = 0.1;
-    while (true) {
-      const absl::Status status = coordinator_->CompleteJob(request);
-      if (status.ok()) {
-        ++stats_->jobs_done;
-        stats_->points_done += job.specs.size();
-        return;
-      }
-      if (UploadCannotLand(status.code())) {
-        ++stats_->jobs_refused;
-        LogWarning("job ", job.job.job_id(), ": result refused: ", status.message());
-        return;
-      }
-      if (PastDeadline()) {
-        LogWarning("job ", job.job.job_id(), ": could not upload before the grace period ended");
-        return;
-      }
-      WaitToRetry(backoff, /*stoppable=*/false);  // uploads go on while stopping
-      backoff = std::min(2 * backoff, options_.max_backoff_s);
     }
   }
 
