@@ -79,6 +79,22 @@ class Statement {
   Statement& BindOptBlob(int i, const std::optional<std::string>& v) {
     return v.has_value() ? BindBlob(i, *v) : BindNull(i);
   }
+  // As BindText and BindBlob, without copying the bytes: they must stay
+  // where they are until this statement is reset or destroyed.
+  Statement& BindBorrowedText(int i, absl::string_view v) {
+    return Note(sqlite3_bind_text64(stmt_, i, v.data() != nullptr ? v.data() : "", v.size(),
+                                    SQLITE_STATIC, SQLITE_UTF8));
+  }
+  Statement& BindBorrowedBlob(int i, absl::string_view v) {
+    if (v.empty()) return Note(sqlite3_bind_zeroblob(stmt_, i, 0));
+    return Note(sqlite3_bind_blob64(stmt_, i, v.data(), v.size(), SQLITE_STATIC));
+  }
+  // Ready to run again, every parameter NULL (as when it was prepared).
+  void Reset() {
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+    bind_status_ = absl::OkStatus();
+  }
 
   // True when a row is ready, false when the statement is done.
   absl::StatusOr<bool> Step() {

@@ -40,6 +40,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstdint>
@@ -529,6 +530,12 @@ class SqliteStore : public Store {
 
   absl::Mutex mu_;  // serialises every use of the connection
   SqliteConnection conn_ ABSL_GUARDED_BY(mu_);
+  // Where StoreResult encodes a row's arrays, kept from row to row so that
+  // a row allocates nothing once they have grown.
+  struct RowBuffers {
+    std::array<std::string, 11> blobs;
+  };
+  RowBuffers row_buffers_ ABSL_GUARDED_BY(mu_);
   const int lock_fd_;
   const StoreOptions options_;
   GroupCommit group_;  // runs Write's bodies on conn_, under mu_
@@ -1085,6 +1092,10 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
     CLPSWEEP_ASSIGN_OR_RETURN(Statement old, Prepare("DELETE FROM results WHERE point_id = ?1"));
     CLPSWEEP_RETURN_IF_ERROR(old.BindInt(1, point_id).Run());
   }
+  // The rows' texts and arrays are bound where they are, not copied: the
+  // arrays are encoded into the writer's buffers, which outlive each
+  // statement's run.
+  RowBuffers& b = row_buffers_;
   {
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
@@ -1094,10 +1105,10 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
                 " settle_step, dim_l_min, dim_l_max, dim_l_std, dim_l_blocks, settle_steps,"
                 " point_id) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14,"
                 " ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27)"));
-    s.BindText(1, key)
+    s.BindBorrowedText(1, key)
         .BindInt(27, point_id)
-        .BindText(2, engine::PointStatusName(result.status))
-        .BindText(3, result.error)
+        .BindBorrowedText(2, engine::PointStatusName(result.status))
+        .BindBorrowedText(3, result.error)
         .BindReal(4, result.stop_time)
         .BindReal(5, result.tracking_error_max)
         .BindReal(6, result.mu_min)
@@ -1108,25 +1119,24 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
         .BindReal(11, result.lambda1)
         .BindReal(12, result.lambda2)
         .BindOptReal(13, result.dim_l)
-        .BindText(14, result.dim_l_reason)
+        .BindBorrowedText(14, result.dim_l_reason)
         .BindInt(15, static_cast<int64_t>(result.joints.size()))
         .BindReal(16, now)
-        .BindBlob(17, EncodeF64(result.q0))
+        .BindBorrowedBlob(17, EncodeF64(result.q0, &b.blobs[0]))
         .BindInt(18, result.transient_cycles)
         .BindInt(19, result.settled)
-        .BindText(20, engine::RegimeName(result.regime))
+        .BindBorrowedText(20, engine::RegimeName(result.regime))
         .BindOptReal(21, result.settle_step)
-        .BindBlob(26, EncodeF64(result.settle_steps));
+        .BindBorrowedBlob(26, EncodeF64(result.settle_steps, &b.blobs[1]));
     if (result.dim_l_blocks) {
       s.BindReal(22, result.dim_l_blocks->min)
           .BindReal(23, result.dim_l_blocks->max)
           .BindReal(24, result.dim_l_blocks->std)
-          .BindBlob(25, EncodeF64(result.dim_l_blocks->values));
+          .BindBorrowedBlob(25, EncodeF64(result.dim_l_blocks->values, &b.blobs[2]));
     }
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
   }
-  for (size_t i = 0; i < result.joints.size(); ++i) {
-    const engine::JointMetrics& j = result.joints[i];
+  if (!result.joints.empty()) {
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
         Prepare("INSERT INTO result_joints (point_id, joint, drift, dc, dim_c, dim_c_r2,"
@@ -1136,60 +1146,66 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
                 " response_bins, dim_c_stderr) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10,"
                 " ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, ?20, ?21, ?22, ?23, ?24, ?25, ?26,"
                 " ?27, ?28)"));
-    s.BindInt(1, point_id)
-        .BindInt(2, static_cast<int64_t>(i))
-        .BindReal(3, j.drift)
-        .BindReal(4, j.dc)
-        .BindInt(7, j.spectrum.has_value())
-        .BindInt(9, j.phase_plane.has_value())
-        .BindInt(10, j.response.has_value());
-    if (j.dim_c) {
-      std::vector<int64_t> level, count;
-      std::vector<double> eps;
-      for (const engine::BoxCount& c : j.dim_c->counts) {
-        level.push_back(c.j);
-        eps.push_back(c.eps);
-        count.push_back(c.count);
+    for (size_t i = 0; i < result.joints.size(); ++i) {
+      if (i > 0) s.Reset();
+      const engine::JointMetrics& j = result.joints[i];
+      s.BindInt(1, point_id)
+          .BindInt(2, static_cast<int64_t>(i))
+          .BindReal(3, j.drift)
+          .BindReal(4, j.dc)
+          .BindInt(7, j.spectrum.has_value())
+          .BindInt(9, j.phase_plane.has_value())
+          .BindInt(10, j.response.has_value());
+      if (j.dim_c) {
+        const absl::Span<const engine::BoxCount> counts = j.dim_c->counts;
+        s.BindReal(5, j.dim_c->dim)
+            .BindReal(6, j.dim_c->r2)
+            .BindOptReal(28, j.dim_c->stderr_dim)
+            .BindBorrowedBlob(
+                17, EncodeEachI64(counts, [](const engine::BoxCount& c) { return c.j; },
+                                  &b.blobs[0]))
+            .BindBorrowedBlob(
+                18, EncodeEachF64(counts, [](const engine::BoxCount& c) { return c.eps; },
+                                  &b.blobs[1]))
+            .BindBorrowedBlob(
+                19, EncodeEachI64(counts, [](const engine::BoxCount& c) { return c.count; },
+                                  &b.blobs[2]));
       }
-      s.BindReal(5, j.dim_c->dim)
-          .BindReal(6, j.dim_c->r2)
-          .BindOptReal(28, j.dim_c->stderr_dim)
-          .BindBlob(17, EncodeI64(level))
-          .BindBlob(18, EncodeF64(eps))
-          .BindBlob(19, EncodeI64(count));
-    }
-    if (j.spectrum) {
-      s.BindReal(8, j.spectrum->dc)
-          .BindBlob(20, EncodeF64(j.spectrum->ratio))
-          .BindBlob(21, EncodeF64(j.spectrum->magnitude));
-    }
-    if (j.phase_plane) {
-      s.BindBlob(22, EncodeF64(j.phase_plane->q)).BindBlob(23, EncodeF64(j.phase_plane->qd));
-    }
-    if (j.response) {
-      const engine::JointResponse& response = *j.response;
-      if (response.fit) {
-        s.BindReal(11, response.fit->model.k)
-            .BindReal(12, response.fit->model.a)
-            .BindReal(13, response.fit->model.b)
-            .BindReal(14, response.fit->model.alpha)
-            .BindReal(15, response.fit->rms_db);
+      if (j.spectrum) {
+        s.BindReal(8, j.spectrum->dc)
+            .BindBorrowedBlob(20, EncodeF64(j.spectrum->ratio, &b.blobs[3]))
+            .BindBorrowedBlob(21, EncodeF64(j.spectrum->magnitude, &b.blobs[4]));
       }
-      std::vector<double> w, re, im;
-      std::vector<int64_t> bins;
-      for (const engine::ResponseBand& band : response.bands) {
-        w.push_back(band.w);
-        re.push_back(band.g.real());
-        im.push_back(band.g.imag());
-        bins.push_back(band.bins);
+      if (j.phase_plane) {
+        s.BindBorrowedBlob(22, EncodeF64(j.phase_plane->q, &b.blobs[5]))
+            .BindBorrowedBlob(23, EncodeF64(j.phase_plane->qd, &b.blobs[6]));
       }
-      s.BindText(16, response.fit_error)
-          .BindBlob(24, EncodeF64(w))
-          .BindBlob(25, EncodeF64(re))
-          .BindBlob(26, EncodeF64(im))
-          .BindBlob(27, EncodeI64(bins));
+      if (j.response) {
+        const engine::JointResponse& response = *j.response;
+        if (response.fit) {
+          s.BindReal(11, response.fit->model.k)
+              .BindReal(12, response.fit->model.a)
+              .BindReal(13, response.fit->model.b)
+              .BindReal(14, response.fit->model.alpha)
+              .BindReal(15, response.fit->rms_db);
+        }
+        const absl::Span<const engine::ResponseBand> bands = response.bands;
+        s.BindBorrowedText(16, response.fit_error)
+            .BindBorrowedBlob(
+                24, EncodeEachF64(bands, [](const engine::ResponseBand& r) { return r.w; },
+                                  &b.blobs[7]))
+            .BindBorrowedBlob(
+                25, EncodeEachF64(bands, [](const engine::ResponseBand& r) { return r.g.real(); },
+                                  &b.blobs[8]))
+            .BindBorrowedBlob(
+                26, EncodeEachF64(bands, [](const engine::ResponseBand& r) { return r.g.imag(); },
+                                  &b.blobs[9]))
+            .BindBorrowedBlob(
+                27, EncodeEachI64(bands, [](const engine::ResponseBand& r) { return r.bins; },
+                                  &b.blobs[10]));
+      }
+      CLPSWEEP_RETURN_IF_ERROR(s.Run());
     }
-    CLPSWEEP_RETURN_IF_ERROR(s.Run());
   }
   if (result.lyapunov) CLPSWEEP_RETURN_IF_ERROR(StoreLyapunov(point_id, *result.lyapunov));
   // Every sweep holding the key has changed: its counts of results, and

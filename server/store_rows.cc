@@ -15,10 +15,6 @@ namespace clpsweep::server {
 namespace {
 
 // Little-endian, whatever the host's order.
-void StoreU64(uint64_t v, char* out) {
-  for (int i = 0; i < 8; ++i) out[i] = static_cast<char>((v >> (8 * i)) & 0xff);
-}
-
 uint64_t ReadU64(const char* p) {
   uint64_t v = 0;
   for (int i = 0; i < 8; ++i) v |= uint64_t{static_cast<unsigned char>(p[i])} << (8 * i);
@@ -28,17 +24,18 @@ uint64_t ReadU64(const char* p) {
 }  // namespace
 
 std::string EncodeF64(absl::Span<const double> values) {
-  std::string out(8 * values.size(), '\0');
-  for (size_t i = 0; i < values.size(); ++i) {
-    StoreU64(std::bit_cast<uint64_t>(values[i]), &out[8 * i]);
-  }
+  std::string out;
+  EncodeF64(values, &out);
   return out;
 }
 
+absl::string_view EncodeF64(absl::Span<const double> values, std::string* out) {
+  return EncodeEachF64(values, [](double v) { return v; }, out);
+}
+
 std::string EncodeI64(absl::Span<const int64_t> values) {
-  std::string out(8 * values.size(), '\0');
-  for (size_t i = 0; i < values.size(); ++i)
-    StoreU64(static_cast<uint64_t>(values[i]), &out[8 * i]);
+  std::string out;
+  EncodeEachI64(values, [](int64_t v) { return v; }, &out);
   return out;
 }
 

@@ -5,6 +5,7 @@
 #ifndef CLPSWEEP_SERVER_STORE_ROWS_H_
 #define CLPSWEEP_SERVER_STORE_ROWS_H_
 
+#include <bit>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -25,6 +26,14 @@ namespace clpsweep::server {
 // 8 is DATA_LOSS naming `column`.
 std::string EncodeF64(absl::Span<const double> values);
 std::string EncodeI64(absl::Span<const int64_t> values);
+// The same bytes into *out (its capacity kept, for a buffer reused across
+// rows), for the values or for a field of each item, get(item). Returns
+// *out.
+absl::string_view EncodeF64(absl::Span<const double> values, std::string* out);
+template <typename Item, typename Get>
+absl::string_view EncodeEachF64(absl::Span<const Item> items, Get get, std::string* out);
+template <typename Item, typename Get>
+absl::string_view EncodeEachI64(absl::Span<const Item> items, Get get, std::string* out);
 absl::StatusOr<std::vector<double>> DecodeF64(absl::string_view bytes, absl::string_view column);
 absl::StatusOr<std::vector<int64_t>> DecodeI64(absl::string_view bytes, absl::string_view column);
 
@@ -80,6 +89,33 @@ absl::StatusOr<engine::JointMetrics> ReadJoint(const Statement& s, bool with_arr
 
 // The bytes of a result's arrays, as the export pages count them.
 int64_t ArrayBytes(const engine::PointResult& r);
+
+namespace rows_internal {
+// Little-endian, whatever the host's order.
+inline void StoreU64(uint64_t v, char* out) {
+  for (int i = 0; i < 8; ++i) out[i] = static_cast<char>((v >> (8 * i)) & 0xff);
+}
+}  // namespace rows_internal
+
+template <typename Item, typename Get>
+absl::string_view EncodeEachF64(absl::Span<const Item> items, Get get, std::string* out) {
+  out->resize(8 * items.size());
+  for (size_t i = 0; i < items.size(); ++i) {
+    rows_internal::StoreU64(std::bit_cast<uint64_t>(static_cast<double>(get(items[i]))),
+                            &(*out)[8 * i]);
+  }
+  return *out;
+}
+
+template <typename Item, typename Get>
+absl::string_view EncodeEachI64(absl::Span<const Item> items, Get get, std::string* out) {
+  out->resize(8 * items.size());
+  for (size_t i = 0; i < items.size(); ++i) {
+    rows_internal::StoreU64(static_cast<uint64_t>(static_cast<int64_t>(get(items[i]))),
+                            &(*out)[8 * i]);
+  }
+  return *out;
+}
 
 }  // namespace clpsweep::server
 
