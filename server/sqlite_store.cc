@@ -478,12 +478,20 @@ class SqliteStore : public Store {
   absl::Status AddCounts(int64_t sweep_id, const CountDelta& d);
   // Writes a batch's counts, one UPDATE a sweep, and empties it.
   absl::Status FlushCounts(CountBatch* batch);
+  // What a closing job's points hold, rows of sweep_points each: with a
+  // FAILED result, and with none.
+  struct JobTally {
+    int64_t failed = 0;
+    int64_t without_result = 0;
+  };
   // SetJobState from state `from` to `to`, and the sweep's counts with it
-  // (into `batch` when given, for the caller to flush).
+  // (into `batch` when given, for the caller to flush). A job that closes
+  // reads its points' results for them, unless the caller knows them
+  // (`tally`, as read in this transaction).
   // REQUIRES: the job is in `from` (QUEUED or LEASED).
   absl::Status MoveJob(int64_t job_id, int64_t sweep_id, absl::string_view from,
                        absl::string_view to, absl::string_view error, double now,
-                       CountBatch* batch = nullptr);
+                       CountBatch* batch = nullptr, const JobTally* tally = nullptr);
   // The state of the job of sweep_id holding its point idx; empty for none.
   absl::StatusOr<std::string> JobStateOfPoint(int64_t sweep_id, int64_t idx);
   // What the store holds under a key, when the caller has read it in the
@@ -1031,23 +1039,28 @@ absl::Status SqliteStore::FlushCounts(CountBatch* batch) {
 
 absl::Status SqliteStore::MoveJob(int64_t job_id, int64_t sweep_id, absl::string_view from,
                                   absl::string_view to, absl::string_view error, double now,
-                                  CountBatch* batch) {
+                                  CountBatch* batch, const JobTally* tally) {
   CountDelta d;
   if (from == "LEASED") --d.jobs_leased;
   if (to == "LEASED") ++d.jobs_leased;
   if (IsOpen(from) && !IsOpen(to)) {
     // Its points' FAILED results are settled now, and those without a
     // result count as failed when it fails for good.
-    CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                              Prepare("SELECT coalesce(sum(r.status = 'FAILED'), 0),"
-                                      " coalesce(sum(r.point_id IS NULL), 0)"
-                                      " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = ?2"
-                                      " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
-                                      " LEFT JOIN results r ON r.point_id = sp.point_id"
-                                      " WHERE j.id = ?1 AND sp.job_id = ?1"));
-    CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, sweep_id).Step().status());
-    d.failed_open -= s.Int(0);
-    if (to == "FAILED") d.failed_no_result += s.Int(1);
+    JobTally read;
+    if (tally == nullptr) {
+      CLPSWEEP_ASSIGN_OR_RETURN(
+          Statement s, Prepare("SELECT coalesce(sum(r.status = 'FAILED'), 0),"
+                               " coalesce(sum(r.point_id IS NULL), 0)"
+                               " FROM jobs j CROSS JOIN sweep_points sp ON sp.sweep_id = ?2"
+                               " AND sp.idx BETWEEN j.first_idx AND j.last_idx"
+                               " LEFT JOIN results r ON r.point_id = sp.point_id"
+                               " WHERE j.id = ?1 AND sp.job_id = ?1"));
+      CLPSWEEP_RETURN_IF_ERROR(s.BindInt(1, job_id).BindInt(2, sweep_id).Step().status());
+      read = {.failed = s.Int(0), .without_result = s.Int(1)};
+      tally = &read;
+    }
+    d.failed_open -= tally->failed;
+    if (to == "FAILED") d.failed_no_result += tally->without_result;
     if (to == "CANCELLED") {
       ++d.jobs_cancelled;
     } else {
@@ -2076,6 +2089,7 @@ absl::Status SqliteStore::CompleteJobLocked(int64_t job_id, int64_t lease_token,
   struct KeyHeld {
     int64_t point_id = 0;
     Held held = Held::kNothing;
+    bool failed = false;  // its result is FAILED once this job's is stored
   };
   std::map<std::string, KeyHeld> keys;
   for (const JobPoint& p : points) {
@@ -2107,11 +2121,18 @@ absl::Status SqliteStore::CompleteJobLocked(int64_t job_id, int64_t lease_token,
   std::set<int64_t> touched = {job.sweep_id};
   CountBatch counts;
   for (const KeyedResult& r : results) {
-    const KeyHeld& at = keys[r.key];
-    CLPSWEEP_RETURN_IF_ERROR(
-        StoreResult(at.point_id, r.key, r.result, now, at.held, &touched, &counts).status());
+    KeyHeld& at = keys[r.key];
+    CLPSWEEP_ASSIGN_OR_RETURN(
+        const bool written,
+        StoreResult(at.point_id, r.key, r.result, now, at.held, &touched, &counts));
+    at.failed = written ? r.result.status == engine::PointStatus::kFailed : at.held == Held::kFailed;
   }
-  CLPSWEEP_RETURN_IF_ERROR(MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now, &counts));
+  // Every point has a result now, and the job's FAILED ones are those of
+  // its keys: no need to read them again.
+  JobTally tally;
+  for (const JobPoint& p : points) tally.failed += keys[p.ref.key].failed ? 1 : 0;
+  CLPSWEEP_RETURN_IF_ERROR(
+      MoveJob(job_id, job.sweep_id, "LEASED", "DONE", "", now, &counts, &tally));
   CLPSWEEP_RETURN_IF_ERROR(FlushCounts(&counts));
   for (int64_t sweep_id : touched) CLPSWEEP_RETURN_IF_ERROR(TouchSweep(sweep_id, now));
   return absl::OkStatus();
