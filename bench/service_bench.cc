@@ -7,7 +7,7 @@
 //     the same points.
 // Usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle]
 //                                [--repeat N] [--in-flight N] [--workers N]
-//                                [--one-job-uploads] [--preset NAME]
+//                                [--one-job-uploads] [--points N] [--preset NAME]
 //   --quick   small sizes, one repetition (the smoke run of CI)
 //   --part    measure only one of the figures; `store` (not run by default)
 //             sends the ingest traffic straight into the store, without
@@ -16,14 +16,20 @@
 //             Ingest reports the median rate; the overhead is the median of
 //             paired ratios, the plain loop and `clpsweep run` alternating
 //             first, so a change in the machine's load hits both sides.
-//   --in-flight  jobs a bench worker keeps uploading while it leases more
-//             (default 4, the jobs of one lease, in one CompleteJobs call;
-//             1: each job completed before the next is sent)
-//   --one-job-uploads  a CompleteJob call a job instead of one CompleteJobs
+//   Ingest's workers run as worker.cc does (a lease loop, and an upload
+//   loop sending every job finished meanwhile in one call), unless
+//   --in-flight N  they work in lockstep, as the bench's workers of earlier
+//             stops: each uploads a lease's jobs while it leases the next,
+//             and leases no more until at most N jobs are outstanding (4:
+//             one lease's; 1: each job completed before the next is sent)
+//   --one-job-uploads  in lockstep (4 jobs in flight unless --in-flight
+//             says), a CompleteJob call a job instead of one CompleteJobs
 //             call for a lease's jobs (as a worker uploads to a coordinator
 //             without CompleteJobs)
 //   --workers  ingest from N workers (the store: N callers) alone, instead
 //             of 1, 4 and 16 in turn
+//   --points  results an ingest or store measurement stores (default
+//             20,000; 500 with --quick)
 //   --preset  the overhead on a shipped preset's sweep (fig4: the paper's
 //             Fig. 4, 168 points of 500 cycles) instead of 56 points of 100
 //             cycles; plots are not drawn.
@@ -213,26 +219,166 @@ struct IngestSweep {
   std::unique_ptr<server::EmbeddedCoordinator> embedded;
 };
 
-// Workers that lease and complete jobs with canned results, as fast as the
-// coordinator lets them. Like a worker process (worker.cc), each uploads
-// the jobs done (here: a lease's, all done at once) in one CompleteJobs
-// call while it leases the next ones, with at most `in_flight` jobs
-// outstanding (1: lease, then complete each job in turn); with
-// `one_job_uploads`, a CompleteJob call a job, as worker.cc does with a
-// coordinator without CompleteJobs. A job the coordinator refuses ends the
-// bench.
-Ingest IngestRate(int points, int workers, int points_per_job, int in_flight,
-                  bool one_job_uploads) {
+// What the bench's workers share: a stub on a connection of its own, as a
+// worker process has (channels to the same address would otherwise share
+// one), the canned result, and how a job's completion is built from its
+// lease.
+struct BenchWorkers {
+  explicit BenchWorkers(const IngestSweep& sweep)
+      : address(sweep.embedded->loopback_address()),
+        bearer(absl::StrCat("Bearer ", IngestSweep::kWorkerToken)) {
+    wire::PointResultToProto(CannedResult(), &canned);
+    canned.set_engine_version(std::string(engine::EngineVersion()));
+  }
+
+  std::unique_ptr<v1::WorkerService::Stub> Stub() const {
+    grpc::ChannelArguments args;
+    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+    return v1::WorkerService::NewStub(
+        grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+  }
+
+  // The lease of at most 4 jobs (a one-thread worker's, threads x
+  // jobs_per_thread) on `context`: false once there is no job left.
+  bool Lease(v1::WorkerService::Stub* stub, const std::string& worker_id,
+             v1::LeaseJobsResponse* jobs) const {
+    grpc::ClientContext context;
+    context.AddMetadata("authorization", bearer);
+    v1::LeaseJobsRequest lease;
+    lease.set_worker_id(worker_id);
+    lease.set_engine_version(std::string(engine::EngineVersion()));
+    lease.set_max_jobs(4);
+    return stub->LeaseJobs(&context, lease, jobs).ok() && jobs->jobs_size() > 0;
+  }
+
+  // A job's upload: a canned result for each of its points.
+  void Complete(const v1::Job& job, const std::string& worker_id,
+                v1::CompleteJobRequest* complete) const {
+    complete->set_worker_id(worker_id);
+    complete->set_job_id(job.job_id());
+    complete->set_lease_token(job.lease_token());
+    complete->set_engine_version(std::string(engine::EngineVersion()));
+    for (const v1::PointJob& p : job.points()) {
+      v1::PointResult* r = complete->add_results();
+      *r = canned;
+      r->set_key(p.key());
+    }
+  }
+
+  // The first refusal of an upload, or "" when every job was stored.
+  static std::string Refused(const grpc::Status& status,
+                             const v1::CompleteJobsResponse& responses) {
+    if (!status.ok()) return absl::StrCat("upload refused: ", status.error_message());
+    for (const v1::JobOutcome& outcome : responses.outcomes()) {
+      if (outcome.code() != 0) {
+        return absl::StrCat("job ", outcome.job_id(), " refused: ", outcome.message());
+      }
+    }
+    return "";
+  }
+
+  // Keeps the first refusal, said once every worker has stopped (callbacks
+  // run on gRPC's threads, which must not end the process).
+  void Refuse(const std::string& why) {
+    if (why.empty()) return;
+    absl::MutexLock lock(&mu);
+    if (refusal.empty()) refusal = why;
+  }
+  bool AnyRefused() {
+    absl::MutexLock lock(&mu);
+    return !refusal.empty();
+  }
+  void DieIfRefused() {
+    absl::MutexLock lock(&mu);
+    if (!refusal.empty()) IngestSweep::Die(refusal);
+  }
+
+  const std::string address;
+  const std::string bearer;
+  v1::PointResult canned;
+  absl::Mutex mu;
+  std::string refusal ABSL_GUARDED_BY(mu);
+};
+
+// Workers as worker.cc runs them with one thread each, on jobs that finish
+// as soon as they are leased: a lease loop that leases up to 4 jobs at a
+// time, and an upload loop that sends every job finished since its last
+// upload (at most 64, worker.cc's kMaxJobsPerUpload) in one CompleteJobs
+// call, one call at a time. worker.cc leases on whatever waits to be
+// uploaded; a bench worker stops leasing while 64 finished jobs wait, so
+// that it holds no more than one upload's worth besides the one on the
+// wire. A job the coordinator refuses ends the bench.
+Ingest IngestAsWorkers(int points, int workers, int points_per_job) {
   IngestSweep sweep("ingest", points, points_per_job);
-  const std::string address = sweep.embedded->loopback_address();
-  v1::PointResult canned_wire;
-  wire::PointResultToProto(CannedResult(), &canned_wire);
-  canned_wire.set_engine_version(std::string(engine::EngineVersion()));
-  const std::string bearer = absl::StrCat("Bearer ", IngestSweep::kWorkerToken);
-  // The first refusal, said once every worker has stopped (the callbacks run
-  // on gRPC's threads, which must not end the process).
-  absl::Mutex refusal_mu;
-  std::string refusal;  // guarded by refusal_mu
+  BenchWorkers bench(sweep);
+  constexpr int kMaxJobsPerUpload = 64;
+  const Usage before = ProcessUsage();
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<std::thread> threads;
+  for (int w = 0; w < workers; ++w) {
+    threads.emplace_back([&, w] {
+      std::unique_ptr<v1::WorkerService::Stub> stub = bench.Stub();
+      const std::string worker_id = absl::StrCat("bench", w);
+      absl::Mutex mu;
+      absl::CondVar changed;
+      std::vector<v1::CompleteJobRequest> finished;  // guarded by mu
+      bool leasing = true;                           // guarded by mu
+      std::thread uploads([&] {
+        while (true) {
+          v1::CompleteJobsRequest request;
+          {
+            absl::MutexLock lock(&mu);
+            while (finished.empty() && leasing) changed.Wait(&mu);
+            if (finished.empty()) return;
+            for (v1::CompleteJobRequest& job : finished) *request.add_jobs() = std::move(job);
+            finished.clear();
+            changed.Signal();
+          }
+          grpc::ClientContext context;
+          context.AddMetadata("authorization", bench.bearer);
+          v1::CompleteJobsResponse response;
+          bench.Refuse(BenchWorkers::Refused(stub->CompleteJobs(&context, request, &response),
+                                             response));
+        }
+      });
+      while (!bench.AnyRefused()) {
+        {
+          absl::MutexLock lock(&mu);
+          while (static_cast<int>(finished.size()) >= kMaxJobsPerUpload) changed.Wait(&mu);
+        }
+        v1::LeaseJobsResponse jobs;
+        if (!bench.Lease(stub.get(), worker_id, &jobs)) break;
+        std::vector<v1::CompleteJobRequest> done(jobs.jobs_size());
+        for (int j = 0; j < jobs.jobs_size(); ++j) bench.Complete(jobs.jobs(j), worker_id, &done[j]);
+        absl::MutexLock lock(&mu);
+        for (v1::CompleteJobRequest& job : done) finished.push_back(std::move(job));
+        changed.Signal();
+      }
+      {
+        absl::MutexLock lock(&mu);
+        leasing = false;
+        changed.Signal();
+      }
+      uploads.join();
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  bench.DieIfRefused();
+  return sweep.Rate(Seconds(start), before);
+}
+
+// Workers that lease and upload in lockstep: each uploads a lease's jobs
+// in one CompleteJobs call while it leases the next ones, with at most
+// `in_flight` jobs outstanding, and leases no more until that many are
+// acknowledged (1: lease, then complete each job in turn); with
+// `one_job_uploads`, a CompleteJob call a job, as worker.cc does with a
+// coordinator without CompleteJobs. Less pipelined than worker.cc, whose
+// leases do not wait for its uploads: the bench's workers of earlier
+// stops. A job the coordinator refuses ends the bench.
+Ingest IngestInLockstep(int points, int workers, int points_per_job, int in_flight,
+                        bool one_job_uploads) {
+  IngestSweep sweep("ingest", points, points_per_job);
+  BenchWorkers bench(sweep);
 
   // One upload on the wire, owned by its callback: a job's CompleteJob, or
   // the jobs' CompleteJobs.
@@ -248,50 +394,25 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight,
   std::vector<std::thread> threads;
   for (int w = 0; w < workers; ++w) {
     threads.emplace_back([&, w] {
-      // A connection of its own, as a worker process has: channels to the
-      // same address would otherwise share one.
-      grpc::ChannelArguments args;
-      args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-      auto stub = v1::WorkerService::NewStub(
-          grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+      std::unique_ptr<v1::WorkerService::Stub> stub = bench.Stub();
       absl::Mutex mu;
       absl::CondVar settled;
       int outstanding = 0;  // guarded by mu
       const std::string worker_id = absl::StrCat("bench", w);
       while (true) {
-        grpc::ClientContext context;
-        context.AddMetadata("authorization", bearer);
-        v1::LeaseJobsRequest lease;
-        lease.set_worker_id(worker_id);
-        lease.set_engine_version(std::string(engine::EngineVersion()));
-        lease.set_max_jobs(4);
         v1::LeaseJobsResponse jobs;
-        if (!stub->LeaseJobs(&context, lease, &jobs).ok() || jobs.jobs_size() == 0) break;
-        {
-          absl::MutexLock lock(&refusal_mu);
-          if (!refusal.empty()) break;
-        }
+        if (!bench.Lease(stub.get(), worker_id, &jobs) || bench.AnyRefused()) break;
         // Each job's request, and the calls that carry them: one a job, or
         // one for the lease's jobs.
         const int calls = one_job_uploads ? jobs.jobs_size() : 1;
         for (int c = 0; c < calls; ++c) {
           auto* upload = new Upload;
-          upload->context.AddMetadata("authorization", bearer);
+          upload->context.AddMetadata("authorization", bench.bearer);
           const int first = one_job_uploads ? c : 0;
           const int last = one_job_uploads ? c + 1 : jobs.jobs_size();
           for (int j = first; j < last; ++j) {
-            const v1::Job& job = jobs.jobs(j);
-            v1::CompleteJobRequest& complete =
-                one_job_uploads ? upload->request : *upload->requests.add_jobs();
-            complete.set_worker_id(worker_id);
-            complete.set_job_id(job.job_id());
-            complete.set_lease_token(job.lease_token());
-            complete.set_engine_version(std::string(engine::EngineVersion()));
-            for (const v1::PointJob& p : job.points()) {
-              v1::PointResult* r = complete.add_results();
-              *r = canned_wire;
-              r->set_key(p.key());
-            }
+            bench.Complete(jobs.jobs(j), worker_id,
+                           one_job_uploads ? &upload->request : upload->requests.add_jobs());
           }
           const int n = last - first;  // jobs in this call
           {
@@ -299,22 +420,8 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight,
             while (outstanding > 0 && outstanding + n > in_flight) settled.Wait(&mu);
             outstanding += n;
           }
-          auto done = [upload, n, &mu, &settled, &outstanding, &refusal_mu,
-                       &refusal](grpc::Status status) {
-            std::string refused;
-            if (!status.ok()) {
-              refused = absl::StrCat("upload refused: ", status.error_message());
-            } else {
-              for (const v1::JobOutcome& outcome : upload->responses.outcomes()) {
-                if (outcome.code() != 0 && refused.empty()) {
-                  refused = absl::StrCat("job ", outcome.job_id(), " refused: ", outcome.message());
-                }
-              }
-            }
-            if (!refused.empty()) {
-              absl::MutexLock lock(&refusal_mu);
-              if (refusal.empty()) refusal = refused;
-            }
+          auto done = [upload, n, &mu, &settled, &outstanding, &bench](grpc::Status status) {
+            bench.Refuse(BenchWorkers::Refused(status, upload->responses));
             delete upload;
             absl::MutexLock lock(&mu);
             outstanding -= n;
@@ -334,10 +441,7 @@ Ingest IngestRate(int points, int workers, int points_per_job, int in_flight,
     });
   }
   for (std::thread& t : threads) t.join();
-  {
-    absl::MutexLock lock(&refusal_mu);
-    if (!refusal.empty()) IngestSweep::Die(refusal);
-  }
+  bench.DieIfRefused();
   return sweep.Rate(Seconds(start), before);
 }
 
@@ -429,9 +533,10 @@ int main(int argc, char** argv) {
   std::string part;  // empty: both
   std::string preset;
   int repeat = 0;
-  int in_flight = 4;
+  int in_flight = 0;  // 0: workers as worker.cc; N: in lockstep, N jobs in flight
   std::vector<int> clients = {1, 4, 16};  // workers (ingest), callers (store)
   bool one_job_uploads = false;
+  int points = 0;  // 0: the default size
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--quick") {
@@ -448,36 +553,44 @@ int main(int argc, char** argv) {
       one_job_uploads = true;
     } else if (arg == "--workers" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
       clients = {std::atoi(argv[++i])};
+    } else if (arg == "--points" && i + 1 < argc && std::atoi(argv[i + 1]) > 0) {
+      points = std::atoi(argv[++i]);
     } else if (arg == "--preset" && i + 1 < argc) {
       preset = argv[++i];
     } else {
       std::cerr << "usage: clpsweep_service_bench [--quick] [--part ingest|store|run|settle] "
                    "[--repeat N] [--in-flight N] [--workers N] [--one-job-uploads] "
-                   "[--preset NAME]\n";
+                   "[--points N] [--preset NAME]\n";
       return 2;
     }
   }
   if (repeat == 0) repeat = quick ? 1 : 3;
+  if (points == 0) points = quick ? 500 : 20000;
+  if (one_job_uploads && in_flight == 0) in_flight = 4;  // a lockstep worker's uploads
 
   if (part.empty() || part == "ingest") {
-    const int points = quick ? 500 : 20000;
     for (int workers : clients) {
       std::vector<double> rates, cpus;
       for (int i = 0; i < repeat; ++i) {
         const clpsweep::Ingest ingest =
-            clpsweep::IngestRate(points, workers, 8, in_flight, one_job_uploads);
+            in_flight == 0
+                ? clpsweep::IngestAsWorkers(points, workers, 8)
+                : clpsweep::IngestInLockstep(points, workers, 8, in_flight, one_job_uploads);
         rates.push_back(ingest.rate);
         cpus.push_back(1e6 * ingest.cpu_per_result);
       }
+      const std::string model =
+          in_flight == 0 ? "as worker.cc"
+                         : absl::StrCat("in lockstep, ", in_flight, " jobs in flight",
+                                        one_job_uploads ? ", a call each" : "");
       std::cout << absl::StrFormat(
-          "ingest: %d results, %d workers, 8 points/job, %d jobs in flight%s: %.0f "
-          "results/s%s, cpu %.0f us/result\n",
-          points, workers, in_flight, one_job_uploads ? ", a call each" : "",
-          clpsweep::Median(rates), clpsweep::Spread(rates), clpsweep::Median(cpus));
+          "ingest: %d results, %d workers %s, 8 points/job: %.0f results/s%s, cpu %.0f "
+          "us/result\n",
+          points, workers, model, clpsweep::Median(rates), clpsweep::Spread(rates),
+          clpsweep::Median(cpus));
     }
   }
   if (part == "store") {
-    const int points = quick ? 500 : 20000;
     for (int callers : clients) {
       std::vector<double> rates, cpus;
       for (int i = 0; i < repeat; ++i) {
