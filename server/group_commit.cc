@@ -66,14 +66,15 @@ std::vector<GroupCommit::Pending*> GroupCommit::TakeQueued(size_t max) {
 std::vector<GroupCommit::Pending*> GroupCommit::CommitGroup() {
   std::vector<Pending*> group = TakeQueued(max_calls_);
   std::vector<Pending*> to_run = group;  // in this transaction, in order
+  bool savepoints = false;               // each call in a savepoint of its own
   while (true) {
     if (absl::Status begin = connection_->Exec("BEGIN IMMEDIATE"); !begin.ok()) {
       for (Pending* w : to_run) w->status = begin;
       return group;
     }
-    std::vector<Pending*> applied;  // released into the transaction
+    std::vector<Pending*> applied;  // their changes are in the transaction
     size_t next = 0;
-    bool abandoned = false;
+    bool again = false;  // the transaction is undone: its calls run again
     // Ends the transaction after a failure that leaves it unusable (SQLite
     // rolls a transaction back by itself on some errors, SQLITE_FULL for
     // one): `w` gets `status`, and what the transaction held is undone.
@@ -81,9 +82,9 @@ std::vector<GroupCommit::Pending*> GroupCommit::CommitGroup() {
       w->status = status.ok() ? absl::UnavailableError("the database rolled the transaction back")
                               : std::move(status);
       if (connection_->InTransaction()) connection_->Exec("ROLLBACK").IgnoreError();
-      abandoned = true;
+      again = true;
     };
-    while (!abandoned) {
+    while (!again) {
       if (next == to_run.size()) {
         // Calls that arrived while these ran join the same commit.
         std::vector<Pending*> more = TakeQueued(max_calls_ - group.size());
@@ -92,20 +93,25 @@ std::vector<GroupCommit::Pending*> GroupCommit::CommitGroup() {
         to_run.insert(to_run.end(), more.begin(), more.end());
       }
       Pending* w = to_run[next++];
-      if (absl::Status savepoint = connection_->Exec("SAVEPOINT store_call"); !savepoint.ok()) {
-        abandon(w, savepoint);
-        break;
+      if (savepoints) {
+        if (absl::Status savepoint = connection_->Exec("SAVEPOINT store_call"); !savepoint.ok()) {
+          abandon(w, savepoint);
+          break;
+        }
       }
+      const int64_t changes = connection_->Changes();
       absl::Status status = w->body();
       if (!connection_->InTransaction()) {
         abandon(w, status);
       } else if (status.ok()) {
-        if (absl::Status release = connection_->Exec("RELEASE store_call"); !release.ok()) {
+        if (!savepoints) {
+          applied.push_back(w);
+        } else if (absl::Status release = connection_->Exec("RELEASE store_call"); !release.ok()) {
           abandon(w, release);
         } else {
           applied.push_back(w);
         }
-      } else {
+      } else if (savepoints) {
         // The call failed: undo its writes and keep the others'.
         absl::Status undo = connection_->Exec("ROLLBACK TO store_call");
         if (undo.ok()) undo = connection_->Exec("RELEASE store_call");
@@ -114,15 +120,26 @@ std::vector<GroupCommit::Pending*> GroupCommit::CommitGroup() {
         } else {
           abandon(w, status);
         }
+      } else if (connection_->Changes() == changes) {
+        w->status = status;  // failed before changing anything: nothing to undo
+      } else {
+        // Failed after changing rows, which only the whole transaction can
+        // undo: the calls run again, this one with them, each in a
+        // savepoint.
+        connection_->Exec("ROLLBACK").IgnoreError();
+        savepoints = true;
+        --next;
+        again = true;
       }
     }
-    if (abandoned) {
+    if (again) {
       // What the transaction held is undone: its calls run again in a new
       // one, then those not run yet. Each pass settles at least one call
-      // (the one that failed), so this ends.
-      std::vector<Pending*> again = std::move(applied);
-      again.insert(again.end(), to_run.begin() + static_cast<ptrdiff_t>(next), to_run.end());
-      to_run = std::move(again);
+      // (the one that failed, in a savepoint or by abandoning the
+      // transaction) or turns savepoints on, so this ends.
+      std::vector<Pending*> rerun = std::move(applied);
+      rerun.insert(rerun.end(), to_run.begin() + static_cast<ptrdiff_t>(next), to_run.end());
+      to_run = std::move(rerun);
       if (to_run.empty()) return group;
       continue;
     }

@@ -2,20 +2,24 @@
 //
 // A call queues, and the first one to find no group running leads one. It
 // runs the queued calls in arrival order in one BEGIN IMMEDIATE
-// transaction, each inside a savepoint of its own, takes in those that
-// queue up while they run (at most max_calls in a group, so the first of
-// them waits for at most that many others), and commits once. A call that
-// fails is rolled back to its savepoint, so it changes nothing, and the
-// others go on; no call returns before the COMMIT that holds it has
-// returned. So every call is still atomic, and durable once it returns OK
-// when the connection syncs at each commit, while concurrent writers share
-// one commit and one sync instead of paying one each. A lone writer waits
-// for nobody.
+// transaction, takes in those that queue up while they run (at most
+// max_calls in a group, so the first of them waits for at most that many
+// others), and commits once; no call returns before the COMMIT that holds
+// it has returned. A call that fails changes nothing: one that failed
+// before changing a row has nothing to undo, and the others go on; one that
+// failed after changing rows has the transaction rolled back, and the
+// group runs again, each call inside a savepoint of its own, so that a
+// failed one is rolled back to its savepoint alone. (Savepoints cost every
+// call a copy of each page it touches first, and calls rarely fail once
+// they have written, so the group takes them only when one does.) So every
+// call is still atomic, and durable once it returns OK when the connection
+// syncs at each commit, while concurrent writers share one commit and one
+// sync instead of paying one each. A lone writer waits for nobody.
 //
 // When the database abandons a transaction by itself (SQLite rolls back on
 // SQLITE_FULL, for one), the call that was running gets its error and the
-// calls the transaction held run again in a fresh one: a call's body may
-// run more than once, so it must touch nothing but the database and its own
+// calls the transaction held run again in a fresh one. So a call's body may
+// run more than once, and must touch nothing but the database and its own
 // result.
 //
 // Nothing here knows what the calls write; the store (sqlite_store.cc) is
@@ -24,6 +28,7 @@
 #define CLPSWEEP_SERVER_GROUP_COMMIT_H_
 
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -43,6 +48,10 @@ class TransactionalConnection {
   virtual absl::Status Exec(const char* sql) = 0;
   // False once the database has ended the transaction (or before BEGIN).
   virtual bool InTransaction() const = 0;
+  // Rows changed so far by the statements that completed (one that fails
+  // undoes itself), never less than before: a call under which this did
+  // not move changed nothing.
+  virtual int64_t Changes() const = 0;
 };
 
 class GroupCommit {

@@ -1,6 +1,8 @@
 #include "server/group_commit.h"
 
+#include <algorithm>
 #include <atomic>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <thread>
@@ -48,12 +50,14 @@ class FakeConnection : public TransactionalConnection {
     return absl::OkStatus();
   }
   bool InTransaction() const override { return in_transaction_; }
+  int64_t Changes() const override { return writes_; }
 
   // A call's write, inside the transaction.
   void Write(const std::string& name) {
     EXPECT_TRUE(in_transaction_) << name << " wrote outside a transaction";
     log_.push_back("W:" + name);
     pending_.push_back(name);
+    ++writes_;
   }
   // The database gives up the transaction, as SQLite does on SQLITE_FULL.
   void AbandonTransaction() {
@@ -68,6 +72,7 @@ class FakeConnection : public TransactionalConnection {
 
  private:
   bool in_transaction_ = false;
+  int64_t writes_ = 0;
   std::vector<std::string> pending_;
   size_t savepoint_start_ = 0;
 };
@@ -78,7 +83,11 @@ class GroupCommitTest : public ::testing::Test {
   FakeConnection conn_;
 };
 
-TEST_F(GroupCommitTest, ALoneCallIsOneTransactionWithASavepoint) {
+int Count(const std::vector<std::string>& log, const std::string& line) {
+  return static_cast<int>(std::count(log.begin(), log.end(), line));
+}
+
+TEST_F(GroupCommitTest, ALoneCallIsOneTransaction) {
   GroupCommit group(&conn_, &mu_, 64);
   const absl::Status s = group.Run([&] {
     mu_.AssertHeld();
@@ -86,26 +95,58 @@ TEST_F(GroupCommitTest, ALoneCallIsOneTransactionWithASavepoint) {
     return absl::OkStatus();
   });
   EXPECT_TRUE(s.ok()) << s;
-  EXPECT_EQ(conn_.log_, (std::vector<std::string>{"BEGIN IMMEDIATE", "SAVEPOINT store_call", "W:a",
-                                                  "RELEASE store_call", "COMMIT"}));
+  EXPECT_EQ(conn_.log_, (std::vector<std::string>{"BEGIN IMMEDIATE", "W:a", "COMMIT"}));
   EXPECT_EQ(conn_.committed_, std::vector<std::string>{"a"});
 }
 
+// A call that fails after writing is undone with the transaction, and runs
+// again in a savepoint of its own, which it is rolled back to.
 TEST_F(GroupCommitTest, AFailedCallIsUndoneAloneAndReturnsItsError) {
   GroupCommit group(&conn_, &mu_, 64);
+  int runs = 0;
   const absl::Status bad = group.Run([&] {
+    ++runs;
     conn_.Write("half");
     return absl::InvalidArgumentError("no");
   });
   EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(bad.message(), "no");
   EXPECT_TRUE(conn_.committed_.empty());
-  EXPECT_EQ(conn_.log_[3], "ROLLBACK TO store_call");
+  EXPECT_EQ(runs, 2);
+  EXPECT_EQ(conn_.log_,
+            (std::vector<std::string>{"BEGIN IMMEDIATE", "W:half", "ROLLBACK", "BEGIN IMMEDIATE",
+                                      "SAVEPOINT store_call", "W:half", "ROLLBACK TO store_call",
+                                      "RELEASE store_call", "COMMIT"}));
 }
 
-// Calls given together (RunAll) are queued together: one transaction, each
-// call in a savepoint of its own, one COMMIT; a failed one is undone alone
-// and its status is in its place.
+// A call that fails before writing has nothing to undo: the others commit
+// without a savepoint or a second run.
+TEST_F(GroupCommitTest, ACallThatFailsBeforeWritingNeedsNoUndo) {
+  GroupCommit group(&conn_, &mu_, 64);
+  std::vector<int> runs(4);
+  std::vector<std::function<absl::Status()>> bodies;
+  for (int i = 0; i < 4; ++i) {
+    bodies.push_back([&, i] {
+      ++runs[i];
+      if (i == 1) return absl::FailedPreconditionError("stale lease");
+      conn_.Write(std::to_string(i));
+      return absl::OkStatus();
+    });
+  }
+  const std::vector<absl::FunctionRef<absl::Status()>> calls(bodies.begin(), bodies.end());
+  const std::vector<absl::Status> status = group.RunAll(calls);
+  for (int i : {0, 2, 3}) EXPECT_TRUE(status[i].ok()) << i << ": " << status[i];
+  EXPECT_EQ(status[1].code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(runs, (std::vector<int>{1, 1, 1, 1}));
+  EXPECT_EQ(conn_.log_, (std::vector<std::string>{"BEGIN IMMEDIATE", "W:0", "W:2", "W:3",
+                                                  "COMMIT"}));
+  EXPECT_EQ(conn_.committed_, (std::vector<std::string>{"0", "2", "3"}));
+}
+
+// Calls given together (RunAll) are queued together: one transaction, one
+// COMMIT; one that fails after writing makes the group run again, each
+// call in a savepoint of its own, so that it is undone alone and its
+// status is in its place. The next group goes without savepoints again.
 TEST_F(GroupCommitTest, CallsGivenTogetherShareOneCommitAndFailAlone) {
   GroupCommit group(&conn_, &mu_, 64);
   std::vector<std::function<absl::Status()>> bodies;
@@ -123,9 +164,18 @@ TEST_F(GroupCommitTest, CallsGivenTogetherShareOneCommitAndFailAlone) {
   EXPECT_EQ(status[1].code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_EQ(conn_.commits_, 1);
   EXPECT_EQ(conn_.committed_, (std::vector<std::string>{"0", "2", "3"}));
-  int savepoints = 0;
-  for (const std::string& line : conn_.log_) savepoints += line == "SAVEPOINT store_call";
-  EXPECT_EQ(savepoints, 4);
+  EXPECT_EQ(Count(conn_.log_, "ROLLBACK"), 1);  // after 0 and 1 ran
+  EXPECT_EQ(Count(conn_.log_, "SAVEPOINT store_call"), 4);
+  EXPECT_EQ(Count(conn_.log_, "ROLLBACK TO store_call"), 1);
+
+  conn_.log_.clear();
+  EXPECT_TRUE(group
+                  .Run([&] {
+                    conn_.Write("next");
+                    return absl::OkStatus();
+                  })
+                  .ok());
+  EXPECT_EQ(conn_.log_, (std::vector<std::string>{"BEGIN IMMEDIATE", "W:next", "COMMIT"}));
 }
 
 // More calls given together than a group holds take as many groups.
@@ -146,17 +196,21 @@ TEST_F(GroupCommitTest, CallsGivenTogetherPastAGroupTakeMoreCommits) {
 }
 
 // Calls that queue while a group runs join its transaction: one COMMIT for
-// all, their bodies in arrival order, a failed one undone alone.
+// all, their bodies in arrival order, a failed one undone alone (the ones
+// before it and itself run again, each in a savepoint).
 TEST_F(GroupCommitTest, CallsQueuedMeanwhileShareOneCommit) {
   GroupCommit group(&conn_, &mu_, 64);
   absl::Notification first_running, release_first;
   std::vector<absl::Status> status(5);
   std::vector<std::thread> threads;
+  std::atomic<int> runs_of_first{0};
   threads.emplace_back([&] {
     status[0] = group.Run([&] {
       conn_.Write("0");
-      first_running.Notify();
-      release_first.WaitForNotification();
+      if (runs_of_first++ == 0) {
+        first_running.Notify();
+        release_first.WaitForNotification();
+      }
       return absl::OkStatus();
     });
   });
@@ -181,7 +235,7 @@ TEST_F(GroupCommitTest, CallsQueuedMeanwhileShareOneCommit) {
   for (const std::string& line : conn_.log_) {
     if (line.rfind("W:", 0) == 0) writes.push_back(line.substr(2));
   }
-  EXPECT_EQ(writes, (std::vector<std::string>{"0", "1", "2", "3", "4"}));
+  EXPECT_EQ(writes, (std::vector<std::string>{"0", "1", "2", "0", "1", "2", "3", "4"}));
 }
 
 TEST_F(GroupCommitTest, AGroupHoldsAtMostMaxCalls) {

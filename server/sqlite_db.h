@@ -172,6 +172,7 @@ class SqliteConnection : public TransactionalConnection {
   // Inside a transaction (SQLite may end one by itself, on SQLITE_FULL for
   // one).
   bool InTransaction() const override { return sqlite3_get_autocommit(db_) == 0; }
+  int64_t Changes() const override { return sqlite3_total_changes64(db_); }
   int64_t LastInsertRowid() const { return sqlite3_last_insert_rowid(db_); }
 
  private:
