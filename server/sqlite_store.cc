@@ -1933,20 +1933,23 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
     int64_t tokens = 0;
     bool full = false;
     while (!full && static_cast<int>(leased.size()) < max_jobs) {
-      std::vector<std::pair<int64_t, int64_t>> candidates;  // job id, sweep id
+      struct Candidate {
+        int64_t job_id, sweep_id, attempts;
+      };
+      std::vector<Candidate> candidates;
       {
-        CLPSWEEP_ASSIGN_OR_RETURN(Statement s,
-                                  Prepare("SELECT id, sweep_id FROM jobs WHERE state = 'QUEUED'"
-                                          " ORDER BY sweep_id, id LIMIT ?1"));
+        CLPSWEEP_ASSIGN_OR_RETURN(
+            Statement s, Prepare("SELECT id, sweep_id, attempts FROM jobs WHERE state = 'QUEUED'"
+                                 " ORDER BY sweep_id, id LIMIT ?1"));
         s.BindInt(1, std::min(max_jobs - static_cast<int>(leased.size()), 256));
         while (true) {
           CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
           if (!row) break;
-          candidates.push_back({s.Int(0), s.Int(1)});
+          candidates.push_back({s.Int(0), s.Int(1), s.Int(2)});
         }
       }
       if (candidates.empty()) break;
-      for (const auto& [job_id, sweep_id] : candidates) {
+      for (const auto& [job_id, sweep_id, attempts] : candidates) {
         CLPSWEEP_ASSIGN_OR_RETURN(std::vector<JobPoint> points, LoadJobPoints(job_id));
         // Another sweep's jobs may have stored every point of this one since
         // it was queued: there is nothing left to run.
@@ -1966,27 +1969,29 @@ absl::StatusOr<std::vector<LeasedJob>> SqliteStore::LeaseJobs(const std::string&
         }
         const int64_t token = *first_token + tokens++;
         {
+          // (Without RETURNING, which costs SQLite a table of its own a
+          // statement: the attempt is the one read above, plus this one.)
           CLPSWEEP_ASSIGN_OR_RETURN(
               Statement s,
-              Prepare("UPDATE jobs SET state = 'LEASED', attempts = attempts + 1,"
+              Prepare("UPDATE jobs SET state = 'LEASED', attempts = ?6,"
                       " lease_token = ?2, worker_id = ?3, lease_expires_at = ?4, updated_at = ?5"
-                      " WHERE id = ?1 RETURNING attempts"));
+                      " WHERE id = ?1"));
           s.BindInt(1, job_id)
               .BindInt(2, token)
-              .BindText(3, worker_id)
+              .BindBorrowedText(3, worker_id)
               .BindReal(4, now + ttl)
-              .BindReal(5, now);
-          CLPSWEEP_ASSIGN_OR_RETURN(const bool row, s.Step());
-          if (!row) return absl::InternalError("lease: job vanished");
+              .BindReal(5, now)
+              .BindInt(6, attempts + 1);
+          CLPSWEEP_RETURN_IF_ERROR(s.Run());
+          if (sqlite3_changes(conn_.db()) != 1) return absl::InternalError("lease: job vanished");
           LeasedJob job;
           job.job_id = job_id;
           job.lease_token = token;
           job.worker_id = worker_id;
           job.sweep_id = sweep_id;
-          job.attempt = static_cast<int>(s.Int(0));
+          job.attempt = static_cast<int>(attempts + 1);
           for (JobPoint& p : points) job.points.push_back(std::move(p.ref));
           leased.push_back(std::move(job));
-          CLPSWEEP_RETURN_IF_ERROR(s.Step().status());  // finish the statement
         }
         ++counts.deltas[sweep_id].jobs_leased;
         touched.insert(sweep_id);
