@@ -321,24 +321,33 @@ Ingest IngestAsWorkers(int points, int workers, int points_per_job) {
       const std::string worker_id = absl::StrCat("bench", w);
       absl::Mutex mu;
       absl::CondVar changed;
-      std::vector<v1::CompleteJobRequest> finished;  // guarded by mu
-      bool leasing = true;                           // guarded by mu
+      std::vector<v1::Job> finished;  // guarded by mu: done, not yet uploaded
+      bool leasing = true;            // guarded by mu
       std::thread uploads([&] {
         while (true) {
-          v1::CompleteJobsRequest request;
+          std::vector<v1::Job> jobs;
           {
             absl::MutexLock lock(&mu);
             while (finished.empty() && leasing) changed.Wait(&mu);
             if (finished.empty()) return;
-            for (v1::CompleteJobRequest& job : finished) *request.add_jobs() = std::move(job);
-            finished.clear();
+            const auto last = finished.begin() + std::min<ptrdiff_t>(
+                                                      kMaxJobsPerUpload,
+                                                      static_cast<ptrdiff_t>(finished.size()));
+            jobs.assign(std::make_move_iterator(finished.begin()), std::make_move_iterator(last));
+            finished.erase(finished.begin(), last);
             changed.Signal();
           }
+          // The upload's messages on an arena of its own, as a worker with
+          // many results to send would build them.
+          google::protobuf::Arena arena;
+          auto* request = google::protobuf::Arena::CreateMessage<v1::CompleteJobsRequest>(&arena);
+          auto* response =
+              google::protobuf::Arena::CreateMessage<v1::CompleteJobsResponse>(&arena);
+          for (const v1::Job& job : jobs) bench.Complete(job, worker_id, request->add_jobs());
           grpc::ClientContext context;
           context.AddMetadata("authorization", bench.bearer);
-          v1::CompleteJobsResponse response;
-          bench.Refuse(BenchWorkers::Refused(stub->CompleteJobs(&context, request, &response),
-                                             response));
+          bench.Refuse(BenchWorkers::Refused(stub->CompleteJobs(&context, *request, response),
+                                             *response));
         }
       });
       while (!bench.AnyRefused()) {
@@ -348,10 +357,8 @@ Ingest IngestAsWorkers(int points, int workers, int points_per_job) {
         }
         v1::LeaseJobsResponse jobs;
         if (!bench.Lease(stub.get(), worker_id, &jobs)) break;
-        std::vector<v1::CompleteJobRequest> done(jobs.jobs_size());
-        for (int j = 0; j < jobs.jobs_size(); ++j) bench.Complete(jobs.jobs(j), worker_id, &done[j]);
         absl::MutexLock lock(&mu);
-        for (v1::CompleteJobRequest& job : done) finished.push_back(std::move(job));
+        for (v1::Job& job : *jobs.mutable_jobs()) finished.push_back(std::move(job));
         changed.Signal();
       }
       {
