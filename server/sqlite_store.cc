@@ -647,11 +647,27 @@ void SqliteStore::CheckpointLoop() {
     // or to the writer's own once the WAL is past kInlineCheckpointFactor
     // times checkpoint_pages.
     sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
-    // Then what was committed during it, with the writer held, so that the
+    // SQLite syncs the file only after a checkpoint that reaches the WAL's
+    // end, which one beside a busy writer seldom does; the next one, with
+    // the writer held, would then sync everything this one copied (some
+    // 32 MiB at the default threshold: 35-65 ms of a stalled writer). The
+    // file is synced here instead, beside the writer. An error is the next
+    // sync's to meet.
+    sqlite3_file* file = nullptr;
+    if (sqlite3_file_control(checkpoint_db_, "main", SQLITE_FCNTL_FILE_POINTER, &file) ==
+            SQLITE_OK &&
+        file != nullptr && file->pMethods != nullptr) {
+      file->pMethods->xSync(file, SQLITE_SYNC_NORMAL);
+    }
+    // Then what was committed meanwhile, with the writer held, so that the
     // WAL is copied whole and the next write starts it over from its first
     // page instead of growing it.
     absl::MutexLock writer(&mu_);
     sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+    // What commits asked for meanwhile, they asked of a WAL that is now
+    // copied whole: the next write starts it over.
+    absl::MutexLock lock(&checkpoint_mu_);
+    checkpoint_due_ = false;
   }
 }
 
