@@ -330,9 +330,9 @@ Ingest IngestAsWorkers(int points, int workers, int points_per_job) {
             absl::MutexLock lock(&mu);
             while (finished.empty() && leasing) changed.Wait(&mu);
             if (finished.empty()) return;
-            const auto last = finished.begin() + std::min<ptrdiff_t>(
-                                                      kMaxJobsPerUpload,
-                                                      static_cast<ptrdiff_t>(finished.size()));
+            const auto last =
+                finished.begin() +
+                std::min<ptrdiff_t>(kMaxJobsPerUpload, static_cast<ptrdiff_t>(finished.size()));
             jobs.assign(std::make_move_iterator(finished.begin()), std::make_move_iterator(last));
             finished.erase(finished.begin(), last);
             changed.Signal();
@@ -341,13 +341,12 @@ Ingest IngestAsWorkers(int points, int workers, int points_per_job) {
           // many results to send would build them.
           google::protobuf::Arena arena;
           auto* request = google::protobuf::Arena::CreateMessage<v1::CompleteJobsRequest>(&arena);
-          auto* response =
-              google::protobuf::Arena::CreateMessage<v1::CompleteJobsResponse>(&arena);
+          auto* response = google::protobuf::Arena::CreateMessage<v1::CompleteJobsResponse>(&arena);
           for (const v1::Job& job : jobs) bench.Complete(job, worker_id, request->add_jobs());
           grpc::ClientContext context;
           context.AddMetadata("authorization", bench.bearer);
-          bench.Refuse(BenchWorkers::Refused(stub->CompleteJobs(&context, *request, response),
-                                             *response));
+          bench.Refuse(
+              BenchWorkers::Refused(stub->CompleteJobs(&context, *request, response), *response));
         }
       });
       while (!bench.AnyRefused()) {
@@ -586,10 +585,10 @@ int main(int argc, char** argv) {
         rates.push_back(ingest.rate);
         cpus.push_back(1e6 * ingest.cpu_per_result);
       }
-      const std::string model =
-          in_flight == 0 ? "as worker.cc"
-                         : absl::StrCat("in lockstep, ", in_flight, " jobs in flight",
-                                        one_job_uploads ? ", a call each" : "");
+      const std::string model = in_flight == 0
+                                    ? "as worker.cc"
+                                    : absl::StrCat("in lockstep, ", in_flight, " jobs in flight",
+                                                   one_job_uploads ? ", a call each" : "");
       std::cout << absl::StrFormat(
           "ingest: %d results, %d workers %s, 8 points/job: %.0f results/s%s, cpu %.0f "
           "us/result\n",

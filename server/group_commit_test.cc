@@ -138,8 +138,8 @@ TEST_F(GroupCommitTest, ACallThatFailsBeforeWritingNeedsNoUndo) {
   for (int i : {0, 2, 3}) EXPECT_TRUE(status[i].ok()) << i << ": " << status[i];
   EXPECT_EQ(status[1].code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_EQ(runs, (std::vector<int>{1, 1, 1, 1}));
-  EXPECT_EQ(conn_.log_, (std::vector<std::string>{"BEGIN IMMEDIATE", "W:0", "W:2", "W:3",
-                                                  "COMMIT"}));
+  EXPECT_EQ(conn_.log_,
+            (std::vector<std::string>{"BEGIN IMMEDIATE", "W:0", "W:2", "W:3", "COMMIT"}));
   EXPECT_EQ(conn_.committed_, (std::vector<std::string>{"0", "2", "3"}));
 }
 

@@ -1187,18 +1187,15 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
           .BindInt(10, j.response.has_value());
       if (j.dim_c) {
         const absl::Span<const engine::BoxCount> counts = j.dim_c->counts;
+        const auto level = [](const engine::BoxCount& c) { return c.j; };
+        const auto eps = [](const engine::BoxCount& c) { return c.eps; };
+        const auto count = [](const engine::BoxCount& c) { return c.count; };
         s.BindReal(5, j.dim_c->dim)
             .BindReal(6, j.dim_c->r2)
             .BindOptReal(28, j.dim_c->stderr_dim)
-            .BindBorrowedBlob(
-                17, EncodeEachI64(counts, [](const engine::BoxCount& c) { return c.j; },
-                                  &b.blobs[0]))
-            .BindBorrowedBlob(
-                18, EncodeEachF64(counts, [](const engine::BoxCount& c) { return c.eps; },
-                                  &b.blobs[1]))
-            .BindBorrowedBlob(
-                19, EncodeEachI64(counts, [](const engine::BoxCount& c) { return c.count; },
-                                  &b.blobs[2]));
+            .BindBorrowedBlob(17, EncodeEachI64(counts, level, &b.blobs[0]))
+            .BindBorrowedBlob(18, EncodeEachF64(counts, eps, &b.blobs[1]))
+            .BindBorrowedBlob(19, EncodeEachI64(counts, count, &b.blobs[2]));
       }
       if (j.spectrum) {
         s.BindReal(8, j.spectrum->dc)
@@ -1219,19 +1216,15 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
               .BindReal(15, response.fit->rms_db);
         }
         const absl::Span<const engine::ResponseBand> bands = response.bands;
+        const auto w = [](const engine::ResponseBand& band) { return band.w; };
+        const auto re = [](const engine::ResponseBand& band) { return band.g.real(); };
+        const auto im = [](const engine::ResponseBand& band) { return band.g.imag(); };
+        const auto bins = [](const engine::ResponseBand& band) { return band.bins; };
         s.BindBorrowedText(16, response.fit_error)
-            .BindBorrowedBlob(
-                24, EncodeEachF64(bands, [](const engine::ResponseBand& r) { return r.w; },
-                                  &b.blobs[7]))
-            .BindBorrowedBlob(
-                25, EncodeEachF64(bands, [](const engine::ResponseBand& r) { return r.g.real(); },
-                                  &b.blobs[8]))
-            .BindBorrowedBlob(
-                26, EncodeEachF64(bands, [](const engine::ResponseBand& r) { return r.g.imag(); },
-                                  &b.blobs[9]))
-            .BindBorrowedBlob(
-                27, EncodeEachI64(bands, [](const engine::ResponseBand& r) { return r.bins; },
-                                  &b.blobs[10]));
+            .BindBorrowedBlob(24, EncodeEachF64(bands, w, &b.blobs[7]))
+            .BindBorrowedBlob(25, EncodeEachF64(bands, re, &b.blobs[8]))
+            .BindBorrowedBlob(26, EncodeEachF64(bands, im, &b.blobs[9]))
+            .BindBorrowedBlob(27, EncodeEachI64(bands, bins, &b.blobs[10]));
       }
       CLPSWEEP_RETURN_IF_ERROR(s.Run());
     }
@@ -2143,10 +2136,10 @@ absl::Status SqliteStore::CompleteJobLocked(int64_t job_id, int64_t lease_token,
   CountBatch counts;
   for (const KeyedResult& r : results) {
     KeyHeld& at = keys[r.key];
-    CLPSWEEP_ASSIGN_OR_RETURN(
-        const bool written,
-        StoreResult(at.point_id, r.key, r.result, now, at.held, &touched, &counts));
-    at.failed = written ? r.result.status == engine::PointStatus::kFailed : at.held == Held::kFailed;
+    CLPSWEEP_ASSIGN_OR_RETURN(const bool written, StoreResult(at.point_id, r.key, r.result, now,
+                                                              at.held, &touched, &counts));
+    at.failed =
+        written ? r.result.status == engine::PointStatus::kFailed : at.held == Held::kFailed;
   }
   // Every point has a result now, and the job's FAILED ones are those of
   // its keys: no need to read them again.

@@ -30,12 +30,14 @@ std::string EncodeF64(absl::Span<const double> values) {
 }
 
 absl::string_view EncodeF64(absl::Span<const double> values, std::string* out) {
-  return EncodeEachF64(values, [](double v) { return v; }, out);
+  const auto value = [](double v) { return v; };
+  return EncodeEachF64(values, value, out);
 }
 
 std::string EncodeI64(absl::Span<const int64_t> values) {
+  const auto value = [](int64_t v) { return v; };
   std::string out;
-  EncodeEachI64(values, [](int64_t v) { return v; }, &out);
+  EncodeEachI64(values, value, &out);
   return out;
 }
 
