@@ -239,7 +239,7 @@ struct BenchWorkers {
   }
 
   // The lease of at most 4 jobs (a one-thread worker's, threads x
-  // jobs_per_thread) on `context`: false once there is no job left.
+  // jobs_per_thread) into *jobs: false once there is no job left.
   bool Lease(v1::WorkerService::Stub* stub, const std::string& worker_id,
              v1::LeaseJobsResponse* jobs) const {
     grpc::ClientContext context;
@@ -300,6 +300,25 @@ struct BenchWorkers {
   std::string refusal ABSL_GUARDED_BY(mu);
 };
 
+// Runs `worker(stub, worker_id)` for each of `workers` bench workers, each
+// on a thread and a connection of its own, and gives the sweep's rate once
+// every one has returned, or ends the bench at the first refusal.
+template <typename Worker>
+Ingest TimeWorkers(IngestSweep& sweep, BenchWorkers& bench, int workers, Worker worker) {
+  const Usage before = ProcessUsage();
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<std::thread> threads;
+  for (int w = 0; w < workers; ++w) {
+    threads.emplace_back([&, w] {
+      const std::unique_ptr<v1::WorkerService::Stub> stub = bench.Stub();
+      worker(stub.get(), absl::StrCat("bench", w));
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  bench.DieIfRefused();
+  return sweep.Rate(Seconds(start), before);
+}
+
 // Workers as worker.cc runs them with one thread each, on jobs that finish
 // as soon as they are leased: a lease loop that leases up to 4 jobs at a
 // time, and an upload loop that sends every job finished since its last
@@ -312,65 +331,57 @@ Ingest IngestAsWorkers(int points, int workers, int points_per_job) {
   IngestSweep sweep("ingest", points, points_per_job);
   BenchWorkers bench(sweep);
   constexpr int kMaxJobsPerUpload = 64;
-  const Usage before = ProcessUsage();
-  const auto start = std::chrono::steady_clock::now();
-  std::vector<std::thread> threads;
-  for (int w = 0; w < workers; ++w) {
-    threads.emplace_back([&, w] {
-      std::unique_ptr<v1::WorkerService::Stub> stub = bench.Stub();
-      const std::string worker_id = absl::StrCat("bench", w);
-      absl::Mutex mu;
-      absl::CondVar changed;
-      std::vector<v1::Job> finished;  // guarded by mu: done, not yet uploaded
-      bool leasing = true;            // guarded by mu
-      std::thread uploads([&] {
-        while (true) {
-          std::vector<v1::Job> jobs;
+  return TimeWorkers(
+      sweep, bench, workers, [&](v1::WorkerService::Stub* stub, const std::string& worker_id) {
+        absl::Mutex mu;
+        absl::CondVar changed;
+        std::vector<v1::Job> finished;  // guarded by mu: done, not yet uploaded
+        bool leasing = true;            // guarded by mu
+        std::thread uploads([&] {
+          while (true) {
+            std::vector<v1::Job> jobs;
+            {
+              absl::MutexLock lock(&mu);
+              while (finished.empty() && leasing) changed.Wait(&mu);
+              if (finished.empty()) return;
+              const auto last =
+                  finished.begin() +
+                  std::min<ptrdiff_t>(kMaxJobsPerUpload, static_cast<ptrdiff_t>(finished.size()));
+              jobs.assign(std::make_move_iterator(finished.begin()), std::make_move_iterator(last));
+              finished.erase(finished.begin(), last);
+              changed.Signal();
+            }
+            // The upload's messages on an arena of its own, as a worker with
+            // many results to send would build them.
+            google::protobuf::Arena arena;
+            auto* request = google::protobuf::Arena::CreateMessage<v1::CompleteJobsRequest>(&arena);
+            auto* response =
+                google::protobuf::Arena::CreateMessage<v1::CompleteJobsResponse>(&arena);
+            for (const v1::Job& job : jobs) bench.Complete(job, worker_id, request->add_jobs());
+            grpc::ClientContext context;
+            context.AddMetadata("authorization", bench.bearer);
+            bench.Refuse(
+                BenchWorkers::Refused(stub->CompleteJobs(&context, *request, response), *response));
+          }
+        });
+        while (!bench.AnyRefused()) {
           {
             absl::MutexLock lock(&mu);
-            while (finished.empty() && leasing) changed.Wait(&mu);
-            if (finished.empty()) return;
-            const auto last =
-                finished.begin() +
-                std::min<ptrdiff_t>(kMaxJobsPerUpload, static_cast<ptrdiff_t>(finished.size()));
-            jobs.assign(std::make_move_iterator(finished.begin()), std::make_move_iterator(last));
-            finished.erase(finished.begin(), last);
-            changed.Signal();
+            while (static_cast<int>(finished.size()) >= kMaxJobsPerUpload) changed.Wait(&mu);
           }
-          // The upload's messages on an arena of its own, as a worker with
-          // many results to send would build them.
-          google::protobuf::Arena arena;
-          auto* request = google::protobuf::Arena::CreateMessage<v1::CompleteJobsRequest>(&arena);
-          auto* response = google::protobuf::Arena::CreateMessage<v1::CompleteJobsResponse>(&arena);
-          for (const v1::Job& job : jobs) bench.Complete(job, worker_id, request->add_jobs());
-          grpc::ClientContext context;
-          context.AddMetadata("authorization", bench.bearer);
-          bench.Refuse(
-              BenchWorkers::Refused(stub->CompleteJobs(&context, *request, response), *response));
+          v1::LeaseJobsResponse jobs;
+          if (!bench.Lease(stub, worker_id, &jobs)) break;
+          absl::MutexLock lock(&mu);
+          for (v1::Job& job : *jobs.mutable_jobs()) finished.push_back(std::move(job));
+          changed.Signal();
         }
-      });
-      while (!bench.AnyRefused()) {
         {
           absl::MutexLock lock(&mu);
-          while (static_cast<int>(finished.size()) >= kMaxJobsPerUpload) changed.Wait(&mu);
+          leasing = false;
+          changed.Signal();
         }
-        v1::LeaseJobsResponse jobs;
-        if (!bench.Lease(stub.get(), worker_id, &jobs)) break;
-        absl::MutexLock lock(&mu);
-        for (v1::Job& job : *jobs.mutable_jobs()) finished.push_back(std::move(job));
-        changed.Signal();
-      }
-      {
-        absl::MutexLock lock(&mu);
-        leasing = false;
-        changed.Signal();
-      }
-      uploads.join();
-    });
-  }
-  for (std::thread& t : threads) t.join();
-  bench.DieIfRefused();
-  return sweep.Rate(Seconds(start), before);
+        uploads.join();
+      });
 }
 
 // Workers that lease and upload in lockstep: each uploads a lease's jobs
@@ -395,60 +406,51 @@ Ingest IngestInLockstep(int points, int workers, int points_per_job, int in_flig
     v1::CompleteJobsRequest requests;
     v1::CompleteJobsResponse responses;
   };
-  const Usage before = ProcessUsage();
-  const auto start = std::chrono::steady_clock::now();
-  std::vector<std::thread> threads;
-  for (int w = 0; w < workers; ++w) {
-    threads.emplace_back([&, w] {
-      std::unique_ptr<v1::WorkerService::Stub> stub = bench.Stub();
-      absl::Mutex mu;
-      absl::CondVar settled;
-      int outstanding = 0;  // guarded by mu
-      const std::string worker_id = absl::StrCat("bench", w);
-      while (true) {
-        v1::LeaseJobsResponse jobs;
-        if (!bench.Lease(stub.get(), worker_id, &jobs) || bench.AnyRefused()) break;
-        // Each job's request, and the calls that carry them: one a job, or
-        // one for the lease's jobs.
-        const int calls = one_job_uploads ? jobs.jobs_size() : 1;
-        for (int c = 0; c < calls; ++c) {
-          auto* upload = new Upload;
-          upload->context.AddMetadata("authorization", bench.bearer);
-          const int first = one_job_uploads ? c : 0;
-          const int last = one_job_uploads ? c + 1 : jobs.jobs_size();
-          for (int j = first; j < last; ++j) {
-            bench.Complete(jobs.jobs(j), worker_id,
-                           one_job_uploads ? &upload->request : upload->requests.add_jobs());
-          }
-          const int n = last - first;  // jobs in this call
-          {
-            absl::MutexLock lock(&mu);
-            while (outstanding > 0 && outstanding + n > in_flight) settled.Wait(&mu);
-            outstanding += n;
-          }
-          auto done = [upload, n, &mu, &settled, &outstanding, &bench](grpc::Status status) {
-            bench.Refuse(BenchWorkers::Refused(status, upload->responses));
-            delete upload;
-            absl::MutexLock lock(&mu);
-            outstanding -= n;
-            settled.Signal();
-          };
-          if (one_job_uploads) {
-            stub->async()->CompleteJob(&upload->context, &upload->request, &upload->response,
-                                       std::move(done));
-          } else {
-            stub->async()->CompleteJobs(&upload->context, &upload->requests, &upload->responses,
-                                        std::move(done));
+  return TimeWorkers(
+      sweep, bench, workers, [&](v1::WorkerService::Stub* stub, const std::string& worker_id) {
+        absl::Mutex mu;
+        absl::CondVar settled;
+        int outstanding = 0;  // guarded by mu
+        while (true) {
+          v1::LeaseJobsResponse jobs;
+          if (!bench.Lease(stub, worker_id, &jobs) || bench.AnyRefused()) break;
+          // Each job's request, and the calls that carry them: one a job, or
+          // one for the lease's jobs.
+          const int calls = one_job_uploads ? jobs.jobs_size() : 1;
+          for (int c = 0; c < calls; ++c) {
+            auto* upload = new Upload;
+            upload->context.AddMetadata("authorization", bench.bearer);
+            const int first = one_job_uploads ? c : 0;
+            const int last = one_job_uploads ? c + 1 : jobs.jobs_size();
+            for (int j = first; j < last; ++j) {
+              bench.Complete(jobs.jobs(j), worker_id,
+                             one_job_uploads ? &upload->request : upload->requests.add_jobs());
+            }
+            const int n = last - first;  // jobs in this call
+            {
+              absl::MutexLock lock(&mu);
+              while (outstanding > 0 && outstanding + n > in_flight) settled.Wait(&mu);
+              outstanding += n;
+            }
+            auto done = [upload, n, &mu, &settled, &outstanding, &bench](grpc::Status status) {
+              bench.Refuse(BenchWorkers::Refused(status, upload->responses));
+              delete upload;
+              absl::MutexLock lock(&mu);
+              outstanding -= n;
+              settled.Signal();
+            };
+            if (one_job_uploads) {
+              stub->async()->CompleteJob(&upload->context, &upload->request, &upload->response,
+                                         std::move(done));
+            } else {
+              stub->async()->CompleteJobs(&upload->context, &upload->requests, &upload->responses,
+                                          std::move(done));
+            }
           }
         }
-      }
-      absl::MutexLock lock(&mu);
-      while (outstanding > 0) settled.Wait(&mu);
-    });
-  }
-  for (std::thread& t : threads) t.join();
-  bench.DieIfRefused();
-  return sweep.Rate(Seconds(start), before);
+        absl::MutexLock lock(&mu);
+        while (outstanding > 0) settled.Wait(&mu);
+      });
 }
 
 // The same traffic straight into the store, without gRPC: what the store
