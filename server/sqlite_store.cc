@@ -538,12 +538,9 @@ class SqliteStore : public Store {
 
   absl::Mutex mu_;  // serialises every use of the connection
   SqliteConnection conn_ ABSL_GUARDED_BY(mu_);
-  // Where StoreResult encodes a row's arrays, kept from row to row so that
-  // a row allocates nothing once they have grown.
-  struct RowBuffers {
-    std::array<std::string, 11> blobs;
-  };
-  RowBuffers row_buffers_ ABSL_GUARDED_BY(mu_);
+  // Where StoreResult encodes a row's arrays (one a column of a row), kept
+  // from row to row so that a row allocates nothing once they have grown.
+  std::array<std::string, 11> row_blobs_ ABSL_GUARDED_BY(mu_);
   const int lock_fd_;
   const StoreOptions options_;
   GroupCommit group_;  // runs Write's bodies on conn_, under mu_
@@ -1124,7 +1121,7 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
   // The rows' texts and arrays are bound where they are, not copied: the
   // arrays are encoded into the writer's buffers, which outlive each
   // statement's run.
-  RowBuffers& b = row_buffers_;
+  std::array<std::string, 11>& blobs = row_blobs_;
   {
     CLPSWEEP_ASSIGN_OR_RETURN(
         Statement s,
@@ -1151,17 +1148,17 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
         .BindBorrowedText(14, result.dim_l_reason)
         .BindInt(15, static_cast<int64_t>(result.joints.size()))
         .BindReal(16, now)
-        .BindBorrowedBlob(17, EncodeF64(result.q0, &b.blobs[0]))
+        .BindBorrowedBlob(17, EncodeF64(result.q0, &blobs[0]))
         .BindInt(18, result.transient_cycles)
         .BindInt(19, result.settled)
         .BindBorrowedText(20, engine::RegimeName(result.regime))
         .BindOptReal(21, result.settle_step)
-        .BindBorrowedBlob(26, EncodeF64(result.settle_steps, &b.blobs[1]));
+        .BindBorrowedBlob(26, EncodeF64(result.settle_steps, &blobs[1]));
     if (result.dim_l_blocks) {
       s.BindReal(22, result.dim_l_blocks->min)
           .BindReal(23, result.dim_l_blocks->max)
           .BindReal(24, result.dim_l_blocks->std)
-          .BindBorrowedBlob(25, EncodeF64(result.dim_l_blocks->values, &b.blobs[2]));
+          .BindBorrowedBlob(25, EncodeF64(result.dim_l_blocks->values, &blobs[2]));
     }
     CLPSWEEP_RETURN_IF_ERROR(s.Run());
   }
@@ -1193,18 +1190,18 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
         s.BindReal(5, j.dim_c->dim)
             .BindReal(6, j.dim_c->r2)
             .BindOptReal(28, j.dim_c->stderr_dim)
-            .BindBorrowedBlob(17, EncodeEachI64(counts, level, &b.blobs[0]))
-            .BindBorrowedBlob(18, EncodeEachF64(counts, eps, &b.blobs[1]))
-            .BindBorrowedBlob(19, EncodeEachI64(counts, count, &b.blobs[2]));
+            .BindBorrowedBlob(17, EncodeEachI64(counts, level, &blobs[0]))
+            .BindBorrowedBlob(18, EncodeEachF64(counts, eps, &blobs[1]))
+            .BindBorrowedBlob(19, EncodeEachI64(counts, count, &blobs[2]));
       }
       if (j.spectrum) {
         s.BindReal(8, j.spectrum->dc)
-            .BindBorrowedBlob(20, EncodeF64(j.spectrum->ratio, &b.blobs[3]))
-            .BindBorrowedBlob(21, EncodeF64(j.spectrum->magnitude, &b.blobs[4]));
+            .BindBorrowedBlob(20, EncodeF64(j.spectrum->ratio, &blobs[3]))
+            .BindBorrowedBlob(21, EncodeF64(j.spectrum->magnitude, &blobs[4]));
       }
       if (j.phase_plane) {
-        s.BindBorrowedBlob(22, EncodeF64(j.phase_plane->q, &b.blobs[5]))
-            .BindBorrowedBlob(23, EncodeF64(j.phase_plane->qd, &b.blobs[6]));
+        s.BindBorrowedBlob(22, EncodeF64(j.phase_plane->q, &blobs[5]))
+            .BindBorrowedBlob(23, EncodeF64(j.phase_plane->qd, &blobs[6]));
       }
       if (j.response) {
         const engine::JointResponse& response = *j.response;
@@ -1221,10 +1218,10 @@ absl::StatusOr<bool> SqliteStore::StoreResult(int64_t point_id, const std::strin
         const auto im = [](const engine::ResponseBand& band) { return band.g.imag(); };
         const auto bins = [](const engine::ResponseBand& band) { return band.bins; };
         s.BindBorrowedText(16, response.fit_error)
-            .BindBorrowedBlob(24, EncodeEachF64(bands, w, &b.blobs[7]))
-            .BindBorrowedBlob(25, EncodeEachF64(bands, re, &b.blobs[8]))
-            .BindBorrowedBlob(26, EncodeEachF64(bands, im, &b.blobs[9]))
-            .BindBorrowedBlob(27, EncodeEachI64(bands, bins, &b.blobs[10]));
+            .BindBorrowedBlob(24, EncodeEachF64(bands, w, &blobs[7]))
+            .BindBorrowedBlob(25, EncodeEachF64(bands, re, &blobs[8]))
+            .BindBorrowedBlob(26, EncodeEachF64(bands, im, &blobs[9]))
+            .BindBorrowedBlob(27, EncodeEachI64(bands, bins, &blobs[10]));
       }
       CLPSWEEP_RETURN_IF_ERROR(s.Run());
     }
